@@ -1,0 +1,15 @@
+"""Subcommands of ``emolink``: each module has ``register(sub)`` adding its parser."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from . import model_cmds
+
+MODULES: list[Any] = [model_cmds]
+
+
+def register_all(sub: argparse._SubParsersAction[Any]) -> None:
+    for module in MODULES:
+        module.register(sub)

@@ -1,0 +1,97 @@
+"""``emolink train`` and ``emolink model``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+
+from ..cli import point_arg, positive_int
+from ..model import (
+    FACE_PARAMS,
+    PARAM_NAMES,
+    EmotionModel,
+    fit_report,
+    load_teaching,
+    save_weights,
+    train,
+)
+from ..model.train import BLEND_MARGIN, DEFAULT_EPOCHS, DEFAULT_SEED, TEACH_TOLERANCE
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser("train", help="train a model on a teaching set and print its fit")
+    p.add_argument("--teach", default="paper",
+                   help="teaching set: 'paper', 'ekman3d' or a TOML file (default: paper)")
+    p.add_argument("--out", default=None, help="write the weights here (default: don't)")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"default {DEFAULT_SEED}")
+    p.add_argument("--epochs", type=positive_int, default=DEFAULT_EPOCHS,
+                   help=f"default {DEFAULT_EPOCHS}")
+    p.set_defaults(run=run_train)
+
+    p = sub.add_parser("model", help="print a model's id, topology and face at a point")
+    p.add_argument("--weights", default=None,
+                   help="weights file, or a built-in name (default: the paper's model)")
+    p.add_argument("--at", type=point_arg, default=None, metavar="X,Y[,Z]",
+                   help="emotion point (default: the origin)")
+    p.set_defaults(run=run_model)
+
+
+def load_model(spec: str | None) -> EmotionModel:
+    """A model from a weights path or a built-in name; ``None`` is the default model."""
+    if spec is None:
+        return EmotionModel.builtin()
+    if spec in ("paper", "ekman3d"):
+        return EmotionModel.builtin(spec)
+    return EmotionModel.load(spec)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    ts = load_teaching(args.teach)
+    print(f"training {ts.dims}-7-6 on '{ts.name}' ({len(ts.labels)} faces, "
+          f"{len(ts.blends)} blend groups), seed {args.seed}")
+    tty = sys.stdout.isatty()
+
+    def progress(epoch: int, epochs: int, loss: float) -> None:
+        line = f"  epoch {epoch:5d}/{epochs}  loss {loss:.6f}"
+        print(("\r" + line) if tty else line, end="" if tty and epoch < epochs else "\n",
+              flush=True)
+
+    w = train(ts, seed=args.seed, epochs=args.epochs, progress=progress)
+    model = EmotionModel.from_weights(w)
+    # Report on the float32 model peers will actually run.
+    report = fit_report(model.weights(), ts)
+    print(f"\nfit at teaching points (|error|, normalised; tolerance {TEACH_TOLERANCE}):")
+    print("  " + f"{'face':<10}" + "".join(f"{n:>13}" for n in PARAM_NAMES))
+    for label, row in zip(ts.labels, report.teach_error, strict=True):
+        print("  " + f"{label:<10}" + "".join(f"{v:13.4f}" for v in row))
+    a, b, param = report.worst_edge
+    where = f" ({a} - {b}, {param})" if a else ""
+    print(f"max teaching error: {report.max_teach_error:.4f} (<= {TEACH_TOLERANCE})")
+    print(f"worst blend overshoot: {report.worst_overshoot:.4f} (<= {BLEND_MARGIN}){where}")
+    print(f"model id: {model.id}")
+    if args.out:
+        save_weights(model.weights(), args.out)
+        print(f"weights written to {args.out} ({len(model.data)} bytes)")
+    if not report.ok:
+        print("the fit misses its bounds", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run_model(args: argparse.Namespace) -> int:
+    model = load_model(args.weights)
+    at = args.at if args.at is not None else (0.0,) * model.dims
+    if len(at) != model.dims:
+        print(f"emolink model: error: --at needs {model.dims} numbers for this model",
+              file=sys.stderr)
+        return 2
+    face = model(np.array([at]))[0]
+    print(f"model id: {model.id}")
+    print(f"topology: {model.dims}-7-6 (sigmoid), {len(model.data)} bytes of weights")
+    print(f"at {', '.join(f'{v:g}' for v in at)}:")
+    for p, v in zip(FACE_PARAMS, face, strict=True):
+        print(f"  {p.name:<13} {v:8.3f} {p.unit:<11} [{p.lo:g} .. {p.hi:g}]  {p.meaning}")
+    return 0

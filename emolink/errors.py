@@ -1,0 +1,54 @@
+"""The one exception hierarchy of emolink.
+
+    EmolinkError                 base of everything emolink raises on purpose
+    ├── ModelError               a teaching set or weights file is unusable
+    │   ├── TeachingSetError     a teaching file is malformed (names the field)
+    │   └── WeightsError         a weights file is malformed or of the wrong shape
+    ├── ProtocolError            a peer sent bytes that break protocol.md (has a ``code``)
+    ├── AuthError                a peer is not allowed to do what it asked (has a ``code``)
+    └── LimitError               a named limit was exceeded (has a ``code``)
+
+Only ``ProtocolError``, ``AuthError`` and ``LimitError`` ever reach a peer, and then only as their
+numeric ``code`` and a fixed short text: never the text of an unexpected exception.
+"""
+
+from __future__ import annotations
+
+
+class EmolinkError(Exception):
+    """Base class of all deliberate emolink errors."""
+
+
+class ModelError(EmolinkError):
+    """A teaching set, weights file or model input is unusable."""
+
+
+class TeachingSetError(ModelError):
+    """A teaching file is malformed; the message names the offending field."""
+
+
+class WeightsError(ModelError):
+    """A weights file is malformed, truncated or of an unsupported shape."""
+
+
+class WireError(EmolinkError):
+    """An error that may be reported to a peer as a numeric code (see protocol.md)."""
+
+    code: int = 1
+
+    def __init__(self, message: str, code: int | None = None) -> None:
+        super().__init__(message)
+        if code is not None:
+            self.code = code
+
+
+class ProtocolError(WireError):
+    """A peer sent something that protocol.md does not allow."""
+
+
+class AuthError(WireError):
+    """A peer is not allowed to do what it asked."""
+
+
+class LimitError(WireError):
+    """A named limit was exceeded."""

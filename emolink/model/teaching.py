@@ -1,0 +1,150 @@
+"""Teaching sets: the hand-made faces a model is trained on, loaded from TOML files.
+
+A teaching file holds::
+
+    name = "paper"
+    dims = 2                              # 2 or 3 emotion axes
+    axes = ["x", "y"]                     # optional axis labels
+    blends = [["neutral", "happy", "surprise"], ...]   # optional simplices to blend across
+
+    [[face]]
+    label = "happy"
+    at = [1.0, 1.0]                       # emotion coordinates, each in [-1, 1]
+    eye_width = 0.13                      # the six parameters, in physical units (params.py)
+    ...
+
+``blends`` lists groups of 2 or more face labels whose faces should blend linearly: training adds
+samples inside each group's simplex, and the fit report checks every edge of it.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import TeachingSetError
+from .params import FACE_PARAMS, PARAM_NAMES, normalise
+
+BUILTIN_SETS = ("paper", "ekman3d")
+MAX_FACES = 64
+
+
+@dataclass(frozen=True)
+class TeachingSet:
+    """Faces at points: ``points`` ``(F, dims)`` in [-1, 1]; ``faces`` ``(F, 6)`` normalised."""
+
+    name: str
+    dims: int
+    labels: tuple[str, ...]
+    points: NDArray[np.float64]
+    faces: NDArray[np.float64]
+    blends: tuple[tuple[int, ...], ...]
+    axes: tuple[str, ...]
+
+    def edges(self) -> list[tuple[int, int]]:
+        """Every pair of faces that share a blend group, each once, as index pairs."""
+        seen: set[tuple[int, int]] = set()
+        for group in self.blends:
+            for i, a in enumerate(group):
+                for b in group[i + 1:]:
+                    seen.add((min(a, b), max(a, b)))
+        return sorted(seen)
+
+
+def _field(where: str, table: dict[str, Any], key: str) -> Any:
+    if key not in table:
+        raise TeachingSetError(f"{where}: missing field '{key}'")
+    return table[key]
+
+
+def _number(where: str, value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TeachingSetError(f"{where}: field '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> TeachingSet:
+    """Validate a decoded teaching table; raise TeachingSetError naming the bad field."""
+    name = _field(source, data, "name")
+    if not isinstance(name, str) or not name:
+        raise TeachingSetError(f"{source}: field 'name' must be a non-empty string")
+    dims = _field(source, data, "dims")
+    if dims not in (2, 3) or isinstance(dims, bool):
+        raise TeachingSetError(f"{source}: field 'dims' must be 2 or 3, got {dims!r}")
+    faces_raw = _field(source, data, "face")
+    if not isinstance(faces_raw, list) or not 2 <= len(faces_raw) <= MAX_FACES:
+        raise TeachingSetError(f"{source}: field 'face' must list 2 to {MAX_FACES} faces")
+    labels: list[str] = []
+    points: list[list[float]] = []
+    faces: list[list[float]] = []
+    for i, face in enumerate(faces_raw):
+        where = f"{source}: face[{i}]"
+        if not isinstance(face, dict):
+            raise TeachingSetError(f"{where}: must be a table")
+        label = _field(where, face, "label")
+        if not isinstance(label, str) or not label:
+            raise TeachingSetError(f"{where}: field 'label' must be a non-empty string")
+        if label in labels:
+            raise TeachingSetError(f"{where}: duplicate label '{label}'")
+        at = _field(where, face, "at")
+        if not isinstance(at, list) or len(at) != dims:
+            raise TeachingSetError(f"{where}: field 'at' must list {dims} numbers")
+        point = [_number(where, v, "at") for v in at]
+        if any(abs(v) > 1.0 for v in point):
+            raise TeachingSetError(f"{where}: field 'at' must lie in [-1, 1], got {point}")
+        row = []
+        for p in FACE_PARAMS:
+            v = _number(where, _field(where, face, p.name), p.name)
+            if not p.lo <= v <= p.hi:
+                raise TeachingSetError(
+                    f"{where}: field '{p.name}' = {v} is outside [{p.lo}, {p.hi}] {p.unit}")
+            row.append(v)
+        unknown = set(face) - {"label", "at", *PARAM_NAMES}
+        if unknown:
+            raise TeachingSetError(f"{where}: unknown field '{sorted(unknown)[0]}'")
+        labels.append(label)
+        points.append(point)
+        faces.append(row)
+    blends: list[tuple[int, ...]] = []
+    for j, group in enumerate(data.get("blends", [])):
+        where = f"{source}: blends[{j}]"
+        if not isinstance(group, list) or len(group) < 2:
+            raise TeachingSetError(f"{where}: must list at least 2 face labels")
+        for label in group:
+            if label not in labels:
+                raise TeachingSetError(f"{where}: unknown face label {label!r}")
+        blends.append(tuple(labels.index(label) for label in group))
+    axes = data.get("axes", ["x", "y", "z"][:dims])
+    if not isinstance(axes, list) or len(axes) != dims or not all(isinstance(a, str) for a in axes):
+        raise TeachingSetError(f"{source}: field 'axes' must list {dims} strings")
+    return TeachingSet(
+        name=name, dims=dims, labels=tuple(labels),
+        points=np.array(points, dtype=np.float64),
+        faces=normalise(np.array(faces, dtype=np.float64)),
+        blends=tuple(blends), axes=tuple(axes))
+
+
+def load_teaching(source: str | Path) -> TeachingSet:
+    """Load a built-in set by name (``"paper"``, ``"ekman3d"``) or a TOML file by path."""
+    if isinstance(source, str) and source in BUILTIN_SETS:
+        text = resources.files("emolink.model").joinpath(f"data/{source}.toml").read_text()
+        where = f"{source}.toml"
+    else:
+        path = Path(source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise TeachingSetError(f"{path}: cannot read ({exc.strerror})") from None
+        where = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TeachingSetError(f"{where}: not valid TOML ({exc})") from None
+    return parse_teaching(data, where)

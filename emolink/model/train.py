@@ -1,0 +1,115 @@
+"""Training: a teaching set plus blended samples, full-batch backpropagation, and the fit report.
+
+Reproducibility: the data are a fixed grid (no sampling), the initial weights come from
+``numpy.random.default_rng(seed)``, every step is a full-batch float64 Adam step with a fixed
+schedule, and the matrices are tiny (well under BLAS's threading thresholds), so the same seed gives
+the same weights to far better than 1e-5 on any machine; the shipped weights are float32.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .mlp import Weights, adam_init, adam_step, backward, forward, init_weights, loss
+from .teaching import TeachingSet
+
+DEFAULT_SEED = 7
+DEFAULT_EPOCHS = 6000
+LEARNING_RATE = 0.03
+FINAL_LEARNING_RATE = 0.0005
+TEACH_WEIGHT = 12.0        # teaching points count this many times a blended sample
+BLEND_STEPS = 8            # grid steps along each edge of a blend simplex
+CHECK_STEPS = 50           # samples per edge when checking blend bounds
+BLEND_MARGIN = 0.05        # required: blends stay within endpoints +- this (normalised)
+TEACH_TOLERANCE = 0.02     # required: error at every teaching point <= this (normalised)
+
+F64 = NDArray[np.float64]
+
+
+def _barycentric_grid(k: int, steps: int) -> F64:
+    """All barycentric weight vectors of ``k`` vertices on a grid of ``steps`` per edge."""
+    rows = [c for c in itertools.product(range(steps + 1), repeat=k - 1) if sum(c) <= steps]
+    grid = np.array([[*c, steps - sum(c)] for c in rows], dtype=np.float64) / steps
+    return grid
+
+
+def training_data(ts: TeachingSet) -> tuple[F64, F64, F64]:
+    """Inputs ``(M, d)``, targets ``(M, 6)`` and sample weights ``(M,)`` for a teaching set.
+
+    Besides the teaching faces, each blend group adds a grid of linear blends inside its simplex,
+    which is what keeps the network from overshooting between faces.
+    """
+    xs = [ts.points]
+    ys = [ts.faces]
+    ws = [np.full(len(ts.points), TEACH_WEIGHT)]
+    for group in ts.blends:
+        bary = _barycentric_grid(len(group), BLEND_STEPS)
+        inner = bary.max(axis=1) < 1.0          # vertices are already teaching points
+        bary = bary[inner]
+        idx = list(group)
+        xs.append(bary @ ts.points[idx])
+        ys.append(bary @ ts.faces[idx])
+        ws.append(np.ones(len(bary)))
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(ws)
+
+
+ProgressFn = Callable[[int, int, float], None]
+
+
+def train(ts: TeachingSet, seed: int = DEFAULT_SEED, epochs: int = DEFAULT_EPOCHS,
+          progress: ProgressFn | None = None, every: int = 500) -> Weights:
+    """Train a d-7-6 network on ``ts``; calls ``progress(epoch, epochs, loss)`` every ``every``."""
+    x, t, s = training_data(ts)
+    w = init_weights(ts.dims, np.random.default_rng(seed))
+    state = adam_init(w)
+    for epoch in range(1, epochs + 1):
+        # Cosine decay from LEARNING_RATE to FINAL_LEARNING_RATE: fast early, precise at the end.
+        lr = FINAL_LEARNING_RATE + 0.5 * (LEARNING_RATE - FINAL_LEARNING_RATE) * (
+            1.0 + np.cos(np.pi * (epoch - 1) / epochs))
+        h, y = forward(w, x)
+        grad = backward(w, x, h, y, t, s)
+        adam_step(w, grad, state, lr)
+        if progress is not None and (epoch % every == 0 or epoch == epochs):
+            progress(epoch, epochs, loss(y, t, s))
+    return w
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """How well weights fit a teaching set, in normalised units."""
+
+    teach_error: F64          # (F, 6) |prediction - target| at each teaching point
+    worst_overshoot: float    # max over edges, samples, params of excursion beyond endpoints
+    worst_edge: tuple[str, str, str]   # (label a, label b, parameter) where it happens
+
+    @property
+    def max_teach_error(self) -> float:
+        return float(self.teach_error.max())
+
+    @property
+    def ok(self) -> bool:
+        return self.max_teach_error <= TEACH_TOLERANCE and self.worst_overshoot <= BLEND_MARGIN
+
+
+def fit_report(w: Weights, ts: TeachingSet) -> FitReport:
+    """Teaching-point errors and the worst overshoot along every blend edge."""
+    from .params import PARAM_NAMES
+
+    _, y = forward(w, ts.points)
+    err = np.abs(y - ts.faces)
+    worst, where = 0.0, ("", "", "")
+    u = np.linspace(0.0, 1.0, CHECK_STEPS + 1)[:, None]
+    for a, b in ts.edges():
+        _, yb = forward(w, (1 - u) * ts.points[a] + u * ts.points[b])
+        lo = np.minimum(ts.faces[a], ts.faces[b])
+        hi = np.maximum(ts.faces[a], ts.faces[b])
+        excess = np.maximum(lo - yb, yb - hi).max(axis=0)     # (6,)
+        j = int(excess.argmax())
+        if excess[j] > worst:
+            worst, where = float(excess[j]), (ts.labels[a], ts.labels[b], PARAM_NAMES[j])
+    return FitReport(teach_error=err, worst_overshoot=max(worst, 0.0), worst_edge=where)
