@@ -1,0 +1,127 @@
+"""``emolink hub``, ``emolink send`` and ``emolink simulate``."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import sys
+import time
+from typing import Any
+
+from .. import aio
+from ..cli import point_arg, positive_float, positive_int
+from ..hub.server import DEFAULT_HOST, DEFAULT_PORT, DEFAULT_TICK_HZ, Hub, HubConfig
+from ..sender.client import DEFAULT_RATE_HZ, Sender
+from ..sender.motion import Wander, load_path
+from .model_cmds import load_model
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser("hub", help="run a hub")
+    p.add_argument("--host", default=DEFAULT_HOST, help=f"default {DEFAULT_HOST}")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT,
+                   help=f"default {DEFAULT_PORT}; 0 picks a free port")
+    p.add_argument("--tick-hz", type=positive_float, default=DEFAULT_TICK_HZ,
+                   help=f"frames per second to each viewer (default {DEFAULT_TICK_HZ:g})")
+    p.add_argument("--model", default=None,
+                   help="weights file the rooms run (default: the paper's model)")
+    p.add_argument("--quiet", action="store_true", help="log warnings only")
+    p.set_defaults(run=run_hub)
+
+    p = sub.add_parser("send", help="send one participant's point to a room")
+    p.add_argument("--url", required=True)
+    p.add_argument("--room", required=True)
+    p.add_argument("--name", required=True)
+    how = p.add_mutually_exclusive_group(required=True)
+    how.add_argument("--point", type=point_arg, metavar="X,Y[,Z]", help="send once, then stay")
+    how.add_argument("--path", metavar="FILE.csv", help="timed points: rows of t,x,y[,z]")
+    how.add_argument("--wander", action="store_true", help="a smooth walk through the emotions")
+    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ,
+                   help=f"most updates per second (default {DEFAULT_RATE_HZ:g})")
+    p.add_argument("--seconds", type=positive_float, default=None,
+                   help="stop after this long (default: run until interrupted, or the path ends)")
+    p.add_argument("--seed", type=int, default=0, help="seed of --wander")
+    p.set_defaults(run=run_send)
+
+    p = sub.add_parser("simulate", help="senders and receivers on loopback, with a report")
+    p.add_argument("--senders", type=positive_int, default=20)
+    p.add_argument("--receivers", type=positive_int, default=2)
+    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ)
+    p.add_argument("--seconds", type=positive_float, default=5.0)
+    p.add_argument("--url", default=None, help="use this hub instead of starting one")
+    p.add_argument("--room", default="sim")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(run=run_simulate)
+
+
+def setup_logging(quiet: bool = False) -> None:
+    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
+                        format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
+
+
+def run_hub(args: argparse.Namespace) -> int:
+    setup_logging(args.quiet)
+    model = load_model(args.model)
+    hub = Hub(HubConfig(host=args.host, port=args.port, tick_hz=args.tick_hz), model)
+    try:
+        aio.run(hub.serve_forever())
+    except OSError as exc:
+        print(f"emolink hub: cannot listen on {args.host}:{args.port}: {exc.strerror}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+async def _send(args: argparse.Namespace) -> int:
+    sender = Sender(args.url, args.room, args.name, rate=args.rate)
+    deadline = None if args.seconds is None else time.monotonic() + args.seconds
+    async with sender:
+        try:
+            await sender.wait_connected()
+        except TimeoutError:
+            print(f"emolink send: cannot join {args.url}", file=sys.stderr)
+            return 1
+        print(f"joined room {args.room!r} as id {sender.participant_id}", flush=True)
+        t0 = time.monotonic()
+        path = load_path(args.path) if args.path else None
+        wander = Wander(args.seed) if args.wander else None
+        while deadline is None or time.monotonic() < deadline:
+            t = time.monotonic() - t0
+            if args.point is not None:
+                sender.set_point(*args.point)
+            elif wander is not None:
+                sender.set_point(*wander.at(t))
+            elif path is not None:
+                due = [pt for ts, pt in path if ts <= t]
+                if due:
+                    sender.set_point(*due[-1])
+                if t > path[-1][0] and deadline is None:
+                    await asyncio.sleep(2.0 / args.rate)    # let the last point go out
+                    break
+            await asyncio.sleep(0.02)
+    print(f"sent {sender.points_sent} points", flush=True)
+    return 0
+
+
+def run_send(args: argparse.Namespace) -> int:
+    setup_logging(quiet=True)
+    if args.path:
+        load_path(args.path)        # fail fast on a bad file, before connecting
+    return aio.run(_send(args))
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from ..simulate import SimConfig, simulate
+
+    setup_logging(quiet=True)
+    cfg = SimConfig(senders=args.senders, receivers=args.receivers, rate=args.rate,
+                    seconds=args.seconds, url=args.url, room=args.room)
+    report = aio.run(simulate(cfg, progress=not args.json))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for k, v in report.items():
+            print(f"{k:<34} {v}")
+    return 0 if report["convergence"] == 1.0 else 1

@@ -1,0 +1,5 @@
+"""Sending: the client library, the CLI sender's motions (and the emotion-map window)."""
+
+from .client import DEFAULT_RATE_HZ, Sender, backoff_delays
+
+__all__ = ["DEFAULT_RATE_HZ", "Sender", "backoff_delays"]

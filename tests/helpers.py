@@ -1,0 +1,70 @@
+"""Shared test helpers: an in-memory room harness, and a real hub on 127.0.0.1 port 0."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import AsyncIterator, Callable
+from typing import Any
+
+from emolink.hub import Hub, HubConfig, Room
+from emolink.model import EmotionModel
+from emolink.protocol import Frame, Hello, HubMessage, parse_hub
+from emolink.receiver.table import ParticipantTable
+
+MODEL = EmotionModel.builtin()
+
+
+def make_room(**kw: Any) -> Room:
+    return Room("r", model_id=MODEL.id, model_data=MODEL.data, dims=2, epoch=1, tick_hz=20.0,
+                **kw)
+
+
+class MemoryViewer:
+    """A viewer wired to a Room through memory: it parses what it is sent into a table."""
+
+    def __init__(self, room: Room, key: str, now: float = 0.0) -> None:
+        self.room, self.key = room, key
+        self.table = ParticipantTable(2)
+        self.messages: list[HubMessage] = []
+        self.blocked = False
+        for data in room.join(key, Hello("r", key, 2, MODEL.id), now):
+            self.receive(data)
+
+    def receive(self, data: bytes) -> None:
+        msg = parse_hub(data, 2)
+        self.messages.append(msg)
+        if isinstance(msg, Frame):
+            self.table.apply(msg, 0.0)
+
+    def frames(self) -> list[Frame]:
+        return [m for m in self.messages if isinstance(m, Frame)]
+
+
+def tick(room: Room, viewers: list[MemoryViewer], now: float) -> list[Any]:
+    """Run one tick, deliver its frames in memory; return the keys the room asked to close."""
+    by_key = {v.key: v for v in viewers}
+    out = room.tick(now, lambda k: by_key[k].blocked if k in by_key else False)
+    for data, keys in out.sends:
+        for k in keys:
+            if k in by_key:
+                by_key[k].receive(data)
+    return out.close
+
+
+@contextlib.asynccontextmanager
+async def running_hub(**config: Any) -> AsyncIterator[Hub]:
+    hub = Hub(HubConfig(host="127.0.0.1", port=0, **config))
+    async with hub.running():
+        yield hub
+
+
+async def until(cond: Callable[[], bool], timeout: float = 5.0, what: str = "condition") -> float:
+    """Poll ``cond`` every 10 ms; return the seconds it took; fail after ``timeout``."""
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(0.01)
+    return time.monotonic() - t0

@@ -1,0 +1,247 @@
+"""A real hub on 127.0.0.1 port 0 with real websocket clients."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import subprocess
+import sys
+import time
+
+import msgpack
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
+
+from emolink.hub import Hub, HubConfig
+from emolink.protocol import (
+    CloseCode,
+    ErrorCode,
+    ErrorMsg,
+    Hello,
+    Point,
+    Welcome,
+    parse_hub,
+    quantise,
+)
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+from .helpers import running_hub, until
+
+
+def run(coro) -> None:  # type: ignore[no-untyped-def]
+    asyncio.run(asyncio.wait_for(coro, 60))
+
+
+def test_updates_reach_every_receiver_and_late_joiner_gets_snapshot() -> None:
+    async def main() -> None:
+        async with running_hub() as hub:
+            async with Receiver(hub.url, "r") as r1, Sender(hub.url, "r", "Aiko") as a, \
+                    Sender(hub.url, "r", "Ben") as b:
+                await asyncio.gather(r1.wait_connected(), a.wait_connected(), b.wait_connected())
+                a.set_point(1.0, 1.0)
+                b.set_point(-1.0, 0.5)
+                want = {a.participant_id: quantise([1, 1]), b.participant_id: quantise([-1, 0.5])}
+                await until(lambda: r1.table.snapshot() == want, what="points at r1")
+                assert sorted(r1.table.names) == ["Aiko", "Ben"]
+                async with Receiver(hub.url, "r") as late:
+                    await until(lambda: late.table.snapshot() == want, what="late snapshot")
+                    assert late.frames >= 1 and late.watchers == 2
+                await until(lambda: a.watchers == 1, what="sender sees watchers")
+                # Another room sees none of this.
+                async with Receiver(hub.url, "other") as other:
+                    await other.wait_connected()
+                    await asyncio.sleep(0.2)
+                    assert len(other.table) == 0
+                await b.close()
+                await until(lambda: b.participant_id not in r1.table.snapshot(), what="leave")
+                assert list(r1.table.snapshot()) == [a.participant_id]
+    run(main())
+
+
+def test_sender_rate_limit_and_final_point() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "r") as r, \
+                Sender(hub.url, "r", "a", rate=5) as s:
+            await asyncio.gather(r.wait_connected(), s.wait_connected())
+            t0 = time.monotonic()
+            for i in range(200):                       # 200 calls in ~1 s
+                s.set_point(i / 200, -i / 200)
+                await asyncio.sleep(0.005)
+            elapsed = time.monotonic() - t0
+            await until(lambda: r.table.point_of(s.participant_id) == quantise([199 / 200,
+                                                                                -199 / 200]),
+                        what="final point")
+            assert s.points_sent <= 5 * (elapsed + 0.5) + 1
+    run(main())
+
+
+def test_receivers_and_senders_reconnect_to_a_restarted_hub() -> None:
+    async def main() -> None:
+        hub = Hub(HubConfig(host="127.0.0.1", port=0))
+        async with hub.running():
+            port = hub.port
+            r = Receiver(hub.url, "r")
+            s = Sender(hub.url, "r", "a")
+            r.start()
+            s.start()
+            await asyncio.gather(r.wait_connected(), s.wait_connected())
+            s.set_point(0.5, 0.5)
+            await until(lambda: list(r.table.snapshot().values()) == [quantise([0.5, 0.5])])
+            epoch1 = r.epoch
+        # Hub gone; the clients retry with backoff. The sender's point changes meanwhile.
+        s.set_point(-0.25, 0.75)
+        await asyncio.sleep(0.5)
+        hub2 = Hub(HubConfig(host="127.0.0.1", port=port))
+        async with hub2.running():
+            await until(lambda: r.epoch == hub2.epoch and list(r.table.snapshot().values())
+                        == [quantise([-0.25, 0.75])], timeout=15, what="reconvergence")
+            assert r.epoch != epoch1 and r.epoch_changes == 1
+            assert r.reconnects >= 1 and s.reconnects >= 1
+            await s.close()
+            await r.close()
+    run(main())
+
+
+async def raw_join(url: str, room: str, roles: int, name: str = "raw", **kw):  # type: ignore
+    ws = await connect(url, compression=None, **kw)
+    await ws.send(Hello(room, name, roles, None).serialize())
+    welcome = parse_hub(await ws.recv())
+    assert isinstance(welcome, Welcome)
+    return ws, welcome
+
+
+async def next_error(ws) -> ErrorMsg:  # type: ignore[no-untyped-def]
+    """The next ERROR on ``ws``, skipping STATUS and FRAME messages."""
+    while True:
+        msg = parse_hub(await ws.recv())
+        if isinstance(msg, ErrorMsg):
+            return msg
+
+
+def test_malformed_frames_are_answered_counted_and_never_forwarded() -> None:
+    garbage = [b"\xc1", msgpack.packb([99]), msgpack.packb(b"\xff\xff"), b"\xc4\x03\x01\x02\x03",
+               msgpack.packb([1, 1, "r", "x", 1, None, None]), msgpack.packb(True)]
+
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "r") as r:
+            await r.wait_connected()
+            ws, welcome = await raw_join(hub.url, "r", 1)
+            await ws.send(Point.of(0.5, 0.5).serialize())
+            await until(lambda: r.table.point_of(welcome.participant_id) == quantise([.5, .5]))
+            seen = r.frames
+            codes = []
+            for g in garbage:
+                await ws.send(g)
+                codes.append((await next_error(ws)).code)
+            await ws.send("text frame")
+            codes.append((await next_error(ws)).code)
+            assert codes == [ErrorCode.MALFORMED, ErrorCode.UNKNOWN_TYPE, ErrorCode.BAD_FIELD,
+                             ErrorCode.BAD_FIELD, ErrorCode.BAD_STATE, ErrorCode.MALFORMED,
+                             ErrorCode.MALFORMED]
+            assert hub.stats.bad_messages == len(codes)
+            await asyncio.sleep(0.2)
+            # The viewer saw no frame from the garbage, and the point is intact.
+            assert r.frames == seen
+            assert r.table.point_of(welcome.participant_id) == quantise([.5, .5])
+            # The connection still works after errors.
+            await ws.send(Point.of(-1, -1).serialize())
+            await until(lambda: r.table.point_of(welcome.participant_id) == quantise([-1, -1]))
+            # A viewer may not send points.
+            v, _ = await raw_join(hub.url, "r", 2)
+            await v.send(Point.of(0, 0).serialize())
+            assert (await next_error(v)).code == ErrorCode.NOT_SENDER
+            # Flooding garbage gets the connection closed with 1008.
+            for _ in range(25):
+                await ws.send(b"\xc1")
+            try:
+                while True:
+                    await ws.recv()
+            except ConnectionClosed as exc:
+                assert exc.rcvd is not None and exc.rcvd.code == CloseCode.POLICY
+            await v.close()
+    run(main())
+
+
+def test_bad_hello_is_refused_and_oversized_frame_closed() -> None:
+    async def main() -> None:
+        async with running_hub() as hub:
+            ws = await connect(hub.url, compression=None)
+            await ws.send(Point.of(0, 0).serialize())       # POINT before HELLO
+            err = parse_hub(await ws.recv())
+            assert isinstance(err, ErrorMsg) and err.code == ErrorCode.BAD_STATE
+            await until(lambda: ws.close_code is not None)
+            assert ws.close_code == CloseCode.PROTOCOL_ERROR
+            ws, _ = await raw_join(hub.url, "r", 1)
+            await ws.send(b"\xc4" + bytes(5000))
+            await until(lambda: ws.close_code is not None)
+            assert ws.close_code == CloseCode.TOO_BIG
+            assert not hub.rooms        # the room emptied and is gone
+    run(main())
+
+
+def test_connection_that_never_joins_is_closed_at_the_deadline() -> None:
+    async def main() -> None:
+        async with running_hub(join_deadline=0.5) as hub:
+            ws = await connect(hub.url, compression=None)
+            took = await until(lambda: ws.close_code is not None, timeout=5)
+            assert ws.close_code == CloseCode.POLICY and took < 3
+    run(main())
+
+
+def test_receiver_that_stops_reading_is_bounded_then_dropped() -> None:
+    async def main() -> None:
+        async with running_hub(write_buffer_limit=2048, socket_send_buffer=4096,
+                               slow_close=1.0) as hub:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.connect(("127.0.0.1", hub.port))
+            stuck, _ = await raw_join(hub.url, "r", 2, sock=sock, max_queue=1)
+            async with Receiver(hub.url, "r") as healthy:
+                senders = [Sender(hub.url, "r", f"s{i:03d}" + "x" * 50, rate=20)
+                           for i in range(60)]
+                for s in senders:
+                    s.start()
+                conn = next(iter(hub.rooms["r"].viewers))
+                peak = 0
+                t0 = time.monotonic()
+                while hub.stats.closed_slow == 0 and time.monotonic() - t0 < 20:
+                    t = time.monotonic() - t0
+                    for i, s in enumerate(senders):
+                        s.set_point((t * 7 + i) % 2 - 1, (t * 5) % 2 - 1)
+                    if conn.transport is not None:
+                        peak = max(peak, conn.transport.get_write_buffer_size())
+                    await asyncio.sleep(0.02)
+                assert hub.stats.closed_slow == 1, "the stuck viewer was not dropped"
+                assert peak <= 64 * 1024
+                # The healthy viewer kept up and converges to the senders' latest points.
+                for s in senders:
+                    s.set_point(0.0, 0.0)
+                await until(lambda: len(healthy.table) == 60 and all(
+                    q == quantise([0, 0]) for q in healthy.table.snapshot().values()), timeout=10)
+                await asyncio.gather(*(s.close() for s in senders))
+            stuck.transport.abort()
+    run(main())
+
+
+def test_hub_command_starts_logs_and_stops_cleanly_on_sigterm() -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "emolink", "hub", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert "listening on ws://127.0.0.1:" in line
+        url = line.split()[4]
+
+        async def main() -> None:
+            async with Sender(url, "r", "a") as s:
+                await s.wait_connected()
+                s.set_point(1, 1)
+                await asyncio.sleep(0.3)
+        run(main())
+        proc.terminate()
+        assert proc.wait(10) == 0
+        err = proc.stderr.read() if proc.stderr else ""
+        assert "join room='r'" in err and "leave room='r'" in err
+    finally:
+        proc.kill()

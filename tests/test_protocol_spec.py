@@ -1,0 +1,67 @@
+"""protocol.md's hex examples are exactly what the code produces and parses."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from emolink.protocol import (
+    ErrorMsg,
+    Frame,
+    Hello,
+    ModelMsg,
+    Point,
+    Status,
+    Welcome,
+    parse_client,
+    parse_hub,
+)
+
+SPEC = Path(__file__).resolve().parent.parent / "protocol.md"
+
+EXAMPLES = {
+    "point_2d": Point.of(1.0, 0.0),
+    "point_3d": Point.of(-1.0, 0.5, 0.0),
+    "hello": Hello("class-7b", "Aiko", 3, "eacbe0519070", None),
+    "welcome": Welcome(0x1234ABCD, 5, "eacbe0519070", 2, 20.0, 12.0),
+    "frame": Frame(42, 0, bytes.fromhex("0005fe7f0009007f"), ((9, "Ben"),), (3,), (), 2),
+    "snapshot": Frame(1, 1, bytes.fromhex("0005fe7f"), ((5, "Aiko"),), (), (5,), 1),
+    "model": ModelMsg("eacbe0519070", b"EMOW..."),
+    "status": Status(2, 31),
+    "error": ErrorMsg(10, "this connection has no send role"),
+}
+
+
+def spec_examples() -> dict[str, bytes]:
+    text = SPEC.read_text(encoding="utf-8")
+    found = {}
+    for m in re.finditer(r"Example `(\w+)`(?:[^\n]|\n(?!\n))*\n\n((?:    [0-9a-f ]+\n)+)", text):
+        found[m.group(1)] = bytes.fromhex(m.group(2).replace("\n", " "))
+    return found
+
+
+def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
+    found = spec_examples()
+    assert set(found) == set(EXAMPLES)
+    for name, msg in EXAMPLES.items():
+        assert found[name] == msg.serialize(), name
+
+
+def test_spec_examples_parse_back() -> None:
+    found = spec_examples()
+    for name in ("point_2d", "point_3d", "hello"):
+        assert parse_client(found[name]) == EXAMPLES[name]
+    for name in ("welcome", "model", "status", "error"):
+        assert parse_hub(found[name]) == EXAMPLES[name]
+    f = parse_hub(found["frame"], dims=2)
+    assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)
+    assert f.records(2)["id"].tolist() == [5, 9]
+
+
+def test_spec_names_every_error_code_and_limit() -> None:
+    from emolink.protocol import ErrorCode
+    text = SPEC.read_text(encoding="utf-8")
+    for code in ErrorCode:
+        assert f"| {code.value} | {code.name} |" in text
+    for limit in ("2048 bytes", "64 bytes", "16 KiB", "12 s", "20 Hz", "5000"):
+        assert limit in text

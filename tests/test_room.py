@@ -1,0 +1,174 @@
+"""The pure room logic, driven through memory: no sockets."""
+
+from __future__ import annotations
+
+import pytest
+
+from emolink.errors import LimitError, ProtocolError
+from emolink.protocol import ErrorCode, Frame, Hello, ModelMsg, Status, Welcome, parse_hub, quantise
+
+from .helpers import MemoryViewer, make_room, tick
+
+
+def join_sender(room, key: str, now: float = 0.0) -> int:  # type: ignore[no-untyped-def]
+    msgs = [parse_hub(d, 2) for d in room.join(key, Hello("r", key, 1), now)]
+    assert isinstance(msgs[0], Welcome) and isinstance(msgs[1], Status)
+    return msgs[0].participant_id
+
+
+def test_join_update_tick_delivers_only_changes() -> None:
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    welcome = v.messages[0]
+    assert isinstance(welcome, Welcome) and welcome.participant_id == 0 and welcome.dims == 2
+    assert isinstance(v.messages[1], Frame) and v.messages[1].full
+    a = join_sender(room, "a")
+    b = join_sender(room, "b")
+    assert {a, b} == {1, 2}
+    room.point("a", quantise([1, 1]), 0.1)
+    tick(room, [v], 0.1)
+    f = v.frames()[-1]
+    assert not f.full and dict(f.joins) == {a: "a", b: "b"} and f.watchers == 1
+    assert v.table.snapshot() == {a: quantise([1, 1]), b: quantise([0, 0])}
+    n = len(v.messages)
+    tick(room, [v], 0.15)                      # nothing changed: nothing sent
+    assert len(v.messages) == n
+    room.point("b", quantise([-1, 0]), 0.2)
+    tick(room, [v], 0.2)
+    f = v.frames()[-1]
+    assert f.joins == () and f.records(2)["id"].tolist() == [b]
+
+
+def test_many_updates_in_one_tick_coalesce_to_the_latest() -> None:
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    a = join_sender(room, "a")
+    for i in range(50):
+        room.point("a", quantise([i / 50, 0]), 0.01 * i)
+    tick(room, [v], 0.5)
+    rec = v.frames()[-1].records(2)
+    assert rec["id"].tolist() == [a] and bytes(rec["q"][0]) == quantise([49 / 50, 0])
+
+
+def test_unchanged_point_is_not_resent() -> None:
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    join_sender(room, "a")
+    assert room.point("a", quantise([0.5, 0.5]), 0.0)
+    tick(room, [v], 0.05)
+    assert not room.point("a", quantise([0.5, 0.5]), 0.1)
+    n = len(v.messages)
+    tick(room, [v], 0.1)
+    assert len(v.messages) == n
+
+
+def test_late_joiner_gets_full_snapshot_at_once() -> None:
+    room = make_room()
+    early = MemoryViewer(room, "early")
+    for i in range(5):
+        join_sender(room, f"s{i}")
+        room.point(f"s{i}", quantise([i / 5, -i / 5]), 0.0)
+    tick(room, [early], 0.05)
+    late = MemoryViewer(room, "late", now=0.06)
+    assert late.frames()[0].full
+    assert late.table.snapshot() == early.table.snapshot()
+    assert sorted(late.table.names) == [f"s{i}" for i in range(5)]
+
+
+def test_leave_reaches_viewers_and_frees_the_participant() -> None:
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    a = join_sender(room, "a")
+    join_sender(room, "b")
+    tick(room, [v], 0.05)
+    assert len(v.table) == 2
+    room.leave("a")
+    tick(room, [v], 0.1)
+    assert v.frames()[-1].leaves == (a,)
+    assert a not in v.table.snapshot() and len(v.table) == 1
+    assert join_sender(room, "c") == 3        # ids are not reused soon
+
+
+def test_silent_participant_goes_stale_and_a_point_refreshes_it() -> None:
+    room = make_room(stale_after=5.0)
+    v = MemoryViewer(room, "v")
+    a = join_sender(room, "a")
+    room.point("a", quantise([0.2, 0.2]), 0.0)
+    tick(room, [v], 1.0)
+    tick(room, [v], 6.5)
+    assert v.frames()[-1].stale == (a,)
+    assert v.table.stale[v.table.row_of[a]]
+    room.point("a", quantise([0.2, 0.2]), 7.0)   # same point, but a sign of life
+    tick(room, [v], 7.1)
+    assert not v.table.stale[v.table.row_of[a]]
+
+
+def test_blocked_viewer_is_skipped_then_gets_the_latest_state_once() -> None:
+    room = make_room(slow_close=3.0)
+    fast, slow = MemoryViewer(room, "fast"), MemoryViewer(room, "slow")
+    ids = [join_sender(room, f"s{i}") for i in range(3)]
+    tick(room, [fast, slow], 0.0)
+    slow.blocked = True
+    n_slow = len(slow.messages)
+    for t in range(1, 20):
+        for i in range(3):
+            room.point(f"s{i}", quantise([t / 20, i / 3]), t * 0.05)
+        tick(room, [fast, slow], t * 0.05)
+    room.leave("s2")
+    tick(room, [fast, slow], 1.0)
+    assert len(slow.messages) == n_slow           # nothing queued for it
+    slow.blocked = False
+    tick(room, [fast, slow], 1.05)
+    assert len(slow.messages) == n_slow + 1       # one frame carrying everything missed
+    assert slow.table.snapshot() == fast.table.snapshot()
+    assert set(slow.table.snapshot()) == set(ids[:2])
+
+
+def test_viewer_blocked_too_long_is_closed() -> None:
+    room = make_room(slow_close=2.0)
+    v = MemoryViewer(room, "v")
+    join_sender(room, "a")
+    v.blocked = True
+    assert tick(room, [v], 0.0) == []
+    assert tick(room, [v], 1.5) == []
+    assert tick(room, [v], 2.5) == ["v"]
+
+
+def test_send_only_connections_get_status_when_counts_change() -> None:
+    room = make_room()
+    join_sender(room, "a")
+    out = room.tick(0.0, lambda k: False)
+    assert out.sends == [(Status(0, 1).serialize(), ["a"])]
+    MemoryViewer(room, "v")
+    out = room.tick(0.1, lambda k: False)
+    statuses = [parse_hub(d) for d, keys in out.sends if keys == ["a"]]
+    assert statuses == [Status(1, 1)]
+
+
+def test_viewer_without_the_model_gets_it() -> None:
+    room = make_room()
+    msgs = [parse_hub(d, 2) for d in room.join("v", Hello("r", "v", 2, None), 0.0)]
+    assert isinstance(msgs[1], ModelMsg) and msgs[1].weights == room.model_data
+
+
+def test_points_need_the_send_role_and_the_right_dims() -> None:
+    room = make_room()
+    MemoryViewer(room, "v")
+    with pytest.raises(ProtocolError) as info:
+        room.point("v", quantise([0, 0]), 0.0)
+    assert info.value.code == ErrorCode.NOT_SENDER
+    join_sender(room, "a")
+    with pytest.raises(ProtocolError) as info:
+        room.point("a", quantise([0, 0, 0]), 0.0)
+    assert info.value.code == ErrorCode.BAD_FIELD
+    with pytest.raises(ProtocolError):
+        room.join("a", Hello("r", "a", 1), 0.0)
+
+
+def test_room_full() -> None:
+    room = make_room(max_participants=2)
+    join_sender(room, "a")
+    join_sender(room, "b")
+    with pytest.raises(LimitError) as info:
+        join_sender(room, "c")
+    assert info.value.code == ErrorCode.FULL
