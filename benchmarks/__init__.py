@@ -1,0 +1,1 @@
+"""Benchmark scripts (run through scripts/bench*); each writes its own section of BENCHMARKS.md."""

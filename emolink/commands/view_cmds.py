@@ -1,0 +1,81 @@
+"""``emolink view`` and ``emolink face``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from ..cli import positive_float, positive_int
+from ..errors import EmolinkError
+from .model_cmds import load_model
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser("view", help="show every participant of a room as a face")
+    p.add_argument("--url", required=True)
+    p.add_argument("--room", required=True)
+    p.add_argument("--headless", action="store_true", help="render offscreen, no display")
+    p.add_argument("--seconds", type=positive_float, default=5.0,
+                   help="with --headless: how long to watch (default 5)")
+    p.add_argument("--snapshot", default=None, help="with --headless: write the last frame here")
+    p.add_argument("--size", default="1280x720", help="with --headless: WxH (default 1280x720)")
+    p.set_defaults(run=run_view)
+
+    p = sub.add_parser("face", help="render one face from an emotion point to a PNG")
+    p.add_argument("coords", type=float, nargs="+", metavar="X Y [Z]")
+    p.add_argument("--weights", default=None, help="weights file (default: the paper's model)")
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--size", type=positive_int, default=256, help="pixels (default 256)")
+    p.set_defaults(run=run_face)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise EmolinkError(f"--size must look like 1280x720, got {text!r}") from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise EmolinkError(f"--size must be 16..8192 each way, got {text!r}")
+    return w, h
+
+
+def run_view(args: argparse.Namespace) -> int:
+    from ..receiver.viewer import run_headless, run_window
+
+    if not args.headless and not os.environ.get("DISPLAY") and not os.environ.get(
+            "WAYLAND_DISPLAY"):
+        print("emolink view: no display; use --headless --snapshot FILE", file=sys.stderr)
+        return 2
+    if args.headless:
+        report = run_headless(args.url, args.room, args.seconds, args.snapshot,
+                              parse_size(args.size))
+        state = "connected" if report["connected"] else "not connected"
+        where = f", wrote {args.snapshot}" if args.snapshot else ""
+        print(f"{report['frames']} frames, {report['faces']} faces, {state}{where}")
+        return 0 if report["connected"] else 1
+    run_window(args.url, args.room)
+    return 0
+
+
+def run_face(args: argparse.Namespace) -> int:
+    from ..receiver.capture import render_face, save_png
+
+    model = load_model(args.weights)
+    if len(args.coords) != model.dims:
+        print(f"emolink face: error: this model takes {model.dims} coordinates",
+              file=sys.stderr)
+        return 2
+    if not all(-1.0 <= v <= 1.0 for v in args.coords):
+        print("emolink face: error: coordinates must be in [-1, 1]", file=sys.stderr)
+        return 2
+    if not 16 <= args.size <= 4096:
+        print("emolink face: error: --size must be 16..4096", file=sys.stderr)
+        return 2
+    params = model(np.array([args.coords]))[0]
+    save_png(render_face(params, args.size), args.out)
+    print(f"wrote {args.out} ({args.size}x{args.size}, model {model.id})")
+    return 0
