@@ -72,7 +72,7 @@ async def hub_process(tick_hz: float = 20.0,
                 await proc.wait()
 
 
-class _Latency:
+class LatencyProbe:
     """Send times per (participant id, point), matched against arrivals at receivers."""
 
     def __init__(self) -> None:
@@ -104,7 +104,7 @@ async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
 
 
 async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool) -> dict[str, object]:
-    lat = _Latency()
+    lat = LatencyProbe()
     receivers: list[Receiver] = []
     for i in range(cfg.receivers):
         def on_frame(frame: Frame, now: float, i: int = i) -> None:

@@ -8,6 +8,7 @@ import time
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
+from emolink.aio import LoopThread
 from emolink.hub import Hub, HubConfig, Room
 from emolink.model import EmotionModel
 from emolink.protocol import Frame, Hello, HubMessage, parse_hub
@@ -70,19 +71,4 @@ async def until(cond: Callable[[], bool], timeout: float = 5.0, what: str = "con
     return time.monotonic() - t0
 
 
-class BackgroundLoop:
-    """An asyncio loop in a daemon thread, for tests whose main thread draws with pyglet."""
-
-    def __init__(self) -> None:
-        import threading
-
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
-        self.thread.start()
-
-    def run(self, coro: Any, timeout: float = 30.0) -> Any:
-        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
-
-    def stop(self) -> None:
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(5)
+BackgroundLoop = LoopThread

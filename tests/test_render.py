@@ -215,7 +215,7 @@ def test_viewer_shows_joiners_and_drops_leavers() -> None:
 
     bg = BackgroundLoop()
     hub_ctx = running_hub()
-    hub = bg.run(hub_ctx.__aenter__())
+    hub = bg.submit(hub_ctx.__aenter__())
     window = offscreen_window(480, 270)
     net = NetworkThread(hub.url, "r").start()
     try:
@@ -236,9 +236,9 @@ def test_viewer_shows_joiners_and_drops_leavers() -> None:
             s.set_point(x, y)
             return s
 
-        a = bg.run(join("Aiko", 1, 1))
+        a = bg.submit(join("Aiko", 1, 1))
         frames_until(lambda: view.faces_drawn == 1)
-        b = bg.run(join("Ben", -1, -1))
+        b = bg.submit(join("Ben", -1, -1))
         frames_until(lambda: view.faces_drawn == 2)
         frames_until(lambda: [lab.text for lab in view.labels] == ["Aiko", "Ben"])
         from emolink.receiver.renderer import read_pixels
@@ -247,14 +247,14 @@ def test_viewer_shows_joiners_and_drops_leavers() -> None:
         skin = masks(img)["skin"]
         for x, y, r in view.layout:
             assert skin[int(270 - y - 0.6 * r), int(x)]
-        bg.run(a.close())
+        bg.submit(a.close())
         frames_until(lambda: view.faces_drawn == 1)
         assert [lab.text for lab in view.labels] == ["Ben"]
-        bg.run(b.close())
+        bg.submit(b.close())
     finally:
         net.stop()
         window.close()
-        bg.run(hub_ctx.__aexit__(None, None, None))
+        bg.submit(hub_ctx.__aexit__(None, None, None))
         bg.stop()
 
 

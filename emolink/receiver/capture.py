@@ -32,8 +32,11 @@ def use_pyglet(headless: bool) -> Any:
 def offscreen_window(width: int, height: int) -> Any:
     """A hidden window whose framebuffer is ``width`` x ``height`` pixels (headless EGL)."""
     pyglet = use_pyglet(headless=True)
+    # Ask for 8 bits a channel: some EGL setups hand out RGB565 by default.
+    config = pyglet.gl.Config(red_size=8, green_size=8, blue_size=8, alpha_size=8,
+                              double_buffer=False)
     try:
-        window = pyglet.window.Window(width, height, visible=False)
+        window = pyglet.window.Window(width, height, visible=False, config=config)
     except Exception as exc:  # no EGL, no GL 3.3: say so in one line
         raise EmolinkError(f"cannot open an offscreen OpenGL context: {exc}") from None
     window.switch_to()

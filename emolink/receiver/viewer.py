@@ -6,8 +6,6 @@ thread takes a locked copy of the participant table each frame and does all pygl
 
 from __future__ import annotations
 
-import asyncio
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..aio import LoopThread
 from ..model import EmotionModel
 from .client import Receiver
 from .geometry import face_geometry, grid_layout, instance_data
@@ -32,27 +31,19 @@ class NetworkThread:
     def __init__(self, url: str, room: str, name: str = "viewer",
                  token: str | None = None) -> None:
         self.receiver = Receiver(url, room, name=name, token=token)
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self._main, name="emolink-net", daemon=True)
-
-    def _main(self) -> None:
-        asyncio.set_event_loop(self.loop)
-        self.loop.call_soon(self.receiver.start)
-        self.loop.run_forever()
+        self.loop: LoopThread | None = None
 
     def start(self) -> NetworkThread:
-        self.thread.start()
+        self.loop = LoopThread()
+        self.loop.call(self.receiver.start)
         return self
 
     def stop(self) -> None:
-        if not self.thread.is_alive():
-            return
-        fut = asyncio.run_coroutine_threadsafe(self.receiver.close(), self.loop)
-        try:
-            fut.result(5.0)
-        finally:
-            self.loop.call_soon_threadsafe(self.loop.stop)
-            self.thread.join(5.0)
+        if self.loop is not None:
+            try:
+                self.loop.submit(self.receiver.close(), 5.0)
+            finally:
+                self.loop.stop()
 
     @property
     def connected(self) -> bool:
@@ -188,7 +179,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
         window.close()
 
 
-def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int = 640) -> None:
+def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int = 480) -> None:
     """An animated GIF of RGBA frames, scaled to ``width`` pixels wide (Pillow)."""
     from PIL import Image
 
@@ -196,13 +187,13 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
     for f in frames:
         im = Image.fromarray(f, "RGBA").convert("RGB")
         im = im.resize((width, round(im.height * width / im.width)), Image.Resampling.LANCZOS)
-        images.append(im.quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+        images.append(im.quantize(colors=64, method=Image.Quantize.MEDIANCUT))
     images[0].save(path, save_all=True, append_images=images[1:], loop=0,
                    duration=round(1000 / fps), optimize=True)
 
 
-def run_window(url: str, room: str, token: str | None = None) -> None:
-    """The interactive grid: F fullscreen, S screenshot, Esc quits."""
+def open_grid_window(url: str, room: str, token: str | None = None) -> tuple[Any, NetworkThread]:
+    """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network."""
     from .capture import save_png, use_pyglet
 
     pyglet = use_pyglet(headless=False)
@@ -236,6 +227,15 @@ def run_window(url: str, room: str, token: str | None = None) -> None:
             print(f"saved {path}", flush=True)
         return True
 
+    window.view = view
+    return window, net
+
+
+def run_window(url: str, room: str, token: str | None = None) -> None:
+    """Show the grid window until it is closed."""
+    import pyglet
+
+    window, net = open_grid_window(url, room, token)
     pyglet.clock.schedule_interval(lambda dt: None, 1.0 / FRAME_HZ)   # redraw at 60 Hz
     try:
         pyglet.app.run()

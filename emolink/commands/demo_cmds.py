@@ -1,0 +1,77 @@
+"""``emolink map`` and ``emolink demo``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..cli import positive_float, positive_int
+from ..errors import EmolinkError
+from .model_cmds import load_model
+
+MAX_DEMO_PARTICIPANTS = 1000
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser("map", help="the emotion map window: point, preview, send")
+    p.add_argument("--url", required=True)
+    p.add_argument("--room", required=True)
+    p.add_argument("--name", required=True)
+    p.add_argument("--teach", default=None,
+                   help="teaching set for the labels: paper, ekman3d or a TOML file "
+                        "(default: the one matching --weights, else paper)")
+    p.add_argument("--weights", default=None, help="model for the preview (default: paper)")
+    p.set_defaults(run=run_map)
+
+    p = sub.add_parser("demo", help="everything at once: hub, participants, grid, map")
+    p.add_argument("--participants", type=positive_int, default=24, help="default 24")
+    p.add_argument("--headless", action="store_true",
+                   help="no windows: write a snapshot and a GIF (automatic with no display)")
+    p.add_argument("--seconds", type=positive_float, default=10.0,
+                   help="headless run time (default 10)")
+    p.add_argument("--out", default="emolink-demo", help="headless output folder")
+    p.set_defaults(run=run_demo)
+
+
+def run_map(args: argparse.Namespace) -> int:
+    from ..model import load_teaching
+    from ..sender.map_window import run_map as open_map
+
+    if not has_display():
+        print("emolink map: no display to open a window on", file=sys.stderr)
+        return 2
+    model = load_model(args.weights)
+    teach = args.teach or (args.weights if args.weights in ("paper", "ekman3d") else "paper")
+    teaching = load_teaching(teach)
+    if teaching.dims != model.dims:
+        raise EmolinkError(f"teaching set '{teaching.name}' has {teaching.dims} axes but the "
+                           f"model takes {model.dims}")
+    open_map(args.url, args.room, args.name, teaching, model)
+    return 0
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from ..demo import run_headless_demo, run_window_demo
+
+    if args.participants > MAX_DEMO_PARTICIPANTS:
+        print(f"emolink demo: error: at most {MAX_DEMO_PARTICIPANTS} participants",
+              file=sys.stderr)
+        return 2
+    if args.headless or not has_display():
+        print(f"emolink demo: {args.participants} participants for {args.seconds:g} s, "
+              "headless ...", flush=True)
+        report = run_headless_demo(args.participants, args.seconds, Path(args.out))
+        report.pop("image")
+        for k, v in report.items():
+            print(f"  {k:<38} {v}")
+        print(f"wrote {report['snapshot']} and {report['gif']}")
+        return 0 if report["convergence"] == 1.0 else 1
+    run_window_demo(args.participants)
+    return 0
