@@ -227,7 +227,7 @@ def open_grid_window(url: str, room: str, token: str | None = None) -> tuple[Any
             print(f"saved {path}", flush=True)
         return True
 
-    window.view = view
+    window.emolink_view = view   # pyglet holds handlers weakly; keep the view alive
     return window, net
 
 

@@ -124,6 +124,7 @@ class MapWindow:
         self.sent = 0
         self.push()
         window.push_handlers(self)
+        window.emolink_view = self   # pyglet holds handlers weakly: the window keeps us alive
 
     def _build_static(self) -> None:
         pg, b = self.pyglet, self.batch

@@ -1,0 +1,154 @@
+"""The real windows on a real X display (Xvfb), driven by xdotool like a person would."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from emolink.protocol import quantise
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+from emolink.sender.map_window import MAP_SIZE, MAP_X, MAP_Y
+
+from .helpers import until
+
+
+@pytest.fixture(scope="module")
+def display() -> Iterator[str]:
+    assert shutil.which("Xvfb") and shutil.which("xdotool"), \
+        "scripts/test installs xvfb and xdotool"
+    r, w = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1400x900x24",
+                             "-nolisten", "tcp"], pass_fds=(w,), stderr=subprocess.DEVNULL)
+    os.close(w)
+    number = os.read(r, 16).decode().strip()
+    os.close(r)
+    try:
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def xdotool(display: str, *args: str) -> str:
+    return subprocess.run(["xdotool", *args], env={**os.environ, "DISPLAY": display},
+                          capture_output=True, text=True, timeout=20).stdout.strip()
+
+
+def find_window(display: str, name: str, app: subprocess.Popen[str],
+                timeout: float = 20.0) -> str:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if app.poll() is not None:
+            raise AssertionError(f"the window's program exited: {app.communicate()[1]}")
+        wid = xdotool(display, "search", "--onlyvisible", "--name", name)
+        if wid:
+            return wid.splitlines()[0]
+        time.sleep(0.2)
+    raise AssertionError(f"no window named {name!r}")
+
+
+def start_hub() -> tuple[subprocess.Popen[str], str]:
+    hub = subprocess.Popen([sys.executable, "-m", "emolink", "hub", "--port", "0", "--quiet"],
+                           stdout=subprocess.PIPE, text=True)
+    assert hub.stdout is not None
+    return hub, hub.stdout.readline().split()[4]
+
+
+def test_map_window_sends_what_a_person_clicks(display: str) -> None:
+    hub, url = start_hub()
+    env = {**os.environ, "DISPLAY": display}
+    app = subprocess.Popen([sys.executable, "-m", "emolink", "map", "--url", url, "--room", "r",
+                            "--name", "clicker"], env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        wid = find_window(display, "emolink map", app)
+
+        async def watch() -> None:
+            async with Receiver(url, "r") as r:
+                await until(lambda: "clicker" in r.table.names, timeout=15)
+                pid = int(r.table.ids[r.table.names.index("clicker")])
+                # X11 y grows downward: just past the map's top left corner is surprise (-1, 1).
+                for _ in range(20):       # the window may still be mapping: click till it takes
+                    xdotool(display, "mousemove", "--window", wid, str(MAP_X - 3),
+                            str(560 - MAP_Y - MAP_SIZE - 3), "click", "1")
+                    with contextlib.suppress(AssertionError):
+                        await until(lambda: r.table.point_of(pid) == quantise([-1, 1]),
+                                    timeout=0.5)
+                        break
+                assert r.table.point_of(pid) == quantise([-1, 1]), "the click did not arrive"
+                xdotool(display, "key", "--window", wid, "3")         # anger
+                await until(lambda: r.table.point_of(pid) == quantise([1, -1]), timeout=10,
+                            what="the key's point")
+                xdotool(display, "key", "--window", wid, "Escape")
+        asyncio.run(asyncio.wait_for(watch(), 60))
+        assert app.wait(15) == 0
+    finally:
+        app.kill()
+        hub.terminate()
+        hub.wait(10)
+
+
+def test_grid_window_draws_the_room(display: str) -> None:
+    from PIL import ImageGrab
+
+    hub, url = start_hub()
+    env = {**os.environ, "DISPLAY": display}
+    app = subprocess.Popen([sys.executable, "-m", "emolink", "view", "--url", url, "--room", "r"],
+                           env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        async def main() -> None:
+            async with Sender(url, "r", "Aiko") as s:
+                await s.wait_connected()
+                s.set_point(1, 1)
+                wid = find_window(display, "emolink - r", app)
+                skin = 0.0
+                for _ in range(50):
+                    await asyncio.sleep(0.2)
+                    img = np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB"))
+                    img = img[:720, :1280].astype(int)
+                    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+                    skin = float(((r > 150) & (g > 0.65 * r) & (b < 0.6 * g)).mean())
+                    if skin > 0.05:
+                        break
+                assert skin > 0.05, "no face on the screen"
+                xdotool(display, "key", "--window", wid, "Escape")
+        asyncio.run(asyncio.wait_for(main(), 60))
+        assert app.wait(15) == 0
+    finally:
+        app.kill()
+        hub.terminate()
+        hub.wait(10)
+
+
+def test_demo_opens_the_grid_and_the_map(display: str) -> None:
+    from PIL import ImageGrab
+
+    env = {**os.environ, "DISPLAY": display}
+    app = subprocess.Popen([sys.executable, "-m", "emolink", "demo", "--participants", "4"],
+                           env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        grid = find_window(display, "emolink - demo", app)
+        mapw = find_window(display, "emolink map - you", app)
+        skin = 0.0
+        for _ in range(50):
+            time.sleep(0.2)
+            img = np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB")).astype(int)
+            r, g, b = img[..., 0], img[..., 1], img[..., 2]
+            skin = float(((r > 150) & (g > 0.65 * r) & (b < 0.6 * g)).mean())
+            if skin > 0.05:
+                break
+        assert skin > 0.05, "no faces on the screen"
+        xdotool(display, "key", "--window", mapw, "Escape")
+        xdotool(display, "key", "--window", grid, "Escape")
+        assert app.wait(20) == 0
+    finally:
+        app.kill()
