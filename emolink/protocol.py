@@ -300,6 +300,12 @@ def _ids(v: Any, what: str) -> tuple[int, ...]:
 
 def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
     """Bytes from a client -> Hello or Point. ``dims`` (if known) fixes a point's length."""
+    # Fast path for the hub's hot loop: a valid POINT is exactly "c4 <dims> q..." (what the full
+    # parse below would accept, decided without building msgpack objects).
+    if (type(data) is bytes and 4 <= len(data) <= 5 and data[0] == 0xC4
+            and data[1] == len(data) - 2 and (dims is None or data[1] == dims)
+            and max(data[2:]) <= Q_MAX):
+        return Point(data[2:])
     v = _unpack(data, MAX_CLIENT_MESSAGE_BYTES)
     if isinstance(v, bytes):
         return Point(_q(v, dims))

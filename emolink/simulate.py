@@ -48,12 +48,24 @@ def cpu_seconds(pid: int) -> float:
 
 
 @contextlib.asynccontextmanager
-async def hub_process(tick_hz: float = 20.0,
-                      extra: tuple[str, ...] = ()) -> AsyncIterator[tuple[str, int]]:
-    """Start ``emolink hub --port 0`` as a child process; yield (url, pid); stop it after."""
+async def hub_process(tick_hz: float = 20.0, extra: tuple[str, ...] = (),
+                      quiet: bool = True) -> AsyncIterator[tuple[str, int, list[str]]]:
+    """Start ``emolink hub --port 0`` as a child process; yield (url, pid, log lines so far).
+
+    With ``quiet=False`` the hub's log (stderr) is collected into the list as it arrives.
+    """
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "emolink", "hub", "--port", "0", "--quiet",
-        "--tick-hz", str(tick_hz), *extra, stdout=asyncio.subprocess.PIPE)
+        sys.executable, "-m", "emolink", "hub", "--port", "0", *(["--quiet"] if quiet else []),
+        "--tick-hz", str(tick_hz), *extra, stdout=asyncio.subprocess.PIPE,
+        stderr=None if quiet else asyncio.subprocess.PIPE)
+    log: list[str] = []
+
+    async def collect() -> None:
+        assert proc.stderr is not None
+        async for raw in proc.stderr:
+            log.append(raw.decode(errors="replace"))
+            del log[:-1000]
+    reader = None if quiet else asyncio.create_task(collect())
     try:
         assert proc.stdout is not None
         line = await asyncio.wait_for(proc.stdout.readline(), HUB_START_TIMEOUT_S)
@@ -61,8 +73,9 @@ async def hub_process(tick_hz: float = 20.0,
         url = next((w for w in words if w.startswith("ws://")), None)
         if url is None:
             raise RuntimeError(f"hub did not start: {line!r}")
-        yield url, proc.pid
+        yield url, proc.pid, log
     finally:
+        # Keep draining the hub's log while it shuts down: a full pipe would stall its exit.
         if proc.returncode is None:
             proc.terminate()
             try:
@@ -70,6 +83,9 @@ async def hub_process(tick_hz: float = 20.0,
             except TimeoutError:
                 proc.kill()
                 await proc.wait()
+        if reader is not None:
+            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
+                await asyncio.wait_for(reader, 5.0)
 
 
 class LatencyProbe:
@@ -96,7 +112,7 @@ async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
     """Run the simulation; return the report (see protocol.md for the byte figures)."""
     async with contextlib.AsyncExitStack() as stack:
         if cfg.url is None:
-            url, hub_pid = await stack.enter_async_context(hub_process(cfg.tick_hz))
+            url, hub_pid, _ = await stack.enter_async_context(hub_process(cfg.tick_hz))
         else:
             url, hub_pid = cfg.url, 0
         return await _run(cfg, url, hub_pid, progress)

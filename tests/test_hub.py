@@ -245,3 +245,53 @@ def test_hub_command_starts_logs_and_stops_cleanly_on_sigterm() -> None:
         assert "join room='r'" in err and "leave room='r'" in err
     finally:
         proc.kill()
+
+
+def masked(payload: bytes, opcode: int = 2, fin: bool = True, key: bytes = b"\x11\x22\x33\x44"):  # type: ignore[no-untyped-def]
+    from websockets.frames import apply_mask  # type: ignore[attr-defined]
+    assert len(payload) < 126
+    return bytes([(0x80 if fin else 0) | opcode, 0x80 | len(payload)]) + key + \
+        apply_mask(payload, key)
+
+
+def test_fast_path_survives_any_split_and_interleaving() -> None:
+    """Frames split at every offset, pings, fragments and text between points: all handled."""
+    from emolink.hub.server import frame_remainder
+
+    points = [Point.of(i / 40 - 0.5, 0.25).serialize() for i in range(40)]
+    stream = b"".join([
+        masked(points[0]), masked(points[1]), masked(b"ping!", opcode=9),
+        masked(points[2]),
+        masked(points[3][:2], fin=False), masked(points[3][2:], opcode=0),   # fragmented
+        masked(b"text", opcode=1),                                         # text: MALFORMED
+        *(masked(p) for p in points[4:]),
+    ])
+    assert frame_remainder(stream) == b"" and frame_remainder(stream[:-1]) != b""
+
+    async def main() -> None:
+        async with running_hub() as hub:
+            reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
+            sock = writer.get_extra_info("socket")
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            writer.write(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade"
+                         b"\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                         b"Sec-WebSocket-Version: 13\r\n\r\n")
+            assert b" 101 " in await reader.readuntil(b"\r\n\r\n")
+            writer.write(masked(Hello("r", "raw", 1).serialize()))
+            await asyncio.sleep(0.1)
+            at, size = 0, 1
+            while at < len(stream):                # chunks of 1, 2, ... 7, 1, 2, ... bytes
+                writer.write(stream[at:at + size])
+                await writer.drain()
+                await asyncio.sleep(0.003)
+                at += size
+                size = size % 7 + 1
+            room = hub.rooms["r"]
+            p = next(iter(room.participants.values()))
+            await until(lambda: hub.stats.points_in == len(points), what="every point")
+            assert p.record is not None and p.record[2:] == points[-1][2:]
+            assert hub.stats.bad_messages == 1               # the text frame
+            data = await asyncio.wait_for(reader.read(4096), 2)
+            assert b"\x8a\x05ping!" in data                  # the pong, unmasked from the hub
+            writer.close()
+    run(main())

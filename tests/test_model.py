@@ -189,3 +189,16 @@ def test_user_teaching_file_loads_and_bad_toml_is_clear(tmp_path) -> None:  # ty
         load_teaching(bad)
     with pytest.raises(TeachingSetError, match="cannot read"):
         load_teaching(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+def test_fast_inference_equals_the_reference_forward(name: str) -> None:
+    model = EmotionModel.builtin(name)
+    pts = np.random.default_rng(2).uniform(-1, 1, (500, model.dims))
+    _, ref = forward(model.weights(), pts)
+    np.testing.assert_allclose(model.normalised(pts), ref, rtol=0, atol=2e-6)
+    # Results are fresh arrays: a later call does not change an earlier result.
+    first = model.normalised(pts)
+    keep = first.copy()
+    model.normalised(-pts)
+    np.testing.assert_array_equal(first, keep)

@@ -22,18 +22,28 @@ from emolink.sender.map_window import MAP_SIZE, MAP_X, MAP_Y
 from .helpers import until
 
 
-@pytest.fixture(scope="module")
+_DISPLAYS = iter(range(200 + os.getpid() % 500, 10_000))
+
+
+@pytest.fixture()
 def display() -> Iterator[str]:
+    """A fresh Xvfb on a display number not used before in this run (reusing a number races
+    with the previous server's cleanup of its socket)."""
     assert shutil.which("Xvfb") and shutil.which("xdotool"), \
         "scripts/test installs xvfb and xdotool"
-    r, w = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1400x900x24",
-                             "-nolisten", "tcp"], pass_fds=(w,), stderr=subprocess.DEVNULL)
-    os.close(w)
-    number = os.read(r, 16).decode().strip()
-    os.close(r)
+    number = next(n for n in _DISPLAYS if not os.path.exists(f"/tmp/.X{n}-lock"))
+    name = f":{number}"
+    proc = subprocess.Popen(["Xvfb", name, "-screen", "0", "1400x900x24", "-nolisten", "tcp"],
+                            stderr=subprocess.DEVNULL)
     try:
-        yield f":{number}"
+        for _ in range(200):               # ready when a client can connect
+            if os.path.exists(f"/tmp/.X11-unix/X{number}") and \
+                    xdotool(name, "getdisplaygeometry"):
+                break
+            time.sleep(0.05)
+        else:
+            raise AssertionError("Xvfb did not start")
+        yield name
     finally:
         proc.terminate()
         proc.wait(10)
@@ -49,12 +59,25 @@ def find_window(display: str, name: str, app: subprocess.Popen[str],
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if app.poll() is not None:
-            raise AssertionError(f"the window's program exited: {app.communicate()[1]}")
+            raise AssertionError(f"the window's program exited on {display} "
+                                 f"({os.listdir('/tmp/.X11-unix')}): {app.communicate()[1]}")
         wid = xdotool(display, "search", "--onlyvisible", "--name", name)
         if wid:
             return wid.splitlines()[0]
         time.sleep(0.2)
     raise AssertionError(f"no window named {name!r}")
+
+
+def press_until_exit(display: str, app: subprocess.Popen[str], *windows: str) -> int:
+    """Press Escape in each window (again, if a press is missed) until the program exits."""
+    for _ in range(10):
+        for wid in windows:
+            xdotool(display, "key", "--window", wid, "Escape")
+        try:
+            return app.wait(3)
+        except subprocess.TimeoutExpired:
+            continue
+    raise AssertionError("the program did not exit on Escape")
 
 
 def start_hub() -> tuple[subprocess.Popen[str], str]:
@@ -88,9 +111,8 @@ def test_map_window_sends_what_a_person_clicks(display: str) -> None:
                 xdotool(display, "key", "--window", wid, "3")         # anger
                 await until(lambda: r.table.point_of(pid) == quantise([1, -1]), timeout=10,
                             what="the key's point")
-                xdotool(display, "key", "--window", wid, "Escape")
         asyncio.run(asyncio.wait_for(watch(), 60))
-        assert app.wait(15) == 0
+        assert press_until_exit(display, app, wid) == 0
     finally:
         app.kill()
         hub.terminate()
@@ -105,7 +127,7 @@ def test_grid_window_draws_the_room(display: str) -> None:
     app = subprocess.Popen([sys.executable, "-m", "emolink", "view", "--url", url, "--room", "r"],
                            env=env, stderr=subprocess.PIPE, text=True)
     try:
-        async def main() -> None:
+        async def main() -> str:
             async with Sender(url, "r", "Aiko") as s:
                 await s.wait_connected()
                 s.set_point(1, 1)
@@ -120,9 +142,9 @@ def test_grid_window_draws_the_room(display: str) -> None:
                     if skin > 0.05:
                         break
                 assert skin > 0.05, "no face on the screen"
-                xdotool(display, "key", "--window", wid, "Escape")
-        asyncio.run(asyncio.wait_for(main(), 60))
-        assert app.wait(15) == 0
+                return wid
+        wid = asyncio.run(asyncio.wait_for(main(), 60))
+        assert press_until_exit(display, app, wid) == 0
     finally:
         app.kill()
         hub.terminate()
@@ -147,8 +169,6 @@ def test_demo_opens_the_grid_and_the_map(display: str) -> None:
             if skin > 0.05:
                 break
         assert skin > 0.05, "no faces on the screen"
-        xdotool(display, "key", "--window", mapw, "Escape")
-        xdotool(display, "key", "--window", grid, "Escape")
-        assert app.wait(20) == 0
+        assert press_until_exit(display, app, mapw, grid) == 0
     finally:
         app.kill()

@@ -28,6 +28,10 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--model", default=None,
                    help="weights file the rooms run (default: the paper's model)")
     p.add_argument("--quiet", action="store_true", help="log warnings only")
+    p.add_argument("--stats-interval", type=positive_float, default=10.0,
+                   help="seconds between stats log lines (default 10)")
+    p.add_argument("--forward-each", action="store_true",
+                   help="benchmark mode: forward every point at once instead of per tick")
     p.set_defaults(run=run_hub)
 
     p = sub.add_parser("send", help="send one participant's point to a room")
@@ -64,7 +68,9 @@ def setup_logging(quiet: bool = False) -> None:
 def run_hub(args: argparse.Namespace) -> int:
     setup_logging(args.quiet)
     model = load_model(args.model)
-    hub = Hub(HubConfig(host=args.host, port=args.port, tick_hz=args.tick_hz), model)
+    hub = Hub(HubConfig(host=args.host, port=args.port, tick_hz=args.tick_hz,
+                        forward_each=args.forward_each, stats_interval=args.stats_interval),
+              model)
     try:
         aio.run(hub.serve_forever())
     except OSError as exc:

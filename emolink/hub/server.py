@@ -9,11 +9,13 @@ import secrets
 import signal
 import socket
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 
 from websockets.asyncio.server import Server, ServerConnection, broadcast, serve
 from websockets.exceptions import ConnectionClosed
+from websockets.frames import apply_mask  # type: ignore[attr-defined]
+from websockets.protocol import Event, State
 
 from ..errors import LimitError, WireError
 from ..model import EmotionModel
@@ -42,8 +44,21 @@ SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubl
 MAX_BAD_MESSAGES = 20           # a connection sending more invalid messages than this is closed
 MAX_ROOMS = 1000
 STATS_INTERVAL_S = 10.0
+LISTEN_BACKLOG = 4096           # pending connections the kernel may queue (a class joining at once)
 PING_INTERVAL_S = 20.0
 PING_TIMEOUT_S = 20.0
+
+
+def raise_open_file_limit() -> int:
+    """Raise this process's open-file limit to its hard limit; return the new soft limit."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard == resource.RLIM_INFINITY or soft < hard:
+        target = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
+        with contextlib.suppress(ValueError, OSError):
+            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+    return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
 
 
 @dataclass
@@ -60,6 +75,9 @@ class HubConfig:
     socket_send_buffer: int = SOCKET_SEND_BUFFER
     max_rooms: int = MAX_ROOMS
     stats_interval: float = STATS_INTERVAL_S
+    # Benchmark only: send each point to every viewer at once instead of batching per tick, to
+    # measure what batching saves. Not for production: it multiplies frames by the point rate.
+    forward_each: bool = False
 
 
 @dataclass
@@ -78,6 +96,68 @@ class HubStats:
         self._last = (now, self.points_in, self.bytes_out)
         dt = max(now - t0, 1e-9)
         return (self.points_in - p0) / dt, (self.bytes_out - b0) / dt
+
+
+class HubConnection(ServerConnection):
+    """A server connection with a fast path for the hub's stream of small binary messages.
+
+    websockets queues every message for ``recv()`` in the handler task, and parses frames in a
+    generator; for 4-byte points that is most of the hub's CPU. Once the connection has joined
+    (``on_message`` is set), a chunk of complete, unfragmented, masked binary frames under 126
+    bytes is unmasked and handed to ``on_message`` right here. Anything else (control frames,
+    text, longer or fragmented frames, a frame split across reads) goes to websockets unchanged,
+    in order; ``_tail`` remembers a frame left incomplete so the fast path only ever starts on a
+    frame boundary.
+    """
+
+    on_message: Callable[[bytes | str], None] | None = None
+    _tail = b""
+
+    def data_received(self, data: bytes) -> None:
+        handler = self.on_message
+        if (handler is None or self._tail or self.protocol.state is not State.OPEN
+                or self.protocol.current_size is not None):
+            self._slow(data)
+            return
+        at, end = 0, len(data)
+        while at + 6 <= end:
+            n = data[at + 1] ^ 0x80               # masked, so the top bit must be set
+            if data[at] != 0x82 or n >= 126 or at + 6 + n > end:
+                break
+            handler(apply_mask(data[at + 6:at + 6 + n], data[at + 2:at + 6]))
+            at += 6 + n
+        if at < end:
+            self._slow(data[at:])
+
+    def _slow(self, data: bytes) -> None:
+        """Give ``data`` to websockets, and note whether it ends inside a frame."""
+        if self.protocol.state is State.OPEN:     # after that the fast path never resumes
+            self._tail = frame_remainder(self._tail + data)
+        super().data_received(data)
+
+    def process_event(self, event: Event) -> None:
+        # Fragmented or otherwise slow-path messages still reach on_message, via the queue.
+        super().process_event(event)
+
+
+def frame_remainder(data: bytes) -> bytes:
+    """The trailing bytes of ``data`` that do not complete a client frame (empty at a boundary)."""
+    at, end = 0, len(data)
+    while at < end:
+        if end - at < 2:
+            return data[at:]
+        n = data[at + 1] & 0x7F
+        head = 2 + (2 if n == 126 else 8 if n == 127 else 0) + (4 if data[at + 1] & 0x80 else 0)
+        if end - at < head:
+            return data[at:]
+        if n == 126:
+            n = int.from_bytes(data[at + 2:at + 4], "big")
+        elif n == 127:
+            n = int.from_bytes(data[at + 2:at + 10], "big")
+        if end - at < head + n:
+            return data[at:]
+        at += head + n
+    return b""
 
 
 class Hub:
@@ -110,7 +190,7 @@ class Hub:
         with contextlib.suppress(Exception):
             broadcast([ws], ErrorMsg(exc.code, str(exc)).serialize())
 
-    async def handler(self, ws: ServerConnection) -> None:
+    async def handler(self, ws: HubConnection) -> None:  # type: ignore[override]
         """One connection's life: HELLO within the deadline, then points until it closes."""
         state = ConnState.CONNECTED
         sock = ws.transport.get_extra_info("socket")
@@ -138,27 +218,53 @@ class Hub:
         who = f"room={room.name!r} id={participant.pid if participant else 0} name={msg.name!r}"
         log.info("join %s roles=%d", who, msg.roles)
         bad = 0
+        too_many = asyncio.get_running_loop().create_future()
+
+        def on_message(data: bytes | str) -> None:
+            nonlocal bad, state
+            try:
+                m = parse_client(data, room.dims)  # type: ignore[arg-type]
+                state = next_state(state, m)
+                assert isinstance(m, Point)
+                changed = room.point(ws, m.q, time.monotonic())
+                self.stats.points_in += 1
+                if changed and self.config.forward_each:
+                    self._forward(room)
+            except WireError as exc:
+                bad += 1
+                self._refuse(ws, exc)
+                if bad > MAX_BAD_MESSAGES and not too_many.done():
+                    ws.on_message = None
+                    too_many.set_result(None)
+
+        async def queued() -> None:
+            async for data in ws:       # what the fast path left to websockets' queue
+                on_message(data)
+
+        ws.on_message = on_message
+        reader = asyncio.ensure_future(queued())
         try:
-            async for data in ws:
-                try:
-                    m = parse_client(data, room.dims)  # type: ignore[arg-type]
-                    state = next_state(state, m)
-                    assert isinstance(m, Point)
-                    room.point(ws, m.q, time.monotonic())
-                    self.stats.points_in += 1
-                except WireError as exc:
-                    bad += 1
-                    self._refuse(ws, exc)
-                    if bad > MAX_BAD_MESSAGES:
-                        await ws.close(CloseCode.POLICY, "too many invalid messages")
-                        break
+            await asyncio.wait([reader, too_many], return_when=asyncio.FIRST_COMPLETED)
+            if too_many.done():
+                await ws.close(CloseCode.POLICY, "too many invalid messages")
         except ConnectionClosed:
             pass
         finally:
+            ws.on_message = None
+            reader.cancel()
             room.leave(ws)
             if room.empty and self.rooms.get(room.name) is room:
                 del self.rooms[room.name]
             log.info("leave %s", who)
+
+    def _forward(self, room: Room) -> None:
+        """Per-update forwarding (benchmark mode): this point to every viewer now."""
+        data = room.encode(room.delta)
+        room.delta.points.clear()
+        viewers = [k for k in room.viewers if not self._blocked(k)]
+        broadcast(viewers, data)  # type: ignore[arg-type]
+        self.stats.frames_out += len(viewers)
+        self.stats.bytes_out += len(data) * len(viewers)
 
     # -- ticks -----------------------------------------------------------------------------------
 
@@ -203,16 +309,17 @@ class Hub:
             n = sum(len(r.participants) for r in self.rooms.values())
             v = sum(len(r.viewers) for r in self.rooms.values())
             log.info("stats rooms=%d participants=%d viewers=%d points_in/s=%.0f "
-                     "bytes_out/s=%.0f bad=%d", len(self.rooms), n, v, pin, bout,
-                     self.stats.bad_messages)
+                     "bytes_out/s=%.0f bad=%d points_total=%d", len(self.rooms), n, v, pin,
+                     bout, self.stats.bad_messages, self.stats.points_in)
 
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[Hub]:
         """Serve on ``config.host:config.port`` (0 picks a free port, see ``.port``)."""
         self.server = await serve(
-            self.handler, self.config.host, self.config.port, compression=None,
+            self.handler, self.config.host, self.config.port, compression=None,  # type: ignore
+            create_connection=HubConnection,
             max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=PING_INTERVAL_S,
-            ping_timeout=PING_TIMEOUT_S, max_queue=64)
+            ping_timeout=PING_TIMEOUT_S, max_queue=64, backlog=LISTEN_BACKLOG)
         tasks = [asyncio.create_task(self._ticker()), asyncio.create_task(self._stats_logger())]
         try:
             yield self
@@ -233,6 +340,7 @@ class Hub:
 
     async def serve_forever(self, ready: asyncio.Event | None = None) -> None:
         """Run until SIGINT or SIGTERM, then close every connection cleanly."""
+        raise_open_file_limit()
         loop = asyncio.get_running_loop()
         stop = asyncio.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -109,4 +109,4 @@ def check_points(points: NDArray[np.floating] | list[float], dims: int) -> NDArr
         raise ModelError(f"points must have shape (N, {dims}), got {tuple(arr.shape)}")
     if not np.isfinite(arr).all():
         raise ModelError("points must be finite (got NaN or infinity)")
-    return np.clip(arr, -1.0, 1.0)
+    return np.clip(arr, np.float32(-1.0), np.float32(1.0))

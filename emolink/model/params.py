@@ -44,6 +44,7 @@ N_PARAMS = len(FACE_PARAMS)
 
 _LO = np.array([p.lo for p in FACE_PARAMS], dtype=np.float64)
 _SPAN = np.array([p.hi - p.lo for p in FACE_PARAMS], dtype=np.float64)
+_LO32, _SPAN32 = _LO.astype(np.float32), _SPAN.astype(np.float32)
 
 
 def normalise(physical: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -53,4 +54,6 @@ def normalise(physical: NDArray[np.floating]) -> NDArray[np.float64]:
 
 def denormalise(normalised: NDArray[np.floating]) -> NDArray[np.float32]:
     """Normalised values ``(..., 6)`` in [0, 1] to physical units, float32."""
-    return (np.asarray(normalised, dtype=np.float64) * _SPAN + _LO).astype(np.float32)
+    out = np.asarray(normalised, dtype=np.float32) * _SPAN32
+    out += _LO32
+    return out
