@@ -21,7 +21,6 @@ from emolink.sender.map_window import MAP_SIZE, MAP_X, MAP_Y
 
 from .helpers import until
 
-
 _DISPLAYS = iter(range(200 + os.getpid() % 500, 10_000))
 
 
