@@ -154,7 +154,7 @@ async def _run(host: str, port: int, hub_pid: int, senders: int, rate: float, re
 async def measure(senders: int, rate: float, receivers: int, seconds: float,
                   mode: str = "batched", repeats: int = 1) -> LoadResult:
     """Median (by delivered/s) of ``repeats`` runs, each on a fresh hub process."""
-    from emolink.hub.server import raise_open_file_limit
+    from emolink.hub.config import raise_open_file_limit
 
     raise_open_file_limit()
     results = []
@@ -185,3 +185,51 @@ if __name__ == "__main__":
     with contextlib.suppress(KeyboardInterrupt):
         res = asyncio.run(measure(int(s), r, int(v), sec, mode))
         print(res)
+
+
+FULL_SWEEP = ((200, 10.0, 10), (1000, 10.0, 50), (4000, 10.0, 100))
+RATIO_CONFIG = (500, 10.0, 20)
+QUICK_SWEEP = ((100, 10.0, 5),)
+QUICK_RATIO = (100, 10.0, 5)
+
+
+def sweep_table(quick: bool = False) -> str:
+    """Run the sweep and the batching ratio; return the BENCHMARKS.md section."""
+    seconds, repeats = (2.0, 1) if quick else (8.0, 3)
+    configs = QUICK_SWEEP if quick else FULL_SWEEP
+    ratio_cfg = QUICK_RATIO if quick else RATIO_CONFIG
+    rows = [asyncio.run(measure(s, r, v, seconds, "batched", repeats)) for s, r, v in configs]
+    batched = asyncio.run(measure(*ratio_cfg, seconds, "batched", repeats))
+    each = asyncio.run(measure(*ratio_cfg, seconds, "per-update", repeats))
+    ratio = each.cpu_us_per_update / batched.cpu_us_per_update
+    big = max(rows, key=lambda r: r.senders * r.rate)
+    ok = lambda c: "yes" if c else "**no**"  # noqa: E731
+    lines = [
+        "## Hub capacity (`scripts/bench`)", "",
+        f"The hub in its own process (`emolink hub`, uvloop, 20 Hz ticks); a light generator in "
+        f"another (`benchmarks/rawclient.py`: pre-encoded frames, every sender's point changing "
+        f"at its rate, receivers counting records; {PROBES} of them match records to send "
+        f"times for latency). {seconds:g} s measured after 1 s of warm-up; each row the median "
+        f"of {repeats} runs on a fresh hub. Delivered = point records received by all "
+        "receivers; CPU is the hub process's user + system time.", "",
+        "| mode | senders | Hz | receivers | points sent/s | hub points in/s | "
+        "updates delivered/s | hub CPU % | hub RSS MB | p50 ms | p99 ms | hub CPU us/update | "
+        "generator CPU % |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in [*rows, batched, each]:
+        lines.append("| " + " | ".join(str(c) for c in r.row()) + " |")
+    lines += [
+        "", "| target | measured | met |", "|---|---:|:---|",
+        f"| one hub ingests >= 40k points/s (4000 senders x 10 Hz) | "
+        f"{big.hub_points_per_s:,.0f}/s from {big.senders} senders | "
+        f"{ok(big.hub_points_per_s >= 40000 * 0.98 and big.senders >= 4000)} |",
+        f"| serves >= 100 receivers with p99 <= 100 ms | {big.receivers} receivers, p99 "
+        f"{big.p99_ms:.1f} ms | {ok(big.receivers >= 100 and big.p99_ms <= 100)} |",
+        f"| batching uses >= 5x less hub CPU per delivered update | {ratio:.1f}x "
+        f"({each.cpu_us_per_update:.2f} vs {batched.cpu_us_per_update:.2f} us, "
+        f"{ratio_cfg[0]} senders x {ratio_cfg[2]} receivers) | {ok(ratio >= 5)} |",
+    ]
+    if quick:
+        lines.append("\n(quick smoke run: small loads, not the targets' configuration)")
+    return "\n".join(lines)

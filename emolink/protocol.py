@@ -43,6 +43,7 @@ FLAG_FULL = 1                       # FRAME flag: a full snapshot, replace your 
 
 class MsgType(enum.IntEnum):
     HELLO = 1
+    KICK = 2
     WELCOME = 16
     FRAME = 17
     MODEL = 18
@@ -116,6 +117,16 @@ class Hello:
     def serialize(self) -> bytes:
         return _pack([MsgType.HELLO, self.version, self.room, self.name, self.roles,
                       self.model_id, self.token])
+
+
+@dataclass(frozen=True)
+class Kick:
+    """Client (host role) -> hub: remove participant ``participant_id`` from the room."""
+
+    participant_id: int
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.KICK, self.participant_id])
 
 
 @dataclass(frozen=True)
@@ -213,7 +224,7 @@ class ErrorMsg:
         return _pack([MsgType.ERROR, self.code, self.text[:MAX_TEXT_BYTES]])
 
 
-ClientMessage = Hello | Point
+ClientMessage = Hello | Point | Kick
 HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg
 
 
@@ -310,8 +321,11 @@ def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
     if isinstance(v, bytes):
         return Point(_q(v, dims))
     kind = _type_of(v)
+    if kind == MsgType.KICK:
+        _, pid = _array(v, 2, "KICK")
+        return Kick(_int(pid, "participant id", 1, MAX_ID))
     if kind != MsgType.HELLO:
-        raise ProtocolError("clients send only HELLO and POINT", ErrorCode.UNKNOWN_TYPE)
+        raise ProtocolError("clients send only HELLO, POINT and KICK", ErrorCode.UNKNOWN_TYPE)
     _, version, room, name, roles, model_id, token = _array(v, 7, "HELLO")
     version = _int(version, "version", 0, 255)
     if version != PROTOCOL_VERSION:
@@ -368,7 +382,7 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     if kind == MsgType.ERROR:
         _, code, text = _array(v, 3, "ERROR")
         return ErrorMsg(_int(code, "code", 0, 65535), _text(text, "text", 1000, empty=True))
-    raise ProtocolError("hubs do not send HELLO", ErrorCode.UNKNOWN_TYPE)
+    raise ProtocolError("hubs do not send HELLO or KICK", ErrorCode.UNKNOWN_TYPE)
 
 
 # -- the connection's life, as a table (h11 style) ------------------------------------------------
@@ -383,6 +397,7 @@ class ConnState(enum.Enum):
 TRANSITIONS: dict[tuple[ConnState, type], ConnState] = {
     (ConnState.CONNECTED, Hello): ConnState.JOINED,
     (ConnState.JOINED, Point): ConnState.JOINED,
+    (ConnState.JOINED, Kick): ConnState.JOINED,
 }
 
 

@@ -256,7 +256,7 @@ def masked(payload: bytes, opcode: int = 2, fin: bool = True, key: bytes = b"\x1
 
 def test_fast_path_survives_any_split_and_interleaving() -> None:
     """Frames split at every offset, pings, fragments and text between points: all handled."""
-    from emolink.hub.server import frame_remainder
+    from emolink.hub.connection import frame_remainder
 
     points = [Point.of(i / 40 - 0.5, 0.25).serialize() for i in range(40)]
     stream = b"".join([

@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                    help="teaching set for the labels: paper, ekman3d or a TOML file "
                         "(default: the one matching --weights, else paper)")
     p.add_argument("--weights", default=None, help="model for the preview (default: paper)")
+    p.add_argument("--token", default=None, help="token for a private room (emolink token)")
     p.set_defaults(run=run_map)
 
     p = sub.add_parser("demo", help="everything at once: hub, participants, grid, map")
@@ -53,7 +54,7 @@ def run_map(args: argparse.Namespace) -> int:
     if teaching.dims != model.dims:
         raise EmolinkError(f"teaching set '{teaching.name}' has {teaching.dims} axes but the "
                            f"model takes {model.dims}")
-    open_map(args.url, args.room, args.name, teaching, model)
+    open_map(args.url, args.room, args.name, teaching, model, token=args.token)
     return 0
 
 

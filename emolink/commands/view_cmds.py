@@ -12,6 +12,7 @@ import numpy as np
 from ..cli import positive_float, positive_int
 from ..errors import EmolinkError
 from .model_cmds import load_model
+from .wire_cmds import add_client_options, client_ssl
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -23,6 +24,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                    help="with --headless: how long to watch (default 5)")
     p.add_argument("--snapshot", default=None, help="with --headless: write the last frame here")
     p.add_argument("--size", default="1280x720", help="with --headless: WxH (default 1280x720)")
+    add_client_options(p)
     p.set_defaults(run=run_view)
 
     p = sub.add_parser("face", help="render one face from an emotion point to a PNG")
@@ -52,12 +54,12 @@ def run_view(args: argparse.Namespace) -> int:
         return 2
     if args.headless:
         report = run_headless(args.url, args.room, args.seconds, args.snapshot,
-                              parse_size(args.size))
+                              parse_size(args.size), token=args.token, ssl=client_ssl(args))
         state = "connected" if report["connected"] else "not connected"
         where = f", wrote {args.snapshot}" if args.snapshot else ""
         print(f"{report['frames']} frames, {report['faces']} faces, {state}{where}")
         return 0 if report["connected"] else 1
-    run_window(args.url, args.room)
+    run_window(args.url, args.room, args.token, client_ssl(args))
     return 0
 
 

@@ -6,13 +6,29 @@ import argparse
 import asyncio
 import json
 import logging
+import os
+import ssl
 import sys
 import time
 from typing import Any
 
 from .. import aio
 from ..cli import point_arg, positive_float, positive_int
-from ..hub.server import DEFAULT_HOST, DEFAULT_PORT, DEFAULT_TICK_HZ, Hub, HubConfig
+from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, check_secret, mint_token
+from ..hub.config import (
+    DEFAULT_HOST,
+    DEFAULT_PORT,
+    DEFAULT_TICK_HZ,
+    JOIN_DEADLINE_S,
+    MAX_CONNECTIONS,
+    MAX_ROOMS,
+    PING_INTERVAL_S,
+    PING_TIMEOUT_S,
+    HubConfig,
+)
+from ..hub.limits import POINT_RATE_HZ
+from ..hub.room import MAX_PARTICIPANTS
+from ..hub.server import Hub
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
 from .model_cmds import load_model
@@ -28,6 +44,28 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--model", default=None,
                    help="weights file the rooms run (default: the paper's model)")
     p.add_argument("--quiet", action="store_true", help="log warnings only")
+    p.add_argument("--secret", default=None,
+                   help=f"make rooms private: connections need a token signed with this "
+                        f"(or set {SECRET_ENV})")
+    p.add_argument("--origins", default=None, metavar="URL[,URL...]",
+                   help="allowed Origin headers (browsers); others get 403")
+    p.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve wss://")
+    p.add_argument("--keyfile", default=None, help="TLS private key (PEM)")
+    p.add_argument("--max-connections", type=positive_int, default=MAX_CONNECTIONS,
+                   help=f"default {MAX_CONNECTIONS}; over it: HTTP 503")
+    p.add_argument("--max-rooms", type=positive_int, default=MAX_ROOMS,
+                   help=f"default {MAX_ROOMS}")
+    p.add_argument("--max-participants", type=positive_int, default=MAX_PARTICIPANTS,
+                   help=f"senders per room, default {MAX_PARTICIPANTS}")
+    p.add_argument("--point-rate", type=positive_float, default=POINT_RATE_HZ,
+                   help=f"points/s per connection before excess is counted, "
+                        f"default {POINT_RATE_HZ:g}")
+    p.add_argument("--join-deadline", type=positive_float, default=JOIN_DEADLINE_S,
+                   help=f"seconds to send HELLO, default {JOIN_DEADLINE_S:g}")
+    p.add_argument("--ping-interval", type=positive_float, default=PING_INTERVAL_S,
+                   help=f"keepalive ping every N s, default {PING_INTERVAL_S:g}")
+    p.add_argument("--ping-timeout", type=positive_float, default=PING_TIMEOUT_S,
+                   help=f"drop a peer silent this long after a ping, default {PING_TIMEOUT_S:g}")
     p.add_argument("--stats-interval", type=positive_float, default=10.0,
                    help="seconds between stats log lines (default 10)")
     p.add_argument("--forward-each", action="store_true",
@@ -47,7 +85,17 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--seconds", type=positive_float, default=None,
                    help="stop after this long (default: run until interrupted, or the path ends)")
     p.add_argument("--seed", type=int, default=0, help="seed of --wander")
+    add_client_options(p)
     p.set_defaults(run=run_send)
+
+    p = sub.add_parser("token", help="mint a token for a private room (hub --secret)")
+    p.add_argument("--room", required=True)
+    p.add_argument("--name", required=True)
+    p.add_argument("--role", required=True, choices=sorted(ROLES))
+    p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
+                   help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
+    p.add_argument("--secret", default=None, help=f"the hub's secret (or set {SECRET_ENV})")
+    p.set_defaults(run=run_token)
 
     p = sub.add_parser("simulate", help="senders and receivers on loopback, with a report")
     p.add_argument("--senders", type=positive_int, default=20)
@@ -60,6 +108,26 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.set_defaults(run=run_simulate)
 
 
+def add_client_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--token", default=None, help="token for a private room (emolink token)")
+    p.add_argument("--cafile", default=None, help="trust this CA (PEM) for a wss:// hub")
+
+
+def client_ssl(args: argparse.Namespace) -> ssl.SSLContext | None:
+    if not getattr(args, "cafile", None):
+        return None
+    return ssl.create_default_context(cafile=args.cafile)
+
+
+def run_token(args: argparse.Namespace) -> int:
+    secret = args.secret or os.environ.get(SECRET_ENV)
+    if not secret:
+        print(f"emolink token: error: give --secret or set {SECRET_ENV}", file=sys.stderr)
+        return 2
+    print(mint_token(secret, args.room, args.name, args.role, args.ttl))
+    return 0
+
+
 def setup_logging(quiet: bool = False) -> None:
     logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
                         format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
@@ -68,11 +136,26 @@ def setup_logging(quiet: bool = False) -> None:
 def run_hub(args: argparse.Namespace) -> int:
     setup_logging(args.quiet)
     model = load_model(args.model)
-    hub = Hub(HubConfig(host=args.host, port=args.port, tick_hz=args.tick_hz,
-                        forward_each=args.forward_each, stats_interval=args.stats_interval),
-              model)
+    secret = args.secret or os.environ.get(SECRET_ENV) or None
+    if secret is not None:
+        check_secret(secret)
+    if bool(args.certfile) != bool(args.keyfile):
+        print("emolink hub: error: --certfile and --keyfile go together", file=sys.stderr)
+        return 2
+    config = HubConfig(
+        host=args.host, port=args.port, tick_hz=args.tick_hz, forward_each=args.forward_each,
+        stats_interval=args.stats_interval, secret=secret,
+        origins=args.origins.split(",") if args.origins else None,
+        certfile=args.certfile, keyfile=args.keyfile, max_connections=args.max_connections,
+        max_rooms=args.max_rooms, max_participants=args.max_participants,
+        point_rate=args.point_rate, join_deadline=args.join_deadline,
+        ping_interval=args.ping_interval, ping_timeout=args.ping_timeout)
+    hub = Hub(config, model)
     try:
         aio.run(hub.serve_forever())
+    except ssl.SSLError as exc:
+        print(f"emolink hub: cannot use the TLS certificate: {exc.reason}", file=sys.stderr)
+        return 1
     except OSError as exc:
         print(f"emolink hub: cannot listen on {args.host}:{args.port}: {exc.strerror}",
               file=sys.stderr)
@@ -81,13 +164,15 @@ def run_hub(args: argparse.Namespace) -> int:
 
 
 async def _send(args: argparse.Namespace) -> int:
-    sender = Sender(args.url, args.room, args.name, rate=args.rate)
+    sender = Sender(args.url, args.room, args.name, rate=args.rate, token=args.token,
+                    ssl=client_ssl(args))
     deadline = None if args.seconds is None else time.monotonic() + args.seconds
     async with sender:
         try:
             await sender.wait_connected()
         except TimeoutError:
-            print(f"emolink send: cannot join {args.url}", file=sys.stderr)
+            why = f": {sender.last_error.text}" if sender.last_error else ""
+            print(f"emolink send: cannot join {args.url}{why}", file=sys.stderr)
             return 1
         print(f"joined room {args.room!r} as id {sender.participant_id}", flush=True)
         t0 = time.monotonic()

@@ -162,6 +162,13 @@ class Room:
             self.delta.joins.discard(p.pid)
         return p
 
+    def kick(self, pid: int) -> Key:
+        """The connection of participant ``pid``, for a host to remove (the shell closes it)."""
+        p = self.participants.get(pid)
+        if p is None:
+            raise ProtocolError(f"no participant {pid} in this room", ErrorCode.BAD_FIELD)
+        return p.key
+
     def _allocate_id(self) -> int:
         # Ids grow monotonically so one id never names two people within a frame; after 65535
         # joins they wrap to the lowest free id and every viewer gets a full snapshot.

@@ -8,16 +8,18 @@ import logging
 import secrets
 import signal
 import socket
+import ssl
 import time
-from collections.abc import AsyncIterator, Callable
-from dataclasses import dataclass, field
+from collections.abc import AsyncIterator
+from dataclasses import replace
+from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import Server, ServerConnection, broadcast, serve
+from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
-from websockets.frames import apply_mask  # type: ignore[attr-defined]
-from websockets.protocol import Event, State
+from websockets.http11 import Request, Response
 
-from ..errors import LimitError, WireError
+from ..errors import AuthError, LimitError, WireError
 from ..model import EmotionModel
 from ..protocol import (
     MAX_CLIENT_MESSAGE_BYTES,
@@ -26,138 +28,26 @@ from ..protocol import (
     ErrorCode,
     ErrorMsg,
     Hello,
+    Kick,
     Point,
     next_state,
     parse_client,
 )
-from .room import SLOW_CLOSE_S, STALE_AFTER_S, Room
+from .auth import ROLE_HOST, Claims, admit, verify_token
+from .config import (
+    CLOSE_TIMEOUT_S,
+    LISTEN_BACKLOG,
+    MAX_BAD_MESSAGES,
+    HubConfig,
+    HubStats,
+    raise_open_file_limit,
+)
+from .connection import HubConnection
+from .limits import TokenBucket
+from .room import Room
 
 log = logging.getLogger("emolink.hub")
 
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
-DEFAULT_TICK_HZ = 20.0
-JOIN_DEADLINE_S = 10.0          # a connection must send HELLO this soon after the handshake
-WRITE_BUFFER_LIMIT = 16 * 1024  # bytes queued for a viewer before it counts as blocked
-SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubles it): a slow
-                                # peer's backlog shows up in our write buffer, not in the kernel
-MAX_BAD_MESSAGES = 20           # a connection sending more invalid messages than this is closed
-MAX_ROOMS = 1000
-STATS_INTERVAL_S = 10.0
-LISTEN_BACKLOG = 4096           # pending connections the kernel may queue (a class joining at once)
-PING_INTERVAL_S = 20.0
-PING_TIMEOUT_S = 20.0
-
-
-def raise_open_file_limit() -> int:
-    """Raise this process's open-file limit to its hard limit; return the new soft limit."""
-    import resource
-
-    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
-    if hard == resource.RLIM_INFINITY or soft < hard:
-        target = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
-        with contextlib.suppress(ValueError, OSError):
-            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
-    return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
-
-
-@dataclass
-class HubConfig:
-    """Everything a hub can be told at start; defaults are the documented limits."""
-
-    host: str = DEFAULT_HOST
-    port: int = DEFAULT_PORT
-    tick_hz: float = DEFAULT_TICK_HZ
-    stale_after: float = STALE_AFTER_S
-    slow_close: float = SLOW_CLOSE_S
-    join_deadline: float = JOIN_DEADLINE_S
-    write_buffer_limit: int = WRITE_BUFFER_LIMIT
-    socket_send_buffer: int = SOCKET_SEND_BUFFER
-    max_rooms: int = MAX_ROOMS
-    stats_interval: float = STATS_INTERVAL_S
-    # Benchmark only: send each point to every viewer at once instead of batching per tick, to
-    # measure what batching saves. Not for production: it multiplies frames by the point rate.
-    forward_each: bool = False
-
-
-@dataclass
-class HubStats:
-    """Counters since start; ``rate()`` turns the deltas into per-second figures."""
-
-    points_in: int = 0
-    bad_messages: int = 0
-    frames_out: int = 0
-    bytes_out: int = 0
-    closed_slow: int = 0
-    _last: tuple[float, int, int] = field(default=(0.0, 0, 0))
-
-    def rate(self, now: float) -> tuple[float, float]:
-        t0, p0, b0 = self._last
-        self._last = (now, self.points_in, self.bytes_out)
-        dt = max(now - t0, 1e-9)
-        return (self.points_in - p0) / dt, (self.bytes_out - b0) / dt
-
-
-class HubConnection(ServerConnection):
-    """A server connection with a fast path for the hub's stream of small binary messages.
-
-    websockets queues every message for ``recv()`` in the handler task, and parses frames in a
-    generator; for 4-byte points that is most of the hub's CPU. Once the connection has joined
-    (``on_message`` is set), a chunk of complete, unfragmented, masked binary frames under 126
-    bytes is unmasked and handed to ``on_message`` right here. Anything else (control frames,
-    text, longer or fragmented frames, a frame split across reads) goes to websockets unchanged,
-    in order; ``_tail`` remembers a frame left incomplete so the fast path only ever starts on a
-    frame boundary.
-    """
-
-    on_message: Callable[[bytes | str], None] | None = None
-    _tail = b""
-
-    def data_received(self, data: bytes) -> None:
-        handler = self.on_message
-        if (handler is None or self._tail or self.protocol.state is not State.OPEN
-                or self.protocol.current_size is not None):
-            self._slow(data)
-            return
-        at, end = 0, len(data)
-        while at + 6 <= end:
-            n = data[at + 1] ^ 0x80               # masked, so the top bit must be set
-            if data[at] != 0x82 or n >= 126 or at + 6 + n > end:
-                break
-            handler(apply_mask(data[at + 6:at + 6 + n], data[at + 2:at + 6]))
-            at += 6 + n
-        if at < end:
-            self._slow(data[at:])
-
-    def _slow(self, data: bytes) -> None:
-        """Give ``data`` to websockets, and note whether it ends inside a frame."""
-        if self.protocol.state is State.OPEN:     # after that the fast path never resumes
-            self._tail = frame_remainder(self._tail + data)
-        super().data_received(data)
-
-    def process_event(self, event: Event) -> None:
-        # Fragmented or otherwise slow-path messages still reach on_message, via the queue.
-        super().process_event(event)
-
-
-def frame_remainder(data: bytes) -> bytes:
-    """The trailing bytes of ``data`` that do not complete a client frame (empty at a boundary)."""
-    at, end = 0, len(data)
-    while at < end:
-        if end - at < 2:
-            return data[at:]
-        n = data[at + 1] & 0x7F
-        head = 2 + (2 if n == 126 else 8 if n == 127 else 0) + (4 if data[at + 1] & 0x80 else 0)
-        if end - at < head:
-            return data[at:]
-        if n == 126:
-            n = int.from_bytes(data[at + 2:at + 4], "big")
-        elif n == 127:
-            n = int.from_bytes(data[at + 2:at + 10], "big")
-        if end - at < head + n:
-            return data[at:]
-        at += head + n
-    return b""
 
 
 class Hub:
@@ -182,13 +72,44 @@ class Hub:
             room = self.rooms[name] = Room(
                 name, model_id=self.model.id, model_data=self.model.data, dims=self.model.dims,
                 epoch=self.epoch, tick_hz=self.config.tick_hz,
-                stale_after=self.config.stale_after, slow_close=self.config.slow_close)
+                stale_after=self.config.stale_after, slow_close=self.config.slow_close,
+                max_participants=self.config.max_participants)
         return room
 
     def _refuse(self, ws: ServerConnection, exc: WireError) -> None:
         self.stats.bad_messages += 1
         with contextlib.suppress(Exception):
             broadcast([ws], ErrorMsg(exc.code, str(exc)).serialize())
+
+    def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
+        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401)."""
+        server = self.server
+        if server is not None and len(server.connections) >= self.config.max_connections:
+            return self._http(503, "hub full, try again later")
+        token = url_token(request.path)
+        if self.config.secret and token is not None:
+            try:
+                verify_token(self.config.secret, token)
+            except AuthError as exc:
+                return self._http(401, str(exc))
+        return None
+
+    @staticmethod
+    def _http(status: int, text: str) -> Response:
+        body = (text + "\n").encode()
+        headers = Headers([("Content-Type", "text/plain"), ("Content-Length", str(len(body))),
+                           ("Connection", "close")])
+        reason = {401: "Unauthorized", 403: "Forbidden", 503: "Service Unavailable"}[status]
+        return Response(status, reason, headers, body)
+
+    def _authorise(self, ws: ServerConnection, hello: Hello) -> tuple[Hello, Claims | None]:
+        """On a private hub, the token decides the room, the name and the roles."""
+        if not self.config.secret:
+            return hello, None
+        token = hello.token or url_token(ws.request.path if ws.request else "")
+        claims = verify_token(self.config.secret, token)
+        admit(claims, hello.room, hello.roles)
+        return replace(hello, name=claims.name, token=None), claims
 
     async def handler(self, ws: HubConnection) -> None:  # type: ignore[override]
         """One connection's life: HELLO within the deadline, then points until it closes."""
@@ -205,37 +126,53 @@ class Hub:
             msg = parse_client(data)  # type: ignore[arg-type]
             state = next_state(state, msg)
             assert isinstance(msg, Hello)
+            msg, claims = self._authorise(ws, msg)
             room = self._room(msg.room)
             greeting = room.join(ws, msg, time.monotonic())
         except WireError as exc:
             self._refuse(ws, exc)
-            code = CloseCode.TRY_AGAIN if exc.code == ErrorCode.FULL else CloseCode.PROTOCOL_ERROR
+            code = (CloseCode.TRY_AGAIN if exc.code == ErrorCode.FULL else CloseCode.POLICY
+                    if isinstance(exc, AuthError) else CloseCode.PROTOCOL_ERROR)
             await ws.close(code, "refused")
             return
+        host = claims is None or bool(claims.roles & ROLE_HOST)   # open hubs trust everyone
+        bucket = TokenBucket(self.config.point_rate, self.config.point_burst,
+                             limit=self.config.abuse_limit)
         for frame in greeting:
             await ws.send(frame)
         participant = room.by_key.get(ws)
         who = f"room={room.name!r} id={participant.pid if participant else 0} name={msg.name!r}"
         log.info("join %s roles=%d", who, msg.roles)
         bad = 0
-        too_many = asyncio.get_running_loop().create_future()
+        closing: asyncio.Future[tuple[int, str]] = asyncio.get_running_loop().create_future()
+
+        def close_soon(code: int, reason: str) -> None:
+            if not closing.done():
+                ws.on_message = None
+                closing.set_result((code, reason))
 
         def on_message(data: bytes | str) -> None:
             nonlocal bad, state
             try:
                 m = parse_client(data, room.dims)  # type: ignore[arg-type]
                 state = next_state(state, m)
-                assert isinstance(m, Point)
-                changed = room.point(ws, m.q, time.monotonic())
-                self.stats.points_in += 1
-                if changed and self.config.forward_each:
-                    self._forward(room)
+                now = time.monotonic()
+                if isinstance(m, Point):
+                    if not bucket.take(now) and bucket.abusive:
+                        self._refuse(ws, LimitError("too many points", ErrorCode.RATE))
+                        close_soon(CloseCode.POLICY, "sustained point flood")
+                        return
+                    changed = room.point(ws, m.q, now)
+                    self.stats.points_in += 1
+                    if changed and self.config.forward_each:
+                        self._forward(room)
+                elif isinstance(m, Kick):
+                    self._kick(room, m, host)
             except WireError as exc:
                 bad += 1
                 self._refuse(ws, exc)
-                if bad > MAX_BAD_MESSAGES and not too_many.done():
-                    ws.on_message = None
-                    too_many.set_result(None)
+                if bad > MAX_BAD_MESSAGES:
+                    close_soon(CloseCode.POLICY, "too many invalid messages")
 
         async def queued() -> None:
             async for data in ws:       # what the fast path left to websockets' queue
@@ -244,9 +181,10 @@ class Hub:
         ws.on_message = on_message
         reader = asyncio.ensure_future(queued())
         try:
-            await asyncio.wait([reader, too_many], return_when=asyncio.FIRST_COMPLETED)
-            if too_many.done():
-                await ws.close(CloseCode.POLICY, "too many invalid messages")
+            await asyncio.wait([reader, closing],  # type: ignore[type-var]
+                               return_when=asyncio.FIRST_COMPLETED)
+            if closing.done():
+                await ws.close(*closing.result())
         except ConnectionClosed:
             pass
         finally:
@@ -256,6 +194,15 @@ class Hub:
             if room.empty and self.rooms.get(room.name) is room:
                 del self.rooms[room.name]
             log.info("leave %s", who)
+
+    def _kick(self, room: Room, kick: Kick, host: bool) -> None:
+        """A host removes a participant: its connection is closed with 1008."""
+        if not host:
+            raise AuthError("only a host may remove participants", ErrorCode.AUTH)
+        target = room.kick(kick.participant_id)
+        assert isinstance(target, ServerConnection)
+        log.info("kick room=%r id=%d", room.name, kick.participant_id)
+        asyncio.ensure_future(target.close(CloseCode.POLICY, "removed by the host"))
 
     def _forward(self, room: Room) -> None:
         """Per-update forwarding (benchmark mode): this point to every viewer now."""
@@ -317,9 +264,11 @@ class Hub:
         """Serve on ``config.host:config.port`` (0 picks a free port, see ``.port``)."""
         self.server = await serve(
             self.handler, self.config.host, self.config.port, compression=None,  # type: ignore
-            create_connection=HubConnection,
-            max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=PING_INTERVAL_S,
-            ping_timeout=PING_TIMEOUT_S, max_queue=64, backlog=LISTEN_BACKLOG)
+            create_connection=HubConnection, process_request=self.process_request,
+            origins=self.config.origins, ssl=self.ssl_context(),  # type: ignore[arg-type]
+            max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=self.config.ping_interval,
+            ping_timeout=self.config.ping_timeout, close_timeout=CLOSE_TIMEOUT_S, max_queue=64,
+            backlog=LISTEN_BACKLOG)
         tasks = [asyncio.create_task(self._ticker()), asyncio.create_task(self._stats_logger())]
         try:
             yield self
@@ -336,7 +285,15 @@ class Hub:
 
     @property
     def url(self) -> str:
-        return f"ws://{self.config.host}:{self.port}"
+        scheme = "wss" if self.config.certfile else "ws"
+        return f"{scheme}://{self.config.host}:{self.port}"
+
+    def ssl_context(self) -> ssl.SSLContext | None:
+        if not self.config.certfile:
+            return None
+        ctx = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+        ctx.load_cert_chain(self.config.certfile, self.config.keyfile)
+        return ctx
 
     async def serve_forever(self, ready: asyncio.Event | None = None) -> None:
         """Run until SIGINT or SIGTERM, then close every connection cleanly."""
@@ -348,7 +305,31 @@ class Hub:
         async with self.running():
             print(f"emolink hub listening on {self.url} (model {self.model.id}, "
                   f"tick {self.config.tick_hz:g} Hz, epoch {self.epoch:08x})", flush=True)
+            if self.config.secret:
+                log.info("private rooms: every connection needs a token (emolink token)")
+            elif is_loopback(self.config.host):
+                log.info("open rooms (no --secret): listening on loopback only")
+            else:
+                log.warning("open rooms (no --secret) on %s: anyone who can reach this port "
+                            "may join any room", self.config.host)
             if ready is not None:
                 ready.set()
             await stop.wait()
             log.info("shutting down")
+
+
+def url_token(path: str) -> str | None:
+    """The ``token`` query parameter of a request path, if any."""
+    values = parse_qs(urlsplit(path).query).get("token")
+    return values[0] if values else None
+
+
+def is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

@@ -12,6 +12,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
@@ -40,8 +41,10 @@ class Receiver:
 
     def __init__(self, url: str, room: str, *, name: str = "viewer", token: str | None = None,
                  model: EmotionModel | None = None,
-                 on_frame: Callable[[Frame, float], None] | None = None) -> None:
+                 on_frame: Callable[[Frame, float], None] | None = None,
+                 ssl: SSLContext | None = None) -> None:
         self.url, self.room, self.name, self.token = url, room, name, token
+        self.ssl = ssl                      # None: the default context for wss://
         self.model = model or EmotionModel.builtin()
         self.on_frame = on_frame
         self.table = ParticipantTable(self.model.dims)
@@ -57,6 +60,7 @@ class Receiver:
         self.epoch_changes = 0
         self.last_error: ErrorMsg | None = None
         self._task: asyncio.Task[None] | None = None
+        self._ws: ClientConnection | None = None
         self._closing = False
 
     async def __aenter__(self) -> Receiver:
@@ -92,7 +96,7 @@ class Receiver:
         while not self._closing:
             try:
                 async with connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
-                                   open_timeout=CONNECT_TIMEOUT_S) as ws:
+                                   open_timeout=CONNECT_TIMEOUT_S, ssl=self.ssl) as ws:
                     await self._session(ws)
                     delays = backoff_delays()
             except (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError,
@@ -106,6 +110,7 @@ class Receiver:
             await asyncio.sleep(next(delays))
 
     async def _session(self, ws: ClientConnection) -> None:
+        self._ws = ws
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,
                             token=self.token).serialize())
         async for data in ws:

@@ -29,8 +29,8 @@ class NetworkThread:
     """A Receiver on its own event loop in a daemon thread."""
 
     def __init__(self, url: str, room: str, name: str = "viewer",
-                 token: str | None = None) -> None:
-        self.receiver = Receiver(url, room, name=name, token=token)
+                 token: str | None = None, ssl: Any = None) -> None:
+        self.receiver = Receiver(url, room, name=name, token=token, ssl=ssl)
         self.loop: LoopThread | None = None
 
     def start(self) -> NetworkThread:
@@ -142,14 +142,15 @@ def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
 
 def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
                  size: tuple[int, int] = (1280, 720), gif: str | None = None,
-                 gif_fps: float = 8.0, token: str | None = None) -> dict[str, Any]:
+                 gif_fps: float = 8.0, token: str | None = None,
+                 ssl: Any = None) -> dict[str, Any]:
     """Watch ``room`` offscreen for ``seconds``; write the last frame (and a GIF); report."""
     from .capture import offscreen_window, save_png
 
     window = offscreen_window(*size)       # picks headless pyglet before the renderer loads
     from .renderer import read_pixels
 
-    net = NetworkThread(url, room, token=token).start()
+    net = NetworkThread(url, room, token=token, ssl=ssl).start()
     gif_frames: list[NDArray[np.uint8]] = []
     try:
         view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
@@ -192,7 +193,8 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
                    duration=round(1000 / fps), optimize=True)
 
 
-def open_grid_window(url: str, room: str, token: str | None = None) -> tuple[Any, NetworkThread]:
+def open_grid_window(url: str, room: str, token: str | None = None,
+                     ssl: Any = None) -> tuple[Any, NetworkThread]:
     """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network."""
     from .capture import save_png, use_pyglet
 
@@ -202,7 +204,7 @@ def open_grid_window(url: str, room: str, token: str | None = None) -> tuple[Any
     from .renderer import read_pixels
 
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
-    net = NetworkThread(url, room, token=token).start()
+    net = NetworkThread(url, room, token=token, ssl=ssl).start()
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room))
     last = [time.monotonic()]
 
@@ -231,11 +233,11 @@ def open_grid_window(url: str, room: str, token: str | None = None) -> tuple[Any
     return window, net
 
 
-def run_window(url: str, room: str, token: str | None = None) -> None:
+def run_window(url: str, room: str, token: str | None = None, ssl: Any = None) -> None:
     """Show the grid window until it is closed."""
     import pyglet
 
-    window, net = open_grid_window(url, room, token)
+    window, net = open_grid_window(url, room, token, ssl)
     pyglet.clock.schedule_interval(lambda dt: None, 1.0 / FRAME_HZ)   # redraw at 60 Hz
     try:
         pyglet.app.run()

@@ -13,6 +13,7 @@ import logging
 import random
 import time
 from collections.abc import Callable
+from ssl import SSLContext
 from typing import Any
 
 from websockets.asyncio.client import ClientConnection, connect
@@ -56,8 +57,10 @@ class Sender:
 
     def __init__(self, url: str, room: str, name: str, *, rate: float = DEFAULT_RATE_HZ,
                  token: str | None = None, roles: int = ROLE_SEND,
-                 on_sent: Callable[[bytes, float], None] | None = None) -> None:
+                 on_sent: Callable[[bytes, float], None] | None = None,
+                 ssl: SSLContext | None = None) -> None:
         self.url, self.room, self.name = url, room, name
+        self.ssl = ssl                      # None: the default context for wss://
         self.rate = rate
         self.token = token
         self.roles = roles
@@ -141,7 +144,7 @@ class Sender:
         while not self._closing:
             try:
                 async with connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
-                                   open_timeout=CONNECT_TIMEOUT_S) as ws:
+                                   open_timeout=CONNECT_TIMEOUT_S, ssl=self.ssl) as ws:
                     await self._session(ws)
                     delays = backoff_delays()
             except (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError,

@@ -1,0 +1,51 @@
+"""``scripts/bench``: regenerate BENCHMARKS.md (bandwidth, hub capacity, receiver cost)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from benchmarks.report import BENCHMARKS, git_rev, machine
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/bench")
+    ap.add_argument("--quick", action="store_true", help="a fast smoke run with small loads")
+    ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
+    args = ap.parse_args(argv)
+    t0 = time.monotonic()
+    from benchmarks import bandwidth, capacity, mlp, render
+
+    def step(name: str) -> None:
+        print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
+
+    step("bandwidth")
+    bw = bandwidth.table(5.0 if args.quick else 60.0)
+    step("hub capacity")
+    cap = capacity.sweep_table(args.quick)
+    step("model")
+    model = mlp.table(args.quick)
+    step("rendering")
+    counts = (16, 100) if args.quick else render.COUNTS
+    frames = 10 if args.quick else 120
+    floor, res = render.measure(counts, frames, 3 if args.quick else 15)
+    rend = render.table(floor, res, frames)
+    took = time.monotonic() - t0
+    cmd = "scripts/bench" + (" --quick" if args.quick else "")
+    text = "\n\n".join([
+        "# Benchmarks",
+        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d %H:%M %Z')} at commit {git_rev()}, in "
+        f"{took / 60:.1f} minutes. Machine: {machine()}. Every figure below comes from that "
+        "run; none is typed in by hand. Where a target is missed the table says **no**.",
+        bw, cap, model, "<!-- render:begin -->\n" + rend + "\n<!-- render:end -->",
+    ]) + "\n"
+    Path(args.out).write_text(text, encoding="utf-8")
+    print(text)
+    print(f"wrote {args.out} in {took:.0f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

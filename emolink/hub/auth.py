@@ -1,0 +1,83 @@
+"""Room tokens: signed (HS256, PyJWT) claims of room, name, role and expiry. Pure: no I/O.
+
+A private hub (``emolink hub --secret S``) admits a connection only with a token it signed:
+the token names the room, the participant's name and role, and expires. Identity comes from the
+token, never from the HELLO: the name shown to others is the token's, and the HELLO may ask for
+no more roles than the token grants.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import jwt
+
+from ..errors import AuthError
+from ..protocol import MAX_NAME_BYTES, MAX_ROOM_BYTES, ROLE_SEND, ROLE_VIEW, ErrorCode
+
+ALGORITHM = "HS256"
+DEFAULT_TTL_S = 3600
+MIN_SECRET_BYTES = 32             # what HS256 needs (RFC 7518 3.2)
+SECRET_ENV = "EMOLINK_SECRET"
+ROLE_HOST = 4                    # may also remove participants (KICK)
+
+ROLES = {"sender": ROLE_SEND, "viewer": ROLE_VIEW, "host": ROLE_SEND | ROLE_VIEW | ROLE_HOST}
+
+
+@dataclass(frozen=True)
+class Claims:
+    """What a valid token grants."""
+
+    room: str
+    name: str
+    roles: int
+    expires: float
+
+
+def check_secret(secret: str) -> str:
+    if len(secret.encode()) < MIN_SECRET_BYTES:
+        raise AuthError(f"the secret must be at least {MIN_SECRET_BYTES} bytes", ErrorCode.AUTH)
+    return secret
+
+
+def mint_token(secret: str, room: str, name: str, role: str, ttl: float = DEFAULT_TTL_S,
+               now: float | None = None) -> str:
+    """A token for ``name`` in ``room`` with ``role`` (sender, viewer or host)."""
+    if role not in ROLES:
+        raise AuthError(f"role must be one of {', '.join(ROLES)}", ErrorCode.AUTH)
+    if not room or len(room.encode()) > MAX_ROOM_BYTES:
+        raise AuthError(f"room must be 1 to {MAX_ROOM_BYTES} bytes", ErrorCode.AUTH)
+    if not name or len(name.encode()) > MAX_NAME_BYTES:
+        raise AuthError(f"name must be 1 to {MAX_NAME_BYTES} bytes", ErrorCode.AUTH)
+    issued = time.time() if now is None else now
+    claims = {"room": room, "name": name, "role": role, "iat": int(issued),
+              "exp": int(issued + ttl)}
+    return jwt.encode(claims, check_secret(secret), algorithm=ALGORITHM)
+
+
+def verify_token(secret: str, token: str | None) -> Claims:
+    """Claims of a valid, unexpired token; AuthError with a fixed, safe text otherwise."""
+    if not token:
+        raise AuthError("this hub needs a token", ErrorCode.AUTH)
+    try:
+        options = {"require": ["exp", "room", "name", "role"]}
+        data = jwt.decode(token, secret, algorithms=[ALGORITHM], options=options)  # type: ignore[arg-type]
+    except jwt.ExpiredSignatureError:
+        raise AuthError("token expired", ErrorCode.AUTH) from None
+    except jwt.PyJWTError:
+        # Never echo why: the detail could help forge one.
+        raise AuthError("invalid token", ErrorCode.AUTH) from None
+    room, name, role = data.get("room"), data.get("name"), data.get("role")
+    if not (isinstance(room, str) and isinstance(name, str) and role in ROLES) or not name:
+        raise AuthError("invalid token", ErrorCode.AUTH)
+    return Claims(room=room, name=name[:MAX_NAME_BYTES], roles=ROLES[role],
+                  expires=float(data["exp"]))
+
+
+def admit(claims: Claims, room: str, roles: int) -> None:
+    """Refuse a HELLO asking for another room or for roles the token does not grant."""
+    if claims.room != room:
+        raise AuthError("token is for another room", ErrorCode.AUTH)
+    if roles & ~claims.roles:
+        raise AuthError("role not allowed by the token", ErrorCode.AUTH)

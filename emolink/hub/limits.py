@@ -1,0 +1,46 @@
+"""Per-connection rate limiting: a token bucket, pure (time is passed in)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+POINT_RATE_HZ = 30.0      # sustained points per second a connection may send (3x the client's)
+POINT_BURST = 30.0        # points it may send at once
+ABUSE_WINDOW_S = 10.0     # excess points are counted over windows this long ...
+ABUSE_LIMIT = 200         # ... and more than this many in one window closes the connection
+
+
+@dataclass
+class TokenBucket:
+    """``take(now)`` is False for a point over the rate; ``abusive`` once excess is sustained.
+
+    A point over the rate is not lost: the room keeps only the latest point anyway, so excess
+    points are coalesced into the next frame like any others. What the bucket bounds is how long
+    a peer may keep that up.
+    """
+
+    rate: float = POINT_RATE_HZ
+    burst: float = POINT_BURST
+    window: float = ABUSE_WINDOW_S
+    limit: int = ABUSE_LIMIT
+    tokens: float = field(default=-1.0)
+    last: float = 0.0
+    window_start: float = 0.0
+    excess: int = 0
+
+    def take(self, now: float) -> bool:
+        if self.tokens < 0:
+            self.tokens, self.last, self.window_start = self.burst, now, now
+        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if now - self.window_start >= self.window:
+            self.window_start, self.excess = now, 0
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        self.excess += 1
+        return False
+
+    @property
+    def abusive(self) -> bool:
+        return self.excess > self.limit
