@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks.report import BENCHMARKS, git_rev, machine
+from benchmarks.report import BENCHMARKS, git_rev, machine, write_section
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,15 +34,19 @@ def main(argv: list[str] | None = None) -> int:
     rend = render.table(floor, res, frames)
     took = time.monotonic() - t0
     cmd = "scripts/bench" + (" --quick" if args.quick else "")
-    text = "\n\n".join([
-        "# Benchmarks",
-        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d %H:%M %Z')} at commit {git_rev()}, in "
-        f"{took / 60:.1f} minutes. Machine: {machine()}. Every figure below comes from that "
-        "run; none is typed in by hand. Where a target is missed the table says **no**.",
-        bw, cap, model, "<!-- render:begin -->\n" + rend + "\n<!-- render:end -->",
-    ]) + "\n"
-    Path(args.out).write_text(text, encoding="utf-8")
-    print(text)
+    head = (f"# Benchmarks\n\nSections are written by the scripts they name; none is typed in "
+            f"by hand, and where a target is missed the table says **no**. The last "
+            f"`{cmd}` ran on {time.strftime('%Y-%m-%d %H:%M %Z')} at commit {git_rev()} and "
+            f"took {took / 60:.1f} minutes. Machine: {machine()}.")
+    out = Path(args.out)
+    # Keep what other scripts wrote (the soak section); replace this script's sections.
+    text = out.read_text(encoding="utf-8") if out.exists() else ""
+    first = text.find("<!-- ")
+    out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
+    for name, body in (("bandwidth", bw), ("capacity", cap), ("model", model),
+                       ("render", rend)):
+        write_section(name, body, out)
+    print(out.read_text(encoding="utf-8"))
     print(f"wrote {args.out} in {took:.0f} s", file=sys.stderr)
     return 0
 

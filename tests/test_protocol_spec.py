@@ -9,6 +9,7 @@ from emolink.protocol import (
     ErrorMsg,
     Frame,
     Hello,
+    Kick,
     ModelMsg,
     Point,
     Status,
@@ -29,6 +30,7 @@ EXAMPLES = {
     "model": ModelMsg("eacbe0519070", b"EMOW..."),
     "status": Status(2, 31),
     "error": ErrorMsg(10, "this connection has no send role"),
+    "kick": Kick(5),
 }
 
 
@@ -49,7 +51,7 @@ def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
 
 def test_spec_examples_parse_back() -> None:
     found = spec_examples()
-    for name in ("point_2d", "point_3d", "hello"):
+    for name in ("point_2d", "point_3d", "hello", "kick"):
         assert parse_client(found[name]) == EXAMPLES[name]
     for name in ("welcome", "model", "status", "error"):
         assert parse_hub(found[name]) == EXAMPLES[name]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from emolink.errors import LimitError, ProtocolError
 from emolink.protocol import ErrorCode, Frame, Hello, ModelMsg, Status, Welcome, parse_hub, quantise
@@ -172,3 +174,47 @@ def test_room_full() -> None:
     with pytest.raises(LimitError) as info:
         join_sender(room, "c")
     assert info.value.code == ErrorCode.FULL
+
+
+ops = st.lists(st.one_of(
+    st.tuples(st.just("join"), st.integers(0, 7)),
+    st.tuples(st.just("leave"), st.integers(0, 7)),
+    st.tuples(st.just("point"), st.integers(0, 7), st.integers(0, 254), st.integers(0, 254)),
+    st.tuples(st.just("tick"), st.sets(st.integers(0, 2))),
+    st.tuples(st.just("viewer"), st.integers(0, 2)),
+), max_size=60)
+
+
+@settings(max_examples=150, deadline=None)
+@given(ops)
+def test_any_history_converges_every_viewer_to_the_room_state(history: list[tuple]) -> None:  # type: ignore[type-arg]
+    """Whatever happens, and however viewers are blocked, once they drain they hold exactly the
+    latest point and name of every participant present, and nobody else."""
+    room = make_room(slow_close=1e9, stale_after=3600.0)
+    viewers: dict[int, MemoryViewer] = {}
+    now = 0.0
+    for op in history:
+        now += 0.01
+        kind = op[0]
+        key = f"s{op[1]}"
+        if kind == "join" and key not in room.by_key:
+            room.join(key, Hello("r", key, 1), now)
+        elif kind == "leave":
+            room.leave(key)
+        elif kind == "point" and key in room.by_key:
+            room.point(key, bytes([op[2], op[3]]), now)
+        elif kind == "viewer" and op[1] not in viewers:
+            viewers[op[1]] = MemoryViewer(room, f"v{op[1]}", now)
+        elif kind == "tick":
+            for i, v in viewers.items():
+                v.blocked = i in op[1]
+            tick(room, list(viewers.values()), now)
+    for v in viewers.values():
+        v.blocked = False
+    tick(room, list(viewers.values()), now + 1)
+    want = {p.pid: (p.record[2:] if p.record else quantise([0, 0]))
+            for p in room.participants.values()}
+    names = sorted(p.name for p in room.participants.values())
+    for v in viewers.values():
+        assert v.table.snapshot() == want
+        assert sorted(v.table.names) == names

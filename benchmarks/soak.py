@@ -1,0 +1,335 @@
+"""``scripts/soak``: the long hardening runs against a hub process; figures to BENCHMARKS.md.
+
+1. Mutation fuzz (>= 100k frames) beside a normal room: crashes, invalid values forwarded,
+   the normal room's latency.
+2. SIGKILL and restart with 200 receivers: time until every receiver holds the senders' latest
+   points again, and how spread out the reconnections were (jitter).
+3. A receiver that stops reading in a busy room: when the hub drops it, what it queued in the
+   kernel for it, and the hub's memory growth.
+4. A peer that vanishes without a close, and one that never joins: when each is removed.
+5. 5000 idle connections: memory per connection, and the cap answered with 503.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import os
+import signal
+import socket
+import sys
+import time
+from typing import Any
+
+from benchmarks.capacity import rss_bytes
+from benchmarks.fuzz import fuzz
+from benchmarks.rawclient import RawPeer, open_peers
+from benchmarks.report import write_section
+from emolink.hub.config import raise_open_file_limit
+from emolink.protocol import ROLE_SEND, ROLE_VIEW, quantise
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+LOGS: dict[int, list[str]] = {}
+
+
+async def start_hub(*extra: str, port: int = 0) -> tuple[asyncio.subprocess.Process, str, int]:
+    """A hub process; its log lines collect in ``LOGS[pid]`` as they come."""
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "emolink", "hub", "--port", str(port), *extra,
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    line = (await asyncio.wait_for(proc.stdout.readline(), 15)).decode()
+    url = line.split()[4]
+    log = LOGS[proc.pid] = []
+
+    async def collect(stream: asyncio.StreamReader) -> None:
+        async for raw in stream:
+            log.append(raw.decode(errors="replace"))
+    proc.collector = asyncio.create_task(collect(proc.stderr))  # type: ignore[attr-defined]
+    return proc, url, int(url.rsplit(":", 1)[1])
+
+
+async def stop_hub(proc: asyncio.subprocess.Process) -> str:
+    """Stop the hub; return its log (stderr)."""
+    if proc.returncode is None:
+        proc.terminate()
+    try:
+        await asyncio.wait_for(proc.wait(), 15)
+    except TimeoutError:
+        proc.kill()
+        await proc.wait()
+    with contextlib.suppress(TimeoutError):
+        await asyncio.wait_for(proc.collector, 5)  # type: ignore[attr-defined]
+    return "".join(LOGS.pop(proc.pid, []))
+
+
+def logged(proc: asyncio.subprocess.Process, text: str) -> bool:
+    return any(text in line for line in LOGS.get(proc.pid, []))
+
+
+def crashes(log: str) -> int:
+    """Handler crashes and internal errors the hub logged."""
+    return sum(1 for line in log.splitlines() if "Traceback" in line or " ERROR " in line
+               or "handler failed" in line or "parser failed" in line)
+
+
+async def soak_fuzz(frames: int) -> dict[str, Any]:
+    proc, _, port = await start_hub("--point-rate", "1000")
+    try:
+        report = await fuzz("127.0.0.1", port, frames, seconds=600, peers=8)
+        alive = proc.returncode is None
+    finally:
+        log = await stop_hub(proc)
+    return {**report.summary(), "hub_crashes": crashes(log) + (0 if alive else 1)}
+
+
+async def soak_restart(receivers: int, senders: int) -> dict[str, Any]:
+    proc, url, port = await start_hub()
+    rs = [Receiver(url, "class") for _ in range(receivers)]
+    ss = [Sender(url, "class", f"s{i}") for i in range(senders)]
+    for c in [*rs, *ss]:
+        c.start()
+    await asyncio.gather(*(c.wait_connected(30) for c in [*rs, *ss]))
+    for i, s in enumerate(ss):
+        s.set_point(i / senders * 2 - 1, 0.5)
+    await asyncio.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    await proc.wait()
+    killed = time.monotonic()
+    for i, s in enumerate(ss):                    # the points move while the hub is down
+        s.set_point(0.5, i / senders * 2 - 1)
+    proc, url, _ = await start_hub(port=port)
+    reconnect_at: dict[int, float] = {}
+    converged = None
+    while time.monotonic() - killed < 30:
+        for i, r in enumerate(rs):
+            if i not in reconnect_at and r.connected.is_set():
+                reconnect_at[i] = time.monotonic() - killed
+        want = {s.participant_id: quantise(s._latest or (0, 0)) for s in ss}
+        if all(r.table.snapshot() == want for r in rs) and len(want) == senders:
+            converged = time.monotonic() - killed
+            break
+        await asyncio.sleep(0.05)
+    times = sorted(reconnect_at.values())
+    for c in [*rs, *ss]:
+        await c.close()
+    log = await stop_hub(proc)
+    return {"receivers": receivers, "senders": senders,
+            "converged_s": None if converged is None else round(converged, 2),
+            "reconnect_first_s": round(times[0], 2) if times else None,
+            "reconnect_last_s": round(times[-1], 2) if times else None,
+            "hub_crashes": crashes(log)}
+
+
+def kernel_send_queue(port: int) -> int:
+    """Largest send queue (bytes) among the hub's sockets on ``port`` (/proc/net/tcp)."""
+    best = 0
+    for path in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(path).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            local_port = int(f[1].rsplit(":", 1)[1], 16)
+            if local_port == port:
+                best = max(best, int(f[4].split(":")[0], 16))
+    return best
+
+
+async def soak_slow_receiver(senders: int) -> dict[str, Any]:
+    proc, url, port = await start_hub()
+    pid = proc.pid
+    loop = asyncio.get_running_loop()
+    # A viewer on a slow link: small receive buffer, and soon it stops reading altogether.
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8192)
+    sock.setblocking(False)
+    await loop.sock_connect(sock, ("127.0.0.1", port))
+    _, stuck = await loop.create_connection(
+        lambda: RawPeer(f"127.0.0.1:{port}", "busy", "stuck", ROLE_VIEW, None), sock=sock)
+    await stuck.joined
+    healthy = Receiver(url, "busy")
+    healthy.start()
+    ss = [Sender(url, "busy", f"s{i}", rate=10) for i in range(senders)]
+    for s in ss:
+        s.start()
+    await asyncio.gather(healthy.wait_connected(), *(s.wait_connected(30) for s in ss))
+    rss0 = rss_bytes(pid)
+    stuck.pause()                                  # it stops reading
+    t0 = time.monotonic()
+    peak_q = 0
+    peak_rss = rss0
+    gone = "leave room='busy' id=0 name='stuck'"
+    while not logged(proc, gone) and time.monotonic() - t0 < 60:
+        t = time.monotonic() - t0
+        for i, s in enumerate(ss):
+            s.set_point(((t * 3 + i * 0.1) % 2) - 1, ((t * 2) % 2) - 1)
+        peak_q = max(peak_q, kernel_send_queue(port))
+        peak_rss = max(peak_rss, rss_bytes(pid))
+        await asyncio.sleep(0.05)
+    closed_after = time.monotonic() - t0 if logged(proc, gone) else None
+    why = "write buffer" if logged(proc, "closing stuck viewer") else "keepalive"
+    # The healthy receiver kept up all along.
+    want = {s.participant_id: quantise(s._latest or (0, 0)) for s in ss}
+    for _ in range(100):
+        if healthy.table.snapshot() == want:
+            break
+        await asyncio.sleep(0.05)
+    ok = healthy.table.snapshot() == want
+    for c in [healthy, *ss]:
+        await c.close()
+    await stop_hub(proc)
+    return {"closed_after_s": None if closed_after is None else round(closed_after, 1),
+            "closed_by": why,
+            "kernel_send_queue_peak_kib": round(peak_q / 1024, 1),
+            "hub_rss_growth_mb": round((peak_rss - rss0) / 2**20, 2),
+            "healthy_receiver_converged": ok}
+
+
+async def soak_dead_peers() -> dict[str, Any]:
+    proc, url, port = await start_hub()
+    watcher = Receiver(url, "r")
+    watcher.start()
+    await watcher.wait_connected()
+    loop = asyncio.get_running_loop()
+    _, ghost = await loop.create_connection(
+        lambda: RawPeer(f"127.0.0.1:{port}", "r", "ghost", ROLE_SEND, None), "127.0.0.1", port)
+    await ghost.joined
+    for _ in range(100):
+        if "ghost" in watcher.table.names:
+            break
+        await asyncio.sleep(0.05)
+    ghost.pause()                                  # no more reading: no pongs, no close
+    first_data: list[float] = []
+
+    class Idler(asyncio.Protocol):
+        def data_received(self, data: bytes) -> None:
+            first_data.append(time.monotonic())
+    idler, _ = await loop.create_connection(Idler, "127.0.0.1", port)
+    idler.write(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13"
+                b"\r\n\r\n")                       # upgrades, then never says HELLO
+    t0 = time.monotonic()
+    ghost_gone = idler_gone = None
+    while time.monotonic() - t0 < 40 and (ghost_gone is None or idler_gone is None):
+        if ghost_gone is None and "ghost" not in watcher.table.names:
+            ghost_gone = time.monotonic() - t0
+        if idler_gone is None and idler.is_closing():
+            idler_gone = time.monotonic() - t0
+        await asyncio.sleep(0.1)
+    await watcher.close()
+    await stop_hub(proc)
+    # first_data[0] is the 101 answer; the next arrival is the hub's close frame.
+    told = first_data[1] - t0 if len(first_data) > 1 else None
+    return {"vanished_peer_removed_s": None if ghost_gone is None else round(ghost_gone, 1),
+            "never_joined_told_s": None if told is None else round(told, 1),
+            "never_joined_closed_s": None if idler_gone is None else round(idler_gone, 1)}
+
+
+async def soak_idle(n: int) -> dict[str, Any]:
+    proc, url, port = await start_hub("--max-connections", str(n), "--quiet")
+    await asyncio.sleep(0.5)
+    rss0 = rss_bytes(proc.pid)
+    peers = await open_peers("127.0.0.1", port, n, "idle", ROLE_SEND, None, "i", batch=250,
+                             timeout=120)
+    await asyncio.sleep(1.0)
+    rss1 = rss_bytes(proc.pid)
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+    status = None
+    try:
+        ws = await connect(url, compression=None)
+        await ws.close()
+    except InvalidStatus as exc:
+        status = exc.response.status_code
+    for p in peers:
+        if p.transport is not None:
+            p.transport.close()
+    await stop_hub(proc)
+    return {"idle_connections": len(peers), "hub_rss_mb_before": round(rss0 / 2**20, 1),
+            "hub_rss_mb_with_idle": round(rss1 / 2**20, 1),
+            "kib_per_connection": round((rss1 - rss0) / len(peers) / 1024, 1),
+            "next_connection_status": status}
+
+
+def section(results: dict[str, dict[str, Any]], took: float) -> str:
+    from benchmarks.report import machine
+
+    f, r, s, d, i = (results[k] for k in ("fuzz", "restart", "slow", "dead", "idle"))
+    ok = lambda c: "yes" if c else "**no**"  # noqa: E731
+    rows = [
+        ("fuzz: frames thrown (>= 100k)", f"{f['frames_thrown']:,} frames, "
+         f"{f['fuzz_connections']} connections", f["frames_thrown"] >= 100_000),
+        ("fuzz: hub crashes (0)", f["hub_crashes"], f["hub_crashes"] == 0),
+        ("fuzz: invalid values forwarded (0)", f["invalid_values_forwarded"],
+         f["invalid_values_forwarded"] == 0),
+        ("fuzz: the normal room's point intact", "intact" if f["normal_point_wrong"] == 0
+         else "**changed**", f["normal_point_wrong"] == 0),
+        ("fuzz: normal room latency p50 / p99", f"{f['normal_latency_ms_p50']} / "
+         f"{f['normal_latency_ms_p99']} ms", True),
+        (f"SIGKILL + restart: {r['receivers']} receivers converge <= 10 s",
+         f"{r['converged_s']} s (reconnections from {r['reconnect_first_s']} to "
+         f"{r['reconnect_last_s']} s)", r["converged_s"] is not None and r["converged_s"] <= 10),
+        ("stopped reader closed <= 30 s", f"{s['closed_after_s']} s (by {s['closed_by']})",
+         s["closed_after_s"]
+         is not None and s["closed_after_s"] <= 30),
+        ("stopped reader: kernel send queue (hub holds <= 64 KiB)",
+         f"{s['kernel_send_queue_peak_kib']} KiB", s["kernel_send_queue_peak_kib"] <= 64),
+        ("stopped reader: hub memory growth < 5 MB", f"{s['hub_rss_growth_mb']} MB",
+         s["hub_rss_growth_mb"] < 5),
+        ("stopped reader: the healthy receiver kept up", s["healthy_receiver_converged"],
+         s["healthy_receiver_converged"]),
+        ("vanished peer removed <= 30 s", f"{d['vanished_peer_removed_s']} s",
+         d["vanished_peer_removed_s"] is not None and d["vanished_peer_removed_s"] <= 30),
+        ("never-joined connection closed at the join deadline (10 s)",
+         f"close sent at {d['never_joined_told_s']} s, socket dropped at "
+         f"{d['never_joined_closed_s']} s (2 s close timeout)",
+         d["never_joined_told_s"] is not None and d["never_joined_told_s"] <= 10.5),
+        (f"{i['idle_connections']} idle connections on one hub", f"{i['kib_per_connection']} "
+         f"KiB each ({i['hub_rss_mb_before']} -> {i['hub_rss_mb_with_idle']} MB)", True),
+        ("the connection over the cap", f"HTTP {i['next_connection_status']}",
+         i["next_connection_status"] == 503),
+    ]
+    lines = ["## Soak (`scripts/soak`)", "",
+             f"Each part against its own `emolink hub` process on loopback; {took / 60:.1f} "
+             f"minutes in all on {time.strftime('%Y-%m-%d %H:%M %Z')}. Machine: {machine()}.",
+             "", "| check | measured | met |", "|---|---|:---|"]
+    lines += [f"| {a} | {b} | {ok(c)} |" for a, b, c in rows]
+    return "\n".join(lines)
+
+
+async def run_all(quick: bool) -> dict[str, dict[str, Any]]:
+    raise_open_file_limit()
+    out: dict[str, dict[str, Any]] = {}
+    steps = [("fuzz", soak_fuzz(5000 if quick else 100_000)),
+             ("restart", soak_restart(20 if quick else 200, 10 if quick else 40)),
+             ("slow", soak_slow_receiver(50 if quick else 400)),
+             ("dead", soak_dead_peers()),
+             ("idle", soak_idle(200 if quick else 5000))]
+    for name, coro in steps:
+        print(f"soak: {name} ...", file=sys.stderr, flush=True)
+        out[name] = await coro
+        print(f"  {out[name]}", file=sys.stderr, flush=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/soak")
+    ap.add_argument("--quick", action="store_true", help="small loads (a smoke run)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args(argv)
+    t0 = time.monotonic()
+    results = asyncio.run(run_all(args.quick))
+    text = section(results, time.monotonic() - t0)
+    print(text)
+    if not args.no_write and not args.quick:
+        write_section("soak", text)
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    sys.exit(main())
