@@ -47,7 +47,7 @@ class NetworkThread:
 
     @property
     def connected(self) -> bool:
-        return self.receiver.connected.is_set()
+        return bool(self.receiver.connected.is_set())
 
 
 class GridView:

@@ -10,18 +10,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import random
 import time
 from collections.abc import Callable
 from ssl import SSLContext
-from typing import Any
 
-from websockets.asyncio.client import ClientConnection, connect
-from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+from websockets.asyncio.client import ClientConnection
 
-from ..errors import EmolinkError, ProtocolError
+from ..errors import ProtocolError
 from ..protocol import (
-    MAX_HUB_MESSAGE_BYTES,
     ROLE_SEND,
     ErrorMsg,
     Hello,
@@ -32,35 +28,23 @@ from ..protocol import (
     quantise,
     ws_frame_overhead,
 )
+from ..reconnect import CONNECT_TIMEOUT_S, ReconnectingClient
 
 log = logging.getLogger("emolink.sender")
 
 DEFAULT_RATE_HZ = 10.0
 REFRESH_S = 5.0               # re-send an unchanged point this often, so the hub knows we live
-BACKOFF_FIRST_S = 0.25
-BACKOFF_MAX_S = 10.0
-CONNECT_TIMEOUT_S = 5.0
 
 
-def backoff_delays(first: float = BACKOFF_FIRST_S, cap: float = BACKOFF_MAX_S,
-                   rng: random.Random | None = None) -> Any:
-    """Jittered exponential backoff: each delay uniform in [d/2, d], d doubling up to ``cap``."""
-    rng = rng or random.Random()
-    d = first
-    while True:
-        yield rng.uniform(d / 2, d)
-        d = min(d * 2, cap)
-
-
-class Sender:
+class Sender(ReconnectingClient):
     """One participant. Use ``async with Sender(url, room, name) as s: s.set_point(x, y)``."""
 
     def __init__(self, url: str, room: str, name: str, *, rate: float = DEFAULT_RATE_HZ,
                  token: str | None = None, roles: int = ROLE_SEND,
                  on_sent: Callable[[bytes, float], None] | None = None,
                  ssl: SSLContext | None = None) -> None:
-        self.url, self.room, self.name = url, room, name
-        self.ssl = ssl                      # None: the default context for wss://
+        super().__init__(url, ssl)
+        self.room, self.name = room, name
         self.rate = rate
         self.token = token
         self.roles = roles
@@ -68,17 +52,12 @@ class Sender:
         self.welcome: Welcome | None = None
         self.watchers = 0
         self.participants = 0
-        self.connected = asyncio.Event()
         self.points_sent = 0
         self.bytes_sent = 0           # msgpack payload bytes of points
         self.wire_bytes_sent = 0      # the same as websocket frames (client frames are masked)
-        self.reconnects = 0
         self.last_error: ErrorMsg | None = None
         self._latest: tuple[float, ...] | None = None
         self._sent_q: bytes | None = None
-        self._ws: ClientConnection | None = None
-        self._task: asyncio.Task[None] | None = None
-        self._closing = False
 
     @property
     def participant_id(self) -> int:
@@ -88,31 +67,13 @@ class Sender:
         """The latest point, in [-1, 1] per axis (clamped when quantised)."""
         self._latest = (x, y) if z is None else (x, y, z)
 
-    async def __aenter__(self) -> Sender:
-        self.start()
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.close()
-
-    def start(self) -> None:
-        if self._task is None:
-            self._task = asyncio.create_task(self._run())
-
-    async def wait_connected(self, timeout: float = CONNECT_TIMEOUT_S) -> None:
-        await asyncio.wait_for(self.connected.wait(), timeout)
-
     async def close(self, flush_timeout: float = 1.0) -> None:
         """Deliver the final point (if connected), then close."""
         ws = self._ws
         if ws is not None and self.connected.is_set():
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(self._send_latest(ws, force=False), flush_timeout)
-        self._closing = True
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await self._task
+        await super().close()
         if ws is not None:
             with contextlib.suppress(Exception):
                 await ws.close()
@@ -139,25 +100,6 @@ class Sender:
         if self.on_sent is not None:
             self.on_sent(q, now)
 
-    async def _run(self) -> None:
-        delays = backoff_delays()
-        while not self._closing:
-            try:
-                async with connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
-                                   open_timeout=CONNECT_TIMEOUT_S, ssl=self.ssl) as ws:
-                    await self._session(ws)
-                    delays = backoff_delays()
-            except (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError,
-                    EmolinkError) as exc:
-                log.debug("sender %s: %s", self.name, exc)
-            finally:
-                self._ws = None
-                self.connected.clear()
-            if self._closing:
-                break
-            self.reconnects += 1
-            await asyncio.sleep(next(delays))
-
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, self.roles, token=self.token).serialize())
         msg = parse_hub(await asyncio.wait_for(ws.recv(), CONNECT_TIMEOUT_S))  # type: ignore
@@ -167,7 +109,6 @@ class Sender:
         if not isinstance(msg, Welcome):
             raise ProtocolError("expected WELCOME")
         self.welcome = msg
-        self._ws = ws
         self._sent_q = None           # a new connection: re-send the latest point
         self.connected.set()
         reader = asyncio.create_task(self._read(ws))
