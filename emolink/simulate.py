@@ -116,7 +116,6 @@ async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
         else:
             url, hub_pid = cfg.url, 0
         return await _run(cfg, url, hub_pid, progress)
-    raise AssertionError("unreachable")
 
 
 async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool) -> dict[str, object]:

@@ -295,3 +295,23 @@ def test_fast_path_survives_any_split_and_interleaving() -> None:
             assert b"\x8a\x05ping!" in data                  # the pong, unmasked from the hub
             writer.close()
     run(main())
+
+
+def test_custom_three_axis_model_reaches_receivers_and_carries_3d_points() -> None:
+    from emolink.model import EmotionModel
+
+    async def main() -> None:
+        hub = Hub(HubConfig(host="127.0.0.1", port=0), EmotionModel.builtin("ekman3d"))
+        async with hub.running():
+            async with Receiver(hub.url, "r") as r, Sender(hub.url, "r", "z") as s:
+                await asyncio.gather(r.wait_connected(), s.wait_connected())
+                # The receiver started with the paper's 2-D model and was sent the room's.
+                assert r.model.id == hub.model.id and r.model.dims == 3
+                assert r.table.dims == 3 and s.welcome is not None and s.welcome.dims == 3
+                s.set_point(0.5, -0.5, 1.0)
+                await until(lambda: r.table.point_of(s.participant_id) == quantise([.5, -.5, 1]))
+                faces = r.model(r.table.points[:1])
+                assert faces.shape == (1, 6)
+                s.set_point(0.25, 0.25)                # a 2-D point in a 3-D room: z = 0
+                await until(lambda: r.table.point_of(s.participant_id) == quantise([.25, .25, 0]))
+    run(main())

@@ -116,9 +116,6 @@ class Room:
 
     # -- membership ------------------------------------------------------------------------------
 
-    def __len__(self) -> int:
-        return len(self.participants) + sum(1 for k in self.viewers if k not in self.by_key)
-
     @property
     def empty(self) -> bool:
         return not self.participants and not self.viewers

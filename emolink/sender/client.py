@@ -79,12 +79,12 @@ class Sender(ReconnectingClient):
                 await ws.close()
 
     def _q(self) -> bytes | None:
+        """The latest point quantised for this room: a missing third axis is 0, an extra one
+        is dropped."""
         if self._latest is None:
             return None
         dims = self.welcome.dims if self.welcome else len(self._latest)
-        coords = (self._latest + (0.0,))[:dims] if len(self._latest) < dims else \
-            self._latest[:dims]
-        return quantise(coords)
+        return quantise((*self._latest, 0.0)[:dims])
 
     async def _send_latest(self, ws: ClientConnection, force: bool) -> None:
         q = self._q()
