@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import os
 import signal
 import socket
@@ -30,43 +29,7 @@ from emolink.hub.config import raise_open_file_limit
 from emolink.protocol import ROLE_SEND, ROLE_VIEW, quantise
 from emolink.receiver import Receiver
 from emolink.sender import Sender
-
-LOGS: dict[int, list[str]] = {}
-
-
-async def start_hub(*extra: str, port: int = 0) -> tuple[asyncio.subprocess.Process, str, int]:
-    """A hub process; its log lines collect in ``LOGS[pid]`` as they come."""
-    proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "emolink", "hub", "--port", str(port), *extra,
-        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
-    assert proc.stdout is not None and proc.stderr is not None
-    line = (await asyncio.wait_for(proc.stdout.readline(), 15)).decode()
-    url = line.split()[4]
-    log = LOGS[proc.pid] = []
-
-    async def collect(stream: asyncio.StreamReader) -> None:
-        async for raw in stream:
-            log.append(raw.decode(errors="replace"))
-    proc.collector = asyncio.create_task(collect(proc.stderr))  # type: ignore[attr-defined]
-    return proc, url, int(url.rsplit(":", 1)[1])
-
-
-async def stop_hub(proc: asyncio.subprocess.Process) -> str:
-    """Stop the hub; return its log (stderr)."""
-    if proc.returncode is None:
-        proc.terminate()
-    try:
-        await asyncio.wait_for(proc.wait(), 15)
-    except TimeoutError:
-        proc.kill()
-        await proc.wait()
-    with contextlib.suppress(TimeoutError):
-        await asyncio.wait_for(proc.collector, 5)  # type: ignore[attr-defined]
-    return "".join(LOGS.pop(proc.pid, []))
-
-
-def logged(proc: asyncio.subprocess.Process, text: str) -> bool:
-    return any(text in line for line in LOGS.get(proc.pid, []))
+from emolink.simulate import HubProcess
 
 
 def crashes(log: str) -> int:
@@ -76,17 +39,18 @@ def crashes(log: str) -> int:
 
 
 async def soak_fuzz(frames: int) -> dict[str, Any]:
-    proc, _, port = await start_hub("--point-rate", "1000")
+    hub = await HubProcess.start("--point-rate", "1000", quiet=False)
     try:
-        report = await fuzz("127.0.0.1", port, frames, seconds=600, peers=8)
-        alive = proc.returncode is None
+        report = await fuzz("127.0.0.1", hub.port, frames, seconds=600, peers=8)
+        alive = hub.proc.returncode is None
     finally:
-        log = await stop_hub(proc)
+        log = await hub.stop()
     return {**report.summary(), "hub_crashes": crashes(log) + (0 if alive else 1)}
 
 
 async def soak_restart(receivers: int, senders: int) -> dict[str, Any]:
-    proc, url, port = await start_hub()
+    hub = await HubProcess.start(quiet=False)
+    url, port = hub.url, hub.port
     rs = [Receiver(url, "class") for _ in range(receivers)]
     ss = [Sender(url, "class", f"s{i}") for i in range(senders)]
     for c in [*rs, *ss]:
@@ -95,12 +59,12 @@ async def soak_restart(receivers: int, senders: int) -> dict[str, Any]:
     for i, s in enumerate(ss):
         s.set_point(i / senders * 2 - 1, 0.5)
     await asyncio.sleep(1.0)
-    proc.send_signal(signal.SIGKILL)
-    await proc.wait()
+    hub.proc.send_signal(signal.SIGKILL)
+    await hub.stop()
     killed = time.monotonic()
     for i, s in enumerate(ss):                    # the points move while the hub is down
         s.set_point(0.5, i / senders * 2 - 1)
-    proc, url, _ = await start_hub(port=port)
+    hub = await HubProcess.start(port=port, quiet=False)
     reconnect_at: dict[int, float] = {}
     converged = None
     while time.monotonic() - killed < 30:
@@ -115,7 +79,7 @@ async def soak_restart(receivers: int, senders: int) -> dict[str, Any]:
     times = sorted(reconnect_at.values())
     for c in [*rs, *ss]:
         await c.close()
-    log = await stop_hub(proc)
+    log = await hub.stop()
     return {"receivers": receivers, "senders": senders,
             "converged_s": None if converged is None else round(converged, 2),
             "reconnect_first_s": round(times[0], 2) if times else None,
@@ -140,8 +104,8 @@ def kernel_send_queue(port: int) -> int:
 
 
 async def soak_slow_receiver(senders: int) -> dict[str, Any]:
-    proc, url, port = await start_hub()
-    pid = proc.pid
+    hub = await HubProcess.start(quiet=False)
+    url, port, pid = hub.url, hub.port, hub.pid
     loop = asyncio.get_running_loop()
     # A viewer on a slow link: small receive buffer, and soon it stops reading altogether.
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -163,15 +127,15 @@ async def soak_slow_receiver(senders: int) -> dict[str, Any]:
     peak_q = 0
     peak_rss = rss0
     gone = "leave room='busy' id=0 name='stuck'"
-    while not logged(proc, gone) and time.monotonic() - t0 < 60:
+    while not hub.logged(gone) and time.monotonic() - t0 < 60:
         t = time.monotonic() - t0
         for i, s in enumerate(ss):
             s.set_point(((t * 3 + i * 0.1) % 2) - 1, ((t * 2) % 2) - 1)
         peak_q = max(peak_q, kernel_send_queue(port))
         peak_rss = max(peak_rss, rss_bytes(pid))
         await asyncio.sleep(0.05)
-    closed_after = time.monotonic() - t0 if logged(proc, gone) else None
-    why = "write buffer" if logged(proc, "closing stuck viewer") else "keepalive"
+    closed_after = time.monotonic() - t0 if hub.logged(gone) else None
+    why = "write buffer" if hub.logged("closing stuck viewer") else "keepalive"
     # The healthy receiver kept up all along.
     want = {s.participant_id: quantise(s._latest or (0, 0)) for s in ss}
     for _ in range(100):
@@ -181,7 +145,7 @@ async def soak_slow_receiver(senders: int) -> dict[str, Any]:
     ok = healthy.table.snapshot() == want
     for c in [healthy, *ss]:
         await c.close()
-    await stop_hub(proc)
+    await hub.stop()
     return {"closed_after_s": None if closed_after is None else round(closed_after, 1),
             "closed_by": why,
             "kernel_send_queue_peak_kib": round(peak_q / 1024, 1),
@@ -190,7 +154,8 @@ async def soak_slow_receiver(senders: int) -> dict[str, Any]:
 
 
 async def soak_dead_peers() -> dict[str, Any]:
-    proc, url, port = await start_hub()
+    hub = await HubProcess.start(quiet=False)
+    url, port = hub.url, hub.port
     watcher = Receiver(url, "r")
     watcher.start()
     await watcher.wait_connected()
@@ -221,7 +186,7 @@ async def soak_dead_peers() -> dict[str, Any]:
             idler_gone = time.monotonic() - t0
         await asyncio.sleep(0.1)
     await watcher.close()
-    await stop_hub(proc)
+    await hub.stop()
     # first_data[0] is the 101 answer; the next arrival is the hub's close frame.
     told = first_data[1] - t0 if len(first_data) > 1 else None
     return {"vanished_peer_removed_s": None if ghost_gone is None else round(ghost_gone, 1),
@@ -230,13 +195,14 @@ async def soak_dead_peers() -> dict[str, Any]:
 
 
 async def soak_idle(n: int) -> dict[str, Any]:
-    proc, url, port = await start_hub("--max-connections", str(n), "--quiet")
+    hub = await HubProcess.start("--max-connections", str(n))
+    url, port = hub.url, hub.port
     await asyncio.sleep(0.5)
-    rss0 = rss_bytes(proc.pid)
+    rss0 = rss_bytes(hub.pid)
     peers = await open_peers("127.0.0.1", port, n, "idle", ROLE_SEND, None, "i", batch=250,
                              timeout=120)
     await asyncio.sleep(1.0)
-    rss1 = rss_bytes(proc.pid)
+    rss1 = rss_bytes(hub.pid)
     from websockets.asyncio.client import connect
     from websockets.exceptions import InvalidStatus
     status = None
@@ -248,7 +214,7 @@ async def soak_idle(n: int) -> dict[str, Any]:
     for p in peers:
         if p.transport is not None:
             p.transport.close()
-    await stop_hub(proc)
+    await hub.stop()
     return {"idle_connections": len(peers), "hub_rss_mb_before": round(rss0 / 2**20, 1),
             "hub_rss_mb_with_idle": round(rss1 / 2**20, 1),
             "kib_per_connection": round((rss1 - rss0) / len(peers) / 1024, 1),

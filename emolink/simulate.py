@@ -23,6 +23,7 @@ from .sender.client import Sender
 from .sender.motion import Wander
 
 HUB_START_TIMEOUT_S = 15.0
+HUB_LOG_LINES = 100_000       # most log lines kept from a hub process
 CONNECT_TIMEOUT_S = 30.0
 SETTLE_TIMEOUT_S = 10.0
 MOTION_HZ = 25.0
@@ -47,45 +48,76 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class HubProcess:
+    """``emolink hub`` as a child process; with ``quiet=False`` its log lines collect in
+    ``log`` as they arrive (draining the pipe, which a full pipe would otherwise stall)."""
+
+    def __init__(self, proc: asyncio.subprocess.Process, url: str, log: list[str],
+                 reader: asyncio.Task[None] | None) -> None:
+        self.proc, self.url, self.log, self._reader = proc, url, log, reader
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1])
+
+    @classmethod
+    async def start(cls, *extra: str, port: int = 0, tick_hz: float = 20.0,
+                    quiet: bool = True) -> HubProcess:
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "emolink", "hub", "--port", str(port),
+            *(["--quiet"] if quiet else []), "--tick-hz", str(tick_hz), *extra,
+            stdout=asyncio.subprocess.PIPE, stderr=None if quiet else asyncio.subprocess.PIPE)
+        log: list[str] = []
+
+        async def collect() -> None:
+            assert proc.stderr is not None
+            async for raw in proc.stderr:
+                log.append(raw.decode(errors="replace"))
+                del log[:-HUB_LOG_LINES]
+        reader = None if quiet else asyncio.create_task(collect())
+        assert proc.stdout is not None
+        try:
+            line = await asyncio.wait_for(proc.stdout.readline(), HUB_START_TIMEOUT_S)
+        except TimeoutError:
+            line = b""
+        url = next((w for w in line.decode().split() if w.startswith("ws://")), None)
+        hub = cls(proc, url or "", log, reader)
+        if url is None:
+            await hub.stop()
+            raise RuntimeError(f"hub did not start: {line!r}")
+        return hub
+
+    def logged(self, text: str) -> bool:
+        return any(text in line for line in self.log)
+
+    async def stop(self) -> str:
+        """Terminate (kill if it lingers), drain the log, and return it."""
+        if self.proc.returncode is None:
+            self.proc.terminate()
+            try:
+                await asyncio.wait_for(self.proc.wait(), 5.0)
+            except TimeoutError:
+                self.proc.kill()
+                await self.proc.wait()
+        if self._reader is not None:
+            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
+                await asyncio.wait_for(self._reader, 5.0)
+        return "".join(self.log)
+
+
 @contextlib.asynccontextmanager
 async def hub_process(tick_hz: float = 20.0, extra: tuple[str, ...] = (),
                       quiet: bool = True) -> AsyncIterator[tuple[str, int, list[str]]]:
-    """Start ``emolink hub --port 0`` as a child process; yield (url, pid, log lines so far).
-
-    With ``quiet=False`` the hub's log (stderr) is collected into the list as it arrives.
-    """
-    proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "emolink", "hub", "--port", "0", *(["--quiet"] if quiet else []),
-        "--tick-hz", str(tick_hz), *extra, stdout=asyncio.subprocess.PIPE,
-        stderr=None if quiet else asyncio.subprocess.PIPE)
-    log: list[str] = []
-
-    async def collect() -> None:
-        assert proc.stderr is not None
-        async for raw in proc.stderr:
-            log.append(raw.decode(errors="replace"))
-            del log[:-1000]
-    reader = None if quiet else asyncio.create_task(collect())
+    """A hub process for the length of the block: yields (url, pid, log lines so far)."""
+    hub = await HubProcess.start(*extra, tick_hz=tick_hz, quiet=quiet)
     try:
-        assert proc.stdout is not None
-        line = await asyncio.wait_for(proc.stdout.readline(), HUB_START_TIMEOUT_S)
-        words = line.decode().split()
-        url = next((w for w in words if w.startswith("ws://")), None)
-        if url is None:
-            raise RuntimeError(f"hub did not start: {line!r}")
-        yield url, proc.pid, log
+        yield hub.url, hub.pid, hub.log
     finally:
-        # Keep draining the hub's log while it shuts down: a full pipe would stall its exit.
-        if proc.returncode is None:
-            proc.terminate()
-            try:
-                await asyncio.wait_for(proc.wait(), 5.0)
-            except TimeoutError:
-                proc.kill()
-                await proc.wait()
-        if reader is not None:
-            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
-                await asyncio.wait_for(reader, 5.0)
+        await hub.stop()
 
 
 class LatencyProbe:

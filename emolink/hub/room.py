@@ -214,7 +214,8 @@ class Room:
             return self.snapshot()
         ps = self.participants
         joins = tuple((pid, ps[pid].name) for pid in sorted(delta.joins) if pid in ps)
-        points = b"".join(r for pid in sorted(delta.points)
+        # Record order carries no meaning, so the hot set of points is not sorted.
+        points = b"".join(r for pid in delta.points
                           if pid in ps and (r := ps[pid].record) is not None)
         stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale)
         leaves = tuple(pid for pid in sorted(delta.leaves) if pid not in ps)

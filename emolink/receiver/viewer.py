@@ -71,6 +71,7 @@ class GridView:
         self.layout = np.zeros((0, 3), dtype=np.float32)
         self.records = np.zeros((0, 16), dtype=np.float32)
         self.faces_drawn = 0
+        self._label_stale = np.zeros(0, dtype=bool)
 
     def _relayout(self, names: list[str], width: int, height: int) -> None:
         n = len(names)
@@ -100,8 +101,12 @@ class GridView:
         if key != self._key:
             self._key = key
             self._relayout(names, width, height)
-        for label, bright in zip(self.labels, stale, strict=False):
-            label.opacity = 110 if bright else 255
+            self._label_stale = np.zeros(len(ids), dtype=bool)   # new labels start opaque
+        if self.labels:
+            # Touch a label only when its stale mark flips: each pyglet attribute set costs.
+            for i in np.flatnonzero(stale != self._label_stale):
+                self.labels[i].opacity = 110 if stale[i] else 255
+            self._label_stale = stale.copy()
         shown = self.smoother.update(ids, points, dt)
         clear()
         if len(ids):
