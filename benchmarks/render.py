@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from benchmarks.report import gl_renderer
-from emolink.receiver.capture import offscreen_window
+from emolink.face.capture import offscreen_window
 
 WIDTH, HEIGHT = 1280, 720
 COUNTS = (16, 100, 400, 1000, 4000)
@@ -25,9 +25,9 @@ def measure(counts: tuple[int, ...], frames: int, warmup: int) -> tuple[float, d
     window = offscreen_window(WIDTH, HEIGHT)
     from pyglet import gl
 
+    from emolink.face.geometry import face_geometry, grid_layout, instance_data
+    from emolink.face.renderer import FaceRenderer, clear
     from emolink.model import EmotionModel
-    from emolink.receiver.geometry import face_geometry, grid_layout, instance_data
-    from emolink.receiver.renderer import FaceRenderer, clear
     from emolink.receiver.smoothing import Smoother
 
     model = EmotionModel.builtin()

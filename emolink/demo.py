@@ -93,13 +93,13 @@ class DemoRoom:
 def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] = (1280, 720),
                       gif_fps: float = 6.0) -> dict[str, Any]:
     """Run the demo offscreen; write ``grid.png`` and ``grid.gif`` into ``out``; return report."""
-    from .receiver.capture import offscreen_window, save_png
+    from .face.capture import offscreen_window, save_png
 
     out.mkdir(parents=True, exist_ok=True)
     room = DemoRoom(n)
     url = room.start()
     window = offscreen_window(*size)
-    from .receiver.renderer import read_pixels
+    from .face.renderer import read_pixels
     from .receiver.viewer import GridView, NetworkThread, RateMeter, save_gif
 
     net = NetworkThread(url, ROOM).start()

@@ -49,9 +49,9 @@ def test_map_state_third_axis_by_wheel() -> None:
 def test_map_window_headless_sends_points_and_updates_the_preview() -> None:
     from pyglet.window import key, mouse
 
+    from emolink.face.capture import offscreen_window
+    from emolink.face.renderer import read_pixels
     from emolink.receiver import Receiver
-    from emolink.receiver.capture import offscreen_window
-    from emolink.receiver.renderer import read_pixels
     from emolink.sender import Sender
     from emolink.sender.map_window import (
         FACE_R,
@@ -126,7 +126,7 @@ def test_map_window_headless_sends_points_and_updates_the_preview() -> None:
 def test_demo_headless_writes_snapshot_gif_and_converges(tmp_path: Path) -> None:
     from PIL import Image
 
-    from emolink.receiver.geometry import grid_layout
+    from emolink.face.geometry import grid_layout
 
     out = tmp_path / "demo"
     t0 = time.monotonic()

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from emolink.face.capture import render_face, render_faces
+from emolink.face.geometry import face_geometry, grid_layout, instance_data
 from emolink.model import EmotionModel
-from emolink.receiver.capture import render_face, render_faces
-from emolink.receiver.geometry import face_geometry, grid_layout, instance_data
 from emolink.receiver.smoothing import Smoother
 
 MODEL = EmotionModel.builtin()
@@ -207,7 +207,7 @@ def test_face_command_writes_png(tmp_path: Path) -> None:
 
 
 def test_viewer_shows_joiners_and_drops_leavers() -> None:
-    from emolink.receiver.capture import offscreen_window
+    from emolink.face.capture import offscreen_window
     from emolink.receiver.viewer import GridView, NetworkThread
     from emolink.sender import Sender
 
@@ -241,7 +241,7 @@ def test_viewer_shows_joiners_and_drops_leavers() -> None:
         b = bg.submit(join("Ben", -1, -1))
         frames_until(lambda: view.faces_drawn == 2)
         frames_until(lambda: [lab.text for lab in view.labels] == ["Aiko", "Ben"])
-        from emolink.receiver.renderer import read_pixels
+        from emolink.face.renderer import read_pixels
         view.frame(1.0, 480, 270)
         img = read_pixels(480, 270)
         skin = masks(img)["skin"]

@@ -64,7 +64,7 @@ def run_view(args: argparse.Namespace) -> int:
 
 
 def run_face(args: argparse.Namespace) -> int:
-    from ..receiver.capture import render_face, save_png
+    from ..face.capture import render_face, save_png
 
     model = load_model(args.weights)
     if len(args.coords) != model.dims:

@@ -1,4 +1,4 @@
-"""Receiving: the client library and participant table (renderer and viewer arrive beside)."""
+"""Receiving: the client library, the participant table and the grid viewer."""
 
 from .client import Receiver
 from .table import ParticipantTable

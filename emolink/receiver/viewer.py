@@ -14,9 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..aio import LoopThread
+from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
-from .geometry import face_geometry, grid_layout, instance_data
 from .smoothing import Smoother
 
 STALE_BRIGHTNESS = 0.4          # stale faces, and every face while we are disconnected
@@ -57,7 +57,7 @@ class GridView:
                  status: Callable[[], str]) -> None:
         import pyglet
 
-        from .renderer import FaceRenderer
+        from ..face.renderer import FaceRenderer
 
         self.pyglet = pyglet
         self.source, self.model, self.status = source, model, status
@@ -90,7 +90,7 @@ class GridView:
                     anchor_y="top", color=(230, 230, 235, 255), batch=self.batch))
 
     def frame(self, dt: float, width: int, height: int, connected: bool = True) -> None:
-        from .renderer import clear
+        from ..face.renderer import clear
 
         ids, names, points, stale, version = self.source()
         ids = np.asarray(ids, dtype=np.int32)
@@ -150,10 +150,10 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
                  gif_fps: float = 8.0, token: str | None = None,
                  ssl: Any = None) -> dict[str, Any]:
     """Watch ``room`` offscreen for ``seconds``; write the last frame (and a GIF); report."""
-    from .capture import offscreen_window, save_png
+    from ..face.capture import offscreen_window, save_png
 
     window = offscreen_window(*size)       # picks headless pyglet before the renderer loads
-    from .renderer import read_pixels
+    from ..face.renderer import read_pixels
 
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
     gif_frames: list[NDArray[np.uint8]] = []
@@ -201,12 +201,12 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
 def open_grid_window(url: str, room: str, token: str | None = None,
                      ssl: Any = None) -> tuple[Any, NetworkThread]:
     """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network."""
-    from .capture import save_png, use_pyglet
+    from ..face.capture import save_png, use_pyglet
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key
 
-    from .renderer import read_pixels
+    from ..face.renderer import read_pixels
 
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
     net = NetworkThread(url, room, token=token, ssl=ssl).start()

@@ -101,7 +101,7 @@ class MapWindow:
                  sender: Any = None, status: Any = None) -> None:
         import pyglet
 
-        from ..receiver.renderer import FaceRenderer
+        from ..face.renderer import FaceRenderer
 
         self.pyglet, self.window, self.state, self.model = pyglet, window, state, model
         self.sender, self.status = sender, status
@@ -199,8 +199,8 @@ class MapWindow:
         return False
 
     def on_draw(self) -> None:
-        from ..receiver.geometry import face_geometry, instance_data
-        from ..receiver.renderer import clear
+        from ..face.geometry import face_geometry, instance_data
+        from ..face.renderer import clear
 
         clear(BACKGROUND)
         layout = np.array([[FACE_X, FACE_Y, FACE_R]], dtype=np.float32)
@@ -225,7 +225,7 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
             token: str | None = None) -> None:
     """Open the map window and send through a Sender until the window closes."""
     from ..aio import LoopThread
-    from ..receiver.capture import use_pyglet
+    from ..face.capture import use_pyglet
     from .client import Sender
 
     pyglet = use_pyglet(headless=False)
