@@ -18,6 +18,7 @@ from ..errors import ModelError, ProtocolError
 from ..model import EmotionModel
 from ..protocol import (
     ROLE_VIEW,
+    ErrorCode,
     ErrorMsg,
     Frame,
     Hello,
@@ -77,7 +78,8 @@ class Receiver(ReconnectingClient):
                 self.watchers = msg.watchers
                 if self.on_frame is not None:
                     self.on_frame(msg, now)
-                self.connected.set()
+                if not self.connected.is_set():
+                    self._joined()
             elif isinstance(msg, Welcome):
                 if self.epoch is not None and msg.epoch != self.epoch:
                     self.epoch_changes += 1      # a restarted hub: ids mean nothing now
@@ -90,7 +92,7 @@ class Receiver(ReconnectingClient):
             elif isinstance(msg, ErrorMsg):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)
-                if self.welcome is None:
+                if self.welcome is None or msg.code == ErrorCode.AUTH:
                     raise ProtocolError(f"hub refused: {msg.text}", msg.code)
 
     def _adopt_model(self, msg: ModelMsg) -> None:

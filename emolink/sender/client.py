@@ -16,9 +16,10 @@ from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection
 
-from ..errors import ProtocolError
+from ..errors import AuthError, ProtocolError
 from ..protocol import (
     ROLE_SEND,
+    ErrorCode,
     ErrorMsg,
     Hello,
     Point,
@@ -110,7 +111,7 @@ class Sender(ReconnectingClient):
             raise ProtocolError("expected WELCOME")
         self.welcome = msg
         self._sent_q = None           # a new connection: re-send the latest point
-        self.connected.set()
+        self._joined()
         reader = asyncio.create_task(self._read(ws))
         period = 1.0 / self.rate
         last_send = float("-inf")
@@ -137,3 +138,5 @@ class Sender(ReconnectingClient):
             elif isinstance(msg, ErrorMsg):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)
+                if msg.code == ErrorCode.AUTH:     # token expired or replaced: for good
+                    raise AuthError(f"hub refused: {msg.text}", msg.code)
