@@ -241,28 +241,36 @@ def test_tls_hub_serves_wss(certificate: tuple[Path, Path]) -> None:
     run(main())
 
 
-def test_the_same_token_twice_gives_two_participants_that_cannot_touch_each_other() -> None:
+def test_a_second_connection_with_the_same_token_replaces_the_first() -> None:
     async def main() -> None:
         tok = mint_token(SECRET, "c", "Aiko", "sender")
-        async with running_hub(secret=SECRET) as hub, Sender(hub.url, "c", "a", token=tok) as a, \
-                Sender(hub.url, "c", "b", token=tok) as b, Receiver(
-                    hub.url, "c", token=mint_token(SECRET, "c", "v", "viewer")) as view:
-            await asyncio.gather(a.wait_connected(), b.wait_connected())
-            assert a.participant_id != b.participant_id
-            a.set_point(1, 1)
-            b.set_point(-1, -1)
-            await until(lambda: view.table.snapshot() == {a.participant_id: quantise([1, 1]),
-                                                          b.participant_id: quantise([-1, -1])})
-            # Whatever b sends, only b's own entry moves: a POINT carries no id to spoof.
-            async with connect(hub.url, compression=None) as raw:
-                await raw.send(Hello("c", "x", ROLE_SEND, token=tok).serialize())
-                await raw.recv()
-                await raw.send(bytes([0xC4, 0x04]) + a.participant_id.to_bytes(2, "big")
-                               + b"\x00\x00")                     # an "id" smuggled in a point
-                err = parse_hub(await raw.recv())
-                while not isinstance(err, ErrorMsg):
-                    err = parse_hub(await raw.recv())
-                assert err.code == ErrorCode.BAD_FIELD
-            await asyncio.sleep(0.2)
-            assert view.table.point_of(a.participant_id) == quantise([1, 1])
+        async with running_hub(secret=SECRET) as hub, Receiver(
+                hub.url, "c", token=mint_token(SECRET, "c", "v", "viewer")) as view:
+            async with Sender(hub.url, "c", "a", token=tok) as a:
+                await a.wait_connected()
+                a.set_point(1, 1)
+                await until(lambda: view.table.snapshot() == {a.participant_id: quantise([1, 1])})
+                async with Sender(hub.url, "c", "b", token=tok) as b:
+                    await b.wait_connected()
+                    b.set_point(-1, -1)
+                    # a is told why and stops: retrying would only replace b in turn.
+                    await until(lambda: a.refused, what="the first connection refused")
+                    assert a.reason is not None and "replaced" in a.reason
+                    await until(lambda: view.table.snapshot() == {
+                        b.participant_id: quantise([-1, -1])}, what="only b in the room")
+                    assert len(hub.rooms["c"].participants) == 1 and len(hub.by_token) == 2
+                    # Whatever a connection sends, only its own entry moves: a POINT carries no
+                    # id to spoof.
+                    other = mint_token(SECRET, "c", "Ben", "sender")
+                    async with connect(hub.url, compression=None) as raw:
+                        await raw.send(Hello("c", "x", ROLE_SEND, token=other).serialize())
+                        await raw.recv()
+                        await raw.send(bytes([0xC4, 0x04]) + b.participant_id.to_bytes(2, "big")
+                                       + b"\x00\x00")             # an "id" smuggled in a point
+                        err = parse_hub(await raw.recv())
+                        while not isinstance(err, ErrorMsg):
+                            err = parse_hub(await raw.recv())
+                        assert err.code == ErrorCode.BAD_FIELD
+                    await asyncio.sleep(0.2)
+                    assert view.table.point_of(b.participant_id) == quantise([-1, -1])
     run(main())

@@ -254,10 +254,9 @@ def masked(payload: bytes, opcode: int = 2, fin: bool = True, key: bytes = b"\x1
         apply_mask(payload, key)
 
 
-def test_fast_path_survives_any_split_and_interleaving() -> None:
-    """Frames split at every offset, pings, fragments and text between points: all handled."""
-    from emolink.hub.connection import frame_remainder
-
+def test_messages_survive_any_split_and_interleaving() -> None:
+    """Frames split at every offset, pings, a fragmented message and text between points: each
+    point counted once, the fragmented and the text message refused (one message = one frame)."""
     points = [Point.of(i / 40 - 0.5, 0.25).serialize() for i in range(40)]
     stream = b"".join([
         masked(points[0]), masked(points[1]), masked(b"ping!", opcode=9),
@@ -266,7 +265,6 @@ def test_fast_path_survives_any_split_and_interleaving() -> None:
         masked(b"text", opcode=1),                                         # text: MALFORMED
         *(masked(p) for p in points[4:]),
     ])
-    assert frame_remainder(stream) == b"" and frame_remainder(stream[:-1]) != b""
 
     async def main() -> None:
         async with running_hub() as hub:
@@ -288,9 +286,9 @@ def test_fast_path_survives_any_split_and_interleaving() -> None:
                 size = size % 7 + 1
             room = hub.rooms["r"]
             p = next(iter(room.participants.values()))
-            await until(lambda: hub.stats.points_in == len(points), what="every point")
+            await until(lambda: hub.stats.points_in == len(points) - 1, what="every point")
             assert p.record is not None and p.record[2:] == points[-1][2:]
-            assert hub.stats.bad_messages == 1               # the text frame
+            assert hub.stats.bad_messages == 2               # the fragmented and the text one
             data = await asyncio.wait_for(reader.read(4096), 2)
             assert b"\x8a\x05ping!" in data                  # the pong, unmasked from the hub
             writer.close()

@@ -13,8 +13,15 @@ from dataclasses import dataclass
 
 import jwt
 
-from ..errors import AuthError
-from ..protocol import MAX_NAME_BYTES, MAX_ROOM_BYTES, ROLE_SEND, ROLE_VIEW, ErrorCode
+from ..errors import AuthError, ProtocolError
+from ..protocol import (
+    MAX_NAME_BYTES,
+    MAX_ROOM_BYTES,
+    ROLE_SEND,
+    ROLE_VIEW,
+    ErrorCode,
+    check_text,
+)
 
 ALGORITHM = "HS256"
 DEFAULT_TTL_S = 3600
@@ -32,7 +39,8 @@ class Claims:
     room: str
     name: str
     roles: int
-    expires: float
+    expires: float                  # unix time, seconds
+    token: str = ""                 # the token itself: one connection per token at a time
 
 
 def check_secret(secret: str) -> str:
@@ -46,10 +54,11 @@ def mint_token(secret: str, room: str, name: str, role: str, ttl: float = DEFAUL
     """A token for ``name`` in ``room`` with ``role`` (sender, viewer or host)."""
     if role not in ROLES:
         raise AuthError(f"role must be one of {', '.join(ROLES)}", ErrorCode.AUTH)
-    if not room or len(room.encode()) > MAX_ROOM_BYTES:
-        raise AuthError(f"room must be 1 to {MAX_ROOM_BYTES} bytes", ErrorCode.AUTH)
-    if not name or len(name.encode()) > MAX_NAME_BYTES:
-        raise AuthError(f"name must be 1 to {MAX_NAME_BYTES} bytes", ErrorCode.AUTH)
+    try:
+        check_text(room, "room", MAX_ROOM_BYTES)
+        check_text(name, "name", MAX_NAME_BYTES)
+    except ProtocolError as exc:
+        raise AuthError(str(exc), ErrorCode.AUTH) from None
     issued = time.time() if now is None else now
     claims = {"room": room, "name": name, "role": role, "iat": int(issued),
               "exp": int(issued + ttl)}
@@ -69,10 +78,18 @@ def verify_token(secret: str, token: str | None) -> Claims:
         # Never echo why: the detail could help forge one.
         raise AuthError("invalid token", ErrorCode.AUTH) from None
     room, name, role = data.get("room"), data.get("name"), data.get("role")
-    if not (isinstance(room, str) and isinstance(name, str) and role in ROLES) or not name:
+    try:
+        # Exactly the HELLO rules (UTF-8 bytes, no controls): a name the hub could not send in
+        # a FRAME is never admitted, however validly it was signed.
+        room = check_text(room, "room", MAX_ROOM_BYTES)
+        name = check_text(name, "name", MAX_NAME_BYTES)
+    except ProtocolError:
+        raise AuthError("invalid token: its room or name breaks the protocol's rules",
+                        ErrorCode.AUTH) from None
+    if not isinstance(role, str) or role not in ROLES or type(data["exp"]) not in (int, float):
         raise AuthError("invalid token", ErrorCode.AUTH)
-    return Claims(room=room, name=name[:MAX_NAME_BYTES], roles=ROLES[role],
-                  expires=float(data["exp"]))
+    return Claims(room=room, name=name, roles=ROLES[role], expires=float(data["exp"]),
+                  token=token)
 
 
 def admit(claims: Claims, room: str, roles: int) -> None:

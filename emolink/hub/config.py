@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 
-from .limits import ABUSE_LIMIT, POINT_BURST, POINT_RATE_HZ
+from .limits import ABUSE_LIMIT, PING_BURST, PING_RATE_HZ, POINT_BURST, POINT_RATE_HZ
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
 
 DEFAULT_HOST = "127.0.0.1"
@@ -15,6 +15,9 @@ JOIN_DEADLINE_S = 10.0          # a connection must send HELLO this soon after t
 WRITE_BUFFER_LIMIT = 16 * 1024  # bytes queued for a viewer before it counts as blocked
 SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubles it): a slow
                                 # peer's backlog shows up in our write buffer, not in the kernel
+MAX_WRITE_BUFFER = 64 * 1024   # bytes queued for any peer, beyond the largest message the hub
+                                # itself queued for it, before the connection is aborted
+MAX_EARLY_EVENTS = 8            # messages a peer may pipeline before its session starts
 MAX_BAD_MESSAGES = 20           # a connection sending more invalid messages than this is closed
 MAX_ROOMS = 1000
 STATS_INTERVAL_S = 10.0
@@ -55,6 +58,8 @@ class HubConfig:
     point_rate: float = POINT_RATE_HZ
     point_burst: float = POINT_BURST
     abuse_limit: int = ABUSE_LIMIT
+    ping_rate: float = PING_RATE_HZ         # pings a second a peer may send ...
+    ping_burst: float = PING_BURST          # ... and at once; one more closes it
     ping_interval: float = PING_INTERVAL_S
     ping_timeout: float = PING_TIMEOUT_S
     stats_interval: float = STATS_INTERVAL_S
@@ -76,6 +81,7 @@ class HubStats:
     frames_out: int = 0
     bytes_out: int = 0
     closed_slow: int = 0
+    tick_errors: int = 0
     _last: tuple[float, int, int] = field(default=(0.0, 0, 0))
 
     def rate(self, now: float) -> tuple[float, float]:

@@ -1,71 +1,184 @@
-"""The hub's websocket connection class, with a fast path for small binary messages."""
+"""The hub's websocket connection: websockets' own parser, messages dispatched synchronously.
+
+websockets parses every frame (there is no second frame scanner beside it). Instead of queueing
+messages for ``recv()`` in the handler task, which costs most of the hub's CPU for 4-byte points,
+``process_event`` hands each complete binary message straight to the connection's ``Session``, in
+order, on the event loop. Events that arrive before the session is attached (bytes pipelined
+with the upgrade request) wait in a short bounded list.
+
+The transport-level guards live here too, because they must hold whatever fills the buffers:
+
+* the write buffer: a connection whose outgoing buffer passes ``MAX_WRITE_BUFFER`` plus the
+  largest message the hub itself queued for it is aborted (pongs to a peer that never reads
+  would otherwise grow it without bound);
+* pings from the peer are rate limited (``PING_RATE_HZ``, ``PING_BURST``);
+* once condemned, a connection costs O(1) per read: its bytes are dropped unparsed, nothing is
+  answered, and the transport is aborted if the close handshake is not done in
+  ``CLOSE_TIMEOUT_S``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import asyncio
+import contextlib
+import logging
+from typing import Protocol
 
 from websockets.asyncio.server import ServerConnection
-from websockets.frames import apply_mask  # type: ignore[attr-defined]
+from websockets.frames import Frame, Opcode
 from websockets.protocol import Event, State
+
+from ..protocol import ErrorMsg
+from .config import CLOSE_TIMEOUT_S, MAX_EARLY_EVENTS, MAX_WRITE_BUFFER
+from .limits import PING_BURST, PING_RATE_HZ, TokenBucket
+
+log = logging.getLogger("emolink.hub")
+
+
+class MessageSink(Protocol):
+    """What a connection feeds: the per-connection session (``hub.session.Session``)."""
+
+    def message(self, data: bytes) -> None: ...
+    def invalid(self, why: str) -> None: ...
+    def flooded(self, why: str) -> None: ...
+    def lost(self) -> None: ...
+    def close(self, code: int, reason: str, last: ErrorMsg | None = None) -> None: ...
+    def abort(self) -> None: ...
 
 
 class HubConnection(ServerConnection):
-    """A server connection with a fast path for the hub's stream of small binary messages.
+    """A server connection that dispatches messages to a session and bounds its buffers."""
 
-    websockets queues every message for ``recv()`` in the handler task, and parses frames in a
-    generator; for 4-byte points that is most of the hub's CPU. Once the connection has joined
-    (``on_message`` is set), a chunk of complete, unfragmented, masked binary frames under 126
-    bytes is unmasked and handed to ``on_message`` right here. Anything else (control frames,
-    text, longer or fragmented frames, a frame split across reads) goes to websockets unchanged,
-    in order; ``_tail`` remembers a frame left incomplete so the fast path only ever starts on a
-    frame boundary.
-    """
+    sink: MessageSink | None = None
+    condemned = False
+    allowance = 0                        # the largest message the hub queued for this peer
+    _early: list[Frame] | None = None
+    _abort_timer: asyncio.TimerHandle | None = None
+    _pings: TokenBucket | None = None
+    ping_rate = PING_RATE_HZ             # the hub sets its configured limits
+    ping_burst = PING_BURST
+    _in_fragment = False
 
-    on_message: Callable[[bytes | str], None] | None = None
-    _tail = b""
+    # -- events in -------------------------------------------------------------------------------
 
     def data_received(self, data: bytes) -> None:
-        handler = self.on_message
-        if (handler is None or self._tail or self.protocol.state is not State.OPEN
-                or self.protocol.current_size is not None):
-            self._slow(data)
-            return
-        at, end = 0, len(data)
-        while at + 6 <= end:
-            n = data[at + 1] ^ 0x80               # masked, so the top bit must be set
-            if data[at] != 0x82 or n >= 126 or at + 6 + n > end:
-                break
-            handler(apply_mask(data[at + 6:at + 6 + n], data[at + 2:at + 6]))
-            at += 6 + n
-        if at < end:
-            self._slow(data[at:])
-
-    def _slow(self, data: bytes) -> None:
-        """Give ``data`` to websockets, and note whether it ends inside a frame."""
-        if self.protocol.state is State.OPEN:     # after that the fast path never resumes
-            self._tail = frame_remainder(self._tail + data)
+        if self.condemned:
+            return                       # O(1): not parsed, not answered
         super().data_received(data)
+        self.check_write_buffer()
 
     def process_event(self, event: Event) -> None:
-        # Fragmented or otherwise slow-path messages still reach on_message, via the queue.
-        super().process_event(event)
+        if not isinstance(event, Frame):
+            super().process_event(event)     # the handshake request
+            return
+        if self.condemned:
+            return
+        if event.opcode is Opcode.PING:      # websockets has queued the pong already
+            self._ping()
+            return
+        if event.opcode is Opcode.PONG:
+            super().process_event(event)    # keepalive bookkeeping
+            return
+        if event.opcode not in (Opcode.BINARY, Opcode.TEXT, Opcode.CONT):
+            return                           # CLOSE: websockets has handled it
+        sink = self.sink
+        if sink is None:
+            early = self._early if self._early is not None else []
+            self._early = early
+            early.append(event)
+            if len(early) > MAX_EARLY_EVENTS:
+                self.abort()
+            return
+        self._dispatch(sink, event)
 
+    def _dispatch(self, sink: MessageSink, frame: Frame) -> None:
+        try:
+            self._dispatch_frame(sink, frame)
+        except Exception:      # the session catches its own; this is the last safety net
+            log.exception("internal error dispatching a message")
+            self.abort()
 
-def frame_remainder(data: bytes) -> bytes:
-    """The trailing bytes of ``data`` that do not complete a client frame (empty at a boundary)."""
-    at, end = 0, len(data)
-    while at < end:
-        if end - at < 2:
-            return data[at:]
-        n = data[at + 1] & 0x7F
-        head = 2 + (2 if n == 126 else 8 if n == 127 else 0) + (4 if data[at + 1] & 0x80 else 0)
-        if end - at < head:
-            return data[at:]
-        if n == 126:
-            n = int.from_bytes(data[at + 2:at + 4], "big")
-        elif n == 127:
-            n = int.from_bytes(data[at + 2:at + 10], "big")
-        if end - at < head + n:
-            return data[at:]
-        at += head + n
-    return b""
+    def _dispatch_frame(self, sink: MessageSink, frame: Frame) -> None:
+        # One message is one frame (protocol.md): a fragmented message is refused once and its
+        # continuation frames are dropped.
+        if frame.opcode is Opcode.CONT:
+            if frame.fin:
+                self._in_fragment = False
+            return
+        if not frame.fin:
+            self._in_fragment = True
+            sink.invalid("a message must be one unfragmented frame")
+        elif frame.opcode is Opcode.TEXT:
+            sink.invalid("messages must be binary frames")
+        else:
+            sink.message(bytes(frame.data))
+
+    def attach(self, sink: MessageSink) -> None:
+        """Start dispatching to ``sink``, first the events that arrived before it."""
+        self.sink = sink
+        early, self._early = self._early or [], None
+        for frame in early:
+            if self.condemned:
+                break
+            self._dispatch(sink, frame)
+
+    def _ping(self) -> None:
+        bucket = self._pings
+        if bucket is None:
+            bucket = self._pings = TokenBucket(self.ping_rate, self.ping_burst, limit=0)
+        if not bucket.take(self.loop.time()):
+            if self.sink is not None:
+                self.sink.flooded("too many pings")
+            else:
+                self.abort()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        super().connection_lost(exc)
+        if self._abort_timer is not None:
+            self._abort_timer.cancel()
+        self._release()
+
+    def _release(self) -> None:
+        sink, self.sink = self.sink, None
+        if sink is not None:
+            sink.lost()
+
+    # -- bytes out -------------------------------------------------------------------------------
+
+    def write_message(self, data: bytes) -> None:
+        """Queue one binary message now (no await, like websockets' ``broadcast``)."""
+        if self.condemned or self.protocol.state is not State.OPEN:
+            return
+        if len(data) > self.allowance:
+            self.allowance = len(data)
+        self.protocol.send_binary(data)
+        self.send_data()
+        self.check_write_buffer()
+
+    def check_write_buffer(self) -> None:
+        transport = self.transport
+        if transport is not None and (transport.get_write_buffer_size()
+                                      > MAX_WRITE_BUFFER + self.allowance):
+            self.abort()
+
+    def condemn(self, code: int, reason: str, last: bytes | None = None) -> None:
+        """Close: ``last`` (an ERROR) and the close frame go out, then nothing more is read or
+        answered; the transport is aborted if the peer has not closed in ``CLOSE_TIMEOUT_S``."""
+        if self.condemned:
+            return
+        if last is not None:
+            self.write_message(last)
+        self.condemned = True
+        if self.protocol.state is State.OPEN:
+            with contextlib.suppress(Exception):
+                self.protocol.send_close(code, reason)
+                self.send_data()
+        self.recv_messages.close()
+        self._abort_timer = self.loop.call_later(CLOSE_TIMEOUT_S, self.abort)
+
+    def abort(self) -> None:
+        """Drop the connection now, and whatever is queued for it."""
+        self.condemned = True
+        if self.transport is not None:
+            self.transport.abort()
+        self._release()                   # leave the room now, not at connection_lost

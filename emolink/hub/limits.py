@@ -8,6 +8,8 @@ POINT_RATE_HZ = 30.0      # sustained points per second a connection may send (3
 POINT_BURST = 30.0        # points it may send at once
 ABUSE_WINDOW_S = 10.0     # excess points are counted over windows this long ...
 ABUSE_LIMIT = 200         # ... and more than this many in one window closes the connection
+PING_RATE_HZ = 1.0        # pings per second a peer may send (websockets' keepalive: 1 per 20 s)
+PING_BURST = 5.0          # pings it may send at once; one more over the rate closes it
 
 
 @dataclass

@@ -14,37 +14,30 @@ from collections.abc import AsyncIterator
 from dataclasses import replace
 from urllib.parse import parse_qs, urlsplit
 
-from websockets.asyncio.server import Server, ServerConnection, broadcast, serve
+from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
-from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from ..errors import AuthError, LimitError, WireError
+from ..errors import AuthError, LimitError
 from ..model import EmotionModel
 from ..protocol import (
     MAX_CLIENT_MESSAGE_BYTES,
     CloseCode,
-    ConnState,
     ErrorCode,
     ErrorMsg,
     Hello,
-    Kick,
-    Point,
-    next_state,
-    parse_client,
 )
-from .auth import ROLE_HOST, Claims, admit, verify_token
+from .auth import Claims, admit, verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
     LISTEN_BACKLOG,
-    MAX_BAD_MESSAGES,
     HubConfig,
     HubStats,
     raise_open_file_limit,
 )
 from .connection import HubConnection
-from .limits import TokenBucket
 from .room import Room
+from .session import Session
 
 log = logging.getLogger("emolink.hub")
 
@@ -59,11 +52,13 @@ class Hub:
         self.epoch = secrets.randbits(32)
         self.rooms: dict[str, Room] = {}
         self.stats = HubStats()
+        self.by_token: dict[str, Session] = {}
         self.server: Server | None = None
 
     # -- connections -----------------------------------------------------------------------------
 
-    def _room(self, name: str) -> Room:
+    def room_for(self, name: str) -> Room:
+        """The room called ``name``, made if new (LimitError FULL over ``max_rooms``)."""
         room = self.rooms.get(name)
         if room is None:
             if len(self.rooms) >= self.config.max_rooms:
@@ -76,10 +71,24 @@ class Hub:
                 max_participants=self.config.max_participants)
         return room
 
-    def _refuse(self, ws: ServerConnection, exc: WireError) -> None:
-        self.stats.bad_messages += 1
-        with contextlib.suppress(Exception):
-            broadcast([ws], ErrorMsg(exc.code, str(exc)).serialize())
+    def release_room(self, room: Room) -> None:
+        """Forget ``room`` once nobody is in it."""
+        if room.empty and self.rooms.get(room.name) is room:
+            del self.rooms[room.name]
+
+    def claim_token(self, session: Session) -> None:
+        """One connection per token: a second one replaces the first, like a reconnection."""
+        assert session.token
+        old = self.by_token.get(session.token)
+        self.by_token[session.token] = session
+        if old is not None and old is not session:
+            log.info("token reused: replacing %s", old.who)
+            old.close(CloseCode.POLICY, "replaced",
+                      ErrorMsg(ErrorCode.AUTH, "replaced by a newer connection with this token"))
+
+    def release_token(self, session: Session) -> None:
+        if session.token and self.by_token.get(session.token) is session:
+            del self.by_token[session.token]
 
     def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
         """Before the upgrade: refuse over the connection cap (503) or with a bad token (401)."""
@@ -102,7 +111,7 @@ class Hub:
         reason = {401: "Unauthorized", 403: "Forbidden", 503: "Service Unavailable"}[status]
         return Response(status, reason, headers, body)
 
-    def _authorise(self, ws: ServerConnection, hello: Hello) -> tuple[Hello, Claims | None]:
+    def authorise(self, ws: ServerConnection, hello: Hello) -> tuple[Hello, Claims | None]:
         """On a private hub, the token decides the room, the name and the roles."""
         if not self.config.secret:
             return hello, None
@@ -112,130 +121,72 @@ class Hub:
         return replace(hello, name=claims.name, token=None), claims
 
     async def handler(self, ws: HubConnection) -> None:  # type: ignore[override]
-        """One connection's life: HELLO within the deadline, then points until it closes."""
-        state = ConnState.CONNECTED
+        """One connection's life; everything it does is in ``Session``."""
+        ws.ping_rate, ws.ping_burst = self.config.ping_rate, self.config.ping_burst
         sock = ws.transport.get_extra_info("socket")
         if sock is not None and self.config.socket_send_buffer:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.config.socket_send_buffer)
-        try:
-            data = await asyncio.wait_for(ws.recv(), self.config.join_deadline)
-        except (TimeoutError, ConnectionClosed):
-            await ws.close(CloseCode.POLICY, "no HELLO before the join deadline")
-            return
-        try:
-            msg = parse_client(data)  # type: ignore[arg-type]
-            state = next_state(state, msg)
-            assert isinstance(msg, Hello)
-            msg, claims = self._authorise(ws, msg)
-            room = self._room(msg.room)
-            greeting = room.join(ws, msg, time.monotonic())
-        except WireError as exc:
-            self._refuse(ws, exc)
-            code = (CloseCode.TRY_AGAIN if exc.code == ErrorCode.FULL else CloseCode.POLICY
-                    if isinstance(exc, AuthError) else CloseCode.PROTOCOL_ERROR)
-            await ws.close(code, "refused")
-            return
-        host = claims is None or bool(claims.roles & ROLE_HOST)   # open hubs trust everyone
-        bucket = TokenBucket(self.config.point_rate, self.config.point_burst,
-                             limit=self.config.abuse_limit)
-        for frame in greeting:
-            await ws.send(frame)
-        participant = room.by_key.get(ws)
-        who = f"room={room.name!r} id={participant.pid if participant else 0} name={msg.name!r}"
-        log.info("join %s roles=%d", who, msg.roles)
-        bad = 0
-        closing: asyncio.Future[tuple[int, str]] = asyncio.get_running_loop().create_future()
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF,
+                                self.config.socket_send_buffer)
+        await Session(self, ws).run()
 
-        def close_soon(code: int, reason: str) -> None:
-            if not closing.done():
-                ws.on_message = None
-                closing.set_result((code, reason))
+    def kick(self, room: Room, pid: int) -> None:
+        """A host removes a participant: ERROR AUTH, then its connection is closed with 1008."""
+        target = room.kick(pid)
+        assert isinstance(target, HubConnection)
+        log.info("kick room=%r id=%d", room.name, pid)
+        if target.sink is not None:
+            target.sink.close(CloseCode.POLICY, "removed by the host",
+                              ErrorMsg(ErrorCode.AUTH, "removed by the host"))
 
-        def on_message(data: bytes | str) -> None:
-            nonlocal bad, state
-            try:
-                m = parse_client(data, room.dims)  # type: ignore[arg-type]
-                state = next_state(state, m)
-                now = time.monotonic()
-                if isinstance(m, Point):
-                    if not bucket.take(now) and bucket.abusive:
-                        self._refuse(ws, LimitError("too many points", ErrorCode.RATE))
-                        close_soon(CloseCode.POLICY, "sustained point flood")
-                        return
-                    changed = room.point(ws, m.q, now)
-                    self.stats.points_in += 1
-                    if changed and self.config.forward_each:
-                        self._forward(room)
-                elif isinstance(m, Kick):
-                    self._kick(room, m, host)
-            except WireError as exc:
-                bad += 1
-                self._refuse(ws, exc)
-                if bad > MAX_BAD_MESSAGES:
-                    close_soon(CloseCode.POLICY, "too many invalid messages")
-
-        async def queued() -> None:
-            async for data in ws:       # what the fast path left to websockets' queue
-                on_message(data)
-
-        ws.on_message = on_message
-        reader = asyncio.ensure_future(queued())
-        try:
-            await asyncio.wait([reader, closing],  # type: ignore[type-var]
-                               return_when=asyncio.FIRST_COMPLETED)
-            if closing.done():
-                await ws.close(*closing.result())
-        except ConnectionClosed:
-            pass
-        finally:
-            ws.on_message = None
-            reader.cancel()
-            room.leave(ws)
-            if room.empty and self.rooms.get(room.name) is room:
-                del self.rooms[room.name]
-            log.info("leave %s", who)
-
-    def _kick(self, room: Room, kick: Kick, host: bool) -> None:
-        """A host removes a participant: its connection is closed with 1008."""
-        if not host:
-            raise AuthError("only a host may remove participants", ErrorCode.AUTH)
-        target = room.kick(kick.participant_id)
-        assert isinstance(target, ServerConnection)
-        log.info("kick room=%r id=%d", room.name, kick.participant_id)
-        asyncio.ensure_future(target.close(CloseCode.POLICY, "removed by the host"))
-
-    def _forward(self, room: Room) -> None:
+    def forward(self, room: Room) -> None:
         """Per-update forwarding (benchmark mode): this point to every viewer now."""
         data = room.encode(room.delta)
         room.delta.points.clear()
         viewers = [k for k in room.viewers if not self._blocked(k)]
-        broadcast(viewers, data)  # type: ignore[arg-type]
-        self.stats.frames_out += len(viewers)
-        self.stats.bytes_out += len(data) * len(viewers)
+        self._send(viewers, data)
 
     # -- ticks -----------------------------------------------------------------------------------
 
+    def _send(self, recipients: list[object], data: bytes) -> None:
+        for conn in recipients:
+            assert isinstance(conn, HubConnection)
+            conn.write_message(data)
+        self.stats.frames_out += len(recipients)
+        self.stats.bytes_out += len(data) * len(recipients)
+
     def _blocked(self, ws: object) -> bool:
-        assert isinstance(ws, ServerConnection)
+        assert isinstance(ws, HubConnection)
         transport = ws.transport
         return transport is None or (transport.get_write_buffer_size()
                                      > self.config.write_buffer_limit)
 
     def tick_once(self, now: float) -> None:
-        """Send every room's frames for this tick; close viewers stuck too long."""
+        """Send every room's frames for this tick; close viewers stuck too long.
+
+        A room whose tick fails is logged with its traceback and skipped: one bad room never
+        stops the others."""
         for room in list(self.rooms.values()):
-            out = room.tick(now, self._blocked)
-            for data, recipients in out.sends:
-                broadcast(recipients, data)  # type: ignore[arg-type]
-                self.stats.frames_out += len(recipients)
-                self.stats.bytes_out += len(data) * len(recipients)
-            for ws in out.close:
-                assert isinstance(ws, ServerConnection)
-                log.warning("closing stuck viewer in room=%r (write buffer %d bytes)",
-                            room.name, ws.transport.get_write_buffer_size())
-                self.stats.closed_slow += 1
-                room.leave(ws)
-                ws.transport.abort()   # its buffer is the problem: drop it, not flush it
+            try:
+                self._tick_room(room, now)
+            except Exception:
+                self.stats.tick_errors += 1
+                log.exception("tick failed in room=%r", room.name)
+
+    def _tick_room(self, room: Room, now: float) -> None:
+        out = room.tick(now, self._blocked)
+        for data, recipients in out.sends:
+            self._send(recipients, data)
+        for conn in out.close:
+            assert isinstance(conn, HubConnection)
+            log.warning("closing stuck viewer in room=%r (write buffer %d bytes)",
+                        room.name, conn.transport.get_write_buffer_size())
+            self.stats.closed_slow += 1
+            room.leave(conn)
+            if conn.sink is not None:
+                conn.sink.abort()
+            else:
+                conn.abort()   # its buffer is the problem: drop it, not flush it
 
     async def _ticker(self) -> None:
         period = 1.0 / self.config.tick_hz
@@ -246,7 +197,10 @@ class Hub:
             now = time.monotonic()
             if now - next_at > period:      # fell behind: skip ticks rather than burst
                 next_at = now
-            self.tick_once(now)
+            try:
+                self.tick_once(now)
+            except Exception:               # never let the ticker die: every room would freeze
+                log.exception("tick failed")
 
     async def _stats_logger(self) -> None:
         self.stats.rate(time.monotonic())

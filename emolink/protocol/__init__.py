@@ -1,0 +1,58 @@
+"""The emolink wire protocol, version 1: a pure codec (no I/O). protocol.md is its spec.
+
+Every websocket message is one unfragmented binary frame holding one msgpack value:
+
+* a client's POINT is a bare msgpack ``bin`` of ``dims`` bytes (quantised coordinates);
+* every other message is a msgpack array whose first element is the message type.
+
+``constants`` holds the limits and codes, ``fields`` the field rules, ``messages`` the frozen
+message classes (which validate themselves), ``codec`` the two parsers and the state table.
+"""
+
+from .codec import TRANSITIONS, ConnState, next_state, parse_client, parse_hub
+from .constants import (
+    FLAG_FULL,
+    MAX_CLIENT_MESSAGE_BYTES,
+    MAX_HUB_MESSAGE_BYTES,
+    MAX_ID,
+    MAX_MODEL_ID_BYTES,
+    MAX_NAME_BYTES,
+    MAX_ROOM_BYTES,
+    MAX_TEXT_BYTES,
+    MAX_TOKEN_BYTES,
+    PROTOCOL_VERSION,
+    Q_MAX,
+    ROLE_SEND,
+    ROLE_VIEW,
+    ROLES_ALL,
+    CloseCode,
+    ErrorCode,
+    MsgType,
+    dequantise,
+    quantise,
+    record_dtype,
+    ws_frame_overhead,
+)
+from .fields import check_text
+from .messages import (
+    ClientMessage,
+    ErrorMsg,
+    Frame,
+    Hello,
+    HubMessage,
+    Kick,
+    ModelMsg,
+    Point,
+    Status,
+    Welcome,
+)
+
+__all__ = [
+    "FLAG_FULL", "MAX_CLIENT_MESSAGE_BYTES", "MAX_HUB_MESSAGE_BYTES", "MAX_ID",
+    "MAX_MODEL_ID_BYTES", "MAX_NAME_BYTES", "MAX_ROOM_BYTES", "MAX_TEXT_BYTES",
+    "MAX_TOKEN_BYTES", "PROTOCOL_VERSION", "Q_MAX", "ROLES_ALL", "ROLE_SEND", "ROLE_VIEW",
+    "TRANSITIONS", "ClientMessage", "CloseCode", "ConnState", "ErrorCode", "ErrorMsg", "Frame",
+    "Hello", "HubMessage", "Kick", "ModelMsg", "MsgType", "Point", "Status", "Welcome",
+    "check_text", "dequantise", "next_state", "parse_client", "parse_hub", "quantise",
+    "record_dtype", "ws_frame_overhead",
+]

@@ -1,0 +1,227 @@
+"""The messages: small frozen dataclasses that validate themselves when built (h11's events).
+
+A value that could not be sent cannot be built: every constructor checks its fields with the
+rules in ``fields`` and raises ``ProtocolError`` (BAD_FIELD), so ``dataclasses.replace`` or the
+hub's own code can never produce a message the codec would refuse. ``serialize`` is the only
+way to bytes, and ``_pack`` the only msgpack call on that side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ProtocolError
+from .constants import (
+    FLAG_FULL,
+    MAX_ID,
+    MAX_MODEL_ID_BYTES,
+    MAX_NAME_BYTES,
+    MAX_ROOM_BYTES,
+    MAX_TEXT_BYTES,
+    MAX_TOKEN_BYTES,
+    PROTOCOL_VERSION,
+    ROLES_ALL,
+    ErrorCode,
+    MsgType,
+    quantise,
+    record_dtype,
+)
+from .fields import (
+    check_bin,
+    check_ids,
+    check_int,
+    check_num,
+    check_opt_text,
+    check_q,
+    check_text,
+)
+
+MAX_ERROR_TEXT_BYTES = 1000         # what a client accepts in an ERROR
+
+
+def _pack(value: Any) -> bytes:
+    return msgpack.packb(value, use_bin_type=True)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class Hello:
+    """Client -> hub, first message: join ``room`` as ``name`` with ``roles``."""
+
+    room: str
+    name: str
+    roles: int
+    model_id: str | None = None      # the model the client already runs
+    token: str | None = None
+    version: int = PROTOCOL_VERSION
+
+    def __post_init__(self) -> None:
+        check_int(self.version, "version", 0, 255)
+        if self.version != PROTOCOL_VERSION:
+            raise ProtocolError(f"protocol version {self.version} not supported",
+                                ErrorCode.VERSION)
+        check_text(self.room, "room", MAX_ROOM_BYTES)
+        check_text(self.name, "name", MAX_NAME_BYTES)
+        check_int(self.roles, "roles", 1, ROLES_ALL)
+        check_opt_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
+        check_opt_text(self.token, "token", MAX_TOKEN_BYTES)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.HELLO, self.version, self.room, self.name, self.roles,
+                      self.model_id, self.token])
+
+
+@dataclass(frozen=True)
+class Kick:
+    """Client (host role) -> hub: remove participant ``participant_id`` from the room."""
+
+    participant_id: int
+
+    def __post_init__(self) -> None:
+        check_int(self.participant_id, "participant id", 1, MAX_ID)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.KICK, self.participant_id])
+
+
+@dataclass(frozen=True)
+class Point:
+    """Client -> hub: the sender's latest point, ``q`` = 2 or 3 quantised bytes (0..254)."""
+
+    q: bytes
+
+    def __post_init__(self) -> None:
+        check_q(self.q)
+
+    def serialize(self) -> bytes:
+        return _pack(self.q)
+
+    @classmethod
+    def of(cls, *coords: float) -> Point:
+        return cls(quantise(coords))
+
+
+@dataclass(frozen=True)
+class Welcome:
+    """Hub -> client, answer to HELLO."""
+
+    epoch: int               # random per hub start (u32)
+    participant_id: int      # 0 for a connection without the send role
+    model_id: str
+    dims: int
+    tick_hz: float
+    stale_after: float       # seconds of silence before a participant is marked stale
+    version: int = PROTOCOL_VERSION
+
+    def __post_init__(self) -> None:
+        check_int(self.version, "version", 0, 255)
+        if self.version != PROTOCOL_VERSION:
+            raise ProtocolError(f"protocol version {self.version} not supported",
+                                ErrorCode.VERSION)
+        check_int(self.epoch, "epoch", 0, 2**32 - 1)
+        check_int(self.participant_id, "participant id", 0, MAX_ID)
+        check_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
+        check_int(self.dims, "dims", 2, 3)
+        check_num(self.tick_hz, "tick_hz", 0.1, 1000.0)
+        check_num(self.stale_after, "stale_after", 0.0, 86400.0)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.WELCOME, self.version, self.epoch, self.participant_id,
+                      self.model_id, self.dims, self.tick_hz, self.stale_after])
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """Hub -> viewer, once per tick with what changed (or a full snapshot).
+
+    ``points`` holds records of ``record_dtype(dims)``; apply in order: joins, points, stale,
+    leaves. A point also clears its participant's stale mark.
+    """
+
+    tick: int
+    flags: int
+    points: bytes
+    joins: tuple[tuple[int, str], ...] = ()
+    leaves: tuple[int, ...] = ()
+    stale: tuple[int, ...] = ()
+    watchers: int = 0
+
+    def __post_init__(self) -> None:
+        check_int(self.tick, "tick", 0, 2**63 - 1)
+        check_int(self.flags, "flags", 0, 255)
+        check_bin(self.points, "FRAME points")
+        for pid, name in self.joins:
+            check_int(pid, "join id", 1, MAX_ID)
+            check_text(name, "name", MAX_NAME_BYTES)
+        check_ids(self.leaves, "leave")
+        check_ids(self.stale, "stale")
+        check_int(self.watchers, "watchers", 0, 2**31 - 1)
+
+    @property
+    def full(self) -> bool:
+        return bool(self.flags & FLAG_FULL)
+
+    def records(self, dims: int) -> NDArray[Any]:
+        return np.frombuffer(self.points, dtype=record_dtype(dims))
+
+    def serialize(self) -> bytes:
+        joins: list[Any] = []
+        for pid, name in self.joins:
+            joins += (pid, name)
+        return _pack([MsgType.FRAME, self.tick, self.flags, self.points, joins,
+                      list(self.leaves), list(self.stale), self.watchers])
+
+
+@dataclass(frozen=True)
+class ModelMsg:
+    """Hub -> viewer whose HELLO named another model: the room's weights file."""
+
+    model_id: str
+    weights: bytes
+
+    def __post_init__(self) -> None:
+        check_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
+        check_bin(self.weights, "MODEL weights")
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.MODEL, self.model_id, self.weights])
+
+
+@dataclass(frozen=True)
+class Status:
+    """Hub -> send-only connection, when the room's counts change."""
+
+    watchers: int
+    participants: int
+
+    def __post_init__(self) -> None:
+        check_int(self.watchers, "watchers", 0, 2**31 - 1)
+        check_int(self.participants, "participants", 0, 2**31 - 1)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.STATUS, self.watchers, self.participants])
+
+
+@dataclass(frozen=True)
+class ErrorMsg:
+    """Hub -> client: a message was refused (``code`` from ErrorCode). The hub sends at most
+    ``MAX_TEXT_BYTES`` of ``text``, cut at a character boundary."""
+
+    code: int
+    text: str = field(default="")
+
+    def __post_init__(self) -> None:
+        check_int(self.code, "code", 0, 65535)
+        check_text(self.text, "text", MAX_ERROR_TEXT_BYTES, empty=True, controls=True)
+
+    def serialize(self) -> bytes:
+        text = self.text.encode()[:MAX_TEXT_BYTES].decode("utf-8", "ignore")
+        return _pack([MsgType.ERROR, self.code, text])
+
+
+ClientMessage = Hello | Point | Kick
+HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg
