@@ -33,6 +33,7 @@ from ..protocol import (
     next_state,
     parse_client,
 )
+from ..web import serve_static
 from .auth import ROLE_HOST, Claims, admit, verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
@@ -82,10 +83,14 @@ class Hub:
             broadcast([ws], ErrorMsg(exc.code, str(exc)).serialize())
 
     def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
-        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401)."""
+        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
+        answer a plain GET with the web app."""
         server = self.server
         if server is not None and len(server.connections) >= self.config.max_connections:
             return self._http(503, "hub full, try again later")
+        static = serve_static(request, self.model.data)    # a plain GET: the web app
+        if static is not None:
+            return static
         token = url_token(request.path)
         if self.config.secret and token is not None:
             try:

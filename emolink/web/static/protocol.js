@@ -1,0 +1,181 @@
+// The emolink wire protocol, version 1 (protocol.md), for the browser: message builders,
+// one parser for hub messages, quantisation, and the hub's refusals in words.
+import { decode, encode, MsgpackError } from "./msgpack.js";
+
+export const VERSION = 1;
+export const ROLE_SEND = 1;
+export const ROLE_VIEW = 2;
+export const FLAG_FULL = 1;
+export const Q_MAX = 254;
+export const MSG = { HELLO: 1, KICK: 2, WELCOME: 16, FRAME: 17, MODEL: 18, STATUS: 19, ERROR: 20 };
+export const ERROR = {
+  MALFORMED: 1, UNKNOWN_TYPE: 2, BAD_FIELD: 3, BAD_STATE: 4, VERSION: 5, TOO_LARGE: 6,
+  RATE: 7, AUTH: 8, FULL: 9, NOT_SENDER: 10, INTERNAL: 11,
+};
+
+export class ProtocolError extends Error {}
+
+// What each ERROR code means to the person looking at the page.
+const ERROR_WORDS = {
+  1: "the hub could not read a message from this page",
+  2: "the hub does not accept that kind of message",
+  3: "the hub refused a field (a room or name over 64 bytes, or with control characters?)",
+  4: "the hub did not expect that message now",
+  5: "this page speaks a protocol version the hub does not support",
+  6: "a message was too large for the hub",
+  7: "too many messages: slow down",
+  8: "not allowed: this hub is private and the link's token is missing, expired, " +
+     "or for another room or role",
+  9: "the hub or the room is full; trying again later",
+  10: "this connection may not send points",
+  11: "the hub failed; its log says why",
+};
+const CLOSE_WORDS = {
+  1000: "the connection was closed",
+  1001: "the hub is shutting down",
+  1002: "the hub refused the join",
+  1006: "cannot reach the hub (offline, or refused at the handshake)",
+  1008: "the hub closed the connection (refused, or removed by the host)",
+  1009: "a message was too large for the hub",
+  1011: "the hub failed",
+  1013: "the hub or the room is full",
+};
+
+export function errorWords(code, text) {
+  const words = ERROR_WORDS[code] || `error ${code}`;
+  return text ? `${words} (${text})` : words;
+}
+
+export function closeWords(code) {
+  return CLOSE_WORDS[code] || `the connection closed (code ${code})`;
+}
+
+// Refusals that retrying cannot fix: the page stops reconnecting and says why.
+export function isFinalRefusal(code) {
+  return code === ERROR.AUTH || code === ERROR.VERSION || code === ERROR.BAD_FIELD;
+}
+
+// Round half to even, as numpy's rint and Python's round do.
+export function roundHalfEven(x) {
+  const f = Math.floor(x);
+  const d = x - f;
+  if (d > 0.5) return f + 1;
+  if (d < 0.5) return f;
+  return f % 2 === 0 ? f : f + 1;
+}
+
+// A coordinate in [-1, 1] (clamped) -> its wire byte 0..254.
+export function quantise(v) {
+  if (!Number.isFinite(v)) throw new ProtocolError("coordinates must be finite");
+  return roundHalfEven((Math.min(1, Math.max(-1, v)) + 1) * 127);
+}
+
+export function dequantise(q) {
+  return q / 127 - 1;
+}
+
+export function hello({ room, name, roles, modelId = null, token = null }) {
+  return encode([MSG.HELLO, VERSION, room, name, roles, modelId, token]);
+}
+
+// POINT: a bare bin of the quantised coordinates, x first.
+export function point(coords) {
+  return encode(Uint8Array.from(coords, quantise));
+}
+
+export function pointQ(q) {
+  return encode(Uint8Array.from(q));
+}
+
+export function kick(participantId) {
+  return encode([MSG.KICK, participantId]);
+}
+
+const isInt = (v, lo, hi) => Number.isInteger(v) && v >= lo && v <= hi;
+const isNum = (v) => typeof v === "number" && Number.isFinite(v);
+
+function check(ok, what) {
+  if (!ok) throw new ProtocolError(`bad ${what}`);
+}
+
+function ids(list, what) {
+  check(Array.isArray(list) && list.every((i) => isInt(i, 1, 0xffff)), what);
+  return list;
+}
+
+// Bytes from the hub -> a message object; ProtocolError for anything protocol.md does not allow.
+// `dims` (from WELCOME) checks FRAME records.
+export function parseHub(data, dims = null) {
+  let v;
+  try {
+    v = decode(data);
+  } catch (e) {
+    if (e instanceof MsgpackError) throw new ProtocolError(`malformed: ${e.message}`);
+    throw e;
+  }
+  check(Array.isArray(v) && v.length > 0 && Number.isInteger(v[0]), "message");
+  const [type] = v;
+  const len = (n, what) => check(v.length === n, `${what} length`);
+  switch (type) {
+    case MSG.WELCOME: {
+      len(8, "WELCOME");
+      const [, version, epoch, participantId, modelId, d, tickHz, staleAfter] = v;
+      check(version === VERSION, "WELCOME version");
+      check(isInt(epoch, 0, 0xffffffff) && isInt(participantId, 0, 0xffff), "WELCOME ids");
+      check(typeof modelId === "string" && (d === 2 || d === 3), "WELCOME model");
+      check(isNum(tickHz) && isNum(staleAfter), "WELCOME timing");
+      return { type: "welcome", epoch, participantId, modelId, dims: d, tickHz, staleAfter };
+    }
+    case MSG.FRAME: {
+      len(8, "FRAME");
+      const [, tick, flags, points, joins, leaves, stale, watchers] = v;
+      check(isInt(tick, 0, Number.MAX_SAFE_INTEGER) && isInt(flags, 0, 255), "FRAME header");
+      check(points instanceof Uint8Array, "FRAME points");
+      if (dims !== null) {
+        const size = 2 + dims;
+        check(points.length % size === 0, "FRAME records");
+        for (let i = 0; i < points.length; i += size) {
+          for (let k = 2; k < size; k++) check(points[i + k] <= Q_MAX, "FRAME coordinate");
+        }
+      }
+      check(Array.isArray(joins) && joins.length % 2 === 0, "FRAME joins");
+      const pairs = [];
+      for (let i = 0; i < joins.length; i += 2) {
+        check(isInt(joins[i], 1, 0xffff) && typeof joins[i + 1] === "string", "FRAME join");
+        pairs.push([joins[i], joins[i + 1]]);
+      }
+      check(isInt(watchers, 0, 2 ** 31 - 1), "FRAME watchers");
+      return {
+        type: "frame", tick, flags, full: (flags & FLAG_FULL) !== 0, points, joins: pairs,
+        leaves: ids(leaves, "FRAME leaves"), stale: ids(stale, "FRAME stale"), watchers,
+      };
+    }
+    case MSG.MODEL: {
+      len(3, "MODEL");
+      check(typeof v[1] === "string" && v[2] instanceof Uint8Array, "MODEL fields");
+      return { type: "model", modelId: v[1], weights: v[2] };
+    }
+    case MSG.STATUS: {
+      len(3, "STATUS");
+      check(isInt(v[1], 0, 2 ** 31 - 1) && isInt(v[2], 0, 2 ** 31 - 1), "STATUS counts");
+      return { type: "status", watchers: v[1], participants: v[2] };
+    }
+    case MSG.ERROR: {
+      len(3, "ERROR");
+      check(isInt(v[1], 0, 65535) && typeof v[2] === "string", "ERROR fields");
+      return { type: "error", code: v[1], text: v[2] };
+    }
+    default:
+      throw new ProtocolError(`unknown message type ${type}`);
+  }
+}
+
+// FRAME points -> [[id, Uint8Array(dims)], ...]
+export function records(points, dims) {
+  const out = [];
+  const size = 2 + dims;
+  for (let i = 0; i + size <= points.length; i += size) {
+    out.push([(points[i] << 8) | points[i + 1], points.slice(i + 2, i + size)]);
+  }
+  return out;
+}

@@ -1,0 +1,135 @@
+// The class grid (/view?room=R[&token=T]): every participant as a face, re-flowing on joins,
+// leaves and resizes; names under the faces; stale faces (and all while disconnected) dimmed.
+import { HubClient, hubUrl, RoomTable, tokenClaims } from "./client.js";
+import { faceRecords, gridLayout } from "./geometry.js";
+import { EmotionModel } from "./model.js";
+import { ROLE_VIEW } from "./protocol.js";
+import { makeRenderer } from "./renderer.js";
+import { Smoother } from "./smoothing.js";
+
+export const STALE_BRIGHTNESS = 0.4;
+export const MIN_LABEL_RADIUS_PX = 14;
+export const LABEL_PX = 18;
+
+const params = new URLSearchParams(window.location.search);
+const token = params.get("token");
+const claims = token ? tokenClaims(token) : null;
+const room = params.get("room") || (claims && claims.room) || "";
+const statusEl = document.getElementById("status");
+const labelsCanvas = document.getElementById("labels");
+const renderer = makeRenderer(document.getElementById("faces"), params.get("render") === "2d");
+const facesCanvas = renderer.canvas;
+const labels = labelsCanvas.getContext("2d");
+
+const view = {
+  room, renderer: renderer.kind, modelId: null, faces: 0, frames: 0, hubFrames: 0,
+  layoutKey: "", state: "connecting", reason: "",
+};
+window.emolinkView = view;
+
+let table = new RoomTable(2);
+let smoother = new Smoother(2);
+let model = null;
+let layout = new Float32Array(0);
+let records = new Float32Array(0);
+let labelKey = "";
+let last = performance.now();
+let client = null;
+
+function status() {
+  const s = client ? client.state : "no room";
+  const words = { connecting: "connecting...", connected: "connected", waiting: "reconnecting",
+    refused: "refused", closed: "closed" }[s] || s;
+  const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
+  statusEl.textContent = `${room || "(no room)"}  |  ${words}${why}  |  ` +
+    `${table.people.size} participants  |  ${table.watchers} watching`;
+  statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
+  view.state = s;
+  view.reason = client ? client.reason : "";
+}
+
+function onMessage(msg) {
+  if (msg.type === "welcome") {
+    if (msg.dims !== table.dims) {
+      table = new RoomTable(msg.dims);
+      smoother = new Smoother(msg.dims);
+    }
+  } else if (msg.type === "model") {
+    try {
+      model = new EmotionModel(msg.weights, msg.modelId);
+      view.modelId = model.id;
+      client.modelId = model.id;      // a reconnect names it, so the hub need not resend it
+    } catch (e) {
+      client.reason = `the hub's model is unusable (${e.message})`;
+    }
+  } else if (msg.type === "frame") {
+    table.apply(msg);
+    view.hubFrames += 1;
+  }
+  status();
+}
+
+if (room) {
+  client = new HubClient({ url: hubUrl(), room, name: "web viewer", roles: ROLE_VIEW, token,
+    onMessage, onState: status });
+  client.start();
+}
+
+function fit() {
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.max(1, Math.round(facesCanvas.clientWidth * dpr));
+  const h = Math.max(1, Math.round(facesCanvas.clientHeight * dpr));
+  for (const c of [facesCanvas, labelsCanvas]) {
+    if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
+  }
+  return [w, h, dpr];
+}
+
+function drawLabels(names, stale, w, h, dpr, labelPx) {
+  labels.clearRect(0, 0, w, h);
+  if (!labelPx) return;
+  const size = Math.min(14 * dpr, Math.max(8 * dpr, layout[2] * 0.22));
+  labels.font = `${size}px system-ui, sans-serif`;
+  labels.textAlign = "center";
+  labels.textBaseline = "top";
+  names.forEach((name, i) => {
+    labels.fillStyle = stale[i] ? "rgba(230,230,235,0.43)" : "rgb(230,230,235)";
+    labels.fillText(name, layout[i * 3], h - layout[i * 3 + 1] + layout[i * 3 + 2] + 4 * dpr);
+  });
+}
+
+function frame(now) {
+  const dt = Math.min((now - last) / 1000, 1);
+  last = now;
+  const [w, h, dpr] = fit();
+  const { ids, names, stale, points } = table.rows();
+  const n = ids.length;
+  const key = `${table.version}:${w}x${h}:${n}`;
+  let labelPx = 0;
+  if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) labelPx = LABEL_PX * dpr;
+  if (key !== view.layoutKey) {
+    view.layoutKey = key;
+    layout = gridLayout(n, w, h, labelPx);
+    records = new Float32Array(n * 16);
+  }
+  const connected = client !== null && client.state === "connected";
+  const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
+  if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
+  const shown = smoother.update(ids, points, dt);
+  if (model && n && model.dims === table.dims) {
+    const faces = model.physical(shown, n);
+    const dim = stale.map((s) => (s || !connected ? STALE_BRIGHTNESS : 1));
+    faceRecords(faces, layout, dim, n, records);
+    renderer.draw(records, n, w, h);
+    view.faces = n;
+  } else {
+    renderer.clear(w, h);
+    view.faces = 0;
+  }
+  view.frames += 1;
+  requestAnimationFrame(frame);
+}
+
+status();
+if (!room) statusEl.textContent = "no room: open /view?room=NAME";
+requestAnimationFrame(frame);
