@@ -30,6 +30,14 @@ NAMES = ("Aiko", "Ben", "Chloé", "Dmitri", "Emeka", "Fatima", "Gabriel", "Hana"
          "Uma", "Viktor", "Wen", "Yusuf", "Zoe")
 
 
+def print_web_links(url: str) -> None:
+    """Where a browser joins this demo's room: the emotion map and the class grid."""
+    from .web.links import grid_url, map_url
+
+    print(f"in a browser: the map {map_url(url, ROOM, 'guest')}\n"
+          f"              the grid {grid_url(url, ROOM)}", flush=True)
+
+
 def participant_name(i: int) -> str:
     return NAMES[i] if i < len(NAMES) else f"guest {i + 1}"
 
@@ -98,6 +106,7 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
     out.mkdir(parents=True, exist_ok=True)
     room = DemoRoom(n)
     url = room.start()
+    print_web_links(url)
     window = offscreen_window(*size)
     from .face.renderer import read_pixels
     from .receiver.viewer import GridView, NetworkThread, RateMeter, save_gif
@@ -171,6 +180,7 @@ def run_window_demo(n: int) -> None:
 
     room = DemoRoom(n)
     url = room.start()
+    print_web_links(url)
     grid, net = open_grid_window(url, ROOM)
     me = Sender(url, ROOM, "you")
     room.loop.call(me.start)

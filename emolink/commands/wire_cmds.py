@@ -31,6 +31,7 @@ from ..hub.room import MAX_PARTICIPANTS
 from ..hub.server import Hub
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
+from ..web.links import DEFAULT_HUB_URL, join_url
 from .model_cmds import load_model
 
 
@@ -95,6 +96,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
                    help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
     p.add_argument("--secret", default=None, help=f"the hub's secret (or set {SECRET_ENV})")
+    p.add_argument("--link", action="store_true",
+                   help="print a browser link with the token (the map for a sender, the grid "
+                        "for a viewer or host) instead of the bare token")
+    p.add_argument("--hub-url", default=DEFAULT_HUB_URL,
+                   help=f"the hub's address for --link (default {DEFAULT_HUB_URL})")
     p.set_defaults(run=run_token)
 
     p = sub.add_parser("simulate", help="senders and receivers on loopback, with a report")
@@ -124,7 +130,15 @@ def run_token(args: argparse.Namespace) -> int:
     if not secret:
         print(f"emolink token: error: give --secret or set {SECRET_ENV}", file=sys.stderr)
         return 2
-    print(mint_token(secret, args.room, args.name, args.role, args.ttl))
+    token = mint_token(secret, args.room, args.name, args.role, args.ttl)
+    if args.link:
+        try:
+            print(join_url(args.hub_url, args.room, args.name, args.role, token))
+        except ValueError as exc:
+            print(f"emolink token: error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    print(token)
     return 0
 
 
