@@ -102,7 +102,10 @@ def file_for(target: str) -> str | None:
     """The web folder file a request target names, or None. Query strings are ignored."""
     if len(target) > MAX_TARGET_CHARS or not target.startswith("/"):
         return None
-    path = unquote(urlsplit(target).path, errors="strict")
+    try:
+        path = unquote(urlsplit(target).path, errors="strict")
+    except (ValueError, UnicodeDecodeError):    # bad %-escapes or a malformed target
+        return None
     if path in ROUTES:
         return ROUTES[path]
     if path.startswith(ASSET_PREFIX):
@@ -119,12 +122,9 @@ def respond(target: str, if_none_match: str | None = None,
     ``model`` is the hub's weights file, served at ``/model``; ``if_none_match`` the request's
     ``If-None-Match`` header.
     """
-    try:
-        if model is not None and urlsplit(target).path == MODEL_PATH:
-            return _ok(model, MODEL_TYPE, if_none_match)
-        name = file_for(target)
-    except (ValueError, UnicodeDecodeError):
-        return not_found()
+    if model is not None and target.split("?", 1)[0] == MODEL_PATH:
+        return _ok(model, MODEL_TYPE, if_none_match)
+    name = file_for(target)
     if name is None:
         return not_found()
     return _ok(SITE[name], CONTENT_TYPES[name.rsplit(".", 1)[1]], if_none_match)

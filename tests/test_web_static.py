@@ -1,0 +1,259 @@
+"""The web client's static side: the pure path -> response module, the hub serving it over
+real HTTP on 127.0.0.1, join links, and the JS codec run in node on protocol.md's examples."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import socket
+import subprocess
+import sys
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from emolink.model import EmotionModel
+from emolink.model.params import FACE_PARAMS
+from emolink.web import respond
+from emolink.web.links import base_url, grid_url, join_url, map_url
+from emolink.web.static import CSP, SITE, etag, file_for
+
+from .helpers import running_hub
+from .test_protocol_spec import spec_examples
+
+STATIC = Path(resources.files("emolink.web").joinpath("static"))  # type: ignore[arg-type]
+ROOT = Path(__file__).resolve().parent.parent
+TRAVERSALS = [
+    "/app/../static.py", "/app/..%2fstatic.py", "/app/%2e%2e/static.py", "/app/../../pyproject.toml",
+    "/../pyproject.toml", "/app//etc/passwd", "/app/%2Fetc%2Fpasswd", "/app/..\\static.py",
+    "/app/index.html%00.js", "/app/.hidden.js", "/app/static.py", "/app/__init__.py",
+    "//etc/passwd", "/etc/passwd", "/view/../../pyproject.toml", "/app/", "/app",
+    "/index.html", "/app/map.js/", "/app/MAP.JS", "/app/%ff.js", "/model/../pyproject.toml",
+    "/app/" + "a" * 5000 + ".js",
+]
+
+
+def test_routes_content_types_and_security_headers() -> None:
+    for target, ctype, name in (("/", "text/html", "index.html"),
+                                ("/?room=r&name=n&token=x.y.z", "text/html", "index.html"),
+                                ("/view?room=r", "text/html", "view.html"),
+                                ("/app/map.js", "text/javascript", "map.js"),
+                                ("/app/style.css", "text/css", "style.css")):
+        r = respond(target)
+        assert r.status == 200, target
+        assert (r.header("Content-Type") or "").startswith(ctype), target
+        assert r.body == (STATIC / name).read_bytes()
+        assert r.header("Content-Length") == str(len(r.body))
+        assert r.header("Content-Security-Policy") == CSP
+        assert r.header("X-Content-Type-Options") == "nosniff"
+        assert r.header("Referrer-Policy") == "no-referrer"       # the token is in the URL
+        assert r.header("Cache-Control") == "no-cache" and r.header("ETag") == etag(r.body)
+    assert "script-src 'self'" in CSP and "unsafe-inline" not in CSP and "default-src 'none'" in CSP
+
+
+def test_etag_revalidation_gives_304() -> None:
+    tag = respond("/app/client.js").header("ETag")
+    r = respond("/app/client.js", if_none_match=f'"nope", {tag}')
+    assert r.status == 304 and r.body == b"" and r.header("ETag") == tag
+    assert respond("/app/client.js", if_none_match='"other"').status == 200
+
+
+def test_model_route_serves_the_hubs_weights_only_when_given() -> None:
+    model = EmotionModel.builtin()
+    r = respond("/model", model=model.data)
+    assert r.status == 200 and r.body == model.data
+    assert r.header("Content-Type") == "application/octet-stream"
+    assert respond("/model").status == 404
+
+
+@pytest.mark.parametrize("target", TRAVERSALS)
+def test_path_traversal_and_unknown_paths_get_404(target: str) -> None:
+    r = respond(target)
+    assert r.status == 404 and r.body == b"not found\n", target
+    assert r.header("Cache-Control") == "no-store"
+    assert file_for(target) is None
+
+
+def test_only_files_of_the_web_folder_are_servable() -> None:
+    names = {p.name for p in STATIC.iterdir() if p.is_file()}
+    assert set(SITE) <= names
+    assert {"index.html", "view.html", "map.js", "view.js", "msgpack.js", "style.css"} <= set(SITE)
+    assert not any(n.endswith(".py") for n in SITE)
+
+
+def test_pages_load_nothing_from_elsewhere_and_no_inline_script() -> None:
+    for name in ("index.html", "view.html"):
+        html = (STATIC / name).read_text()
+        for ref in re.findall(r'(?:src|href)="([^"]*)"', html):
+            assert ref.startswith("/app/") or ref.startswith("data:"), (name, ref)
+        assert re.search(r"<script(?![^>]*\bsrc=)", html) is None      # CSP forbids inline
+        assert "style=" not in html
+    for name in SITE:
+        text = SITE[name].decode()
+        assert "http://" not in text, name
+        assert "https://" not in text
+
+
+def _http(port: int, target: str, extra: str = "") -> tuple[int, dict[str, str], bytes]:
+    """One raw GET (no client-side path normalisation), bounded by a 5 s timeout."""
+    with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1\r\n{extra}\r\n".encode())
+        data = b""
+        for _ in range(10000):
+            chunk = s.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    lines = head.decode().split("\r\n")
+    headers = {k.lower(): v.strip() for k, _, v in (ln.partition(":") for ln in lines[1:])}
+    return int(lines[0].split()[1]), headers, body
+
+
+def test_the_hub_serves_the_app_over_http_and_refuses_traversal() -> None:
+    async def main() -> None:
+        async with running_hub() as hub:
+            port = hub.port
+            loop = asyncio.get_running_loop()
+
+            def get(target: str, extra: str = "") -> tuple[int, dict[str, str], bytes]:
+                return _http(port, target, extra)
+
+            status, headers, body = await loop.run_in_executor(None, get, "/view?room=a")
+            assert status == 200 and body == (STATIC / "view.html").read_bytes()
+            assert headers["content-type"] == "text/html; charset=utf-8"
+            assert headers["content-security-policy"] == CSP
+            status, headers, body = await loop.run_in_executor(None, get, "/app/msgpack.js")
+            assert status == 200 and headers["content-type"].startswith("text/javascript")
+            status, _, body = await loop.run_in_executor(None, get, "/model")
+            assert status == 200 and body == hub.model.data
+            tag = headers["etag"]
+            status, _, body = await loop.run_in_executor(
+                None, get, "/app/msgpack.js", f"If-None-Match: {tag}\r\n")
+            assert status == 304 and body == b""
+            for target in TRAVERSALS[:12]:
+                status, _, body = await loop.run_in_executor(None, get, target)
+                assert status == 404 and b"import" not in body, target
+    asyncio.run(asyncio.wait_for(main(), 30))
+
+
+def test_teaching_faces_in_js_equal_the_toml_files() -> None:
+    text = (STATIC / "teach.js").read_text()
+    for name in ("paper", "ekman3d"):
+        t = tomllib.loads(resources.files("emolink.model").joinpath(f"data/{name}.toml")
+                          .read_text())
+        faces = ", ".join(f'[{json.dumps(f["label"])}, {json.dumps(f["at"])}]' for f in t["face"])
+        assert f"name: {json.dumps(name)}, axes: {json.dumps(t['axes'])}" in text
+        assert f"faces: [{faces}]" in text
+
+
+def node(script: str) -> str:
+    r = subprocess.run(["node", "--input-type=module", "-e", script], capture_output=True,
+                       text=True, timeout=30, cwd=STATIC)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout
+
+
+def test_js_face_ranges_equal_the_python_ones() -> None:
+    out = json.loads(node("import { FACE_PARAMS } from './model.js';"
+                          "console.log(JSON.stringify(FACE_PARAMS));"))
+    assert out == [[p.name, p.lo, p.hi] for p in FACE_PARAMS]
+
+
+# What each protocol.md example decodes to, as JSON (bytes as {"bin": hex}).
+DECODED = {
+    "point_2d": {"bin": "fe7f"},
+    "point_3d": {"bin": "00be7f"},
+    "hello": [1, 1, "class-7b", "Aiko", 3, "eacbe0519070", None],
+    "kick": [2, 5],
+    "welcome": [16, 1, 0x1234ABCD, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0}],
+    "frame": [17, 42, 0, {"bin": "0005fe7f0009007f"}, [9, "Ben"], [3], [], 2],
+    "snapshot": [17, 1, 1, {"bin": "0005fe7f"}, [5, "Aiko"], [], [5], 1],
+    "model": [18, "eacbe0519070", {"bin": b"EMOW...".hex()}],
+    "status": [19, 2, 31],
+    "error": [20, 10, "this connection has no send role"],
+}
+
+NODE_CODEC = """
+import { decode, encode, Float64 } from './msgpack.js';
+import { parseHub, hello, point, kick } from './protocol.js';
+const vectors = JSON.parse(process.argv[1]);
+const hex = (b) => Buffer.from(b).toString('hex');
+const toJson = (v) => v instanceof Uint8Array ? { bin: hex(v) }
+  : Array.isArray(v) ? v.map(toJson) : (typeof v === 'number' && !Number.isInteger(v))
+  ? { f64: v } : v;
+const fromJson = (v) => v === null ? null : Array.isArray(v) ? v.map(fromJson)
+  : typeof v === 'object' ? ('bin' in v ? Uint8Array.from(Buffer.from(v.bin, 'hex'))
+  : new Float64(v.f64)) : v;
+const out = {};
+for (const [name, [h, want]] of Object.entries(vectors)) {
+  const bytes = Uint8Array.from(Buffer.from(h, 'hex'));
+  let got = toJson(decode(bytes));
+  // 20.0 decodes to a whole number; say it was a float64 as the bytes do
+  if (name === 'welcome') got = got.map((x, i) => (i >= 6 ? { f64: x } : x));
+  out[name] = { decoded: got, encoded: hex(encode(fromJson(want))) };
+  if (Array.isArray(want) && want[0] >= 16) out[name].parsed = parseHub(bytes, 2).type;
+}
+out.builders = {
+  hello: hex(hello({ room: 'class-7b', name: 'Aiko', roles: 3, modelId: 'eacbe0519070' })),
+  point_2d: hex(point([1.0, 0.0])), point_3d: hex(point([-1.0, 0.5, 0.0])), kick: hex(kick(5)),
+};
+const bad = {};
+for (const [name, h] of Object.entries(JSON.parse(process.argv[2]))) {
+  try { decode(Uint8Array.from(Buffer.from(h, 'hex'))); bad[name] = 'accepted'; }
+  catch (e) { bad[name] = e.constructor.name; }
+}
+out.bad = bad;
+console.log(JSON.stringify(out));
+"""
+
+MALFORMED = {"trailing": "9302050000", "truncated_array": "9302", "truncated_str": "a54169",
+             "map": "81a161a162", "ext": "d40100", "bad_utf8": "a2c328", "empty": "",
+             "huge_array": "ddffffffff"}
+
+
+def test_js_codec_on_every_protocol_md_example() -> None:
+    found = spec_examples()
+    assert set(found) == set(DECODED)
+    vectors = {name: [found[name].hex(), DECODED[name]] for name in found}
+    r = subprocess.run(["node", "--input-type=module", "-e", NODE_CODEC, json.dumps(vectors),
+                        json.dumps(MALFORMED)], capture_output=True, text=True, timeout=30,
+                       cwd=STATIC)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    for name, data in found.items():
+        assert out[name]["decoded"] == DECODED[name], name
+        assert out[name]["encoded"] == data.hex(), name          # byte for byte
+    for name in ("welcome", "frame", "snapshot", "model", "status", "error"):
+        assert out[name]["parsed"] == {"snapshot": "frame"}.get(name, name)
+    for name, h in out["builders"].items():
+        assert h == found[name].hex(), name
+    assert out["bad"] == dict.fromkeys(MALFORMED, "MsgpackError")
+
+
+def test_join_links() -> None:
+    assert base_url("ws://127.0.0.1:8765") == "http://127.0.0.1:8765"
+    assert base_url("https://hub.example/") == "https://hub.example"
+    with pytest.raises(ValueError):
+        base_url("ftp://x")
+    assert map_url("http://h:1", "class 7b", "Aiko") == "http://h:1/?room=class+7b&name=Aiko"
+    assert grid_url("http://h:1", "r", "T") == "http://h:1/view?room=r&token=T"
+    assert join_url("http://h:1", "r", "A", "sender", "T") == "http://h:1/?room=r&name=A&token=T"
+    assert join_url("http://h:1", "r", "A", "host", "T") == "http://h:1/view?room=r&token=T"
+
+
+def test_token_link_command() -> None:
+    secret = "s" * 40
+    r = subprocess.run([sys.executable, "-m", "emolink", "token", "--room", "r", "--name",
+                        "Aiko", "--role", "sender", "--secret", secret, "--link", "--hub-url",
+                        "http://127.0.0.1:9"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    url = r.stdout.strip()
+    assert url.startswith("http://127.0.0.1:9/?room=r&name=Aiko&token=ey")
+    from emolink.hub.auth import verify_token
+
+    claims = verify_token(secret, url.split("token=")[1])
+    assert (claims.room, claims.name) == ("r", "Aiko")
