@@ -27,7 +27,8 @@ from .test_protocol_spec import spec_examples
 STATIC = Path(resources.files("emolink.web").joinpath("static"))  # type: ignore[arg-type]
 ROOT = Path(__file__).resolve().parent.parent
 TRAVERSALS = [
-    "/app/../static.py", "/app/..%2fstatic.py", "/app/%2e%2e/static.py", "/app/../../pyproject.toml",
+    "/app/../static.py", "/app/..%2fstatic.py", "/app/%2e%2e/static.py",
+    "/app/../../pyproject.toml",
     "/../pyproject.toml", "/app//etc/passwd", "/app/%2Fetc%2Fpasswd", "/app/..\\static.py",
     "/app/index.html%00.js", "/app/.hidden.js", "/app/static.py", "/app/__init__.py",
     "//etc/passwd", "/etc/passwd", "/view/../../pyproject.toml", "/app/", "/app",

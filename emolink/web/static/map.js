@@ -13,6 +13,8 @@ import { TEACHING } from "./teach.js";
 export const NUDGE = 0.05;
 export const WHEEL_STEP = 0.1;
 export const EDGE_SLACK = 1.05;      // presses this far past the map's edge still count
+export const PAD_PX = 12;            // CSS pixels between the canvas edge and the map square,
+                                     // so the pointer shows whole at the corners
 
 const params = new URLSearchParams(window.location.search);
 const token = params.get("token");
@@ -22,7 +24,7 @@ const name = (claims && claims.name) || params.get("name") || "";
 const statusEl = document.getElementById("status");
 
 const state = { room, name, point: [0, 0], dims: 2, sent: 0, modelId: null, state: "",
-  reason: "", renderer: "" };
+  reason: "", renderer: "", pointsSent: 0, pad: PAD_PX };
 window.emolinkMap = state;
 
 if (!room || !name) {
@@ -110,6 +112,7 @@ function startMap() {
   client = new HubClient({ url: hubUrl(), room, name, roles: ROLE_SEND, token, onMessage,
     onState: status });
   client.start();
+  Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });
 
   function size(canvas) {
     const dpr = window.devicePixelRatio || 1;
@@ -120,26 +123,30 @@ function startMap() {
   }
 
   function drawMap() {
-    const [w, h, dpr] = size(mapCanvas);
-    const px = (x) => (x + 1) / 2 * w;
-    const py = (y) => (1 - y) / 2 * h;
+    const [cw, ch, dpr] = size(mapCanvas);
+    const pad = PAD_PX * dpr;
+    const w = cw - 2 * pad, h = ch - 2 * pad;
+    const px = (x) => pad + (x + 1) / 2 * w;
+    const py = (y) => pad + (1 - y) / 2 * h;
+    ctx.fillStyle = "#1c1f26";
+    ctx.fillRect(0, 0, cw, ch);
     ctx.fillStyle = "#20232c";
-    ctx.fillRect(0, 0, w, h);
+    ctx.fillRect(pad, pad, w, h);
     for (let i = 0; i <= 8; i++) {
       ctx.strokeStyle = i === 4 ? "#787d8c" : "#343844";
       ctx.lineWidth = dpr;
-      const t = Math.round(i / 8 * (w - 1)) + 0.5;
-      ctx.beginPath(); ctx.moveTo(t, 0); ctx.lineTo(t, h); ctx.stroke();
-      const u = Math.round(i / 8 * (h - 1)) + 0.5;
-      ctx.beginPath(); ctx.moveTo(0, u); ctx.lineTo(w, u); ctx.stroke();
+      const t = pad + Math.round(i / 8 * (w - 1)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(t, pad); ctx.lineTo(t, pad + h); ctx.stroke();
+      const u = pad + Math.round(i / 8 * (h - 1)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(pad, u); ctx.lineTo(pad + w, u); ctx.stroke();
     }
     ctx.font = `${12 * dpr}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
     ctx.fillStyle = "#fadc78";
     teaching.faces.forEach(([label, at], i) => {
-      const x = Math.min(Math.max(px(at[0]), 40 * dpr), w - 40 * dpr);
-      const y = Math.min(Math.max(py(at[1]), 12 * dpr), h - 12 * dpr);
+      const x = Math.min(Math.max(px(at[0]), pad + 40 * dpr), pad + w - 40 * dpr);
+      const y = Math.min(Math.max(py(at[1]), pad + 12 * dpr), pad + h - 12 * dpr);
       const z = at.length === 3 ? ` (z ${at[2] >= 0 ? "+" : ""}${at[2].toFixed(1)})` : "";
       ctx.fillText(i < 9 ? `${i + 1} ${label}${z}` : label, x, y);
     });
@@ -147,7 +154,7 @@ function startMap() {
       ctx.textAlign = "left";
       ctx.fillStyle = "#aaaab9";
       ctx.fillText(`x: ${teaching.axes[0]}  y: ${teaching.axes[1]}  slider: ${teaching.axes[2]}`,
-        6 * dpr, h - 10 * dpr);
+        pad + 6 * dpr, pad + h - 10 * dpr);
     }
     const [x, y] = [px(state.point[0]), py(state.point[1])];
     ctx.fillStyle = "white";
@@ -159,8 +166,8 @@ function startMap() {
   // A press or drag at client pixel (cx, cy); returns whether it was on the map.
   function fromPointer(cx, cy) {
     const r = mapCanvas.getBoundingClientRect();
-    const x = (cx - r.left) / r.width * 2 - 1;
-    const y = 1 - (cy - r.top) / r.height * 2;
+    const x = (cx - r.left - PAD_PX) / (r.width - 2 * PAD_PX) * 2 - 1;
+    const y = 1 - (cy - r.top - PAD_PX) / (r.height - 2 * PAD_PX) * 2;
     if (Math.abs(x) > EDGE_SLACK || Math.abs(y) > EDGE_SLACK) return false;
     setPoint([x, y, ...state.point.slice(2)]);
     return true;

@@ -1,0 +1,310 @@
+"""The web client in real headless Chromium (Debian's package, driven by playwright) against a
+real hub on 127.0.0.1 with real Python senders and receivers."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import subprocess
+import sys
+from collections.abc import Awaitable, Callable
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+from benchmarks.browser import chromium
+from emolink.hub import Hub, HubConfig
+from emolink.hub.auth import mint_token
+from emolink.model import EmotionModel
+from emolink.protocol import quantise
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+from .helpers import running_hub, until
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+SECRET = "a-test-secret-that-is-long-enough-0123456789"
+
+
+def run(coro: Awaitable[None], timeout: float = 90) -> None:
+    asyncio.run(asyncio.wait_for(coro, timeout))  # type: ignore[arg-type]
+
+
+async def js_until(page: Any, expr: str, timeout: float = 10.0, what: str = "") -> Any:
+    """Poll a JS expression every 50 ms until it is truthy; fail after ``timeout`` s."""
+    for _ in range(int(timeout / 0.05)):
+        value = await page.evaluate(expr)
+        if value:
+            return value
+        await asyncio.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what or expr}")
+
+
+async def open_page(ctx: Any, url: str, width: int = 900, height: int = 600) -> Any:
+    page = await ctx.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.emolink_errors = errors
+    await page.set_viewport_size({"width": width, "height": height})
+    await page.goto(url)
+    return page
+
+
+async def screenshot(page: Any, path: Path | None = None) -> NDArray[np.uint8]:
+    png = await page.screenshot(path=str(path) if path else None)
+    return np.asarray(Image.open(BytesIO(png)).convert("RGB"))
+
+
+def mouth_rows(img: NDArray[np.uint8]) -> tuple[float, float]:
+    """Mean row of the (single) face's mouth at its centre column and at its two ends."""
+    rgb = img.astype(np.float32)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    skin = (r > 150) & (g > 0.65 * r) & (b < 0.6 * g)
+    ys, xs = np.nonzero(skin)
+    assert len(xs) > 500, "no face on screen"
+    cx = (xs.min() + xs.max()) / 2
+    mouth = (r > 60) & (g < 0.35 * r) & (b < 0.45 * r)
+    mouth[:, : int(xs.min())] = False
+    mouth[:, int(xs.max()):] = False
+    my, mx = np.nonzero(mouth)
+    assert len(mx) > 30, "no mouth found"
+    centre = my[np.abs(mx - cx) < 4].mean()
+    ends = my[(mx < mx.min() + 5) | (mx > mx.max() - 5)].mean()
+    return float(centre), float(ends)
+
+
+def test_js_model_equals_python_model_in_chromium() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view")
+            g = np.linspace(-1.0, 1.0, 21)
+            for name, pts in (("paper", np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)),
+                              ("ekman3d", np.stack(np.meshgrid(g[::4], g[::4], g[::4]), -1)
+                               .reshape(-1, 3))):
+                model = EmotionModel.builtin(name)
+                pts = np.vstack([pts, [[1.7] * model.dims, [-3.0] * model.dims]])  # clamped
+                got = await page.evaluate(
+                    """async ([hex, pts, d]) => {
+                      const { EmotionModel } = await import('/app/model.js');
+                      const bytes = Uint8Array.from(hex.match(/../g), (h) => parseInt(h, 16));
+                      const m = new EmotionModel(bytes);
+                      return { id: m.id, dims: m.dims,
+                               out: Array.from(m.normalised(Float32Array.from(pts.flat()),
+                                                            pts.length)) };
+                    }""", [model.data.hex(), pts.tolist(), model.dims])
+                assert got["id"] == model.id and got["dims"] == model.dims
+                want = model.normalised(pts.astype(np.float32))
+                js = np.array(got["out"]).reshape(-1, 6)
+                assert js.shape == want.shape
+                assert np.abs(js - want).max() < 1e-4, name
+                assert np.ptp(want, axis=0).min() > 0.05         # the grid really varies
+            refused = await page.evaluate(
+                """async (hex) => {
+                  const { EmotionModel } = await import('/app/model.js');
+                  const bytes = Uint8Array.from(hex.match(/../g), (h) => parseInt(h, 16));
+                  try { new EmotionModel(bytes, '000000000000'); return 'accepted'; }
+                  catch (e) { return e.constructor.name; }
+                }""", EmotionModel.builtin().data.hex())
+            assert refused == "WeightsError"           # an id that does not match is refused
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_a_click_and_keys_on_the_web_map_reach_a_python_receiver() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "r") as rx, chromium() as ctx:
+            await rx.wait_connected()
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Webby")
+            await js_until(page, "window.emolinkMap.state === 'connected'", what="map joins")
+            await js_until(page, "window.emolinkMap.modelId", what="preview model")
+            await until(lambda: "Webby" in rx.table.names, what="web participant joins")
+            pid = int(rx.table.ids[rx.table.names.index("Webby")])
+            box = await page.evaluate("(() => { const r = document.getElementById('map')"
+                                      ".getBoundingClientRect(); return [r.left, r.top, "
+                                      "r.width, r.height]; })()")
+            pad = await page.evaluate("window.emolinkMap.pad")     # canvas edge to map square
+            left, top, w, h = box
+            cx, cy = int(left + 0.8 * w), int(top + 0.3 * h)
+            await page.mouse.click(cx, cy)
+            want = quantise([(cx - left - pad) / (w - 2 * pad) * 2 - 1,
+                             1 - (cy - top - pad) / (h - 2 * pad) * 2])
+            await until(lambda: rx.table.point_of(pid) == want, what=f"click point {want!r}")
+            assert want[0] > 200 and want[1] > 160          # right and up: a happy quarter
+            await page.keyboard.press("4")                   # sadness (-1, -1)
+            await until(lambda: rx.table.point_of(pid) == bytes([0, 0]), what="key 4")
+            await page.keyboard.press("0")
+            await until(lambda: rx.table.point_of(pid) == bytes([127, 127]), what="key 0")
+            await page.keyboard.press("ArrowRight")
+            await page.keyboard.press("ArrowUp")
+            await until(lambda: rx.table.point_of(pid) == quantise([0.05, 0.05]), what="nudge")
+            # A fast drag: at most 10 points a second, and the final point arrives.
+            sent0 = await page.evaluate("window.emolinkMap.sent")
+            points0 = await page.evaluate("window.emolinkMap.pointsSent || 0")
+            t0 = asyncio.get_running_loop().time()
+            await page.mouse.move(left + 5, top + 5)
+            await page.mouse.down()
+            for i in range(60):
+                await page.mouse.move(left + 5 + i * (w - 10) / 59, top + h / 2 + (i % 7))
+                await asyncio.sleep(0.01)
+            await page.mouse.up()
+            end = await page.evaluate("window.emolinkMap.point")
+            await until(lambda: rx.table.point_of(pid) == quantise(end), what="final point")
+            elapsed = asyncio.get_running_loop().time() - t0
+            sent = await page.evaluate("window.emolinkMap.sent") - sent0
+            points = await page.evaluate("window.emolinkMap.pointsSent") - points0
+            assert sent >= 50 and points <= 10 * (elapsed + 0.3) + 1, (sent, points, elapsed)
+            await page.keyboard.press("1")
+            await until(lambda: rx.table.point_of(pid) == bytes([254, 254]), what="key 1")
+            await asyncio.sleep(0.5)                          # the preview glides to happy
+            DOCS.mkdir(exist_ok=True)
+            await page.screenshot(path=str(DOCS / "web-map.png"))
+            status = await page.text_content("#status")
+            assert "connected as Webby" in status and "1 watching" in status
+            # Phone width: nothing wider than the screen, the map still a square.
+            await page.set_viewport_size({"width": 360, "height": 740})
+            await asyncio.sleep(0.2)
+            scroll_w, map_w, map_h = await page.evaluate(
+                "[document.documentElement.scrollWidth, "
+                "document.getElementById('map').getBoundingClientRect().width, "
+                "document.getElementById('map').getBoundingClientRect().height]")
+            assert scroll_w <= 360 and 300 <= map_w <= 340 and abs(map_w - map_h) < 1
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_a_python_senders_point_changes_the_face_on_the_web_grid() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Sender(hub.url, "r", "Aiko") as s, \
+                chromium() as ctx:
+            await s.wait_connected()
+            s.set_point(1.0, 1.0)
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=r", 480, 400)
+            await js_until(page, "window.emolinkView.faces === 1", what="one face drawn")
+            assert await page.evaluate("window.emolinkView.renderer") == "webgl"
+            await asyncio.sleep(0.6)                    # smoothing settles (tau 80 ms)
+            centre, ends = mouth_rows(await screenshot(page))
+            assert ends < centre - 5, (centre, ends)    # happy: corners up (rows grow down)
+            s.set_point(-1.0, -1.0)
+            await js_until(page, "window.emolinkView.hubFrames >= 3", what="the new point")
+            await asyncio.sleep(0.8)
+            centre, ends = mouth_rows(await screenshot(page))
+            assert ends > centre + 5, (centre, ends)    # sadness: corners down
+            # The canvas-2D fallback draws the same expression.
+            page2 = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=r&render=2d",
+                                    480, 400)
+            await js_until(page2, "window.emolinkView.faces === 1", what="2d face")
+            assert await page2.evaluate("window.emolinkView.renderer") == "2d"
+            await asyncio.sleep(0.3)
+            centre, ends = mouth_rows(await screenshot(page2))
+            assert ends > centre + 5, (centre, ends)
+            assert page.emolink_errors == [] and page2.emolink_errors == []
+    run(main())
+
+
+def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
+    names = ["Aiko", "Ben", "Chloé", "Dmitri", "Emeka", "Fatima", "Gabriel", "Hana"]
+    spots = [(1, 1), (-1, 1), (1, -1), (-1, -1), (0, 0), (0.6, 0.2), (-0.4, 0.7), (0.3, -0.6)]
+
+    async def main() -> None:
+        async with running_hub(stale_after=1.5) as hub, chromium() as ctx:
+            senders = [Sender(hub.url, "class", n) for n in names]
+            for s in senders:
+                s.start()
+            try:
+                await asyncio.gather(*(s.wait_connected() for s in senders))
+                for s, (x, y) in zip(senders, spots, strict=True):
+                    s.set_point(x, y)
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class",
+                                       960, 560)
+                await js_until(page, "window.emolinkView.faces === 8", what="eight faces")
+                key0 = await page.evaluate("window.emolinkView.layoutKey")
+                await page.set_viewport_size({"width": 600, "height": 800})
+                await js_until(page, f"window.emolinkView.layoutKey !== {key0!r}",
+                               what="re-flow on resize")
+                await page.set_viewport_size({"width": 960, "height": 560})
+                await asyncio.sleep(0.5)
+                img = await screenshot(page, DOCS / "web-grid.png")
+                assert (img[..., 0] > 150).mean() > 0.1          # faces cover the canvas
+                status = await page.text_content("#status")
+                assert "connected" in status and "8 participants" in status
+                # One sender closes: the grid re-flows to 7; the rest go quiet and turn stale.
+                await senders[-1].close()
+                await js_until(page, "window.emolinkView.faces === 7", what="a leave")
+                bright = (await screenshot(page))[..., 0].astype(np.float32).mean()
+                await asyncio.sleep(3.0)                         # > stale_after, no refresh
+                # Senders refresh only every 5 s, so all seven are stale now: dimmed.
+                dim = (await screenshot(page))[..., 0].astype(np.float32).mean()
+                assert dim < 0.75 * bright, (bright, dim)
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())
+
+
+def _token_link(role: str, port: int, name: str) -> str:
+    r = subprocess.run([sys.executable, "-m", "emolink", "token", "--room", "priv", "--name",
+                        name, "--role", role, "--link", "--hub-url", f"http://127.0.0.1:{port}"],
+                       capture_output=True, text=True, timeout=30,
+                       env={**os.environ, "EMOLINK_SECRET": SECRET})
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
+def test_a_private_hub_refuses_the_page_without_a_token_and_admits_a_link() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium() as ctx:
+            host = mint_token(SECRET, "priv", "teacher", "host")
+            async with Receiver(hub.url, "priv", token=host) as rx:
+                await rx.wait_connected()
+                base = f"http://127.0.0.1:{hub.port}"
+                page = await open_page(ctx, f"{base}/?room=priv&name=Eve")
+                await js_until(page, "window.emolinkMap.state === 'refused'", what="refusal")
+                status = await page.text_content("#status")
+                assert "refused" in status and "not allowed" in status and "token" in status
+                grid = await open_page(ctx, f"{base}/view?room=priv")
+                await js_until(grid, "window.emolinkView.state === 'refused'", what="grid no")
+                await asyncio.sleep(0.3)
+                assert len(rx.table) == 0
+                link = _token_link("sender", hub.port, "Aiko")
+                page = await open_page(ctx, link)
+                await js_until(page, "window.emolinkMap.state === 'connected'", what="admitted")
+                await until(lambda: rx.table.names == ["Aiko"], what="Aiko in the room")
+                await page.keyboard.press("1")
+                await until(lambda: list(rx.table.snapshot().values()) == [bytes([254, 254])],
+                            what="Aiko's point")
+                viewer = await open_page(ctx, _token_link("viewer", hub.port, "parent"))
+                await js_until(viewer, "window.emolinkView.faces === 1", what="private grid")
+                assert await viewer.evaluate("window.emolinkView.modelId") == hub.model.id
+    run(main())
+
+
+def test_the_page_reconnects_to_a_restarted_hub_and_resends_its_point() -> None:
+    async def restart(port: int, check: Callable[[Hub], Awaitable[None]]) -> None:
+        hub = Hub(HubConfig(host="127.0.0.1", port=port))
+        async with hub.running():
+            await check(hub)
+
+    async def main() -> None:
+        hub = Hub(HubConfig(host="127.0.0.1", port=0))
+        async with chromium() as ctx:
+            async with hub.running():
+                port = hub.port
+                page = await open_page(ctx, f"http://127.0.0.1:{port}/?room=r&name=Back")
+                await js_until(page, "window.emolinkMap.state === 'connected'", what="join")
+                await page.keyboard.press("2")                        # surprise (-1, 1)
+                await js_until(page, "window.emolinkMap.pointsSent >= 1", what="sent")
+            await js_until(page, "window.emolinkMap.state === 'waiting'", what="noticed")
+            status = await page.text_content("#status")
+            assert "reconnecting" in status
+
+            async def check(hub2: Hub) -> None:
+                async with Receiver(hub2.url, "r") as rx:
+                    await until(lambda: list(rx.table.snapshot().values()) == [bytes([0, 254])],
+                                timeout=15, what="the point again on the new hub")
+                    assert rx.table.names == ["Back"]
+            await restart(port, check)
+    run(main())
