@@ -27,6 +27,7 @@ from ..protocol import (
     ErrorMsg,
     Hello,
 )
+from ..web import serve_static
 from .auth import Claims, admit, verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
@@ -91,10 +92,14 @@ class Hub:
             del self.by_token[session.token]
 
     def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
-        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401)."""
+        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
+        answer a plain GET with the web app."""
         server = self.server
         if server is not None and len(server.connections) >= self.config.max_connections:
             return self._http(503, "hub full, try again later")
+        static = serve_static(request, self.model.data)    # a plain GET: the web app
+        if static is not None:
+            return static
         token = url_token(request.path)
         if self.config.secret and token is not None:
             try:
