@@ -1,0 +1,92 @@
+"""Alert rules: "``share`` or more of the room in region ``region`` for ``hold_s`` seconds".
+
+``AlertMonitor.update(summary)`` is fed summaries with the times of an injectable clock (the
+summary's ``t``), so a test drives it with made-up times. A rule *fires* once when its condition
+has held for ``hold_s`` and stays *active* until the condition breaks; it can then fire again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .stats import MoodSummary
+
+DEFAULT_SHARE = 0.2
+DEFAULT_HOLD_S = 30.0
+MIN_ACTIVE = 1             # an empty room raises no alert
+
+
+@dataclass(frozen=True)
+class AlertRule:
+    """``share`` in (0, 1] of the active participants in ``region`` for ``hold_s`` seconds."""
+
+    region: str
+    share: float = DEFAULT_SHARE
+    hold_s: float = DEFAULT_HOLD_S
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.share <= 1.0:
+            raise ValueError(f"alert share must be in (0, 1], got {self.share}")
+        if self.hold_s < 0:
+            raise ValueError(f"alert hold must be >= 0 s, got {self.hold_s}")
+
+    def describe(self) -> str:
+        return f"{self.share:.0%} or more in {self.region} for {self.hold_s:g} s"
+
+
+def parse_rule(text: str) -> AlertRule:
+    """``REGION[:SHARE[:SECONDS]]``, e.g. ``sadness:0.2:30``; ValueError if malformed."""
+    parts = text.split(":")
+    if not parts[0] or len(parts) > 3:
+        raise ValueError(f"alert must look like REGION[:SHARE[:SECONDS]], got {text!r}")
+    try:
+        share = float(parts[1]) if len(parts) > 1 else DEFAULT_SHARE
+        hold = float(parts[2]) if len(parts) > 2 else DEFAULT_HOLD_S
+    except ValueError:
+        raise ValueError(f"alert share and seconds must be numbers, got {text!r}") from None
+    return AlertRule(parts[0], share, hold)
+
+
+@dataclass(frozen=True)
+class AlertEvent:
+    """Rule ``rule`` fired at ``t`` seconds (the condition had held since ``since``)."""
+
+    t: float
+    since: float
+    rule: AlertRule
+    share: float
+
+
+class AlertMonitor:
+    """Evaluates rules against a stream of summaries; ``events`` lists every firing."""
+
+    def __init__(self, rules: list[AlertRule] | tuple[AlertRule, ...] = ()) -> None:
+        self.rules = tuple(rules)
+        self._since: list[float | None] = [None] * len(self.rules)
+        self._active = np.zeros(len(self.rules), dtype=bool)
+        self.events: list[AlertEvent] = []
+
+    @property
+    def active(self) -> tuple[AlertRule, ...]:
+        return tuple(r for r, a in zip(self.rules, self._active, strict=True) if a)
+
+    def update(self, summary: MoodSummary) -> list[AlertEvent]:
+        """Advance to ``summary.t``; return the alerts that fired at this step."""
+        fired: list[AlertEvent] = []
+        for i, rule in enumerate(self.rules):
+            share = summary.share_of(rule.region) if rule.region in summary.labels else 0.0
+            holds = summary.n_active >= MIN_ACTIVE and share >= rule.share - 1e-12
+            if not holds:
+                self._since[i] = None
+                self._active[i] = False
+                continue
+            since = self._since[i]
+            if since is None:
+                since = self._since[i] = summary.t
+            if not self._active[i] and summary.t - since >= rule.hold_s - 1e-9:
+                self._active[i] = True
+                fired.append(AlertEvent(summary.t, since, rule, share))
+        self.events.extend(fired)
+        return fired
