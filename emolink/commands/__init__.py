@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from . import demo_cmds, model_cmds, view_cmds, wire_cmds
+from . import demo_cmds, model_cmds, record_cmds, view_cmds, wire_cmds
 
-MODULES: list[Any] = [model_cmds, wire_cmds, view_cmds, demo_cmds]
+MODULES: list[Any] = [model_cmds, wire_cmds, view_cmds, demo_cmds, record_cmds]
 
 
 def register_all(sub: argparse._SubParsersAction[Any]) -> None:

@@ -51,7 +51,8 @@ class MoodSummary:
 def _blur_kernel(sigma: float) -> NDArray[np.float64]:
     r = max(1, int(np.ceil(3 * sigma)))
     k: NDArray[np.float64] = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    return k / k.sum()
+    k /= k.sum()
+    return k
 
 
 def density_grid(points: NDArray[np.floating], bins: int = DENSITY_BINS,

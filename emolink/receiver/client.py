@@ -6,16 +6,18 @@ All network work happens on the event loop that runs the receiver. A GUI on anot
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection
 
 from ..errors import ModelError, ProtocolError
 from ..model import EmotionModel
+from ..mood import MoodSummary, MoodTracker
 from ..protocol import (
     ROLE_VIEW,
     ErrorMsg,
@@ -60,6 +62,21 @@ class Receiver(ReconnectingClient):
             t, n = self.table, self.table.n
             return (t.ids[:n].tolist(), list(t.names), t.points[:n].copy(), t.stale[:n].copy(),
                     t.version)
+
+    async def moods(self, tracker: MoodTracker | None = None, interval: float = 1.0
+                    ) -> AsyncIterator[MoodSummary]:
+        """Every ``interval`` seconds, the room's mood summary (with its alerts) from the table.
+
+        ``async for s in receiver.moods(MoodTracker(rules=[AlertRule("sadness")])): ...``;
+        ``tracker.fired`` then holds the alerts that fired at that summary.
+        """
+        tracker = tracker or MoodTracker()
+        while True:
+            with self.lock:
+                n = self.table.n
+                points, stale = self.table.points[:n].copy(), self.table.stale[:n].copy()
+            yield tracker.update(points, stale)
+            await asyncio.sleep(interval)
 
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,

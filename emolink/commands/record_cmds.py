@@ -1,0 +1,138 @@
+"""``emolink record``, ``emolink replay`` and ``emolink report``."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ..cli import positive_float
+from ..errors import EmolinkError
+from .wire_cmds import add_client_options, client_ssl
+
+PROGRESS_S = 10.0
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser("record", help="record a room's frames to an MCAP file")
+    p.add_argument("--url", required=True)
+    p.add_argument("--room", required=True)
+    p.add_argument("--out", required=True, help="MCAP file to write (e.g. class.mcap)")
+    p.add_argument("--seconds", type=positive_float, default=None,
+                   help="stop after this long (default: until Ctrl-C or SIGTERM)")
+    p.add_argument("--anonymise", action="store_true",
+                   help="write pseudonyms (P001, P002, ...) instead of names")
+    add_client_options(p)
+    p.set_defaults(run=run_record)
+
+    p = sub.add_parser("replay", help="play a recording into a room as its participants")
+    p.add_argument("recording")
+    p.add_argument("--url", required=True)
+    p.add_argument("--room", required=True)
+    p.add_argument("--speed", type=positive_float, default=1.0, help="time factor (default 1)")
+    p.add_argument("--linger", type=float, default=2.0,
+                   help="seconds the last participants stay at the end (default 2)")
+    add_client_options(p)
+    p.set_defaults(run=run_replay)
+
+    p = sub.add_parser("report", help="draw a recording's mood over time (PNG, and HTML)")
+    p.add_argument("recording")
+    p.add_argument("--out", required=True, help="PNG (or .pdf/.svg) to write; .html: both")
+    p.add_argument("--teach", default=None,
+                   help="teaching set naming the regions (default: paper, or ekman3d for 3-D)")
+    p.add_argument("--alert", action="append", default=[], metavar="REGION[:SHARE[:SECONDS]]",
+                   help="an alert rule to mark (default sadness:0.2:30); repeatable")
+    p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
+    p.set_defaults(run=run_report)
+
+
+async def _record(args: argparse.Namespace) -> int:
+    from ..record.recorder import Recorder
+
+    rec = Recorder(args.url, args.room, args.out, token=args.token, anonymise=args.anonymise,
+                   ssl=client_ssl(args))
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    rec.start()
+    t0 = time.monotonic()
+    try:
+        while not stop.is_set():
+            left = None if args.seconds is None else args.seconds - (time.monotonic() - t0)
+            if left is not None and left <= 0:
+                break
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), min(PROGRESS_S, left or PROGRESS_S))
+            state = "connected" if rec.connected.is_set() else "connecting..."
+            print(f"recording {args.room}: {rec.frames} frames, {len(rec.table)} participants, "
+                  f"{state}", file=sys.stderr, flush=True)
+    finally:
+        await rec.close()
+    size = Path(args.out).stat().st_size
+    print(f"wrote {args.out}: {rec.frames} frames, {len(rec.epochs)} connection(s), "
+          f"{size / 1e6:.2f} MB")
+    return 0 if rec.frames else 1
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from ..aio import run
+
+    return run(_record(args))
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from ..aio import run
+    from ..record.mcapio import read_recording
+    from ..record.replay import replay
+    from ..record.timeline import build_timeline
+
+    tl = build_timeline(read_recording(args.recording))
+    if not tl.names:
+        raise EmolinkError(f"{args.recording}: no participants recorded")
+    print(f"replaying {len(tl.names)} participants, {len(tl.t)} points at {args.speed:g}x ...",
+          file=sys.stderr, flush=True)
+    rep = run(replay(tl, args.url, args.room, args.speed, token=args.token,
+                     ssl=client_ssl(args), linger_s=max(0.0, args.linger)))
+    print(f"replayed {rep.participants} participants, {rep.points} points in "
+          f"{rep.seconds:.1f} s")
+    return 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from ..model import load_teaching
+    from ..mood import Regions, parse_rule
+    from ..record.mcapio import read_recording
+    from ..record.report import render, report_data, write_html
+    from ..record.timeline import build_timeline
+
+    rec = read_recording(args.recording)
+    tl = build_timeline(rec)
+    if not tl.samples:
+        raise EmolinkError(f"{args.recording}: no frames recorded")
+    regions = Regions.from_teaching(load_teaching(
+        args.teach or ("paper" if tl.dims == 2 else "ekman3d")))
+    try:
+        rules = tuple(parse_rule(a) for a in (args.alert or ["sadness:0.2:30"]))
+        for r in rules:
+            regions.index(r.region)
+    except ValueError as exc:
+        raise EmolinkError(str(exc)) from None
+    data = report_data(tl, regions, rules, anonymise=args.anonymise)
+    out = Path(args.out)
+    png = out.with_suffix(".png") if out.suffix == ".html" else out
+    title = f"room {rec.metadata.get('room', '?')}"
+    render(data, png, title)
+    wrote = [str(png)]
+    if out.suffix == ".html":
+        write_html(data, png, out, title)
+        wrote.append(str(out))
+    cut = "" if rec.complete else " (the file was cut short; read up to its last chunk)"
+    print(f"{len(tl.names)} participants, {data.t[-1] / 60:.1f} min, {len(data.alerts)} "
+          f"alert(s){cut}; wrote {', '.join(wrote)}")
+    return 0
