@@ -1,0 +1,193 @@
+"""Recording a real room: read back equals what a receiver saw; replay converges; SIGKILL and
+hub restarts leave a readable file."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from emolink.hub import Hub, HubConfig
+from emolink.protocol import Frame, quantise
+from emolink.receiver import Receiver
+from emolink.record.mcapio import read_recording
+from emolink.record.recorder import Recorder
+from emolink.record.replay import replay
+from emolink.record.timeline import build_timeline
+from emolink.sender import Sender
+from emolink.sender.motion import Wander
+
+from .helpers import MODEL, running_hub, until
+
+N = 10
+WANDER_S = 3.0
+
+
+async def wander_then_rest(senders: list[Sender], seconds: float) -> dict[str, bytes]:
+    """Wander for ``seconds`` at 25 Hz, then rest each sender on a known point."""
+    walks = [Wander(seed=i) for i in range(len(senders))]
+    t0 = time.monotonic()
+    for _ in range(int(seconds * 25)):
+        t = time.monotonic() - t0
+        for s, w in zip(senders, walks, strict=True):
+            s.set_point(*w.at(t))
+        await asyncio.sleep(0.04)
+    final = {}
+    for i, s in enumerate(senders):
+        p = (round(-0.9 + 0.18 * i, 2), 0.5 if i % 2 else -0.6)
+        s.set_point(*p)
+        final[s.name] = quantise(p)
+    return final
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """A real room (hub on port 0, wandering senders) recorded while a Receiver watches."""
+    path = tmp_path_factory.mktemp("rec") / "class.mcap"
+    seen: list[tuple[float, Frame]] = []
+
+    async def main() -> dict[str, Any]:
+        async with running_hub() as hub:
+            rec = Recorder(hub.url, "class", path)
+            rec.start()
+            await rec.wait_connected()
+            async with Receiver(hub.url, "class",
+                                on_frame=lambda f, now: seen.append((time.time(), f))) as r:
+                await r.wait_connected()
+                senders = [Sender(hub.url, "class", f"pupil {i}") for i in range(N)]
+                for s in senders:
+                    s.start()
+                await asyncio.gather(*(s.wait_connected() for s in senders))
+                final = await wander_then_rest(senders, WANDER_S)
+                names = lambda: {n: r.table.point_of(int(i))  # noqa: E731
+                                 for i, n in zip(r.table.ids[:r.table.n], r.table.names,
+                                                 strict=True)}
+                await until(lambda: names() == final, timeout=10, what="receiver converged")
+                await until(lambda: rec.table.snapshot() == r.table.snapshot(), timeout=5)
+                await asyncio.sleep(0.3)
+                received = names()
+                epoch = r.epoch
+                await asyncio.gather(*(s.close() for s in senders))
+            await rec.close()
+        return {"path": path, "final": final, "received": received, "epoch": epoch,
+                "seen": list(seen)}
+    return asyncio.run(main())
+
+
+def test_recording_read_back_equals_what_the_receiver_saw(recorded: dict[str, Any]) -> None:
+    rec = read_recording(recorded["path"])
+    assert rec.complete and rec.metadata["room"] == "class"
+    assert rec.epochs == [recorded["epoch"]]
+    assert rec.model is not None and rec.model.weights == MODEL.data
+    frames = {f.tick: (t, f) for t, f in rec.frames()}
+    seen = [(t, f) for t, f in recorded["seen"] if not f.full]
+    assert len(seen) > WANDER_S * 10                  # the room really moved
+    # The hub encodes a tick once for every viewer in sync: the same frames, tick by tick.
+    matched = 0
+    for t, f in seen:
+        if f.tick in frames:
+            t_rec, f_rec = frames[f.tick]
+            assert f_rec.serialize() == f.serialize(), f"tick {f.tick} differs"
+            assert abs(t_rec - t) < 0.5                 # receive times, both wall clock
+            matched += 1
+    assert matched >= 0.95 * len(seen)
+    # Rebuilt from the file, the room ends exactly as the receiver's table did.
+    tl = build_timeline(rec)
+    assert tl.final_by_name() == recorded["received"] == recorded["final"]
+    assert sorted(tl.names) == sorted(recorded["final"])
+    assert len(tl.t) > N * WANDER_S * 3                # many point updates recorded
+    assert len(tl.samples) >= WANDER_S
+
+
+def test_replay_into_a_fresh_hub_converges_a_receiver(recorded: dict[str, Any]) -> None:
+    tl = build_timeline(read_recording(recorded["path"]))
+
+    async def main() -> float:
+        async with running_hub() as hub, Receiver(hub.url, "again") as r:
+            task = asyncio.create_task(replay(tl, hub.url, "again", speed=4.0, linger_s=20))
+            got = lambda: {n: r.table.point_of(int(i))  # noqa: E731
+                           for i, n in zip(r.table.ids[:r.table.n], r.table.names, strict=True)}
+            took = await until(lambda: got() == recorded["final"], timeout=20,
+                               what="replayed state")
+            assert set(r.table.names) == set(recorded["final"])     # the original names
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+            await until(lambda: len(r.table) == 0, timeout=10, what="replayers left")
+            return took
+    took = asyncio.run(main())
+    # Four times faster than the recording (which spanned WANDER_S and more).
+    span = tl.samples[-1].t - tl.samples[0].t
+    assert took < span / 4 + 5
+
+
+def test_a_killed_recorder_leaves_a_readable_file(tmp_path: Path) -> None:
+    path = tmp_path / "killed.mcap"
+
+    async def main() -> tuple[float, int]:
+        async with running_hub() as hub:
+            senders = [Sender(hub.url, "k", f"kid {i}") for i in range(5)]
+            for s in senders:
+                s.start()
+            await asyncio.gather(*(s.wait_connected() for s in senders))
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "record", "--url", hub.url, "--room", "k",
+                "--out", str(path), "--anonymise", stderr=asyncio.subprocess.DEVNULL)
+            walk = asyncio.create_task(wander_then_rest(senders, 30.0))
+            await until(lambda: path.exists() and path.stat().st_size > 2000, timeout=20,
+                        what="recorder writing chunks")
+            await asyncio.sleep(2.5)
+            killed_at = time.time()
+            os.kill(proc.pid, signal.SIGKILL)
+            code = await asyncio.wait_for(proc.wait(), 10)
+            walk.cancel()
+            await asyncio.gather(*(s.close() for s in senders))
+            return killed_at, code
+    killed_at, code = asyncio.run(main())
+    assert code == -signal.SIGKILL
+    rec = read_recording(path)
+    assert not rec.complete                           # no footer: it really was cut short
+    assert rec.model is not None and len(rec.epochs) == 1
+    times = [t for t, _ in rec.frames()]
+    assert len(times) > 20
+    assert killed_at - times[-1] < 3.0                # at most the open chunk (1 s) is lost
+    tl = build_timeline(rec)
+    assert sorted(tl.names) == [f"P00{i}" for i in range(1, 6)]   # --anonymise: pseudonyms
+    assert rec.metadata["anonymised"] == "yes"
+
+
+def test_recording_survives_a_hub_restart(tmp_path: Path) -> None:
+    path = tmp_path / "restart.mcap"
+
+    async def main() -> None:
+        rec: Recorder | None = None
+        sender: Sender | None = None
+        async with running_hub() as hub:
+            port = hub.port
+            rec = Recorder(hub.url, "r", path)
+            sender = Sender(hub.url, "r", "Aiko")
+            rec.start()
+            sender.start()
+            sender.set_point(0.5, 0.5)
+            await until(lambda: rec.table.snapshot() != {} and rec.table.point_of(
+                int(rec.table.ids[0])) == quantise((0.5, 0.5)), what="first hub recorded")
+        async with Hub(HubConfig(host="127.0.0.1", port=port)).running():
+            sender.set_point(-0.5, 0.25)
+            await until(lambda: len(rec.epochs) == 2 and rec.table.n == 1 and
+                        rec.table.point_of(int(rec.table.ids[0])) == quantise((-0.5, 0.25)),
+                        timeout=20, what="second hub recorded")
+            await sender.close()
+            await rec.close()
+    asyncio.run(main())
+    rec = read_recording(path)
+    assert rec.complete and len(rec.epochs) == 2 and rec.epochs[0] != rec.epochs[1]
+    tl = build_timeline(rec)
+    assert tl.names == ["Aiko", "Aiko"]                # one key per epoch
+    assert tl.final_by_name() == {"Aiko": quantise((-0.5, 0.25))}
+    assert tl.left[0] > tl.joined[0] and tl.joined[1] >= tl.left[0]
