@@ -76,7 +76,7 @@ def build_timeline(rec: Recording, step: float = SAMPLE_S) -> Timeline:
                 left[k] = t
 
     for t, msg in rec.messages:
-        while next_sample is not None and t >= next_sample:
+        while next_sample is not None and t > next_sample:   # a sample includes its instant
             sample(next_sample)
             next_sample += step
         if isinstance(msg, Welcome):
@@ -107,8 +107,9 @@ def build_timeline(rec: Recording, step: float = SAMPLE_S) -> Timeline:
             keys.append(k[known])
             qs.append(rec_arr["q"][known])
         leave(np.array(msg.leaves, dtype=np.int64), t)
-    if next_sample is not None:
-        sample(rec.messages[-1][0])
+    while next_sample is not None and next_sample <= rec.messages[-1][0] + 1e-9:
+        sample(next_sample)
+        next_sample += step
     tl.joined, tl.left = np.array(joined), np.array(left)
     if ts:
         tl.t, tl.key, tl.q = np.concatenate(ts), np.concatenate(keys), np.concatenate(qs)

@@ -1,0 +1,95 @@
+"""The report of a recording: its data shows the known shares, alerts and times; it renders."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from emolink.model import EmotionModel
+from emolink.mood import AlertRule
+from emolink.protocol import Frame, ModelMsg, Welcome, dequantise, quantise
+from emolink.record.mcapio import RecordingWriter, read_recording
+from emolink.record.report import render, report_data, write_html
+from emolink.record.synth import MoodTurn, synth_recording
+from emolink.record.timeline import build_timeline
+
+ROOT = Path(__file__).resolve().parent.parent
+MODEL = EmotionModel.builtin()
+T0 = 1_700_000_000 * 10**9
+SAD, HAPPY = quantise((-0.8, -0.8)), quantise((0.7, 0.6))
+
+
+def constructed(path: Path) -> None:
+    """10 participants for 60 s: 3 sad and 7 happy for 30 s, then all 10 happy."""
+    w = RecordingWriter(path, {"room": "made"})
+    w.add(Welcome(7, 0, MODEL.id, 2, 20.0, 12.0).serialize(), T0)
+    w.add(ModelMsg(MODEL.id, MODEL.data).serialize(), T0)
+    names = tuple((i + 1, f"kid {i}") for i in range(10))
+    w.add(Frame(0, 1, b"", names, (), (), 1).serialize(), T0)
+    for s in range(61):
+        pts = b"".join((i + 1).to_bytes(2, "big") + (SAD if i < 3 and s < 30 else HAPPY)
+                       for i in range(10))
+        w.add(Frame(s + 1, 0, pts, (), (), (), 1).serialize(), T0 + s * 10**9)
+    w.close()
+
+
+def test_report_data_shows_the_known_shares_alerts_and_times(tmp_path: Path) -> None:
+    path = tmp_path / "made.mcap"
+    constructed(path)
+    tl = build_timeline(read_recording(path))
+    data = report_data(tl, rules=(AlertRule("sadness", 0.2, 10.0),))
+    sad, happy = data.labels.index("sadness"), data.labels.index("happy")
+    assert len(data.t) == 61 and data.t[0] == 0 and data.t[-1] == 60
+    np.testing.assert_allclose(data.shares[:30, sad], 0.3)
+    np.testing.assert_allclose(data.shares[:30, happy], 0.7)
+    np.testing.assert_allclose(data.shares[30:, happy], 1.0)
+    assert (data.active == 10).all()
+    np.testing.assert_allclose(data.mean[0], 0.3 * dequantise(SAD) + 0.7 * dequantise(HAPPY),
+                               atol=1e-5)
+    assert [(e.t, e.since) for e in data.alerts] == [(10.0, 0.0)]
+    # Kids 0-2 were sad for 30 s and happy for 30 s; the others happy throughout (60 s).
+    np.testing.assert_allclose(data.time_in_region[:3, sad], 30.0)
+    np.testing.assert_allclose(data.time_in_region[:3, happy], 30.0)
+    np.testing.assert_allclose(data.time_in_region[3:, happy], 60.0)
+    assert data.time_in_region.sum() == pytest.approx(600.0)
+    # The drawing shows the same: the mean line's data, and the sadness band 70..100 % early on.
+    fig = render(data, tmp_path / "r.png", "made")
+    ax_mean, ax_share = fig.axes[0], fig.axes[1]
+    np.testing.assert_allclose(ax_mean.lines[0].get_ydata(), data.mean[:, 0])
+    band = ax_share.collections[sad].get_paths()[0].vertices
+    early = band[band[:, 0] < 0.4]                      # the first 24 s, in minutes
+    assert set(np.round(early[:, 1], 6)) == {70.0, 100.0}
+    late = band[band[:, 0] > 0.6]
+    assert np.allclose(late[:, 1], 100.0)               # no sadness after 30 s: a zero band
+    assert any(abs(ln.get_xdata()[0] - 10 / 60) < 1e-9 for ln in ax_share.lines)   # the alert
+    img = np.asarray(Image.open(tmp_path / "r.png").convert("RGB"))
+    assert img.shape == (950, 1100, 3) and img.std() > 20
+    write_html(data, tmp_path / "r.png", tmp_path / "r.html", "made")
+    page = (tmp_path / "r.html").read_text()
+    assert "kid 9" in page and "data:image/png;base64," in page
+    anon = report_data(tl, anonymise=True)
+    assert anon.names == [f"P{i:03d}" for i in range(1, 11)]
+
+
+def test_report_command_on_a_synthetic_class_writes_the_readme_picture(tmp_path: Path) -> None:
+    path = tmp_path / "class.mcap"
+    synth_recording(path, 30, 600, turn=MoodTurn(240.0, 360.0, 0.45), seed=3)
+    out = subprocess.run([sys.executable, "-m", "emolink", "report", str(path), "--out",
+                          str(tmp_path / "report.html"), "--alert", "sadness:0.2:30"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "30 participants, 10.0 min" in out.stdout
+    tl = build_timeline(read_recording(path))
+    data = report_data(tl, rules=(AlertRule("sadness", 0.2, 30.0),))
+    sad = data.labels.index("sadness")
+    turn = (data.t > 280) & (data.t < 360)
+    calm = data.t < 200
+    assert data.shares[turn, sad].mean() > 0.3 > data.shares[calm, sad].mean()
+    assert any(250 < e.t < 340 for e in data.alerts)
+    (ROOT / "docs").mkdir(exist_ok=True)
+    (ROOT / "docs" / "report.png").write_bytes((tmp_path / "report.png").read_bytes())
