@@ -1,0 +1,126 @@
+"""The mood overview: the class at a glance, drawn into a rectangle of a pyglet window.
+
+The map (``raster.map_image``: density shading, a dot per participant, stale ones hollow,
+alerting regions tinted), a label per region with its count, the room's mean point drawn as a
+face by the shared face renderer, a sparkline of the mean, and a status line for alerts. All
+numbers come from a ``MoodTracker`` fed table copies; GL objects are made once and re-filled.
+Call from the window's thread only.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..face.geometry import face_geometry, instance_data
+from ..model import EmotionModel
+from .raster import PANEL, map_image, region_map, sparkline_image
+from .stats import MoodSummary
+from .tracker import MoodTracker
+
+TITLE_PX = 24
+SPARK_PX = 56
+STATUS_PX = 22
+PAD_PX = 10
+UPDATE_S = 0.1               # recompute the statistics at most 10 times a second
+LABEL_PULL = 0.62            # region labels sit this far from the centre toward their face
+
+
+class MoodOverview:
+    """``draw(points, stale, rect, window_size)`` each frame; ``summary`` holds the latest."""
+
+    def __init__(self, tracker: MoodTracker | None = None) -> None:
+        import pyglet
+
+        from ..face.renderer import FaceRenderer
+
+        self.pyglet = pyglet
+        self.tracker = tracker or MoodTracker()
+        self.renderer = FaceRenderer(capacity=1)
+        self.renderer.background = tuple(c / 255 for c in PANEL)   # type: ignore[assignment]
+        self.batch = pyglet.graphics.Batch()
+        self.panel = pyglet.shapes.Rectangle(0, 0, 1, 1, color=PANEL, batch=None)
+        colour = (225, 225, 232, 255)
+        self.title = pyglet.text.Label("", font_size=11, anchor_y="top", color=colour,
+                                       batch=self.batch)
+        self.status = pyglet.text.Label("", font_size=10, anchor_y="bottom",
+                                        color=(255, 120, 120, 255), batch=self.batch)
+        self.region_labels = [pyglet.text.Label("", font_size=10, anchor_x="center",
+                                                anchor_y="center", color=colour,
+                                                batch=self.batch)
+                              for _ in self.tracker.regions.labels]
+        self.summary: MoodSummary | None = None
+        self._map_tex: Any = None
+        self._spark_tex: Any = None
+        self._size = (0, 0)
+        self._regions_px: NDArray[np.intp] | None = None
+        self._last = float("-inf")
+        self.map_rect = (0, 0, 0)          # x, y (bottom-left, window px), side
+
+    def _textures(self, side: int, spark_w: int) -> None:
+        if self._size != (side, spark_w):
+            self._size = (side, spark_w)
+            tex = self.pyglet.image.Texture
+            self._map_tex = tex.create(side, side)
+            self._spark_tex = tex.create(spark_w, SPARK_PX)
+            self._regions_px = region_map(self.tracker.regions, side)
+            self._last = float("-inf")
+
+    def _upload(self, texture: Any, rgba: NDArray[np.uint8]) -> None:
+        h, w = rgba.shape[:2]
+        data = self.pyglet.image.ImageData(w, h, "RGBA", rgba.tobytes(), pitch=-w * 4)
+        texture.blit_into(data, 0, 0, 0)
+
+    def draw(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
+             rect: tuple[int, int, int, int], window_size: tuple[int, int],
+             model: EmotionModel | None = None, now: float | None = None) -> MoodSummary:
+        """Draw into ``rect`` (x, y, w, h; window px, y up) of a window of ``window_size``."""
+        x, y, w, h = rect
+        side = max(32, min(w - 2 * PAD_PX, h - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX))
+        spark_w = max(16, w - 2 * PAD_PX - SPARK_PX - PAD_PX)
+        self._textures(side, spark_w)
+        now = time.monotonic() if now is None else now
+        fresh = self.summary is None or now - self._last >= UPDATE_S
+        if fresh:
+            self._last = now
+            self.summary = self.tracker.update(points, stale, now)
+            s = self.summary
+            hl = tuple(self.tracker.regions.index(a) for a in s.alerts)
+            self._upload(self._map_tex, map_image(side, points, stale, s.density,
+                                                  self._regions_px, hl))
+            times, means = self.tracker.history.values()
+            self._upload(self._spark_tex, sparkline_image(
+                spark_w, SPARK_PX, times, means, self.tracker.history.capacity
+                * self.tracker.history.sample_s))
+        s = self.summary
+        assert s is not None
+        self.panel.x, self.panel.y, self.panel.width, self.panel.height = x, y, w, h
+        self.panel.draw()
+        mx = x + (w - side) // 2
+        my = y + STATUS_PX + SPARK_PX + 2 * PAD_PX
+        self.map_rect = (mx, my, side)
+        self._map_tex.blit(mx, my)
+        self._spark_tex.blit(x + 2 * PAD_PX + SPARK_PX, y + STATUS_PX + PAD_PX)
+        if fresh:
+            self.title.text = (f"mood  |  {s.n_active} active, {s.n_stale} stale  |  mean "
+                               + ", ".join(f"{v:+.2f}" for v in s.mean))
+            self.status.text = self.tracker.status_line() or "no alerts"
+            self.status.color = (255, 120, 120, 255) if s.alerts else (150, 200, 150, 255)
+            for label, name, count, share in zip(self.region_labels, s.labels, s.counts,
+                                                 s.shares, strict=True):
+                label.text = f"{name} {count} ({share:.0%})"
+        for label, centre in zip(self.region_labels, self.tracker.regions.centres, strict=True):
+            label.x = float(mx + (1 + LABEL_PULL * centre[0]) * side / 2)
+            label.y = float(my + (1 + LABEL_PULL * centre[1]) * side / 2)
+        self.title.x, self.title.y = x + PAD_PX, y + h - 4
+        self.status.x, self.status.y = x + PAD_PX, y + 4
+        self.batch.draw()
+        if model is not None:                   # the room's mean point, as a face
+            params = model(s.mean[None, : model.dims].astype(np.float32))
+            r = SPARK_PX / 2
+            layout = np.array([[x + PAD_PX + r, y + STATUS_PX + PAD_PX + r, r]], np.float32)
+            self.renderer.draw(instance_data(face_geometry(params), layout, 1.0), window_size)
+        return s
