@@ -103,6 +103,7 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
     from .receiver.viewer import GridView, NetworkThread, RateMeter, save_gif
 
     net = NetworkThread(url, ROOM).start()
+    recorder = start_recording(room, url, out / "demo.mcap")
     r = net.receiver
     r.on_frame = lambda frame, now: room.probe.on_frame(frame, now, r.table.dims)
     meter = RateMeter()
@@ -143,6 +144,7 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
         image = read_pixels(*size)
         save_png(image, out / "grid.png")
         save_gif(gif, str(out / "grid.gif"), gif_fps)
+        mood = write_mood_and_report(room, recorder, r, image, out)
         ms = np.array(room.probe.samples or [np.nan]) * 1000.0
         return {
             "participants": n, "seconds": round(elapsed, 1), "frames_drawn": frames,
@@ -153,12 +155,40 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
             "latency_ms_p99": round(float(np.percentile(ms, 99)), 1),
             "convergence": matched / max(len(final), 1),
             "snapshot": str(out / "grid.png"), "gif": str(out / "grid.gif"),
-            "gif_frames": len(gif), "image": image,
+            "gif_frames": len(gif), "image": image, **mood,
         }
     finally:
         net.stop()
         window.close()
         room.close()
+
+
+def start_recording(room: DemoRoom, url: str, path: Path) -> Any:
+    """A Recorder of the demo room on the room's loop (needs the ``record`` extra)."""
+    from .record.recorder import Recorder
+
+    rec = Recorder(url, ROOM, path)
+    room.loop.call(rec.start)
+    return rec
+
+
+def write_mood_and_report(room: DemoRoom, recorder: Any, receiver: Any, grid: Any,
+                          out: Path) -> dict[str, Any]:
+    """The mood overview beside the grid (``grid-mood.png``); stop the recording and write
+    its report (``report.png``); the figures for the demo's report."""
+    from .face.capture import save_png
+    from .mood.overview import make_overview, snapshot_beside
+    from .record.mcapio import read_recording
+    from .record.report import render, report_data
+    from .record.timeline import build_timeline
+
+    save_png(snapshot_beside(make_overview(), receiver, grid), out / "grid-mood.png")
+    room.loop.submit(recorder.close(), 15.0)
+    tl = build_timeline(read_recording(out / "demo.mcap"))
+    render(report_data(tl, rules=tuple(make_overview().tracker.monitor.rules)),
+           out / "report.png", "demo room")
+    return {"mood_snapshot": str(out / "grid-mood.png"), "recording": str(out / "demo.mcap"),
+            "recorded_frames": recorder.frames, "report": str(out / "report.png")}
 
 
 def run_window_demo(n: int) -> None:

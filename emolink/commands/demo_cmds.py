@@ -72,7 +72,8 @@ def run_demo(args: argparse.Namespace) -> int:
         report.pop("image")
         for k, v in report.items():
             print(f"  {k:<38} {v}")
-        print(f"wrote {report['snapshot']} and {report['gif']}")
+        print(f"wrote {report['snapshot']}, {report['gif']}, {report['mood_snapshot']}, "
+              f"{report['recording']} and {report['report']}")
         return 0 if report["convergence"] == 1.0 else 1
     run_window_demo(args.participants)
     return 0

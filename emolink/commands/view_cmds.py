@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                    help="with --headless: how long to watch (default 5)")
     p.add_argument("--snapshot", default=None, help="with --headless: write the last frame here")
     p.add_argument("--size", default="1280x720", help="with --headless: WxH (default 1280x720)")
+    p.add_argument("--mood", action="store_true",
+                   help="show the mood overview (key M toggles it; headless: beside the grid)")
     add_client_options(p)
     p.set_defaults(run=run_view)
 
@@ -54,12 +56,13 @@ def run_view(args: argparse.Namespace) -> int:
         return 2
     if args.headless:
         report = run_headless(args.url, args.room, args.seconds, args.snapshot,
-                              parse_size(args.size), token=args.token, ssl=client_ssl(args))
+                              parse_size(args.size), token=args.token, ssl=client_ssl(args),
+                              mood=args.mood)
         state = "connected" if report["connected"] else "not connected"
         where = f", wrote {args.snapshot}" if args.snapshot else ""
         print(f"{report['frames']} frames, {report['faces']} faces, {state}{where}")
         return 0 if report["connected"] else 1
-    run_window(args.url, args.room, args.token, client_ssl(args))
+    run_window(args.url, args.room, args.token, client_ssl(args), mood=args.mood)
     return 0
 
 

@@ -86,8 +86,8 @@ class MoodOverview:
         fresh = self.summary is None or now - self._last >= UPDATE_S
         if fresh:
             self._last = now
-            self.summary = self.tracker.update(points, stale, now)
-            s = self.summary
+            s = self.tracker.update(points, stale, now)
+            self.summary = s
             hl = tuple(self.tracker.regions.index(a) for a in s.alerts)
             self._upload(self._map_tex, map_image(side, points, stale, s.density,
                                                   self._regions_px, hl))
@@ -95,8 +95,8 @@ class MoodOverview:
             self._upload(self._spark_tex, sparkline_image(
                 spark_w, SPARK_PX, times, means, self.tracker.history.capacity
                 * self.tracker.history.sample_s))
+        assert self.summary is not None
         s = self.summary
-        assert s is not None
         self.panel.x, self.panel.y, self.panel.width, self.panel.height = x, y, w, h
         self.panel.draw()
         mx = x + (w - side) // 2
@@ -124,3 +124,52 @@ class MoodOverview:
             layout = np.array([[x + PAD_PX + r, y + STATUS_PX + PAD_PX + r, r]], np.float32)
             self.renderer.draw(instance_data(face_geometry(params), layout, 1.0), window_size)
         return s
+
+
+# -- the viewer's hooks: a panel over the grid window, and a snapshot beside the grid ----------
+
+PANEL_W = 460                # the overview's width in the viewer, px
+
+
+def default_rules(tracker_regions: tuple[str, ...]) -> list[Any]:
+    """The issue's rule, 20 % or more in sadness for 30 s, where the map has a sadness region."""
+    from .alerts import AlertRule
+
+    return [AlertRule("sadness")] if "sadness" in tracker_regions else []
+
+
+def make_overview(rules: list[Any] | None = None, dims: int = 2) -> MoodOverview:
+    """An overview for a room of ``dims`` axes, with ``rules`` (default: ``default_rules``)."""
+    from .regions import Regions
+
+    regions = Regions.builtin("paper" if dims == 2 else "ekman3d")
+    return MoodOverview(MoodTracker(regions, default_rules(regions.labels) if rules is None
+                                    else rules))
+
+
+def panel_rect(width: int, height: int) -> tuple[int, int, int, int]:
+    """The overview's rectangle at the right of a ``width`` x ``height`` window."""
+    pw = min(PANEL_W, width // 2)
+    return (width - pw, 0, pw, height)
+
+
+def draw_panel(overview: MoodOverview, receiver: Any, width: int, height: int) -> None:
+    """Draw ``receiver``'s room (a ``Receiver``) as the overview panel over a window."""
+    _, _, points, stale, _ = receiver.copy_state()
+    overview.draw(points, stale, panel_rect(width, height), (width, height), receiver.model)
+
+
+def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint8]
+                    ) -> NDArray[np.uint8]:
+    """The grid image ``(H, W, 4)`` with the overview drawn beside it: ``(H, W + PANEL_W, 4)``.
+
+    Draws into the current (offscreen) context, which must be at least PANEL_W x H pixels.
+    """
+    from ..face.renderer import clear, read_pixels
+
+    h, w = grid.shape[:2]
+    pw = min(PANEL_W, w)
+    _, _, points, stale, _ = receiver.copy_state()
+    clear()
+    overview.draw(points, stale, (0, 0, pw, h), (w, h), receiver.model)
+    return np.concatenate([grid, read_pixels(w, h)[:, :pw]], axis=1)

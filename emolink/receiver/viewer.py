@@ -148,7 +148,7 @@ def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
 def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
                  size: tuple[int, int] = (1280, 720), gif: str | None = None,
                  gif_fps: float = 8.0, token: str | None = None,
-                 ssl: Any = None) -> dict[str, Any]:
+                 ssl: Any = None, mood: bool = False) -> dict[str, Any]:
     """Watch ``room`` offscreen for ``seconds``; write the last frame (and a GIF); report."""
     from ..face.capture import offscreen_window, save_png
 
@@ -173,6 +173,10 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
             time.sleep(max(0.0, 1.0 / FRAME_HZ - (time.monotonic() - now)))
         view.frame(1.0, *size, connected=net.connected)
         image = read_pixels(*size)
+        if mood:                           # the mood overview beside the grid
+            from ..mood.overview import make_overview, snapshot_beside
+            image = snapshot_beside(make_overview(dims=net.receiver.model.dims), net.receiver,
+                                    image)
         if snapshot:
             save_png(image, snapshot)
         if gif and gif_frames:
@@ -199,9 +203,11 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
 
 
 def open_grid_window(url: str, room: str, token: str | None = None,
-                     ssl: Any = None) -> tuple[Any, NetworkThread]:
-    """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network."""
+                     ssl: Any = None, mood: bool = False) -> tuple[Any, NetworkThread]:
+    """The interactive grid window (F fullscreen, S screenshot, M mood overview, Esc closes)
+    and its network."""
     from ..face.capture import save_png, use_pyglet
+    from ..mood.overview import draw_panel, make_overview
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key
@@ -212,6 +218,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room))
     last = [time.monotonic()]
+    overview = [make_overview(dims=net.receiver.model.dims) if mood else None]
 
     @window.event  # type: ignore[untyped-decorator]
     def on_draw() -> None:
@@ -219,6 +226,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         w, h = window.get_framebuffer_size()
         view.frame(now - last[0], w, h, connected=net.connected)
         last[0] = now
+        if overview[0] is not None:
+            draw_panel(overview[0], net.receiver, w, h)
 
     @window.event  # type: ignore[untyped-decorator]
     def on_key_press(symbol: int, modifiers: int) -> bool:
@@ -227,6 +236,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             return True
         if symbol == key.F:
             window.set_fullscreen(not window.fullscreen)
+        elif symbol == key.M:
+            overview[0] = None if overview[0] else make_overview(dims=net.receiver.model.dims)
         elif symbol == key.S:
             w, h = window.get_framebuffer_size()
             path = time.strftime("emolink-%Y%m%d-%H%M%S.png")
@@ -238,11 +249,12 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     return window, net
 
 
-def run_window(url: str, room: str, token: str | None = None, ssl: Any = None) -> None:
+def run_window(url: str, room: str, token: str | None = None, ssl: Any = None,
+               mood: bool = False) -> None:
     """Show the grid window until it is closed."""
     import pyglet
 
-    window, net = open_grid_window(url, room, token, ssl)
+    window, net = open_grid_window(url, room, token, ssl, mood)
     pyglet.clock.schedule_interval(lambda dt: None, 1.0 / FRAME_HZ)   # redraw at 60 Hz
     try:
         pyglet.app.run()
