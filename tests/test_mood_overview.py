@@ -120,3 +120,31 @@ def test_overview_of_a_real_room_from_a_receiver(tmp_path: Path) -> None:
     assert hits >= n - 2          # a neighbour's ring may cover a dot's centre pixel
     (ROOT / "docs").mkdir(exist_ok=True)
     save_png(img, ROOT / "docs" / "mood-overview.png")
+
+
+def test_view_command_headless_draws_the_overview_beside_the_grid(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    out = tmp_path / "g.png"
+
+    async def main() -> subprocess.CompletedProcess[str]:
+        async with running_hub() as hub, Sender(hub.url, "v", "Aiko") as s:
+            s.set_point(-0.8, -0.8)
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "view", "--url", hub.url, "--room", "v",
+                "--headless", "--seconds", "2", "--mood", "--size", "400x300", "--snapshot",
+                str(out), stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+            so, se = await asyncio.wait_for(proc.communicate(), 60)
+            return subprocess.CompletedProcess([], proc.returncode or 0, so.decode(), se.decode())
+    res = asyncio.run(main())
+    assert res.returncode == 0, res.stderr
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (300, 800, 3)                 # the grid (400) and the overview beside it
+    # The one participant's dot, in the sadness quadrant of the overview's map.
+    right = img[:, 400:]
+    white = (np.abs(right.astype(int) - DOT).max(axis=2) < 20)
+    rows, cols = np.nonzero(white[40:240])
+    assert len(rows) > 10 and cols.mean() < 200 and rows.mean() > 100
