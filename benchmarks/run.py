@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    from benchmarks import bandwidth, browser, capacity, mlp, render
+    from benchmarks import bandwidth, browser, capacity, mlp, recording, render
 
     def step(name: str) -> None:
         print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     web_frames = 5 if args.quick else 60
     web = browser.table(*browser.measure(browser.COUNTS, web_frames, 2 if args.quick else 10),
                         web_frames)
+    step("recording size")
+    rec = recording.table(args.quick)
     took = time.monotonic() - t0
     cmd = "scripts/bench" + (" --quick" if args.quick else "")
     head = (f"# Benchmarks\n\nSections are written by the scripts they name; none is typed in "
@@ -48,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     first = text.find("<!-- ")
     out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
     for name, body in (("bandwidth", bw), ("capacity", cap), ("model", model),
-                       ("render", rend), ("browser", web)):
+                       ("render", rend), ("browser", web), ("recording", rec)):
         write_section(name, body, out)
     print(out.read_text(encoding="utf-8"))
     print(f"wrote {args.out} in {took:.0f} s", file=sys.stderr)
