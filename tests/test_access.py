@@ -150,6 +150,12 @@ def test_bad_origin_is_refused_with_403() -> None:
             assert info.value.response.status_code == 403
             ws = await connect(hub.url, origin="https://class.example", compression=None)
             await ws.close()
+            ws = await connect(hub.url, compression=None)       # a native client: no Origin
+            await ws.close()
+        async with running_hub(origins=["https://class.example"], require_origin=True) as hub:
+            with pytest.raises(InvalidStatus) as info:
+                await connect(hub.url, compression=None)
+            assert info.value.response.status_code == 403
     run(main())
 
 

@@ -50,6 +50,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                         f"(or set {SECRET_ENV})")
     p.add_argument("--origins", default=None, metavar="URL[,URL...]",
                    help="allowed Origin headers (browsers); others get 403")
+    p.add_argument("--require-origin", action="store_true",
+                   help="with --origins, also refuse clients that send no Origin (native ones)")
     p.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve wss://")
     p.add_argument("--keyfile", default=None, help="TLS private key (PEM)")
     p.add_argument("--max-connections", type=positive_int, default=MAX_CONNECTIONS,
@@ -160,6 +162,7 @@ def run_hub(args: argparse.Namespace) -> int:
         host=args.host, port=args.port, tick_hz=args.tick_hz, forward_each=args.forward_each,
         stats_interval=args.stats_interval, secret=secret,
         origins=args.origins.split(",") if args.origins else None,
+        require_origin=args.require_origin,
         certfile=args.certfile, keyfile=args.keyfile, max_connections=args.max_connections,
         max_rooms=args.max_rooms, max_participants=args.max_participants,
         point_rate=args.point_rate, join_deadline=args.join_deadline,

@@ -29,9 +29,12 @@ CLOSE_TIMEOUT_S = 2.0           # a closing handshake the peer ignores is cut af
 
 
 def raise_open_file_limit() -> int:
-    """Raise this process's open-file limit to its hard limit; return the new soft limit."""
-    import resource
-
+    """Raise this process's open-file limit to its hard limit; return the new soft limit
+    (-1 where the platform has no such limit to raise, as on Windows)."""
+    try:
+        import resource
+    except ImportError:
+        return -1
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     if hard == resource.RLIM_INFINITY or soft < hard:
         target = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
@@ -65,6 +68,7 @@ class HubConfig:
     stats_interval: float = STATS_INTERVAL_S
     secret: str | None = None               # rooms are private: connections need a token
     origins: list[str] | None = None        # allowed Origin headers (None: any, or none)
+    require_origin: bool = False            # with origins: refuse clients that send no Origin
     certfile: str | None = None             # TLS: serve wss://
     keyfile: str | None = None
     # Benchmark only: send each point to every viewer at once instead of batching per tick, to

@@ -136,13 +136,13 @@ class Hub:
         await Session(self, ws).run()
 
     def kick(self, room: Room, pid: int) -> None:
-        """A host removes a participant: ERROR AUTH, then its connection is closed with 1008."""
+        """A host removes a participant: its connection is closed with 1008 (no ERROR: it is not
+        refused for good, and may join again)."""
         target = room.kick(pid)
         assert isinstance(target, HubConnection)
         log.info("kick room=%r id=%d", room.name, pid)
         if target.sink is not None:
-            target.sink.close(CloseCode.POLICY, "removed by the host",
-                              ErrorMsg(ErrorCode.AUTH, "removed by the host"))
+            target.sink.close(CloseCode.POLICY, "removed by the host")
 
     def forward(self, room: Room) -> None:
         """Per-update forwarding (benchmark mode): this point to every viewer now."""
@@ -224,7 +224,7 @@ class Hub:
         self.server = await serve(
             self.handler, self.config.host, self.config.port, compression=None,  # type: ignore
             create_connection=HubConnection, process_request=self.process_request,
-            origins=self.config.origins, ssl=self.ssl_context(),  # type: ignore[arg-type]
+            origins=self.allowed_origins(), ssl=self.ssl_context(),  # type: ignore[arg-type]
             max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=self.config.ping_interval,
             ping_timeout=self.config.ping_timeout, close_timeout=CLOSE_TIMEOUT_S, max_queue=64,
             backlog=LISTEN_BACKLOG)
@@ -247,6 +247,14 @@ class Hub:
         scheme = "wss" if self.config.certfile else "ws"
         return f"{scheme}://{self.config.host}:{self.port}"
 
+    def allowed_origins(self) -> list[str | None] | None:
+        """The Origin allowlist for the handshake. Native clients send no Origin: they are let in
+        unless ``require_origin`` (browsers always send one, so the list still guards them)."""
+        if self.config.origins is None:
+            return None
+        extra: list[str | None] = [] if self.config.require_origin else [None]
+        return [*self.config.origins, *extra]
+
     def ssl_context(self) -> ssl.SSLContext | None:
         if not self.config.certfile:
             return None
@@ -260,7 +268,10 @@ class Hub:
         loop = asyncio.get_running_loop()
         stop = asyncio.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):   # Windows: Ctrl-C raises instead
+                pass
         async with self.running():
             print(f"emolink hub listening on {self.url} (model {self.model.id}, "
                   f"tick {self.config.tick_hz:g} Hz, epoch {self.epoch:08x})", flush=True)
