@@ -1,64 +1,27 @@
 """The ``emolink`` command: one entry point, a subcommand per job.
 
-Each subcommand's work lives in its own module; this file only parses arguments. Mistakes print
-one line on stderr and exit 2; errors at run time print one line and exit 1.
+Each subcommand's work lives in its own module under ``commands``; this file only builds the
+parser and runs the chosen command. Mistakes print one line on stderr and exit 2; errors at run
+time print one line and exit 1.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-from collections.abc import Callable, Sequence
-from typing import NoReturn
+from collections.abc import Sequence
 
 from . import __version__
+from .commands import register_all
+from .commands.args import Command, Parser, setup_logging
 from .errors import EmolinkError
 
 
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line, not a usage dump."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def point_arg(text: str) -> tuple[float, ...]:
-    """``"X,Y"`` or ``"X,Y,Z"`` -> a tuple of floats in [-1, 1]."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"point must be X,Y or X,Y,Z, got {text!r}") from None
-    if len(values) not in (2, 3) or not all(-1.0 <= v <= 1.0 for v in values):
-        raise argparse.ArgumentTypeError(f"point must be 2 or 3 numbers in [-1, 1], got {text!r}")
-    return values
-
-
-def _positive(kind: type[int] | type[float]) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-        if value <= 0:
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-        return value
-    parse.__name__ = kind.__name__
-    return parse
-
-
-positive_int = _positive(int)
-positive_float = _positive(float)
-
-Command = Callable[[argparse.Namespace], int]
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="emolink", description="Low-bandwidth avatars driven by a point on an "
-                     "emotion map.")
+def build_parser() -> Parser:
+    parser = Parser(prog="emolink", description="Low-bandwidth avatars driven by a point on an "
+                    "emotion map. Every command has --help.")
     parser.add_argument("--version", action="version", version=f"emolink {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
-    from .commands import register_all
     register_all(sub)
     return parser
 
@@ -66,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    setup_logging(args)
     run: Command = args.run
     try:
         return run(args)

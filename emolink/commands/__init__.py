@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 from typing import Any
 
 from . import demo_cmds, model_cmds, view_cmds, wire_cmds
+from .args import SubParsers
 
 MODULES: list[Any] = [model_cmds, wire_cmds, view_cmds, demo_cmds]
 
 
-def register_all(sub: argparse._SubParsersAction[Any]) -> None:
+def register_all(sub: SubParsers) -> None:
     for module in MODULES:
         module.register(sub)

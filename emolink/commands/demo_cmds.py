@@ -3,48 +3,41 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
-from typing import Any
 
-from ..cli import positive_float, positive_int
 from ..errors import EmolinkError
+from .args import SubParsers, add_command, has_display, positive_float, positive_int
 from .model_cmds import load_model
+from .wire_cmds import add_where, check_url
 
 MAX_DEMO_PARTICIPANTS = 1000
 
 
-def has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("map", help="the emotion map window: point, preview, send")
-    p.add_argument("--url", required=True)
-    p.add_argument("--room", required=True)
-    p.add_argument("--name", required=True)
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "map", "the emotion map window: point, preview, send", run_map)
+    add_where(p, name=True)
     p.add_argument("--teach", default=None,
                    help="teaching set for the labels: paper, ekman3d or a TOML file "
                         "(default: the one matching --weights, else paper)")
     p.add_argument("--weights", default=None, help="model for the preview (default: paper)")
     p.add_argument("--token", default=None, help="token for a private room (emolink token)")
-    p.set_defaults(run=run_map)
 
-    p = sub.add_parser("demo", help="everything at once: hub, participants, grid, map")
-    p.add_argument("--participants", type=positive_int, default=24, help="default 24")
+    p = add_command(sub, "demo", "everything at once: hub, participants, grid, map", run_demo)
+    p.add_argument("--participants", type=positive_int, default=24,
+                   help="wandering participants (default 24)")
     p.add_argument("--headless", action="store_true",
                    help="no windows: write a snapshot and a GIF (automatic with no display)")
     p.add_argument("--seconds", type=positive_float, default=10.0,
                    help="headless run time (default 10)")
     p.add_argument("--out", default="emolink-demo", help="headless output folder")
-    p.set_defaults(run=run_demo)
 
 
 def run_map(args: argparse.Namespace) -> int:
     from ..model import load_teaching
     from ..sender.map_window import run_map as open_map
 
+    check_url(args.url)
     if not has_display():
         print("emolink map: no display to open a window on", file=sys.stderr)
         return 2

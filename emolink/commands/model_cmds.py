@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 import numpy as np
 
-from ..cli import point_arg, positive_int
+from ..errors import EmolinkError
 from ..model import (
     FACE_PARAMS,
     PARAM_NAMES,
@@ -19,24 +18,26 @@ from ..model import (
     train,
 )
 from ..model.train import BLEND_MARGIN, DEFAULT_EPOCHS, DEFAULT_SEED, TEACH_TOLERANCE
+from .args import SubParsers, add_command, check_writable, point_arg, positive_int
 
 
-def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("train", help="train a model on a teaching set and print its fit")
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "train", "train a model on a teaching set and print its fit",
+                    run_train)
     p.add_argument("--teach", default="paper",
                    help="teaching set: 'paper', 'ekman3d' or a TOML file (default: paper)")
-    p.add_argument("--out", default=None, help="write the weights here (default: don't)")
+    p.add_argument("--out", default=None,
+                   help="write the weights here, only if the fit meets its bounds "
+                        "(default: don't write)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"default {DEFAULT_SEED}")
     p.add_argument("--epochs", type=positive_int, default=DEFAULT_EPOCHS,
                    help=f"default {DEFAULT_EPOCHS}")
-    p.set_defaults(run=run_train)
 
-    p = sub.add_parser("model", help="print a model's id, topology and face at a point")
+    p = add_command(sub, "model", "print a model's id, topology and face at a point", run_model)
     p.add_argument("--weights", default=None,
                    help="weights file, or a built-in name (default: the paper's model)")
     p.add_argument("--at", type=point_arg, default=None, metavar="X,Y[,Z]",
-                   help="emotion point (default: the origin)")
-    p.set_defaults(run=run_model)
+                   help="emotion point, e.g. -1,1 (default: the origin)")
 
 
 def load_model(spec: str | None) -> EmotionModel:
@@ -49,6 +50,7 @@ def load_model(spec: str | None) -> EmotionModel:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    check_writable(args.out, "--out")       # before minutes of training, not after
     ts = load_teaching(args.teach)
     print(f"training {ts.dims}-7-6 on '{ts.name}' ({len(ts.labels)} faces, "
           f"{len(ts.blends)} blend groups), seed {args.seed}")
@@ -72,12 +74,17 @@ def run_train(args: argparse.Namespace) -> int:
     print(f"max teaching error: {report.max_teach_error:.4f} (<= {TEACH_TOLERANCE})")
     print(f"worst blend overshoot: {report.worst_overshoot:.4f} (<= {BLEND_MARGIN}){where}")
     print(f"model id: {model.id}")
-    if args.out:
-        save_weights(model.weights(), args.out)
-        print(f"weights written to {args.out} ({len(model.data)} bytes)")
     if not report.ok:
-        print("the fit misses its bounds", file=sys.stderr)
+        # Weights that miss their bounds would draw wrong faces on every peer: never write them.
+        unwritten = f"; {args.out} not written" if args.out else ""
+        print(f"emolink train: the fit misses its bounds{unwritten}", file=sys.stderr)
         return 1
+    if args.out:
+        try:
+            save_weights(model.weights(), args.out)
+        except OSError as exc:
+            raise EmolinkError(f"--out {args.out}: cannot write ({exc.strerror})") from None
+        print(f"weights written to {args.out} ({len(model.data)} bytes)")
     return 0
 
 

@@ -3,36 +3,39 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from typing import Any
 
 import numpy as np
 
-from ..cli import positive_float, positive_int
 from ..errors import EmolinkError
+from .args import (
+    SubParsers,
+    add_command,
+    check_image_path,
+    has_display,
+    positive_float,
+    positive_int,
+)
 from .model_cmds import load_model
-from .wire_cmds import add_client_options, client_ssl
+from .wire_cmds import add_client_options, add_where, check_url, client_ssl
 
 
-def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("view", help="show every participant of a room as a face")
-    p.add_argument("--url", required=True)
-    p.add_argument("--room", required=True)
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "view", "show every participant of a room as a face", run_view)
+    add_where(p, name=False)
     p.add_argument("--headless", action="store_true", help="render offscreen, no display")
     p.add_argument("--seconds", type=positive_float, default=5.0,
                    help="with --headless: how long to watch (default 5)")
     p.add_argument("--snapshot", default=None, help="with --headless: write the last frame here")
     p.add_argument("--size", default="1280x720", help="with --headless: WxH (default 1280x720)")
     add_client_options(p)
-    p.set_defaults(run=run_view)
 
-    p = sub.add_parser("face", help="render one face from an emotion point to a PNG")
-    p.add_argument("coords", type=float, nargs="+", metavar="X Y [Z]")
+    p = add_command(sub, "face", "render one face from an emotion point to a PNG", run_face)
+    p.add_argument("coords", type=float, nargs="+", metavar="X Y [Z]",
+                   help="the emotion point, each in [-1, 1], e.g. -1 1 for surprise")
     p.add_argument("--weights", default=None, help="weights file (default: the paper's model)")
     p.add_argument("--out", required=True, help="PNG file to write")
     p.add_argument("--size", type=positive_int, default=256, help="pixels (default 256)")
-    p.set_defaults(run=run_face)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -48,13 +51,15 @@ def parse_size(text: str) -> tuple[int, int]:
 def run_view(args: argparse.Namespace) -> int:
     from ..receiver.viewer import run_headless, run_window
 
-    if not args.headless and not os.environ.get("DISPLAY") and not os.environ.get(
-            "WAYLAND_DISPLAY"):
+    check_url(args.url)
+    if not args.headless and not has_display():
         print("emolink view: no display; use --headless --snapshot FILE", file=sys.stderr)
         return 2
     if args.headless:
-        report = run_headless(args.url, args.room, args.seconds, args.snapshot,
-                              parse_size(args.size), token=args.token, ssl=client_ssl(args))
+        check_image_path(args.snapshot, "--snapshot")
+        size = parse_size(args.size)
+        report = run_headless(args.url, args.room, args.seconds, args.snapshot, size,
+                              token=args.token, ssl=client_ssl(args))
         state = "connected" if report["connected"] else "not connected"
         where = f", wrote {args.snapshot}" if args.snapshot else ""
         print(f"{report['frames']} frames, {report['faces']} faces, {state}{where}")
@@ -77,6 +82,7 @@ def run_face(args: argparse.Namespace) -> int:
     if not 16 <= args.size <= 4096:
         print("emolink face: error: --size must be 16..4096", file=sys.stderr)
         return 2
+    check_image_path(args.out, "--out")
     params = model(np.array([args.coords]))[0]
     save_png(render_face(params, args.size), args.out)
     print(f"wrote {args.out} ({args.size}x{args.size}, model {model.id})")

@@ -5,15 +5,14 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import logging
 import os
+import random
 import ssl
 import sys
 import time
-from typing import Any
 
 from .. import aio
-from ..cli import point_arg, positive_float, positive_int
+from ..errors import EmolinkError
 from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, check_secret, mint_token
 from ..hub.config import (
     DEFAULT_HOST,
@@ -31,22 +30,37 @@ from ..hub.room import MAX_PARTICIPANTS
 from ..hub.server import Hub
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
+from .args import (
+    SubParsers,
+    add_command,
+    check_readable,
+    point_arg,
+    port_arg,
+    positive_float,
+    positive_int,
+)
 from .model_cmds import load_model
 
+URL_HELP = "the hub's address, ws://HOST:PORT or wss://HOST:PORT"
+ROOM_HELP = "the room's name (anyone who names it joins it, unless the hub is private)"
+NAME_HELP = "the name the room shows under your face"
+PROBE_TIMEOUT_S = 5.0
 
-def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("hub", help="run a hub")
-    p.add_argument("--host", default=DEFAULT_HOST, help=f"default {DEFAULT_HOST}")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT,
-                   help=f"default {DEFAULT_PORT}; 0 picks a free port")
+
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "hub", "run a hub that relays points between a room's members",
+                    run_hub, logs="info")
+    p.add_argument("--host", default=DEFAULT_HOST,
+                   help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
+    p.add_argument("--port", type=port_arg, default=DEFAULT_PORT,
+                   help=f"0..65535, default {DEFAULT_PORT}; 0 picks a free port")
     p.add_argument("--tick-hz", type=positive_float, default=DEFAULT_TICK_HZ,
                    help=f"frames per second to each viewer (default {DEFAULT_TICK_HZ:g})")
     p.add_argument("--model", default=None,
                    help="weights file the rooms run (default: the paper's model)")
-    p.add_argument("--quiet", action="store_true", help="log warnings only")
     p.add_argument("--secret", default=None,
-                   help=f"make rooms private: connections need a token signed with this "
-                        f"(or set {SECRET_ENV})")
+                   help=f"make rooms private: connections need a token signed with this; "
+                        f"prefer setting {SECRET_ENV}, since a command line shows in ps")
     p.add_argument("--origins", default=None, metavar="URL[,URL...]",
                    help="allowed Origin headers (browsers); others get 403")
     p.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve wss://")
@@ -70,42 +84,57 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                    help="seconds between stats log lines (default 10)")
     p.add_argument("--forward-each", action="store_true",
                    help="benchmark mode: forward every point at once instead of per tick")
-    p.set_defaults(run=run_hub)
 
-    p = sub.add_parser("send", help="send one participant's point to a room")
-    p.add_argument("--url", required=True)
-    p.add_argument("--room", required=True)
-    p.add_argument("--name", required=True)
+    p = add_command(sub, "send", "join a room and send a point, a CSV path or a wander",
+                    run_send)
+    add_where(p, name=True)
     how = p.add_mutually_exclusive_group(required=True)
-    how.add_argument("--point", type=point_arg, metavar="X,Y[,Z]", help="send once, then stay")
+    how.add_argument("--point", type=point_arg, metavar="X,Y[,Z]",
+                     help="send once, then stay (e.g. --point -1,1 for surprise)")
     how.add_argument("--path", metavar="FILE.csv", help="timed points: rows of t,x,y[,z]")
     how.add_argument("--wander", action="store_true", help="a smooth walk through the emotions")
     p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ,
                    help=f"most updates per second (default {DEFAULT_RATE_HZ:g})")
     p.add_argument("--seconds", type=positive_float, default=None,
                    help="stop after this long (default: run until interrupted, or the path ends)")
-    p.add_argument("--seed", type=int, default=0, help="seed of --wander")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of --wander, to repeat a walk (default: random, printed)")
     add_client_options(p)
-    p.set_defaults(run=run_send)
 
-    p = sub.add_parser("token", help="mint a token for a private room (hub --secret)")
-    p.add_argument("--room", required=True)
-    p.add_argument("--name", required=True)
-    p.add_argument("--role", required=True, choices=sorted(ROLES))
+    p = add_command(sub, "token", f"mint a token for a private room (reads {SECRET_ENV})",
+                    run_token)
+    p.add_argument("--room", required=True, help="the room the token admits to")
+    p.add_argument("--name", required=True, help="the name the holder appears under")
+    p.add_argument("--role", required=True, choices=sorted(ROLES),
+                   help="sender: sends a point; viewer: watches; host: both, and may kick")
     p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
                    help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
-    p.add_argument("--secret", default=None, help=f"the hub's secret (or set {SECRET_ENV})")
-    p.set_defaults(run=run_token)
+    p.add_argument("--secret", default=None,
+                   help=f"the hub's secret; prefer setting {SECRET_ENV}, since a command line "
+                        "shows in ps")
 
-    p = sub.add_parser("simulate", help="senders and receivers on loopback, with a report")
-    p.add_argument("--senders", type=positive_int, default=20)
-    p.add_argument("--receivers", type=positive_int, default=2)
-    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ)
-    p.add_argument("--seconds", type=positive_float, default=5.0)
-    p.add_argument("--url", default=None, help="use this hub instead of starting one")
-    p.add_argument("--room", default="sim")
+    p = add_command(sub, "simulate", "wandering senders and receivers on loopback, and a report",
+                    run_simulate)
+    p.add_argument("--senders", type=positive_int, default=20,
+                   help="wandering participants (default 20)")
+    p.add_argument("--receivers", type=positive_int, default=2,
+                   help="viewers watching the room (default 2)")
+    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ,
+                   help=f"most points per second per sender (default {DEFAULT_RATE_HZ:g})")
+    p.add_argument("--seconds", type=positive_float, default=5.0,
+                   help="how long the senders wander (default 5)")
+    p.add_argument("--url", default=None,
+                   help="use the hub at this address instead of starting one")
+    p.add_argument("--room", default="sim", help="room to simulate in (default sim)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.set_defaults(run=run_simulate)
+
+
+def add_where(p: argparse.ArgumentParser, name: bool) -> None:
+    """``--url`` and ``--room`` (and ``--name``), with their help."""
+    p.add_argument("--url", required=True, help=URL_HELP)
+    p.add_argument("--room", required=True, help=ROOM_HELP)
+    if name:
+        p.add_argument("--name", required=True, help=NAME_HELP)
 
 
 def add_client_options(p: argparse.ArgumentParser) -> None:
@@ -113,10 +142,45 @@ def add_client_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cafile", default=None, help="trust this CA (PEM) for a wss:// hub")
 
 
+def check_url(url: str) -> None:
+    """Fail with one line unless ``url`` is a ws:// or wss:// address."""
+    from websockets.exceptions import InvalidURI
+    from websockets.uri import parse_uri
+
+    try:
+        parse_uri(url)
+    except InvalidURI:
+        raise EmolinkError(f"--url {url}: expected ws://HOST:PORT or wss://HOST:PORT") from None
+
+
 def client_ssl(args: argparse.Namespace) -> ssl.SSLContext | None:
     if not getattr(args, "cafile", None):
         return None
-    return ssl.create_default_context(cafile=args.cafile)
+    check_readable(args.cafile, "--cafile")
+    try:
+        return ssl.create_default_context(cafile=args.cafile)
+    except ssl.SSLError as exc:
+        raise EmolinkError(f"--cafile {args.cafile}: not a PEM certificate ({exc.reason})") \
+            from None
+
+
+async def probe_hub(url: str, ssl: ssl.SSLContext | None = None,
+                    timeout: float = PROBE_TIMEOUT_S) -> None:
+    """Open and close one websocket to ``url``; raise EmolinkError saying why it failed."""
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidHandshake, InvalidStatus
+
+    try:
+        async with connect(url, open_timeout=timeout, ssl=ssl, compression=None):
+            pass
+    except InvalidStatus as exc:
+        raise EmolinkError(f"{url} refused the connection "
+                           f"(HTTP {exc.response.status_code})") from None
+    except (OSError, InvalidHandshake) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise EmolinkError(f"cannot connect to {url}: {why}") from None
+    except TimeoutError:
+        raise EmolinkError(f"cannot connect to {url}: no answer in {timeout:g} s") from None
 
 
 def run_token(args: argparse.Namespace) -> int:
@@ -128,13 +192,7 @@ def run_token(args: argparse.Namespace) -> int:
     return 0
 
 
-def setup_logging(quiet: bool = False) -> None:
-    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
-                        format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
-
-
 def run_hub(args: argparse.Namespace) -> int:
-    setup_logging(args.quiet)
     model = load_model(args.model)
     secret = args.secret or os.environ.get(SECRET_ENV) or None
     if secret is not None:
@@ -142,6 +200,8 @@ def run_hub(args: argparse.Namespace) -> int:
     if bool(args.certfile) != bool(args.keyfile):
         print("emolink hub: error: --certfile and --keyfile go together", file=sys.stderr)
         return 2
+    check_readable(args.certfile, "--certfile")
+    check_readable(args.keyfile, "--keyfile")
     config = HubConfig(
         host=args.host, port=args.port, tick_hz=args.tick_hz, forward_each=args.forward_each,
         stats_interval=args.stats_interval, secret=secret,
@@ -197,19 +257,30 @@ async def _send(args: argparse.Namespace) -> int:
 
 
 def run_send(args: argparse.Namespace) -> int:
-    setup_logging(quiet=True)
+    check_url(args.url)
     if args.path:
         load_path(args.path)        # fail fast on a bad file, before connecting
+    if args.wander and args.seed is None:
+        # Each wanderer its own walk; the seed is printed so a walk can be repeated.
+        args.seed = random.SystemRandom().randrange(1 << 31)
+    if args.wander:
+        print(f"wandering with --seed {args.seed}", flush=True)
     return aio.run(_send(args))
 
 
 def run_simulate(args: argparse.Namespace) -> int:
     from ..simulate import SimConfig, simulate
 
-    setup_logging(quiet=True)
+    if args.url is not None:
+        check_url(args.url)
+        aio.run(probe_hub(args.url))    # one line now, not a 30 s wait and a traceback
     cfg = SimConfig(senders=args.senders, receivers=args.receivers, rate=args.rate,
                     seconds=args.seconds, url=args.url, room=args.room)
-    report = aio.run(simulate(cfg, progress=not args.json))
+    try:
+        report = aio.run(simulate(cfg, progress=not args.json))
+    except TimeoutError:
+        raise EmolinkError(f"not every client could join {cfg.url or 'the hub'} in time") \
+            from None
     if args.json:
         print(json.dumps(report, indent=2))
     else:

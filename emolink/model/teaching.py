@@ -33,6 +33,7 @@ from ..errors import TeachingSetError
 from .params import FACE_PARAMS, PARAM_NAMES, normalise
 
 BUILTIN_SETS = ("paper", "ekman3d")
+TOP_LEVEL_KEYS = ("name", "dims", "axes", "blends", "face")
 MAX_FACES = 64
 
 
@@ -72,6 +73,11 @@ def _number(where: str, value: Any, key: str) -> float:
 
 def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> TeachingSet:
     """Validate a decoded teaching table; raise TeachingSetError naming the bad field."""
+    unknown_top = set(data) - set(TOP_LEVEL_KEYS)
+    if unknown_top:
+        # A misspelt key ("blend", "axis") would otherwise be dropped without a word.
+        raise TeachingSetError(f"{source}: unknown field '{sorted(unknown_top)[0]}' "
+                               f"(known: {', '.join(TOP_LEVEL_KEYS)})")
     name = _field(source, data, "name")
     if not isinstance(name, str) or not name:
         raise TeachingSetError(f"{source}: field 'name' must be a non-empty string")
@@ -88,6 +94,11 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
         where = f"{source}: face[{i}]"
         if not isinstance(face, dict):
             raise TeachingSetError(f"{where}: must be a table")
+        # Before "missing": a misspelt field is both, and its spelling is the useful news.
+        unknown = set(face) - {"label", "at", *PARAM_NAMES}
+        if unknown:
+            raise TeachingSetError(f"{where}: unknown field '{sorted(unknown)[0]}' "
+                                   f"(known: label, at, {', '.join(PARAM_NAMES)})")
         label = _field(where, face, "label")
         if not isinstance(label, str) or not label:
             raise TeachingSetError(f"{where}: field 'label' must be a non-empty string")
@@ -106,14 +117,14 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
                 raise TeachingSetError(
                     f"{where}: field '{p.name}' = {v} is outside [{p.lo}, {p.hi}] {p.unit}")
             row.append(v)
-        unknown = set(face) - {"label", "at", *PARAM_NAMES}
-        if unknown:
-            raise TeachingSetError(f"{where}: unknown field '{sorted(unknown)[0]}'")
         labels.append(label)
         points.append(point)
         faces.append(row)
     blends: list[tuple[int, ...]] = []
-    for j, group in enumerate(data.get("blends", [])):
+    blends_raw = data.get("blends", [])
+    if not isinstance(blends_raw, list):
+        raise TeachingSetError(f"{source}: field 'blends' must list groups of face labels")
+    for j, group in enumerate(blends_raw):
         where = f"{source}: blends[{j}]"
         if not isinstance(group, list) or len(group) < 2:
             raise TeachingSetError(f"{where}: must list at least 2 face labels")
@@ -142,6 +153,9 @@ def load_teaching(source: str | Path) -> TeachingSet:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise TeachingSetError(f"{path}: cannot read ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise TeachingSetError(f"{path}: not UTF-8 text (byte {exc.start}); "
+                                   "save the teaching file as UTF-8") from None
         where = str(path)
     try:
         data = tomllib.loads(text)

@@ -27,7 +27,9 @@ class Wander:
         self.rng = random.Random(seed)
         self.glide, self.rest = glide, rest
         self.start = self.rng.choice(WAYPOINTS)
-        self.target = self.rng.choice(WAYPOINTS)
+        # Never the start again: a walk whose first target is where it stands would stand still
+        # for a whole glide (seed 0 did, for 3 s).
+        self.target = self.rng.choice([w for w in WAYPOINTS if w != self.start])
         self.t0 = 0.0
         self.t1 = self.rng.uniform(*glide)
         self.t2 = self.t1 + self.rng.uniform(*rest)
