@@ -166,7 +166,7 @@ def run_window_demo(n: int) -> None:
     import pyglet
 
     from .model import EmotionModel, load_teaching
-    from .receiver.viewer import FRAME_HZ, open_grid_window
+    from .receiver.viewer import open_grid_window
     from .sender.map_window import HEIGHT, WIDTH, MapState, MapWindow, sender_status
 
     room = DemoRoom(n)
@@ -177,9 +177,8 @@ def run_window_demo(n: int) -> None:
     map_win = pyglet.window.Window(WIDTH, HEIGHT, caption="emolink map - you")
     MapWindow(map_win, MapState(load_teaching("paper")), EmotionModel.builtin(), me,
               sender_status(me))
-    pyglet.clock.schedule_interval(lambda dt: None, 1.0 / FRAME_HZ)
     try:
-        pyglet.app.run()
+        pyglet.app.run(None)            # each window draws itself when it changed
     finally:
         net.stop()
         with contextlib.suppress(Exception):

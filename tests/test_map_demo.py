@@ -80,7 +80,7 @@ def test_map_window_headless_sends_points_and_updates_the_preview() -> None:
                        sender_status(sender))
 
         def preview() -> np.ndarray:
-            mw.on_draw()
+            mw.update(0.0)
             img = read_pixels(WIDTH, HEIGHT)
             return img[HEIGHT - FACE_Y - FACE_R:HEIGHT - FACE_Y + FACE_R,
                        FACE_X - FACE_R:FACE_X + FACE_R, :3].astype(int)
@@ -113,14 +113,52 @@ def test_map_window_headless_sends_points_and_updates_the_preview() -> None:
         bg.submit(until(lambda: seen() == quantise([0, 0])))
         assert np.abs(preview() - neutral).max() < 8
         bg.submit(until(lambda: sender.watchers == 1))
-        mw.on_draw()
+        mw.update(0.0)
         assert "1 watching" in mw.status_label.text
+        drawn = mw.draws
+        assert not mw.update(0.0) and mw.draws == drawn        # nothing changed: no draw
+        window.dispatch_event("on_key_press", key.RIGHT, 0)
+        window.dispatch_events()
+        assert mw.update(0.0) and mw.draws == drawn + 1        # a nudge: one draw
     finally:
         window.close()
         bg.submit(sender.close())
         bg.submit(receiver.close())
         bg.submit(hub_ctx.__aexit__(None, None, None))
         bg.stop()
+
+
+@pytest.mark.parametrize("teach", ["paper", "ekman3d"])
+def test_map_labels_clear_of_each_other_and_thumbnails_at_the_points(teach: str) -> None:
+    from emolink.face.capture import offscreen_window
+    from emolink.face.renderer import read_pixels
+    from emolink.sender.map_window import HEIGHT, LABEL_BOUNDS, THUMB_R, WIDTH, MapWindow, overlap
+
+    window = offscreen_window(WIDTH, HEIGHT)
+    try:
+        ts = load_teaching(teach)
+        mw = MapWindow(window, MapState(ts), EmotionModel.builtin(teach))
+        assert mw.update(0.0)
+        img = read_pixels(WIDTH, HEIGHT)[..., :3].astype(int)
+        rects = mw.label_rects()
+        thumbs = [(x - r, y - r, x + r, y + r) for x, y, r in mw.thumbs]
+        x0, y0, x1, y1 = LABEL_BOUNDS
+        for i, a in enumerate(rects):
+            assert x0 <= a[0] and a[2] <= x1 and y0 <= a[1] and a[3] <= y1, (teach, i, a)
+            for b in rects[i + 1:] + thumbs:
+                assert overlap(a, b) == 0.0, (teach, ts.labels[i], a, b)
+            # Ink in the label's box: the text is drawn where the rectangle says.
+            box = img[HEIGHT - int(a[3]):HEIGHT - int(a[1]), int(a[0]):int(a[2])]
+            assert (box.max(axis=2) > 180).sum() > 20, ts.labels[i]
+        for p, (x, y, r) in zip(ts.points, mw.thumbs, strict=True):
+            px, py = mw.state.to_pixel(float(p[0]), float(p[1]))
+            assert abs(x - px) <= THUMB_R and abs(y - py) <= THUMB_R
+            if not any(p):
+                continue                       # neutral sits under the pointer
+            r_, g, b = img[HEIGHT - int(y + 0.5 * r), int(x)]           # forehead: skin
+            assert r_ > 150 and g > 0.65 * r_ and b < 0.6 * g, (p, (r_, g, b))
+    finally:
+        window.close()
 
 
 def test_demo_headless_writes_snapshot_gif_and_converges(tmp_path: Path) -> None:

@@ -23,6 +23,7 @@ class Smoother:
         self.ids = np.zeros(0, dtype=np.int32)
         self.shown = np.zeros((0, dims), dtype=np.float32)
         self._row_of = np.full(MAX_ID + 1, -1, dtype=np.int32)
+        self._targets = self.shown
 
     def update(self, ids: NDArray[np.integer], targets: NDArray[np.floating],
                dt: float) -> NDArray[np.float32]:
@@ -43,5 +44,15 @@ class Smoother:
             self._row_of[rows_ids] = np.arange(len(rows_ids), dtype=np.int32)
             self.ids, self.shown = rows_ids.copy(), shown
         alpha = np.float32(1.0 - np.exp(-max(dt, 0.0) / self.tau))
+        self._targets = targets
         self.shown += (targets - self.shown) * alpha
         return self.shown
+
+    def settle(self, eps: float) -> bool:
+        """If every shown point is within ``eps`` of its target, snap them there and return
+        True (nothing moves any more); else False. Geometric approach never quite arrives."""
+        if len(self.shown) and float(np.abs(self._targets - self.shown).max()) > eps:
+            return False
+        if len(self.shown):
+            self.shown[:] = self._targets
+        return True

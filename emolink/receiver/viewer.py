@@ -6,6 +6,7 @@ thread takes a locked copy of the participant table each frame and does all pygl
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from typing import Any
@@ -17,12 +18,16 @@ from ..aio import LoopThread
 from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
+from .labels import fit_status, fit_text, ui_font
 from .smoothing import Smoother
+
+log = logging.getLogger("emolink.viewer")
 
 STALE_BRIGHTNESS = 0.4          # stale faces, and every face while we are disconnected
 STATUS_PX = 26                  # status line height
 MIN_LABEL_RADIUS_PX = 14        # below this head radius, names are not drawn
-FRAME_HZ = 60.0
+FRAME_HZ = 60.0                 # most frames a second, while something moves
+SETTLE_EPS = 2e-3               # a glide this close to its point has arrived (a quantum is 0.008)
 
 
 class NetworkThread:
@@ -51,7 +56,14 @@ class NetworkThread:
 
 
 class GridView:
-    """Draws a room's faces into the current GL context; call ``frame(dt, w, h)`` per frame."""
+    """A room's faces in the current GL context, in two steps, after pyglet's own pattern:
+
+    ``update(dt, w, h, connected)`` reads the room, advances the smoothing and prepares the
+    per-face records; it returns whether anything visible changed (a frame arrived, a face is
+    still gliding, a stale mark or the connection flipped, the status text or the size changed).
+    ``draw()`` only draws what ``update`` prepared. A window calls ``draw`` only when ``update``
+    says so, so a still room costs almost nothing; ``frame()`` does both, for offscreen use.
+    """
 
     def __init__(self, source: Callable[[], tuple[Any, ...]], model: Callable[[], EmotionModel],
                  status: Callable[[], str]) -> None:
@@ -64,17 +76,43 @@ class GridView:
         self.renderer = FaceRenderer()
         self.smoother = Smoother(model().dims)
         self.batch = pyglet.graphics.Batch()
+        self.font = ui_font()
         self.labels: list[Any] = []
-        self.status_label = pyglet.text.Label("", font_size=11, x=8, y=0, anchor_y="top",
-                                              color=(220, 220, 230, 255), batch=self.batch)
-        self._key: tuple[int, int, int, int] | None = None
+        self.status_label = pyglet.text.Label("", font_name=self.font, font_size=11, x=8, y=0,
+                                              anchor_y="top", color=(220, 220, 230, 255),
+                                              batch=self.batch)
+        self._seating: tuple[list[int], list[str], int, int] | None = None
+        self._order = np.zeros(0, dtype=np.intp)
         self.layout = np.zeros((0, 3), dtype=np.float32)
         self.records = np.zeros((0, 16), dtype=np.float32)
+        self.size = (0, 0)
         self.faces_drawn = 0
+        self.draws = 0                    # frames drawn: the measure of what a still room costs
+        self.dirty = True
         self._label_stale = np.zeros(0, dtype=bool)
+        self._connected: bool | None = None
+        self._status_text: str | None = None
 
-    def _relayout(self, names: list[str], width: int, height: int) -> None:
-        n = len(names)
+    def invalidate(self) -> None:
+        """Draw again at the next chance (the window was exposed or resized)."""
+        self.dirty = True
+
+    def seat_of(self, name: str) -> tuple[float, float] | None:
+        """Where ``name``'s face sits (centre, pixels), or None: for checks and tests."""
+        names = self._seating[1] if self._seating else []
+        if name not in names:
+            return None
+        x, y, _ = self.layout[names.index(name)]
+        return float(x), float(y)
+
+    def _seat(self, ids: list[int], names: list[str], width: int, height: int) -> None:
+        """Seats by name, then id: the grid reads alphabetically, and a restarted hub (new
+        ids, new join order) gives everyone the seat they had."""
+        order = sorted(range(len(ids)), key=lambda i: (names[i].casefold(), names[i], ids[i]))
+        self._order = np.array(order, dtype=np.intp)
+        self._seating = (ids, names, width, height)
+        seated = [names[i] for i in order]
+        n = len(seated)
         label_px = 18.0 if n and grid_layout(n, width, height, 0, STATUS_PX)[0, 2] \
             > MIN_LABEL_RADIUS_PX else 0.0
         self.layout = grid_layout(n, width, height, label_px, STATUS_PX)
@@ -82,42 +120,71 @@ class GridView:
         for label in self.labels:
             label.delete()
         self.labels = []
-        if label_px:
-            size = float(np.clip(self.layout[0, 2] * 0.22, 8, 14))
-            for name, (x, y, r) in zip(names, self.layout, strict=True):
-                self.labels.append(self.pyglet.text.Label(
-                    name, font_size=size, x=float(x), y=float(y - r - 4), anchor_x="center",
-                    anchor_y="top", color=(230, 230, 235, 255), batch=self.batch))
+        self._label_stale = np.zeros(n, dtype=bool)   # new labels start opaque
+        if not label_px:
+            return
+        cols = int(np.count_nonzero(self.layout[:, 1] == self.layout[0, 1]))
+        cell_w = width / max(cols, 1) - 6.0
+        size = float(np.clip(self.layout[0, 2] * 0.22, 8, 14))
+        for name, (x, y, r) in zip(seated, self.layout, strict=True):
+            label = self.pyglet.text.Label(
+                "", font_name=self.font, font_size=size, x=float(x), y=float(y - r - 4),
+                anchor_x="center", anchor_y="top", color=(230, 230, 235, 255), batch=self.batch)
+            fit_text(label, name, cell_w)
+            self.labels.append(label)
 
-    def frame(self, dt: float, width: int, height: int, connected: bool = True) -> None:
-        from ..face.renderer import clear
-
-        ids, names, points, stale, version = self.source()
-        ids = np.asarray(ids, dtype=np.int32)
-        order = np.argsort(ids, kind="stable")        # join order: faces keep their place
-        ids, points, stale = ids[order], points[order], stale[order]
-        names = [names[i] for i in order]
-        key = (version, width, height, len(ids))
-        if key != self._key:
-            self._key = key
-            self._relayout(names, width, height)
-            self._label_stale = np.zeros(len(ids), dtype=bool)   # new labels start opaque
-        if self.labels:
+    def update(self, dt: float, width: int, height: int, connected: bool = True) -> bool:
+        """Advance by ``dt`` seconds; return whether the window needs drawing."""
+        ids, names, points, stale, _ = self.source()
+        if self._seating is None or (ids, names, width, height) != self._seating:
+            self._seat(ids, names, width, height)
+            self.dirty = True
+        order = self._order
+        seated_ids = np.asarray(ids, dtype=np.int32)[order]
+        points, stale = np.asarray(points)[order], np.asarray(stale)[order]
+        if self.labels and (stale != self._label_stale).any():
             # Touch a label only when its stale mark flips: each pyglet attribute set costs.
             for i in np.flatnonzero(stale != self._label_stale):
                 self.labels[i].opacity = 110 if stale[i] else 255
-            self._label_stale = stale.copy()
-        shown = self.smoother.update(ids, points, dt)
-        clear()
-        if len(ids):
+            self.dirty = True
+        self._label_stale = stale.copy()
+        if connected != self._connected:
+            self._connected = connected
+            self.dirty = True
+        before = self.smoother.shown.copy() if len(self.smoother.shown) == len(ids) else None
+        shown = self.smoother.update(seated_ids, points, dt)
+        if self.smoother.settle(SETTLE_EPS):
+            self.dirty |= before is None or not np.array_equal(before, shown)
+        else:
+            self.dirty = True                  # still gliding toward a new point
+        text = self.status()
+        if text != self._status_text or (width, height) != self.size:
+            self._status_text, self.size = text, (width, height)
+            fit_status(self.status_label, text, width - 16.0)
+            self.status_label.y = height - 6
+            self.dirty = True
+        if self.dirty and len(seated_ids):
             params = self.model()(shown)
             dim = np.where(stale | (not connected), STALE_BRIGHTNESS, 1.0).astype(np.float32)
-            recs = instance_data(face_geometry(params), self.layout, dim, out=self.records)
-            self.renderer.draw(recs, (width, height))
-        self.faces_drawn = len(ids)
-        self.status_label.text = self.status()
-        self.status_label.y = height - 6
+            instance_data(face_geometry(params), self.layout, dim, out=self.records)
+        self.faces_drawn = len(seated_ids)
+        return self.dirty
+
+    def draw(self) -> None:
+        """Draw what the last ``update`` prepared; nothing else."""
+        from ..face.renderer import clear
+
+        clear()
+        if self.faces_drawn:
+            self.renderer.draw(self.records[:self.faces_drawn], self.size)
         self.batch.draw()
+        self.dirty = False
+        self.draws += 1
+
+    def frame(self, dt: float, width: int, height: int, connected: bool = True) -> None:
+        """``update`` and ``draw`` whatever changed: offscreen capture wants every frame."""
+        self.update(dt, width, height, connected)
+        self.draw()
 
 
 class RateMeter:
@@ -164,9 +231,10 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
         next_gif = t0
         frames = 0
         while (now := time.monotonic()) - t0 < seconds:
-            view.frame(now - last, *size, connected=net.connected)
+            if view.update(now - last, *size, connected=net.connected):
+                view.draw()
+                frames += 1
             last = now
-            frames += 1
             if gif and now >= next_gif:
                 next_gif += 1.0 / gif_fps
                 gif_frames.append(read_pixels(*size))
@@ -200,7 +268,11 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
 
 def open_grid_window(url: str, room: str, token: str | None = None,
                      ssl: Any = None) -> tuple[Any, NetworkThread]:
-    """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network."""
+    """The interactive grid window (F fullscreen, S screenshot, Esc closes) and its network.
+
+    ``update`` runs on pyglet's clock at up to ``FRAME_HZ`` and draws the window only when it
+    reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
+    """
     from ..face.capture import save_png, use_pyglet
 
     pyglet = use_pyglet(headless=False)
@@ -211,14 +283,28 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room))
-    last = [time.monotonic()]
+
+    def update(dt: float) -> None:
+        w, h = window.get_framebuffer_size()
+        if view.update(dt, w, h, connected=net.connected):
+            window.draw(dt)             # switch_to, on_draw, flip
 
     @window.event  # type: ignore[untyped-decorator]
     def on_draw() -> None:
-        now = time.monotonic()
-        w, h = window.get_framebuffer_size()
-        view.frame(now - last[0], w, h, connected=net.connected)
-        last[0] = now
+        view.draw()
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_resize(width: int, height: int) -> None:
+        view.invalidate()
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_expose() -> None:
+        view.invalidate()
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_close() -> None:
+        pyglet.clock.unschedule(update)
+        log.info("drew %d frames in %.1f s", view.draws, time.monotonic() - started)
 
     @window.event  # type: ignore[untyped-decorator]
     def on_key_press(symbol: int, modifiers: int) -> bool:
@@ -234,6 +320,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             print(f"saved {path}", flush=True)
         return True
 
+    started = time.monotonic()
+    pyglet.clock.schedule_interval(update, 1.0 / FRAME_HZ)
     window.emolink_view = view   # pyglet holds handlers weakly; keep the view alive
     return window, net
 
@@ -243,8 +331,7 @@ def run_window(url: str, room: str, token: str | None = None, ssl: Any = None) -
     import pyglet
 
     window, net = open_grid_window(url, room, token, ssl)
-    pyglet.clock.schedule_interval(lambda dt: None, 1.0 / FRAME_HZ)   # redraw at 60 Hz
     try:
-        pyglet.app.run()
+        pyglet.app.run(None)            # no redraw timer: the window draws when it changed
     finally:
         net.stop()

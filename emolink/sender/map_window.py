@@ -12,14 +12,59 @@ from typing import Any
 
 import numpy as np
 
+from ..face.geometry import face_geometry, instance_data
 from ..model import EmotionModel, TeachingSet
+from ..receiver.labels import STATUS_SEPARATOR, fit_status, ui_font
 
 NUDGE = 0.05                     # arrow keys move the point this far
 WHEEL_STEP = 0.1                 # one wheel click moves the third axis this far
 WIDTH, HEIGHT = 900, 560
 MAP_X, MAP_Y, MAP_SIZE = 30, 40, 480       # the map square, pixels (y up)
 FACE_X, FACE_Y, FACE_R = 705, 300, 150     # the preview face
+THUMB_R = 15                     # teaching faces' thumbnails, head radius in pixels
 BACKGROUND = (0.11, 0.12, 0.15, 1.0)
+MAP_COLOUR = (32, 35, 44)
+# Where teaching labels may go (x0, y0, x1, y1): left of the preview, between the status line
+# at the bottom and the axis line at the top.
+LABEL_BOUNDS = (4.0, 30.0, FACE_X - FACE_R - 6.0, MAP_Y + MAP_SIZE + 6.0)
+FRAME_HZ = 60.0                  # most frames a second; a frame is drawn only on a change
+
+Rect = tuple[float, float, float, float]       # x0, y0, x1, y1 in pixels, y up
+
+
+def overlap(a: Rect, b: Rect) -> float:
+    """The area two rectangles share."""
+    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def place_labels(anchors: list[tuple[float, float]], sizes: list[tuple[float, float]],
+                 bounds: Rect, obstacles: list[Rect], gap: float = THUMB_R + 3.0) -> list[Rect]:
+    """A rectangle for each label near its anchor: inside ``bounds``, clear of ``obstacles``
+    and of the labels placed before it. Greedy over candidate spots around the anchor (below,
+    above, right, left, then the diagonals and farther out); if none is clear, the spot with the
+    least overlap. Pure: tested without a window."""
+    placed: list[Rect] = []
+    for (ax, ay), (w, h) in zip(anchors, sizes, strict=True):
+        best: Rect | None = None
+        best_cost = float("inf")
+        for reach in (1.0, 1.8, 2.6):
+            g = gap * reach
+            spots = [(ax - w / 2, ay - g - h), (ax - w / 2, ay + g), (ax + g, ay - h / 2),
+                     (ax - g - w, ay - h / 2), (ax + g * 0.7, ay - g * 0.7 - h),
+                     (ax - g * 0.7 - w, ay - g * 0.7 - h), (ax + g * 0.7, ay + g * 0.7),
+                     (ax - g * 0.7 - w, ay + g * 0.7)]
+            for x, y in spots:
+                x = min(max(x, bounds[0]), bounds[2] - w)       # slide inside the bounds
+                y = min(max(y, bounds[1]), bounds[3] - h)
+                rect = (x, y, x + w, y + h)
+                cost = sum(overlap(rect, o) for o in (*obstacles, *placed))
+                if cost < best_cost:
+                    best, best_cost = rect, cost
+            if best_cost == 0.0:
+                break
+        assert best is not None
+        placed.append(best)
+    return placed
 
 
 @dataclass
@@ -105,57 +150,97 @@ class MapWindow:
 
         self.pyglet, self.window, self.state, self.model = pyglet, window, state, model
         self.sender, self.status = sender, status
-        self.renderer = FaceRenderer(capacity=1)
+        ts = state.teaching
+        self.renderer = FaceRenderer(capacity=1 + len(ts.labels))
         self.renderer.background = BACKGROUND[:3]
+        self.under = pyglet.graphics.Batch()
         self.batch = pyglet.graphics.Batch()
+        self.font = ui_font()
         self._static: list[Any] = []
+        self.z_bar: Rect | None = None
+        if state.dims == 3:
+            x = MAP_X + MAP_SIZE + 14
+            self.z_bar = (x - 8.0, float(MAP_Y), x + 8.0, float(MAP_Y + MAP_SIZE))
+        self.thumbs = self._thumb_layout()
+        self.teach_labels: list[Any] = []
         self._build_static()
         self.pointer = pyglet.shapes.Circle(0, 0, 9, color=(255, 255, 255), batch=self.batch)
         self.pointer_core = pyglet.shapes.Circle(0, 0, 5, color=(235, 80, 60), batch=self.batch)
-        self.status_label = pyglet.text.Label("", font_size=11, x=MAP_X, y=14,
-                                              color=(210, 210, 220, 255), batch=self.batch)
+        self.status_label = pyglet.text.Label("", font_name=self.font, font_size=11, x=MAP_X,
+                                              y=14, color=(210, 210, 220, 255), batch=self.batch)
         self.z_marker = None
-        if state.dims == 3:
+        if self.z_bar is not None:
             x = MAP_X + MAP_SIZE + 14
             self._static.append(pyglet.shapes.Rectangle(x - 2, MAP_Y, 4, MAP_SIZE,
                                                          color=(90, 95, 110), batch=self.batch))
             self.z_marker = pyglet.shapes.Rectangle(x - 8, MAP_Y, 16, 6, color=(235, 80, 60),
                                                     batch=self.batch)
+        # The teaching faces never change: their records are made once, the preview's per push.
+        thumb_params = model(np.asarray(ts.points, dtype=np.float32))
+        self.records = np.zeros((1 + len(ts.labels), 16), dtype=np.float32)
+        self.records[1:] = instance_data(face_geometry(thumb_params), self.thumbs, 1.0)
         self.sent = 0
+        self.draws = 0
+        self.dirty = True
+        self._status_text: str | None = None
         self.push()
         window.push_handlers(self)
         window.emolink_view = self   # pyglet holds handlers weakly: the window keeps us alive
+        pyglet.clock.schedule_interval(self.update, 1.0 / FRAME_HZ)
+
+    def _thumb_layout(self) -> Any:
+        """``(F, 3)`` centres and radii of the teaching faces' thumbnails, inside the map."""
+        lay = np.zeros((len(self.state.teaching.labels), 3), dtype=np.float32)
+        for i, p in enumerate(self.state.teaching.points):
+            px, py = self.state.to_pixel(float(p[0]), float(p[1]))
+            lay[i] = (min(max(px, MAP_X + THUMB_R), MAP_X + MAP_SIZE - THUMB_R),
+                      min(max(py, MAP_Y + THUMB_R), MAP_Y + MAP_SIZE - THUMB_R), THUMB_R)
+        return lay
+
+    def label_rects(self) -> list[Rect]:
+        """Where each teaching label is drawn (pixels, y up): for checks and tests."""
+        return [(lab.x, lab.y, lab.x + lab.content_width, lab.y + lab.content_height)
+                for lab in self.teach_labels]
 
     def _build_static(self) -> None:
         pg, b = self.pyglet, self.batch
         x0, y0, s = MAP_X, MAP_Y, MAP_SIZE
-        self._static.append(pg.shapes.Rectangle(x0, y0, s, s, color=(32, 35, 44), batch=b))
+        u = self.under            # the map's ground: under the thumbnails, not over them
+        self._static.append(pg.shapes.Rectangle(x0, y0, s, s, color=MAP_COLOUR, batch=u))
         for i in range(9):                                   # a faint grid every 0.25
             t = i / 8 * s
             shade = (120, 125, 140) if i == 4 else (52, 56, 68)
-            self._static.append(pg.shapes.Line(x0 + t, y0, x0 + t, y0 + s, color=shade, batch=b))
-            self._static.append(pg.shapes.Line(x0, y0 + t, x0 + s, y0 + t, color=shade, batch=b))
+            self._static.append(pg.shapes.Line(x0 + t, y0, x0 + t, y0 + s, color=shade, batch=u))
+            self._static.append(pg.shapes.Line(x0, y0 + t, x0 + s, y0 + t, color=shade, batch=u))
         ts = self.state.teaching
         for i, (label, p) in enumerate(zip(ts.labels, ts.points, strict=True)):
-            px, py = self.state.to_pixel(float(p[0]), float(p[1]))
-            px = min(max(px, x0 + 40), x0 + s - 40)
-            py = min(max(py, y0 + 12), y0 + s - 12)
             text = f"{i + 1} {label}" if i < 9 else label
             if ts.dims == 3:
-                text += f" (z {p[2]:+.1f})"
-            self._static.append(pg.text.Label(text, font_size=11, x=px, y=py,
-                                              anchor_x="center", anchor_y="center",
-                                              color=(250, 220, 120, 255), batch=b))
+                text += f" z{p[2]:+.1f}"
+            self.teach_labels.append(pg.text.Label(
+                text, font_name=self.font, font_size=10, x=0, y=0, anchor_x="left",
+                anchor_y="bottom", color=(250, 220, 120, 255), batch=b))
+        # Labels go around the thumbnails, clear of every thumbnail, the z bar and each other.
+        obstacles: list[Rect] = [(x - r, y - r, x + r, y + r) for x, y, r in self.thumbs]
+        if self.z_bar is not None:
+            obstacles.append(self.z_bar)
+        rects = place_labels([(float(x), float(y)) for x, y, _ in self.thumbs],
+                             [(lab.content_width, lab.content_height)
+                              for lab in self.teach_labels], LABEL_BOUNDS, obstacles)
+        for lab, rect in zip(self.teach_labels, rects, strict=True):
+            lab.x, lab.y = rect[0], rect[1]
         names = ts.axes
         if tuple(names[:2]) != ("x", "y") or ts.dims == 3:
             self._static.append(pg.text.Label(
                 f"x: {names[0]}   y: {names[1]}" + (f"   wheel: {names[2]}" if ts.dims == 3
                                                      else ""),
-                font_size=10, x=x0, y=y0 + s + 8, color=(170, 170, 185, 255), batch=b))
+                font_name=self.font, font_size=10, x=x0, y=y0 + s + 12,
+                color=(170, 170, 185, 255), batch=b))
+        # Top right, so that the status line at the bottom has the window's whole width.
         self._static.append(pg.text.Label(
             "click/drag: point   1-9: faces   arrows: nudge   0/space: neutral",
-            font_size=9, x=WIDTH - 12, y=14, anchor_x="right", color=(150, 150, 165, 255),
-            batch=b))
+            font_name=self.font, font_size=9, x=WIDTH - 12, y=HEIGHT - 22, anchor_x="right",
+            color=(150, 150, 165, 255), batch=b))
 
     def push(self) -> None:
         """The state changed: move the pointer and hand the point to the sender."""
@@ -167,9 +252,30 @@ class MapWindow:
         if self.sender is not None:
             self.sender.set_point(*self.state.point)
         self.sent += 1
+        layout = np.array([[FACE_X, FACE_Y, FACE_R]], dtype=np.float32)
+        self.records[:1] = instance_data(face_geometry(self.preview_params()), layout, 1.0)
+        self._status_text = None            # the coordinates in it changed
+        self.dirty = True
 
     def preview_params(self) -> Any:
         return self.model(np.array([self.state.point], dtype=np.float32))
+
+    def update(self, dt: float) -> bool:
+        """Refresh the status line; draw the window if anything changed since it was drawn,
+        and return whether it did."""
+        coords = ", ".join(f"{v:+.2f}" for v in self.state.point)
+        text = f"({coords})" + STATUS_SEPARATOR + (self.status() if self.status else "")
+        if text != self._status_text:
+            self._status_text = text
+            fit_status(self.status_label, text, WIDTH - MAP_X - 12.0)
+            self.dirty = True
+        if not self.dirty or self.window.context is None:
+            return False
+        # Window.draw() by hand: outside app.run pyglet queues a dispatched on_draw.
+        self.window.switch_to()
+        self.on_draw()
+        self.window.flip()
+        return True
 
     # -- pyglet events ---------------------------------------------------------------------------
 
@@ -198,18 +304,31 @@ class MapWindow:
             return True
         return False
 
+    def on_expose(self) -> None:
+        self.dirty = True
+
+    def on_resize(self, width: int, height: int) -> None:
+        self.dirty = True
+
+    def on_close(self) -> None:
+        self.pyglet.clock.unschedule(self.update)
+
     def on_draw(self) -> None:
-        from ..face.geometry import face_geometry, instance_data
+        """Only draws: the records and labels were made when the state changed."""
         from ..face.renderer import clear
 
         clear(BACKGROUND)
-        layout = np.array([[FACE_X, FACE_Y, FACE_R]], dtype=np.float32)
-        recs = instance_data(face_geometry(self.preview_params()), layout, 1.0)
-        w, h = self.window.get_framebuffer_size()
-        self.renderer.draw(recs, (w, h))
-        coords = ", ".join(f"{v:+.2f}" for v in self.state.point)
-        self.status_label.text = f"({coords})   " + (self.status() if self.status else "")
+        self.under.draw()
+        size = self.window.get_framebuffer_size()
+        # A face's sprite paints its corners in the renderer's background: the map's colour
+        # for the thumbnails, the window's for the preview.
+        self.renderer.background = (MAP_COLOUR[0] / 255, MAP_COLOUR[1] / 255, MAP_COLOUR[2] / 255)
+        self.renderer.draw(self.records[1:], size)
+        self.renderer.background = BACKGROUND[:3]
+        self.renderer.draw(self.records[:1], size)
         self.batch.draw()
+        self.dirty = False
+        self.draws += 1
 
 
 def sender_status(sender: Any) -> Any:
@@ -234,9 +353,8 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
     loop.call(sender.start)
     window = pyglet.window.Window(WIDTH, HEIGHT, caption=f"emolink map - {name} in {room}")
     MapWindow(window, MapState(teaching), model, sender, sender_status(sender))
-    pyglet.clock.schedule_interval(lambda dt: None, 1 / 30)
     try:
-        pyglet.app.run()
+        pyglet.app.run(None)            # the window draws itself when something changed
     finally:
         loop.submit(sender.close(), 5.0)
         loop.stop()

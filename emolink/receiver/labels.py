@@ -1,0 +1,60 @@
+"""Text in the windows: a font that has the room's scripts, names cut to their cell, a status
+line that fits.
+
+Names in a room are often Japanese, Chinese or Korean; pyglet's default font draws those as
+boxes. ``ui_font()`` picks the first installed font of ``CJK_FONTS`` (on Debian and Ubuntu:
+``fonts-noto-cjk`` gives "Noto Sans CJK JP"), which also covers Latin, Greek and Cyrillic; with
+none installed it falls back to pyglet's default font.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+# Tried in order; the first installed is used for every label. Noto Sans CJK (Linux, any OS with
+# it installed), then the system CJK fonts of macOS and Windows, then common Linux fallbacks.
+CJK_FONTS = ("Noto Sans CJK JP", "Noto Sans CJK SC", "Source Han Sans JP", "Source Han Sans",
+             "Hiragino Sans", "Hiragino Kaku Gothic ProN", "Yu Gothic UI", "Meiryo",
+             "Microsoft YaHei", "WenQuanYi Micro Hei", "Droid Sans Fallback")
+ELLIPSIS = "\u2026"
+STATUS_SEPARATOR = "  |  "
+
+
+@functools.cache
+def ui_font() -> str | None:
+    """The font family for names and status lines: the first installed CJK-capable font."""
+    import pyglet
+
+    return next((name for name in CJK_FONTS if pyglet.font.have_font(name)), None)
+
+
+def fit_text(label: Any, text: str, max_width: float) -> str:
+    """Set ``label.text`` to ``text``, cut with an ellipsis to at most ``max_width`` pixels;
+    return what was set. Binary search on the length: a few layouts per name, once per re-flow."""
+    label.text = text
+    if label.content_width <= max_width or not text:
+        return text
+    lo, hi = 0, len(text)            # the longest prefix that fits, with its ellipsis
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        label.text = text[:mid].rstrip() + ELLIPSIS
+        if label.content_width <= max_width:
+            lo = mid
+        else:
+            hi = mid - 1
+    label.text = text[:lo].rstrip() + ELLIPSIS
+    return str(label.text)
+
+
+def fit_status(label: Any, text: str, max_width: float) -> str:
+    """A status line of ``"a  |  b  |  c"`` parts that fits ``max_width``: drop whole parts
+    from the end (the least important), then cut the first with an ellipsis if it alone is
+    too wide. A narrow window shows less, never a line cut off at its edge."""
+    parts = text.split(STATUS_SEPARATOR)
+    while len(parts) > 1:
+        label.text = STATUS_SEPARATOR.join(parts)
+        if label.content_width <= max_width:
+            return text if len(parts) == len(text.split(STATUS_SEPARATOR)) else str(label.text)
+        parts.pop()
+    return fit_text(label, parts[0], max_width)
