@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    from benchmarks import bandwidth, capacity, mlp, render
+    from benchmarks import bandwidth, capacity, mlp, render, viewer_cpu
 
     def step(name: str) -> None:
         print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
@@ -32,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     frames = 10 if args.quick else 120
     floor, res = render.measure(counts, frames, 3 if args.quick else 15)
     rend = render.table(floor, res, frames)
+    step("viewer CPU")
+    viewer = viewer_cpu.table(args.quick)
     took = time.monotonic() - t0
     cmd = "scripts/bench" + (" --quick" if args.quick else "")
     head = (f"# Benchmarks\n\nSections are written by the scripts they name; none is typed in "
@@ -44,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     first = text.find("<!-- ")
     out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
     for name, body in (("bandwidth", bw), ("capacity", cap), ("model", model),
-                       ("render", rend)):
+                       ("render", rend), ("viewer", viewer)):
         write_section(name, body, out)
     print(out.read_text(encoding="utf-8"))
     print(f"wrote {args.out} in {took:.0f} s", file=sys.stderr)

@@ -16,8 +16,9 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr[-2000:]
     text = out.read_text()
     for heading in ("## Bandwidth", "## Hub capacity", "## Receiver cost: the model",
-                    "## Rendering"):
+                    "## Rendering", "## Viewer CPU"):
         assert heading in text
     # Figures were measured, not left empty: every table row has numbers.
     assert "| emolink (quantised point" in text and "| batched | 100 |" in text
+    assert "| 5 | still |" in text and "| 30 | 3 move each second |" in text
     assert "| per-update | 100 |" in text and "| 10000 |" in text and "| 16 |" in text

@@ -171,3 +171,33 @@ def test_demo_opens_the_grid_and_the_map(display: str) -> None:
         assert press_until_exit(display, app, mapw, grid) == 0
     finally:
         app.kill()
+
+
+def test_grid_window_draws_a_still_room_only_when_it_changes(display: str) -> None:
+    hub, url = start_hub()
+    env = {**os.environ, "DISPLAY": display}
+    app = subprocess.Popen([sys.executable, "-m", "emolink", "view", "--url", url, "--room", "r",
+                            "-v"], env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        async def main() -> str:
+            senders = [Sender(url, "r", n) for n in ("Aiko", "Ben", "Chloe")]
+            for s in senders:
+                s.start()
+                await s.wait_connected()
+                s.set_point(0.5, 0.5)
+            wid = find_window(display, "emolink - r", app)
+            await asyncio.sleep(5.0)           # a still room: at 30 Hz, 150 frames if redrawn
+            for s in senders:
+                await s.close()
+            return wid
+        wid = asyncio.run(asyncio.wait_for(main(), 60))
+        assert press_until_exit(display, app, wid) == 0
+        _, err = app.communicate(timeout=10)
+        line = next(ln for ln in err.splitlines() if "drew" in ln and "frames in" in ln)
+        drawn = int(line.split("drew ")[1].split()[0])
+        # Joins, the status line's rates settling, the leaves: a handful of frames, not 150+.
+        assert 1 <= drawn <= 30, line
+    finally:
+        app.kill()
+        hub.terminate()
+        hub.wait(10)

@@ -26,8 +26,12 @@ log = logging.getLogger("emolink.viewer")
 STALE_BRIGHTNESS = 0.4          # stale faces, and every face while we are disconnected
 STATUS_PX = 26                  # status line height
 MIN_LABEL_RADIUS_PX = 14        # below this head radius, names are not drawn
-FRAME_HZ = 60.0                 # most frames a second, while something moves
-SETTLE_EPS = 2e-3               # a glide this close to its point has arrived (a quantum is 0.008)
+# A frame of 30 faces at 1280x720 costs ~5 ms of CPU in software GL, so while faces glide the
+# frame rate is what the viewer costs: 30 Hz and a glide that ends at 1% of the map's range (a
+# snap of under 1 degree of mouth angle) kept 3 movers a second in 30 under 10% of a core,
+# where 60 Hz and 0.2% cost 27% (scripts/bench, "Viewer CPU").
+FRAME_HZ = 30.0                 # most frames a second, while something moves
+SETTLE_EPS = 0.02               # a glide this close to its point has arrived (a quantum is 0.008)
 
 
 class NetworkThread:
@@ -285,6 +289,11 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room))
 
     def update(dt: float) -> None:
+        if window.context is None:      # closed
+            return
+        # Labels made in update get their GL objects in the current context: make it ours
+        # (the demo has a second window).
+        window.switch_to()
         w, h = window.get_framebuffer_size()
         if view.update(dt, w, h, connected=net.connected):
             window.draw(dt)             # switch_to, on_draw, flip
@@ -301,15 +310,22 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     def on_expose() -> None:
         view.invalidate()
 
-    @window.event  # type: ignore[untyped-decorator]
-    def on_close() -> None:
+    def close() -> None:
+        if window.context is None:
+            return
         pyglet.clock.unschedule(update)
         log.info("drew %d frames in %.1f s", view.draws, time.monotonic() - started)
+        window.close()
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_close() -> bool:
+        close()
+        return True
 
     @window.event  # type: ignore[untyped-decorator]
     def on_key_press(symbol: int, modifiers: int) -> bool:
         if symbol == key.ESCAPE:
-            window.close()
+            close()
             return True
         if symbol == key.F:
             window.set_fullscreen(not window.fullscreen)

@@ -244,6 +244,8 @@ class MapWindow:
 
     def push(self) -> None:
         """The state changed: move the pointer and hand the point to the sender."""
+        if self.window.context is not None:
+            self.window.switch_to()     # the pointer's GL objects belong to our context
         px, py = self.state.to_pixel(self.state.point[0], self.state.point[1])
         self.pointer.x = self.pointer_core.x = px
         self.pointer.y = self.pointer_core.y = py
@@ -263,16 +265,18 @@ class MapWindow:
     def update(self, dt: float) -> bool:
         """Refresh the status line; draw the window if anything changed since it was drawn,
         and return whether it did."""
+        if self.window.context is None:
+            return False
+        self.window.switch_to()         # the status label's GL objects belong to our context
         coords = ", ".join(f"{v:+.2f}" for v in self.state.point)
         text = f"({coords})" + STATUS_SEPARATOR + (self.status() if self.status else "")
         if text != self._status_text:
             self._status_text = text
             fit_status(self.status_label, text, WIDTH - MAP_X - 12.0)
             self.dirty = True
-        if not self.dirty or self.window.context is None:
+        if not self.dirty:
             return False
         # Window.draw() by hand: outside app.run pyglet queues a dispatched on_draw.
-        self.window.switch_to()
         self.on_draw()
         self.window.flip()
         return True
@@ -297,6 +301,7 @@ class MapWindow:
         from pyglet.window import key
 
         if symbol == key.ESCAPE:
+            self.on_close()
             self.window.close()
             return True
         if self.state.key(key.symbol_string(symbol)):

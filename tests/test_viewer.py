@@ -1,0 +1,206 @@
+"""The grid viewer's behaviour on real frames (headless GL, a real hub on 127.0.0.1 port 0):
+draws only on change, seats by name across a hub restart, names fit, CJK glyphs, status fits."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from emolink.aio import LoopThread
+from emolink.face.capture import offscreen_window
+from emolink.hub import Hub, HubConfig
+from emolink.receiver.viewer import GridView, NetworkThread
+from emolink.sender import Sender
+
+from .helpers import until
+
+W, H = 640, 360
+
+
+@pytest.fixture()
+def loop() -> Iterator[LoopThread]:
+    bg = LoopThread()
+    yield bg
+    bg.stop()
+
+
+class HubOnLoop:
+    """A hub on the background loop that can be stopped and started again on the same port."""
+
+    def __init__(self, bg: LoopThread) -> None:
+        self.bg, self.port, self._ctx = bg, 0, None
+
+    def start(self) -> str:
+        async def go() -> str:
+            self._ctx = Hub(HubConfig(host="127.0.0.1", port=self.port)).running()
+            hub = await self._ctx.__aenter__()
+            self.port = int(hub.url.rsplit(":", 1)[1])
+            return str(hub.url)
+        return self.bg.submit(go())
+
+    def stop(self) -> None:
+        if self._ctx is not None:
+            self.bg.submit(self._ctx.__aexit__(None, None, None))
+            self._ctx = None
+
+
+def join(bg: LoopThread, url: str, name: str, x: float, y: float) -> Sender:
+    async def go() -> Sender:
+        s = Sender(url, "r", name)
+        s.start()
+        await s.wait_connected(10)
+        s.set_point(x, y)
+        return s
+    return bg.submit(go())
+
+
+def run_until(view: GridView, cond: Callable[[], bool], net: NetworkThread,
+              limit: float = 15.0, size: tuple[int, int] = (W, H)) -> None:
+    """Drive the view like the window's clock does (update, draw if it says so) until cond."""
+    t0 = time.monotonic()
+    while not cond():
+        if view.update(1 / 60, *size, connected=net.connected):
+            view.draw()
+        assert time.monotonic() - t0 < limit, "the viewer did not get there"
+        time.sleep(1 / 60)
+
+
+def ticks(view: GridView, net: NetworkThread, seconds: float,
+          size: tuple[int, int] = (W, H)) -> int:
+    """Tick at 60 Hz for ``seconds``; return how many frames were drawn."""
+    before = view.draws
+    for _ in range(int(seconds * 60)):
+        if view.update(1 / 60, *size, connected=net.connected):
+            view.draw()
+        time.sleep(1 / 60)
+    return view.draws - before
+
+
+def test_a_still_room_is_not_redrawn_and_a_move_is(loop: LoopThread) -> None:
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(W, H)
+    net = NetworkThread(url, "r").start()
+    senders = [join(loop, url, n, 0.5, -0.5) for n in ("Aiko", "Ben", "Chloe", "Dmitri", "Emeka")]
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "status")
+        run_until(view, lambda: view.faces_drawn == 5, net)
+        ticks(view, net, 1.0)                          # smoothing settles
+        assert ticks(view, net, 2.0) == 0              # 120 ticks of a still room: no draw
+        senders[0].set_point(-1, 1)
+        moving = ticks(view, net, 1.0)
+        assert moving >= 5                             # the glide is drawn, frame by frame
+        assert moving <= 60
+        assert ticks(view, net, 1.0) == 0              # and then it rests again
+        view.invalidate()                              # an expose or resize: one draw
+        assert ticks(view, net, 0.5) == 1
+    finally:
+        for s in senders:
+            loop.submit(s.close())
+        net.stop()
+        window.close()
+        hub.stop()
+
+
+def test_seats_sorted_by_name_and_stable_across_a_hub_restart(loop: LoopThread) -> None:
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(W, H)
+    net = NetworkThread(url, "r").start()
+    names = ["Zoe", "Aiko", "Mateo", "Ben"]           # join order is not name order
+    senders = [join(loop, url, n, 0, 0) for n in names]
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "status")
+        run_until(view, lambda: view.faces_drawn == 4, net)
+        assert [lab.text for lab in view.labels] == sorted(names)
+        seats = {n: view.seat_of(n) for n in names}
+        for s in senders:
+            loop.submit(s.close())
+        hub.stop()
+        hub.start()                                    # a new epoch, on the same port
+        senders = [join(loop, url, n, 0, 0) for n in reversed(names)]   # new ids, new order
+        run_until(view, lambda: net.receiver.epoch_changes == 1 and view.faces_drawn == 4, net,
+                  limit=30)
+        assert [lab.text for lab in view.labels] == sorted(names)
+        assert {n: view.seat_of(n) for n in names} == seats
+    finally:
+        for s in senders:
+            loop.submit(s.close())
+        net.stop()
+        window.close()
+        hub.stop()
+
+
+def test_long_names_fit_their_cell_and_cjk_names_have_glyphs(loop: LoopThread) -> None:
+    from emolink.face.renderer import read_pixels
+    from emolink.receiver.labels import ui_font
+
+    assert ui_font() == "Noto Sans CJK JP", "fonts-noto-cjk is installed on this machine"
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(W, H)
+    net = NetworkThread(url, "r").start()
+    long_name = "Maximiliana Wilhelmina Konstantinopoulou-Featherstonehaugh"
+    senders = [join(loop, url, n, 0, 0) for n in (long_name, "愛", "子", "Ben")]
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "status")
+        run_until(view, lambda: view.faces_drawn == 4, net)
+        view.frame(1.0, W, H)
+        cols = int(np.count_nonzero(view.layout[:, 1] == view.layout[0, 1]))
+        cell = W / cols
+        texts = [lab.text for lab in view.labels]
+        i = next(k for k, t in enumerate(texts) if t.startswith("Max"))
+        assert texts[i].endswith("\u2026") and len(texts[i]) < len(long_name)
+        for lab in view.labels:
+            assert lab.content_width <= cell - 6, lab.text
+        img = read_pixels(W, H)[..., :3].astype(int)
+
+        def ink(text: str) -> np.ndarray:
+            lab = view.labels[texts.index(text)]
+            x0 = int(lab.x - lab.content_width / 2)
+            y1 = int(lab.y)
+            box = img[H - y1:H - y1 + int(lab.content_height),
+                      x0:x0 + int(lab.content_width)]
+            return (box.max(axis=2) > 150)
+
+        a, b = ink("愛"), ink("子")
+        assert a.sum() > 20 and b.sum() > 20                  # something is drawn for each
+        # Two different kanji as real glyphs differ; as missing-glyph boxes they would match.
+        h, w = min(a.shape[0], b.shape[0]), min(a.shape[1], b.shape[1])
+        assert (a[:h, :w] != b[:h, :w]).sum() > 10
+    finally:
+        for s in senders:
+            loop.submit(s.close())
+        net.stop()
+        window.close()
+        hub.stop()
+
+
+def test_status_line_fits_a_narrow_window(loop: LoopThread) -> None:
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(W, H)
+    net = NetworkThread(url, "r").start()
+    status = ("class-7b  |  connected  |  12 participants  |  3 updates/s  |  2 watching")
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: status)
+        loop.submit(until(lambda: net.connected, timeout=10))
+        for width in (900, 300, 160, 60):
+            view.frame(1 / 60, width, H, connected=True)
+            text = view.status_label.text
+            assert view.status_label.content_width <= width - 16, (width, text)
+            assert text[:2] == "cl", text
+        view.frame(1 / 60, 900, H)
+        assert view.status_label.text == status            # wide enough: all of it
+        view.frame(1 / 60, 300, H)
+        assert view.status_label.text.count("|") < status.count("|")   # whole parts dropped
+        assert "…" not in view.status_label.text
+        view.frame(1 / 60, 60, H)
+        assert view.status_label.text.endswith("…")          # only then is a part cut
+    finally:
+        net.stop()
+        window.close()
+        hub.stop()
