@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -137,3 +139,10 @@ def test_seed_zero_moves_at_once() -> None:
                         timeout=1.0, what="seed 0 moving within a second")
             assert await asyncio.wait_for(p.wait(), 20) == 0
     asyncio.run(main())
+
+
+def test_cpu_figure_falls_back_without_proc() -> None:
+    from emolink.simulate import cpu_seconds
+
+    assert cpu_seconds(os.getpid()) > 0                 # Linux: read from /proc
+    assert math.isnan(cpu_seconds(2**22 + 12345))       # no such /proc entry: NaN, no error

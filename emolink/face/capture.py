@@ -29,9 +29,15 @@ def use_pyglet(headless: bool) -> Any:
     return pyglet
 
 
+# pyglet's headless mode is EGL, which only Linux has; macOS and Windows draw offscreen in a
+# hidden ordinary window instead (which needs their window system, always there).
+HEADLESS_EGL = sys.platform.startswith("linux")
+
+
 def offscreen_window(width: int, height: int) -> Any:
-    """A hidden window whose framebuffer is ``width`` x ``height`` pixels (headless EGL)."""
-    pyglet = use_pyglet(headless=True)
+    """A hidden window whose framebuffer is ``width`` x ``height`` pixels (headless EGL on
+    Linux, a hidden window elsewhere)."""
+    pyglet = use_pyglet(headless=HEADLESS_EGL)
     # Ask for 8 bits a channel: some EGL setups hand out RGB565 by default.
     config = pyglet.gl.Config(red_size=8, green_size=8, blue_size=8, alpha_size=8,
                               double_buffer=False)
