@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -146,3 +147,27 @@ def test_cpu_figure_falls_back_without_proc() -> None:
 
     assert cpu_seconds(os.getpid()) > 0                 # Linux: read from /proc
     assert math.isnan(cpu_seconds(2**22 + 12345))       # no such /proc entry: NaN, no error
+
+
+SECRET = "s" * 40
+
+
+def test_send_says_why_it_cannot_join() -> None:
+    out = emolink("send", "--url", "ws://127.0.0.1:9", "--room", "r", "--name", "n", "--point",
+                  "0,0", timeout=30)
+    line = one_line_error(out)
+    assert "cannot join ws://127.0.0.1:9" in line and "cannot reach the hub" in line, line
+
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub:
+            t0 = time.monotonic()
+            p = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "send", "--url", hub.url, "--room", "r",
+                "--name", "n", "--token", "not-a-token", "--point", "0,0",
+                stderr=asyncio.subprocess.PIPE)
+            _, err = await asyncio.wait_for(p.communicate(), 30)
+            lines = err.decode().strip().splitlines()
+            assert p.returncode == 1 and len(lines) == 1, lines
+            assert "refused" in lines[0] and "AUTH" in lines[0], lines[0]
+            assert time.monotonic() - t0 < 4.5      # a permanent refusal: no 5 s of retrying
+    asyncio.run(main())

@@ -204,3 +204,44 @@ def test_status_line_fits_a_narrow_window(loop: LoopThread) -> None:
         net.stop()
         window.close()
         hub.stop()
+
+
+def test_both_windows_say_why_they_are_not_connected(loop: LoopThread) -> None:
+    from emolink.model import EmotionModel, load_teaching
+    from emolink.reconnect import ClientState
+    from emolink.sender.map_window import HEIGHT, WIDTH, MapState, MapWindow, sender_status
+
+    async def start_hub() -> tuple[object, str]:
+        ctx = Hub(HubConfig(host="127.0.0.1", port=0, secret="s" * 40)).running()
+        hub = await ctx.__aenter__()
+        return ctx, str(hub.url)
+    ctx, url = loop.submit(start_hub())
+    window = offscreen_window(W, H)
+    net = NetworkThread(url, "r", token="not-a-token").start()
+    sender = Sender(url, "r", "me", token="not-a-token")
+    loop.call(sender.start)
+    map_window = offscreen_window(WIDTH, HEIGHT)
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
+                        _status(net))
+        run_until(view, lambda: "refused" in view.status_label.text, net)
+        assert "AUTH" in view.status_label.text, view.status_label.text
+        assert net.receiver.state is ClientState.REFUSED
+        mw = MapWindow(map_window, MapState(load_teaching("paper")), EmotionModel.builtin(),
+                       sender, sender_status(sender))
+        loop.submit(until(lambda: sender.state is ClientState.REFUSED, timeout=10))
+        mw.update(0.0)
+        assert "refused" in mw.status_label.text and "AUTH" in mw.status_label.text, \
+            mw.status_label.text
+    finally:
+        loop.submit(sender.close())
+        net.stop()
+        map_window.close()
+        window.close()
+        loop.submit(ctx.__aexit__(None, None, None))  # type: ignore[attr-defined]
+
+
+def _status(net: NetworkThread) -> Callable[[], str]:
+    from emolink.receiver.viewer import _status_fn
+
+    return _status_fn(net, "r")

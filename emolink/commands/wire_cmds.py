@@ -28,6 +28,7 @@ from ..hub.config import (
 from ..hub.limits import POINT_RATE_HZ
 from ..hub.room import MAX_PARTICIPANTS
 from ..hub.server import Hub
+from ..reconnect import CONNECT_TIMEOUT_S, RefusedError
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
 from .args import (
@@ -85,8 +86,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--forward-each", action="store_true",
                    help="benchmark mode: forward every point at once instead of per tick")
 
+    # Default "error": send says why a join failed in its own one line; -v shows the client's log.
     p = add_command(sub, "send", "join a room and send a point, a CSV path or a wander",
-                    run_send)
+                    run_send, logs="error")
     add_where(p, name=True)
     how = p.add_mutually_exclusive_group(required=True)
     how.add_argument("--point", type=point_arg, metavar="X,Y[,Z]",
@@ -230,10 +232,12 @@ async def _send(args: argparse.Namespace) -> int:
     async with sender:
         try:
             await sender.wait_connected()
+        except RefusedError as exc:        # permanent: the client has stopped retrying
+            raise EmolinkError(f"{args.url} refused to let {args.name!r} join: {exc}") from None
         except TimeoutError:
-            why = f": {sender.last_error.text}" if sender.last_error else ""
-            print(f"emolink send: cannot join {args.url}{why}", file=sys.stderr)
-            return 1
+            why = sender.reason or "no answer"
+            raise EmolinkError(f"cannot join {args.url} in {CONNECT_TIMEOUT_S:g} s: {why}") \
+                from None
         print(f"joined room {args.room!r} as id {sender.participant_id}", flush=True)
         t0 = time.monotonic()
         path = load_path(args.path) if args.path else None

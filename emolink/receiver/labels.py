@@ -58,3 +58,15 @@ def fit_status(label: Any, text: str, max_width: float) -> str:
             return text if len(parts) == len(text.split(STATUS_SEPARATOR)) else str(label.text)
         parts.pop()
     return fit_text(label, parts[0], max_width)
+
+
+def connection_words(client: Any) -> str:
+    """A client that is not joined, in words: refused for good, or retrying, and why."""
+    from ..reconnect import ClientState
+
+    reason = client.reason
+    if client.state is ClientState.REFUSED:
+        return f"refused: {reason or 'by the hub'}"
+    if reason:
+        return f"reconnecting ({reason})"
+    return "connecting..."

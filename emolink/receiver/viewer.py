@@ -18,7 +18,7 @@ from ..aio import LoopThread
 from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
-from .labels import fit_status, fit_text, ui_font
+from .labels import connection_words, fit_status, fit_text, ui_font
 from .smoothing import Smoother
 
 log = logging.getLogger("emolink.viewer")
@@ -210,7 +210,7 @@ def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
 
     def status() -> str:
         r = net.receiver
-        state = "connected" if net.connected else "connecting..."
+        state = "connected" if net.connected else connection_words(r)
         return (f"{room}  |  {state}  |  {len(r.table)} participants  |  "
                 f"{meter(r.table.updates):.0f} updates/s  |  {r.watchers} watching")
     return status

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..face.geometry import face_geometry, instance_data
 from ..model import EmotionModel, TeachingSet
-from ..receiver.labels import STATUS_SEPARATOR, fit_status, ui_font
+from ..receiver.labels import STATUS_SEPARATOR, connection_words, fit_status, ui_font
 
 NUDGE = 0.05                     # arrow keys move the point this far
 WHEEL_STEP = 0.1                 # one wheel click moves the third axis this far
@@ -340,7 +340,7 @@ def sender_status(sender: Any) -> Any:
     """A status-line function for a Sender: connection, id and how many watch."""
     def status() -> str:
         if not sender.connected.is_set():
-            return "connecting..."
+            return connection_words(sender)
         return f"connected as #{sender.participant_id}  |  {sender.watchers} watching"
     return status
 
