@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    from benchmarks import bandwidth, browser, capacity, mlp, recording, render
+    from benchmarks import bandwidth, browser, capacity, mlp, recording, render, viewer_cpu
 
     def step(name: str) -> None:
         print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
@@ -38,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
                         web_frames)
     step("recording size")
     rec = recording.table(args.quick)
+    step("viewer CPU")
+    viewer = viewer_cpu.table(args.quick)
     took = time.monotonic() - t0
     cmd = "scripts/bench" + (" --quick" if args.quick else "")
     head = (f"# Benchmarks\n\nSections are written by the scripts they name; none is typed in "
@@ -50,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     first = text.find("<!-- ")
     out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
     for name, body in (("bandwidth", bw), ("capacity", cap), ("model", model),
-                       ("render", rend), ("browser", web), ("recording", rec)):
+                       ("render", rend), ("browser", web), ("recording", rec),
+                       ("viewer", viewer)):
         write_section(name, body, out)
     print(out.read_text(encoding="utf-8"))
     print(f"wrote {args.out} in {took:.0f} s", file=sys.stderr)

@@ -9,46 +9,42 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
-from ..cli import positive_float
 from ..errors import EmolinkError
-from .wire_cmds import add_client_options, client_ssl
+from .args import SubParsers, add_command, positive_float
+from .wire_cmds import add_client_options, add_where, client_ssl
 
 PROGRESS_S = 10.0
 
 
-def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("record", help="record a room's frames to an MCAP file")
-    p.add_argument("--url", required=True)
-    p.add_argument("--room", required=True)
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "record", "record a room's frames to an MCAP file", run_record)
+    add_where(p, name=False)
     p.add_argument("--out", required=True, help="MCAP file to write (e.g. class.mcap)")
     p.add_argument("--seconds", type=positive_float, default=None,
                    help="stop after this long (default: until Ctrl-C or SIGTERM)")
     p.add_argument("--anonymise", action="store_true",
                    help="write pseudonyms (P001, P002, ...) instead of names")
     add_client_options(p)
-    p.set_defaults(run=run_record)
 
-    p = sub.add_parser("replay", help="play a recording into a room as its participants")
-    p.add_argument("recording")
-    p.add_argument("--url", required=True)
-    p.add_argument("--room", required=True)
+    p = add_command(sub, "replay", "play a recording into a room as its participants",
+                    run_replay)
+    p.add_argument("recording", help="an MCAP file written by emolink record")
+    add_where(p, name=False)
     p.add_argument("--speed", type=positive_float, default=1.0, help="time factor (default 1)")
     p.add_argument("--linger", type=float, default=2.0,
                    help="seconds the last participants stay at the end (default 2)")
     add_client_options(p)
-    p.set_defaults(run=run_replay)
 
-    p = sub.add_parser("report", help="draw a recording's mood over time (PNG, and HTML)")
-    p.add_argument("recording")
+    p = add_command(sub, "report", "draw a recording's mood over time (PNG, and HTML)",
+                    run_report)
+    p.add_argument("recording", help="an MCAP file written by emolink record")
     p.add_argument("--out", required=True, help="PNG (or .pdf/.svg) to write; .html: both")
     p.add_argument("--teach", default=None,
                    help="teaching set naming the regions (default: paper, or ekman3d for 3-D)")
     p.add_argument("--alert", action="append", default=[], metavar="REGION[:SHARE[:SECONDS]]",
                    help="an alert rule to mark (default sadness:0.2:30); repeatable")
     p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
-    p.set_defaults(run=run_report)
 
 
 async def _record(args: argparse.Namespace) -> int:
