@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import random
+import socket
 import struct
 import time
 from dataclasses import dataclass, field
@@ -74,6 +75,7 @@ class FuzzReport:
     connections: int = 0
     invalid_forwarded: int = 0
     normal_point_wrong: int = 0
+    ghosts: int = 0                 # fuzz participants still in the normal room after they left
     normal_latency_ms: list[float] = field(default_factory=list)
     hub_alive: bool = True
 
@@ -82,7 +84,7 @@ class FuzzReport:
         return {"frames_thrown": self.frames_sent, "errors_answered": self.errors_answered,
                 "fuzz_connections": self.connections,
                 "invalid_values_forwarded": self.invalid_forwarded,
-                "normal_point_wrong": self.normal_point_wrong,
+                "normal_point_wrong": self.normal_point_wrong, "ghosts_left": self.ghosts,
                 "normal_latency_ms_p50": round(float(np.percentile(lat, 50)), 1),
                 "normal_latency_ms_p99": round(float(np.percentile(lat, 99)), 1),
                 "normal_latency_samples": len(self.normal_latency_ms)}
@@ -133,6 +135,17 @@ async def fuzz(host: str, port: int, frames: int, seconds: float, peers: int = 8
                 await asyncio.wait_for(peer.joined, 2.0)
             except (TimeoutError, ConnectionError):
                 pass
+            if report.connections % 8 == 0 and peer.transport is not None:
+                # Hit and run: a burst and a close frame in one write, then a reset.
+                peer.send(b"".join(frame_for(mutate(rng), rng) for _ in range(5))
+                          + client_frame(b"\x03\xe8", opcode=8))
+                report.frames_sent += 5
+                sock = peer.transport.get_extra_info("socket")
+                if sock is not None:
+                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
+                                    struct.pack("ii", 1, 0))
+                peer.transport.abort()
+                continue
             while not peer.closed and report.frames_sent < frames and \
                     time.monotonic() < deadline:
                 burst = b"".join(frame_for(mutate(rng), rng) for _ in range(20))
@@ -156,7 +169,13 @@ async def fuzz(host: str, port: int, frames: int, seconds: float, peers: int = 8
         await asyncio.sleep(0.02)
     else:
         report.normal_point_wrong += 1
+    # Every fuzz peer has gone: none may linger in the room (a ghost).
+    for _ in range(250):
+        if watcher.table.names == ["alice"]:
+            break
+        await asyncio.sleep(0.02)
     others = [n for n in watcher.table.names if n != "alice"]
+    report.ghosts = len(others)
     report.normal_point_wrong += 0 if all(n.startswith("mallory") for n in others) else 1
     report.invalid_forwarded += watcher.reconnects     # a frame it could not parse
     await normal.close()

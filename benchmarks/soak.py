@@ -8,6 +8,9 @@
    kernel for it, and the hub's memory growth.
 4. A peer that vanishes without a close, and one that never joins: when each is removed.
 5. 5000 idle connections: memory per connection, and the cap answered with 503.
+6. Hostile peers (``benchmarks/hostile.py``): HELLO and close in one write, a ping flood from a
+   peer that never reads (before and after HELLO), a burst of invalid frames and of points in
+   one read, validly signed tokens with forbidden names: what the hub held in each.
 """
 
 from __future__ import annotations
@@ -23,10 +26,21 @@ from typing import Any
 
 from benchmarks.capacity import rss_bytes
 from benchmarks.fuzz import fuzz
+from benchmarks.hostile import (
+    HOSTILE_NAMES,
+    burst,
+    errors_in,
+    flood_pings,
+    frame,
+    ghost_joins,
+    hello_answer,
+    raw_token,
+)
 from benchmarks.rawclient import RawPeer, open_peers
 from benchmarks.report import write_section
+from emolink.hub.auth import mint_token
 from emolink.hub.config import raise_open_file_limit
-from emolink.protocol import ROLE_SEND, ROLE_VIEW, quantise
+from emolink.protocol import ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, Point, quantise
 from emolink.receiver import Receiver
 from emolink.sender import Sender
 from emolink.simulate import HubProcess
@@ -221,10 +235,80 @@ async def soak_idle(n: int) -> dict[str, Any]:
             "next_connection_status": status}
 
 
+SOAK_SECRET = "a-soak-secret-that-is-long-enough-0123456789"
+
+
+async def soak_hostile(ghosts: int) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    # Ghosts: with --max-rooms N, N ghost joins in N rooms must not stop a real join after.
+    hub = await HubProcess.start("--max-rooms", str(ghosts), quiet=False)
+    t0 = time.monotonic()
+    for how in ("close frame", "fin", "rst"):
+        await ghost_joins(hub.port, ghosts // 3 + 1,
+                          lambda i, how=how: Hello(f"g-{how}-{i}", "g", 3).serialize(), how)
+    out["ghost_joins"] = 3 * (ghosts // 3 + 1)
+    s = Sender(hub.url, "after-the-ghosts", "real")
+    s.start()
+    try:
+        await s.wait_connected(10)
+        out["real_join_after_ghosts"] = True
+    except (TimeoutError, Exception):
+        out["real_join_after_ghosts"] = False
+    out["ghosts_s"] = round(time.monotonic() - t0, 1)
+    await s.close()
+    # A non-reader flooding pings, before and after HELLO: time to cut and the hub's memory.
+    for join in (False, True):
+        rss0 = peak = rss_bytes(hub.pid)
+
+        def sample() -> None:
+            nonlocal peak
+            peak = max(peak, rss_bytes(hub.pid))
+        took = await flood_pings(hub.port, join, 20.0, sample=sample)
+        key = "ping_flood_joined" if join else "ping_flood_unjoined"
+        out[key + "_cut_s"] = round(took, 2)
+        out[key + "_rss_growth_mb"] = round((peak - rss0) / 2**20, 2)
+    # One read full of invalid frames, and one full of points.
+    msgs, close = await burst(hub.port, frame(b"\xc1") * 9000)
+    out["bad_burst_frames"], out["bad_burst_errors"] = 9000, len(errors_in(msgs))
+    out["bad_burst_close"] = close
+    pts = b"".join(frame(Point.of((i % 200) / 100 - 1, 0).serialize()) for i in range(6500))
+    msgs, close = await burst(hub.port, pts)
+    out["point_burst_frames"], out["point_burst_rate_errors"] = 6500, len(errors_in(msgs))
+    log = await hub.stop()
+    out["crashes"] = crashes(log)
+    # Hostile names in validly signed tokens: refused with AUTH, and the room goes on.
+    hub = await HubProcess.start("--secret", SOAK_SECRET, quiet=False)
+    view = Receiver(hub.url, "class", token=mint_token(SOAK_SECRET, "class", "v", "viewer"))
+    view.start()
+    await view.wait_connected(10)
+    refused = 0
+    for bad in HOSTILE_NAMES:
+        msgs, close = await hello_answer(hub.port, Hello("class", "x", 1,
+                                                          token=raw_token(SOAK_SECRET, bad)))
+        refused += errors_in(msgs) == [ErrorCode.AUTH] and close == 1008
+    frames0 = view.frames
+    s = Sender(hub.url, "class", "s", token=mint_token(SOAK_SECRET, "class", "ok", "sender"))
+    s.start()
+    await s.wait_connected(10)
+    s.set_point(1, 1)
+    for _ in range(100):
+        if list(view.table.snapshot().values()) == [quantise([1, 1])]:
+            break
+        await asyncio.sleep(0.05)
+    out["hostile_names"], out["hostile_names_refused"] = len(HOSTILE_NAMES), refused
+    out["room_goes_on"] = view.frames > frames0 and list(view.table.snapshot().values()) == [
+        quantise([1, 1])] and view.reconnects == 0
+    await s.close()
+    await view.close()
+    out["crashes"] += crashes(await hub.stop())
+    return out
+
+
 def section(results: dict[str, dict[str, Any]], took: float) -> str:
     from benchmarks.report import machine
 
-    f, r, s, d, i = (results[k] for k in ("fuzz", "restart", "slow", "dead", "idle"))
+    f, r, s, d, i, h = (results[k] for k in ("fuzz", "restart", "slow", "dead", "idle",
+                                             "hostile"))
     ok = lambda c: "yes" if c else "**no**"  # noqa: E731
     rows = [
         ("fuzz: frames thrown (>= 100k)", f"{f['frames_thrown']:,} frames, "
@@ -232,6 +316,7 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
         ("fuzz: hub crashes (0)", f["hub_crashes"], f["hub_crashes"] == 0),
         ("fuzz: invalid values forwarded (0)", f["invalid_values_forwarded"],
          f["invalid_values_forwarded"] == 0),
+        ("fuzz: ghost participants left behind (0)", f["ghosts_left"], f["ghosts_left"] == 0),
         ("fuzz: the normal room's point intact", "intact" if f["normal_point_wrong"] == 0
          else "**changed**", f["normal_point_wrong"] == 0),
         ("fuzz: normal room latency p50 / p99", f"{f['normal_latency_ms_p50']} / "
@@ -258,6 +343,26 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
          f"KiB each ({i['hub_rss_mb_before']} -> {i['hub_rss_mb_with_idle']} MB)", True),
         ("the connection over the cap", f"HTTP {i['next_connection_status']}",
          i["next_connection_status"] == 503),
+        (f"{h['ghost_joins']} ghost joins (HELLO + close/FIN/RST in one write) into as many "
+         "rooms as --max-rooms: a real join after them", f"joined: {h['real_join_after_ghosts']}"
+         f" ({h['ghosts_s']} s)", h["real_join_after_ghosts"]),
+        ("ping flood from a non-reader before HELLO: cut, hub memory growth < 5 MB",
+         f"cut after {h['ping_flood_unjoined_cut_s']} s, "
+         f"{h['ping_flood_unjoined_rss_growth_mb']} MB",
+         h["ping_flood_unjoined_cut_s"] < 20 and h["ping_flood_unjoined_rss_growth_mb"] < 5),
+        ("ping flood from a non-reader after HELLO: cut, hub memory growth < 5 MB",
+         f"cut after {h['ping_flood_joined_cut_s']} s, {h['ping_flood_joined_rss_growth_mb']} MB",
+         h["ping_flood_joined_cut_s"] < 20 and h["ping_flood_joined_rss_growth_mb"] < 5),
+        (f"{h['bad_burst_frames']} invalid frames in one write: at most 21 ERRORs, then 1008",
+         f"{h['bad_burst_errors']} ERRORs, close {h['bad_burst_close']}",
+         h["bad_burst_errors"] <= 21 and h["bad_burst_close"] == 1008),
+        (f"{h['point_burst_frames']} points in one write: one RATE error",
+         f"{h['point_burst_rate_errors']} ERRORs", h["point_burst_rate_errors"] == 1),
+        ("validly signed tokens with forbidden names refused (AUTH, 1008)",
+         f"{h['hostile_names_refused']} of {h['hostile_names']}",
+         h["hostile_names_refused"] == h["hostile_names"]),
+        ("... and the room's frames go on", h["room_goes_on"], h["room_goes_on"]),
+        ("hostile part: hub crashes (0)", h["crashes"], h["crashes"] == 0),
     ]
     lines = ["## Soak (`scripts/soak`)", "",
              f"Each part against its own `emolink hub` process on loopback; {took / 60:.1f} "
@@ -274,7 +379,8 @@ async def run_all(quick: bool) -> dict[str, dict[str, Any]]:
              ("restart", soak_restart(20 if quick else 200, 10 if quick else 40)),
              ("slow", soak_slow_receiver(50 if quick else 400)),
              ("dead", soak_dead_peers()),
-             ("idle", soak_idle(200 if quick else 5000))]
+             ("idle", soak_idle(200 if quick else 5000)),
+             ("hostile", soak_hostile(60 if quick else 1000))]
     for name, coro in steps:
         print(f"soak: {name} ...", file=sys.stderr, flush=True)
         out[name] = await coro

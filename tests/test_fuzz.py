@@ -30,7 +30,7 @@ def test_mutation_fuzz_while_a_normal_room_keeps_working() -> None:
             s = report.summary()
             assert s["frames_thrown"] >= 16000
             assert s["invalid_values_forwarded"] == 0
-            assert s["normal_point_wrong"] == 0
+            assert s["normal_point_wrong"] == 0 and s["ghosts_left"] == 0
             assert hub.stats.bad_messages > 100 and s["errors_answered"] > 100
             assert s["normal_latency_samples"] > 10 and s["normal_latency_ms_p99"] < 500
             assert len(hub.rooms) <= 1 + 6        # nothing leaked once peers are gone

@@ -8,19 +8,26 @@ frames in one segment, present validly signed tokens with names the protocol for
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import os
-import socket
-import struct
 import subprocess
 import sys
-import time
 from dataclasses import replace
 
-import jwt
-import msgpack
 import pytest
 
+from benchmarks.hostile import (
+    HOSTILE_NAMES,
+    UPGRADE,
+    burst,
+    errors_in,
+    flood_pings,
+    frame,
+    ghost_joins,
+    hello_answer,
+    hub_messages,
+    raw_token,
+    read_all,
+)
 from emolink.errors import ProtocolError
 from emolink.hub.auth import mint_token
 from emolink.hub.config import MAX_BAD_MESSAGES, MAX_WRITE_BUFFER
@@ -32,74 +39,10 @@ from emolink.sender import Sender
 from .helpers import MODEL, running_hub, until
 
 SECRET = "a-test-secret-that-is-long-enough-0123456789"
-UPGRADE = (b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-           b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
 
 
 def run(coro) -> None:  # type: ignore[no-untyped-def]
     asyncio.run(asyncio.wait_for(coro, 60))
-
-
-def frame(payload: bytes, opcode: int = 2) -> bytes:
-    """A client frame masked with the zero key (RFC 6455 allows it): the payload is unchanged."""
-    n = len(payload)
-    if n < 126:
-        head = bytes([0x80 | opcode, 0x80 | n])
-    else:
-        head = bytes([0x80 | opcode, 0x80 | 126]) + struct.pack("!H", n)
-    return head + b"\0\0\0\0" + payload
-
-
-def hub_messages(data: bytes) -> tuple[list[object], int | None]:
-    """Split what a hub sent (after the 101) into msgpack values and the close code, if any."""
-    out: list[object] = []
-    close: int | None = None
-    at = 0
-    while len(data) - at >= 2:
-        op, n = data[at] & 0x0F, data[at + 1] & 0x7F
-        head = 2
-        if n == 126:
-            n, head = struct.unpack_from("!H", data, at + 2)[0], 4
-        elif n == 127:
-            n, head = struct.unpack_from("!Q", data, at + 2)[0], 10
-        if len(data) - at < head + n:
-            break
-        payload = data[at + head:at + head + n]
-        at += head + n
-        if op == 2:
-            out.append(msgpack.unpackb(payload))
-        elif op == 8 and len(payload) >= 2:
-            close = struct.unpack("!H", payload[:2])[0]
-    return out, close
-
-
-async def read_all(reader: asyncio.StreamReader, timeout: float = 5.0) -> bytes:
-    """Everything until the hub closes (or ``timeout``), without the HTTP response."""
-    buf = b""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            chunk = await asyncio.wait_for(reader.read(65536), deadline - time.monotonic())
-        except (TimeoutError, ConnectionError):
-            break
-        if not chunk:
-            break
-        buf += chunk
-    head = buf.find(b"\r\n\r\n")
-    return buf[head + 4:] if head >= 0 else b""
-
-
-def errors_in(messages: list[object]) -> list[int]:
-    return [m[1] for m in messages if isinstance(m, list) and m and m[0] == 20]
-
-
-def raw_socket(rcvbuf: int | None = None) -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    if rcvbuf:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
-    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    s.setblocking(False)
-    return s
 
 
 # -- 1. ghost participants --
@@ -107,26 +50,9 @@ def raw_socket(rcvbuf: int | None = None) -> socket.socket:
 
 @pytest.mark.parametrize("how", ["close frame", "fin", "rst"])
 def test_hello_and_close_in_one_write_leaves_no_ghost(how: str) -> None:
-    hello = frame(Hello("ghosts", "g", 3).serialize())
-    close = frame(struct.pack("!H", 1000), opcode=8) if how == "close frame" else b""
-
     async def main() -> None:
         async with running_hub(max_rooms=5) as hub:
-            loop = asyncio.get_running_loop()
-            for i in range(40):
-                s = raw_socket()
-                await loop.sock_connect(s, ("127.0.0.1", hub.port))
-                if i % 2:                              # pipelined with the upgrade ...
-                    await loop.sock_sendall(s, UPGRADE + hello + close)
-                else:                                  # ... or right after the 101
-                    await loop.sock_sendall(s, UPGRADE)
-                    got = b""
-                    while b"\r\n\r\n" not in got:
-                        got += await loop.sock_recv(s, 4096)
-                    await loop.sock_sendall(s, hello + close)
-                if how == "rst":
-                    s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-                s.close()
+            await ghost_joins(hub.port, 40, lambda i: Hello("ghosts", "g", 3).serialize(), how)
             await until(lambda: not hub.rooms and not hub.server.connections,  # type: ignore
                         what="every ghost gone")
             # The hub still has room for real participants.
@@ -137,21 +63,11 @@ def test_hello_and_close_in_one_write_leaves_no_ghost(how: str) -> None:
 
 def test_one_sender_token_cannot_fill_a_private_room_with_ghosts() -> None:
     tok = mint_token(SECRET, "class", "Aiko", "sender")
-    hello = frame(Hello("class", "x", 1, token=tok).serialize())
 
     async def main() -> None:
         async with running_hub(secret=SECRET, max_participants=10) as hub:
-            loop = asyncio.get_running_loop()
-            for _ in range(40):
-                s = raw_socket()
-                await loop.sock_connect(s, ("127.0.0.1", hub.port))
-                await loop.sock_sendall(s, UPGRADE)
-                got = b""
-                while b"\r\n\r\n" not in got:
-                    got += await loop.sock_recv(s, 4096)
-                await loop.sock_sendall(s, hello)
-                s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-                s.close()
+            await ghost_joins(hub.port, 40, lambda i: Hello("class", "x", 1, token=tok)
+                              .serialize(), "rst")
             await until(lambda: "class" not in hub.rooms, what="the room empties")
     run(main())
 
@@ -159,43 +75,29 @@ def test_one_sender_token_cannot_fill_a_private_room_with_ghosts() -> None:
 # -- 2. a peer that never reads --
 
 
-async def flood_pings(port: int, join: bool, seconds: float, sample: list[int], hub) -> float:  # type: ignore[no-untyped-def]
-    """Never read; send 125-byte pings as fast as the hub takes them. Return seconds to the cut
-    (or ``seconds`` if never cut); ``sample`` gets the hub's largest write buffer seen."""
-    loop = asyncio.get_running_loop()
-    s = raw_socket(rcvbuf=4096)
-    await loop.sock_connect(s, ("127.0.0.1", port))
-    await loop.sock_sendall(s, UPGRADE + (frame(Hello("p", "pinger", 3).serialize())
-                                          if join else b""))
-    ping = frame(os.urandom(125), opcode=9) * 64
-    t0 = time.monotonic()
-    seen = False
-    try:
-        while time.monotonic() - t0 < seconds:
-            with contextlib.suppress(TimeoutError):     # the hub is slow to read: not a cut
-                await asyncio.wait_for(loop.sock_sendall(s, ping), 0.5)
-            sizes = [c.transport.get_write_buffer_size() for c in hub.server.connections
-                     if c.transport is not None]
-            sample.append(max(sizes, default=0))
-            seen = seen or bool(sizes)
-            if seen and not hub.server.connections:
-                return time.monotonic() - t0
-            await asyncio.sleep(0)
-    except OSError:                                     # reset by the hub: cut
-        return time.monotonic() - t0
-    finally:
-        s.close()
-    return seconds
+async def flood(hub, join: bool) -> tuple[float, int]:  # type: ignore[no-untyped-def]
+    """Seconds until the hub cut a pinging non-reader, and the largest write buffer it held."""
+    sizes: list[int] = []
+    seen = [False]
+
+    def sample() -> None:
+        now = [c.transport.get_write_buffer_size() for c in hub.server.connections
+               if c.transport is not None]
+        seen[0] = seen[0] or bool(now)
+        sizes.append(max(now, default=0))
+
+    took = await flood_pings(hub.port, join, 8.0, lambda: seen[0] and not hub.server.connections,
+                             sample)
+    return took, max(sizes, default=0)
 
 
 @pytest.mark.parametrize("join", [False, True])
 def test_ping_flood_from_a_non_reader_is_cut_by_the_ping_limit(join: bool) -> None:
     async def main() -> None:
         async with running_hub() as hub:
-            sizes: list[int] = []
-            took = await flood_pings(hub.port, join, 8.0, sizes, hub)
+            took, largest = await flood(hub, join)
             assert took < 4.0, f"not cut in {took:.1f} s"
-            assert max(sizes) < 2 * MAX_WRITE_BUFFER
+            assert largest < 2 * MAX_WRITE_BUFFER
             await until(lambda: not hub.rooms, what="the pinger leaves")
     run(main())
 
@@ -205,25 +107,14 @@ def test_write_buffer_is_bounded_whatever_fills_it(join: bool) -> None:
     # With the ping limit lifted, only the write-buffer cap stands between pongs and memory.
     async def main() -> None:
         async with running_hub(ping_rate=1e9, ping_burst=1e9) as hub:
-            sizes: list[int] = []
-            took = await flood_pings(hub.port, join, 8.0, sizes, hub)
+            took, largest = await flood(hub, join)
             assert took < 4.0, f"not cut in {took:.1f} s"
-            assert max(sizes) <= MAX_WRITE_BUFFER + 4096 + 131 * 64
+            assert largest <= MAX_WRITE_BUFFER + 4096 + 131 * 64
             await until(lambda: not hub.rooms, what="the pinger leaves")
     run(main())
 
 
 # -- 3. once condemned, nothing more ---------------------------------------------------------------
-
-
-async def burst(port: int, payloads: bytes) -> tuple[list[object], int | None]:
-    reader, writer = await asyncio.open_connection("127.0.0.1", port)
-    writer.write(UPGRADE + frame(Hello("b", "burst", 3).serialize()))
-    await asyncio.sleep(0.2)
-    writer.write(payloads)                      # one write: a handful of TCP segments at most
-    data = await read_all(reader)
-    writer.close()
-    return hub_messages(data)
 
 
 def test_a_burst_of_bad_frames_in_one_read_gets_at_most_the_limit_of_errors() -> None:
@@ -252,16 +143,6 @@ def test_a_burst_of_points_in_one_read_gets_one_rate_error() -> None:
 # -- 4. names that break the protocol --
 
 
-HOSTILE_NAMES = ["\ud800", "a\x00b", "tab\there", "c1\x85x", "del\x7f", "\U0001F600" * 17,
-                 "x" * 65, ""]
-
-
-def raw_token(name: str, room: str = "class") -> str:
-    claims = {"room": room, "name": name, "role": "sender", "iat": int(time.time()),
-              "exp": int(time.time()) + 600}
-    return jwt.encode(claims, SECRET, algorithm="HS256")
-
-
 def test_validly_signed_tokens_with_bad_names_are_refused_and_rooms_go_on() -> None:
     async def main() -> None:
         async with running_hub(secret=SECRET) as hub, Receiver(
@@ -269,11 +150,8 @@ def test_validly_signed_tokens_with_bad_names_are_refused_and_rooms_go_on() -> N
             await view.wait_connected()
             frames0 = view.frames
             for bad in HOSTILE_NAMES:
-                reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
-                writer.write(UPGRADE + frame(Hello("class", "x", 1,
-                                                   token=raw_token(bad)).serialize()))
-                msgs, close = hub_messages(await read_all(reader, 3.0))
-                writer.close()
+                msgs, close = await hello_answer(hub.port, Hello(
+                    "class", "x", 1, token=raw_token(SECRET, bad)))
                 assert errors_in(msgs) == [ErrorCode.AUTH], repr(bad)
                 assert close == CloseCode.POLICY
             assert list(hub.rooms) == ["class"] and not hub.rooms["class"].participants

@@ -235,9 +235,16 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                 # One sender closes: the grid re-flows to 7; the rest go quiet and turn stale.
                 await senders[-1].close()
                 await js_until(page, "window.emolinkView.faces === 7", what="a leave")
+                drawn = await page.evaluate("window.emolinkView.frames")
+                await js_until(page, f"window.emolinkView.frames > {drawn} + 10",
+                               what="frames after the re-flow")
                 bright = (await screenshot(page))[..., 0].astype(np.float32).mean()
-                await asyncio.sleep(3.0)                         # > stale_after, no refresh
-                # Senders refresh only every 5 s, so all seven are stale now: dimmed.
+                # Senders refresh only every 5 s, so all seven go stale (> stale_after): dimmed.
+                await js_until(page, "window.emolinkView.dimmed === 7", what="stale faces",
+                               timeout=10)
+                drawn = await page.evaluate("window.emolinkView.frames")
+                await js_until(page, f"window.emolinkView.frames > {drawn} + 10",
+                               what="frames after dimming")
                 dim = (await screenshot(page))[..., 0].astype(np.float32).mean()
                 assert dim < 0.75 * bright, (bright, dim)
             finally:

@@ -23,7 +23,7 @@ const labels = labelsCanvas.getContext("2d");
 
 const view = {
   room, renderer: renderer.kind, modelId: null, faces: 0, frames: 0, hubFrames: 0,
-  layoutKey: "", state: "connecting", reason: "",
+  layoutKey: "", state: "connecting", reason: "", dimmed: 0,
 };
 window.emolinkView = view;
 
@@ -122,6 +122,7 @@ function frame(now) {
     faceRecords(faces, layout, dim, n, records);
     renderer.draw(records, n, w, h);
     view.faces = n;
+    view.dimmed = dim.filter((d) => d !== 1).length;
   } else {
     renderer.clear(w, h);
     view.faces = 0;

@@ -1,0 +1,95 @@
+"""The hub's points-in capacity at two commits, in one run on one machine.
+
+``python -m benchmarks.capacity_compare BASE_SRC`` runs the same load (``benchmarks.capacity``:
+a hub process, a light generator process) against a hub started from ``BASE_SRC`` (a checkout
+of the earlier commit) and against this tree's hub, alternating, and writes the section
+``capacity-compare`` of BENCHMARKS.md. Only the hub process runs the other source: the
+generator is the same code for both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from benchmarks.capacity import LoadResult, measure
+from benchmarks.report import machine, write_section
+
+CONFIGS = ((4000, 10.0, 100), (1000, 20.0, 50))
+MAX_DROP = 0.15                   # the new hub may ingest at most 15% fewer points per second
+
+
+def rev(src: str) -> str:
+    return subprocess.run(["git", "-C", src, "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True).stdout.strip() or "?"
+
+
+def run_with(src: str | None, cfg: tuple[int, float, int], seconds: float) -> LoadResult:
+    """One measurement with the hub process importing emolink from ``src`` (None: this tree)."""
+    old = os.environ.get("PYTHONPATH")
+    if src is not None:
+        os.environ["PYTHONPATH"] = src
+    try:
+        return asyncio.run(measure(*cfg, seconds, "batched", 1))
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.capacity_compare")
+    ap.add_argument("base_src", help="a checkout of the earlier commit")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    here = str(Path(__file__).resolve().parents[1])
+    t0 = time.monotonic()
+    lines = ["## Hub capacity before and after the hardening (`benchmarks/capacity_compare.py`)",
+             "", f"The same load against a hub from commit {rev(args.base_src)} and from "
+             f"{rev(here)}, alternating, {args.repeats} runs each, {args.seconds:g} s measured; "
+             f"the median of each. Machine: {machine()}.", "",
+             "| senders x Hz | receivers | hub | points in/s | updates delivered/s | hub CPU % | "
+             "p99 ms |", "|---|---:|---|---:|---:|---:|---:|"]
+    verdicts = []
+    for cfg in CONFIGS:
+        runs: dict[str, list[LoadResult]] = {"before": [], "after": []}
+        for _ in range(args.repeats):
+            runs["before"].append(run_with(args.base_src, cfg, args.seconds))
+            runs["after"].append(run_with(None, cfg, args.seconds))
+        med = {k: sorted(v, key=lambda r: r.hub_points_per_s)[len(v) // 2]
+               for k, v in runs.items()}
+        for k in ("before", "after"):
+            r = med[k]
+            lines.append(f"| {cfg[0]} x {cfg[1]:g} | {cfg[2]} | {k} | {r.hub_points_per_s:,.0f} "
+                         f"| {r.delivered_per_s:,.0f} | {r.hub_cpu_percent:.0f} | {r.p99_ms:.1f} |")
+        # Below saturation points in/s is what was sent and the cost shows as CPU, so capacity
+        # is points in per CPU-second: what one core would ingest.
+        per_cpu = {k: r.hub_points_per_s / max(r.hub_cpu_percent / 100, 1e-9)
+                   for k, r in med.items()}
+        verdicts.append((cfg, per_cpu["before"], per_cpu["after"]))
+        print(lines[-2], lines[-1], sep="\n", file=sys.stderr, flush=True)
+    lines += ["", "| load | points in per hub CPU-second, before | after | change | "
+              "drop <= 15% |", "|---|---:|---:|---:|:---|"]
+    for cfg, before, after in verdicts:
+        change = after / before - 1
+        ok = "yes" if change >= -MAX_DROP else "**no**"
+        lines.append(f"| {cfg[0]} x {cfg[1]:g} Hz | {before:,.0f} | {after:,.0f} | "
+                     f"{change:+.1%} | {ok} |")
+    lines.append(f"\n({(time.monotonic() - t0) / 60:.1f} minutes.)")
+    text = "\n".join(lines)
+    print(text)
+    if not args.no_write:
+        write_section("capacity-compare", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
