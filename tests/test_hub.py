@@ -9,6 +9,7 @@ import sys
 import time
 
 import msgpack
+import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
@@ -254,7 +255,8 @@ def masked(payload: bytes, opcode: int = 2, fin: bool = True, key: bytes = b"\x1
         apply_mask(payload, key)
 
 
-def test_messages_survive_any_split_and_interleaving() -> None:
+@pytest.mark.parametrize("loop", ["asyncio", "uvloop"])
+def test_messages_survive_any_split_and_interleaving(loop: str) -> None:
     """Frames split at every offset, pings, a fragmented message and text between points: each
     point counted once, the fragmented and the text message refused (one message = one frame)."""
     points = [Point.of(i / 40 - 0.5, 0.25).serialize() for i in range(40)]
@@ -292,7 +294,12 @@ def test_messages_survive_any_split_and_interleaving() -> None:
             data = await asyncio.wait_for(reader.read(4096), 2)
             assert b"\x8a\x05ping!" in data                  # the pong, unmasked from the hub
             writer.close()
-    run(main())
+    factory = None
+    if loop == "uvloop":                       # what `emolink hub` runs on when installed
+        import uvloop
+        factory = uvloop.new_event_loop
+    with asyncio.Runner(loop_factory=factory) as runner:
+        runner.run(asyncio.wait_for(main(), 60))
 
 
 def test_custom_three_axis_model_reaches_receivers_and_carries_3d_points() -> None:

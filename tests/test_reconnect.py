@@ -1,0 +1,86 @@
+"""The clients' connection life against a real hub: backoff, permanent refusals, reasons."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+
+import pytest
+
+from emolink.hub import Hub, HubConfig
+from emolink.hub.auth import mint_token
+from emolink.receiver import Receiver
+from emolink.reconnect import ClientState, RefusedError
+from emolink.sender import Sender
+
+from .helpers import running_hub, until
+
+SECRET = "a-test-secret-that-is-long-enough-0123456789"
+
+
+def run(coro) -> None:  # type: ignore[no-untyped-def]
+    asyncio.run(asyncio.wait_for(coro, 60))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_backoff_starts_over_after_a_welcome() -> None:
+    port = free_port()
+
+    async def main() -> None:
+        r = Receiver(f"ws://127.0.0.1:{port}", "r")
+        r.start()
+        await asyncio.sleep(3.0)          # no hub yet: the delays have grown past 1 s
+        assert r.reconnects >= 3 and r.state is not ClientState.JOINED
+        assert r.reason is not None and "cannot reach" in r.reason
+        hub = Hub(HubConfig(host="127.0.0.1", port=port))
+        async with hub.running():
+            await r.wait_connected(10)
+        # A restart right after a WELCOME: the first retry comes within the first delay
+        # (<= 0.25 s), not after the grown one (>= 2 s).
+        async with Hub(HubConfig(host="127.0.0.1", port=port)).running():
+            took = await until(lambda: r.connected.is_set(), 5.0, "rejoin")
+        assert took < 1.5, took
+        await r.close()
+        assert r.state is ClientState.CLOSED
+    run(main())
+
+
+def test_a_bad_token_is_refused_for_good_with_the_hubs_reason() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub:
+            s = Sender(hub.url, "class", "x", token="not-a-token")
+            s.start()
+            with pytest.raises(RefusedError, match="invalid token"):
+                await s.wait_connected(5)
+            await asyncio.sleep(0.6)
+            assert s.refused and s.reconnects == 0 and "AUTH" in (s.reason or "")
+            await s.close()
+            # At the handshake (token in the URL): HTTP 401, also final.
+            r = Receiver(hub.url + "/?token=junk", "class")
+            r.start()
+            with pytest.raises(RefusedError, match="401"):
+                await r.wait_connected(5)
+            assert r.reconnects == 0
+            await r.close()
+    run(main())
+
+
+def test_an_expiring_token_closes_its_connection() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub:
+            tok = mint_token(SECRET, "class", "Aiko", "sender", ttl=2)
+            async with Sender(hub.url, "class", "x", token=tok) as s:
+                await s.wait_connected()
+                assert len(hub.rooms["class"].participants) == 1
+                t0 = time.monotonic()
+                await until(lambda: s.refused, 6.0, "refused when the token expires")
+                assert time.monotonic() - t0 < 4.0
+                assert "token expired" in (s.reason or "")
+                assert "class" not in hub.rooms
+    run(main())
