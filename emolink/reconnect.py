@@ -2,7 +2,9 @@
 
 Connect, run a session, and on any failure wait a jittered exponential backoff and connect
 again, until ``close()``. A permanent refusal (the hub's ERROR AUTH, VERSION or BAD_FIELD, HTTP
-401/403, a bad URL) ends the life instead: retrying could not help. ``state`` says where the
+401/403, a bad URL) ends the life instead: retrying could not help. A close with 1012 (service
+restart: the hub drains) is not a failure: the client reconnects at once, after a random jitter
+of up to ``RESTART_JITTER_S``, to the next of its URLs. ``state`` says where the
 client is, ``reason`` says why in words. Subclasses write ``_session(ws)`` and call
 ``_joined()`` once the hub has welcomed them.
 """
@@ -14,20 +16,21 @@ import contextlib
 import enum
 import logging
 import random
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
 from .errors import EmolinkError, WireError
-from .protocol import MAX_HUB_MESSAGE_BYTES, ErrorCode
+from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode
 
 log = logging.getLogger("emolink.client")
 
 BACKOFF_FIRST_S = 0.25
 BACKOFF_MAX_S = 10.0
 CONNECT_TIMEOUT_S = 5.0
+RESTART_JITTER_S = 1.0      # after a 1012 close, reconnect after a uniform delay in [0, this]
 
 # Refusals that the same HELLO would get again: the client stops and says why.
 PERMANENT_CODES = frozenset({ErrorCode.AUTH, ErrorCode.VERSION, ErrorCode.BAD_FIELD})
@@ -81,6 +84,12 @@ def describe(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
+def closed_for_restart(exc: BaseException) -> bool:
+    """Whether the hub closed the connection with 1012 (service restart)."""
+    return (isinstance(exc, ConnectionClosed) and exc.rcvd is not None
+            and exc.rcvd.code == CloseCode.SERVICE_RESTART)
+
+
 def is_permanent(exc: BaseException) -> bool:
     if isinstance(exc, WireError):
         return exc.code in PERMANENT_CODES
@@ -92,13 +101,18 @@ def is_permanent(exc: BaseException) -> bool:
 class ReconnectingClient:
     """Use as ``async with Client(...) as c:`` or ``c.start()`` ... ``await c.close()``."""
 
-    def __init__(self, url: str, ssl: SSLContext | None = None) -> None:
-        self.url = url
+    def __init__(self, url: str | Sequence[str], ssl: SSLContext | None = None) -> None:
+        # Several URLs (hubs behind no balancer): the next one after a failure or a 1012.
+        self.urls = [url] if isinstance(url, str) else list(url)
+        if not self.urls:
+            raise ValueError("no hub URL")
+        self.url = self.urls[0]
         self.ssl = ssl                      # None: the default context for wss://
         self.connected = asyncio.Event()    # set while joined
         self.state = ClientState.CONNECTING
         self.reason: str | None = None      # why the last attempt failed, in words
         self.reconnects = 0
+        self.restarts = 0                   # 1012 closes: the hub asked us to reconnect now
         self._ended = asyncio.Event()       # refused or closed
         self._ws: ClientConnection | None = None
         self._task: asyncio.Task[None] | None = None
@@ -157,6 +171,7 @@ class ReconnectingClient:
     async def _run(self) -> None:
         while self.state is not ClientState.CLOSED:
             self.state = ClientState.CONNECTING
+            restart = False
             try:
                 async with connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
                                    open_timeout=CONNECT_TIMEOUT_S, ssl=self.ssl) as ws:
@@ -165,6 +180,7 @@ class ReconnectingClient:
                     self.reason = "the hub closed the connection"
             except (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError,
                     EmolinkError) as exc:
+                restart = closed_for_restart(exc)
                 self.reason = describe(exc)
                 log.debug("%s: %s", type(self).__name__, self.reason)
                 if is_permanent(exc):
@@ -172,10 +188,18 @@ class ReconnectingClient:
                     self.state = ClientState.REFUSED
                     self._ended.set()
             finally:
+                ws_closed = self._ws
+                restart = restart or (ws_closed is not None
+                                      and ws_closed.close_code == CloseCode.SERVICE_RESTART)
                 self._ws = None
                 self.connected.clear()
             if self.state in (ClientState.CLOSED, ClientState.REFUSED):
                 break
             self.state = ClientState.BACKOFF
             self.reconnects += 1
-            await asyncio.sleep(next(self._delays))
+            self.url = self.urls[(self.urls.index(self.url) + 1) % len(self.urls)]
+            if restart:
+                self.restarts += 1
+                await asyncio.sleep(random.uniform(0.0, RESTART_JITTER_S))
+            else:
+                await asyncio.sleep(next(self._delays))

@@ -15,19 +15,9 @@ from typing import Any
 from .. import aio
 from ..cli import point_arg, positive_float, positive_int
 from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, check_secret, mint_token
-from ..hub.config import (
-    DEFAULT_HOST,
-    DEFAULT_PORT,
-    DEFAULT_TICK_HZ,
-    JOIN_DEADLINE_S,
-    MAX_CONNECTIONS,
-    MAX_ROOMS,
-    PING_INTERVAL_S,
-    PING_TIMEOUT_S,
-    HubConfig,
-)
-from ..hub.limits import POINT_RATE_HZ
-from ..hub.room import MAX_PARTICIPANTS
+from ..hub.config import HubConfig
+from ..hub.logs import setup_hub_logging
+from ..hub.options import CONFIG_ENV, ConfigError, add_arguments, render, resolve
 from ..hub.server import Hub
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
@@ -36,41 +26,16 @@ from .model_cmds import load_model
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser("hub", help="run a hub")
-    p.add_argument("--host", default=DEFAULT_HOST, help=f"default {DEFAULT_HOST}")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT,
-                   help=f"default {DEFAULT_PORT}; 0 picks a free port")
-    p.add_argument("--tick-hz", type=positive_float, default=DEFAULT_TICK_HZ,
-                   help=f"frames per second to each viewer (default {DEFAULT_TICK_HZ:g})")
-    p.add_argument("--model", default=None,
-                   help="weights file the rooms run (default: the paper's model)")
-    p.add_argument("--quiet", action="store_true", help="log warnings only")
-    p.add_argument("--secret", default=None,
-                   help=f"make rooms private: connections need a token signed with this "
-                        f"(or set {SECRET_ENV})")
-    p.add_argument("--origins", default=None, metavar="URL[,URL...]",
-                   help="allowed Origin headers (browsers); others get 403")
-    p.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve wss://")
-    p.add_argument("--keyfile", default=None, help="TLS private key (PEM)")
-    p.add_argument("--max-connections", type=positive_int, default=MAX_CONNECTIONS,
-                   help=f"default {MAX_CONNECTIONS}; over it: HTTP 503")
-    p.add_argument("--max-rooms", type=positive_int, default=MAX_ROOMS,
-                   help=f"default {MAX_ROOMS}")
-    p.add_argument("--max-participants", type=positive_int, default=MAX_PARTICIPANTS,
-                   help=f"senders per room, default {MAX_PARTICIPANTS}")
-    p.add_argument("--point-rate", type=positive_float, default=POINT_RATE_HZ,
-                   help=f"points/s per connection before excess is counted, "
-                        f"default {POINT_RATE_HZ:g}")
-    p.add_argument("--join-deadline", type=positive_float, default=JOIN_DEADLINE_S,
-                   help=f"seconds to send HELLO, default {JOIN_DEADLINE_S:g}")
-    p.add_argument("--ping-interval", type=positive_float, default=PING_INTERVAL_S,
-                   help=f"keepalive ping every N s, default {PING_INTERVAL_S:g}")
-    p.add_argument("--ping-timeout", type=positive_float, default=PING_TIMEOUT_S,
-                   help=f"drop a peer silent this long after a ping, default {PING_TIMEOUT_S:g}")
-    p.add_argument("--stats-interval", type=positive_float, default=10.0,
-                   help="seconds between stats log lines (default 10)")
-    p.add_argument("--forward-each", action="store_true",
-                   help="benchmark mode: forward every point at once instead of per tick")
+    p = sub.add_parser("hub", help="run a hub",
+                       description="Every option can also be set in a TOML file (--config) or "
+                       "as EMOLINK_<OPTION>; flags override the environment, which overrides "
+                       "the file.")
+    p.add_argument("--config", default=None, metavar="FILE.toml",
+                   help=f"configuration file: option = value, names as the flags "
+                        f"(or set {CONFIG_ENV})")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the effective configuration (secrets masked) and exit")
+    add_arguments(p, HubConfig)
     p.set_defaults(run=run_hub)
 
     p = sub.add_parser("send", help="send one participant's point to a room")
@@ -148,22 +113,23 @@ def setup_logging(quiet: bool = False) -> None:
 
 
 def run_hub(args: argparse.Namespace) -> int:
-    setup_logging(args.quiet)
-    model = load_model(args.model)
-    secret = args.secret or os.environ.get(SECRET_ENV) or None
-    if secret is not None:
-        check_secret(secret)
-    if bool(args.certfile) != bool(args.keyfile):
+    flags = {k: v for k, v in vars(args).items() if k not in ("config", "print_config", "run")}
+    try:
+        resolved = resolve(HubConfig, flags, os.environ, args.config)
+    except ConfigError as exc:
+        print(f"emolink hub: error: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(render(HubConfig, resolved), end="")
+        return 0
+    config = HubConfig(**resolved.values)
+    setup_hub_logging(config.log_format, config.quiet)
+    model = load_model(config.model)
+    if config.secret is not None:
+        check_secret(config.secret)
+    if bool(config.certfile) != bool(config.keyfile):
         print("emolink hub: error: --certfile and --keyfile go together", file=sys.stderr)
         return 2
-    config = HubConfig(
-        host=args.host, port=args.port, tick_hz=args.tick_hz, forward_each=args.forward_each,
-        stats_interval=args.stats_interval, secret=secret,
-        origins=args.origins.split(",") if args.origins else None,
-        certfile=args.certfile, keyfile=args.keyfile, max_connections=args.max_connections,
-        max_rooms=args.max_rooms, max_participants=args.max_participants,
-        point_rate=args.point_rate, join_deadline=args.join_deadline,
-        ping_interval=args.ping_interval, ping_timeout=args.ping_timeout)
     hub = Hub(config, model)
     try:
         aio.run(hub.serve_forever())
@@ -171,7 +137,7 @@ def run_hub(args: argparse.Namespace) -> int:
         print(f"emolink hub: cannot use the TLS certificate: {exc.reason}", file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f"emolink hub: cannot listen on {args.host}:{args.port}: {exc.strerror}",
+        print(f"emolink hub: cannot listen on {config.host}:{config.port}: {exc.strerror}",
               file=sys.stderr)
         return 1
     return 0

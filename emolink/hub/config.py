@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+from collections import Counter
 from dataclasses import dataclass, field
 
 from .limits import ABUSE_LIMIT, PING_BURST, PING_RATE_HZ, POINT_BURST, POINT_RATE_HZ
+from .options import option
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
 
 DEFAULT_HOST = "127.0.0.1"
@@ -26,6 +28,8 @@ MAX_CONNECTIONS = 10_000        # open websocket connections; the next gets HTTP
 PING_INTERVAL_S = 10.0          # keepalive ping every this long ...
 PING_TIMEOUT_S = 10.0           # ... and a peer that does not answer in this long is dropped
 CLOSE_TIMEOUT_S = 2.0           # a closing handshake the peer ignores is cut after this long
+DRAIN_SECONDS = 10.0            # SIGTERM: clients are closed with 1012 over this window
+LOG_FORMATS = ("text", "json")
 
 
 def raise_open_file_limit() -> int:
@@ -42,34 +46,68 @@ def raise_open_file_limit() -> int:
 
 @dataclass
 class HubConfig:
-    """Everything a hub can be told at start; defaults are the documented limits."""
+    """Everything a hub can be told at start; defaults are the documented limits.
 
-    host: str = DEFAULT_HOST
-    port: int = DEFAULT_PORT
-    tick_hz: float = DEFAULT_TICK_HZ
-    stale_after: float = STALE_AFTER_S
-    slow_close: float = SLOW_CLOSE_S
-    join_deadline: float = JOIN_DEADLINE_S
-    write_buffer_limit: int = WRITE_BUFFER_LIMIT
-    socket_send_buffer: int = SOCKET_SEND_BUFFER
-    max_rooms: int = MAX_ROOMS
-    max_participants: int = MAX_PARTICIPANTS
-    max_connections: int = MAX_CONNECTIONS
-    point_rate: float = POINT_RATE_HZ
-    point_burst: float = POINT_BURST
-    abuse_limit: int = ABUSE_LIMIT
-    ping_rate: float = PING_RATE_HZ         # pings a second a peer may send ...
-    ping_burst: float = PING_BURST          # ... and at once; one more closes it
-    ping_interval: float = PING_INTERVAL_S
-    ping_timeout: float = PING_TIMEOUT_S
-    stats_interval: float = STATS_INTERVAL_S
-    secret: str | None = None               # rooms are private: connections need a token
-    origins: list[str] | None = None        # allowed Origin headers (None: any, or none)
-    certfile: str | None = None             # TLS: serve wss://
-    keyfile: str | None = None
+    Each field is also a flag of ``emolink hub``, a key of its configuration file and an
+    ``EMOLINK_`` environment variable (``options.py``): add a field here and it is all three."""
+
+    host: str = option(DEFAULT_HOST, "address to listen on")
+    port: int = option(DEFAULT_PORT, "port to listen on; 0 picks a free port", check="port")
+    tick_hz: float = option(DEFAULT_TICK_HZ, "frames per second to each viewer", check="positive")
+    model: str | None = option(None, "weights file the rooms run (default: the paper's model)",
+                               metavar="FILE")
+    stale_after: float = option(STALE_AFTER_S, "seconds of silence before a participant is "
+                                "marked stale", check="positive")
+    slow_close: float = option(SLOW_CLOSE_S, "seconds a viewer may stay blocked before it is "
+                               "dropped", check="positive")
+    join_deadline: float = option(JOIN_DEADLINE_S, "seconds a connection has to send HELLO",
+                                  check="positive")
+    write_buffer_limit: int = option(WRITE_BUFFER_LIMIT, "bytes queued for a viewer before it "
+                                     "counts as blocked", check="positive")
+    socket_send_buffer: int = option(SOCKET_SEND_BUFFER, "kernel send buffer per connection, "
+                                     "bytes (0: the system's)", check="nonneg")
+    max_rooms: int = option(MAX_ROOMS, "rooms per hub; then HELLO is refused FULL",
+                            check="positive")
+    max_participants: int = option(MAX_PARTICIPANTS, "senders per room", check="positive")
+    max_connections: int = option(MAX_CONNECTIONS, "open websocket connections; the next gets "
+                                  "HTTP 503", check="positive")
+    point_rate: float = option(POINT_RATE_HZ, "points/s per connection before excess is "
+                               "counted", check="positive")
+    point_burst: float = option(POINT_BURST, "points a connection may send at once",
+                                check="positive")
+    abuse_limit: int = option(ABUSE_LIMIT, "excess points within 10 s that close a connection",
+                              check="positive")
+    ping_rate: float = option(PING_RATE_HZ, "pings/s a peer may send ...", check="positive")
+    ping_burst: float = option(PING_BURST, "... and at once; one more closes it",
+                               check="positive")
+    ping_interval: float = option(PING_INTERVAL_S, "keepalive ping every this many seconds",
+                                  check="positive")
+    ping_timeout: float = option(PING_TIMEOUT_S, "drop a peer silent this long after a ping, "
+                                 "seconds", check="positive")
+    stats_interval: float = option(STATS_INTERVAL_S, "seconds between stats log lines",
+                                   check="positive")
+    secret: str | None = option(None, "make rooms private: connections need a token signed "
+                                "with this (at least 32 bytes)", secret=True)
+    origins: list[str] | None = option(None, "allowed Origin headers (browsers); others get "
+                                       "403", metavar="URL[,URL...]")
+    certfile: str | None = option(None, "TLS certificate (PEM): serve wss://", metavar="FILE")
+    keyfile: str | None = option(None, "TLS private key (PEM)", metavar="FILE")
+    quiet: bool = option(False, "log warnings only")
+    log_format: str = option("text", "log lines as text, or one JSON object per line",
+                             check=LOG_FORMATS)
+    log_names: bool = option(True, "log participants' names at join and leave (off: ids only)")
+    health: bool = option(True, "answer GET /healthz (200 serving, 503 draining or unhealthy)")
+    metrics: bool = option(True, "answer GET /metrics (Prometheus text format)")
+    metrics_listen: str | None = option(None, "serve /metrics on this HOST:PORT only, not on "
+                                        "the hub's port", metavar="HOST:PORT")
+    metrics_token: str | None = option(None, "require 'Authorization: Bearer TOKEN' for "
+                                       "/metrics", secret=True)
+    drain_seconds: float = option(DRAIN_SECONDS, "on SIGTERM, close every client with 1012 "
+                                  "spread over this many seconds (0: at once)", check="nonneg")
     # Benchmark only: send each point to every viewer at once instead of batching per tick, to
     # measure what batching saves. Not for production: it multiplies frames by the point rate.
-    forward_each: bool = False
+    forward_each: bool = option(False, "benchmark mode: forward every point at once instead "
+                                "of per tick")
 
 
 @dataclass
@@ -82,6 +120,8 @@ class HubStats:
     bytes_out: int = 0
     closed_slow: int = 0
     tick_errors: int = 0
+    errors: Counter[int] = field(default_factory=Counter)            # ERROR code -> count
+    closes: Counter[tuple[int, str]] = field(default_factory=Counter)  # (close code, reason)
     _last: tuple[float, int, int] = field(default=(0.0, 0, 0))
 
     def rate(self, now: float) -> tuple[float, float]:

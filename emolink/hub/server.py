@@ -6,7 +6,6 @@ import asyncio
 import contextlib
 import logging
 import secrets
-import signal
 import socket
 import ssl
 import time
@@ -37,6 +36,9 @@ from .config import (
     raise_open_file_limit,
 )
 from .connection import HubConnection
+from .logs import fields
+from .metrics import HubMetrics
+from .ops import HubOps
 from .room import Room
 from .session import Session
 
@@ -55,6 +57,9 @@ class Hub:
         self.stats = HubStats()
         self.by_token: dict[str, Session] = {}
         self.server: Server | None = None
+        self.health_problem: str | None = None  # set (e.g. by a cluster hub): /healthz is 503
+        self.metrics = HubMetrics(self)
+        self.ops = HubOps(self)
 
     # -- connections -----------------------------------------------------------------------------
 
@@ -83,7 +88,8 @@ class Hub:
         old = self.by_token.get(session.token)
         self.by_token[session.token] = session
         if old is not None and old is not session:
-            log.info("token reused: replacing %s", old.who)
+            log.info("token reused: replacing %s", old.who,
+                     extra=fields("replaced", old.room.name if old.room else None, old.pid))
             old.close(CloseCode.POLICY, "replaced",
                       ErrorMsg(ErrorCode.AUTH, "replaced by a newer connection with this token"))
 
@@ -93,7 +99,10 @@ class Hub:
 
     def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
         """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
-        answer a plain GET with the web app."""
+        answer a plain GET with the web app (``/healthz`` and ``/metrics``: ``ops.py``)."""
+        answer = self.ops.http(ws, request)
+        if answer is not None:
+            return answer
         server = self.server
         if server is not None and len(server.connections) >= self.config.max_connections:
             return self._http(503, "hub full, try again later")
@@ -139,7 +148,7 @@ class Hub:
         """A host removes a participant: ERROR AUTH, then its connection is closed with 1008."""
         target = room.kick(pid)
         assert isinstance(target, HubConnection)
-        log.info("kick room=%r id=%d", room.name, pid)
+        log.info("kick room=%r id=%d", room.name, pid, extra=fields("kick", room.name, pid))
         if target.sink is not None:
             target.sink.close(CloseCode.POLICY, "removed by the host",
                               ErrorMsg(ErrorCode.AUTH, "removed by the host"))
@@ -185,7 +194,8 @@ class Hub:
         for conn in out.close:
             assert isinstance(conn, HubConnection)
             log.warning("closing stuck viewer in room=%r (write buffer %d bytes)",
-                        room.name, conn.transport.get_write_buffer_size())
+                        room.name, conn.transport.get_write_buffer_size(),
+                        extra=fields("dropped", room.name, reason="stuck viewer"))
             self.stats.closed_slow += 1
             room.leave(conn)
             if conn.sink is not None:
@@ -203,7 +213,9 @@ class Hub:
             if now - next_at > period:      # fell behind: skip ticks rather than burst
                 next_at = now
             try:
+                t0 = time.perf_counter()
                 self.tick_once(now)
+                self.metrics.tick_seconds.observe(time.perf_counter() - t0)
             except Exception:               # never let the ticker die: every room would freeze
                 log.exception("tick failed")
 
@@ -216,7 +228,11 @@ class Hub:
             v = sum(len(r.viewers) for r in self.rooms.values())
             log.info("stats rooms=%d participants=%d viewers=%d points_in/s=%.0f "
                      "bytes_out/s=%.0f bad=%d points_total=%d", len(self.rooms), n, v, pin,
-                     bout, self.stats.bad_messages, self.stats.points_in)
+                     bout, self.stats.bad_messages, self.stats.points_in,
+                     extra=fields("stats", rooms=len(self.rooms), participants=n, viewers=v,
+                                  points_in_per_s=round(pin), bytes_out_per_s=round(bout),
+                                  bad=self.stats.bad_messages,
+                                  points_total=self.stats.points_in))
 
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[Hub]:
@@ -230,10 +246,12 @@ class Hub:
             backlog=LISTEN_BACKLOG)
         tasks = [asyncio.create_task(self._ticker()), asyncio.create_task(self._stats_logger())]
         try:
+            await self.ops.start()
             yield self
         finally:
             for t in tasks:
                 t.cancel()
+            await self.ops.stop()
             self.server.close()     # closes every connection with 1001 going away
             await self.server.wait_closed()
 
@@ -255,12 +273,8 @@ class Hub:
         return ctx
 
     async def serve_forever(self, ready: asyncio.Event | None = None) -> None:
-        """Run until SIGINT or SIGTERM, then close every connection cleanly."""
+        """Run until SIGINT, or SIGTERM and a drain (``ops.py``), then close every connection."""
         raise_open_file_limit()
-        loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
         async with self.running():
             print(f"emolink hub listening on {self.url} (model {self.model.id}, "
                   f"tick {self.config.tick_hz:g} Hz, epoch {self.epoch:08x})", flush=True)
@@ -273,8 +287,8 @@ class Hub:
                             "may join any room", self.config.host)
             if ready is not None:
                 ready.set()
-            await stop.wait()
-            log.info("shutting down")
+            await self.ops.run_until_signalled()
+            log.info("shutting down", extra=fields("shutdown"))
 
 
 def url_token(path: str) -> str | None:

@@ -28,6 +28,7 @@ from ..protocol import (
 from .auth import ROLE_HOST
 from .config import MAX_BAD_MESSAGES
 from .limits import TokenBucket
+from .logs import fields
 
 if TYPE_CHECKING:
     from .connection import HubConnection
@@ -35,6 +36,8 @@ if TYPE_CHECKING:
     from .server import Hub
 
 log = logging.getLogger("emolink.hub")
+
+ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
 
 
 def refusal_close_code(exc: WireError) -> int:
@@ -93,10 +96,13 @@ class Session:
 
     def flooded(self, why: str) -> None:
         self.hub.stats.bad_messages += 1
+        self.hub.stats.errors[ErrorCode.RATE] += 1
         self.close(CloseCode.POLICY, why, ErrorMsg(ErrorCode.RATE, why))
 
     def lost(self) -> None:
         """The connection is gone (or the handler ended): release everything."""
+        if self.state is not ConnState.CLOSED:      # the peer closed, or the link was lost
+            self.hub.stats.closes[(self.conn.close_code or ABNORMAL_CLOSE, "peer")] += 1
         self.state = ConnState.CLOSED
         self._release()
 
@@ -104,12 +110,16 @@ class Session:
 
     def close(self, code: int, reason: str, last: ErrorMsg | None = None) -> None:
         """Leave the room now; ``last`` and the close frame are the connection's last words."""
+        if self.state is not ConnState.CLOSED:
+            self.hub.stats.closes[(code, reason)] += 1
         self.state = ConnState.CLOSED
         self._release()
         self.conn.condemn(code, reason, last.serialize() if last is not None else None)
 
     def abort(self) -> None:
         """Drop the connection and whatever is queued for it (a stuck viewer)."""
+        if self.state is not ConnState.CLOSED:
+            self.hub.stats.closes[(ABNORMAL_CLOSE, "dropped")] += 1
         self.state = ConnState.CLOSED
         self._release()
         self.conn.abort()
@@ -117,7 +127,8 @@ class Session:
     @property
     def who(self) -> str:
         room = self.room.name if self.room is not None else "-"
-        return f"room={room!r} id={self.pid} name={self.name!r}"
+        name = f" name={self.name!r}" if self.hub.config.log_names else ""
+        return f"room={room!r} id={self.pid}{name}"
 
     # -- internals -------------------------------------------------------------------------------
 
@@ -142,7 +153,8 @@ class Session:
             self.hub.claim_token(self)
             delay = max(0.0, claims.expires - time.time())
             self._timers.append(asyncio.get_running_loop().call_later(delay, self._expired))
-        log.info("join %s roles=%d", self.who, hello.roles)
+        log.info("join %s roles=%d", self.who, hello.roles,
+                 extra=fields("join", room.name, self.pid, name=self._logged_name))
         for frame in greeting:
             self.conn.write_message(frame)
 
@@ -171,6 +183,7 @@ class Session:
         if self.state is ConnState.CLOSED:
             return
         self.hub.stats.bad_messages += 1
+        self.hub.stats.errors[exc.code] += 1
         error = ErrorMsg(exc.code, str(exc))
         if self.state is ConnState.CONNECTED:
             self.close(refusal_close_code(exc), "refused", error)
@@ -203,4 +216,11 @@ class Session:
         room.leave(self.conn)
         self.hub.release_room(room)
         self.hub.release_token(self)
-        log.info("leave room=%r id=%d name=%r", room.name, self.pid, self.name)
+        name = f" name={self.name!r}" if self.hub.config.log_names else ""
+        log.info("leave room=%r id=%d%s", room.name, self.pid, name,
+                 extra=fields("leave", room.name, self.pid, name=self._logged_name))
+
+    @property
+    def _logged_name(self) -> str | None:
+        """The participant's name for the log, at join and leave only (``--log-names off``)."""
+        return self.name if self.hub.config.log_names else None

@@ -58,6 +58,7 @@ class CloseCode(enum.IntEnum):
     POLICY = 1008               # auth failure, too many invalid messages, floods, kicked
     TOO_BIG = 1009              # frame over MAX_CLIENT_MESSAGE_BYTES
     INTERNAL = 1011
+    SERVICE_RESTART = 1012      # the hub is draining or restarting: reconnect now, with jitter
     TRY_AGAIN = 1013            # hub or room full
 
 

@@ -10,7 +10,7 @@ import asyncio
 import logging
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection
@@ -38,7 +38,8 @@ log = logging.getLogger("emolink.receiver")
 class Receiver(ReconnectingClient):
     """A viewer of one room. ``async with Receiver(url, room) as r: ... r.table ...``."""
 
-    def __init__(self, url: str, room: str, *, name: str = "viewer", token: str | None = None,
+    def __init__(self, url: str | Sequence[str], room: str, *, name: str = "viewer",
+                 token: str | None = None,
                  model: EmotionModel | None = None,
                  on_frame: Callable[[Frame, float], None] | None = None,
                  ssl: SSLContext | None = None) -> None:

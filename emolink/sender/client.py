@@ -11,7 +11,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection
@@ -40,7 +40,8 @@ REFRESH_S = 5.0               # re-send an unchanged point this often, so the hu
 class Sender(ReconnectingClient):
     """One participant. Use ``async with Sender(url, room, name) as s: s.set_point(x, y)``."""
 
-    def __init__(self, url: str, room: str, name: str, *, rate: float = DEFAULT_RATE_HZ,
+    def __init__(self, url: str | Sequence[str], room: str, name: str, *,
+                 rate: float = DEFAULT_RATE_HZ,
                  token: str | None = None, roles: int = ROLE_SEND,
                  on_sent: Callable[[bytes, float], None] | None = None,
                  ssl: SSLContext | None = None) -> None:

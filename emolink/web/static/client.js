@@ -1,10 +1,13 @@
 // One connection to the hub for a page: HELLO, the hub's messages, reconnecting with jittered
-// exponential backoff (as emolink/reconnect.py), and for a sender the point loop: at most
+// exponential backoff (as emolink/reconnect.py; after a 1012 "service restart" close: at once,
+// with up to RESTART_JITTER_S of jitter), and for a sender the point loop: at most
 // `rate` points a second, the latest point always, a refresh every 5 s, re-sent on reconnect.
 import * as proto from "./protocol.js";
 
 export const BACKOFF_FIRST_S = 0.25;
 export const BACKOFF_MAX_S = 10.0;
+export const RESTART_JITTER_S = 1.0;
+export const SERVICE_RESTART = 1012;
 export const RATE_HZ = 10;
 export const REFRESH_S = 5.0;
 
@@ -42,6 +45,7 @@ export class HubClient {
     this.lastSend = -Infinity;
     this.pointsSent = 0;
     this.connects = 0;
+    this.restarts = 0;            // 1012 closes: the hub drains, reconnect now
     this.timer = null;
   }
 
@@ -81,14 +85,22 @@ export class HubClient {
       this.ws = null;
       this.welcome = null;
       if (this.state === "refused" || this.state === "closed") return;
-      this.retry(this.refusal || proto.closeWords(ev.code));
+      if (ev.code === SERVICE_RESTART) {
+        this.restarts += 1;
+        this.retry(proto.closeWords(ev.code), RESTART_JITTER_S * Math.random());
+      } else {
+        this.retry(this.refusal || proto.closeWords(ev.code));
+      }
       this.refusal = null;
     };
   }
 
-  retry(reason) {
-    const wait = this.delay * (0.5 + 0.5 * Math.random());
-    this.delay = Math.min(2 * this.delay, BACKOFF_MAX_S);
+  // Reconnect after `wait` seconds (default: the next jittered exponential backoff).
+  retry(reason, wait = null) {
+    if (wait === null) {
+      wait = this.delay * (0.5 + 0.5 * Math.random());
+      this.delay = Math.min(2 * this.delay, BACKOFF_MAX_S);
+    }
     this.retryAt = performance.now() + wait * 1000;
     this.setState("waiting", reason);
     setTimeout(() => { if (this.state === "waiting") this.connect(); }, wait * 1000);

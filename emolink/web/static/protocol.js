@@ -38,6 +38,7 @@ const CLOSE_WORDS = {
   1008: "the hub closed the connection (refused, or removed by the host)",
   1009: "a message was too large for the hub",
   1011: "the hub failed",
+  1012: "the hub is restarting; reconnecting",
   1013: "the hub or the room is full",
 };
 
