@@ -39,6 +39,7 @@ METRICS_PATH = "/metrics"
 # their reconnections (the clients' jitter, RESTART_JITTER_S in reconnect.py) to land elsewhere.
 DRAIN_CLOSE_SHARE = 0.8
 RESTART_REASON = "service restart"
+DRAIN_POLL_S = 0.05              # after the last close, how often to look for connections left
 
 
 def http_response(status: int, body: bytes | str, content_type: str = "text/plain",
@@ -148,7 +149,8 @@ class HubOps:
 
     async def drain(self, seconds: float) -> DrainReport:
         """Stop accepting, turn ``/healthz`` 503, and close every connection with 1012, evenly
-        over the first ``DRAIN_CLOSE_SHARE`` of ``seconds``; return when the window is over."""
+        over the first ``DRAIN_CLOSE_SHARE`` of ``seconds``; return when the window is over or
+        every connection is gone, whichever comes first."""
         self.draining = True
         report = self.drained = DrainReport(seconds)
         server = self.hub.server
@@ -163,7 +165,9 @@ class HubOps:
             if close_for_restart(conn):
                 report.closed += 1
                 report.times.append(time.monotonic() - t0)
-        await asyncio.sleep(max(0.0, t0 + seconds - time.monotonic()))
+        end = t0 + seconds
+        while server is not None and server.connections and time.monotonic() < end:
+            await asyncio.sleep(min(DRAIN_POLL_S, max(0.0, end - time.monotonic())))
         log.info("drained %d connections", report.closed,
                  extra={"event": "drained", "reason": RESTART_REASON})
         return report
