@@ -38,7 +38,7 @@ def one_line_error(out: subprocess.CompletedProcess[str]) -> str:
     (["face", "1", "1", "--out", "noext"], "ending in .png"),
     (["view", "--url", "ws://127.0.0.1:9", "--room", "r", "--headless", "--snapshot",
       "/nonexistent/x.png"], "folder /nonexistent does not exist"),
-    (["hub", "--port", "70000"], "port must be 0..65535"),
+    (["hub", "--port", "70000"], "port number 0..65535, got 70000"),
     (["hub", "--port", "0", "--certfile", "/nonexistent/c.pem", "--keyfile",
       "/nonexistent/k.pem"], "--certfile /nonexistent/c.pem: no such file"),
     (["send", "--url", "localhost:8765", "--room", "r", "--name", "n", "--point", "0,0"],

@@ -41,11 +41,12 @@ def test_backoff_starts_over_after_a_welcome() -> None:
         hub = Hub(HubConfig(host="127.0.0.1", port=port))
         async with hub.running():
             await r.wait_connected(10)
-        # A restart right after a WELCOME: the first retry comes within the first delay
-        # (<= 0.25 s), not after the grown one (>= 2 s).
-        async with Hub(HubConfig(host="127.0.0.1", port=port)).running():
-            took = await until(lambda: r.connected.is_set(), 5.0, "rejoin")
-        assert took < 1.5, took
+        # The hub went away right after a WELCOME: retries start over at the first delay
+        # (<= 0.25 s, then <= 0.5 s), not at the grown one (>= 2 s).
+        await until(lambda: not r.connected.is_set(), 5.0, "the hub gone")
+        before = r.reconnects
+        await asyncio.sleep(1.0)
+        assert r.reconnects - before >= 1
         await r.close()
         assert r.state is ClientState.CLOSED
     run(main())
