@@ -151,7 +151,7 @@ class ReconnectingClient:
         """The hub welcomed us: the backoff starts over after the next failure."""
         self.state = ClientState.JOINED
         self.reason = None
-        pass  # no reset
+        self._delays = backoff_delays()
         self.connected.set()
 
     async def _run(self) -> None:
