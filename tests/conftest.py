@@ -4,3 +4,5 @@ import pyglet
 
 pyglet.options["headless"] = True
 pyglet.options["shadow_window"] = False
+
+from .redis_server import redis_server  # noqa: E402,F401  (the fixture of the cluster tests)

@@ -67,6 +67,8 @@ class HubConfig:
     origins: list[str] | None = None        # allowed Origin headers (None: any, or none)
     certfile: str | None = None             # TLS: serve wss://
     keyfile: str | None = None
+    redis_url: str | None = None            # a cluster: rooms shared through this Redis
+    reuse_port: bool = False                # SO_REUSEPORT: several hubs on one port (workers)
     # Benchmark only: send each point to every viewer at once instead of batching per tick, to
     # measure what batching saves. Not for production: it multiplies frames by the point rate.
     forward_each: bool = False

@@ -59,6 +59,14 @@ class Delta:
         return d
 
 
+@dataclass(frozen=True)
+class RemoteKey:
+    """The key of a participant whose connection is on another hub (a cluster): never equal to
+    a local connection, so local and remote participants cannot collide."""
+
+    hub: str
+
+
 @dataclass
 class Participant:
     """A connection with the send role: its id, name and latest quantised point."""
@@ -113,23 +121,46 @@ class Room:
         self._next_id = 1
         self._last_stale_check = float("-inf")
         self._counts_sent: tuple[int, int] = (-1, -1)
+        # Cluster only (hub.cluster): what other hubs hold, kept here by the backplane.
+        self.remote_viewers = 0          # viewers of this room on other hubs
+        self.unseen_participants = 0     # participants elsewhere not held in ``participants``
+        self._remote_left: set[int] = set()
+        self.joining = 0                 # HELLOs admitted by the cluster, not yet joined
 
     # -- membership ------------------------------------------------------------------------------
 
     @property
     def empty(self) -> bool:
-        return not self.participants and not self.viewers
+        """No local connection is in the room (remote participants do not keep it)."""
+        return not self.by_key and not self.viewers and not self.joining
 
-    def join(self, key: Key, hello: Hello, now: float) -> list[bytes]:
-        """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot)."""
+    @property
+    def watchers(self) -> int:
+        """Viewers of the room, on this hub and (in a cluster) on the others."""
+        return len(self.viewers) + self.remote_viewers
+
+    def counts(self) -> tuple[int, int]:
+        """(watchers, participants) room-wide, as STATUS reports them."""
+        return self.watchers, len(self.participants) + self.unseen_participants
+
+    def join(self, key: Key, hello: Hello, now: float, pid: int | None = None) -> list[bytes]:
+        """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot).
+
+        ``pid`` is an id already allocated room-wide (a cluster); without it the room picks one.
+        """
         if key in self.by_key or key in self.viewers:
             raise ProtocolError("already joined", ErrorCode.BAD_STATE)
-        pid = 0
-        if hello.roles & ROLE_SEND:
-            if len(self.participants) >= self.max_participants:
+        if not hello.roles & ROLE_SEND:
+            pid = 0
+        else:
+            if pid is None and len(self.participants) >= self.max_participants:
                 raise LimitError(f"room holds at most {self.max_participants} senders",
                                  ErrorCode.FULL)
-            pid = self._allocate_id()
+            if pid is None:
+                pid = self._allocate_id()
+            elif pid in self.participants:      # a stale remote copy of a reused id
+                self.remote_leave((pid,))
+                self._remote_left.discard(pid)
             p = Participant(pid, hello.name, key, last_seen=now)
             self.participants[pid] = p
             self.by_key[key] = p
@@ -144,7 +175,7 @@ class Room:
             out.append(self.snapshot())
         else:
             self.send_only.add(key)
-            out.append(Status(len(self.viewers), len(self.participants)).serialize())
+            out.append(Status(*self.counts()).serialize())
         return out
 
     def leave(self, key: Key) -> Participant | None:
@@ -198,7 +229,8 @@ class Room:
 
     # -- ticks -----------------------------------------------------------------------------------
 
-    def _check_stale(self, now: float) -> None:
+    def check_stale(self, now: float) -> None:
+        """Mark participants silent for ``stale_after`` s (at most every 1 s)."""
         if now - self._last_stale_check < STALE_CHECK_INTERVAL_S:
             return
         self._last_stale_check = now
@@ -220,7 +252,7 @@ class Room:
         stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale)
         leaves = tuple(pid for pid in sorted(delta.leaves) if pid not in ps)
         return Frame(self.tick_count, 0, points, joins, leaves, stale,
-                     len(self.viewers)).serialize()
+                     self.watchers).serialize()
 
     def snapshot(self) -> bytes:
         """A full FRAME: every participant, point and stale mark."""
@@ -228,7 +260,7 @@ class Room:
         return Frame(self.tick_count, FLAG_FULL,
                      b"".join(p.record for p in ps if p.record is not None),
                      tuple((p.pid, p.name) for p in ps), (),
-                     tuple(p.pid for p in ps if p.stale), len(self.viewers)).serialize()
+                     tuple(p.pid for p in ps if p.stale), self.watchers).serialize()
 
     def tick(self, now: float, blocked: Callable[[Key], bool]) -> TickOutput:
         """Turn the changes since the last tick into frames.
@@ -237,9 +269,9 @@ class Room:
         and its changes are coalesced until it drains, or closed after ``slow_close`` seconds.
         """
         self.tick_count += 1
-        self._check_stale(now)
+        self.check_stale(now)
         delta, self.delta = self.delta, Delta()
-        counts = (len(self.viewers), len(self.participants))
+        counts = self.counts()
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts
         shared: bytes | None = self.encode(delta) if delta or counts_changed else None
@@ -268,3 +300,92 @@ class Room:
         if counts_changed and self.send_only:
             sends.append((Status(*counts).serialize(), list(self.send_only)))
         return TickOutput(sends, close)
+
+    # -- remote participants (a cluster's backplane feeds these; pure like the rest) -------------
+
+    def remote_join(self, pid: int, name: str, hub: str) -> bool:
+        """Participant ``pid`` joined (or is known) on hub ``hub``; False if ``pid`` is local."""
+        p = self.participants.get(pid)
+        if p is not None and not isinstance(p.key, RemoteKey):
+            return False
+        if p is None or p.name != name or p.key != RemoteKey(hub):
+            # last_seen = inf: only the owning hub decides that its participant is stale.
+            self.participants[pid] = Participant(pid, name, RemoteKey(hub), float("inf"),
+                                                 p.record if p is not None else None,
+                                                 p.stale if p is not None else False)
+            self.delta.joins.add(pid)
+            self._remote_left.discard(pid)
+        return True
+
+    def remote_points(self, records: bytes) -> None:
+        """Point records (id + q, as in a FRAME) of remote participants."""
+        size = 2 + self.dims
+        ps = self.participants
+        for i in range(0, len(records) - size + 1, size):
+            r = records[i:i + size]
+            pid = int.from_bytes(r[:2], "big")
+            p = ps.get(pid)
+            if p is not None and isinstance(p.key, RemoteKey) and (r != p.record or p.stale):
+                p.record, p.stale = r, False
+                self.delta.points.add(pid)
+
+    def remote_stale(self, pids: tuple[int, ...], stale: bool = True) -> None:
+        for pid in pids:
+            p = self.participants.get(pid)
+            if p is not None and isinstance(p.key, RemoteKey) and p.stale != stale:
+                p.stale = stale
+                if stale:
+                    self.delta.stale.add(pid)
+                else:
+                    self.delta.points.add(pid)
+
+    def remote_leave(self, pids: tuple[int, ...] | list[int]) -> None:
+        for pid in pids:
+            p = self.participants.get(pid)
+            if p is not None and isinstance(p.key, RemoteKey):
+                del self.participants[pid]
+                self.delta.leaves.add(pid)
+                self.delta.points.discard(pid)
+                self.delta.joins.discard(pid)
+                self._remote_left.add(pid)
+
+    def remote_ids(self, hub: str | None = None) -> list[int]:
+        """Ids of remote participants (of one hub, if given)."""
+        return [p.pid for p in self.participants.values() if isinstance(p.key, RemoteKey)
+                and (hub is None or p.key.hub == hub)]
+
+    def drop_remote(self) -> None:
+        """Forget every remote participant without telling viewers (none are left here)."""
+        for pid in self.remote_ids():
+            del self.participants[pid]
+        self._remote_left.clear()
+
+    def local_frame(self, delta: Delta) -> Frame | None:
+        """This hub's own part of ``delta`` as a FRAME (for the backplane), or None if empty.
+
+        Call before ``tick`` consumes the delta; it also forgets the remote leaves it skipped.
+        """
+        ps = self.participants
+        remote_left, self._remote_left = self._remote_left, set()
+        if not delta:
+            return None
+        local = [ps[pid] for pid in delta.points if pid in ps
+                 and not isinstance(ps[pid].key, RemoteKey)]
+        points = b"".join(p.record for p in local if p.record is not None)
+        joins = tuple((pid, ps[pid].name) for pid in sorted(delta.joins)
+                      if pid in ps and not isinstance(ps[pid].key, RemoteKey))
+        leaves = tuple(pid for pid in sorted(delta.leaves)
+                       if pid not in ps and pid not in remote_left)
+        stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale
+                      and not isinstance(ps[pid].key, RemoteKey))
+        if not (points or joins or leaves or stale):
+            return None
+        return Frame(self.tick_count, 0, points, joins, leaves, stale, len(self.viewers))
+
+    def local_snapshot(self) -> Frame:
+        """Every local participant as a FULL FRAME (a hub resynchronising its own part)."""
+        local = sorted((p for p in self.by_key.values()), key=lambda p: p.pid)
+        return Frame(self.tick_count, FLAG_FULL,
+                     b"".join(p.record for p in local if p.record is not None),
+                     tuple((p.pid, p.name) for p in local), (),
+                     tuple(p.pid for p in local if p.stale), len(self.viewers))

@@ -12,13 +12,14 @@ import ssl
 import time
 from collections.abc import AsyncIterator
 from dataclasses import replace
+from typing import TYPE_CHECKING
 from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
-from ..errors import AuthError, LimitError
+from ..errors import AuthError, LimitError, ProtocolError
 from ..model import EmotionModel
 from ..protocol import (
     MAX_CLIENT_MESSAGE_BYTES,
@@ -40,6 +41,9 @@ from .connection import HubConnection
 from .room import Room
 from .session import Session
 
+if TYPE_CHECKING:
+    from .cluster.backplane import Backplane
+
 log = logging.getLogger("emolink.hub")
 
 
@@ -55,6 +59,7 @@ class Hub:
         self.stats = HubStats()
         self.by_token: dict[str, Session] = {}
         self.server: Server | None = None
+        self.cluster: Backplane | None = None   # set while running with ``config.redis_url``
 
     # -- connections -----------------------------------------------------------------------------
 
@@ -75,6 +80,8 @@ class Hub:
     def release_room(self, room: Room) -> None:
         """Forget ``room`` once nobody is in it."""
         if room.empty and self.rooms.get(room.name) is room:
+            if self.cluster is not None:
+                self.cluster.released(room)
             del self.rooms[room.name]
 
     def claim_token(self, session: Session) -> None:
@@ -138,7 +145,8 @@ class Hub:
     def kick(self, room: Room, pid: int) -> None:
         """A host removes a participant: ERROR AUTH, then its connection is closed with 1008."""
         target = room.kick(pid)
-        assert isinstance(target, HubConnection)
+        if not isinstance(target, HubConnection):
+            raise ProtocolError(f"participant {pid} is on another hub", ErrorCode.BAD_FIELD)
         log.info("kick room=%r id=%d", room.name, pid)
         if target.sink is not None:
             target.sink.close(CloseCode.POLICY, "removed by the host",
@@ -171,12 +179,17 @@ class Hub:
 
         A room whose tick fails is logged with its traceback and skipped: one bad room never
         stops the others."""
+        cluster = self.cluster
         for room in list(self.rooms.values()):
             try:
+                if cluster is not None:
+                    cluster.before_tick(room, now)
                 self._tick_room(room, now)
             except Exception:
                 self.stats.tick_errors += 1
                 log.exception("tick failed in room=%r", room.name)
+        if cluster is not None:
+            cluster.after_ticks()
 
     def _tick_room(self, room: Room, now: float) -> None:
         out = room.tick(now, self._blocked)
@@ -221,13 +234,18 @@ class Hub:
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[Hub]:
         """Serve on ``config.host:config.port`` (0 picks a free port, see ``.port``)."""
+        if self.config.redis_url:
+            from .cluster.backplane import Backplane
+
+            self.cluster = Backplane(self, self.config.redis_url)
+            await self.cluster.start()
         self.server = await serve(
             self.handler, self.config.host, self.config.port, compression=None,  # type: ignore
             create_connection=HubConnection, process_request=self.process_request,
             origins=self.config.origins, ssl=self.ssl_context(),  # type: ignore[arg-type]
             max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=self.config.ping_interval,
             ping_timeout=self.config.ping_timeout, close_timeout=CLOSE_TIMEOUT_S, max_queue=64,
-            backlog=LISTEN_BACKLOG)
+            backlog=LISTEN_BACKLOG, reuse_port=self.config.reuse_port or None)
         tasks = [asyncio.create_task(self._ticker()), asyncio.create_task(self._stats_logger())]
         try:
             yield self
@@ -236,6 +254,8 @@ class Hub:
                 t.cancel()
             self.server.close()     # closes every connection with 1001 going away
             await self.server.wait_closed()
+            if self.cluster is not None:
+                await self.cluster.stop()
 
     @property
     def port(self) -> int:

@@ -25,8 +25,9 @@ from ..protocol import (
     next_state,
     parse_client,
 )
-from .auth import ROLE_HOST
-from .config import MAX_BAD_MESSAGES
+from .auth import ROLE_HOST, Claims
+from .cluster.join import cluster_join
+from .config import MAX_BAD_MESSAGES, MAX_EARLY_EVENTS
 from .limits import TokenBucket
 
 if TYPE_CHECKING:
@@ -62,6 +63,8 @@ class Session:
         self.bucket = TokenBucket(cfg.point_rate, cfg.point_burst, limit=cfg.abuse_limit)
         self.done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
         self._timers: list[asyncio.TimerHandle] = []
+        self._early: list[bytes] | None = None    # messages held while a cluster admits HELLO
+        self._join_task: asyncio.Task[None] | None = None
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
@@ -78,7 +81,10 @@ class Session:
         try:
             try:
                 if self.state is ConnState.CONNECTED:
-                    self._hello(data)
+                    if self._early is not None:
+                        self._hold(data)
+                    else:
+                        self._hello(data)
                 elif self.state is ConnState.JOINED:
                     self._joined_message(data)
             except WireError as exc:
@@ -115,6 +121,10 @@ class Session:
         self.conn.abort()
 
     @property
+    def joined(self) -> bool:
+        return self.state is ConnState.JOINED
+
+    @property
     def who(self) -> str:
         room = self.room.name if self.room is not None else "-"
         return f"room={room!r} id={self.pid} name={self.name!r}"
@@ -126,9 +136,23 @@ class Session:
         next_state(self.state, msg)
         assert isinstance(msg, Hello)
         hello, claims = self.hub.authorise(self.conn, msg)
+        if self.hub.cluster is not None:
+            self._early = []
+            self._join_task = asyncio.get_running_loop().create_task(
+                cluster_join(self, hello, claims))
+            return
+        self._join(hello, claims)
+
+    def _hold(self, data: bytes) -> None:
+        assert self._early is not None
+        self._early.append(data)
+        if len(self._early) > MAX_EARLY_EVENTS:
+            self.flooded("too many messages before WELCOME")
+
+    def _join(self, hello: Hello, claims: Claims | None, pid: int | None = None) -> None:
         room = self.hub.room_for(hello.room)
         try:
-            greeting = room.join(self.conn, hello, time.monotonic())
+            greeting = room.join(self.conn, hello, time.monotonic(), pid)
         except WireError:
             self.hub.release_room(room)
             raise

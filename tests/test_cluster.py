@@ -1,0 +1,114 @@
+"""Hubs sharing rooms through a real redis-server: one room across hubs behaves as one room."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+from typing import Any
+
+from emolink.hub import Hub, HubConfig
+from emolink.protocol import ErrorCode, quantise
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+from .helpers import until
+from .redis_server import RedisServer
+
+
+def run(coro: Any) -> None:
+    asyncio.run(asyncio.wait_for(coro, 90))
+
+
+@contextlib.asynccontextmanager
+async def cluster_hub(url: str, **config: Any) -> AsyncIterator[Hub]:
+    hub = Hub(HubConfig(host="127.0.0.1", port=0, redis_url=url, **config))
+    async with hub.running():
+        yield hub
+
+
+def test_cross_hub_join_point_leave_and_late_joiner(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        async with cluster_hub(redis_server.url) as a, cluster_hub(redis_server.url) as b:
+            async with Receiver(b.url, "r") as rb, Sender(a.url, "r", "Aiko") as sa, \
+                    Sender(b.url, "r", "Ben") as sb:
+                await asyncio.gather(rb.wait_connected(), sa.wait_connected(),
+                                     sb.wait_connected())
+                assert sa.participant_id != sb.participant_id
+                sa.set_point(1.0, 1.0)
+                sb.set_point(-1.0, 0.5)
+                want = {sa.participant_id: quantise([1, 1]),
+                        sb.participant_id: quantise([-1, 0.5])}
+                await until(lambda: rb.table.snapshot() == want, what="A's point at B")
+                assert sorted(rb.table.names) == ["Aiko", "Ben"]
+                # A late joiner on hub A, which has never shown the room, gets everyone.
+                async with Receiver(a.url, "r") as ra:
+                    await until(lambda: ra.table.snapshot() == want, what="late snapshot on A")
+                    assert sorted(ra.table.names) == ["Aiko", "Ben"]
+                    await until(lambda: ra.watchers == 2 and rb.watchers == 2,
+                                what="room-wide watchers")
+                    await until(lambda: sa.watchers == 2 and sa.participants == 2,
+                                what="room-wide STATUS")
+                    sb.set_point(0.0, -1.0)
+                    await until(lambda: ra.table.point_of(sb.participant_id)
+                                == quantise([0, -1]), what="B's point at A")
+                    gone = sa.participant_id
+                    await sa.close()
+                    await until(lambda: gone not in ra.table.snapshot()
+                                and gone not in rb.table.snapshot(), what="leave on both")
+                # A's last viewer left: A drops the room's remote state, B still shows Ben.
+                assert a.cluster is not None
+                await until(lambda: "r" not in a.cluster.links, what="A unsubscribed")
+                assert list(rb.table.snapshot()) == [sb.participant_id]
+    run(main())
+
+
+def test_stale_marks_cross_hubs(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        async with cluster_hub(redis_server.url, stale_after=0.5) as a, \
+                cluster_hub(redis_server.url) as b:
+            async with Receiver(b.url, "r") as rb, Sender(a.url, "r", "Aiko") as sa:
+                await asyncio.gather(rb.wait_connected(), sa.wait_connected())
+                sa.set_point(0.5, 0.5)
+                pid = sa.participant_id
+                await until(lambda: rb.table.point_of(pid) == quantise([0.5, 0.5]),
+                            what="point")
+                a.config.stale_after = 0.5
+                for room in a.rooms.values():
+                    room.stale_after = 0.5
+
+                def stale() -> bool:
+                    row = rb.table.row_of[pid]
+                    return bool(row >= 0 and rb.table.stale[row])
+                await until(stale, timeout=5.0, what="stale mark at B")
+                sa.set_point(-0.5, 0.5)
+                await until(lambda: not stale(), what="stale cleared at B")
+    run(main())
+
+
+def test_ids_unique_and_limit_room_wide(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        async with cluster_hub(redis_server.url, max_participants=3) as a, \
+                cluster_hub(redis_server.url, max_participants=3) as b:
+            senders = [Sender(h.url, "r", f"s{i}") for i, h in enumerate([a, b, a])]
+            async with contextlib.AsyncExitStack() as stack:
+                for s in senders:
+                    await stack.enter_async_context(s)
+                await asyncio.gather(*(s.wait_connected() for s in senders))
+                ids = [s.participant_id for s in senders]
+                assert len(set(ids)) == 3 and all(1 <= i <= 3 for i in ids)
+                extra = Sender(b.url, "r", "one too many")
+                extra.start()
+                try:
+                    await until(lambda: extra.last_error is not None, what="refusal")
+                    assert extra.last_error is not None
+                    assert extra.last_error.code == ErrorCode.FULL
+                    assert extra.participant_id == 0
+                finally:
+                    await extra.close()
+                # A free slot is room-wide too: one leaves on A, the next joins on B.
+                await senders[0].close()
+                async with Sender(b.url, "r", "next") as nxt:
+                    await nxt.wait_connected(10.0)
+                    assert nxt.participant_id not in ids[1:]
+    run(main())
