@@ -71,6 +71,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
                    help="seconds between stats log lines (default 10)")
     p.add_argument("--forward-each", action="store_true",
                    help="benchmark mode: forward every point at once instead of per tick")
+    add_cluster_options(p)
     p.set_defaults(run=run_hub)
 
     p = sub.add_parser("send", help="send one participant's point to a room")
@@ -114,6 +115,40 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.set_defaults(run=run_simulate)
 
 
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--redis", default=None, metavar="redis://HOST:PORT/DB",
+                   help="join a cluster: rooms are shared with every hub on this Redis")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="hub processes on this port, one per core (needs --redis; default 1)")
+    p.add_argument("--reuse-port", action="store_true", help=argparse.SUPPRESS)
+
+
+def run_workers(args: argparse.Namespace) -> int:
+    """``--workers N``: the supervisor passes every other option on to each worker."""
+    from ..hub.cluster.workers import supervise
+
+    if args.redis is None:
+        print("emolink hub: error: --workers needs --redis", file=sys.stderr)
+        return 2
+    argv = sys.argv[sys.argv.index("hub") + 1:]
+    argv = strip_options(argv, {"--host", "--port", "--workers"})
+    return aio.run(supervise(argv, args.host, args.port, args.workers))
+
+
+def strip_options(argv: list[str], names: set[str]) -> list[str]:
+    """``argv`` without the options ``names`` (given as ``--x V`` or ``--x=V``)."""
+    out: list[str] = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in names:
+            skip = True
+        elif a.split("=", 1)[0] not in names:
+            out.append(a)
+    return out
+
+
 def add_client_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--token", default=None, help="token for a private room (emolink token)")
     p.add_argument("--cafile", default=None, help="trust this CA (PEM) for a wss:// hub")
@@ -149,6 +184,8 @@ def setup_logging(quiet: bool = False) -> None:
 
 def run_hub(args: argparse.Namespace) -> int:
     setup_logging(args.quiet)
+    if args.workers > 1:
+        return run_workers(args)
     model = load_model(args.model)
     secret = args.secret or os.environ.get(SECRET_ENV) or None
     if secret is not None:
@@ -163,7 +200,8 @@ def run_hub(args: argparse.Namespace) -> int:
         certfile=args.certfile, keyfile=args.keyfile, max_connections=args.max_connections,
         max_rooms=args.max_rooms, max_participants=args.max_participants,
         point_rate=args.point_rate, join_deadline=args.join_deadline,
-        ping_interval=args.ping_interval, ping_timeout=args.ping_timeout)
+        ping_interval=args.ping_interval, ping_timeout=args.ping_timeout,
+        redis_url=args.redis, reuse_port=args.reuse_port)
     hub = Hub(config, model)
     try:
         aio.run(hub.serve_forever())
