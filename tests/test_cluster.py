@@ -8,7 +8,7 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from emolink.hub import Hub, HubConfig
-from emolink.protocol import ErrorCode, quantise
+from emolink.protocol import ErrorCode, Frame, quantise
 from emolink.receiver import Receiver
 from emolink.sender import Sender
 
@@ -111,4 +111,111 @@ def test_ids_unique_and_limit_room_wide(redis_server: RedisServer) -> None:
                 async with Sender(b.url, "r", "next") as nxt:
                     await nxt.wait_connected(10.0)
                     assert nxt.participant_id not in ids[1:]
+    run(main())
+
+
+def test_redis_stopped_and_restarted(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        fulls: list[float] = []
+
+        def on_frame(frame: Frame, now: float) -> None:
+            if frame.full:
+                fulls.append(now)
+        async with cluster_hub(redis_server.url) as a, cluster_hub(redis_server.url) as b:
+            async with Receiver(a.url, "r", on_frame=on_frame) as ra, \
+                    Sender(a.url, "r", "local") as sa, \
+                    Sender(b.url, "r", "remote") as sb:
+                await asyncio.gather(ra.wait_connected(), sa.wait_connected(),
+                                     sb.wait_connected())
+                sb.set_point(0.2, 0.2)
+                await until(lambda: ra.table.point_of(sb.participant_id) == quantise([.2, .2]),
+                            what="remote point before the outage")
+                redis_server.stop()
+                assert a.cluster is not None and b.cluster is not None
+                await until(lambda: not a.cluster.up, what="hub A notices")  # type: ignore
+                # Local service goes on: A's own sender still reaches A's viewer.
+                sa.set_point(-0.7, 0.3)
+                await until(lambda: ra.table.point_of(sa.participant_id) == quantise([-.7, .3]),
+                            what="local point during the outage")
+                fulls_before = len(fulls)
+                redis_server.start()        # empty: the hubs must rewrite their state
+                await until(lambda: a.cluster.up and b.cluster.up,  # type: ignore
+                            timeout=20.0, what="both hubs back")
+                sb.set_point(0.9, -0.9)
+                await until(lambda: ra.table.point_of(sb.participant_id) == quantise([.9, -.9]),
+                            timeout=10.0, what="remote point after the restart")
+                assert len(fulls) > fulls_before        # the viewer was resynchronised
+                assert sorted(ra.table.names) == ["local", "remote"]
+                # A late joiner on B, after the restart, sees both (state was rewritten).
+                async with Receiver(b.url, "r") as rb:
+                    await until(lambda: rb.table.snapshot() == ra.table.snapshot()
+                                and len(rb.table) == 2, what="late joiner after restart")
+                # New senders are admitted again.
+                async with Sender(b.url, "r", "new") as sn:
+                    await sn.wait_connected(10.0)
+                    assert sn.participant_id not in (sa.participant_id, sb.participant_id)
+    run(main())
+
+
+def test_sigkilled_hub_loses_its_participants_and_clients_move(
+        redis_server: RedisServer) -> None:
+    from emolink.hub.cluster import DEAD_HUB_GONE_S
+    from emolink.simulate import HubProcess
+
+    async def main() -> None:
+        async with cluster_hub(redis_server.url) as b:
+            killed = await HubProcess.start("--redis", redis_server.url)
+            port = killed.port
+            async with Receiver(b.url, "r") as rb, Sender(killed.url, "r", "mover") as s:
+                await asyncio.gather(rb.wait_connected(), s.wait_connected())
+                s.set_point(0.4, -0.4)
+                pid = s.participant_id
+                await until(lambda: rb.table.point_of(pid) == quantise([.4, -.4]),
+                            what="point from the doomed hub")
+                killed.proc.kill()
+                await killed.proc.wait()
+                took = await until(lambda: pid not in rb.table.snapshot(),
+                                   timeout=DEAD_HUB_GONE_S + 2, what="dead hub's participant")
+                assert took <= DEAD_HUB_GONE_S
+                # Another hub takes the address; the client reconnects and re-sends its point.
+                again = await HubProcess.start("--redis", redis_server.url, port=port)
+                try:
+                    await until(lambda: s.participant_id not in (0, pid)
+                                and rb.table.point_of(s.participant_id)
+                                == quantise([.4, -.4]), timeout=20.0, what="re-sent point")
+                finally:
+                    await again.stop()
+            await killed.stop()
+    run(main())
+
+
+def test_two_workers_behind_one_port(redis_server: RedisServer) -> None:
+    from emolink.simulate import HubProcess
+
+    async def main() -> None:
+        sup = await HubProcess.start("--redis", redis_server.url, "--workers", "2")
+        try:
+            client = redis_server.client()
+            await until(lambda: client.scard("emolink:hubs") == 2, what="two workers joined")
+            senders = [Sender(sup.url, "r", f"s{i}") for i in range(8)]
+            async with contextlib.AsyncExitStack() as stack:
+                viewers = [await stack.enter_async_context(Receiver(sup.url, "r"))
+                           for _ in range(4)]
+                for s in senders:
+                    await stack.enter_async_context(s)
+                await asyncio.gather(*(c.wait_connected(10.0) for c in [*senders, *viewers]))
+                for i, s in enumerate(senders):
+                    s.set_point(i / 8, -i / 8)
+                want = {s.participant_id: quantise([i / 8, -i / 8])
+                        for i, s in enumerate(senders)}
+                assert len(want) == 8
+                for v in viewers:
+                    await until(lambda v=v: v.table.snapshot() == want,  # type: ignore
+                                timeout=10.0, what="every point at every viewer")
+                # Both workers hold connections (the kernel spread them).
+                owners = {client.hget("emolink:{r}:names", pid) for pid in want}
+                assert len({o[-16:] for o in owners if o}) == 2
+        finally:
+            await sup.stop()
+        await until(lambda: client.scard("emolink:hubs") == 0, what="workers left cleanly")
     run(main())
