@@ -39,6 +39,8 @@ class SimConfig:
     url: str | None = None
     room: str = "sim"
     tick_hz: float = 20.0
+    hubs: int = 1                 # hub processes (a cluster when redis is set)
+    redis: str | None = None      # redis://HOST:PORT/DB: the hubs share rooms through it
 
 
 def cpu_seconds(pid: int) -> float:
@@ -142,6 +144,10 @@ class LatencyProbe:
 
 async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
     """Run the simulation; return the report (see protocol.md for the byte figures)."""
+    if cfg.redis is not None:
+        from .cluster_sim import simulate_cluster
+
+        return await simulate_cluster(cfg, progress)
     async with contextlib.AsyncExitStack() as stack:
         if cfg.url is None:
             url, hub_pid, _ = await stack.enter_async_context(hub_process(cfg.tick_hz))
@@ -150,14 +156,18 @@ async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
         return await _run(cfg, url, hub_pid, progress)
 
 
-async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool) -> dict[str, object]:
+async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool,
+               sender_urls: list[str] | None = None,
+               receiver_urls: list[str] | None = None) -> dict[str, object]:
     lat = LatencyProbe()
     receivers: list[Receiver] = []
     for i in range(cfg.receivers):
         def on_frame(frame: Frame, now: float, i: int = i) -> None:
             lat.on_frame(frame, now, receivers[i].table.dims)
-        receivers.append(Receiver(url, cfg.room, name=f"viewer{i}", on_frame=on_frame))
-    senders = [Sender(url, cfg.room, f"sim{i:04d}", rate=cfg.rate) for i in range(cfg.senders)]
+        rurl = receiver_urls[i % len(receiver_urls)] if receiver_urls else url
+        receivers.append(Receiver(rurl, cfg.room, name=f"viewer{i}", on_frame=on_frame))
+    senders = [Sender(sender_urls[i % len(sender_urls)] if sender_urls else url, cfg.room,
+                      f"sim{i:04d}", rate=cfg.rate) for i in range(cfg.senders)]
     for s in senders:
         s.on_sent = lambda q, t, s=s: lat.on_sent(s, q, t)
     walks = [Wander(seed=i) for i in range(cfg.senders)]

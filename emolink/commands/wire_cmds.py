@@ -112,6 +112,10 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--url", default=None, help="use this hub instead of starting one")
     p.add_argument("--room", default="sim")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--hubs", type=positive_int, default=1,
+                   help="hub processes sharing the room through --redis (default 1)")
+    p.add_argument("--redis", default=None, metavar="redis://HOST:PORT/DB",
+                   help="run the hubs as a cluster on this Redis; receivers on another hub")
     p.set_defaults(run=run_simulate)
 
 
@@ -260,7 +264,8 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     setup_logging(quiet=True)
     cfg = SimConfig(senders=args.senders, receivers=args.receivers, rate=args.rate,
-                    seconds=args.seconds, url=args.url, room=args.room)
+                    seconds=args.seconds, url=args.url, room=args.room, hubs=args.hubs,
+                    redis=args.redis)
     report = aio.run(simulate(cfg, progress=not args.json))
     if args.json:
         print(json.dumps(report, indent=2))

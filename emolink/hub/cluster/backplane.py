@@ -72,9 +72,13 @@ class Backplane:
         self.hub = hub
         self.id = secrets.token_hex(K.HUB_ID_BYTES // 2)
         self._idb = self.id.encode()
-        self.redis = aioredis.from_url(
-            url, socket_timeout=K.REDIS_TIMEOUT_S, socket_connect_timeout=K.REDIS_TIMEOUT_S,
-            retry=Retry(NoBackoff(), 0))     # our own backoff decides when to try again
+        # A bounded pool: a class joining at once waits for a connection instead of opening one
+        # per HELLO; our own backoff (not redis-py's retries) decides when to try again.
+        pool = aioredis.BlockingConnectionPool.from_url(
+            url, max_connections=K.REDIS_POOL_CONNECTIONS, timeout=K.REDIS_TIMEOUT_S,
+            socket_timeout=K.REDIS_TIMEOUT_S, socket_connect_timeout=K.REDIS_TIMEOUT_S,
+            retry=Retry(NoBackoff(), 0))
+        self.redis = aioredis.Redis(connection_pool=pool)
         self.up = False
         self.sharded = True
         self.links: dict[str, Link] = {}

@@ -28,6 +28,7 @@ DEAD_HUB_GONE_S = 10.0
 COUNTS_POLL_S = 1.0              # room-wide watcher and participant counts are polled this often
 RECONNECT_MIN_S = 0.2            # backoff after losing Redis: first wait ...
 RECONNECT_MAX_S = 5.0            # ... doubling up to this, with +-50% jitter
+REDIS_POOL_CONNECTIONS = 16      # connections one hub opens to Redis (plus one for pub/sub)
 REDIS_TIMEOUT_S = 2.0            # a Redis command or connect taking longer counts as an outage
 MAX_QUEUED_BATCHES = 40          # tick batches waiting for Redis (2 s at 20 Hz); beyond: resync
 LOAD_TIMEOUT_S = 5.0             # loading a room's state for a first viewer
