@@ -100,6 +100,11 @@ def register(sub: SubParsers) -> None:
                    help="use the hub at this address instead of starting one")
     p.add_argument("--room", default="sim", help="room to simulate in (default sim)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--hubs", type=positive_int, default=1,
+                   help="hub processes sharing the room through --redis (default 1)")
+    p.add_argument("--redis", default=None, metavar="URL",
+                   help="run the hubs as a cluster on this Redis (redis://HOST:PORT/DB); "
+                        "receivers on another hub")
 
 
 def add_where(p: argparse.ArgumentParser, name: bool) -> None:
@@ -108,6 +113,32 @@ def add_where(p: argparse.ArgumentParser, name: bool) -> None:
     p.add_argument("--room", required=True, help=ROOM_HELP)
     if name:
         p.add_argument("--name", required=True, help=NAME_HELP)
+
+
+def run_workers(config: HubConfig) -> int:
+    """``--workers N``: the supervisor passes every other option on to each worker."""
+    from ..hub.cluster.workers import supervise
+
+    if config.redis is None:
+        print("emolink hub: error: --workers needs --redis", file=sys.stderr)
+        return 2
+    argv = sys.argv[sys.argv.index("hub") + 1:]
+    argv = strip_options(argv, {"--host", "--port", "--workers"})
+    return aio.run(supervise(argv, config.host, config.port, config.workers))
+
+
+def strip_options(argv: list[str], names: set[str]) -> list[str]:
+    """``argv`` without the options ``names`` (given as ``--x V`` or ``--x=V``)."""
+    out: list[str] = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in names:
+            skip = True
+        elif a.split("=", 1)[0] not in names:
+            out.append(a)
+    return out
 
 
 def add_client_options(p: argparse.ArgumentParser) -> None:
@@ -185,6 +216,8 @@ def run_hub(args: argparse.Namespace) -> int:
         print(render(HubConfig, resolved), end="")
         return 0
     config = HubConfig(**resolved.values)
+    if config.workers > 1:
+        return run_workers(config)
     setup_hub_logging(config.log_format, logging.getLogger().level)
     model = load_model(config.model)
     if config.secret is not None:
@@ -261,7 +294,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         check_url(args.url)
         aio.run(probe_hub(args.url))    # one line now, not a 30 s wait and a traceback
     cfg = SimConfig(senders=args.senders, receivers=args.receivers, rate=args.rate,
-                    seconds=args.seconds, url=args.url, room=args.room)
+                    seconds=args.seconds, url=args.url, room=args.room, hubs=args.hubs,
+                    redis=args.redis)
     try:
         report = aio.run(simulate(cfg, progress=not args.json))
     except TimeoutError:

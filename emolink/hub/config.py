@@ -108,6 +108,12 @@ class HubConfig:
                                        "/metrics", secret=True)
     drain_seconds: float = option(DRAIN_SECONDS, "on SIGTERM, close every client with 1012 "
                                   "spread over this many seconds (0: at once)", check="nonneg")
+    redis: str | None = option(None, "join a cluster: rooms are shared with every hub on this "
+                               "Redis (redis://HOST:PORT/DB)", metavar="URL")
+    workers: int = option(1, "hub processes on this port, one per core (needs --redis)",
+                          check="positive")
+    reuse_port: bool = option(False, "share the port with other hub processes (SO_REUSEPORT; "
+                              "--workers sets it)")
     # Benchmark only: send each point to every viewer at once instead of batching per tick, to
     # measure what batching saves. Not for production: it multiplies frames by the point rate.
     forward_each: bool = option(False, "benchmark mode: forward every point at once instead "
