@@ -61,6 +61,11 @@ async def running_hub(**config: Any) -> AsyncIterator[Hub]:
         yield hub
 
 
+def run(coro: Any, timeout: float = 60.0) -> None:
+    """Run a test's coroutine on a fresh event loop, failing after ``timeout`` seconds."""
+    asyncio.run(asyncio.wait_for(coro, timeout))
+
+
 async def until(cond: Callable[[], bool], timeout: float = 5.0, what: str = "condition") -> float:
     """Poll ``cond`` every 10 ms; return the seconds it took; fail after ``timeout``."""
     t0 = time.monotonic()

@@ -32,13 +32,11 @@ from emolink.protocol import (
 from emolink.receiver import Receiver
 from emolink.sender import Sender
 
-from .helpers import running_hub, until
+from .helpers import run, running_hub, until
 
 SECRET = "s3cret-for-tests-only-0123456789abcdef"
 
 
-def run(coro) -> None:  # type: ignore[no-untyped-def]
-    asyncio.run(asyncio.wait_for(coro, 60))
 
 
 def test_tokens_round_trip_and_refuse_forgery_expiry_room_and_role() -> None:

@@ -36,13 +36,11 @@ from emolink.protocol import CloseCode, ErrorCode, Hello, Point
 from emolink.receiver import Receiver
 from emolink.sender import Sender
 
-from .helpers import MODEL, running_hub, until
+from .helpers import MODEL, run, running_hub, until
 
 SECRET = "a-test-secret-that-is-long-enough-0123456789"
 
 
-def run(coro) -> None:  # type: ignore[no-untyped-def]
-    asyncio.run(asyncio.wait_for(coro, 60))
 
 
 # -- 1. ghost participants --

@@ -27,11 +27,7 @@ from emolink.protocol import (
 from emolink.receiver import Receiver
 from emolink.sender import Sender
 
-from .helpers import running_hub, until
-
-
-def run(coro) -> None:  # type: ignore[no-untyped-def]
-    asyncio.run(asyncio.wait_for(coro, 60))
+from .helpers import run, running_hub, until
 
 
 def test_updates_reach_every_receiver_and_late_joiner_gets_snapshot() -> None:

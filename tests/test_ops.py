@@ -12,14 +12,12 @@ from emolink.hub.ops import DRAIN_CLOSE_SHARE
 from emolink.receiver import Receiver
 from emolink.simulate import SimConfig, simulate
 
-from .helpers import running_hub, until
+from .helpers import run, running_hub, until
 from .ophelpers import http_get, samples, value
 
 P = "emolink_hub_"
 
 
-def run(coro) -> None:  # type: ignore[no-untyped-def]
-    asyncio.run(asyncio.wait_for(coro, 60))
 
 
 def test_metrics_move_with_a_simulated_room() -> None:

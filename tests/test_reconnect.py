@@ -14,13 +14,11 @@ from emolink.receiver import Receiver
 from emolink.reconnect import ClientState, RefusedError
 from emolink.sender import Sender
 
-from .helpers import running_hub, until
+from .helpers import run, running_hub, until
 
 SECRET = "a-test-secret-that-is-long-enough-0123456789"
 
 
-def run(coro) -> None:  # type: ignore[no-untyped-def]
-    asyncio.run(asyncio.wait_for(coro, 60))
 
 
 def free_port() -> int:

@@ -20,7 +20,6 @@ from .constants import (
     MAX_HUB_MESSAGE_BYTES,
     MAX_ID,
     MAX_NAME_BYTES,
-    PROTOCOL_VERSION,
     Q_MAX,
     ErrorCode,
     MsgType,
@@ -83,9 +82,8 @@ def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
     if kind != MsgType.HELLO:
         raise ProtocolError("clients send only HELLO, POINT and KICK", ErrorCode.UNKNOWN_TYPE)
     _, version, room, name, roles, model_id, token = _array(v, 7, "HELLO")
-    if check_int(version, "version", 0, 255) != PROTOCOL_VERSION:
-        raise ProtocolError(f"protocol version {version} not supported", ErrorCode.VERSION)
-    return Hello(room=room, name=name, roles=roles, model_id=model_id, token=token)
+    return Hello(room=room, name=name, roles=roles, model_id=model_id, token=token,
+                 version=version)
 
 
 def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
@@ -94,10 +92,8 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     kind = _type_of(v)
     if kind == MsgType.WELCOME:
         _, version, epoch, pid, model_id, d, tick_hz, stale_after = _array(v, 8, "WELCOME")
-        if check_int(version, "version", 0, 255) != PROTOCOL_VERSION:
-            raise ProtocolError(f"protocol version {version} not supported", ErrorCode.VERSION)
         return Welcome(epoch=epoch, participant_id=pid, model_id=model_id, dims=d,
-                       tick_hz=tick_hz, stale_after=stale_after)
+                       tick_hz=tick_hz, stale_after=stale_after, version=version)
     if kind == MsgType.FRAME:
         _, tick, flags, points, joins, leaves, stale, watchers = _array(v, 8, "FRAME")
         check_bin(points, "FRAME points")

@@ -44,6 +44,13 @@ from .fields import (
 MAX_ERROR_TEXT_BYTES = 1000         # what a client accepts in an ERROR
 
 
+def check_version(v: Any) -> int:
+    """The protocol version field: an integer, and the one this code speaks (else VERSION)."""
+    if check_int(v, "version", 0, 255) != PROTOCOL_VERSION:
+        raise ProtocolError(f"protocol version {v} not supported", ErrorCode.VERSION)
+    return int(v)
+
+
 def _pack(value: Any) -> bytes:
     return msgpack.packb(value, use_bin_type=True)  # type: ignore[no-any-return]
 
@@ -60,10 +67,7 @@ class Hello:
     version: int = PROTOCOL_VERSION
 
     def __post_init__(self) -> None:
-        check_int(self.version, "version", 0, 255)
-        if self.version != PROTOCOL_VERSION:
-            raise ProtocolError(f"protocol version {self.version} not supported",
-                                ErrorCode.VERSION)
+        check_version(self.version)
         check_text(self.room, "room", MAX_ROOM_BYTES)
         check_text(self.name, "name", MAX_NAME_BYTES)
         check_int(self.roles, "roles", 1, ROLES_ALL)
@@ -118,10 +122,7 @@ class Welcome:
     version: int = PROTOCOL_VERSION
 
     def __post_init__(self) -> None:
-        check_int(self.version, "version", 0, 255)
-        if self.version != PROTOCOL_VERSION:
-            raise ProtocolError(f"protocol version {self.version} not supported",
-                                ErrorCode.VERSION)
+        check_version(self.version)
         check_int(self.epoch, "epoch", 0, 2**32 - 1)
         check_int(self.participant_id, "participant id", 0, MAX_ID)
         check_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
