@@ -315,3 +315,236 @@ def test_the_page_reconnects_to_a_restarted_hub_and_resends_its_point() -> None:
                     assert rx.table.names == ["Back"]
             await restart(port, check)
     run(main())
+
+
+# -- the mood overview of the web grid -------------------------------------------------------
+
+MOOD_JS = """async ([teach, pts, stale, d, times]) => {
+  const m = await import('/app/mood.js');
+  const { TEACHING } = await import('/app/teach.js');
+  const regions = m.regionsFromTeaching(TEACHING[teach]);
+  const flat = Float64Array.from(pts.flat());
+  const s = m.summarise(flat, stale, pts.length, d, regions);
+  const tracker = new m.MoodTracker(regions, [m.parseRule('sadness:0.25:2')]);
+  const fired = [];
+  for (const [t, k] of times) {       // the first k points at time t
+    tracker.update(flat, stale.map((st, i) => st || i >= k), pts.length, d, t);
+    fired.push(...tracker.fired.map((e) => [e.t, e.since]));
+  }
+  return { labels: regions.labels, mode: regions.mode,
+           cls: Array.from(m.classify(regions, flat, pts.length, d)), counts: s.counts,
+           shares: s.shares, mean: s.mean, density: Array.from(s.density), nActive: s.nActive,
+           fired };
+}"""
+
+
+def test_js_mood_regions_counts_and_mean_equal_the_python_ones() -> None:
+    from emolink.mood import AlertMonitor, Regions, parse_rule, summarise
+
+    rng = np.random.default_rng(7)
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view")
+            for name, d in (("paper", 2), ("ekman3d", 3)):
+                pts = rng.uniform(-1, 1, (300, d))
+                # Edges: the axes (ties go up and right), just inside and outside the neutral
+                # disc, the teaching corners, past the map's edge.
+                edges = [[0, 0.5], [-0.5, 0], [0, 0], [0.2999, 0], [0.3001, 0], [0, -0.2999],
+                         [1, 1], [-1, -1], [1.5, -1.2], [-0.21, 0.21], [0.22, -0.22]]
+                pts = np.vstack([pts, [e + [0.1] * (d - 2) for e in edges]])
+                stale = rng.random(len(pts)) < 0.2
+                times = [[0.0, 300], [1.0, 300], [2.5, 300], [3.0, 20], [4.0, 311], [7.0, 311]]
+                got = await page.evaluate(MOOD_JS, [d, pts.tolist(), stale.tolist(), d, times])
+                regions = Regions.builtin(name)
+                want = summarise(pts, stale, regions)
+                assert tuple(got["labels"]) == regions.labels
+                assert got["mode"] == regions.mode == ("quadrants" if d == 2 else "nearest")
+                assert got["cls"] == regions.classify(pts).tolist(), name
+                assert got["counts"] == want.counts.tolist(), name
+                assert got["nActive"] == want.n_active == int((~stale).sum())
+                assert np.abs(np.array(got["shares"]) - want.shares).max() < 1e-12
+                assert np.abs(np.array(got["mean"]) - want.mean).max() < 1e-12
+                dens = np.array(got["density"]).reshape(want.density.shape)
+                assert np.abs(dens - want.density).max() < 1e-12
+                assert min(want.counts) > 10                      # every region is populated
+                monitor = AlertMonitor([parse_rule("sadness:0.25:2")])
+                fired = []
+                for t, k in times:
+                    s = summarise(pts, stale | (np.arange(len(pts)) >= k), regions, t)
+                    fired += [[e.t, e.since] for e in monitor.update(s)]
+                assert got["fired"] == fired, (name, got["fired"], fired)
+            # Stale dots are hollow, active ones filled: the overview's map drawn by the page.
+            hollow = await page.evaluate("""async () => {
+              const { MoodTracker, regionsFromTeaching } = await import('/app/mood.js');
+              const { MoodView, mapPixel } = await import('/app/moodview.js');
+              const { TEACHING } = await import('/app/teach.js');
+              const els = {};
+              for (const k of ['title', 'map', 'face', 'spark', 'status']) {
+                els[k] = document.createElement(k === 'title' || k === 'status' ? 'div'
+                                                : 'canvas');
+                els[k].style.cssText = 'width: 200px; height: 200px; display: block';
+                document.body.appendChild(els[k]);
+              }
+              const tr = new MoodTracker(regionsFromTeaching(TEACHING[2]));
+              const pts = [0.5, 0.5, -0.5, -0.5], stale = [false, true];
+              const v = new MoodView(els);
+              v.draw(tr, tr.update(pts, stale, 2, 2, 0), pts, stale, 2, null);
+              const ctx = els.map.getContext('2d');
+              const px = (x, y) => Array.from(ctx.getImageData(x, y, 1, 1).data.slice(0, 3));
+              const [ax, ay] = mapPixel(0.5, 0.5, 200), [sx, sy] = mapPixel(-0.5, -0.5, 200);
+              return { size: els.map.width, active: px(ax, ay), staleCentre: px(sx, sy),
+                       staleRing: px(sx + 3, sy), title: els.title.textContent };
+            }""")
+            assert hollow["size"] == 200
+            assert min(hollow["active"]) > 235, hollow            # a white disc
+            assert max(hollow["staleCentre"]) < 120, hollow       # hollow: the map shows through
+            assert 120 < min(hollow["staleRing"]) and max(hollow["staleRing"]) < 200, hollow
+            assert "1 active, 1 stale" in hollow["title"]
+            assert page.emolink_errors == []
+    run(main())
+
+
+def _dot_at(img: NDArray[np.uint8], col: int, row: int) -> bool:
+    """A white dot (the overview's active participant) covers the 3x3 pixels at (col, row)."""
+    return bool((img[row - 1:row + 2, col - 1:col + 2] > 225).all())
+
+
+async def _map_box(page: Any) -> tuple[float, float, int]:
+    left, top, size = await page.evaluate(
+        "(() => { const c = document.getElementById('mood-map'); "
+        "const r = c.getBoundingClientRect(); return [r.left, r.top, c.width]; })()")
+    return left, top, int(size)
+
+
+def test_mood_overview_shows_python_senders_as_dots_where_their_points_are() -> None:
+    from emolink.mood import Regions, summarise
+    from emolink.protocol import dequantise
+
+    spots = [(0.7, 0.6), (-0.5, 0.8), (0.4, -0.7), (-0.8, -0.3), (0.1, 0.15), (-0.3, -0.7)]
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            senders = [Sender(hub.url, "class", f"s{i}") for i in range(len(spots))]
+            for s in senders:
+                s.start()
+            try:
+                await asyncio.gather(*(s.wait_connected() for s in senders))
+                for s, (x, y) in zip(senders, spots, strict=True):
+                    s.set_point(x, y)
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class",
+                                       1000, 620)
+                await js_until(page, "window.emolinkView.faces === 6", what="six faces")
+                assert await page.evaluate("window.emolinkView.mood.shown") is False
+                assert await page.is_hidden("#mood")
+                await page.keyboard.press("m")                          # key M shows it
+                await js_until(page, "window.emolinkView.mood.shown && "
+                               "window.emolinkView.mood.summary.nActive === 6", what="six dots")
+                draws = await page.evaluate("window.emolinkView.mood.draws")
+                await js_until(page, f"window.emolinkView.mood.draws > {draws} + 2",
+                               what="overview redrawn")
+                left, top, size = await _map_box(page)
+                assert size >= 300
+                img = await screenshot(page)
+                q = [dequantise(bytes(quantise(p))) for p in spots]    # what the hub relays
+                for x, y in q:
+                    col = int(left) + int(np.clip(round((x + 1) * 0.5 * (size - 1)), 0, size - 1))
+                    row = int(top) + int(np.clip(round((1 - (y + 1) * 0.5) * (size - 1)), 0,
+                                                 size - 1))
+                    assert _dot_at(img, col, row), (x, y, img[row, col])
+                    # Nothing at the mirrored point (no participant there).
+                    mcol, mrow = int(left) + size - 1 - (col - int(left)), \
+                        int(top) + size - 1 - (row - int(top))
+                    assert not _dot_at(img, mcol, mrow), (x, y)
+                # The page's counts and mean are the Python ones for the same table.
+                summary = await page.evaluate("window.emolinkView.mood.summary")
+                want = summarise(np.array(q), np.zeros(len(q), bool), Regions.builtin())
+                assert summary["counts"] == want.counts.tolist()
+                assert np.abs(np.array(summary["mean"]) - want.mean).max() < 1e-6
+                title = await page.text_content("#mood-title")
+                assert "6 active, 0 stale" in title
+                # The button hides it, and the grid takes the whole width again.
+                grid_w = await page.evaluate("document.getElementById('faces').clientWidth")
+                await page.click("#mood-toggle")
+                await js_until(page, "!window.emolinkView.mood.shown", what="hidden")
+                assert await page.is_hidden("#mood")
+                await js_until(page, f"document.getElementById('faces').clientWidth > {grid_w}",
+                               what="the grid widens")
+                assert page.emolink_errors == []
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())
+
+
+def test_mood_alert_fires_after_its_hold_and_the_status_line_says_so() -> None:
+    names = ["Aiko", "Ben", "Chloé", "Dmitri", "Emeka", "Fatima", "Gabriel", "Hana", "Ines",
+             "Jun"]
+    calm = [(0.8, 0.7), (0.5, 0.9), (-0.6, 0.6), (0.1, 0.2), (0.7, -0.5), (0.3, 0.5),
+            (-0.7, 0.3), (0.6, 0.2), (-0.3, 0.8), (0.9, 0.4)]
+    sad = [(-0.7, -0.6), (-0.5, -0.8), (-0.8, -0.4), (-0.6, -0.75), (-0.4, -0.5), (-0.65, -0.5)]
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            senders = [Sender(hub.url, "class", n) for n in names]
+            for s in senders:
+                s.start()
+            try:
+                await asyncio.gather(*(s.wait_connected() for s in senders))
+                for s, p in zip(senders, calm, strict=True):
+                    s.set_point(*p)
+                page = await open_page(
+                    ctx, f"http://127.0.0.1:{hub.port}/view?room=class&mood=1"
+                    "&alert=sadness:0.5:1", 1180, 640)
+                await js_until(page, "window.emolinkView.mood.summary && "
+                               "window.emolinkView.mood.summary.nActive === 10", what="room")
+                assert await page.evaluate("window.emolinkView.mood.rule") == {
+                    "region": "sadness", "share": 0.5, "hold": 1}
+                await asyncio.sleep(1.5)                 # calm: longer than the hold, no alert
+                assert await page.evaluate("window.emolinkView.mood.fired") == 0
+                assert "ALERT" not in await page.text_content("#status")
+                assert await page.text_content("#mood-status") == "no alerts"
+                t0 = asyncio.get_running_loop().time()
+                for s, p in zip(senders[:6], sad, strict=True):    # 6 of 10 turn sad
+                    s.set_point(*p)
+                await js_until(page, "window.emolinkView.mood.summary.counts["
+                               "window.emolinkView.mood.summary.labels.indexOf('sadness')] "
+                               "=== 6", what="six in sadness")
+                t_sad = asyncio.get_running_loop().time()
+                await js_until(page, "window.emolinkView.mood.fired === 1", what="the alert")
+                held = asyncio.get_running_loop().time() - t_sad
+                assert 0.8 <= held <= 3.0, held                   # after the 1 s hold, not before
+                status = await page.text_content("#status")
+                assert "ALERT sadness 60% (>= 50% for 1 s)" in status, status
+                assert await page.evaluate(
+                    "document.getElementById('status').classList.contains('alert')")
+                assert "ALERT sadness 60%" in await page.text_content("#mood-status")
+                await asyncio.sleep(2.5)                  # a few sparkline samples
+                left, top, size = await _map_box(page)
+                img = await screenshot(page, DOCS / "web-mood.png")
+
+                def px(x: float, y: float) -> NDArray[np.uint8]:
+                    return img[int(top + (1 - (y + 1) / 2) * (size - 1)),
+                               int(left + (x + 1) / 2 * (size - 1))].astype(int)
+                # The sadness region is tinted red; the anger region beside it is not.
+                sadness, anger = px(-0.97, -0.08), px(0.97, -0.08)
+                assert sadness[0] > anger[0] + 40 and sadness[0] > sadness[2] + 40, (sadness,
+                                                                                      anger)
+                # The mean face is drawn (skin colour in its canvas).
+                face = await page.evaluate(
+                    "(() => { const r = document.getElementById('mood-face')"
+                    ".getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; })()")
+                fl, ft, fw, fh = (int(v) for v in face)
+                patch = img[ft:ft + fh, fl:fl + fw].astype(int)
+                skin = (patch[..., 0] > 150) & (patch[..., 1] > 0.65 * patch[..., 0]) & \
+                    (patch[..., 2] < 0.6 * patch[..., 1])
+                assert skin.mean() > 0.2, skin.mean()
+                # Back to calm: the alert ends.
+                for s, p in zip(senders[:6], calm[:6], strict=True):
+                    s.set_point(*p)
+                await js_until(page, "window.emolinkView.mood.alert === ''", what="alert ends")
+                assert "ALERT" not in await page.text_content("#status")
+                assert asyncio.get_running_loop().time() - t0 < 30
+                assert page.emolink_errors == []
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())
