@@ -22,6 +22,7 @@ from emolink.hub.auth import mint_token
 from emolink.model import EmotionModel
 from emolink.protocol import quantise
 from emolink.receiver import Receiver
+from emolink.reconnect import RESTART_JITTER_S
 from emolink.sender import Sender
 
 from .helpers import running_hub, until
@@ -235,6 +236,11 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                 # One sender closes: the grid re-flows to 7; the rest go quiet and turn stale.
                 await senders[-1].close()
                 await js_until(page, "window.emolinkView.faces === 7", what="a leave")
+                # Fresh points for the seven (the first ones may be stale by now: senders
+                # refresh every 5 s), so the next screenshot is of bright faces.
+                for s, (x, y) in zip(senders[:7], spots[:7], strict=True):
+                    s.set_point(0.9 * x + 0.05, 0.9 * y + 0.05)   # every one moves
+                await js_until(page, "window.emolinkView.dimmed === 0", what="fresh faces")
                 drawn = await page.evaluate("window.emolinkView.frames")
                 await js_until(page, f"window.emolinkView.frames > {drawn} + 10",
                                what="frames after the re-flow")
@@ -547,4 +553,53 @@ def test_mood_alert_fires_after_its_hold_and_the_status_line_says_so() -> None:
                 assert page.emolink_errors == []
             finally:
                 await asyncio.gather(*(s.close() for s in senders))
+    run(main())
+
+
+def test_a_draining_hub_sends_the_page_to_the_restarted_hub_at_once_with_its_point() -> None:
+    """1012 (the hub drains for a restart): the page reconnects within its restart jitter
+    (RESTART_JITTER_S, 1 s), not after a backoff, and sends its point again."""
+
+    async def main() -> None:
+        old = Hub(HubConfig(host="127.0.0.1", port=0))
+        async with chromium() as ctx:
+            async with old.running():
+                port = old.port
+                page = await open_page(ctx, f"http://127.0.0.1:{port}/?room=r&name=Back")
+                await js_until(page, "window.emolinkMap.state === 'connected'", what="join")
+                await page.keyboard.press("2")                        # surprise (-1, 1)
+                await js_until(page, "window.emolinkMap.pointsSent >= 1", what="sent")
+                async with Receiver(old.url, "r") as rx:
+                    await until(lambda: list(rx.table.snapshot().values()) == [bytes([0, 254])],
+                                what="the point on the first hub")
+                await page.evaluate("""(() => {
+                  const el = document.getElementById('status');
+                  window.seen = [];
+                  new MutationObserver(() => window.seen.push(el.textContent))
+                    .observe(el, { childList: true, characterData: true, subtree: true });
+                })()""")
+                connects = await page.evaluate("window.emolinkMap.connects")
+                t0 = asyncio.get_running_loop().time()
+                report = await old.ops.drain(2.0)
+                assert report.closed == 1 and old.ops.health()[0] == 503
+            new = Hub(HubConfig(host="127.0.0.1", port=port))       # the restarted hub
+            async with new.running(), Receiver(new.url, "r") as rx:
+                await until(lambda: list(rx.table.snapshot().values()) == [bytes([0, 254])],
+                            timeout=10, what="the point again on the restarted hub")
+                took = asyncio.get_running_loop().time() - t0
+                assert rx.table.names == ["Back"]
+                await js_until(page, "window.emolinkMap.state === 'connected'", what="back")
+                restarts = await page.evaluate("window.emolinkMap.restarts")
+                tries = await page.evaluate("window.emolinkMap.connects") - connects
+                seen = await page.evaluate("window.seen")
+                print(f"\ndrained page: back on the restarted hub with its point after "
+                      f"{took:.2f} s, {tries} connection attempt(s)")
+                assert restarts == 1                          # the close was taken as 1012
+                assert any("reconnecting: the hub is restarting" in t for t in seen), seen
+                # At once with jitter: the jitter (<= 1 s), the restart, and at most a few
+                # short retries while the old hub still answered 503 or the port was closed;
+                # a backoff after repeated failures would take far longer (up to 10 s).
+                assert took < RESTART_JITTER_S + 2.0, took
+                assert tries <= 4, tries
+                assert page.emolink_errors == []
     run(main())

@@ -113,6 +113,8 @@ function startMap() {
     onState: status });
   client.start();
   Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });
+  Object.defineProperty(state, "connects", { get: () => client.connects });
+  Object.defineProperty(state, "restarts", { get: () => client.restarts });
 
   function size(canvas) {
     const dpr = window.devicePixelRatio || 1;
