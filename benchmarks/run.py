@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    from benchmarks import bandwidth, browser, capacity, mlp, recording, render, viewer_cpu
+    from benchmarks import bandwidth, browser, capacity, cluster, mlp, recording, render, viewer_cpu
 
     def step(name: str) -> None:
         print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
@@ -25,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     bw = bandwidth.table(5.0 if args.quick else 60.0)
     step("hub capacity")
     cap = capacity.sweep_table(args.quick)
+    step("cluster (Redis)")
+    clu = cluster.table(args.quick)
     step("model")
     model = mlp.table(args.quick)
     step("rendering")
@@ -51,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     text = out.read_text(encoding="utf-8") if out.exists() else ""
     first = text.find("<!-- ")
     out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
-    for name, body in (("bandwidth", bw), ("capacity", cap), ("model", model),
+    for name, body in (("bandwidth", bw), ("capacity", cap), ("cluster", clu),
+                       ("model", model),
                        ("render", rend), ("browser", web), ("recording", rec),
                        ("viewer", viewer)):
         write_section(name, body, out)
