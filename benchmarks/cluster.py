@@ -26,7 +26,7 @@ import socket
 import subprocess
 import time
 from collections import Counter as Tally
-from collections.abc import Callable, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,10 @@ CONNECT_BATCH = 200
 SATURATE, AT_20K = (4000, 20.0, 50), (2000, 10.0, 50)
 QUICK_SATURATE, QUICK_20K = (100, 10.0, 5), (50, 10.0, 5)
 SECONDS, QUICK_SECONDS = 8.0, 2.0
+# The peer comparison: a load both the hub and the Node relay carry on one core.
+PEER, QUICK_PEER = (1000, 10.0, 10), (50, 10.0, 3)
+NODE_RELAY = Path(__file__).resolve().parent / "node_relay"
+NODE_START_TIMEOUT_S = 15.0
 
 
 def free_port() -> int:
@@ -383,6 +387,81 @@ async def measure(name: str, load: tuple[int, float, int], seconds: float,
         await hub.stop()
 
 
+# -- the peer: a Node relay with ws -------------------------------------------------------------
+
+def install_node_relay() -> None:
+    """``npm install`` into benchmarks/node_relay when its node_modules is missing."""
+    if (NODE_RELAY / "node_modules" / "ws").is_dir():
+        return
+    npm = shutil.which("npm")
+    if npm is None or shutil.which("node") is None:
+        raise RuntimeError("node and npm are needed for the peer relay (Node >= 18)")
+    subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent"], cwd=NODE_RELAY,
+                   check=True, timeout=300)
+
+
+@contextlib.asynccontextmanager
+async def node_relay() -> AsyncIterator[tuple[int, int]]:
+    """``node relay.js`` on a free loopback port: yields (port, pid)."""
+    install_node_relay()
+    proc = await asyncio.create_subprocess_exec(
+        shutil.which("node") or "node", str(NODE_RELAY / "relay.js"), "0",
+        stdout=asyncio.subprocess.PIPE)
+    try:
+        assert proc.stdout is not None
+        line = await asyncio.wait_for(proc.stdout.readline(), NODE_START_TIMEOUT_S)
+        if not line.startswith(b"listening "):
+            raise RuntimeError(f"node relay did not start: {line!r}")
+        yield int(line.split()[1]), proc.pid
+    finally:
+        if proc.returncode is None:
+            proc.terminate()
+            try:
+                await asyncio.wait_for(proc.wait(), 5.0)
+            except TimeoutError:
+                proc.kill()
+                await proc.wait()
+
+
+async def measure_node(load: tuple[int, float, int], seconds: float) -> Run:
+    """The Node relay under ``load`` from the same generator as the hubs."""
+    senders_n, rate, receivers_n = load
+    async with node_relay() as (port, pid):
+        host = "127.0.0.1"
+        both = (await worker_sockets(host, port, [pid], [senders_n + receivers_n]))[0]
+        counter = _Counter()
+        viewers = await peers_on(both[:receivers_n], f"{host}:{port}", ROLE_VIEW, "v",
+                                 counter.on_message)
+        senders = await peers_on(both[receivers_n:], f"{host}:{port}", ROLE_SEND, "s")
+        run = Run("Node ws relay, each point at once", 1, senders_n, rate, receivers_n)
+        return await drive(run, viewers, senders, counter, seconds, [pid])
+
+
+def peer_table(hub: Run, node: Run) -> list[str]:
+    lines = [
+        "", "### The peer: a relay written with Node's `ws`", "",
+        "What a chat app might write instead (`benchmarks/node_relay/relay.js`, `ws` pinned in "
+        "its `package.json`, installed there by the bench when missing): each incoming point "
+        "is sent at once to every viewer as its own websocket message (a FRAME of one record, "
+        "so the generator counts it as it counts the hub's), with no ticks, coalescing, limits "
+        "or backpressure. It reads the generator's HELLO only for its role, answers a "
+        "WELCOME-shaped message with an id, and forwards POINTs. Same generator and load for "
+        "both; CPU is the server process's user + system time.", "",
+        "| server | senders | Hz | receivers | points sent/s | updates delivered/s | p50 ms | "
+        "p99 ms | server CPU % | updates per CPU-second |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in (hub, node):
+        lines.append(f"| {r.name} | {r.senders} | {r.rate:g} | {r.receivers} | "
+                     f"{r.points_per_s:,.0f} | {r.delivered_per_s:,.0f} | {r.p50_ms:.1f} | "
+                     f"{r.p99_ms:.1f} | {r.hub_cpu_percent:.0f} | {r.per_cpu_second:,.0f} |")
+    lines += ["", f"Per CPU-second the hub delivers "
+              f"{hub.per_cpu_second / max(node.per_cpu_second, 1e-9):.1f}x the relay's updates "
+              "(the hub sends each viewer one frame per tick holding every change; the relay "
+              "one message per point and viewer)."]
+    return lines
+
+
 # -- the section ---------------------------------------------------------------------------------
 
 def _row(r: Run) -> str:
@@ -403,13 +482,17 @@ async def _all(quick: bool) -> list[Run]:
         runs.append(await measure("1 hub, Redis", sat, seconds, redis))
         runs.append(await measure("2 workers, Redis", sat, seconds, redis, workers=2))
         runs.append(await measure("2 workers, Redis", low, seconds, redis, workers=2))
+    peer = QUICK_PEER if quick else PEER
+    runs.append(await measure("emolink hub, in memory", peer, seconds))
+    runs.append(await measure_node(peer, seconds))
     return runs
 
 
 def table(quick: bool = False) -> str:
     """Run the cluster configurations; return the BENCHMARKS.md section."""
     runs = asyncio.run(_all(quick))
-    mem, one, two_sat, two_low = runs
+    mem, one, two_sat, two_low, peer_hub, peer_node = runs
+    runs = runs[:4]
     seconds = QUICK_SECONDS if quick else SECONDS
     ok = lambda c: "yes" if c else "**no**"  # noqa: E731
     ratio = one.delivered_per_s / max(mem.delivered_per_s, 1e-9)
@@ -452,6 +535,7 @@ def table(quick: bool = False) -> str:
         f"({one.per_cpu_second:,.0f} vs {mem.per_cpu_second:,.0f} updates per CPU-second) | "
         f"{ok(eff >= 0.75)} |",
     ]
+    lines += peer_table(peer_hub, peer_node)
     if quick:
         lines.append("\n(quick smoke run: small loads, not the targets' configuration)")
     return "\n".join(lines)
