@@ -5,6 +5,13 @@ replaying the motion and for one sitting still, each watched by one viewer throu
 The other encodings are the same motion encoded at their natural rates, counted as the
 websocket frames they would need (client frames masked, relayed frames unmasked, each relayed
 update tagged with a 2-byte participant id).
+
+IP layer: the kernel counts each socket's TCP segments, sent and received, ACKs included
+(``tcp_info`` ``tcpi_segs_out``/``tcpi_segs_in``). Every segment carries an IPv4 header (20 B) and
+a TCP header (20 B, plus 12 B of timestamp option where ``net.ipv4.tcp_timestamps`` is on, as
+Linux has it by default), so a connection's IP bytes are its payload plus segments x header. The
+per-socket counters are used rather than the loopback interface's (``/proc/net/dev``), which
+count everything else on the machine as well.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import socket
 import struct
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +36,8 @@ MOTION_HZ = 60.0
 CROWD = 24
 TCP_INFO_LEN = 232
 BYTES_ACKED_AT, BYTES_RECEIVED_AT = 120, 128     # struct tcp_info (Linux >= 4.2)
+SEGS_OUT_AT, SEGS_IN_AT = 136, 140               # u32 segments sent / received, ACKs included
+IPV4_HEADER, TCP_HEADER, TCP_TIMESTAMPS = 20, 20, 12
 
 
 def record_motion(seconds: float, seed: int = 1) -> np.ndarray:
@@ -44,6 +54,21 @@ def tcp_bytes(sock: socket.socket) -> tuple[int, int]:
     return acked, received
 
 
+def tcp_segments(sock: socket.socket) -> tuple[int, int]:
+    """(segments sent, segments received) on a TCP socket, pure ACKs included."""
+    info = sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_INFO, TCP_INFO_LEN)
+    return struct.unpack_from("II", info, SEGS_OUT_AT)  # type: ignore[return-value]
+
+
+def ip_header_bytes() -> int:
+    """IPv4 + TCP header bytes of one segment on this machine (timestamps on or off)."""
+    try:
+        stamps = Path("/proc/sys/net/ipv4/tcp_timestamps").read_text().strip() != "0"
+    except OSError:
+        stamps = True
+    return IPV4_HEADER + TCP_HEADER + (TCP_TIMESTAMPS if stamps else 0)
+
+
 @dataclass
 class Encoding:
     name: str
@@ -52,6 +77,11 @@ class Encoding:
     up_wire_per_s: float    # bytes per second, sender -> server, websocket frames
     down_wire_per_s: float  # bytes per second, server -> one viewer
     idle_per_s: float       # an idle participant, up + down
+    # IP layer, both directions of the connection (its segments and the ACKs coming back)
+    up_ip_per_s: float = 0.0
+    down_ip_per_s: float = 0.0
+    idle_ip_per_s: float = 0.0
+    measured_ip: bool = False
 
 
 def alternatives(motion: np.ndarray, seconds: float) -> list[Encoding]:
@@ -75,7 +105,10 @@ def _fixed(name: str, payload: float, hz: float) -> Encoding:
     up = (n + ws_frame_overhead(n, masked=True)) * hz
     down = (n + 2 + ws_frame_overhead(n + 2, masked=False)) * hz
     # Fixed-rate streams send the same while the face is still: idle costs what moving does.
-    return Encoding(name, payload, hz, up, down, up + down)
+    # IP: modelled as one segment per update and one pure ACK coming back.
+    h = ip_header_bytes()
+    up_ip, down_ip = up + 2 * h * hz, down + 2 * h * hz
+    return Encoding(name, payload, hz, up, down, up + down, up_ip, down_ip, up_ip + down_ip)
 
 
 async def measure_emolink(motion: np.ndarray, seconds: float) -> tuple[Encoding, dict[str, float]]:
@@ -100,6 +133,7 @@ async def measure_emolink(motion: np.ndarray, seconds: float) -> tuple[Encoding,
         await asyncio.sleep(0.5)             # joins and snapshots are done
         socks = [_socket(c) for c in clients]
         before = [tcp_bytes(s) for s in socks]
+        segs0 = [tcp_segments(s) for s in socks]
         points0 = mover.points_sent
         t0 = time.monotonic()
         for i, p in enumerate(motion):
@@ -111,17 +145,25 @@ async def measure_emolink(motion: np.ndarray, seconds: float) -> tuple[Encoding,
         await asyncio.sleep(0.3)            # the last point and frame arrive
         elapsed = time.monotonic() - t0
         after = [tcp_bytes(s) for s in socks]
+        segs1 = [tcp_segments(s) for s in socks]
         points = mover.points_sent - points0
         for c in [*clients, *crowd]:
             await c.close()
     d = [(a[0] - b[0], a[1] - b[1]) for a, b in zip(after, before, strict=True)]
     up, down = d[0][0] / elapsed, d[2][1] / elapsed
     idle = (d[1][0] + d[1][1]) / elapsed
+    h = ip_header_bytes()
+    sg = [(a[0] - b[0], a[1] - b[1]) for a, b in zip(segs1, segs0, strict=True)]
+
+    def ip(i: int) -> float:
+        """IP bytes/s of client ``i``'s connection, both directions."""
+        return (d[i][0] + d[i][1] + h * (sg[i][0] + sg[i][1])) / elapsed
     enc = Encoding("emolink (quantised point, 10 Hz max, changes only)", 4.0, points / elapsed,
-                   up, down, idle)
+                   up, down, idle, ip(0), ip(2), ip(1), measured_ip=True)
     extra = {"idle_up": d[1][0] / elapsed, "idle_down": d[3][1] / elapsed,
              "crowd_down": d[4][1] / elapsed / CROWD,
-             "up_frame_bytes": 4 + ws_frame_overhead(4, masked=True), "seconds": elapsed}
+             "up_frame_bytes": 4 + ws_frame_overhead(4, masked=True), "seconds": elapsed,
+             "header": h, "up_segs": sg[0][0] / elapsed, "up_acks_in": sg[0][1] / elapsed}
     return enc, extra
 
 
@@ -144,13 +186,24 @@ def table(seconds: float) -> str:
         "hub to one Receiver, and of a second participant sitting still. Others: the same "
         "motion encoded at their rates as websocket frames (relayed frames tagged with a 2-byte "
         "id).", "",
+        f"IP columns: what the link pays, TCP/IP headers and ACKs included, both directions of "
+        f"the connection. emolink's are measured: each socket's payload bytes plus its TCP "
+        f"segments sent and received (the kernel's per-socket counters, `tcp_info`, pure ACKs "
+        f"included) times {extra['header']:.0f} B of IPv4 + TCP header with timestamps; the "
+        f"loopback interface's own counters would include the rest of the machine's traffic. "
+        f"The others' are modelled the same way as one segment per update and one ACK back. "
+        f"Ethernet adds 38 B a segment more on a wired link (header, FCS, preamble, gap).", "",
         "| encoding | payload B/update | updates/s | up B/s | down B/s (one viewer) | "
-        "idle B/s (up + down) |",
-        "|---|---:|---:|---:|---:|---:|",
+        "idle B/s (up + down) | IP B/s, sender (both ways) | IP B/s, one viewer (both ways) | "
+        "IP B/s, idle (both ways) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for e in rows:
+        how = "" if e.measured_ip else " (model)"
         lines.append(f"| {e.name} | {e.payload:.1f} | {e.updates_per_s:.1f} | "
-                     f"{e.up_wire_per_s:.1f} | {e.down_wire_per_s:.1f} | {e.idle_per_s:.1f} |")
+                     f"{e.up_wire_per_s:.1f} | {e.down_wire_per_s:.1f} | {e.idle_per_s:.1f} | "
+                     f"{e.up_ip_per_s:.1f}{how} | {e.down_ip_per_s:.1f}{how} | "
+                     f"{e.idle_ip_per_s:.1f}{how} |")
     ok = lambda c: "yes" if c else "**no**"  # noqa: E731
     lines += [
         "",
@@ -167,6 +220,11 @@ def table(seconds: float) -> str:
         f"update ({ours.down_wire_per_s:.1f} B/s above); in a room of {CROWD} wandering "
         f"participants the frames are shared and each participant costs the viewer "
         f"{extra['crowd_down']:.1f} B/s.",
+        "", f"At the IP layer the moving participant's connection costs "
+        f"{ours.up_ip_per_s:.1f} B/s against {ours.up_wire_per_s:.1f} B/s of websocket frames "
+        f"({ours.up_ip_per_s / max(ours.up_wire_per_s, 1e-9):.1f}x): "
+        f"{extra['up_segs']:.1f} segments/s out and {extra['up_acks_in']:.1f} in, each "
+        f"{extra['header']:.0f} B of headers around a 10-byte frame.",
         "", "Ratios, same motion, upstream bytes against emolink's: JSON text "
         f"{rows[3].up_wire_per_s / ours.up_wire_per_s:.1f}x, six float32 parameters "
         f"{rows[1].up_wire_per_s / ours.up_wire_per_s:.1f}x, ARKit-style blendshapes "
