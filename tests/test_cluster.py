@@ -133,6 +133,7 @@ def test_redis_stopped_and_restarted(redis_server: RedisServer) -> None:
                 redis_server.stop()
                 assert a.cluster is not None and b.cluster is not None
                 await until(lambda: not a.cluster.up, what="hub A notices")  # type: ignore
+                assert a.ops.health()[0] == 503 and "Redis" in a.ops.health()[1]
                 # Local service goes on: A's own sender still reaches A's viewer.
                 sa.set_point(-0.7, 0.3)
                 await until(lambda: ra.table.point_of(sa.participant_id) == quantise([-.7, .3]),
@@ -141,6 +142,11 @@ def test_redis_stopped_and_restarted(redis_server: RedisServer) -> None:
                 redis_server.start()        # empty: the hubs must rewrite their state
                 await until(lambda: a.cluster.up and b.cluster.up,  # type: ignore
                             timeout=20.0, what="both hubs back")
+                await until(lambda: a.ops.health()[0] == 200, what="/healthz back to 200")
+                sample = a.metrics.registry.get_sample_value
+                assert (sample("emolink_hub_redis_reconnects_total") or 0) >= 1
+                assert (sample("emolink_hub_redis_messages_out_total") or 0) > 0
+                assert (sample("emolink_hub_redis_messages_in_total") or 0) > 0
                 sb.set_point(0.9, -0.9)
                 await until(lambda: ra.table.point_of(sb.participant_id) == quantise([.9, -.9]),
                             timeout=10.0, what="remote point after the restart")

@@ -290,6 +290,7 @@ class Backplane(Faults):
 
     def _publish(self, room: str, data: bytes) -> Command:
         self.stats.published += 1
+        self.hub.metrics.redis_messages_out.inc()
         return ("SPUBLISH" if self.sharded else "PUBLISH", K.channel(room), data)
 
     async def _writer(self) -> None:
@@ -356,6 +357,7 @@ class Backplane(Faults):
             self._down(exc)
 
     def _on_message(self, chan: bytes, data: bytes) -> None:
+        self.hub.metrics.redis_messages_in.inc()
         if data[:K.HUB_ID_BYTES] == self._idb:
             return
         link = self.links.get(K.room_of_channel(chan))

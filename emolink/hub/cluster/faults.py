@@ -68,6 +68,7 @@ class Faults:
             return
         self.up = False
         self.stats.outages += 1
+        self.hub.health_problem = "lost its Redis backplane; reconnecting"   # /healthz: 503
         log.warning("redis unavailable (%s): serving local participants only, reconnecting",
                     exc or type(exc).__name__)
         self._batch.clear()
@@ -90,6 +91,8 @@ class Faults:
                     delay = min(delay * 2, K.RECONNECT_MAX_S)
         finally:
             self._recovering = False
+        self.hub.health_problem = None
+        self.hub.metrics.redis_reconnects.inc()
         log.warning("redis is back: resynchronised %d rooms", len(self.hub.rooms))
 
     async def _resync(self) -> None:
