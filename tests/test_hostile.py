@@ -232,3 +232,37 @@ def test_bytes_pipelined_before_the_101_are_parsed_as_websockets_frames() -> Non
             assert hub.stats.points_in == 1
             writer.close()
     run(main())
+
+
+# -- found by attacking the hub from outside, after the five holes ---------------------------
+
+
+@pytest.mark.parametrize("target", [b"http://[/", b"http://a]b/?token=x", b"//[::1/healthz"])
+def test_a_malformed_request_target_is_a_400_not_a_traceback(
+        target: bytes, caplog: pytest.LogCaptureFixture) -> None:
+    async def main() -> None:
+        async with running_hub() as hub:
+            for upgrade in (b"", UPGRADE[UPGRADE.index(b"\r\n"):]):
+                reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
+                head = upgrade or b"\r\nHost: x\r\n\r\n"
+                writer.write(b"GET " + target + b" HTTP/1.1" + head)
+                answer = await asyncio.wait_for(reader.read(4096), 5)
+                writer.close()
+                status = answer.split(b"\r\n", 1)[0]
+                assert b" 400 " in status or b" 404 " in status, answer[:200]
+    run(main())
+    assert "Traceback" not in caplog.text and "process_request failed" not in caplog.text
+
+
+@pytest.mark.parametrize("env", [{"EMOLINK_SECRET": ""}, {"EMOLINK_SECRET": "none"},
+                                 {"EMOLINK_METRICS_TOKEN": " "}, {"EMOLINK_TICK_HZ": "inf"},
+                                 {"EMOLINK_JOIN_DEADLINE": "1e308"},
+                                 {"EMOLINK_DRAIN_SECONDS": "nan"}])
+def test_an_empty_secret_or_a_non_finite_number_stops_the_hub_at_start(env: dict[str, str]
+                                                                        ) -> None:
+    # An unset deploy variable must not turn a private hub open, nor inf spin the ticker.
+    r = subprocess.run([sys.executable, "-m", "emolink", "hub", "--port", "0"],
+                       capture_output=True, text=True, timeout=30,
+                       env={**os.environ, **env})
+    assert r.returncode == 2, r.stderr[-500:]
+    assert len(r.stderr.strip().splitlines()) == 1 and next(iter(env)) in r.stderr

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from typing import TYPE_CHECKING
-from urllib.parse import urlsplit
+from urllib.parse import SplitResult, urlsplit
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
@@ -49,6 +49,15 @@ def http_response(status: int, body: bytes | str, content_type: str = "text/plai
     headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(data))),
                        ("Cache-Control", "no-store"), ("Connection", "close"), *(extra or [])])
     return Response(status, HTTPStatus(status).phrase, headers, data)
+
+
+def split_target(target: str) -> SplitResult | None:
+    """A request target split into its parts; None if it does not parse (``http://[``):
+    the one place the hub parses one, so a malformed target is a 400, never a traceback."""
+    try:
+        return urlsplit(target)
+    except ValueError:
+        return None
 
 
 @dataclass
@@ -84,7 +93,10 @@ class HubOps:
     def http(self, ws: ServerConnection, request: Request) -> Response | None:
         """The answer to ``request`` if it is ours (an endpoint, or a handshake while draining);
         None to let the hub go on (the web app, or the websocket upgrade)."""
-        path = urlsplit(request.path).path
+        target = split_target(request.path)
+        if target is None:
+            return http_response(400, "bad request target")
+        path = target.path
         cfg = self.hub.config
         if is_upgrade(request):
             if self.draining:
@@ -112,7 +124,10 @@ class HubOps:
         return http_response(200, self.hub.metrics.render(), CONTENT_TYPE_LATEST)
 
     def _listener_request(self, ws: ServerConnection, request: Request) -> Response:
-        path = urlsplit(request.path).path
+        target = split_target(request.path)
+        if target is None:
+            return http_response(400, "bad request target")
+        path = target.path
         if path == METRICS_PATH and not is_upgrade(request):
             return self._metrics(request)
         if path == HEALTH_PATH and self.hub.config.health and not is_upgrade(request):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import tomllib
 import typing
@@ -23,6 +24,7 @@ from ..errors import EmolinkError
 
 ENV_PREFIX = "EMOLINK_"
 CONFIG_ENV = "EMOLINK_CONFIG"    # the configuration file, when --config is not given
+MAX_NUMBER = 1e9                 # numbers are finite and at most this (no inf, no 1e308)
 MASK = "********"                # how --print-config shows a secret that is set
 TRUE_WORDS = frozenset({"on", "true", "yes", "1"})
 FALSE_WORDS = frozenset({"off", "false", "no", "0"})
@@ -72,6 +74,10 @@ class Spec:
     def parse(self, value: Any) -> Any:
         """A value from a flag, the environment (strings) or TOML (native types), checked."""
         if isinstance(value, str) and self.optional and value.strip().lower() in ("", "none"):
+            if self.secret:
+                # An empty secret must not quietly turn a private hub open (a deploy template
+                # with an unset variable): leaving the option out is the way to say "none".
+                raise ConfigError(f"{self.key}: empty; leave it unset for none")
             return None
         try:
             out = _convert(self.kind, value)
@@ -117,9 +123,9 @@ def _check(spec: Spec, value: Any) -> None:
     if isinstance(check, tuple):
         ok = value in check
     elif check == "positive":
-        ok = value > 0
+        ok = math.isfinite(value) and 0 < value <= MAX_NUMBER
     elif check == "nonneg":
-        ok = value >= 0
+        ok = math.isfinite(value) and 0 <= value <= MAX_NUMBER
     elif check == "port":
         ok = 0 <= value <= 65535
     else:
@@ -131,7 +137,8 @@ def _check(spec: Spec, value: Any) -> None:
 def _describe(spec: Spec) -> str:
     if isinstance(spec.check, tuple):
         return "one of " + ", ".join(spec.check)
-    words = {"positive": "a positive number", "nonneg": "a number >= 0",
+    words = {"positive": f"a positive number up to {MAX_NUMBER:g}",
+             "nonneg": f"a number from 0 to {MAX_NUMBER:g}",
              "port": "a port number 0..65535"}
     if spec.check in words:
         return words[spec.check]

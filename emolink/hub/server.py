@@ -12,7 +12,7 @@ import time
 from collections.abc import AsyncIterator
 from dataclasses import replace
 from typing import TYPE_CHECKING
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
@@ -39,7 +39,7 @@ from .config import (
 from .connection import HubConnection
 from .logs import fields
 from .metrics import HubMetrics
-from .ops import HubOps
+from .ops import HubOps, split_target
 from .room import Room
 from .session import Session
 
@@ -321,7 +321,8 @@ class Hub:
 
 def url_token(path: str) -> str | None:
     """The ``token`` query parameter of a request path, if any."""
-    values = parse_qs(urlsplit(path).query).get("token")
+    target = split_target(path)
+    values = parse_qs(target.query).get("token") if target is not None else None
     return values[0] if values else None
 
 
