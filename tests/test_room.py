@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 from emolink.errors import LimitError, ProtocolError
 from emolink.protocol import ErrorCode, Frame, Hello, ModelMsg, Status, Welcome, parse_hub, quantise
 
-from .helpers import MemoryViewer, make_room, tick
+from .helpers import MODEL, MemoryViewer, make_room, tick
+
+MODEL_ID = MODEL.id
 
 
 def join_sender(room, key: str, now: float = 0.0) -> int:  # type: ignore[no-untyped-def]
@@ -218,3 +220,24 @@ def test_any_history_converges_every_viewer_to_the_room_state(history: list[tupl
     for v in viewers.values():
         assert v.table.snapshot() == want
         assert sorted(v.table.names) == names
+
+
+def test_viewers_joining_in_a_loop_share_one_snapshot_per_tick() -> None:
+    # A big room's snapshot costs milliseconds to encode: a viewer that joins and leaves in a
+    # loop must not make the room encode it again each time (within a tick, same counts).
+    room = make_room()
+    for i in range(300):
+        room.join(f"s{i}", Hello("r", f"participant-{i:03d}", 1), 0.0)
+        room.point(f"s{i}", quantise([i / 300, -0.5]), 0.0)
+    first = room.join("v1", Hello("r", "v", 2, MODEL_ID), 0.0)[-1]
+    room.leave("v1")
+    again = room.join("v2", Hello("r", "v", 2, MODEL_ID), 0.0)[-1]
+    assert again is first                               # the same bytes, not re-encoded
+    frame = parse_hub(again, 2)
+    assert isinstance(frame, Frame) and frame.full and len(frame.joins) == 300
+    # A change after the snapshot reaches the new viewer in the next tick's frame.
+    room.point("s7", quantise([1, 1]), 0.0)
+    v = MemoryViewer(room, "v3")
+    tick(room, [v], 0.05)
+    assert v.table.point_of(8) == quantise([1, 1])
+    assert room.join("v4", Hello("r", "v", 2, MODEL_ID), 0.1)[-1] is not first  # next tick

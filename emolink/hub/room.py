@@ -121,6 +121,7 @@ class Room:
         self._next_id = 1
         self._last_stale_check = float("-inf")
         self._counts_sent: tuple[int, int] = (-1, -1)
+        self._snapshot: tuple[tuple[int, int], bytes] | None = None   # (tick, watchers), bytes
         # Cluster only (hub.cluster): what other hubs hold, kept here by the backplane.
         self.remote_viewers = 0          # viewers of this room on other hubs
         self.unseen_participants = 0     # participants elsewhere not held in ``participants``
@@ -255,12 +256,23 @@ class Room:
                      self.watchers).serialize()
 
     def snapshot(self) -> bytes:
-        """A full FRAME: every participant, point and stale mark."""
+        """A full FRAME: every participant, point and stale mark.
+
+        Built at most once per tick and watcher count: a room of thousands costs milliseconds
+        to encode, and viewers joining in a loop must not make the hub do it each time. A
+        snapshot from earlier in this tick is still right for a new viewer, because every
+        change since the last tick is in ``delta``, which that viewer gets at the next tick.
+        """
+        key = (self.tick_count, self.watchers)
+        if self._snapshot is not None and self._snapshot[0] == key:
+            return self._snapshot[1]
         ps = sorted(self.participants.values(), key=lambda p: p.pid)
-        return Frame(self.tick_count, FLAG_FULL,
+        data = Frame(self.tick_count, FLAG_FULL,
                      b"".join(p.record for p in ps if p.record is not None),
                      tuple((p.pid, p.name) for p in ps), (),
                      tuple(p.pid for p in ps if p.stale), self.watchers).serialize()
+        self._snapshot = (key, data)
+        return data
 
     def tick(self, now: float, blocked: Callable[[Key], bool]) -> TickOutput:
         """Turn the changes since the last tick into frames.
@@ -356,6 +368,7 @@ class Room:
 
     def drop_remote(self) -> None:
         """Forget every remote participant without telling viewers (none are left here)."""
+        self._snapshot = None           # a change no delta records
         for pid in self.remote_ids():
             del self.participants[pid]
         self._remote_left.clear()
