@@ -225,3 +225,36 @@ def test_two_workers_behind_one_port(redis_server: RedisServer) -> None:
             await sup.stop()
         await until(lambda: client.scard("emolink:hubs") == 0, what="workers left cleanly")
     run(main())
+
+
+def test_rooms_used_once_leave_nothing_in_redis(redis_server: RedisServer) -> None:
+    # A client that makes a fresh room per join must not grow Redis without bound.
+    import redis.asyncio as aioredis
+
+    async def main() -> None:
+        async with cluster_hub(redis_server.url) as a:
+            r = aioredis.from_url(redis_server.url)
+            try:
+                base = await r.dbsize()
+                for i in range(40):
+                    async with Sender(a.url, f"once-{i}", "x") as s, \
+                            Receiver(a.url, f"once-{i}") as v:
+                        await asyncio.gather(s.wait_connected(), v.wait_connected())
+                await until(lambda: not a.rooms, what="rooms released")
+                left: list[bytes] = []
+
+                async def poll() -> None:
+                    left[:] = [k async for k in r.scan_iter(match="emolink:{once-*")]
+                for _ in range(100):
+                    await poll()
+                    if not left:
+                        break
+                    await asyncio.sleep(0.05)
+                assert left == [] and await r.dbsize() <= base + 1, left[:5]
+                # Ids start over in an empty room, and are unique again once it fills.
+                async with Sender(a.url, "once-0", "y") as s1, Sender(a.url, "once-0", "z") as s2:
+                    await asyncio.gather(s1.wait_connected(), s2.wait_connected())
+                    assert {s1.participant_id, s2.participant_id} == {1, 2}
+            finally:
+                await r.aclose()
+    run(main())

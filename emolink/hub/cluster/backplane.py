@@ -277,7 +277,13 @@ class Backplane(Faults):
         if publish:
             leave = Frame(0, 0, b"", (), tuple(sorted(pids)), (), 0).serialize()
             cmds.append(self._publish(room, hub.encode() + leave))
+        cmds.append(self._forget_if_empty(room))
         return cmds
+
+    @staticmethod
+    def _forget_if_empty(room: str) -> Command:
+        return ("EVAL", K.FORGET_EMPTY_LUA, 4, K.names_key(room), K.viewers_key(room),
+                K.next_key(room), K.points_key(room))
 
     def _viewer_commands(self, room: str, count: int) -> list[Command]:
         self._viewers_sent[room] = count
@@ -286,7 +292,7 @@ class Backplane(Faults):
                     ("SADD", K.own_key(self.id), K.own_member(room, 0))]
         self._viewers_sent.pop(room, None)
         return [("HDEL", K.viewers_key(room), self.id),
-                ("SREM", K.own_key(self.id), K.own_member(room, 0))]
+                ("SREM", K.own_key(self.id), K.own_member(room, 0)), self._forget_if_empty(room)]
 
     def _publish(self, room: str, data: bytes) -> Command:
         self.stats.published += 1

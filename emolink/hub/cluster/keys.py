@@ -99,6 +99,16 @@ end
 return -1
 """
 
+# KEYS: names, viewers, next, pts. A room nobody is in, on any hub, leaves nothing behind (its
+# ids start over, as on one hub that forgets an empty room): a client making rooms in a loop
+# must not grow Redis without bound.
+FORGET_EMPTY_LUA = """
+if redis.call('HLEN', KEYS[1]) == 0 and redis.call('HLEN', KEYS[2]) == 0 then
+  redis.call('DEL', KEYS[3], KEYS[4])
+end
+return 1
+"""
+
 # KEYS: next; ARGV: id. Raise the counter to at least id (a hub restoring its state).
 RAISE_NEXT_LUA = """
 local n = tonumber(redis.call('GET', KEYS[1]) or '0')
