@@ -11,6 +11,7 @@ import asyncio
 import os
 import subprocess
 import sys
+import time
 from dataclasses import replace
 
 import pytest
@@ -266,3 +267,23 @@ def test_an_empty_secret_or_a_non_finite_number_stops_the_hub_at_start(env: dict
                        env={**os.environ, **env})
     assert r.returncode == 2, r.stderr[-500:]
     assert len(r.stderr.strip().splitlines()) == 1 and next(iter(env)) in r.stderr
+
+
+def test_a_condemned_connection_is_closed_as_soon_as_its_last_words_are_out() -> None:
+    # The hub reads nothing more from a condemned peer, so it cannot wait for its close frame:
+    # holding the socket for the close timeout only let a flooder keep the hub reading.
+    async def main() -> None:
+        async with running_hub() as hub:
+            reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
+            writer.write(UPGRADE + frame(Hello("c", "x", 1).serialize()))
+            await asyncio.sleep(0.2)
+            t0 = time.monotonic()
+            writer.write(frame(b"\xc1") * (MAX_BAD_MESSAGES + 1))   # never answers the close
+            data = await read_all(reader, 5.0)
+            took = time.monotonic() - t0
+            writer.close()
+            _, close = hub_messages(data)
+            assert close == CloseCode.POLICY and took < 1.0, took
+            await until(lambda: not hub.server.connections, 1.0,  # type: ignore[union-attr]
+                        "the socket released")
+    run(main())

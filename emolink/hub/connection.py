@@ -163,7 +163,9 @@ class HubConnection(ServerConnection):
 
     def condemn(self, code: int, reason: str, last: bytes | None = None) -> None:
         """Close: ``last`` (an ERROR) and the close frame go out, then nothing more is read or
-        answered; the transport is aborted if the peer has not closed in ``CLOSE_TIMEOUT_S``."""
+        answered. The socket closes as soon as they are flushed (we read nothing more, so
+        waiting for the peer's close frame would only hold the socket), and is aborted if
+        they are not flushed in ``CLOSE_TIMEOUT_S`` (a peer that does not read)."""
         if self.condemned:
             return
         if last is not None:
@@ -174,6 +176,8 @@ class HubConnection(ServerConnection):
                 self.protocol.send_close(code, reason)
                 self.send_data()
         self.recv_messages.close()
+        if self.transport is not None:
+            self.transport.close()
         self._abort_timer = self.loop.call_later(CLOSE_TIMEOUT_S, self.abort)
 
     def abort(self) -> None:

@@ -205,19 +205,14 @@ class HubOps:
 
 
 def close_for_restart(conn: ServerConnection) -> bool:
-    """Close one connection with 1012 through its session (it leaves its room at once).
-
-    The socket is closed as soon as the close frame is flushed: a condemned connection reads
-    nothing more, so waiting for the peer's answer would hold every client ``CLOSE_TIMEOUT_S``
-    before it can go elsewhere."""
+    """Close one connection with 1012 through its session (it leaves its room at once); the
+    socket closes as soon as the close frame is flushed (``HubConnection.condemn``)."""
     if not isinstance(conn, HubConnection) or conn.condemned:
         return False
     if conn.sink is not None:
         conn.sink.close(CloseCode.SERVICE_RESTART, RESTART_REASON)
     else:
         conn.condemn(CloseCode.SERVICE_RESTART, RESTART_REASON)
-    if conn.transport is not None:
-        conn.transport.close()
     return True
 
 

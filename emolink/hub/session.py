@@ -108,7 +108,9 @@ class Session:
     def lost(self) -> None:
         """The connection is gone (or the handler ended): release everything."""
         if self.state is not ConnState.CLOSED:      # the peer closed, or the link was lost
-            self.hub.stats.closes[(self.conn.close_code or ABNORMAL_CLOSE, "peer")] += 1
+            code = self.conn.close_code or ABNORMAL_CLOSE
+            # A peer picks its own code: 3000-4999 would make a metric label each; one "0".
+            self.hub.stats.closes[(code if code < 3000 else 0, "peer")] += 1
         self.state = ConnState.CLOSED
         self._release()
 
