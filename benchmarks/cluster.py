@@ -55,6 +55,9 @@ CONNECT_BATCH = 200
 # for the messages-per-tick target.
 SATURATE, AT_20K = (4000, 20.0, 50), (2000, 10.0, 50)
 QUICK_SATURATE, QUICK_20K = (100, 10.0, 5), (50, 10.0, 5)
+# A second load below saturation for the messages-per-tick target: a saturated hub skips
+# ticks, and publishing less than once a tick then says nothing about the bound.
+FEW, QUICK_FEW = (500, 10.0, 50), (20, 10.0, 5)
 SECONDS, QUICK_SECONDS = 8.0, 2.0
 # The peer comparison: a load both the hub and the Node relay carry on one core.
 PEER, QUICK_PEER = (1000, 10.0, 10), (50, 10.0, 3)
@@ -285,7 +288,9 @@ async def drive(run: Run, viewers: list[RawPeer], senders: list[RawPeer], counte
     run.generator_cpu_s = d[-1]
     run.points_per_s = sent / run.seconds
     run.delivered_per_s = counter.records / run.seconds
-    lat = np.concatenate(counter.latencies) * 1000 if counter.latencies else np.array([np.nan])
+    lat = np.concatenate(counter.latencies) * 1000 if counter.latencies else np.array([])
+    if not len(lat):            # nothing arrived in the window (a saturated configuration)
+        lat = np.array([np.nan])
     run.p50_ms = float(np.percentile(lat, 50))
     run.p99_ms = float(np.percentile(lat, 99))
     for p in [*senders, *viewers]:
@@ -476,12 +481,14 @@ def _row(r: Run) -> str:
 
 async def _all(quick: bool) -> list[Run]:
     sat, low = (QUICK_SATURATE, QUICK_20K) if quick else (SATURATE, AT_20K)
+    few = QUICK_FEW if quick else FEW
     seconds = QUICK_SECONDS if quick else SECONDS
     runs = [await measure("1 hub, in memory", sat, seconds)]
     with redis_server() as redis:
         runs.append(await measure("1 hub, Redis", sat, seconds, redis))
         runs.append(await measure("2 workers, Redis", sat, seconds, redis, workers=2))
         runs.append(await measure("2 workers, Redis", low, seconds, redis, workers=2))
+        runs.append(await measure("2 workers, Redis", few, seconds, redis, workers=2))
     peer = QUICK_PEER if quick else PEER
     runs.append(await measure("emolink hub, in memory", peer, seconds))
     runs.append(await measure_node(peer, seconds))
@@ -491,13 +498,13 @@ async def _all(quick: bool) -> list[Run]:
 def table(quick: bool = False) -> str:
     """Run the cluster configurations; return the BENCHMARKS.md section."""
     runs = asyncio.run(_all(quick))
-    mem, one, two_sat, two_low, peer_hub, peer_node = runs
-    runs = runs[:4]
+    mem, one, two_sat, two_low, two_few, peer_hub, peer_node = runs
+    runs = runs[:5]
     seconds = QUICK_SECONDS if quick else SECONDS
     ok = lambda c: "yes" if c else "**no**"  # noqa: E731
     ratio = one.delivered_per_s / max(mem.delivered_per_s, 1e-9)
     eff = one.per_cpu_second / max(mem.per_cpu_second, 1e-9)
-    pubs = [(r.senders, r.max_published_per_s) for r in (two_low, two_sat)]
+    pubs = [(r.senders, r.max_published_per_s) for r in (two_few, two_low)]
     lines = [
         "## Cluster: hubs on Redis (`scripts/bench`)", "",
         f"One room, one load for every configuration: {mem.senders} senders at {mem.rate:g} Hz "
@@ -521,6 +528,10 @@ def table(quick: bool = False) -> str:
         "CPU-second |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         *(_row(r) for r in runs),
+        "", f"At {two_sat.senders} senders x {two_sat.rate:g} Hz the generator alone needs "
+        "most of a core, so two workers share what is left with it and with Redis and fall "
+        "behind (ticks skipped, few messages published); the rows below saturation are the ones "
+        "the targets read.",
         "", "| target | measured | met |", "|---|---:|:---|",
         f"| Redis messages per hub per room <= tick rate ({TICK_HZ:g}/s), whatever the number "
         f"of senders | " + ", ".join(f"{p:.1f}/s at {s} senders" for s, p in pubs) + " | "

@@ -26,11 +26,12 @@ log = logging.getLogger("emolink.viewer")
 STALE_BRIGHTNESS = 0.4          # stale faces, and every face while we are disconnected
 STATUS_PX = 26                  # status line height
 MIN_LABEL_RADIUS_PX = 14        # below this head radius, names are not drawn
-# A frame of 30 faces at 1280x720 costs ~5 ms of CPU in software GL, so while faces glide the
-# frame rate is what the viewer costs: 30 Hz and a glide that ends at 1% of the map's range (a
-# snap of under 1 degree of mouth angle) kept 3 movers a second in 30 under 10% of a core,
-# where 60 Hz and 0.2% cost 27% (scripts/bench, "Viewer CPU").
-FRAME_HZ = 30.0                 # most frames a second, while something moves
+# A frame of 30 faces at 1280x720 costs ~4 ms of CPU in software GL, so while faces glide the
+# frame rate is what the viewer costs: at the hub's own tick rate (20 Hz, every frame that
+# arrives is drawn) and a glide that ends at 1% of the map's range (a snap of under 1 degree of
+# mouth angle), 3 movers a second in 30 cost 8% of a core; 30 Hz cost 10.6%, 60 Hz and 0.2%
+# cost 27% (scripts/bench, "Viewer CPU").
+FRAME_HZ = 20.0                 # most frames a second, while something moves
 SETTLE_EPS = 0.02               # a glide this close to its point has arrived (a quantum is 0.008)
 
 
