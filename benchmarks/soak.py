@@ -337,7 +337,7 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
          d["vanished_peer_removed_s"] is not None and d["vanished_peer_removed_s"] <= 30),
         ("never-joined connection closed at the join deadline (10 s)",
          f"close sent at {d['never_joined_told_s']} s, socket dropped at "
-         f"{d['never_joined_closed_s']} s (2 s close timeout)",
+         f"{d['never_joined_closed_s']} s",
          d["never_joined_told_s"] is not None and d["never_joined_told_s"] <= 10.5),
         (f"{i['idle_connections']} idle connections on one hub", f"{i['kib_per_connection']} "
          f"KiB each ({i['hub_rss_mb_before']} -> {i['hub_rss_mb_with_idle']} MB)", True),
