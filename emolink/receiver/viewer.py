@@ -107,7 +107,9 @@ class GridView:
         names = self._seating[1] if self._seating else []
         if name not in names:
             return None
-        x, y, _ = self.layout[names.index(name)]
+        # layout is in seat order; names in the table's order: seat k holds row _order[k].
+        seat = int(np.flatnonzero(self._order == names.index(name))[0])
+        x, y, _ = self.layout[seat]
         return float(x), float(y)
 
     def _seat(self, ids: list[int], names: list[str], width: int, height: int) -> None:
