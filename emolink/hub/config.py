@@ -125,7 +125,6 @@ class HubStats:
     """Counters since start; ``rate()`` turns the deltas into per-second figures."""
 
     points_in: int = 0
-    bad_messages: int = 0
     frames_out: int = 0
     bytes_out: int = 0
     closed_slow: int = 0
@@ -133,6 +132,11 @@ class HubStats:
     errors: Counter[int] = field(default_factory=Counter)            # ERROR code -> count
     closes: Counter[tuple[int, str]] = field(default_factory=Counter)  # (close code, reason)
     _last: tuple[float, int, int] = field(default=(0.0, 0, 0))
+
+    @property
+    def bad_messages(self) -> int:
+        """Messages refused with an ERROR, all codes."""
+        return sum(self.errors.values())
 
     def rate(self, now: float) -> tuple[float, float]:
         t0, p0, b0 = self._last

@@ -57,7 +57,6 @@ class HubConnection(ServerConnection):
     _pings: TokenBucket | None = None
     ping_rate = PING_RATE_HZ             # the hub sets its configured limits
     ping_burst = PING_BURST
-    _in_fragment = False
 
     # -- events in -------------------------------------------------------------------------------
 
@@ -102,11 +101,8 @@ class HubConnection(ServerConnection):
         # One message is one frame (protocol.md): a fragmented message is refused once and its
         # continuation frames are dropped.
         if frame.opcode is Opcode.CONT:
-            if frame.fin:
-                self._in_fragment = False
             return
         if not frame.fin:
-            self._in_fragment = True
             sink.invalid("a message must be one unfragmented frame")
         elif frame.opcode is Opcode.TEXT:
             sink.invalid("messages must be binary frames")

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 from urllib.parse import parse_qs
 
 from websockets.asyncio.server import Server, ServerConnection, serve
-from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
 from ..errors import AuthError, LimitError, ProtocolError
@@ -39,7 +38,7 @@ from .config import (
 from .connection import HubConnection
 from .logs import fields
 from .metrics import HubMetrics
-from .ops import HubOps, split_target
+from .ops import HubOps, http_response, split_target
 from .room import Room
 from .session import Session
 
@@ -112,7 +111,7 @@ class Hub:
             return answer
         server = self.server
         if server is not None and len(server.connections) >= self.config.max_connections:
-            return self._http(503, "hub full, try again later")
+            return http_response(503, "hub full, try again later")
         static = serve_static(request, self.model.data)    # a plain GET: the web app
         if static is not None:
             return static
@@ -121,16 +120,8 @@ class Hub:
             try:
                 verify_token(self.config.secret, token)
             except AuthError as exc:
-                return self._http(401, str(exc))
+                return http_response(401, str(exc))
         return None
-
-    @staticmethod
-    def _http(status: int, text: str) -> Response:
-        body = (text + "\n").encode()
-        headers = Headers([("Content-Type", "text/plain"), ("Content-Length", str(len(body))),
-                           ("Connection", "close")])
-        reason = {401: "Unauthorized", 403: "Forbidden", 503: "Service Unavailable"}[status]
-        return Response(status, reason, headers, body)
 
     def authorise(self, ws: ServerConnection, hello: Hello) -> tuple[Hello, Claims | None]:
         """On a private hub, the token decides the room, the name and the roles."""

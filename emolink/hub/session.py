@@ -101,7 +101,6 @@ class Session:
         self._refused(ProtocolError(why, ErrorCode.MALFORMED))
 
     def flooded(self, why: str) -> None:
-        self.hub.stats.bad_messages += 1
         self.hub.stats.errors[ErrorCode.RATE] += 1
         self.close(CloseCode.POLICY, why, ErrorMsg(ErrorCode.RATE, why))
 
@@ -208,7 +207,6 @@ class Session:
         the one over ``MAX_BAD_MESSAGES`` closes with RATE. Nothing is answered after that."""
         if self.state is ConnState.CLOSED:
             return
-        self.hub.stats.bad_messages += 1
         self.hub.stats.errors[exc.code] += 1
         error = ErrorMsg(exc.code, str(exc))
         if self.state is ConnState.CONNECTED:
