@@ -12,7 +12,7 @@ import time
 
 import redis.asyncio as aioredis
 
-from .simulate import HubProcess, SimConfig, _run, cpu_seconds
+from .simulate import HubProcess, SimConfig, cpu_seconds, run_room
 
 
 async def _redis_counters(client: aioredis.Redis) -> tuple[int, int]:
@@ -33,7 +33,7 @@ async def simulate_cluster(cfg: SimConfig, progress: bool = True) -> dict[str, o
         cmds0, bytes0 = await _redis_counters(client)
         cpu0 = [cpu_seconds(h.pid) for h in hubs]
         t0 = time.monotonic()
-        report = await _run(cfg, urls[0], 0, progress, sender_urls=senders_at,
+        report = await run_room(cfg, urls[0], 0, progress, sender_urls=senders_at,
                             receiver_urls=urls[-1:])
         elapsed = time.monotonic() - t0
         cmds1, bytes1 = await _redis_counters(client)

@@ -147,20 +147,17 @@ class LatencyProbe:
 
 
 async def simulate(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
-    """Run the simulation; return the report (see protocol.md for the byte figures)."""
-    if cfg.redis is not None:
-        from .cluster_sim import simulate_cluster
-
-        return await simulate_cluster(cfg, progress)
+    """Run the simulation on one hub; return the report (see protocol.md for the byte figures).
+    ``cluster_sim.simulate_cluster`` runs it across hubs on Redis."""
     async with contextlib.AsyncExitStack() as stack:
         if cfg.url is None:
             url, hub_pid, _ = await stack.enter_async_context(hub_process(cfg.tick_hz))
         else:
             url, hub_pid = cfg.url, 0
-        return await _run(cfg, url, hub_pid, progress)
+        return await run_room(cfg, url, hub_pid, progress)
 
 
-async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool,
+async def run_room(cfg: SimConfig, url: str, hub_pid: int, progress: bool,
                sender_urls: list[str] | None = None,
                receiver_urls: list[str] | None = None) -> dict[str, object]:
     lat = LatencyProbe()

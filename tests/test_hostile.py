@@ -52,7 +52,7 @@ def test_hello_and_close_in_one_write_leaves_no_ghost(how: str) -> None:
     async def main() -> None:
         async with running_hub(max_rooms=5) as hub:
             await ghost_joins(hub.port, 40, lambda i: Hello("ghosts", "g", 3).serialize(), how)
-            await until(lambda: not hub.rooms and not hub.server.connections,  # type: ignore
+            await until(lambda: not hub.rooms and not hub.connections,  # type: ignore
                         what="every ghost gone")
             # The hub still has room for real participants.
             async with Sender(hub.url, "after", "a") as a:
@@ -80,12 +80,11 @@ async def flood(hub, join: bool) -> tuple[float, int]:  # type: ignore[no-untype
     seen = [False]
 
     def sample() -> None:
-        now = [c.transport.get_write_buffer_size() for c in hub.server.connections
-               if c.transport is not None]
+        now = [c.buffered() for c in hub.connections.values()]
         seen[0] = seen[0] or bool(now)
         sizes.append(max(now, default=0))
 
-    took = await flood_pings(hub.port, join, 8.0, lambda: seen[0] and not hub.server.connections,
+    took = await flood_pings(hub.port, join, 8.0, lambda: seen[0] and not hub.connections,
                              sample)
     return took, max(sizes, default=0)
 
@@ -284,6 +283,6 @@ def test_a_condemned_connection_is_closed_as_soon_as_its_last_words_are_out() ->
             writer.close()
             _, close = hub_messages(data)
             assert close == CloseCode.POLICY and took < 1.0, took
-            await until(lambda: not hub.server.connections, 1.0,  # type: ignore[union-attr]
+            await until(lambda: not hub.connections, 1.0,  # type: ignore[union-attr]
                         "the socket released")
     run(main())

@@ -199,15 +199,14 @@ def test_receiver_that_stops_reading_is_bounded_then_dropped() -> None:
                            for i in range(60)]
                 for s in senders:
                     s.start()
-                conn = next(iter(hub.rooms["r"].viewers))
+                conn = hub.connections[next(iter(hub.rooms["r"].viewers))]
                 peak = 0
                 t0 = time.monotonic()
                 while hub.stats.closed_slow == 0 and time.monotonic() - t0 < 20:
                     t = time.monotonic() - t0
                     for i, s in enumerate(senders):
                         s.set_point((t * 7 + i) % 2 - 1, (t * 5) % 2 - 1)
-                    if conn.transport is not None:
-                        peak = max(peak, conn.transport.get_write_buffer_size())
+                    peak = max(peak, conn.buffered())
                     await asyncio.sleep(0.02)
                 assert hub.stats.closed_slow == 1, "the stuck viewer was not dropped"
                 assert peak <= 64 * 1024

@@ -199,11 +199,11 @@ def test_any_history_converges_every_viewer_to_the_room_state(history: list[tupl
         now += 0.01
         kind = op[0]
         key = f"s{op[1]}"
-        if kind == "join" and key not in room.by_key:
+        if kind == "join" and key not in room.by_conn:
             room.join(key, Hello("r", key, 1), now)
         elif kind == "leave":
             room.leave(key)
-        elif kind == "point" and key in room.by_key:
+        elif kind == "point" and key in room.by_conn:
             room.point(key, bytes([op[2], op[3]]), now)
         elif kind == "viewer" and op[1] not in viewers:
             viewers[op[1]] = MemoryViewer(room, f"v{op[1]}", now)
@@ -229,15 +229,20 @@ def test_viewers_joining_in_a_loop_share_one_snapshot_per_tick() -> None:
     for i in range(300):
         room.join(f"s{i}", Hello("r", f"participant-{i:03d}", 1), 0.0)
         room.point(f"s{i}", quantise([i / 300, -0.5]), 0.0)
+    builds: list[bool] = []
+    build = room.build
+    room.build = lambda *a, **k: builds.append(True) or build(*a, **k)  # type: ignore[method-assign]
     first = room.join("v1", Hello("r", "v", 2, MODEL_ID), 0.0)[-1]
-    room.leave("v1")
-    again = room.join("v2", Hello("r", "v", 2, MODEL_ID), 0.0)[-1]
-    assert again is first                               # the same bytes, not re-encoded
-    frame = parse_hub(again, 2)
-    assert isinstance(frame, Frame) and frame.full and len(frame.joins) == 300
+    again = room.join("v2", Hello("r", "v", 2, MODEL_ID), 0.0)[-1]   # another watcher count
+    assert len(builds) == 1                             # encoded once, whoever joins
+    f1, frame = parse_hub(first, 2), parse_hub(again, 2)
+    assert isinstance(f1, Frame) and isinstance(frame, Frame)
+    assert (f1.watchers, frame.watchers) == (1, 2)      # each counts itself
+    assert frame.full and len(frame.joins) == 300 and f1.points == frame.points
     # A change after the snapshot reaches the new viewer in the next tick's frame.
     room.point("s7", quantise([1, 1]), 0.0)
     v = MemoryViewer(room, "v3")
     tick(room, [v], 0.05)
     assert v.table.point_of(8) == quantise([1, 1])
-    assert room.join("v4", Hello("r", "v", 2, MODEL_ID), 0.1)[-1] is not first  # next tick
+    room.join("v4", Hello("r", "v", 2, MODEL_ID), 0.1)
+    assert len(builds) == 3                             # the tick's frame, then a new snapshot

@@ -19,7 +19,7 @@ from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, check_secret, mint_toke
 from ..hub.config import HubConfig
 from ..hub.logs import setup_hub_logging
 from ..hub.options import CONFIG_ENV, ConfigError, add_arguments, render, resolve
-from ..hub.server import Hub
+from ..hub.server import Hub, check_config
 from ..reconnect import CONNECT_TIMEOUT_S, RefusedError
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
@@ -216,10 +216,15 @@ def run_hub(args: argparse.Namespace) -> int:
         print(render(HubConfig, resolved), end="")
         return 0
     config = HubConfig(**resolved.values)
+    model = load_model(config.model)
+    try:
+        check_config(config, model)
+    except ConfigError as exc:
+        print(f"emolink hub: error: {exc}", file=sys.stderr)
+        return 2
     if config.workers > 1:
         return run_workers(config)
     setup_hub_logging(config.log_format, logging.getLogger().level)
-    model = load_model(config.model)
     if config.secret is not None:
         check_secret(config.secret)
     if bool(config.certfile) != bool(config.keyfile):
@@ -297,7 +302,12 @@ def run_simulate(args: argparse.Namespace) -> int:
                     seconds=args.seconds, url=args.url, room=args.room, hubs=args.hubs,
                     redis=args.redis)
     try:
-        report = aio.run(simulate(cfg, progress=not args.json))
+        if cfg.redis is not None:
+            from ..cluster_sim import simulate_cluster
+
+            report = aio.run(simulate_cluster(cfg, progress=not args.json))
+        else:
+            report = aio.run(simulate(cfg, progress=not args.json))
     except TimeoutError:
         raise EmolinkError(f"not every client could join {cfg.url or 'the hub'} in time") \
             from None

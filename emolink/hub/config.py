@@ -6,7 +6,14 @@ import contextlib
 from collections import Counter
 from dataclasses import dataclass, field
 
-from .limits import ABUSE_LIMIT, PING_BURST, PING_RATE_HZ, POINT_BURST, POINT_RATE_HZ
+from .limits import (
+    ABUSE_LIMIT,
+    MAX_BAD_MESSAGES,
+    PING_BURST,
+    PING_RATE_HZ,
+    POINT_BURST,
+    POINT_RATE_HZ,
+)
 from .options import option
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
 
@@ -19,15 +26,15 @@ SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubl
                                 # peer's backlog shows up in our write buffer, not in the kernel
 MAX_WRITE_BUFFER = 64 * 1024   # bytes queued for any peer, beyond the largest message the hub
                                 # itself queued for it, before the connection is aborted
-MAX_EARLY_EVENTS = 8            # messages a peer may pipeline before its session starts
-MAX_BAD_MESSAGES = 20           # a connection sending more invalid messages than this is closed
 MAX_ROOMS = 1000
 STATS_INTERVAL_S = 10.0
 LISTEN_BACKLOG = 4096           # pending connections the kernel may queue (a class joining at once)
 MAX_CONNECTIONS = 10_000        # open websocket connections; the next gets HTTP 503
 PING_INTERVAL_S = 10.0          # keepalive ping every this long ...
 PING_TIMEOUT_S = 10.0           # ... and a peer that does not answer in this long is dropped
+HANDSHAKE_TIMEOUT_S = 10.0      # a connection must finish its HTTP request this soon
 CLOSE_TIMEOUT_S = 2.0           # a closing handshake the peer ignores is cut after this long
+__all__ = ["MAX_BAD_MESSAGES"]  # re-exported: the limit tests name
 DRAIN_SECONDS = 10.0            # SIGTERM: clients are closed with 1012 over this window
 LOG_FORMATS = ("text", "json")
 

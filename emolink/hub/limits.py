@@ -46,3 +46,20 @@ class TokenBucket:
     @property
     def abusive(self) -> bool:
         return self.excess > self.limit
+
+
+MAX_BAD_MESSAGES = 20     # a connection sending more invalid messages than this is closed
+
+
+@dataclass(frozen=True)
+class SessionLimits:
+    """The per-connection limits a session enforces (from the hub's configuration)."""
+
+    join_deadline: float = 10.0
+    point_rate: float = POINT_RATE_HZ
+    point_burst: float = POINT_BURST
+    abuse_limit: int = ABUSE_LIMIT
+    ping_rate: float = PING_RATE_HZ
+    ping_burst: float = PING_BURST
+    max_bad: int = MAX_BAD_MESSAGES
+    forward_each: bool = False

@@ -9,17 +9,16 @@ histogram, once per tick), and the cluster's Redis counters are ordinary prometh
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterator, Mapping
+from typing import Protocol
 
 from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
 from prometheus_client.registry import Collector
 
 from ..protocol import ErrorCode
-
-if TYPE_CHECKING:
-    from .server import Hub
+from .config import HubStats
+from .room import Room
 
 PREFIX = "emolink_hub_"
 # Tick duration buckets, seconds: a tick of a few idle rooms takes ~0.1 ms, the 50 ms of a
@@ -34,17 +33,28 @@ def code_name(code: int) -> str:
         return str(code)
 
 
+class MetricsSource(Protocol):
+    """What the collector reads from a hub at scrape time."""
+
+    stats: HubStats
+    open_sessions: int
+
+    @property
+    def rooms(self) -> Mapping[str, Room]: ...
+    def blocked(self, conn: int) -> bool: ...
+
+
 class HubCollector(Collector):
     """Gauges and counters read from the hub's rooms and ``HubStats`` at scrape time."""
 
-    def __init__(self, hub: Hub) -> None:
-        self.hub = hub
+    def __init__(self, hub: MetricsSource, draining: Callable[[], bool],
+                 healthy: Callable[[], bool]) -> None:
+        self.hub, self.draining, self.healthy = hub, draining, healthy
 
     def collect(self) -> Iterator[Metric]:
         hub, stats = self.hub, self.hub.stats
         rooms = list(hub.rooms.values())
-        server = hub.server
-        conns = len(server.connections) if server is not None else 0
+        conns = hub.open_sessions
 
         def gauge(name: str, text: str, value: float) -> GaugeMetricFamily:
             return GaugeMetricFamily(PREFIX + name, text, value=value)
@@ -58,11 +68,11 @@ class HubCollector(Collector):
                     sum(len(r.participants) for r in rooms))
         yield gauge("viewers", "Viewers in all rooms.", sum(len(r.viewers) for r in rooms))
         yield gauge("blocked_viewers", "Viewers whose write buffer is over the limit now.",
-                    sum(1 for r in rooms for v in list(r.viewers) if hub._blocked(v)))
+                    sum(1 for r in rooms for v in list(r.viewers) if hub.blocked(v)))
         yield gauge("draining", "1 while the hub drains (SIGTERM), else 0.",
-                    1 if hub.ops.draining else 0)
+                    1 if self.draining() else 0)
         yield gauge("healthy", "1 while /healthz answers 200, else 0.",
-                    1 if hub.ops.health()[0] == 200 else 0)
+                    1 if self.healthy() else 0)
         yield counter("points_in", "POINT messages received.", stats.points_in)
         yield counter("frames_out", "Messages sent to viewers by ticks.", stats.frames_out)
         yield counter("bytes_out", "Payload bytes sent to viewers by ticks.", stats.bytes_out)
@@ -86,9 +96,10 @@ class HubCollector(Collector):
 class HubMetrics:
     """A hub's registry: the collector above, the tick histogram and the cluster's counters."""
 
-    def __init__(self, hub: Hub) -> None:
+    def __init__(self, hub: MetricsSource, draining: Callable[[], bool],
+                 healthy: Callable[[], bool]) -> None:
         self.registry = CollectorRegistry(auto_describe=False)
-        self.registry.register(HubCollector(hub))
+        self.registry.register(HubCollector(hub, draining, healthy))
         self.tick_seconds = Histogram(PREFIX + "tick_duration_seconds",
                                       "Time to run one tick of every room, seconds.",
                                       buckets=TICK_BUCKETS_S, registry=self.registry)

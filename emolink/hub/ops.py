@@ -15,21 +15,18 @@ import hmac
 import logging
 import signal
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from http import HTTPStatus
-from typing import TYPE_CHECKING
+from typing import Protocol
 from urllib.parse import SplitResult, urlsplit
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
-from ..protocol import CloseCode
 from ..web.hook import is_upgrade
-from .connection import HubConnection
-
-if TYPE_CHECKING:
-    from .server import Hub
+from .config import HubConfig
 
 log = logging.getLogger("emolink.hub")
 
@@ -69,11 +66,26 @@ class DrainReport:
     times: list[float] = field(default_factory=list)
 
 
+class Restartable(Protocol):
+    def restart(self) -> bool: ...
+
+
+class OpsHost(Protocol):
+    """What the operator's side needs of a hub."""
+
+    config: HubConfig
+    health_problem: str | None
+
+    @property
+    def connections(self) -> Mapping[int, Restartable]: ...
+
+
 class HubOps:
     """The health, metrics and drain state of one hub."""
 
-    def __init__(self, hub: Hub) -> None:
+    def __init__(self, hub: OpsHost, render_metrics: Callable[[], bytes]) -> None:
         self.hub = hub
+        self.render_metrics = render_metrics
         self.draining = False
         self.drained: DrainReport | None = None
         self._listener: Server | None = None
@@ -90,7 +102,7 @@ class HubOps:
             return 503, f"unhealthy: {problem}"
         return 200, "ok"
 
-    def http(self, ws: ServerConnection, request: Request) -> Response | None:
+    def http(self, request: Request) -> Response | None:
         """The answer to ``request`` if it is ours (an endpoint, or a handshake while draining);
         None to let the hub go on (the web app, or the websocket upgrade)."""
         target = split_target(request.path)
@@ -121,7 +133,7 @@ class HubOps:
                                      extra=[("WWW-Authenticate", 'Bearer realm="metrics"')])
         from prometheus_client import CONTENT_TYPE_LATEST
 
-        return http_response(200, self.hub.metrics.render(), CONTENT_TYPE_LATEST)
+        return http_response(200, self.render_metrics(), CONTENT_TYPE_LATEST)
 
     def _listener_request(self, ws: ServerConnection, request: Request) -> Response:
         target = split_target(request.path)
@@ -168,8 +180,7 @@ class HubOps:
         every connection is gone, whichever comes first."""
         self.draining = True
         report = self.drained = DrainReport(seconds)
-        server = self.hub.server
-        conns = list(server.connections) if server is not None else []
+        conns = list(self.hub.connections.values())
         log.info("draining %d connections over %.1f s", len(conns), seconds,
                  extra={"event": "drain", "reason": RESTART_REASON})
         t0 = time.monotonic()
@@ -177,11 +188,11 @@ class HubOps:
         for k, conn in enumerate(conns):
             due = t0 + span * k / max(len(conns), 1)
             await asyncio.sleep(max(0.0, due - time.monotonic()))
-            if close_for_restart(conn):
+            if conn.restart():
                 report.closed += 1
                 report.times.append(time.monotonic() - t0)
         end = t0 + seconds
-        while server is not None and server.connections and time.monotonic() < end:
+        while self.hub.connections and time.monotonic() < end:
             await asyncio.sleep(min(DRAIN_POLL_S, max(0.0, end - time.monotonic())))
         log.info("drained %d connections", report.closed,
                  extra={"event": "drained", "reason": RESTART_REASON})
@@ -202,18 +213,6 @@ class HubOps:
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
-
-
-def close_for_restart(conn: ServerConnection) -> bool:
-    """Close one connection with 1012 through its session (it leaves its room at once); the
-    socket closes as soon as the close frame is flushed (``HubConnection.condemn``)."""
-    if not isinstance(conn, HubConnection) or conn.condemned:
-        return False
-    if conn.sink is not None:
-        conn.sink.close(CloseCode.SERVICE_RESTART, RESTART_REASON)
-    else:
-        conn.condemn(CloseCode.SERVICE_RESTART, RESTART_REASON)
-    return True
 
 
 async def first_of(*coros: object) -> None:

@@ -8,8 +8,10 @@ its next frame carries the latest state, not a backlog.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+
+import msgpack
 
 from ..errors import LimitError, ProtocolError
 from ..protocol import (
@@ -24,8 +26,6 @@ from ..protocol import (
     Status,
     Welcome,
 )
-
-Key = Hashable
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
@@ -59,31 +59,25 @@ class Delta:
         return d
 
 
-@dataclass(frozen=True)
-class RemoteKey:
-    """The key of a participant whose connection is on another hub (a cluster): never equal to
-    a local connection, so local and remote participants cannot collide."""
-
-    hub: str
-
-
 @dataclass
 class Participant:
-    """A connection with the send role: its id, name and latest quantised point."""
+    """A sender: its id, name and latest quantised point. ``conn`` is its connection on this hub;
+    a remote participant (its connection is on hub ``hub`` of a cluster) has ``conn`` 0."""
 
     pid: int
     name: str
-    key: Key
+    conn: int
     last_seen: float
     record: bytes | None = None     # id (u16 big-endian) + q, ready to join into a FRAME
     stale: bool = False
+    hub: str | None = None          # None: local
 
 
 @dataclass
 class Viewer:
     """A connection with the view role; ``pending`` is set while it is behind."""
 
-    key: Key
+    conn: int
     pending: Delta | None = None
     blocked_since: float | None = None
 
@@ -92,12 +86,31 @@ class Viewer:
 class TickOutput:
     """Frames to write (bytes, recipients) and connections to close as stuck."""
 
-    sends: list[tuple[bytes, list[Key]]]
-    close: list[Key]
+    sends: list[tuple[bytes, list[int]]]
+    close: list[int]
+
+
+class Participants(Mapping[int, Participant]):
+    """A read-only view of every participant, local and remote, by id (reports, tests)."""
+
+    def __init__(self, local: dict[int, Participant], remote: dict[int, Participant]) -> None:
+        self._local, self._remote = local, remote
+
+    def __getitem__(self, pid: int) -> Participant:
+        p = self._local.get(pid)
+        return p if p is not None else self._remote[pid]
+
+    def __iter__(self) -> Iterator[int]:
+        yield from self._local
+        yield from self._remote
+
+    def __len__(self) -> int:
+        return len(self._local) + len(self._remote)
 
 
 class Room:
-    """One room: participants, viewers and the tick that turns changes into frames."""
+    """One room: participants (local by connection, remote by hub), viewers and the tick that
+    turns changes into frames. Connections are named by the shell's connection ids."""
 
     def __init__(self, name: str, *, model_id: str, model_data: bytes, dims: int, epoch: int,
                  tick_hz: float, stale_after: float = STALE_AFTER_S,
@@ -112,19 +125,21 @@ class Room:
         self.stale_after = stale_after
         self.slow_close = slow_close
         self.max_participants = max_participants
-        self.participants: dict[int, Participant] = {}
-        self.by_key: dict[Key, Participant] = {}
-        self.viewers: dict[Key, Viewer] = {}
-        self.send_only: set[Key] = set()
+        self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
+        self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
+        self.by_conn: dict[int, Participant] = {}      # connection id -> local sender
+        self.participants = Participants(self.local, self.remote)
+        self.viewers: dict[int, Viewer] = {}
+        self.send_only: set[int] = set()
         self.delta = Delta()
         self.tick_count = 0
         self._next_id = 1
         self._last_stale_check = float("-inf")
         self._counts_sent: tuple[int, int] = (-1, -1)
-        self._snapshot: tuple[tuple[int, int], bytes] | None = None   # (tick, watchers), bytes
+        self._snapshot: tuple[int, bytes] | None = None   # (tick, bytes)
         # Cluster only (hub.cluster): what other hubs hold, kept here by the backplane.
         self.remote_viewers = 0          # viewers of this room on other hubs
-        self.unseen_participants = 0     # participants elsewhere not held in ``participants``
+        self.unseen_participants = 0     # participants elsewhere not held in ``remote``
         self._remote_left: set[int] = set()
         self.joining = 0                 # HELLOs admitted by the cluster, not yet joined
 
@@ -133,7 +148,7 @@ class Room:
     @property
     def empty(self) -> bool:
         """No local connection is in the room (remote participants do not keep it)."""
-        return not self.by_key and not self.viewers and not self.joining
+        return not self.by_conn and not self.viewers and not self.send_only and not self.joining
 
     @property
     def watchers(self) -> int:
@@ -142,78 +157,100 @@ class Room:
 
     def counts(self) -> tuple[int, int]:
         """(watchers, participants) room-wide, as STATUS reports them."""
-        return self.watchers, len(self.participants) + self.unseen_participants
+        return (self.watchers,
+                len(self.local) + len(self.remote) + self.unseen_participants)
 
-    def join(self, key: Key, hello: Hello, now: float, pid: int | None = None) -> list[bytes]:
+    def participant(self, pid: int) -> Participant | None:
+        p = self.local.get(pid)
+        return p if p is not None else self.remote.get(pid)
+
+    def welcome(self, pid: int) -> bytes:
+        return Welcome(epoch=self.epoch, participant_id=pid, model_id=self.model_id,
+                       dims=self.dims, tick_hz=self.tick_hz,
+                       stale_after=self.stale_after).serialize()
+
+    def join(self, conn: int, hello: Hello, now: float, pid: int | None = None) -> list[bytes]:
         """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot).
 
         ``pid`` is an id already allocated room-wide (a cluster); without it the room picks one.
+        Every message is built before anything changes, so a join that fails leaves nothing.
         """
-        if key in self.by_key or key in self.viewers:
+        if conn in self.by_conn or conn in self.viewers or conn in self.send_only:
             raise ProtocolError("already joined", ErrorCode.BAD_STATE)
-        if not hello.roles & ROLE_SEND:
+        sender = bool(hello.roles & ROLE_SEND)
+        allocated = sender and pid is None
+        if not sender:
             pid = 0
-        else:
-            if pid is None and len(self.participants) >= self.max_participants:
+        elif pid is None:
+            if len(self.local) + len(self.remote) >= self.max_participants:
                 raise LimitError(f"room holds at most {self.max_participants} senders",
                                  ErrorCode.FULL)
-            if pid is None:
-                pid = self._allocate_id()
-            elif pid in self.participants:      # a stale remote copy of a reused id
+            pid = self._free_id()
+        assert pid is not None
+        out = [self.welcome(pid)]
+        viewer = bool(hello.roles & ROLE_VIEW)
+        if viewer and hello.model_id != self.model_id:
+            out.append(ModelMsg(self.model_id, self.model_data).serialize())
+        # -- nothing has changed yet; from here nothing raises --
+        if sender:
+            if pid in self.remote:      # a stale remote copy of a reused id
                 self.remote_leave((pid,))
                 self._remote_left.discard(pid)
-            p = Participant(pid, hello.name, key, last_seen=now)
-            self.participants[pid] = p
-            self.by_key[key] = p
+            if allocated:
+                self._take_id(pid)
+            p = Participant(pid, hello.name, conn, last_seen=now)
+            self.local[pid] = self.by_conn[conn] = p
             self.delta.joins.add(pid)
-        out = [Welcome(epoch=self.epoch, participant_id=pid, model_id=self.model_id,
-                       dims=self.dims, tick_hz=self.tick_hz,
-                       stale_after=self.stale_after).serialize()]
-        if hello.roles & ROLE_VIEW:
-            self.viewers[key] = Viewer(key)
-            if hello.model_id != self.model_id:
-                out.append(ModelMsg(self.model_id, self.model_data).serialize())
-            out.append(self.snapshot())
+        if viewer:
+            out.append(self.snapshot(self.watchers + 1))
+            self.viewers[conn] = Viewer(conn)
         else:
-            self.send_only.add(key)
+            self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
         return out
 
-    def leave(self, key: Key) -> Participant | None:
+    def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""
-        self.viewers.pop(key, None)
-        self.send_only.discard(key)
-        p = self.by_key.pop(key, None)
+        self.viewers.pop(conn, None)
+        self.send_only.discard(conn)
+        p = self.by_conn.pop(conn, None)
         if p is not None:
-            del self.participants[p.pid]
+            del self.local[p.pid]
             self.delta.leaves.add(p.pid)
             self.delta.points.discard(p.pid)
             self.delta.joins.discard(p.pid)
         return p
 
-    def kick(self, pid: int) -> Key:
+    def kick(self, pid: int) -> int:
         """The connection of participant ``pid``, for a host to remove (the shell closes it)."""
-        p = self.participants.get(pid)
+        p = self.local.get(pid)
         if p is None:
-            raise ProtocolError(f"no participant {pid} in this room", ErrorCode.BAD_FIELD)
-        return p.key
+            where = "on another hub" if pid in self.remote else "in this room"
+            raise ProtocolError(f"no participant {pid} {where}", ErrorCode.BAD_FIELD)
+        return p.conn
 
-    def _allocate_id(self) -> int:
+    def _free_id(self) -> int:
         # Ids grow monotonically so one id never names two people within a frame; after 65535
         # joins they wrap to the lowest free id and every viewer gets a full snapshot.
         if self._next_id <= MAX_ID:
-            pid = self._next_id
-            self._next_id += 1
-            return pid
-        pid = next(i for i in range(1, MAX_ID + 1) if i not in self.participants)
-        self.delta.full = True
+            return self._next_id
+        pid = next((i for i in range(1, MAX_ID + 1)
+                    if i not in self.local and i not in self.remote), None)
+        if pid is None:
+            raise LimitError("room has no free participant id", ErrorCode.FULL)
         return pid
+
+    def _take_id(self, pid: int) -> None:
+        if pid == self._next_id:
+            self._next_id += 1
+        else:
+            self.delta.full = True          # a reused id: every viewer starts afresh
 
     # -- points ----------------------------------------------------------------------------------
 
-    def point(self, key: Key, q: bytes, now: float) -> bool:
+    def point(self, conn: int, q: bytes, now: float) -> bool:
         """A sender's latest point; return whether it changed what viewers see."""
-        p = self.by_key.get(key)
+        p = self.by_conn.get(conn)
         if p is None:
             raise ProtocolError("this connection has no send role", ErrorCode.NOT_SENDER)
         if len(q) != self.dims:
@@ -228,57 +265,69 @@ class Room:
         self.delta.points.add(p.pid)
         return True
 
-    # -- ticks -----------------------------------------------------------------------------------
+    # -- frames ----------------------------------------------------------------------------------
 
     def check_stale(self, now: float) -> None:
-        """Mark participants silent for ``stale_after`` s (at most every 1 s)."""
+        """Mark local participants silent for ``stale_after`` s (at most every 1 s); remote ones
+        are marked by the hub that holds them."""
         if now - self._last_stale_check < STALE_CHECK_INTERVAL_S:
             return
         self._last_stale_check = now
         limit = now - self.stale_after
-        for p in self.participants.values():
+        for p in self.local.values():
             if not p.stale and p.last_seen < limit:
                 p.stale = True
                 self.delta.stale.add(p.pid)
 
-    def encode(self, delta: Delta) -> bytes:
-        """A FRAME for ``delta`` from the current state (a full snapshot if ``delta.full``)."""
+    def build(self, delta: Delta, local_only: bool = False, watchers: int | None = None) -> Frame:
+        """The one FRAME builder: ``delta`` from the current state (every participant if
+        ``delta.full``), of everyone or of this hub's participants only."""
+        ps: Mapping[int, Participant] = self.local if local_only else self.participants
+        watchers = self.watchers if watchers is None else watchers
         if delta.full:
-            return self.snapshot()
-        ps = self.participants
+            every = sorted(ps.values(), key=lambda p: p.pid)
+            return Frame(self.tick_count, FLAG_FULL,
+                         b"".join(p.record for p in every if p.record is not None),
+                         tuple((p.pid, p.name) for p in every), (),
+                         tuple(p.pid for p in every if p.stale), watchers)
         joins = tuple((pid, ps[pid].name) for pid in sorted(delta.joins) if pid in ps)
         # Record order carries no meaning, so the hot set of points is not sorted.
         points = b"".join(r for pid in delta.points
                           if pid in ps and (r := ps[pid].record) is not None)
         stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale)
-        leaves = tuple(pid for pid in sorted(delta.leaves) if pid not in ps)
-        return Frame(self.tick_count, 0, points, joins, leaves, stale,
-                     self.watchers).serialize()
+        gone = self.remote if local_only else {}
+        leaves = tuple(pid for pid in sorted(delta.leaves)
+                       if pid not in ps and pid not in gone)
+        return Frame(self.tick_count, 0, points, joins, leaves, stale, watchers)
 
-    def snapshot(self) -> bytes:
+    def encode(self, delta: Delta) -> bytes:
+        """A FRAME for ``delta`` as bytes (a full snapshot if ``delta.full``)."""
+        if delta.full:
+            return self.snapshot()
+        return self.build(delta).serialize()
+
+    def snapshot(self, watchers: int | None = None) -> bytes:
         """A full FRAME: every participant, point and stale mark.
 
-        Built at most once per tick and watcher count: a room of thousands costs milliseconds
-        to encode, and viewers joining in a loop must not make the hub do it each time. A
-        snapshot from earlier in this tick is still right for a new viewer, because every
-        change since the last tick is in ``delta``, which that viewer gets at the next tick.
+        Encoded at most once per tick: a room of thousands costs milliseconds to encode, and
+        viewers joining in a loop must not make the hub do it each time. A snapshot from earlier
+        in this tick is still right for a new viewer, because every change since the last tick
+        is in ``delta``, which that viewer gets at the next tick. The watcher count, the last
+        field, is appended per call.
         """
-        key = (self.tick_count, self.watchers)
-        if self._snapshot is not None and self._snapshot[0] == key:
-            return self._snapshot[1]
-        ps = sorted(self.participants.values(), key=lambda p: p.pid)
-        data = Frame(self.tick_count, FLAG_FULL,
-                     b"".join(p.record for p in ps if p.record is not None),
-                     tuple((p.pid, p.name) for p in ps), (),
-                     tuple(p.pid for p in ps if p.stale), self.watchers).serialize()
-        self._snapshot = (key, data)
-        return data
+        if self._snapshot is None or self._snapshot[0] != self.tick_count:
+            full = Delta()
+            full.full = True
+            data = self.build(full, watchers=0).serialize()
+            self._snapshot = (self.tick_count, data[:-1])   # watchers 0 packs as one byte
+        count = self.watchers if watchers is None else watchers
+        return self._snapshot[1] + msgpack.packb(count)
 
-    def tick(self, now: float, blocked: Callable[[Key], bool]) -> TickOutput:
+    def tick(self, now: float, blocked: Callable[[int], bool]) -> TickOutput:
         """Turn the changes since the last tick into frames.
 
-        ``blocked(key)`` says whether a viewer's connection is backed up; such a viewer is skipped
-        and its changes are coalesced until it drains, or closed after ``slow_close`` seconds.
+        ``blocked(conn)`` says whether a viewer's connection is backed up; such a viewer is
+        skipped and its changes are coalesced until it drains, or closed after ``slow_close``.
         """
         self.tick_count += 1
         self.check_stale(now)
@@ -287,11 +336,11 @@ class Room:
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts
         shared: bytes | None = self.encode(delta) if delta or counts_changed else None
-        in_sync: list[Key] = []
-        sends: list[tuple[bytes, list[Key]]] = []
-        close: list[Key] = []
+        in_sync: list[int] = []
+        sends: list[tuple[bytes, list[int]]] = []
+        close: list[int] = []
         for v in self.viewers.values():
-            if blocked(v.key):
+            if blocked(v.conn):
                 if v.pending is None:
                     v.pending = delta.copy()
                 else:
@@ -299,14 +348,14 @@ class Room:
                 if v.blocked_since is None:
                     v.blocked_since = now
                 elif now - v.blocked_since > self.slow_close:
-                    close.append(v.key)
+                    close.append(v.conn)
             elif v.pending is not None:
                 v.pending.merge(delta)
-                sends.append((self.encode(v.pending), [v.key]))
+                sends.append((self.encode(v.pending), [v.conn]))
                 v.pending = None
                 v.blocked_since = None
             elif shared is not None:
-                in_sync.append(v.key)
+                in_sync.append(v.conn)
         if in_sync and shared is not None:
             sends.append((shared, in_sync))
         if counts_changed and self.send_only:
@@ -317,14 +366,14 @@ class Room:
 
     def remote_join(self, pid: int, name: str, hub: str) -> bool:
         """Participant ``pid`` joined (or is known) on hub ``hub``; False if ``pid`` is local."""
-        p = self.participants.get(pid)
-        if p is not None and not isinstance(p.key, RemoteKey):
+        if pid in self.local:
             return False
-        if p is None or p.name != name or p.key != RemoteKey(hub):
+        p = self.remote.get(pid)
+        if p is None or p.name != name or p.hub != hub:
             # last_seen = inf: only the owning hub decides that its participant is stale.
-            self.participants[pid] = Participant(pid, name, RemoteKey(hub), float("inf"),
-                                                 p.record if p is not None else None,
-                                                 p.stale if p is not None else False)
+            self.remote[pid] = Participant(pid, name, 0, float("inf"),
+                                           p.record if p is not None else None,
+                                           p.stale if p is not None else False, hub=hub)
             self.delta.joins.add(pid)
             self._remote_left.discard(pid)
         return True
@@ -332,19 +381,19 @@ class Room:
     def remote_points(self, records: bytes) -> None:
         """Point records (id + q, as in a FRAME) of remote participants."""
         size = 2 + self.dims
-        ps = self.participants
+        remote = self.remote
         for i in range(0, len(records) - size + 1, size):
             r = records[i:i + size]
             pid = int.from_bytes(r[:2], "big")
-            p = ps.get(pid)
-            if p is not None and isinstance(p.key, RemoteKey) and (r != p.record or p.stale):
+            p = remote.get(pid)
+            if p is not None and (r != p.record or p.stale):
                 p.record, p.stale = r, False
                 self.delta.points.add(pid)
 
     def remote_stale(self, pids: tuple[int, ...], stale: bool = True) -> None:
         for pid in pids:
-            p = self.participants.get(pid)
-            if p is not None and isinstance(p.key, RemoteKey) and p.stale != stale:
+            p = self.remote.get(pid)
+            if p is not None and p.stale != stale:
                 p.stale = stale
                 if stale:
                     self.delta.stale.add(pid)
@@ -353,9 +402,7 @@ class Room:
 
     def remote_leave(self, pids: tuple[int, ...] | list[int]) -> None:
         for pid in pids:
-            p = self.participants.get(pid)
-            if p is not None and isinstance(p.key, RemoteKey):
-                del self.participants[pid]
+            if self.remote.pop(pid, None) is not None:
                 self.delta.leaves.add(pid)
                 self.delta.points.discard(pid)
                 self.delta.joins.discard(pid)
@@ -363,14 +410,12 @@ class Room:
 
     def remote_ids(self, hub: str | None = None) -> list[int]:
         """Ids of remote participants (of one hub, if given)."""
-        return [p.pid for p in self.participants.values() if isinstance(p.key, RemoteKey)
-                and (hub is None or p.key.hub == hub)]
+        return [p.pid for p in self.remote.values() if hub is None or p.hub == hub]
 
     def drop_remote(self) -> None:
         """Forget every remote participant without telling viewers (none are left here)."""
         self._snapshot = None           # a change no delta records
-        for pid in self.remote_ids():
-            del self.participants[pid]
+        self.remote.clear()
         self._remote_left.clear()
 
     def local_frame(self, delta: Delta) -> Frame | None:
@@ -378,27 +423,17 @@ class Room:
 
         Call before ``tick`` consumes the delta; it also forgets the remote leaves it skipped.
         """
-        ps = self.participants
         remote_left, self._remote_left = self._remote_left, set()
         if not delta:
             return None
-        local = [ps[pid] for pid in delta.points if pid in ps
-                 and not isinstance(ps[pid].key, RemoteKey)]
-        points = b"".join(p.record for p in local if p.record is not None)
-        joins = tuple((pid, ps[pid].name) for pid in sorted(delta.joins)
-                      if pid in ps and not isinstance(ps[pid].key, RemoteKey))
-        leaves = tuple(pid for pid in sorted(delta.leaves)
-                       if pid not in ps and pid not in remote_left)
-        stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale
-                      and not isinstance(ps[pid].key, RemoteKey))
-        if not (points or joins or leaves or stale):
+        part = Delta(delta.points, delta.joins, delta.leaves - remote_left, delta.stale)
+        frame = self.build(part, local_only=True, watchers=len(self.viewers))
+        if not (frame.points or frame.joins or frame.leaves or frame.stale):
             return None
-        return Frame(self.tick_count, 0, points, joins, leaves, stale, len(self.viewers))
+        return frame
 
     def local_snapshot(self) -> Frame:
         """Every local participant as a FULL FRAME (a hub resynchronising its own part)."""
-        local = sorted((p for p in self.by_key.values()), key=lambda p: p.pid)
-        return Frame(self.tick_count, FLAG_FULL,
-                     b"".join(p.record for p in local if p.record is not None),
-                     tuple((p.pid, p.name) for p in local), (),
-                     tuple(p.pid for p in local if p.stale), len(self.viewers))
+        full = Delta()
+        full.full = True
+        return self.build(full, local_only=True, watchers=len(self.viewers))

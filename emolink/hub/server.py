@@ -1,116 +1,116 @@
-"""The hub's asyncio shell: moves bytes between websockets and the pure ``Room`` logic."""
+"""The hub: a listening socket whose connections (``shell.Conn``) feed their ``Session`` cores,
+the rooms they join (``HubDirectory``), and the hub's own tasks: the ticker, the keepalive sweep,
+the stats line and (in a cluster) admissions, all supervised and awaited at shutdown."""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import secrets
-import socket
 import ssl
 import time
-from collections.abc import AsyncIterator
-from dataclasses import replace
-from typing import TYPE_CHECKING
+from collections.abc import AsyncIterator, Coroutine
+from typing import TYPE_CHECKING, Any
 from urllib.parse import parse_qs
 
-from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.http11 import Request, Response
+from websockets.server import ServerProtocol
 
-from ..errors import AuthError, LimitError, ProtocolError
+from ..errors import AuthError, WireError
 from ..model import EmotionModel
-from ..protocol import (
-    MAX_CLIENT_MESSAGE_BYTES,
-    CloseCode,
-    ErrorCode,
-    ErrorMsg,
-    Hello,
-)
+from ..protocol import Status, Welcome
 from ..web import serve_static
-from .auth import Claims, admit, verify_token
+from .auth import verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
+    HANDSHAKE_TIMEOUT_S,
     LISTEN_BACKLOG,
+    MAX_WRITE_BUFFER,
     HubConfig,
     HubStats,
     raise_open_file_limit,
 )
-from .connection import HubConnection
+from .directory import HubDirectory
+from .events import Abandon, Admit, AdmitFailed, Admitted, Event, Forward, Lost, Shutdown, Stuck
+from .limits import SessionLimits
 from .logs import fields
 from .metrics import HubMetrics
 from .ops import HubOps, http_response, split_target
+from .options import ConfigError
 from .room import Room
-from .session import Session
+from .session import Session, State
+from .shell import HANDSHAKE_LOG, Conn, Limits
 
 if TYPE_CHECKING:
     from .cluster.backplane import Backplane
 
 log = logging.getLogger("emolink.hub")
 
+KEEPALIVE_SWEEP_S = 1.0          # how often connections are looked at for keepalive
+
+
+def check_config(config: HubConfig, model: EmotionModel) -> None:
+    """Refuse at start what the wire cannot carry: build the messages every join will send."""
+    try:
+        Welcome(epoch=0, participant_id=0, model_id=model.id, dims=model.dims,
+                tick_hz=config.tick_hz, stale_after=config.stale_after)
+        Status(0, config.max_participants)
+    except WireError as exc:
+        raise ConfigError(f"the configuration cannot go on the wire: {exc}") from None
+    if config.max_participants > 65535:
+        raise ConfigError("max-participants: at most 65535 (participant ids are 16-bit)")
 
 
 class Hub:
-    """Rooms keyed by name, one model, one epoch; ``serve()`` runs it on a socket."""
+    """Rooms keyed by name, one model, one epoch; ``running()`` serves it on a socket."""
 
     def __init__(self, config: HubConfig | None = None, model: EmotionModel | None = None) -> None:
-        self.config = config or HubConfig()
+        self.config = config = config or HubConfig()
         self.model = model or EmotionModel.builtin()
+        check_config(config, self.model)
         self.epoch = secrets.randbits(32)
-        self.rooms: dict[str, Room] = {}
         self.stats = HubStats()
-        self.by_token: dict[str, Session] = {}
-        self.server: Server | None = None
-        self.health_problem: str | None = None  # set (e.g. by a cluster hub): /healthz is 503
-        self.metrics = HubMetrics(self)
-        self.ops = HubOps(self)
-        self.cluster: Backplane | None = None   # set while running with ``config.redis``
+        self.directory = HubDirectory(config, self.model, self.epoch, self.stats)
+        self.connections: dict[int, Conn] = {}
+        self.open_sessions = 0                     # websockets past the handshake, not closed
+        self.server: asyncio.Server | None = None
+        self.health_problem: str | None = None     # set (e.g. by a cluster hub): /healthz 503
+        self.ops = HubOps(self, lambda: self.metrics.render())
+        self.metrics = HubMetrics(self, lambda: self.ops.draining,
+                                  lambda: self.ops.health()[0] == 200)
+        self.cluster: Backplane | None = None      # set while running with ``config.redis``
+        self.session_limits = SessionLimits(
+            join_deadline=config.join_deadline, point_rate=config.point_rate,
+            point_burst=config.point_burst, abuse_limit=config.abuse_limit,
+            ping_rate=config.ping_rate, ping_burst=config.ping_burst,
+            forward_each=config.forward_each)
+        self.shell_limits = Limits(HANDSHAKE_TIMEOUT_S, CLOSE_TIMEOUT_S, MAX_WRITE_BUFFER,
+                                        config.socket_send_buffer)
+        self._ids = itertools.count(1)
+        self._tasks: set[asyncio.Task[None]] = set()
 
-    # -- connections -----------------------------------------------------------------------------
+    @property
+    def rooms(self) -> dict[str, Room]:
+        return self.directory.rooms
 
-    def room_for(self, name: str) -> Room:
-        """The room called ``name``, made if new (LimitError FULL over ``max_rooms``)."""
-        room = self.rooms.get(name)
-        if room is None:
-            if len(self.rooms) >= self.config.max_rooms:
-                raise LimitError(f"hub holds at most {self.config.max_rooms} rooms",
-                                 ErrorCode.FULL)
-            room = self.rooms[name] = Room(
-                name, model_id=self.model.id, model_data=self.model.data, dims=self.model.dims,
-                epoch=self.epoch, tick_hz=self.config.tick_hz,
-                stale_after=self.config.stale_after, slow_close=self.config.slow_close,
-                max_participants=self.config.max_participants)
-        return room
+    @property
+    def by_token(self) -> dict[str, int]:
+        return self.directory.by_token
 
-    def release_room(self, room: Room) -> None:
-        """Forget ``room`` once nobody is in it."""
-        if room.empty and self.rooms.get(room.name) is room:
-            if self.cluster is not None:
-                self.cluster.released(room)
-            del self.rooms[room.name]
+    # -- the shell's host (shell.ShellHost) ------------------------------------------------------
 
-    def claim_token(self, session: Session) -> None:
-        """One connection per token: a second one replaces the first, like a reconnection."""
-        assert session.token
-        old = self.by_token.get(session.token)
-        self.by_token[session.token] = session
-        if old is not None and old is not session:
-            log.info("token reused: replacing %s", old.who,
-                     extra=fields("replaced", old.room.name if old.room else None, old.pid))
-            old.close(CloseCode.POLICY, "replaced",
-                      ErrorMsg(ErrorCode.AUTH, "replaced by a newer connection with this token"))
+    def handshake(self) -> ServerProtocol:
+        return ServerProtocol(origins=self.allowed_origins(), logger=HANDSHAKE_LOG)  # type: ignore[arg-type]
 
-    def release_token(self, session: Session) -> None:
-        if session.token and self.by_token.get(session.token) is session:
-            del self.by_token[session.token]
-
-    def process_request(self, ws: ServerConnection, request: Request) -> Response | None:
+    def request(self, request: Request) -> Response | None:
         """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
         answer a plain GET with the web app (``/healthz`` and ``/metrics``: ``ops.py``)."""
-        answer = self.ops.http(ws, request)
+        answer = self.ops.http(request)
         if answer is not None:
             return answer
-        server = self.server
-        if server is not None and len(server.connections) >= self.config.max_connections:
+        if self.open_sessions >= self.config.max_connections:
             return http_response(503, "hub full, try again later")
         static = serve_static(request, self.model.data)    # a plain GET: the web app
         if static is not None:
@@ -123,56 +123,65 @@ class Hub:
                 return http_response(401, str(exc))
         return None
 
-    def authorise(self, ws: ServerConnection, hello: Hello) -> tuple[Hello, Claims | None]:
-        """On a private hub, the token decides the room, the name and the roles."""
-        if not self.config.secret:
-            return hello, None
-        token = hello.token or url_token(ws.request.path if ws.request else "")
-        claims = verify_token(self.config.secret, token)
-        admit(claims, hello.room, hello.roles)
-        return replace(hello, name=claims.name, token=None), claims
+    def opened(self, conn: Conn, request: Request) -> Session:
+        self.open_sessions += 1
+        return Session(conn.id, self.directory, self.session_limits, url_token(request.path))
 
-    async def handler(self, ws: HubConnection) -> None:  # type: ignore[override]
-        """One connection's life; everything it does is in ``Session``."""
-        ws.ping_rate, ws.ping_burst = self.config.ping_rate, self.config.ping_burst
-        sock = ws.transport.get_extra_info("socket")
-        if sock is not None and self.config.socket_send_buffer:
-            with contextlib.suppress(OSError):
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF,
-                                self.config.socket_send_buffer)
-        await Session(self, ws).run()
+    def closed(self, conn: Conn) -> None:
+        if self.connections.pop(conn.id, None) is not None and conn.session is not None:
+            self.open_sessions -= 1
 
-    def kick(self, room: Room, pid: int) -> None:
-        """A host removes a participant: its connection is closed with 1008 (no ERROR: it is not
-        refused for good, and may join again)."""
-        target = room.kick(pid)
-        if not isinstance(target, HubConnection):
-            raise ProtocolError(f"participant {pid} is on another hub", ErrorCode.BAD_FIELD)
-        log.info("kick room=%r id=%d", room.name, pid, extra=fields("kick", room.name, pid))
-        if target.sink is not None:
-            target.sink.close(CloseCode.POLICY, "removed by the host")
+    def notify(self, conn: int, event: Event) -> None:
+        target = self.connections.get(conn)
+        if target is not None:
+            target.feed(event)
 
-    def forward(self, room: Room) -> None:
+    def admit(self, conn: Conn, action: Admit) -> None:
+        self.spawn(self._admit(conn, action), "cluster admission")
+
+    async def _admit(self, conn: Conn, action: Admit) -> None:
+        from .cluster.join import cluster_admit
+
+        assert self.cluster is not None
+        try:
+            pid = await cluster_admit(self.cluster, self.directory, action.hello)
+        except WireError as exc:
+            conn.feed(AdmitFailed(exc))
+            return
+        conn.feed(Admitted(pid))
+
+    def abandon(self, action: Abandon) -> None:
+        if self.cluster is not None:
+            self.cluster.abandon(action.room, action.pid)
+        room = self.rooms.get(action.room)
+        if room is not None:
+            self.directory.release_room(room)
+
+    def forward(self, action: Forward) -> None:
         """Per-update forwarding (benchmark mode): this point to every viewer now."""
+        room = action.room
         data = room.encode(room.delta)
         room.delta.points.clear()
-        viewers = [k for k in room.viewers if not self._blocked(k)]
-        self._send(viewers, data)
+        self._send([c for c in room.viewers if not self.blocked(c)], data)
+
+    def _connection(self) -> Conn:
+        conn = Conn(self, self.shell_limits, next(self._ids))
+        self.connections[conn.id] = conn
+        return conn
 
     # -- ticks -----------------------------------------------------------------------------------
 
-    def _send(self, recipients: list[object], data: bytes) -> None:
-        for conn in recipients:
-            assert isinstance(conn, HubConnection)
-            conn.write_message(data)
+    def _send(self, recipients: list[int], data: bytes) -> None:
+        conns = self.connections
+        for cid in recipients:
+            conns[cid].send(data)
         self.stats.frames_out += len(recipients)
         self.stats.bytes_out += len(data) * len(recipients)
 
-    def _blocked(self, ws: object) -> bool:
-        assert isinstance(ws, HubConnection)
-        transport = ws.transport
-        return transport is None or (transport.get_write_buffer_size()
-                                     > self.config.write_buffer_limit)
+    def blocked(self, conn: int) -> bool:
+        """Whether viewer ``conn``'s write buffer is over the limit."""
+        c = self.connections.get(conn)
+        return c is None or c.buffered() > self.config.write_buffer_limit
 
     def tick_once(self, now: float) -> None:
         """Send every room's frames for this tick; close viewers stuck too long.
@@ -192,20 +201,14 @@ class Hub:
             cluster.after_ticks()
 
     def _tick_room(self, room: Room, now: float) -> None:
-        out = room.tick(now, self._blocked)
+        out = room.tick(now, self.blocked)
         for data, recipients in out.sends:
             self._send(recipients, data)
-        for conn in out.close:
-            assert isinstance(conn, HubConnection)
-            log.warning("closing stuck viewer in room=%r (write buffer %d bytes)",
-                        room.name, conn.transport.get_write_buffer_size(),
+        for cid in out.close:
+            log.warning("closing stuck viewer in room=%r", room.name,
                         extra=fields("dropped", room.name, reason="stuck viewer"))
             self.stats.closed_slow += 1
-            room.leave(conn)
-            if conn.sink is not None:
-                conn.sink.abort()
-            else:
-                conn.abort()   # its buffer is the problem: drop it, not flush it
+            self.notify(cid, Stuck())
 
     async def _ticker(self) -> None:
         period = 1.0 / self.config.tick_hz
@@ -223,13 +226,34 @@ class Hub:
             except Exception:               # never let the ticker die: every room would freeze
                 log.exception("tick failed")
 
+    async def _keepalive(self) -> None:
+        """Ping a connection silent for ``ping_interval``; drop one silent ``ping_timeout``
+        after that. Anything the peer sends counts as a sign of life."""
+        cfg = self.config
+        while True:
+            await asyncio.sleep(KEEPALIVE_SWEEP_S)
+            now = time.monotonic()
+            for conn in list(self.connections.values()):
+                session = conn.session
+                if session is None or session.state not in (State.CONNECTED, State.ADMITTING,
+                                                            State.JOINED):
+                    continue
+                silent = now - conn.last_heard
+                if silent > cfg.ping_interval + cfg.ping_timeout:
+                    log.info("dropping connection %d: silent for %.0f s", conn.id, silent)
+                    conn.feed(Lost())
+                    conn.abort()
+                elif silent > cfg.ping_interval and conn.ping_sent is None:
+                    conn.ping()
+
     async def _stats_logger(self) -> None:
         self.stats.rate(time.monotonic())
         while True:
             await asyncio.sleep(self.config.stats_interval)
             pin, bout = self.stats.rate(time.monotonic())
-            n = sum(len(r.participants) for r in self.rooms.values())
-            v = sum(len(r.viewers) for r in self.rooms.values())
+            rooms = self.rooms.values()
+            n = sum(len(r.participants) for r in rooms)
+            v = sum(len(r.viewers) for r in rooms)
             log.info("stats rooms=%d participants=%d viewers=%d points_in/s=%.0f "
                      "bytes_out/s=%.0f bad=%d points_total=%d", len(self.rooms), n, v, pin,
                      bout, self.stats.bad_messages, self.stats.points_in,
@@ -238,33 +262,69 @@ class Hub:
                                   bad=self.stats.bad_messages,
                                   points_total=self.stats.points_in))
 
+    # -- the hub's own tasks ---------------------------------------------------------------------
+
+    def spawn(self, coro: Coroutine[Any, Any, None], what: str) -> None:
+        """Run ``coro`` under the hub: its failure is logged; shutdown cancels and awaits it."""
+        task = asyncio.get_running_loop().create_task(coro)
+        self._tasks.add(task)
+
+        def done(t: asyncio.Task[None]) -> None:
+            self._tasks.discard(t)
+            if not t.cancelled() and t.exception() is not None:
+                log.error("%s failed", what, exc_info=t.exception())
+
+        task.add_done_callback(done)
+
+    async def _stop_tasks(self) -> None:
+        tasks = list(self._tasks)
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[Hub]:
         """Serve on ``config.host:config.port`` (0 picks a free port, see ``.port``)."""
-        if self.config.redis:
+        cfg = self.config
+        if cfg.redis:
             from .cluster.backplane import Backplane
 
-            self.cluster = Backplane(self, self.config.redis)
+            self.cluster = Backplane(self, cfg.redis)
+            self.directory.clustered = True
+            self.directory.on_release = self.cluster.released
             await self.cluster.start()
-        self.server = await serve(
-            self.handler, self.config.host, self.config.port, compression=None,  # type: ignore
-            create_connection=HubConnection, process_request=self.process_request,
-            origins=self.allowed_origins(), ssl=self.ssl_context(),  # type: ignore[arg-type]
-            max_size=MAX_CLIENT_MESSAGE_BYTES, ping_interval=self.config.ping_interval,
-            ping_timeout=self.config.ping_timeout, close_timeout=CLOSE_TIMEOUT_S, max_queue=64,
-            backlog=LISTEN_BACKLOG, reuse_port=self.config.reuse_port or None)
-        tasks = [asyncio.create_task(self._ticker()), asyncio.create_task(self._stats_logger())]
+        loop = asyncio.get_running_loop()
+        self.server = await loop.create_server(
+            self._connection, cfg.host, cfg.port, ssl=self.ssl_context(), backlog=LISTEN_BACKLOG,
+            reuse_port=cfg.reuse_port or None)
+        self.spawn(self._ticker(), "the ticker")
+        self.spawn(self._keepalive(), "the keepalive sweep")
+        self.spawn(self._stats_logger(), "the stats logger")
         try:
             await self.ops.start()
             yield self
         finally:
-            for t in tasks:
-                t.cancel()
-            await self.ops.stop()
-            self.server.close()     # closes every connection with 1001 going away
-            await self.server.wait_closed()
-            if self.cluster is not None:
-                await self.cluster.stop()
+            await self._shutdown()
+
+    async def _shutdown(self) -> None:
+        """Stop listening, close every connection with 1001, then stop the hub's tasks."""
+        assert self.server is not None
+        self.server.close()
+        for conn in list(self.connections.values()):
+            if conn.session is not None:
+                conn.feed(Shutdown())
+            else:
+                conn.abort()
+        end = time.monotonic() + CLOSE_TIMEOUT_S
+        while self.connections and time.monotonic() < end:
+            await asyncio.sleep(0.02)
+        for conn in list(self.connections.values()):
+            conn.abort()
+        await self.ops.stop()
+        await self._stop_tasks()
+        await self.server.wait_closed()
+        if self.cluster is not None:
+            await self.cluster.stop()
 
     @property
     def port(self) -> int:

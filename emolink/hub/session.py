@@ -1,44 +1,97 @@
-"""One connection's life on the hub: HELLO, joined, closed (``protocol.TRANSITIONS``).
+"""One connection's life on the hub, as a pure state machine (h11's ``_state.py``, websockets'
+sans-I/O protocol): ``receive(event, now) -> actions``. No asyncio, no sockets, no clock.
 
-Everything here runs synchronously on the event loop, called by ``HubConnection`` for each
-message in arrival order. The room slot is taken and recorded in one step (``_join``), and every
-way out (``close``, ``lost``, an exception anywhere) goes through ``_leave``, which is idempotent:
-no path leaves a ghost participant behind.
+Every state, every event it accepts, the handler and the states it may lead to are in ``TABLE``
+below; an event the table lacks in a live state is our bug (logged, INTERNAL), and in CLOSING or
+CLOSED it costs nothing. The shell (``shell.py``) turns bytes into events and carries out the
+actions: write a message, close (with a lingering close), abort, start a timer, ask the cluster
+to admit a HELLO, or hand an event to another connection (a token's older holder, a kicked one).
+
+The room slot is taken in one step (``Directory.join`` builds every message first and changes
+nothing when it fails), and every way out of JOINED goes through ``_leave``: no path leaves a
+ghost participant behind.
 """
 
 from __future__ import annotations
 
-import asyncio
-import logging
-import time
-from typing import TYPE_CHECKING
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from ..errors import AuthError, ProtocolError, WireError
-from ..protocol import (
-    CloseCode,
-    ConnState,
-    ErrorCode,
-    ErrorMsg,
-    Hello,
-    Kick,
-    Point,
-    next_state,
-    parse_client,
-)
+from ..protocol import CloseCode, ErrorCode, ErrorMsg, Hello, Kick, Point, parse_client
 from .auth import ROLE_HOST, Claims
-from .cluster.join import cluster_join
-from .config import MAX_BAD_MESSAGES, MAX_EARLY_EVENTS
-from .limits import TokenBucket
-from .logs import fields
-
-if TYPE_CHECKING:
-    from .connection import HubConnection
-    from .room import Room
-    from .server import Hub
-
-log = logging.getLogger("emolink.hub")
+from .events import (
+    Abandon,
+    Abort,
+    Action,
+    Admit,
+    AdmitFailed,
+    Admitted,
+    Broken,
+    Close,
+    Deadline,
+    Event,
+    Expired,
+    Failure,
+    Forward,
+    Kicked,
+    Lost,
+    Notify,
+    Overflow,
+    PeerClose,
+    PingIn,
+    Pong,
+    Received,
+    Refused,
+    Replaced,
+    Restart,
+    Send,
+    Shutdown,
+    StartTimer,
+    Stuck,
+)
+from .limits import SessionLimits, TokenBucket
+from .room import Room
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
+MAX_HELD = 8            # messages a client may send while the cluster admits its HELLO
+
+
+class State(enum.Enum):
+    CONNECTED = "connected"     # handshake done, no HELLO yet
+    ADMITTING = "admitting"     # HELLO accepted here, the cluster is admitting it room-wide
+    JOINED = "joined"           # WELCOME sent
+    CLOSING = "closing"         # our close frame is out; the shell lingers, nothing is handled
+    CLOSED = "closed"           # the transport is gone
+
+
+@dataclass
+class Joined:
+    """What ``Directory.join`` took: the room, the id, and the messages to send at once."""
+
+    room: Room
+    pid: int
+    greeting: list[bytes]
+    name: str = ""
+    replaced: int | None = None        # the connection that held this token before
+    expires_in: float | None = None    # seconds until the token expires
+
+
+class Directory(Protocol):
+    """What a session needs of the hub: admission, membership and the counters."""
+
+    clustered: bool
+
+    def authorise(self, hello: Hello, url_token: str | None) -> tuple[Hello, Claims | None]: ...
+    def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
+             pid: int | None) -> Joined: ...
+    def leave(self, conn: int, joined: Joined, token: str | None) -> None: ...
+    def target(self, room: Room, pid: int) -> int: ...
+    def count_error(self, code: int) -> None: ...
+    def count_close(self, code: int, reason: str) -> None: ...
+    def count_point(self) -> None: ...
 
 
 def refusal_close_code(exc: WireError) -> int:
@@ -51,200 +104,280 @@ def refusal_close_code(exc: WireError) -> int:
 
 
 class Session:
-    """A connection's state on the hub; ``run()`` is the handler task's whole body."""
+    """One connection's state; ``receive`` is its only entry point."""
 
-    def __init__(self, hub: Hub, conn: HubConnection) -> None:
-        self.hub, self.conn = hub, conn
-        self.state = ConnState.CONNECTED
-        self.room: Room | None = None
-        self.name = ""
-        self.pid = 0
-        self.token: str | None = None
-        self.host = False
+    def __init__(self, conn: int, directory: Directory, limits: SessionLimits,
+                 url_token: str | None = None) -> None:
+        self.conn, self.directory, self.limits = conn, directory, limits
+        self.url_token = url_token
+        self.state = State.CONNECTED
+        self.joined: Joined | None = None
+        self.hello: Hello | None = None
+        self.claims: Claims | None = None
         self.bad = 0
-        cfg = hub.config
-        self.bucket = TokenBucket(cfg.point_rate, cfg.point_burst, limit=cfg.abuse_limit)
-        self.done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        self._timers: list[asyncio.TimerHandle] = []
-        self._early: list[bytes] | None = None    # messages held while a cluster admits HELLO
-        self._join_task: asyncio.Task[None] | None = None
+        self.close_code: int | None = None
+        self.points = TokenBucket(limits.point_rate, limits.point_burst, limit=limits.abuse_limit)
+        self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
+        self.held: list[Event] = []
+        self._out: list[Action] = []
 
-    async def run(self) -> None:
-        loop = asyncio.get_running_loop()
-        self._timers.append(loop.call_later(self.hub.config.join_deadline, self._deadline))
+    @property
+    def room(self) -> Room | None:
+        return self.joined.room if self.joined is not None else None
+
+    @property
+    def pid(self) -> int:
+        return self.joined.pid if self.joined is not None else 0
+
+    def start(self) -> list[Action]:
+        """The actions of a new connection: its join deadline."""
+        return [StartTimer(Deadline(), self.limits.join_deadline)]
+
+    def receive(self, event: Event, now: float) -> list[Action]:
+        """Handle ``event``; return what the shell must do, in order."""
+        entry = TABLE.get((self.state, type(event)))
+        if entry is None:
+            if self.state in (State.CLOSING, State.CLOSED):
+                return []
+            entry = (Session._unexpected, _LIVE)
+        handler, allowed = entry
+        out: list[Action] = []
+        self._out = out
+        before = self.state
         try:
-            self.conn.attach(self)       # handles messages pipelined before the handshake ended
-            await self.done
-        finally:
-            self.lost()
+            handler(self, event, now)
+            if self.state not in allowed:
+                raise AssertionError(f"{before.name} --{type(event).__name__}--> "
+                                     f"{self.state.name} is not in the table")
+        except Exception as exc:         # our bug, never the peer's: INTERNAL, with traceback
+            out.append(Failure(exc, f"internal error in state {before.value}"))
+            self._close(CloseCode.INTERNAL, "internal error",
+                        ErrorMsg(ErrorCode.INTERNAL, "internal error"))
+        return out
 
-    # -- called by the connection ----------------------------------------------------------------
+    # -- ways out --------------------------------------------------------------------------------
 
-    def message(self, data: bytes) -> None:
-        try:
-            try:
-                if self.state is ConnState.CONNECTED:
-                    if self._early is not None:
-                        self._hold(data)
-                    else:
-                        self._hello(data)
-                elif self.state is ConnState.JOINED:
-                    self._joined_message(data)
-            except WireError as exc:
-                self._refused(exc)
-        except Exception:
-            log.exception("internal error handling a message (%s)", self.who)
-            self.close(CloseCode.INTERNAL, "internal error",
-                       ErrorMsg(ErrorCode.INTERNAL, "internal error"))
-
-    def invalid(self, why: str) -> None:
-        self._refused(ProtocolError(why, ErrorCode.MALFORMED))
-
-    def flooded(self, why: str) -> None:
-        self.hub.stats.errors[ErrorCode.RATE] += 1
-        self.close(CloseCode.POLICY, why, ErrorMsg(ErrorCode.RATE, why))
-
-    def lost(self) -> None:
-        """The connection is gone (or the handler ended): release everything."""
-        if self.state is not ConnState.CLOSED:      # the peer closed, or the link was lost
-            code = self.conn.close_code or ABNORMAL_CLOSE
-            # A peer picks its own code: 3000-4999 would make a metric label each; one "0".
-            self.hub.stats.closes[(code if code < 3000 else 0, "peer")] += 1
-        self.state = ConnState.CLOSED
-        self._release()
-
-    # -- the hub's own decisions -----------------------------------------------------------------
-
-    def close(self, code: int, reason: str, last: ErrorMsg | None = None) -> None:
+    def _close(self, code: int, reason: str, last: ErrorMsg | None = None) -> None:
         """Leave the room now; ``last`` and the close frame are the connection's last words."""
-        if self.state is not ConnState.CLOSED:
-            self.hub.stats.closes[(code, reason)] += 1
-        self.state = ConnState.CLOSED
-        self._release()
-        self.conn.condemn(code, reason, last.serialize() if last is not None else None)
-
-    def abort(self) -> None:
-        """Drop the connection and whatever is queued for it (a stuck viewer)."""
-        if self.state is not ConnState.CLOSED:
-            self.hub.stats.closes[(ABNORMAL_CLOSE, "dropped")] += 1
-        self.state = ConnState.CLOSED
-        self._release()
-        self.conn.abort()
-
-    @property
-    def joined(self) -> bool:
-        return self.state is ConnState.JOINED
-
-    @property
-    def who(self) -> str:
-        room = self.room.name if self.room is not None else "-"
-        name = f" name={self.name!r}" if self.hub.config.log_names else ""
-        return f"room={room!r} id={self.pid}{name}"
-
-    # -- internals -------------------------------------------------------------------------------
-
-    def _hello(self, data: bytes) -> None:
-        msg = parse_client(data)
-        next_state(self.state, msg)
-        assert isinstance(msg, Hello)
-        hello, claims = self.hub.authorise(self.conn, msg)
-        if self.hub.cluster is not None:
-            self._early = []
-            self._join_task = asyncio.get_running_loop().create_task(
-                cluster_join(self, hello, claims))
+        if self.state in (State.CLOSING, State.CLOSED):
             return
-        self._join(hello, claims)
+        self._leave()
+        self.directory.count_close(code, reason)
+        self.close_code = code
+        if last is not None:
+            self._out.append(Send(last.serialize()))
+        self._out.append(Close(code, reason))
+        self.state = State.CLOSING
 
-    def _hold(self, data: bytes) -> None:
-        assert self._early is not None
-        self._early.append(data)
-        if len(self._early) > MAX_EARLY_EVENTS:
-            self.flooded("too many messages before WELCOME")
+    def _abort(self, reason: str) -> None:
+        if self.state is not State.CLOSED:
+            self._leave()
+            if self.state is not State.CLOSING:
+                self.directory.count_close(ABNORMAL_CLOSE, reason)
+        self._out.append(Abort())
+        self.state = State.CLOSED
 
-    def _join(self, hello: Hello, claims: Claims | None, pid: int | None = None) -> None:
-        room = self.hub.room_for(hello.room)
+    def _leave(self) -> None:
+        joined, self.joined = self.joined, None
+        if joined is not None:
+            self.directory.leave(self.conn, joined, self.claims.token if self.claims else None)
+
+    # -- handlers (named in TABLE) ---------------------------------------------------------------
+
+    def _hello(self, event: Received, now: float) -> None:
         try:
-            greeting = room.join(self.conn, hello, time.monotonic(), pid)
-        except WireError:
-            self.hub.release_room(room)
-            raise
-        # The slot is taken: from here every way out goes through _leave.
-        self.room, self.state, self.name = room, ConnState.JOINED, hello.name
-        participant = room.by_key.get(self.conn)
-        self.pid = participant.pid if participant is not None else 0
-        self.host = claims is None or bool(claims.roles & ROLE_HOST)  # open hubs trust all
-        if claims is not None:
-            self.token = claims.token
-            self.hub.claim_token(self)
-            delay = max(0.0, claims.expires - time.time())
-            self._timers.append(asyncio.get_running_loop().call_later(delay, self._expired))
-        log.info("join %s roles=%d", self.who, hello.roles,
-                 extra=fields("join", room.name, self.pid, name=self._logged_name))
-        for frame in greeting:
-            self.conn.write_message(frame)
+            msg = parse_client(event.data)
+            if not isinstance(msg, Hello):
+                raise ProtocolError(f"can't handle {type(msg).__name__.upper()} before HELLO",
+                                    ErrorCode.BAD_STATE)
+            hello, claims = self.directory.authorise(msg, self.url_token)
+            self.hello, self.claims = hello, claims
+            if self.directory.clustered:
+                self.state = State.ADMITTING
+                self._out.append(Admit(hello, claims))
+            else:
+                self._join(hello, claims, None, now)
+        except WireError as exc:
+            self._refuse_first(exc)
 
-    def _joined_message(self, data: bytes) -> None:
-        room = self.room
-        assert room is not None
-        m = parse_client(data, room.dims)
-        next_state(self.state, m)
-        if isinstance(m, Point):
-            now = time.monotonic()
-            if not self.bucket.take(now) and self.bucket.abusive:
-                self.flooded("too many points")
-                return
-            changed = room.point(self.conn, m.q, now)
-            self.hub.stats.points_in += 1
-            if changed and self.hub.config.forward_each:
-                self.hub.forward(room)
-        elif isinstance(m, Kick):
-            if not self.host:
-                raise AuthError("only a host may remove participants", ErrorCode.AUTH)
-            self.hub.kick(room, m.participant_id)
+    def _join(self, hello: Hello, claims: Claims | None, pid: int | None, now: float) -> None:
+        joined = self.directory.join(self.conn, hello, claims, now, pid)
+        self.joined, self.state = joined, State.JOINED
+        self._out.extend(Send(m) for m in joined.greeting)
+        if joined.replaced is not None:
+            self._out.append(Notify(joined.replaced, Replaced()))
+        if joined.expires_in is not None:
+            self._out.append(StartTimer(Expired(), joined.expires_in))
 
-    def _refused(self, exc: WireError) -> None:
-        """A refused message: the first message refused closes; later ones are counted, and
-        the one over ``MAX_BAD_MESSAGES`` closes with RATE. Nothing is answered after that."""
-        if self.state is ConnState.CLOSED:
+    def _refuse_first(self, exc: WireError) -> None:
+        self.directory.count_error(exc.code)
+        self._close(refusal_close_code(exc), "refused", ErrorMsg(exc.code, str(exc)))
+
+    def _refused_first(self, event: Refused, now: float) -> None:
+        self._refuse_first(ProtocolError(event.why, ErrorCode.MALFORMED))
+
+    def _hold(self, event: Event, now: float) -> None:
+        self.held.append(event)
+        if len(self.held) > MAX_HELD:
+            self._flooded("too many messages before WELCOME")
+
+    def _admitted(self, event: Admitted, now: float) -> None:
+        assert self.hello is not None
+        try:
+            self._join(self.hello, self.claims, event.pid or None, now)
+        except WireError as exc:
+            self._out.append(Abandon(self.hello.room, event.pid))
+            self._refuse_first(exc)
             return
-        self.hub.stats.errors[exc.code] += 1
-        error = ErrorMsg(exc.code, str(exc))
-        if self.state is ConnState.CONNECTED:
-            self.close(refusal_close_code(exc), "refused", error)
-            return
+        held, self.held = self.held, []
+        for e in held:
+            if self.state is not State.JOINED:
+                break
+            entry = TABLE[(State.JOINED, type(e))]
+            entry[0](self, e, now)
+
+    def _admit_failed(self, event: AdmitFailed, now: float) -> None:
+        self._refuse_first(event.error)
+
+    def _abandon(self, event: Admitted, now: float) -> None:
+        if self.hello is not None:          # admitted after the connection went: give it back
+            self._out.append(Abandon(self.hello.room, event.pid))
+
+    def _message(self, event: Received, now: float) -> None:
+        joined = self.joined
+        assert joined is not None
+        room = joined.room
+        try:
+            m = parse_client(event.data, room.dims)
+            if isinstance(m, Point):
+                if not self.points.take(now) and self.points.abusive:
+                    self._flooded("too many points")
+                    return
+                changed = room.point(self.conn, m.q, now)
+                self.directory.count_point()
+                if changed and self.limits.forward_each:
+                    self._out.append(Forward(room))
+            elif isinstance(m, Kick):
+                if not (self.claims is None or self.claims.roles & ROLE_HOST):  # open: trust
+                    raise AuthError("only a host may remove participants", ErrorCode.AUTH)
+                self._out.append(Notify(self.directory.target(room, m.participant_id), Kicked()))
+            else:
+                raise ProtocolError("can't handle HELLO in state joined", ErrorCode.BAD_STATE)
+        except WireError as exc:
+            self._refuse(exc)
+
+    def _refused(self, event: Refused, now: float) -> None:
+        self._refuse(ProtocolError(event.why, ErrorCode.MALFORMED))
+
+    def _refuse(self, exc: WireError) -> None:
+        """A refused message: counted; the one over ``max_bad`` closes with RATE, and nothing
+        is handled or answered after that."""
+        self.directory.count_error(exc.code)
         self.bad += 1
-        if self.bad > MAX_BAD_MESSAGES:
-            self.close(CloseCode.POLICY, "too many invalid messages",
-                       ErrorMsg(ErrorCode.RATE, "too many invalid messages"))
+        if self.bad > self.limits.max_bad:
+            self._close(CloseCode.POLICY, "too many invalid messages",
+                        ErrorMsg(ErrorCode.RATE, "too many invalid messages"))
         else:
-            self.conn.write_message(error.serialize())
+            self._out.append(Send(ErrorMsg(exc.code, str(exc)).serialize()))
 
-    def _deadline(self) -> None:
-        if self.state is ConnState.CONNECTED:
-            self.close(CloseCode.POLICY, "no HELLO before the join deadline")
+    def _flooded(self, why: str) -> None:
+        self.directory.count_error(ErrorCode.RATE)
+        self._close(CloseCode.POLICY, why, ErrorMsg(ErrorCode.RATE, why))
 
-    def _expired(self) -> None:
-        if self.state is ConnState.JOINED:
-            self.close(CloseCode.POLICY, "token expired",
-                       ErrorMsg(ErrorCode.AUTH, "token expired"))
+    def _ping(self, event: PingIn, now: float) -> None:
+        if self.pings.take(now):
+            self._out.append(Pong(event.payload))
+        else:
+            self._flooded("too many pings")
 
-    def _release(self) -> None:
-        for timer in self._timers:
-            timer.cancel()
-        self._timers.clear()
-        if not self.done.done():
-            self.done.set_result(None)
-        room, self.room = self.room, None
-        if room is None:
-            return
-        room.leave(self.conn)
-        self.hub.release_room(room)
-        self.hub.release_token(self)
-        name = f" name={self.name!r}" if self.hub.config.log_names else ""
-        log.info("leave room=%r id=%d%s", room.name, self.pid, name,
-                 extra=fields("leave", room.name, self.pid, name=self._logged_name))
+    def _broken(self, event: Broken, now: float) -> None:
+        self._close(event.code, event.reason)
 
-    @property
-    def _logged_name(self) -> str | None:
-        """The participant's name for the log, at join and leave only (``--log-names off``)."""
-        return self.name if self.hub.config.log_names else None
+    def _peer_close(self, event: PeerClose, now: float) -> None:
+        """The peer closes: echo its code (RFC 6455 5.5.1); the shell closes once flushed."""
+        self._leave()
+        self.directory.count_close(event.code if event.code < 3000 else 0, "peer")
+        self._out.append(Close(event.code if event.code != 1005 else CloseCode.NORMAL, "",
+                               peer_closed=True))
+        self.state = State.CLOSING
+
+    def _lost(self, event: Lost, now: float) -> None:
+        if self.state is not State.CLOSING:
+            self._leave()
+            self.directory.count_close(ABNORMAL_CLOSE, "peer")
+        self.state = State.CLOSED
+
+    def _overflow(self, event: Overflow, now: float) -> None:
+        self._abort("write buffer over its limit")
+
+    def _stuck(self, event: Stuck, now: float) -> None:
+        self._abort("dropped")
+
+    def _deadline(self, event: Deadline, now: float) -> None:
+        self._close(CloseCode.POLICY, "no HELLO before the join deadline")
+
+    def _expired(self, event: Expired, now: float) -> None:
+        self._close(CloseCode.POLICY, "token expired", ErrorMsg(ErrorCode.AUTH, "token expired"))
+
+    def _replaced(self, event: Replaced, now: float) -> None:
+        self._close(CloseCode.POLICY, "replaced",
+                    ErrorMsg(ErrorCode.AUTH, "replaced by a newer connection with this token"))
+
+    def _kicked(self, event: Kicked, now: float) -> None:
+        self._close(CloseCode.POLICY, "removed by the host")
+
+    def _restart(self, event: Restart, now: float) -> None:
+        self._close(CloseCode.SERVICE_RESTART, "service restart")
+
+    def _shutdown(self, event: Shutdown, now: float) -> None:
+        self._close(CloseCode.GOING_AWAY, "hub shutting down")
+
+    def _ignore(self, event: Event, now: float) -> None:
+        pass
+
+    def _unexpected(self, event: Event, now: float) -> None:
+        raise AssertionError(f"{type(event).__name__} in state {self.state.name}")
+
+
+Handler = Callable[[Session, Any, float], None]
+C, A, J, L, X = (State.CONNECTED, State.ADMITTING, State.JOINED, State.CLOSING, State.CLOSED)
+_LIVE = frozenset((C, A, J, L, X))
+_OUT = frozenset((L,))
+_GONE = frozenset((X,))
+
+
+def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
+    S = Session
+    table: dict[tuple[State, type], tuple[Handler, frozenset[State]]] = {
+        (C, Received): (S._hello, frozenset((A, J, L))),
+        (C, Refused): (S._refused_first, _OUT),
+        (C, Deadline): (S._deadline, _OUT),
+        (A, Received): (S._hold, frozenset((A, L))),
+        (A, Refused): (S._hold, frozenset((A, L))),
+        (A, Admitted): (S._admitted, frozenset((J, L))),
+        (A, AdmitFailed): (S._admit_failed, _OUT),
+        (A, Deadline): (S._ignore, frozenset((A,))),   # its HELLO came in time
+        (J, Received): (S._message, frozenset((J, L))),
+        (J, Refused): (S._refused, frozenset((J, L))),
+        (J, Expired): (S._expired, _OUT),
+        (J, Replaced): (S._replaced, _OUT),
+        (J, Kicked): (S._kicked, _OUT),
+        (J, Stuck): (S._stuck, _GONE),
+        (L, Admitted): (S._abandon, frozenset((L,))),
+        (X, Admitted): (S._abandon, _GONE),
+        (J, Deadline): (S._ignore, frozenset((J,))),   # joined in time
+        (L, Lost): (S._lost, _GONE),
+    }
+    for state in (C, A, J):
+        table[(state, PingIn)] = (S._ping, frozenset((state, L)))
+        table[(state, Broken)] = (S._broken, _OUT)
+        table[(state, PeerClose)] = (S._peer_close, _OUT)
+        table[(state, Lost)] = (S._lost, _GONE)
+        table[(state, Overflow)] = (S._overflow, _GONE)
+        table[(state, Restart)] = (S._restart, _OUT)
+        table[(state, Shutdown)] = (S._shutdown, _OUT)
+    table[(L, Overflow)] = (S._overflow, _GONE)
+    return table
+
+
+TABLE = _rows()

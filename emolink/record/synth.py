@@ -45,7 +45,8 @@ def synth_recording(path: str | Path, participants: int, seconds: float, *,
     room = Room("synth", model_id=model.id, model_data=model.data, dims=2, epoch=seed + 1,
                 tick_hz=tick_hz)
     writer = RecordingWriter(path, {"room": "synth", "url": "synthetic"}, flush_s=float("inf"))
-    for data in room.join("recorder", Hello("synth", "recorder", ROLE_VIEW, None), 0.0):
+    recorder = participants + 1      # a connection id no sender has (senders are 0..N-1)
+    for data in room.join(recorder, Hello("synth", "recorder", ROLE_VIEW, None), 0.0):
         writer.add(data, T0_NS)
     walks = [Wander(seed=seed * 100_003 + i) for i in range(participants)]
     for i in range(participants):
@@ -71,7 +72,7 @@ def synth_recording(path: str | Path, participants: int, seconds: float, *,
             room.point(int(j), quantise((x, y)), t)
         next_send[due] += 1.0 / rate_hz
         for data, keys in room.tick(t, lambda k: False).sends:
-            if "recorder" in keys:
+            if recorder in keys:
                 writer.add(data, T0_NS + int(t * 1e9))
         if t >= next_flush:
             writer.flush()

@@ -107,7 +107,7 @@ class Faults:
         local: set[tuple[str, int]] = set()
         self._viewers_sent.clear()
         for room in self.hub.rooms.values():
-            ps = list(room.by_key.values())
+            ps = list(room.by_conn.values())
             local |= {(room.name, p.pid) for p in ps}
             if ps:
                 batch.append(("HSET", K.names_key(room.name),

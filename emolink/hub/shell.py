@@ -1,0 +1,381 @@
+"""The hub's I/O shell for one connection: an ``asyncio.Protocol`` that only moves bytes.
+
+It owns the transport. The HTTP request is parsed by websockets' public sans-I/O
+``ServerProtocol`` (``receive_data``, ``events_received``, ``accept``, ``send_response``,
+``data_to_send``), which also builds the 101; after it, frames are read by ``wsframe`` (the only
+frame parser), one at a time, each turned into an event for the connection's ``Session``, whose
+actions the shell carries out. Reading stops at the frame that condemns the connection.
+
+Closing well (websockets' sans-I/O guide, and nginx's lingering close): the close frame is
+written, the write side is half-closed, and the shell keeps reading and discarding — a few KiB
+parsed for the peer's close frame, the rest unparsed, bounded in bytes and time — until the
+peer's close frame or FIN. Closing with unread input would make the kernel answer RST, and the
+peer would lose its unread ERROR and close frame.
+
+Buffers are bounded whatever fills them: the HTTP head (``MAX_REQUEST_BYTES``), the frame reader
+(one frame past what was handled), and the bytes queued for the peer, checked on every write.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import socket
+import time
+from dataclasses import dataclass
+from typing import Protocol, cast
+
+from websockets.http11 import Request, Response
+from websockets.server import ServerProtocol
+
+from ..protocol import MAX_CLIENT_MESSAGE_BYTES
+from . import wsframe as wf
+from .events import (
+    Abandon,
+    Abort,
+    Action,
+    Admit,
+    Broken,
+    Close,
+    Event,
+    Failure,
+    Forward,
+    Lost,
+    Notify,
+    Overflow,
+    PeerClose,
+    PingIn,
+    Pong,
+    Received,
+    Refused,
+    Restart,
+    Send,
+    StartTimer,
+)
+from .session import Session, State
+
+log = logging.getLogger("emolink.hub")
+# websockets logs the request line at debug level, and a request line can carry a token: its
+# logger stays at WARNING whatever the hub's level, so no token reaches the log.
+HANDSHAKE_LOG = logging.getLogger("emolink.hub.handshake")
+HANDSHAKE_LOG.setLevel(logging.WARNING)
+
+MAX_REQUEST_BYTES = 8192        # an HTTP request head; a longer one is refused with 431
+LINGER_PARSE_BYTES = 4096       # parsed for the peer's close frame after ours; the rest unparsed
+LINGER_MAX_BYTES = 1 << 20      # discarded while lingering before the socket is dropped
+_LIVE = (State.CONNECTED, State.ADMITTING, State.JOINED)
+_BAD_REQUEST = (b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\n"
+                b"Content-Length: 12\r\nConnection: close\r\n\r\nbad request\n")
+_TOO_LARGE = (b"HTTP/1.1 431 Request Header Fields Too Large\r\nContent-Type: text/plain\r\n"
+              b"Content-Length: 19\r\nConnection: close\r\n\r\nrequest too large.\n")
+
+
+class ShellHost(Protocol):
+    """What a connection's shell needs of the hub."""
+
+    def request(self, request: Request) -> Response | None: ...
+    def handshake(self) -> ServerProtocol: ...
+    def opened(self, conn: Conn, request: Request) -> Session: ...
+    def closed(self, conn: Conn) -> None: ...
+    def admit(self, conn: Conn, action: Admit) -> None: ...
+    def abandon(self, action: Abandon) -> None: ...
+    def notify(self, conn: int, event: Event) -> None: ...
+    def forward(self, action: Forward) -> None: ...
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The transport's bounds (from the hub's configuration)."""
+
+    handshake_timeout: float
+    close_timeout: float
+    max_write_buffer: int
+    socket_send_buffer: int
+
+
+class Conn(asyncio.Protocol):
+    """One TCP connection: HTTP, then websocket frames for its session."""
+
+    def __init__(self, host: ShellHost, limits: Limits, conn_id: int) -> None:
+        self.host, self.limits, self.id = host, limits, conn_id
+        self.transport: asyncio.Transport | None = None
+        self.session: Session | None = None
+        self.allowance = 0                  # the largest message the hub queued for this peer
+        self.last_heard = time.monotonic()  # when the peer last sent anything (keepalive)
+        self.ping_sent: float | None = None
+        self._head = bytearray()
+        self._reader = wf.FrameReader(MAX_CLIENT_MESSAGE_BYTES)
+        self._messages = wf.Messages()
+        self._timers: list[asyncio.TimerHandle] = []
+        self._lingered = 0
+        self._answered = False              # an HTTP answer is out: the rest is discarded
+        self._write_closed = False          # our close frame (or HTTP answer) is the last write
+        self._gone = False
+
+    # -- the transport's callbacks ---------------------------------------------------------------
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport = cast(asyncio.Transport, transport)  # uvloop's too
+        sock = transport.get_extra_info("socket")
+        if sock is not None and self.limits.socket_send_buffer:
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF,
+                                self.limits.socket_send_buffer)
+        self._later(self.limits.handshake_timeout, self._handshake_timeout)
+
+    def data_received(self, data: bytes) -> None:
+        self.last_heard = time.monotonic()
+        session = self.session
+        if session is None:
+            if self._answered:
+                self._discard(data)
+            else:
+                self._http(data)
+        elif session.state in _LIVE:
+            self._frames(data, session)
+        elif session.state is State.CLOSING:
+            self._linger(data)
+
+    def eof_received(self) -> bool | None:
+        session = self.session
+        if session is not None and session.state in _LIVE:
+            self._act(session.receive(Lost(), time.monotonic()))
+        self._drop(abort=False)
+        return None
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._gone = True
+        for timer in self._timers:
+            timer.cancel()
+        self._timers.clear()
+        session = self.session
+        if session is not None and session.state is not State.CLOSED:
+            self._act(session.receive(Lost(), time.monotonic()))
+        self.host.closed(self)
+
+    # -- HTTP ------------------------------------------------------------------------------------
+
+    def _http(self, data: bytes) -> None:
+        self._head += data
+        end = self._head.find(b"\r\n\r\n")
+        if end < 0:
+            if len(self._head) > MAX_REQUEST_BYTES:
+                self._respond_raw(_TOO_LARGE)
+            return
+        head, rest = bytes(self._head[:end + 4]), bytes(self._head[end + 4:])
+        self._head = bytearray()
+        proto = self.host.handshake()
+        proto.receive_data(head)
+        events = proto.events_received()
+        if not events or not isinstance(events[0], Request):
+            self._respond_raw(_BAD_REQUEST)
+            return
+        request = events[0]
+        try:
+            answer = self.host.request(request)
+        except Exception:
+            log.exception("internal error answering a request")
+            answer = proto.reject(500, "internal error")
+        if answer is None:
+            answer = proto.accept(request)
+        proto.send_response(answer)
+        self._write(b"".join(proto.data_to_send()))
+        if answer.status_code != 101:
+            self._write_closed = True
+            self._finish_http()
+            return
+        self.session = session = self.host.opened(self, request)
+        self._act(session.start())
+        if rest:
+            self._frames(rest, session)
+
+    def _respond_raw(self, response: bytes) -> None:
+        self._write(response)
+        self._finish_http()
+
+    def _finish_http(self) -> None:
+        """An HTTP answer is out: half-close and discard until the peer's FIN (or the timeout),
+        so a pipelined request does not turn our answer into a reset."""
+        self._head = bytearray()
+        self._answered = True
+        self._half_close()
+
+    def _discard(self, data: bytes) -> None:
+        self._lingered += len(data)
+        if self._lingered > LINGER_MAX_BYTES:
+            self._drop(abort=True)
+
+    def _handshake_timeout(self) -> None:
+        if self.session is None:
+            self._drop(abort=True)
+
+    # -- frames ----------------------------------------------------------------------------------
+
+    def _frames(self, data: bytes, session: Session) -> None:
+        reader = self._reader
+        reader.feed(data)
+        now = time.monotonic()
+        while session.state in _LIVE:
+            try:
+                frame = reader.next()
+                if frame is None:
+                    break
+                event = self._event_of(frame)
+            except wf.FrameError as exc:
+                event = Broken(exc.code, exc.reason)
+            if event is not None:
+                self._act(session.receive(event, now))
+        if session.state is State.CLOSING and reader.buffered:
+            self._linger(b"")
+
+    def _event_of(self, frame: wf.WsFrame) -> Event | None:
+        op = frame.opcode
+        if op == wf.OP_BINARY and frame.fin:
+            kind, payload = self._messages.take(frame)
+            return Received(frame.payload) if kind == wf.MESSAGE else Refused(str(payload))
+        if op == wf.OP_PING:
+            return PingIn(frame.payload)
+        if op == wf.OP_PONG:
+            self.ping_sent = None
+            return None
+        if op == wf.OP_CLOSE:
+            code, reason = wf.parse_close(frame.payload)
+            return PeerClose(code, reason)
+        kind, payload = self._messages.take(frame)
+        return Refused(str(payload)) if kind == wf.REFUSED else None
+
+    def _linger(self, data: bytes) -> None:
+        """After our close frame: look for the peer's (a few KiB at most), drop the rest."""
+        self._lingered += len(data)
+        if self._lingered > LINGER_MAX_BYTES:
+            self._drop(abort=True)
+            return
+        reader = self._reader
+        if data:
+            if reader.buffered + len(data) > LINGER_PARSE_BYTES:
+                return                       # past the parsing budget: wait for FIN, unparsed
+            reader.feed(data)
+        with contextlib.suppress(wf.FrameError):
+            while (frame := reader.next()) is not None:
+                if frame.opcode == wf.OP_CLOSE:
+                    self._drop(abort=False)
+                    return
+
+    # -- actions ---------------------------------------------------------------------------------
+
+    def feed(self, event: Event) -> None:
+        """Hand ``event`` (from the hub: a tick, a drain, another connection) to the session."""
+        session = self.session
+        if session is not None:
+            self._act(session.receive(event, time.monotonic()))
+
+    def _act(self, actions: list[Action]) -> None:
+        for action in actions:
+            match action:
+                case Send(data=data):
+                    self.send(data)
+                case Close():
+                    self._close(action)
+                case Abort():
+                    self._drop(abort=True)
+                case StartTimer(event=event, delay=delay):
+                    self._later(delay, self.feed, event)
+                case Pong(payload=payload):
+                    self._write(wf.encode(wf.OP_PONG, payload))
+                    self._check_buffer()
+                case Notify(conn=conn, event=event):
+                    self.host.notify(conn, event)
+                case Admit():
+                    self.host.admit(self, action)
+                case Abandon():
+                    self.host.abandon(action)
+                case Forward():
+                    self.host.forward(action)
+                case Failure(error=error, where=where):
+                    log.error("%s", where, exc_info=error)
+
+    def send(self, data: bytes) -> None:
+        """Queue one binary message (no await); the peer's queue is bounded here."""
+        if self._write_closed:
+            return
+        if len(data) > self.allowance:
+            self.allowance = len(data)
+        self._write(wf.encode_binary(data))
+        self._check_buffer()
+
+    def abort(self) -> None:
+        """Drop the transport now, and whatever is queued for it."""
+        self._drop(abort=True)
+
+    def restart(self) -> bool:
+        """A drain: a websocket is closed with 1012 through its session (it leaves its room at
+        once); a connection still in its handshake is cut. False if it was closing already."""
+        session = self.session
+        if session is None:
+            self.abort()
+            return False
+        if session.state not in _LIVE:
+            return False
+        self.feed(Restart())
+        return True
+
+    def ping(self) -> None:
+        """A keepalive ping (the hub's sweep decides when)."""
+        self.ping_sent = time.monotonic()
+        self._write(wf.encode(wf.OP_PING, b""))
+
+    def buffered(self) -> int:
+        """Bytes queued for the peer in our transport."""
+        t = self.transport
+        return t.get_write_buffer_size() if t is not None and not self._gone else 0
+
+    def _check_buffer(self) -> None:
+        t = self.transport
+        if (t is not None and not self._write_closed
+                and t.get_write_buffer_size() > self.limits.max_write_buffer + self.allowance):
+            session = self.session
+            if session is not None and session.state is not State.CLOSED:
+                self._act(session.receive(Overflow(), time.monotonic()))
+            else:
+                self._drop(abort=True)
+
+    def _close(self, action: Close) -> None:
+        self._write(wf.encode(wf.OP_CLOSE, wf.close_payload(action.code, action.reason)))
+        self._write_closed = True
+        if action.peer_closed:
+            self._drop(abort=False)           # the peer closed first: close once flushed
+            return
+        self._half_close()
+
+    def _half_close(self) -> None:
+        self._write_closed = True
+        t = self.transport
+        if t is None or self._gone:
+            return
+        if t.can_write_eof():
+            with contextlib.suppress(OSError, RuntimeError):
+                t.write_eof()
+        self._later(self.limits.close_timeout, self._drop, True)
+
+    # -- plumbing --------------------------------------------------------------------------------
+
+    def _write(self, data: bytes) -> None:
+        t = self.transport
+        if t is not None and not self._write_closed and not t.is_closing():
+            t.write(data)
+
+    def _drop(self, abort: bool) -> None:
+        t = self.transport
+        if t is None or self._gone:
+            return
+        if abort:
+            t.abort()
+        else:
+            t.close()
+
+    def _later(self, delay: float, callback: object, *args: object) -> None:
+        if self._gone:
+            return
+        loop = asyncio.get_running_loop()
+        self._timers.append(loop.call_later(delay, callback, *args))  # type: ignore[arg-type]

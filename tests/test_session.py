@@ -1,0 +1,282 @@
+"""The session core, fed events in memory: no sockets, no loop, no clock (h11's way).
+
+Each test drives ``Session.receive`` with a real ``HubDirectory`` (rooms, token seats) and
+checks the actions it returns and the state it leaves; the same behaviour over real sockets is
+in test_hub.py, test_hostile.py and test_access.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from emolink.errors import LimitError
+from emolink.hub.auth import mint_token
+from emolink.hub.config import HubConfig, HubStats
+from emolink.hub.directory import HubDirectory
+from emolink.hub.events import (
+    Abandon,
+    Abort,
+    Action,
+    Admit,
+    AdmitFailed,
+    Admitted,
+    Broken,
+    Close,
+    Deadline,
+    Expired,
+    Failure,
+    Kicked,
+    Lost,
+    Notify,
+    PeerClose,
+    PingIn,
+    Pong,
+    Received,
+    Refused,
+    Replaced,
+    Restart,
+    Send,
+    StartTimer,
+    Stuck,
+)
+from emolink.hub.limits import SessionLimits
+from emolink.hub.options import ConfigError
+from emolink.hub.server import check_config
+from emolink.hub.session import TABLE, Session, State
+from emolink.model import EmotionModel
+from emolink.protocol import (
+    CloseCode,
+    ErrorCode,
+    ErrorMsg,
+    Frame,
+    Hello,
+    Kick,
+    Welcome,
+    parse_hub,
+    quantise,
+)
+
+MODEL = EmotionModel.builtin()
+SECRET = "a-test-secret-that-is-long-enough-0123456789"
+
+
+def directory(**config: object) -> HubDirectory:
+    return HubDirectory(HubConfig(**config), MODEL, 7, HubStats())  # type: ignore[arg-type]
+
+
+def session(d: HubDirectory, conn: int = 1, **limits: object) -> Session:
+    return Session(conn, d, SessionLimits(**limits))  # type: ignore[arg-type]
+
+
+def sent(actions: list[Action]) -> list[object]:
+    return [parse_hub(a.data) for a in actions if isinstance(a, Send)]
+
+
+def closes(actions: list[Action]) -> list[int]:
+    return [a.code for a in actions if isinstance(a, Close)]
+
+
+def hello(room: str = "r", name: str = "a", roles: int = 3, **kw: object) -> Received:
+    return Received(Hello(room, name, roles, **kw).serialize())  # type: ignore[arg-type]
+
+
+def point(x: float, y: float) -> Received:
+    return Received(b"\xc4\x02" + quantise([x, y]))
+
+
+def test_hello_joins_and_every_way_out_leaves_nothing() -> None:
+    for way_out in (Lost(), PeerClose(1000, "bye"), Stuck(), Kicked(), Restart(),
+                    Broken(1007, "bad text")):
+        d = directory()
+        s = session(d)
+        assert s.start() == [StartTimer(Deadline(), 10.0)]
+        out = s.receive(hello(), 0.0)
+        assert s.state is State.JOINED
+        kinds = [type(m).__name__ for m in sent(out)]
+        assert kinds == ["Welcome", "ModelMsg", "Frame"]
+        assert len(d.rooms["r"].participants) == 1
+        s.receive(way_out, 1.0)
+        assert not d.rooms, f"{way_out} left the room behind"
+        assert s.state in (State.CLOSING, State.CLOSED)
+
+
+def test_first_message_refusals_close_with_the_documented_codes() -> None:
+    cases = [(point(0, 0), ErrorCode.BAD_STATE, CloseCode.PROTOCOL_ERROR),
+             (Refused("messages must be binary frames"), ErrorCode.MALFORMED,
+              CloseCode.PROTOCOL_ERROR),
+             (Received(b"\x93\x01\x02"), ErrorCode.MALFORMED, CloseCode.PROTOCOL_ERROR),
+             (Received(bytes.fromhex("9701 02 a172 a161 03 c0 c0")), ErrorCode.VERSION,
+              CloseCode.PROTOCOL_ERROR)]
+    for event, code, close in cases:
+        d = directory()
+        s = session(d)
+        out = s.receive(event, 0.0)
+        errors = sent(out)
+        assert [e.code for e in errors] == [code]  # type: ignore[attr-defined]
+        assert closes(out) == [close] and s.state is State.CLOSING
+        assert s.receive(hello(), 0.1) == []          # nothing handled after the decision
+
+
+def test_the_21st_invalid_message_closes_and_nothing_after_is_handled() -> None:
+    d = directory()
+    s = session(d)
+    s.receive(hello(), 0.0)
+    errors: list[int] = []
+    out: list[Action] = []
+    for i in range(40):
+        out = s.receive(Refused("messages must be binary frames") if i % 2 else
+                        Received(b"\xc1"), 0.1)
+        errors += [e.code for e in sent(out)]  # type: ignore[attr-defined]
+        if s.state is not State.JOINED:
+            break
+    assert errors == [ErrorCode.MALFORMED] * 20 + [ErrorCode.RATE]
+    assert closes(out) == [CloseCode.POLICY] and i == 20
+    assert s.receive(point(1, 1), 0.2) == [] and not d.rooms
+
+
+def test_a_point_flood_is_coalesced_then_closed_and_pings_are_limited() -> None:
+    d = directory()
+    s = session(d, abuse_limit=50)
+    s.receive(hello(), 0.0)
+    n = 0
+    while s.state is State.JOINED and n < 1000:
+        s.receive(point(n % 2, 0), 0.0)          # all at once
+        n += 1
+    assert s.state is State.CLOSING and n == 30 + 51
+    p = session(directory(), ping_burst=3)
+    p.receive(hello(), 0.0)
+    outs = [p.receive(PingIn(b"x"), 0.0) for _ in range(4)]
+    assert [type(o[0]) for o in outs[:3]] == [Pong] * 3
+    assert sent(outs[3])[0] == ErrorMsg(ErrorCode.RATE, "too many pings")
+
+
+def test_framing_errors_close_with_their_own_code_and_no_error_message() -> None:
+    s = session(directory())
+    s.receive(hello(), 0.0)
+    out = s.receive(Broken(1007, "text frame is not valid UTF-8"), 0.0)
+    assert out == [Close(1007, "text frame is not valid UTF-8")] and s.state is State.CLOSING
+
+
+def test_a_peer_close_is_echoed_and_the_shell_closes_after_it() -> None:
+    s = session(directory())
+    s.receive(hello(), 0.0)
+    assert s.receive(PeerClose(4001, "done"), 0.0) == [Close(4001, "", peer_closed=True)]
+    assert s.receive(Lost(), 0.1) == [] and s.state is State.CLOSED
+
+
+def test_deadline_closes_only_before_hello() -> None:
+    s = session(directory())
+    assert closes(s.receive(Deadline(), 10.0)) == [CloseCode.POLICY]
+    j = session(directory())
+    j.receive(hello(), 0.0)
+    assert j.receive(Deadline(), 10.0) == [] and j.state is State.JOINED
+
+
+def test_a_second_connection_with_a_token_replaces_the_first() -> None:
+    d = directory(secret=SECRET)
+    tok = mint_token(SECRET, "c", "Aiko", "sender")
+    first, second = session(d, 1), session(d, 2)
+    out1 = first.receive(hello("c", "x", 1, token=tok), 0.0)
+    assert any(isinstance(a, StartTimer) and a.event == Expired() for a in out1)
+    out2 = second.receive(hello("c", "y", 1, token=tok), 0.0)
+    assert Notify(1, Replaced()) in out2
+    out = first.receive(Replaced(), 0.1)
+    assert sent(out) == [ErrorMsg(ErrorCode.AUTH,
+                                  "replaced by a newer connection with this token")]
+    assert closes(out) == [CloseCode.POLICY]
+    assert d.by_token == {tok: 2} and list(d.rooms["c"].participants) == [2]
+    welcome = sent(out2)[0]
+    assert isinstance(welcome, Welcome) and welcome.participant_id == 2
+
+
+def test_kick_is_for_hosts_and_names_the_target_connection() -> None:
+    d = directory(secret=SECRET)
+    host = session(d, 1)
+    student = session(d, 2)
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "T", "host")), 0.0)
+    student.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 0.0)
+    assert student.receive(Received(Kick(1).serialize()), 0.0) == [
+        Send(ErrorMsg(ErrorCode.AUTH, "only a host may remove participants").serialize())]
+    assert host.receive(Received(Kick(2).serialize()), 0.0) == [Notify(2, Kicked())]
+    out = host.receive(Received(Kick(99).serialize()), 0.0)
+    assert [e.code for e in sent(out)] == [ErrorCode.BAD_FIELD]  # type: ignore[attr-defined]
+
+
+def test_a_failed_join_leaves_no_participant_and_no_room() -> None:
+    d = directory(max_participants=1)
+    a, b = session(d, 1), session(d, 2)
+    a.receive(hello(name="a", roles=1), 0.0)
+    out = b.receive(hello(name="b", roles=1), 0.0)
+    assert [e.code for e in sent(out)] == [ErrorCode.FULL]  # type: ignore[attr-defined]
+    assert closes(out) == [CloseCode.TRY_AGAIN]
+    assert list(d.rooms["r"].participants) == [1]
+    a.receive(Lost(), 1.0)
+    assert not d.rooms
+
+
+def test_our_own_bug_is_internal_never_the_peers() -> None:
+    class Broken(HubDirectory):
+        def join(self, *args: object, **kw: object):  # type: ignore[no-untyped-def,override]
+            raise RuntimeError("a bug")
+
+    d = Broken(HubConfig(), MODEL, 7, HubStats())
+    s = session(d)
+    out = s.receive(hello(), 0.0)
+    failures = [a for a in out if isinstance(a, Failure)]
+    assert len(failures) == 1 and isinstance(failures[0].error, RuntimeError)
+    assert sent(out) == [ErrorMsg(ErrorCode.INTERNAL, "internal error")]
+    assert closes(out) == [CloseCode.INTERNAL] and not d.rooms
+
+
+def test_cluster_admission_holds_messages_and_gives_back_an_abandoned_id() -> None:
+    d = directory()
+    d.clustered = True
+    s = session(d)
+    out = s.receive(hello(roles=1), 0.0)
+    assert [type(a) for a in out] == [Admit] and s.state is State.ADMITTING
+    assert s.receive(point(1, 1), 0.01) == [] and s.receive(Deadline(), 0.02) == []
+    out = s.receive(Admitted(42), 0.05)
+    welcome = sent(out)[0]
+    assert isinstance(welcome, Welcome) and welcome.participant_id == 42
+    assert d.rooms["r"].participants[42].record == b"\x00\x2a" + quantise([1, 1])
+    gone = session(d, 2)
+    gone.receive(hello(name="b", roles=1), 0.0)
+    gone.receive(Lost(), 0.01)
+    assert gone.receive(Admitted(43), 0.05) == [Abandon("r", 43)]
+    refused = session(d, 3)
+    refused.receive(hello(name="c", roles=1), 0.0)
+    out = refused.receive(AdmitFailed(LimitError("room full", ErrorCode.FULL)), 0.05)
+    assert closes(out) == [CloseCode.TRY_AGAIN]
+    flood = session(d, 4)
+    flood.receive(hello(name="d", roles=1), 0.0)
+    outs = [flood.receive(point(0, 0), 0.01) for _ in range(9)]
+    assert closes(outs[-1]) == [CloseCode.POLICY] and 43 not in d.rooms["r"].participants
+
+
+def test_the_table_names_every_live_transition_and_closing_costs_nothing() -> None:
+    s = session(directory())
+    s.receive(hello(), 0.0)
+    s.receive(Restart(), 0.0)
+    assert s.state is State.CLOSING
+    for event in (point(0, 0), Refused("x"), PingIn(b""), Kicked(), Stuck(), Deadline()):
+        assert s.receive(event, 0.1) == []
+    assert all(isinstance(k[0], State) and next_states for k, (h, next_states) in TABLE.items())
+    assert {state for state, _ in TABLE} == set(State) - {State.CLOSED} | {State.CLOSED}
+
+
+def test_the_hub_refuses_at_start_what_welcome_could_not_carry() -> None:
+    for bad in ({"tick_hz": 2000.0}, {"stale_after": 100000.0}, {"max_participants": 70000}):
+        with pytest.raises(ConfigError):
+            check_config(dataclasses.replace(HubConfig(), **bad), MODEL)  # type: ignore[arg-type]
+    check_config(HubConfig(), MODEL)
+
+
+def test_a_frame_for_the_join_counts_the_new_viewer() -> None:
+    d = directory()
+    a, b = session(d, 1), session(d, 2)
+    a.receive(hello(name="a"), 0.0)
+    frames = [m for m in sent(b.receive(hello(name="b"), 0.0)) if isinstance(m, Frame)]
+    assert frames[0].full and frames[0].watchers == 2
+    assert any(isinstance(a, Abort) for a in a.receive(Stuck(), 1.0))
