@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from websockets.asyncio.client import connect
+from websockets.sync.client import connect
 from websockets.exceptions import ConnectionClosed
 
 from benchmarks.hostile import UPGRADE, errors_in, frame, hub_messages, read_all
@@ -21,30 +21,34 @@ TRIALS = 50
 FLOOD = 400                      # points sent without reading: over the 30 + 200 the hub allows
 
 
-async def websockets_flood(url: str, i: int) -> tuple[list[int], int | None]:
-    """HELLO and FLOOD points without reading, then read: the ERROR codes and the close code."""
+def websockets_flood(url: str, i: int) -> tuple[list[int], int | None]:
+    """websockets' own (sync) client: HELLO and FLOOD points without reading anything, then
+    read: the ERROR codes and the close code it got."""
     errors: list[int] = []
-    async with connect(url, compression=None, max_queue=None) as ws:
-        await ws.send(Hello("flood", f"f{i}", 1).serialize())
+    with connect(url, compression=None, max_queue=None) as ws:
+        ws.send(Hello("flood", f"f{i}", 1).serialize())
         point = b"\xc4\x02" + quantise([0.5, 0.5])
         try:
             for _ in range(FLOOD):
-                await ws.send(point)
+                ws.send(point)
         except ConnectionClosed:
             pass
         try:
             while True:
-                msg = await ws.recv()
+                msg = ws.recv(timeout=5)
                 if isinstance(msg, bytes) and msg[:2] == b"\x93\x14":
                     errors.append(msg[2])
         except ConnectionClosed as exc:
             return errors, exc.rcvd.code if exc.rcvd is not None else None
+        except TimeoutError:
+            return errors, None
 
 
 def test_a_flooding_websockets_client_always_learns_why_it_was_closed() -> None:
     async def main() -> None:
         async with running_hub() as hub:
-            results = [await websockets_flood(hub.url, i) for i in range(TRIALS)]
+            results = [await asyncio.to_thread(websockets_flood, hub.url, i)
+                       for i in range(TRIALS)]
         got = [r for r in results if r == ([ErrorCode.RATE], CloseCode.POLICY)]
         assert len(got) == TRIALS, results[:5]
     run(main(), 120)
