@@ -20,8 +20,7 @@ from pathlib import Path
 from benchmarks.capacity import LoadResult, measure
 from benchmarks.report import machine, write_section
 
-CONFIGS = ((4000, 10.0, 100), (1000, 20.0, 50))
-MAX_DROP = 0.15                   # the new hub may ingest at most 15% fewer points per second
+CONFIGS = ((2000, 10.0, 10), (4000, 10.0, 100))
 
 
 def rev(src: str) -> str:
@@ -48,11 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("base_src", help="a checkout of the earlier commit")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--min-ratio", type=float, default=0.9,
+                    help="points in per hub CPU-second, after / before, that passes")
+    ap.add_argument("--title", default="Hub capacity before and after")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     here = str(Path(__file__).resolve().parents[1])
     t0 = time.monotonic()
-    lines = ["## Hub capacity before and after the hardening (`benchmarks/capacity_compare.py`)",
+    lines = [f"## {args.title} (`benchmarks/capacity_compare.py`)",
              "", f"The same load against a hub from commit {rev(args.base_src)} and from "
              f"{rev(here)}, alternating, {args.repeats} runs each, {args.seconds:g} s measured; "
              f"the median of each. Machine: {machine()}.", "",
@@ -76,13 +78,13 @@ def main(argv: list[str] | None = None) -> int:
                    for k, r in med.items()}
         verdicts.append((cfg, per_cpu["before"], per_cpu["after"]))
         print(lines[-2], lines[-1], sep="\n", file=sys.stderr, flush=True)
-    lines += ["", "| load | points in per hub CPU-second, before | after | change | "
-              "drop <= 15% |", "|---|---:|---:|---:|:---|"]
+    lines += ["", "| load | points in per hub CPU-second, before | after | after / before | "
+              f">= {args.min_ratio:g} |", "|---|---:|---:|---:|:---|"]
     for cfg, before, after in verdicts:
-        change = after / before - 1
-        ok = "yes" if change >= -MAX_DROP else "**no**"
-        lines.append(f"| {cfg[0]} x {cfg[1]:g} Hz | {before:,.0f} | {after:,.0f} | "
-                     f"{change:+.1%} | {ok} |")
+        ratio = after / before
+        ok = "yes" if ratio >= args.min_ratio else "**no**"
+        lines.append(f"| {cfg[0]} x {cfg[1]:g} Hz x {cfg[2]} | {before:,.0f} | {after:,.0f} | "
+                     f"{ratio:.2f}x | {ok} |")
     lines.append(f"\n({(time.monotonic() - t0) / 60:.1f} minutes.)")
     text = "\n".join(lines)
     print(text)

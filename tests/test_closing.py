@@ -9,8 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from websockets.sync.client import connect
 from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
 
 from benchmarks.hostile import UPGRADE, errors_in, frame, hub_messages, read_all
 from emolink.protocol import CloseCode, ErrorCode, Hello, quantise
