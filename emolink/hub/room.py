@@ -8,7 +8,7 @@ its next frame carries the latest state, not a backlog.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import msgpack
@@ -90,24 +90,6 @@ class TickOutput:
     close: list[int]
 
 
-class Participants(Mapping[int, Participant]):
-    """A read-only view of every participant, local and remote, by id (reports, tests)."""
-
-    def __init__(self, local: dict[int, Participant], remote: dict[int, Participant]) -> None:
-        self._local, self._remote = local, remote
-
-    def __getitem__(self, pid: int) -> Participant:
-        p = self._local.get(pid)
-        return p if p is not None else self._remote[pid]
-
-    def __iter__(self) -> Iterator[int]:
-        yield from self._local
-        yield from self._remote
-
-    def __len__(self) -> int:
-        return len(self._local) + len(self._remote)
-
-
 class Room:
     """One room: participants (local by connection, remote by hub), viewers and the tick that
     turns changes into frames. Connections are named by the shell's connection ids."""
@@ -128,7 +110,7 @@ class Room:
         self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
         self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
         self.by_conn: dict[int, Participant] = {}      # connection id -> local sender
-        self.participants = Participants(self.local, self.remote)
+        self.participants: dict[int, Participant] = {}  # pid -> either: the two maps' union
         self.viewers: dict[int, Viewer] = {}
         self.send_only: set[int] = set()
         self.delta = Delta()
@@ -159,10 +141,6 @@ class Room:
         """(watchers, participants) room-wide, as STATUS reports them."""
         return (self.watchers,
                 len(self.local) + len(self.remote) + self.unseen_participants)
-
-    def participant(self, pid: int) -> Participant | None:
-        p = self.local.get(pid)
-        return p if p is not None else self.remote.get(pid)
 
     def welcome(self, pid: int) -> bytes:
         return Welcome(epoch=self.epoch, participant_id=pid, model_id=self.model_id,
@@ -199,7 +177,7 @@ class Room:
             if allocated:
                 self._take_id(pid)
             p = Participant(pid, hello.name, conn, last_seen=now)
-            self.local[pid] = self.by_conn[conn] = p
+            self.local[pid] = self.by_conn[conn] = self.participants[pid] = p
             self.delta.joins.add(pid)
         if viewer:
             out.append(self.snapshot(self.watchers + 1))
@@ -215,7 +193,7 @@ class Room:
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
         if p is not None:
-            del self.local[p.pid]
+            del self.local[p.pid], self.participants[p.pid]
             self.delta.leaves.add(p.pid)
             self.delta.points.discard(p.pid)
             self.delta.joins.discard(p.pid)
@@ -321,7 +299,7 @@ class Room:
             data = self.build(full, watchers=0).serialize()
             self._snapshot = (self.tick_count, data[:-1])   # watchers 0 packs as one byte
         count = self.watchers if watchers is None else watchers
-        return self._snapshot[1] + msgpack.packb(count)
+        return self._snapshot[1] + bytes(msgpack.packb(count))
 
     def tick(self, now: float, blocked: Callable[[int], bool]) -> TickOutput:
         """Turn the changes since the last tick into frames.
@@ -371,9 +349,9 @@ class Room:
         p = self.remote.get(pid)
         if p is None or p.name != name or p.hub != hub:
             # last_seen = inf: only the owning hub decides that its participant is stale.
-            self.remote[pid] = Participant(pid, name, 0, float("inf"),
-                                           p.record if p is not None else None,
-                                           p.stale if p is not None else False, hub=hub)
+            self.remote[pid] = self.participants[pid] = Participant(
+                pid, name, 0, float("inf"), p.record if p is not None else None,
+                p.stale if p is not None else False, hub=hub)
             self.delta.joins.add(pid)
             self._remote_left.discard(pid)
         return True
@@ -403,6 +381,7 @@ class Room:
     def remote_leave(self, pids: tuple[int, ...] | list[int]) -> None:
         for pid in pids:
             if self.remote.pop(pid, None) is not None:
+                del self.participants[pid]
                 self.delta.leaves.add(pid)
                 self.delta.points.discard(pid)
                 self.delta.joins.discard(pid)
@@ -415,6 +394,8 @@ class Room:
     def drop_remote(self) -> None:
         """Forget every remote participant without telling viewers (none are left here)."""
         self._snapshot = None           # a change no delta records
+        for pid in self.remote:
+            del self.participants[pid]
         self.remote.clear()
         self._remote_left.clear()
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..errors import AuthError, ProtocolError, WireError
-from ..protocol import CloseCode, ErrorCode, ErrorMsg, Hello, Kick, Point, parse_client
+from ..protocol import Q_MAX, CloseCode, ErrorCode, ErrorMsg, Hello, Kick, Point, parse_client
 from .auth import ROLE_HOST, Claims
 from .events import (
     Abandon,
@@ -154,6 +154,20 @@ class Session:
             self._close(CloseCode.INTERNAL, "internal error",
                         ErrorMsg(ErrorCode.INTERNAL, "internal error"))
         return out
+
+    def point(self, q: bytes, now: float) -> list[Action]:
+        """The fast path of (JOINED, Received) for a POINT (``c4 <dims> q...``): the same
+        transition without an event object or a msgpack parse; anything unusual goes the table's
+        way (``receive``)."""
+        joined = self.joined
+        if (self.state is not State.JOINED or joined is None or not joined.pid
+                or len(q) != joined.room.dims or max(q) > Q_MAX
+                or (not self.points.take(now) and self.points.abusive)):
+            return self.receive(Received(bytes((0xC4, len(q))) + q), now)
+        self.directory.count_point()
+        if joined.room.point(self.conn, q, now) and self.limits.forward_each:
+            return [Forward(joined.room)]
+        return []
 
     # -- ways out --------------------------------------------------------------------------------
 

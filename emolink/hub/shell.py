@@ -125,8 +125,20 @@ class Conn(asyncio.Protocol):
         self._later(self.limits.handshake_timeout, self._handshake_timeout)
 
     def data_received(self, data: bytes) -> None:
-        self.last_heard = time.monotonic()
+        self.last_heard = now = time.monotonic()
         session = self.session
+        n = len(data)
+        # The hot path: one whole small binary frame (a POINT, most often) in one read.
+        if (session is not None and session.state is State.JOINED and 6 < n < 132
+                and data[0] == 0x82 and data[1] == 0x80 | (n - 6) and not self._reader.buffered):
+            payload = wf.unmask(data[6:], data[2:6])
+            if payload[0] == 0xC4 and payload[1] == n - 8:
+                actions = session.point(payload[2:], now)
+            else:
+                actions = session.receive(Received(payload), now)
+            if actions:
+                self._act(actions)
+            return
         if session is None:
             if self._answered:
                 self._discard(data)

@@ -1,0 +1,101 @@
+"""What a connection's link carries, measured, and what follows from it. Pure: samples in.
+
+The shell samples each connection's socket (``TCP_INFO`` on Linux: bytes the peer has
+acknowledged, bytes the kernel has not sent yet) about once a second; ``LinkMeter`` turns the
+samples into a drain rate and answers three questions:
+
+* ``backlog_seconds`` — how long what is queued for the peer would take to drain at that rate.
+  A viewer over ``max_backlog_s`` is *blocked*: it gets nothing new until it drains, and then
+  one coalesced frame with the latest state (a backlog bounded in time, not bytes).
+* ``frame_hz`` — how many frames a second its link carries: 20, 10, 5, 2 or 1, so that the
+  per-frame headers shrink with the link instead of filling it.
+* ``progressing`` — whether the link moves at all: bytes acknowledged or bytes received
+  recently. Slow is not dead; only a link with no progress for the dead timeout is cut.
+
+Where the platform has no ``TCP_INFO`` the meter sees no samples and assumes a fast link (the
+write-buffer limit still holds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+RATE_LADDER_HZ = (20.0, 10.0, 5.0, 2.0, 1.0)
+FRAME_OVERHEAD_B = 67        # TCP/IP (with timestamps), websocket and msgpack headers per frame
+LINK_SHARE = 0.7             # frames may use this share of the measured rate
+EWMA = 0.5                   # weight of the newest rate sample
+FAST_B_PER_S = 1e7           # the rate assumed before any sample: no pacing
+
+
+@dataclass
+class LinkSample:
+    """One reading of a socket: totals since the connection began, and its queues now."""
+
+    at: float                # monotonic seconds
+    acked: int               # bytes the peer acknowledged (tcpi_bytes_acked)
+    kernel: int              # bytes in the kernel's send queue, unsent or unacknowledged
+    user: int = 0            # bytes in our own write buffer
+
+
+class LinkMeter:
+    """The drain rate of one connection's link and what follows from it."""
+
+    def __init__(self, max_backlog_s: float = 0.5, tick_hz: float = 20.0) -> None:
+        self.max_backlog_s = max_backlog_s
+        self.tick_hz = tick_hz
+        self.rate = FAST_B_PER_S          # bytes/s acknowledged, smoothed
+        self.measured = False
+        self.last: LinkSample | None = None
+        self.last_progress = float("-inf")   # when acked bytes last moved
+        self.kernel_queued = 0               # unsent + in flight at the last sample
+        self.frame_bytes = 64.0              # smoothed payload size of this peer's frames
+
+    def sample(self, s: LinkSample) -> None:
+        last, self.last = self.last, s
+        self.kernel_queued = s.kernel
+        if last is None:
+            self.last_progress = s.at
+            return
+        dt = s.at - last.at
+        moved = s.acked - last.acked
+        if moved > 0:
+            self.last_progress = s.at
+        if dt <= 0.05:
+            return
+        if last.kernel + last.user > 0 and s.kernel + s.user > 0:
+            # Backlogged from start to end: the link, not the hub, set the pace.
+            rate = moved / dt
+            self.rate = rate if not self.measured else EWMA * rate + (1 - EWMA) * self.rate
+            self.measured = True
+        elif self.measured:
+            # Not backlogged: the link carried all we gave it; probe upwards, as TCP does.
+            self.rate = min(FAST_B_PER_S, max(self.rate * 1.5, moved / dt))
+
+    def sent(self, payload_bytes: int) -> None:
+        self.frame_bytes = 0.8 * self.frame_bytes + 0.2 * payload_bytes
+
+    def backlog_seconds(self, user_queued: int) -> float:
+        """Seconds to drain what is queued (ours plus the kernel's) at the measured rate."""
+        if not self.measured:
+            return 0.0
+        return (user_queued + self.kernel_queued) / max(self.rate, 1.0)
+
+    def blocked(self, user_queued: int) -> bool:
+        return self.backlog_seconds(user_queued) > self.max_backlog_s
+
+    def frame_hz(self) -> float:
+        """The highest rung of the ladder whose frames fit the link's share."""
+        if not self.measured:
+            return self.tick_hz
+        budget = self.rate * LINK_SHARE
+        for hz in RATE_LADDER_HZ:
+            if hz <= self.tick_hz and hz * (self.frame_bytes + FRAME_OVERHEAD_B) <= budget:
+                return hz
+        return RATE_LADDER_HZ[-1]
+
+    def progressing(self, now: float, heard: float, dead_after: float) -> bool:
+        """Whether the peer was heard from or acknowledged bytes within ``dead_after`` s (or
+        nothing was waiting for it to acknowledge)."""
+        if now - heard <= dead_after or now - self.last_progress <= dead_after:
+            return True
+        return self.last is not None and self.kernel_queued == 0
