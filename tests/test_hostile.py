@@ -184,7 +184,7 @@ def test_token_command_refuses_names_the_hub_would_refuse() -> None:
 
 
 class BrokenRoom(Room):
-    def tick(self, now, blocked):  # type: ignore[no-untyped-def]
+    def tick(self, now, blocked, moving=None):  # type: ignore[no-untyped-def]
         raise RuntimeError("a bug in one room")
 
 

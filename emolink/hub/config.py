@@ -22,6 +22,7 @@ DEFAULT_PORT = 8765
 DEFAULT_TICK_HZ = 20.0
 JOIN_DEADLINE_S = 10.0          # a connection must send HELLO this soon after the handshake
 WRITE_BUFFER_LIMIT = 16 * 1024  # bytes queued for a viewer before it counts as blocked
+MAX_BACKLOG_S = 0.5             # ... or this many seconds of its link's measured rate
 SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubles it): a slow
                                 # peer's backlog shows up in our write buffer, not in the kernel
 MAX_WRITE_BUFFER = 64 * 1024   # bytes queued for any peer, beyond the largest message the hub
@@ -68,8 +69,11 @@ class HubConfig:
                                metavar="FILE")
     stale_after: float = option(STALE_AFTER_S, "seconds of silence before a participant is "
                                 "marked stale", check="positive")
-    slow_close: float = option(SLOW_CLOSE_S, "seconds a viewer may stay blocked before it is "
-                               "dropped", check="positive")
+    slow_close: float = option(SLOW_CLOSE_S, "seconds a blocked viewer whose link makes no "
+                               "progress may stay before it is dropped", check="positive")
+    max_backlog: float = option(MAX_BACKLOG_S, "seconds of frames queued for a viewer (at its "
+                                "link's measured rate) before it is skipped and coalesced",
+                                check="positive")
     join_deadline: float = option(JOIN_DEADLINE_S, "seconds a connection has to send HELLO",
                                   check="positive")
     write_buffer_limit: int = option(WRITE_BUFFER_LIMIT, "bytes queued for a viewer before it "

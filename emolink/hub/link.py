@@ -23,8 +23,9 @@ from dataclasses import dataclass
 RATE_LADDER_HZ = (20.0, 10.0, 5.0, 2.0, 1.0)
 FRAME_OVERHEAD_B = 67        # TCP/IP (with timestamps), websocket and msgpack headers per frame
 LINK_SHARE = 0.7             # frames may use this share of the measured rate
-EWMA = 0.5                   # weight of the newest rate sample
+EWMA = 0.3                   # weight of the newest rate sample
 FAST_B_PER_S = 1e7           # the rate assumed before any sample: no pacing
+PROBE_STEP = 1.15            # a clear queue raises the estimate this much per sample
 
 
 @dataclass
@@ -35,6 +36,7 @@ class LinkSample:
     acked: int               # bytes the peer acknowledged (tcpi_bytes_acked)
     kernel: int              # bytes in the kernel's send queue, unsent or unacknowledged
     user: int = 0            # bytes in our own write buffer
+    delivery: int = 0        # the kernel's per-ACK delivery-rate estimate, bytes/s (0: none)
 
 
 class LinkMeter:
@@ -48,11 +50,12 @@ class LinkMeter:
         self.last: LinkSample | None = None
         self.last_progress = float("-inf")   # when acked bytes last moved
         self.kernel_queued = 0               # unsent + in flight at the last sample
+        self.written = 0                     # bytes handed to the kernel since that sample
         self.frame_bytes = 64.0              # smoothed payload size of this peer's frames
 
     def sample(self, s: LinkSample) -> None:
         last, self.last = self.last, s
-        self.kernel_queued = s.kernel
+        self.kernel_queued, self.written = s.kernel, 0
         if last is None:
             self.last_progress = s.at
             return
@@ -63,25 +66,36 @@ class LinkMeter:
         if dt <= 0.05:
             return
         if last.kernel + last.user > 0 and s.kernel + s.user > 0:
-            # Backlogged from start to end: the link, not the hub, set the pace.
-            rate = moved / dt
-            self.rate = rate if not self.measured else EWMA * rate + (1 - EWMA) * self.rate
-            self.measured = True
+            self._measure(moved / dt)    # backlogged from start to end: the link's pace
         elif self.measured:
-            # Not backlogged: the link carried all we gave it; probe upwards, as TCP does.
-            self.rate = min(FAST_B_PER_S, max(self.rate * 1.5, moved / dt))
+            # The queue cleared: the link carried all we gave it. Probe upwards, gently (a
+            # doubling takes ~2.5 s), never past the kernel's per-ACK delivery rate.
+            up = self.rate * PROBE_STEP
+            if s.delivery:
+                up = min(up, max(self.rate, float(s.delivery)))
+            self.rate = min(FAST_B_PER_S, up)
 
-    def sent(self, payload_bytes: int) -> None:
-        self.frame_bytes = 0.8 * self.frame_bytes + 0.2 * payload_bytes
+    def _measure(self, rate: float) -> None:
+        self.rate = rate if not self.measured else EWMA * rate + (1 - EWMA) * self.rate
+        self.measured = True
 
-    def backlog_seconds(self, user_queued: int) -> float:
-        """Seconds to drain what is queued (ours plus the kernel's) at the measured rate."""
-        if not self.measured:
+    def sent(self, payload_bytes: int, frame: bool = True) -> None:
+        """``payload_bytes`` more went to the peer (a frame of the room's, if ``frame``)."""
+        self.written += payload_bytes
+        if frame:
+            self.frame_bytes = 0.8 * self.frame_bytes + 0.2 * payload_bytes
+
+    def backlog_seconds(self, user_queued: int, now: float) -> float:
+        """Seconds to drain what is queued (ours plus the kernel's, estimated since the last
+        sample from what was written and the rate) at the measured rate."""
+        if not self.measured or self.last is None:
             return 0.0
-        return (user_queued + self.kernel_queued) / max(self.rate, 1.0)
+        rate = max(self.rate, 1.0)
+        kernel = max(0.0, self.kernel_queued + self.written - rate * (now - self.last.at))
+        return (user_queued + kernel) / rate
 
-    def blocked(self, user_queued: int) -> bool:
-        return self.backlog_seconds(user_queued) > self.max_backlog_s
+    def blocked(self, user_queued: int, now: float) -> bool:
+        return self.backlog_seconds(user_queued, now) > self.max_backlog_s
 
     def frame_hz(self) -> float:
         """The highest rung of the ladder whose frames fit the link's share."""

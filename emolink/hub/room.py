@@ -29,7 +29,8 @@ from ..protocol import (
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
-SLOW_CLOSE_S = 10.0            # a viewer blocked this long is closed
+SLOW_CLOSE_S = 10.0            # a viewer blocked this long, its link not moving, is closed
+HEARTBEAT_S = 1.0              # every connection hears something at least this often
 MAX_PARTICIPANTS = 5000        # senders in one room
 
 
@@ -75,11 +76,15 @@ class Participant:
 
 @dataclass
 class Viewer:
-    """A connection with the view role; ``pending`` is set while it is behind."""
+    """A connection with the view role; ``pending`` is set while it is behind (blocked, or
+    not due: a viewer on a slow link gets a frame every ``interval`` seconds, not every tick)."""
 
     conn: int
     pending: Delta | None = None
     blocked_since: float | None = None
+    last_sent: float = float("-inf")
+    interval: float = 0.0
+    next_due: float = float("-inf")
 
 
 @dataclass
@@ -113,6 +118,7 @@ class Room:
         self.participants: dict[int, Participant] = {}  # pid -> either: the two maps' union
         self.viewers: dict[int, Viewer] = {}
         self.send_only: set[int] = set()
+        self._status_at = float("-inf")        # when send-only connections last got STATUS
         self.delta = Delta()
         self.tick_count = 0
         self._next_id = 1
@@ -181,7 +187,7 @@ class Room:
             self.delta.joins.add(pid)
         if viewer:
             out.append(self.snapshot(self.watchers + 1))
-            self.viewers[conn] = Viewer(conn)
+            self.viewers[conn] = Viewer(conn, last_sent=now)
         else:
             self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
@@ -301,11 +307,15 @@ class Room:
         count = self.watchers if watchers is None else watchers
         return self._snapshot[1] + bytes(msgpack.packb(count))
 
-    def tick(self, now: float, blocked: Callable[[int], bool]) -> TickOutput:
+    def tick(self, now: float, blocked: Callable[[int], bool],
+             moving: Callable[[int], bool] = lambda conn: False) -> TickOutput:
         """Turn the changes since the last tick into frames.
 
-        ``blocked(conn)`` says whether a viewer's connection is backed up; such a viewer is
-        skipped and its changes are coalesced until it drains, or closed after ``slow_close``.
+        ``blocked(conn)`` says whether a viewer's connection is backed up; such a viewer, and one
+        whose next frame is not due yet, is skipped and its changes are coalesced. A viewer
+        blocked for ``slow_close`` seconds is closed unless ``moving(conn)`` (its link still
+        makes progress: slow is not dead). Anyone who has heard nothing for ``HEARTBEAT_S``
+        gets a frame anyway (an empty FRAME, or STATUS).
         """
         self.tick_count += 1
         self.check_stale(now)
@@ -315,30 +325,53 @@ class Room:
         self._counts_sent = counts
         shared: bytes | None = self.encode(delta) if delta or counts_changed else None
         in_sync: list[int] = []
+        beats: list[int] = []
         sends: list[tuple[bytes, list[int]]] = []
         close: list[int] = []
         for v in self.viewers.values():
-            if blocked(v.conn):
-                if v.pending is None:
-                    v.pending = delta.copy()
-                else:
-                    v.pending.merge(delta)
-                if v.blocked_since is None:
-                    v.blocked_since = now
-                elif now - v.blocked_since > self.slow_close:
+            if now < v.next_due or blocked(v.conn):
+                self._hold(v, delta, now, v.next_due <= now)
+                if (v.blocked_since is not None and now - v.blocked_since > self.slow_close
+                        and not moving(v.conn)):
                     close.append(v.conn)
-            elif v.pending is not None:
+                continue
+            v.blocked_since = None
+            if v.pending is not None:
                 v.pending.merge(delta)
                 sends.append((self.encode(v.pending), [v.conn]))
                 v.pending = None
-                v.blocked_since = None
             elif shared is not None:
                 in_sync.append(v.conn)
+            elif now - v.last_sent >= HEARTBEAT_S:
+                beats.append(v.conn)
+            else:
+                continue
+            v.last_sent = now
+            if v.interval:
+                v.next_due = now + v.interval - 0.5 / self.tick_hz
         if in_sync and shared is not None:
             sends.append((shared, in_sync))
-        if counts_changed and self.send_only:
+        if beats:
+            sends.append((self.build(Delta()).serialize(), beats))
+        if self.send_only and (counts_changed or now - self._status_at >= HEARTBEAT_S):
             sends.append((Status(*counts).serialize(), list(self.send_only)))
+            self._status_at = now
         return TickOutput(sends, close)
+
+    @staticmethod
+    def _hold(v: Viewer, delta: Delta, now: float, blocked: bool) -> None:
+        if v.pending is None:
+            v.pending = delta.copy()
+        else:
+            v.pending.merge(delta)
+        if blocked and v.blocked_since is None:
+            v.blocked_since = now
+
+    def pace(self, conn: int, hz: float) -> None:
+        """Send viewer ``conn`` at most ``hz`` frames a second (its link's rate)."""
+        v = self.viewers.get(conn)
+        if v is not None:
+            v.interval = 0.0 if hz >= self.tick_hz else 1.0 / hz
 
     # -- remote participants (a cluster's backplane feeds these; pure like the rest) -------------
 

@@ -48,7 +48,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("emolink.hub")
 
-KEEPALIVE_SWEEP_S = 1.0          # how often connections are looked at for keepalive
+SWEEP_S = 0.5                    # how often connections are looked at: links, keepalive
 
 
 def check_config(config: HubConfig, model: EmotionModel) -> None:
@@ -87,7 +87,8 @@ class Hub:
             ping_rate=config.ping_rate, ping_burst=config.ping_burst,
             forward_each=config.forward_each)
         self.shell_limits = Limits(HANDSHAKE_TIMEOUT_S, CLOSE_TIMEOUT_S, MAX_WRITE_BUFFER,
-                                        config.socket_send_buffer)
+                                   config.socket_send_buffer, config.max_backlog,
+                                   config.tick_hz)
         self._ids = itertools.count(1)
         self._tasks: set[asyncio.Task[None]] = set()
 
@@ -179,9 +180,16 @@ class Hub:
         self.stats.bytes_out += len(data) * len(recipients)
 
     def blocked(self, conn: int) -> bool:
-        """Whether viewer ``conn``'s write buffer is over the limit."""
+        """Whether viewer ``conn`` is backed up: over the write-buffer limit, or more queued
+        than its link drains in the backlog bound (``link.py``)."""
         c = self.connections.get(conn)
-        return c is None or c.buffered() > self.config.write_buffer_limit
+        return c is None or c.blocked(time.monotonic(), self.config.write_buffer_limit)
+
+    def moving(self, conn: int) -> bool:
+        """Whether connection ``conn``'s link made progress within ``slow_close`` seconds."""
+        c = self.connections.get(conn)
+        return c is not None and c.meter.progressing(time.monotonic(), c.last_heard,
+                                                     self.config.slow_close)
 
     def tick_once(self, now: float) -> None:
         """Send every room's frames for this tick; close viewers stuck too long.
@@ -201,7 +209,7 @@ class Hub:
             cluster.after_ticks()
 
     def _tick_room(self, room: Room, now: float) -> None:
-        out = room.tick(now, self.blocked)
+        out = room.tick(now, self.blocked, self.moving)
         for data, recipients in out.sends:
             self._send(recipients, data)
         for cid in out.close:
@@ -226,25 +234,39 @@ class Hub:
             except Exception:               # never let the ticker die: every room would freeze
                 log.exception("tick failed")
 
-    async def _keepalive(self) -> None:
-        """Ping a connection silent for ``ping_interval``; drop one silent ``ping_timeout``
-        after that. Anything the peer sends counts as a sign of life."""
-        cfg = self.config
+    async def _sweep(self) -> None:
+        """Every ``SWEEP_S``: read each viewer's link (its frame rate follows it), ping a
+        connection silent for ``ping_interval``, and drop one that leaves the ping unanswered
+        ``ping_timeout`` after its link delivered it (slow is not dead), or whose link made no
+        progress at all for ``ping_interval + ping_timeout``."""
         while True:
-            await asyncio.sleep(KEEPALIVE_SWEEP_S)
+            await asyncio.sleep(SWEEP_S)
             now = time.monotonic()
             for conn in list(self.connections.values()):
-                session = conn.session
-                if session is None or session.state not in (State.CONNECTED, State.ADMITTING,
-                                                            State.JOINED):
-                    continue
-                silent = now - conn.last_heard
-                if silent > cfg.ping_interval + cfg.ping_timeout:
-                    log.info("dropping connection %d: silent for %.0f s", conn.id, silent)
-                    conn.feed(Lost())
-                    conn.abort()
-                elif silent > cfg.ping_interval and conn.ping_sent is None:
-                    conn.ping()
+                try:
+                    self._look_at(conn, now)
+                except Exception:
+                    log.exception("sweep failed for connection %d", conn.id)
+
+    def _look_at(self, conn: Conn, now: float) -> None:
+        cfg = self.config
+        session = conn.session
+        if session is None or session.state not in (State.CONNECTED, State.ADMITTING,
+                                                    State.JOINED):
+            return
+        room = session.room
+        viewer = room is not None and conn.id in room.viewers
+        silent = now - conn.last_heard
+        if viewer or silent > cfg.ping_interval:
+            conn.sample_link(now)
+        if viewer and room is not None:
+            room.pace(conn.id, conn.meter.frame_hz())
+        if conn.unanswered(now, cfg.ping_timeout, cfg.ping_interval + cfg.ping_timeout):
+            log.info("dropping connection %d: silent for %.0f s", conn.id, silent)
+            conn.feed(Lost())
+            conn.abort()
+        elif silent > cfg.ping_interval and conn.ping_sent is None:
+            conn.ping()
 
     async def _stats_logger(self) -> None:
         self.stats.rate(time.monotonic())
@@ -298,7 +320,7 @@ class Hub:
             self._connection, cfg.host, cfg.port, ssl=self.ssl_context(), backlog=LISTEN_BACKLOG,
             reuse_port=cfg.reuse_port or None)
         self.spawn(self._ticker(), "the ticker")
-        self.spawn(self._keepalive(), "the keepalive sweep")
+        self.spawn(self._sweep(), "the connection sweep")
         self.spawn(self._stats_logger(), "the stats logger")
         try:
             await self.ops.start()

@@ -22,6 +22,7 @@ import asyncio
 import contextlib
 import logging
 import socket
+import sys
 import time
 from dataclasses import dataclass
 from typing import Protocol, cast
@@ -53,7 +54,19 @@ from .events import (
     Send,
     StartTimer,
 )
+from .link import LinkMeter, LinkSample
 from .session import Session, State
+
+try:                                    # the kernel's send queue, where the platform tells it
+    import fcntl
+    import termios
+except ImportError:                     # pragma: no cover - not POSIX
+    fcntl = termios = None              # type: ignore[assignment]
+TCP_INFO: int | None = getattr(socket, "TCP_INFO", None) if fcntl is not None else None
+# struct tcp_info (linux/tcp.h): __u64 tcpi_bytes_acked (Linux >= 4.1), __u64
+# tcpi_delivery_rate (>= 4.9).
+TCPI_BYTES_ACKED = slice(120, 128)
+TCPI_DELIVERY_RATE = slice(160, 168)
 
 log = logging.getLogger("emolink.hub")
 # websockets logs the request line at debug level, and a request line can carry a token: its
@@ -92,6 +105,8 @@ class Limits:
     close_timeout: float
     max_write_buffer: int
     socket_send_buffer: int
+    max_backlog: float = 0.5
+    tick_hz: float = 20.0
 
 
 class Conn(asyncio.Protocol):
@@ -103,7 +118,12 @@ class Conn(asyncio.Protocol):
         self.session: Session | None = None
         self.allowance = 0                  # the largest message the hub queued for this peer
         self.last_heard = time.monotonic()  # when the peer last sent anything (keepalive)
-        self.ping_sent: float | None = None
+        self.ping_sent: float | None = None       # a keepalive ping is out since then ...
+        self.ping_mark = 0                        # ... delivered once acked bytes pass this
+        self.ping_delivered: float | None = None
+        self.written_total = 0                    # every byte handed to the transport
+        self.meter = LinkMeter(limits.max_backlog, limits.tick_hz)
+        self._sock: socket.socket | None = None
         self._head = bytearray()
         self._reader = wf.FrameReader(MAX_CLIENT_MESSAGE_BYTES)
         self._messages = wf.Messages()
@@ -117,7 +137,7 @@ class Conn(asyncio.Protocol):
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport = cast(asyncio.Transport, transport)  # uvloop's too
-        sock = transport.get_extra_info("socket")
+        sock = self._sock = transport.get_extra_info("socket")
         if sock is not None and self.limits.socket_send_buffer:
             with contextlib.suppress(OSError):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF,
@@ -126,6 +146,7 @@ class Conn(asyncio.Protocol):
 
     def data_received(self, data: bytes) -> None:
         self.last_heard = now = time.monotonic()
+        self.ping_sent = self.ping_delivered = None
         session = self.session
         n = len(data)
         # The hot path: one whole small binary frame (a POINT, most often) in one read.
@@ -313,8 +334,36 @@ class Conn(asyncio.Protocol):
             return
         if len(data) > self.allowance:
             self.allowance = len(data)
-        self._write(wf.encode_binary(data))
+        frame = wf.encode_binary(data)
+        self._write(frame)
+        self.meter.sent(len(frame))
         self._check_buffer()
+
+    def sample_link(self, now: float) -> None:
+        """Read the socket's counters into the link meter (Linux; elsewhere nothing)."""
+        sock = self._sock
+        if sock is None or TCP_INFO is None or self._gone:
+            return
+        try:
+            info = sock.getsockopt(socket.IPPROTO_TCP, TCP_INFO, 192)
+            queued = fcntl.ioctl(sock.fileno(), termios.TIOCOUTQ, b"\0\0\0\0")
+        except (OSError, ValueError, AttributeError):
+            self._sock = None
+            return
+        if len(info) < TCPI_BYTES_ACKED.stop:
+            self._sock = None
+            return
+        order = sys.byteorder
+        rate = info[TCPI_DELIVERY_RATE]
+        self.meter.sample(LinkSample(
+            now, int.from_bytes(info[TCPI_BYTES_ACKED], order), int.from_bytes(queued, order),
+            self.buffered(), int.from_bytes(rate, order) if len(rate) == 8 else 0))
+
+    def blocked(self, now: float, limit: int) -> bool:
+        """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
+        the link more than its backlog bound to drain."""
+        queued = self.buffered()
+        return queued > limit or self.meter.blocked(queued, now)
 
     def abort(self) -> None:
         """Drop the transport now, and whatever is queued for it."""
@@ -336,6 +385,23 @@ class Conn(asyncio.Protocol):
         """A keepalive ping (the hub's sweep decides when)."""
         self.ping_sent = time.monotonic()
         self._write(wf.encode(wf.OP_PING, b""))
+        self.ping_mark = self.written_total
+
+    def unanswered(self, now: float, timeout: float, dead_after: float) -> bool:
+        """Whether the keepalive ping went unanswered: ``timeout`` seconds after the peer's
+        kernel acknowledged it (a ping behind a slow link's backlog is not late), or no
+        progress at all for ``dead_after``. Without the kernel's counters: ``timeout`` after
+        it was sent."""
+        if self.ping_sent is None:
+            return False
+        meter = self.meter
+        if self._sock is None or meter.last is None:
+            return now - self.ping_sent > timeout
+        if self.ping_delivered is None and meter.last.acked >= self.ping_mark:
+            self.ping_delivered = now
+        if self.ping_delivered is not None:
+            return now - self.ping_delivered > timeout
+        return not meter.progressing(now, self.last_heard, dead_after)
 
     def buffered(self) -> int:
         """Bytes queued for the peer in our transport."""
@@ -376,6 +442,7 @@ class Conn(asyncio.Protocol):
         t = self.transport
         if t is not None and not self._write_closed and not t.is_closing():
             t.write(data)
+            self.written_total += len(data)
 
     def _drop(self, abort: bool) -> None:
         t = self.transport

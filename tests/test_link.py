@@ -1,0 +1,177 @@
+"""Slow is not dead: the link meter fed samples, the room's pacing and heartbeats in memory, and
+a slow reader over a real socket that is paced, never cut, and converges."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+
+import msgpack
+
+from benchmarks.hostile import UPGRADE, frame, hub_messages
+from emolink.hub.link import LinkMeter, LinkSample
+from emolink.protocol import Frame, Hello, Status, parse_hub, quantise
+from emolink.receiver import ParticipantTable
+from emolink.sender import Sender
+
+from .helpers import MemoryViewer, make_room, run, running_hub, tick, until
+
+
+def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
+    m = LinkMeter(max_backlog_s=0.5)
+    m.sample(LinkSample(0.0, acked=0, kernel=5000))
+    m.sample(LinkSample(1.0, acked=2500, kernel=4000))        # GPRS: 2.5 KB/s
+    assert m.measured and abs(m.rate - 2500) < 1
+    assert m.blocked(0, 1.0) and round(m.backlog_seconds(1000, 1.0), 1) == 2.0
+    assert not m.blocked(0, 3.0)        # drained by now at that rate
+    for _ in range(30):
+        m.sent(1200)                    # 1.2 KB frames: ~0.5 s of this link each
+    assert m.frame_hz() == 1.0          # (1200 + 67) * 2 > 0.7 * 2500
+    idle = LinkMeter()
+    idle.sample(LinkSample(0.0, 0, 0))
+    idle.sample(LinkSample(1.0, 60, 0))     # app-limited: 60 B/s says nothing of the link
+    assert not idle.measured and idle.frame_hz() == 20.0 and not idle.blocked(10**6, 1.0)
+
+
+def test_a_link_that_clears_is_probed_upwards_and_a_silent_one_is_not_moving() -> None:
+    m = LinkMeter()
+    m.sample(LinkSample(0.0, 0, 3000))
+    m.sample(LinkSample(1.0, 2000, 3000))
+    hz = [m.frame_hz()]
+    for k in range(2, 12):              # the queue clears and stays clear: the link is faster
+        m.sample(LinkSample(float(k), 2000 + 3000 * k, 0))
+        hz.append(m.frame_hz())
+    assert hz[0] < 20.0 and hz[-1] == 20.0 and hz == sorted(hz)
+    assert m.progressing(11.5, heard=0.0, dead_after=5.0)
+    m.sample(LinkSample(12.0, 35000, 800))   # something queued ...
+    m.sample(LinkSample(30.0, 35000, 900))   # ... and nothing acknowledged since
+    assert not m.progressing(30.0, heard=0.0, dead_after=5.0)
+    assert m.progressing(30.0, heard=28.0, dead_after=5.0)   # but it spoke
+
+
+def test_a_paced_viewer_gets_at_most_its_rate_and_always_the_latest() -> None:
+    room = make_room()
+    fast, slow = MemoryViewer(room, "fast"), MemoryViewer(room, "slow")
+    room.join("s", Hello("r", "s", 1), 0.0)
+    room.pace("slow", 2.0)
+    for k in range(1, 41):              # 2 s of ticks at 20 Hz, the point moving every tick
+        room.point("s", quantise([k / 40, 0.0]), k * 0.05)
+        tick(room, [fast, slow], k * 0.05)
+    assert len(fast.frames()) - 1 == 40           # every tick (after its snapshot)
+    assert 3 <= len(slow.frames()) - 1 <= 5       # ~2 a second
+    tick(room, [fast, slow], 2.6)
+    assert slow.table.snapshot() == fast.table.snapshot() == {1: quantise([1.0, 0.0])}
+
+
+def test_everyone_hears_something_every_second_in_a_still_room() -> None:
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    room.join("s", Hello("r", "s", 1), 0.0)
+    statuses: list[float] = []
+    t = 0.0
+    for _ in range(100):                # 5 s at 20 Hz, nothing changing after the join
+        t += 0.05
+        out = room.tick(t, lambda k: False)
+        for data, keys in out.sends:
+            if "v" in keys:
+                v.receive(data)
+            if "s" in keys:
+                assert isinstance(parse_hub(data), Status)
+                statuses.append(t)
+    frames = v.frames()
+    assert 5 <= len(frames) <= 8                  # the snapshot, a join, then ~1 a second
+    empty = [f for f in frames[2:] if not (f.points or f.joins or f.leaves or f.stale)]
+    assert len(empty) >= 3
+    gaps = [b - a for a, b in zip(statuses, statuses[1:], strict=False)]
+    assert len(statuses) >= 5 and max(gaps) <= 1.05
+
+
+def test_a_blocked_viewer_is_closed_only_when_its_link_stops_moving() -> None:
+    room = make_room(slow_close=2.0)
+    v = MemoryViewer(room, "v")
+    room.join("s", Hello("r", "s", 1), 0.0)
+    v.blocked = True
+    moving = {"v": True}
+    for k in range(1, 101):             # 5 s blocked but moving: slow, not dead
+        room.point("s", quantise([k % 2, 0]), k * 0.05)
+        assert room.tick(k * 0.05, lambda c: True, lambda c: moving[c]).close == []
+    moving["v"] = False
+    assert room.tick(5.1, lambda c: True, lambda c: moving[c]).close == ["v"]
+
+
+async def slow_reader(port: int, rate_bps: int, seconds: float, table: ParticipantTable
+                      ) -> list[Frame]:
+    """A viewer that takes ``rate_bps`` bytes a second off a socket with a small receive buffer
+    (its kernel acknowledges no faster): a slow link, as the hub sees it."""
+    loop = asyncio.get_running_loop()
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+    sock.setblocking(False)
+    await loop.sock_connect(sock, ("127.0.0.1", port))
+    await loop.sock_sendall(sock, UPGRADE + frame(Hello("slow", "v", 2).serialize()))
+    data = b""
+    end = loop.time() + seconds
+    beat = 0.0
+    while loop.time() < end:
+        if loop.time() - beat > 1.0:      # an unsolicited pong (RFC 6455 5.5.3): alive, not fast
+            beat = loop.time()
+            await loop.sock_sendall(sock, frame(b"", opcode=10))
+        try:
+            data += sock.recv(max(1, rate_bps // 10))
+        except BlockingIOError:
+            pass
+        await asyncio.sleep(0.1)
+    sock.close()
+    frames = []
+    for m in hub_messages(data[data.find(b"\r\n\r\n") + 4:])[0]:
+        if isinstance(m, list) and m and m[0] == 17:
+            f = parse_hub(msgpack.packb(m), 2)
+            assert isinstance(f, Frame)
+            table.apply(f, 0.0)
+            frames.append(f)
+    return frames
+
+
+def test_a_slow_reader_is_paced_never_cut_and_gets_the_latest_points() -> None:
+    async def main() -> None:
+        async with running_hub(ping_interval=2.0, ping_timeout=2.0, slow_close=2.0) as hub:
+            senders = [Sender(hub.url, "slow", f"s{i:02d}-with-a-longer-name", rate=20)
+                       for i in range(40)]
+            for s in senders:
+                s.start()
+            await asyncio.gather(*(s.wait_connected() for s in senders))
+            table = ParticipantTable(2)
+
+            async def move() -> None:
+                t = 0.0
+                while t < 6.0:
+                    for i, s in enumerate(senders):
+                        s.set_point((t * 3 + i) % 2 - 1, (t * 2) % 2 - 1)
+                    await asyncio.sleep(0.05)
+                    t += 0.05
+                for s in senders:
+                    s.set_point(0.5, -0.5)
+
+            mover = asyncio.ensure_future(move())
+            frames = await slow_reader(hub.port, 1500, 12.0, table)   # GPRS-like: 1.5 KB/s
+            await mover
+            assert hub.stats.closed_slow == 0
+            assert len(frames) < 12 * 20 / 2          # paced well below the tick rate
+            want = quantise([0.5, -0.5])
+            assert len(table) == 40 and all(q == want for q in table.snapshot().values())
+            await asyncio.gather(*(s.close() for s in senders))
+    run(main(), 60)
+
+
+def test_a_still_room_sends_a_viewer_and_a_sender_something_every_second() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Sender(hub.url, "still", "a") as s:
+            from emolink.receiver import Receiver
+            async with Receiver(hub.url, "still") as r:
+                await asyncio.gather(s.wait_connected(), r.wait_connected())
+                s.set_point(0.2, 0.2)
+                await until(lambda: len(r.table) == 1)
+                f0 = r.frames
+                await asyncio.sleep(3.2)
+                assert r.frames - f0 >= 3           # heartbeats: empty frames, ~1 a second
+    run(main())
