@@ -1,62 +1,81 @@
-"""``ReconnectingClient``: the connection life that Sender and Receiver share.
+"""``ReconnectingClient``: the asyncio shell around ``ClientCore``, shared by Sender, Receiver and
+the recorder.
 
-Connect, run a session, and on any failure wait a jittered exponential backoff and connect
-again, until ``close()``. A permanent refusal (the hub's ERROR AUTH, VERSION or BAD_FIELD, HTTP
-401/403, a bad URL) ends the life instead: retrying could not help. A close with 1012 (service
-restart: the hub drains) is not a failure: the client reconnects at once, after a random jitter
-of up to ``RESTART_JITTER_S``, to the next of its URLs. ``state`` says where the
-client is, ``reason`` says why in words. Subclasses write ``_session(ws)`` and call
-``_joined()`` once the hub has welcomed them.
+It connects, runs a session, feeds the core every message (``_messages``) and the time, does what
+the core answers (ping, drop a silent socket), and on the end of a connection waits the delay the
+core chose and connects again, until ``close()``; the rules themselves are ``clientcore``'s.
+``state`` says where the client is, ``reason`` says why in words. Subclasses write
+``_session(ws)``, read the hub through ``self._messages(ws)`` and call ``_joined()`` once the hub
+has welcomed them.
+
+An unexpected exception (a bug, a callback that raised) ends the client: it is logged with its
+traceback, ``state`` becomes FAILED with the reason, and ``wait_connected()`` and ``close()``
+raise ``ClientFailedError`` from it, so it cannot pass unseen.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import logging
 import random
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import AsyncIterator, Iterator, Sequence
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
+from .clientcore import (
+    BACKOFF_FIRST_S,
+    BACKOFF_MAX_S,
+    ENDED,
+    PERMANENT_CODES,
+    PERMANENT_HTTP,
+    RESTART_JITTER_S,
+    Action,
+    ClientCore,
+    ClientState,
+    Ending,
+    Timing,
+)
 from .errors import EmolinkError, WireError
 from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode
 
 log = logging.getLogger("emolink.client")
 
-BACKOFF_FIRST_S = 0.25
-BACKOFF_MAX_S = 10.0
 CONNECT_TIMEOUT_S = 5.0
-RESTART_JITTER_S = 1.0      # after a 1012 close, reconnect after a uniform delay in [0, this]
+CLOSE_TIMEOUT_S = 2.0       # a close frame the hub does not answer: the socket is cut after this
 
-# Refusals that the same HELLO would get again: the client stops and says why.
-PERMANENT_CODES = frozenset({ErrorCode.AUTH, ErrorCode.VERSION, ErrorCode.BAD_FIELD})
-PERMANENT_HTTP = frozenset({400, 401, 403, 404})
-
-
-class ClientState(enum.Enum):
-    CONNECTING = "connecting"
-    JOINED = "joined"
-    BACKOFF = "reconnecting"        # waiting before the next attempt
-    REFUSED = "refused"             # a permanent refusal: no more attempts
-    CLOSED = "closed"               # close() was called
+__all__ = [
+    "BACKOFF_FIRST_S", "BACKOFF_MAX_S", "CONNECT_TIMEOUT_S", "PERMANENT_CODES", "PERMANENT_HTTP",
+    "RESTART_JITTER_S", "ClientFailedError", "ClientState", "ReconnectingClient", "RefusedError",
+    "StalledError", "Timing", "backoff_delays", "closed_for_restart", "describe", "ending_of",
+    "is_permanent",
+]
 
 
 class RefusedError(EmolinkError):
     """The hub refused this client for good; the message is the reason in words."""
 
 
+class ClientFailedError(EmolinkError):
+    """The client's task ended on an unexpected exception (its ``__cause__``)."""
+
+
+class StalledError(EmolinkError):
+    """Nothing was heard from the hub for ``reconnect_after`` seconds: the socket was dropped."""
+
+
 def backoff_delays(first: float = BACKOFF_FIRST_S, cap: float = BACKOFF_MAX_S,
                    rng: random.Random | None = None) -> Iterator[float]:
-    """Jittered exponential backoff: each delay uniform in [d/2, d], d doubling up to ``cap``."""
-    rng = rng or random.Random()
-    d = first
+    """Jittered exponential backoff: each delay uniform in [d/2, d], d doubling up to ``cap``
+    (the delays ``ClientCore`` hands out after consecutive failures)."""
+    core = ClientCore(Timing(backoff_first=first, backoff_max=max(first, cap)), rng)
     while True:
-        yield rng.uniform(d / 2, d)
-        d = min(d * 2, cap)
+        delay = core.ended(0.0, Ending("failed"))
+        assert delay is not None
+        yield delay
 
 
 def describe(exc: BaseException) -> str:
@@ -84,43 +103,75 @@ def describe(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
+def ending_of(exc: BaseException, close_code: int | None = None) -> Ending:
+    """The data the core decides on, read off a failure (``close_code``: the socket's own)."""
+    rcvd = exc.rcvd if isinstance(exc, ConnectionClosed) else None
+    return Ending(describe(exc),
+                  error_code=exc.code if isinstance(exc, WireError) else None,
+                  http_status=(exc.response.status_code if isinstance(exc, InvalidStatus)
+                               else None),
+                  close_code=rcvd.code if rcvd is not None else close_code,
+                  bad_url=isinstance(exc, InvalidURI),
+                  stalled=isinstance(exc, StalledError))
+
+
 def closed_for_restart(exc: BaseException) -> bool:
     """Whether the hub closed the connection with 1012 (service restart)."""
-    return (isinstance(exc, ConnectionClosed) and exc.rcvd is not None
-            and exc.rcvd.code == CloseCode.SERVICE_RESTART)
+    return ending_of(exc).close_code == CloseCode.SERVICE_RESTART
 
 
 def is_permanent(exc: BaseException) -> bool:
-    if isinstance(exc, WireError):
-        return exc.code in PERMANENT_CODES
-    if isinstance(exc, InvalidStatus):
-        return exc.response.status_code in PERMANENT_HTTP
-    return isinstance(exc, InvalidURI)
+    return ending_of(exc).permanent
+
+
+# What ends one connection and is retried (or refused for good); anything else is a bug: FAILED.
+EXPECTED = (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError, EmolinkError)
 
 
 class ReconnectingClient:
     """Use as ``async with Client(...) as c:`` or ``c.start()`` ... ``await c.close()``."""
 
-    def __init__(self, url: str | Sequence[str], ssl: SSLContext | None = None) -> None:
+    def __init__(self, url: str | Sequence[str], ssl: SSLContext | None = None,
+                 timing: Timing | None = None) -> None:
         # Several URLs (hubs behind no balancer): the next one after a failure or a 1012.
         self.urls = [url] if isinstance(url, str) else list(url)
         if not self.urls:
             raise ValueError("no hub URL")
         self.url = self.urls[0]
         self.ssl = ssl                      # None: the default context for wss://
-        self.connected = asyncio.Event()    # set while joined
-        self.state = ClientState.CONNECTING
-        self.reason: str | None = None      # why the last attempt failed, in words
-        self.reconnects = 0
-        self.restarts = 0                   # 1012 closes: the hub asked us to reconnect now
-        self._ended = asyncio.Event()       # refused or closed
+        self.core = ClientCore(timing)
+        self.connected = asyncio.Event()    # set while joined (stalled included)
+        self.failure: BaseException | None = None   # what ended the client, when FAILED
+        self._ended = asyncio.Event()       # refused, failed or closed
         self._ws: ClientConnection | None = None
         self._task: asyncio.Task[None] | None = None
-        self._delays = backoff_delays()
+        self._closing: set[asyncio.Task[None]] = set()   # sockets dropped for silence
+
+    # The core's view, for status lines and tests.
+    @property
+    def state(self) -> ClientState:
+        return self.core.state
+
+    @property
+    def reason(self) -> str | None:
+        return self.core.reason
+
+    @property
+    def reconnects(self) -> int:
+        return self.core.reconnects
+
+    @property
+    def restarts(self) -> int:
+        return self.core.restarts
 
     @property
     def refused(self) -> bool:
-        return self.state is ClientState.REFUSED
+        return self.core.state is ClientState.REFUSED
+
+    @property
+    def stalled(self) -> bool:
+        """Joined, but nothing heard for ``stall_after`` seconds (a grid dims and says so)."""
+        return self.core.state is ClientState.STALLED
 
     async def __aenter__(self) -> ReconnectingClient:
         self.start()
@@ -134,8 +185,8 @@ class ReconnectingClient:
             self._task = asyncio.create_task(self._run())
 
     async def wait_connected(self, timeout: float = CONNECT_TIMEOUT_S) -> None:
-        """Return once joined; RefusedError on a permanent refusal, TimeoutError after
-        ``timeout`` seconds (``reason`` then says what went wrong)."""
+        """Return once joined; RefusedError on a permanent refusal, ClientFailedError if the
+        client failed, TimeoutError after ``timeout`` seconds (``reason`` then says why)."""
         joined = asyncio.ensure_future(self.connected.wait())
         ended = asyncio.ensure_future(self._ended.wait())
         try:
@@ -144,6 +195,7 @@ class ReconnectingClient:
         finally:
             joined.cancel()
             ended.cancel()
+        self._raise_failure()
         if self.connected.is_set():
             return
         if self.refused:
@@ -151,55 +203,125 @@ class ReconnectingClient:
         raise TimeoutError(self.reason or "not joined yet")
 
     async def close(self) -> None:
-        self.state = ClientState.CLOSED
+        """Stop; raise ClientFailedError if an unexpected exception had ended the client."""
+        self.core.close()
         self._ended.set()
         if self._task is not None:
             self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
+            with contextlib.suppress(asyncio.CancelledError):
                 await self._task
+        for task in list(self._closing):
+            with contextlib.suppress(Exception):
+                await task
+        self._raise_failure()
+
+    def _raise_failure(self) -> None:
+        if self.failure is not None:
+            raise ClientFailedError(f"{type(self).__name__} failed: {self.reason}") \
+                from self.failure
+
+    def _fail(self, exc: BaseException) -> None:
+        """An unexpected exception: log it with its traceback, surface it, end the client."""
+        if self.failure is not None or self.core.state is ClientState.CLOSED:
+            return
+        log.error("%s failed", type(self).__name__, exc_info=exc)
+        self.failure = exc
+        self.core.failed(f"{type(exc).__name__}: {exc}")
+        self.connected.clear()
+        self._ended.set()
+        if self._task is not None and self._task is not asyncio.current_task():
+            self._task.cancel()            # a helper task failed: the connection ends too
 
     async def _session(self, ws: ClientConnection) -> None:
         raise NotImplementedError
 
+    async def _messages(self, ws: ClientConnection) -> AsyncIterator[bytes]:
+        """The hub's messages, each counted as a sign of life first."""
+        async for data in ws:
+            self.core.heard(time.monotonic())
+            if not isinstance(data, bytes):
+                raise EmolinkError("the hub sent a text frame")
+            yield data
+
     def _joined(self) -> None:
         """The hub welcomed us: the backoff starts over after the next failure."""
-        self.state = ClientState.JOINED
-        self.reason = None
-        self._delays = backoff_delays()
+        self.core.joined(time.monotonic())
         self.connected.set()
 
     async def _run(self) -> None:
-        while self.state is not ClientState.CLOSED:
-            self.state = ClientState.CONNECTING
-            restart = False
-            try:
-                async with connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
-                                   open_timeout=CONNECT_TIMEOUT_S, ssl=self.ssl) as ws:
-                    self._ws = ws
-                    await self._session(ws)
-                    self.reason = "the hub closed the connection"
-            except (OSError, ConnectionClosed, InvalidHandshake, InvalidURI, TimeoutError,
-                    EmolinkError) as exc:
-                restart = closed_for_restart(exc)
-                self.reason = describe(exc)
-                log.debug("%s: %s", type(self).__name__, self.reason)
-                if is_permanent(exc):
-                    log.warning("%s refused: %s", type(self).__name__, self.reason)
-                    self.state = ClientState.REFUSED
-                    self._ended.set()
-            finally:
-                ws_closed = self._ws
-                restart = restart or (ws_closed is not None
-                                      and ws_closed.close_code == CloseCode.SERVICE_RESTART)
-                self._ws = None
-                self.connected.clear()
-            if self.state in (ClientState.CLOSED, ClientState.REFUSED):
-                break
-            self.state = ClientState.BACKOFF
-            self.reconnects += 1
-            self.url = self.urls[(self.urls.index(self.url) + 1) % len(self.urls)]
-            if restart:
-                self.restarts += 1
-                await asyncio.sleep(random.uniform(0.0, RESTART_JITTER_S))
-            else:
-                await asyncio.sleep(next(self._delays))
+        try:
+            while self.core.state not in ENDED:
+                delay = await self._attempt()
+                if delay is None:
+                    break
+                self.url = self.urls[(self.urls.index(self.url) + 1) % len(self.urls)]
+                await asyncio.sleep(delay)
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:          # a bug: never a silent end with state JOINED
+            self._fail(exc)
+
+    async def _attempt(self) -> float | None:
+        """One connection, start to end: the delay before the next one, or None to stop."""
+        self.core.connecting(time.monotonic())
+        ws: ClientConnection | None = None
+        try:
+            ws = await connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
+                               open_timeout=CONNECT_TIMEOUT_S, close_timeout=CLOSE_TIMEOUT_S,
+                               ssl=self.ssl)
+            self._ws = ws
+            self.core.connecting(time.monotonic())
+            await self._watch(ws)
+            ending = Ending("the hub closed the connection", close_code=ws.close_code)
+        except EXPECTED as exc:
+            ending = ending_of(exc, ws.close_code if ws is not None else None)
+        finally:
+            self._ws = None
+            self.connected.clear()
+            if ws is not None:
+                self._close_later(ws)
+        delay = self.core.ended(time.monotonic(), ending)
+        log.debug("%s: %s", type(self).__name__, ending.reason)
+        if self.core.state is ClientState.REFUSED:
+            log.warning("%s refused: %s", type(self).__name__, ending.reason)
+            self._ended.set()
+        return delay
+
+    async def _watch(self, ws: ClientConnection) -> None:
+        """Run the session while keeping the core's deadlines; StalledError on a silent link."""
+        session = asyncio.create_task(self._session(ws))
+        try:
+            while True:
+                timeout = max(0.0, self.core.next_poll() - time.monotonic())
+                await asyncio.wait([session], timeout=timeout)
+                if session.done():
+                    return session.result()
+                action = self.core.poll(time.monotonic())
+                if action is Action.PROBE:
+                    await self._probe(ws)
+                elif action is Action.STALL:
+                    log.info("%s: %s", type(self).__name__, self.core.reason)
+                elif action is Action.RECONNECT:
+                    silent = time.monotonic() - self.core.last_heard
+                    raise StalledError(f"link stalled: nothing heard for {silent:.1f} s; "
+                                       "reconnecting")
+        finally:
+            session.cancel()
+            with contextlib.suppress(asyncio.CancelledError, *EXPECTED):
+                await session
+
+    async def _probe(self, ws: ClientConnection) -> None:
+        """A ping; its pong counts as heard (``ping`` only queues it: it never blocks)."""
+        def on_pong(pong: asyncio.Future[float]) -> None:
+            if not pong.cancelled() and pong.exception() is None:
+                self.core.heard(time.monotonic())
+
+        with contextlib.suppress(ConnectionClosed):
+            asyncio.ensure_future(await ws.ping()).add_done_callback(on_pong)
+
+    def _close_later(self, ws: ClientConnection) -> None:
+        """Close the socket without waiting: a stalled hub never answers the close frame, and
+        the next attempt should not wait ``CLOSE_TIMEOUT_S`` for it."""
+        task = asyncio.create_task(ws.close())
+        self._closing.add(task)
+        task.add_done_callback(self._closing.discard)

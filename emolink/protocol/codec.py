@@ -31,12 +31,14 @@ from .messages import (
     ErrorMsg,
     Frame,
     Hello,
+    HelloOptions,
     HubMessage,
     Kick,
     ModelMsg,
     Point,
     Status,
     Welcome,
+    WelcomeOptions,
 )
 
 
@@ -55,6 +57,25 @@ def _array(v: Any, length: int, what: str) -> list[Any]:
     if not isinstance(v, list) or len(v) != length:
         raise ProtocolError(f"{what} must be an array of {length} elements", ErrorCode.MALFORMED)
     return v
+
+
+def _array_of(v: Any, lengths: tuple[int, int], what: str) -> list[Any]:
+    """An array of either length: a message whose newer form has an optional last element."""
+    if not isinstance(v, list) or len(v) not in lengths:
+        raise ProtocolError(f"{what} must be an array of {lengths[0]} or {lengths[1]} elements",
+                            ErrorCode.MALFORMED)
+    return v
+
+
+def _options(v: list[Any], length: int, what: str) -> dict[str, Any] | None:
+    """The optional options map after the first ``length`` elements: string keys only."""
+    if len(v) == length:
+        return None
+    m = v[length]
+    if not isinstance(m, dict) or not all(isinstance(k, str) for k in m):
+        raise ProtocolError(f"{what} options must be a map with string keys",
+                            ErrorCode.BAD_FIELD)
+    return m
 
 
 def _type_of(v: Any) -> int:
@@ -81,9 +102,11 @@ def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
         return Kick(pid)
     if kind != MsgType.HELLO:
         raise ProtocolError("clients send only HELLO, POINT and KICK", ErrorCode.UNKNOWN_TYPE)
-    _, version, room, name, roles, model_id, token = _array(v, 7, "HELLO")
+    _, version, room, name, roles, model_id, token = _array_of(v, (7, 8), "HELLO")[:7]
+    options = _options(v, 7, "HELLO")
     return Hello(room=room, name=name, roles=roles, model_id=model_id, token=token,
-                 version=version)
+                 version=version,
+                 options=None if options is None else HelloOptions.from_map(options))
 
 
 def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
@@ -91,9 +114,12 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     v = _unpack(data, MAX_HUB_MESSAGE_BYTES)
     kind = _type_of(v)
     if kind == MsgType.WELCOME:
-        _, version, epoch, pid, model_id, d, tick_hz, stale_after = _array(v, 8, "WELCOME")
+        _, version, epoch, pid, model_id, d, tick_hz, stale_after = \
+            _array_of(v, (8, 9), "WELCOME")[:8]
+        options = _options(v, 8, "WELCOME")
         return Welcome(epoch=epoch, participant_id=pid, model_id=model_id, dims=d,
-                       tick_hz=tick_hz, stale_after=stale_after, version=version)
+                       tick_hz=tick_hz, stale_after=stale_after, version=version,
+                       options=None if options is None else WelcomeOptions.from_map(options))
     if kind == MsgType.FRAME:
         _, tick, flags, points, joins, leaves, stale, watchers = _array(v, 8, "FRAME")
         check_bin(points, "FRAME points")

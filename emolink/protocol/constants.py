@@ -17,6 +17,7 @@ MAX_NAME_BYTES = 64                 # participant name, UTF-8 bytes
 MAX_ROOM_BYTES = 64                 # room name, UTF-8 bytes
 MAX_MODEL_ID_BYTES = 64
 MAX_TOKEN_BYTES = 1024
+RESUME_SECRET_BYTES = 16            # a resume secret (HELLO and WELCOME options)
 MAX_TEXT_BYTES = 200                # an ERROR's text, as the hub sends it
 MAX_ID = 0xFFFF                     # participant ids are 1..65535
 Q_MAX = 254                         # quantised coordinates are 0..254; 127 is 0.0

@@ -25,6 +25,7 @@ from .constants import (
     MAX_TEXT_BYTES,
     MAX_TOKEN_BYTES,
     PROTOCOL_VERSION,
+    RESUME_SECRET_BYTES,
     ROLES_ALL,
     ErrorCode,
     MsgType,
@@ -55,6 +56,76 @@ def _pack(value: Any) -> bytes:
     return msgpack.packb(value, use_bin_type=True)  # type: ignore[no-any-return]
 
 
+def check_secret(v: Any) -> bytes:
+    """A resume secret: a bin of exactly ``RESUME_SECRET_BYTES`` (never echoed in an error)."""
+    if type(v) is not bytes or len(v) != RESUME_SECRET_BYTES:
+        raise ProtocolError(f"resume must be a bin of {RESUME_SECRET_BYTES} bytes",
+                            ErrorCode.BAD_FIELD)
+    return v
+
+
+@dataclass(frozen=True)
+class HelloOptions:
+    """HELLO's optional 8th element, a map with string keys (a hub ignores keys it does not know).
+
+    ``resume_asked``: the map has a ``resume`` key, nil (``resume`` None: give me a secret) or the
+    secret of an earlier WELCOME (give me my old participant id back, and a new secret).
+    """
+
+    resume_asked: bool = True
+    resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
+
+    def __post_init__(self) -> None:
+        if self.resume is not None:
+            check_secret(self.resume)
+            if not self.resume_asked:
+                raise ProtocolError("a resume secret is sent only with resume_asked",
+                                    ErrorCode.BAD_FIELD)
+
+    def __repr__(self) -> str:
+        shown = "<secret>" if self.resume is not None else "nil" if self.resume_asked else "-"
+        return f"HelloOptions(resume={shown})"
+
+    def to_map(self) -> dict[str, Any]:
+        return {"resume": self.resume} if self.resume_asked else {}
+
+    @classmethod
+    def from_map(cls, m: dict[str, Any]) -> HelloOptions:
+        return cls(resume_asked="resume" in m, resume=m.get("resume"))
+
+
+@dataclass(frozen=True)
+class WelcomeOptions:
+    """WELCOME's optional 9th element, sent only to a HELLO that had options: a map with string
+    keys (a client ignores keys it does not know). ``resume``: a new secret that gets this
+    participant id back within ``grace`` seconds of losing the connection."""
+
+    resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
+    grace: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.resume is not None:
+            check_secret(self.resume)
+        if self.grace is not None:
+            check_num(self.grace, "grace", 0.0, 86400.0)
+
+    def __repr__(self) -> str:
+        shown = "<secret>" if self.resume is not None else "nil"
+        return f"WelcomeOptions(resume={shown}, grace={self.grace})"
+
+    def to_map(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.resume is not None:
+            out["resume"] = self.resume
+        if self.grace is not None:
+            out["grace"] = float(self.grace)
+        return out
+
+    @classmethod
+    def from_map(cls, m: dict[str, Any]) -> WelcomeOptions:
+        return cls(resume=m.get("resume"), grace=m.get("grace"))
+
+
 @dataclass(frozen=True)
 class Hello:
     """Client -> hub, first message: join ``room`` as ``name`` with ``roles``."""
@@ -63,8 +134,9 @@ class Hello:
     name: str
     roles: int
     model_id: str | None = None      # the model the client already runs
-    token: str | None = None
+    token: str | None = field(default=None, repr=False)     # a token is never logged
     version: int = PROTOCOL_VERSION
+    options: HelloOptions | None = None     # None: the 7-element HELLO
 
     def __post_init__(self) -> None:
         check_version(self.version)
@@ -73,10 +145,15 @@ class Hello:
         check_int(self.roles, "roles", 1, ROLES_ALL)
         check_opt_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
         check_opt_text(self.token, "token", MAX_TOKEN_BYTES)
+        if self.options is not None and not isinstance(self.options, HelloOptions):
+            raise ProtocolError("HELLO options must be HelloOptions", ErrorCode.BAD_FIELD)
 
     def serialize(self) -> bytes:
-        return _pack([MsgType.HELLO, self.version, self.room, self.name, self.roles,
-                      self.model_id, self.token])
+        fields = [MsgType.HELLO, self.version, self.room, self.name, self.roles,
+                  self.model_id, self.token]
+        if self.options is not None:
+            fields.append(self.options.to_map())
+        return _pack(fields)
 
 
 @dataclass(frozen=True)
@@ -120,6 +197,7 @@ class Welcome:
     tick_hz: float
     stale_after: float       # seconds of silence before a participant is marked stale
     version: int = PROTOCOL_VERSION
+    options: WelcomeOptions | None = None   # None: the 8-element WELCOME
 
     def __post_init__(self) -> None:
         check_version(self.version)
@@ -129,10 +207,15 @@ class Welcome:
         check_int(self.dims, "dims", 2, 3)
         check_num(self.tick_hz, "tick_hz", 0.1, 1000.0)
         check_num(self.stale_after, "stale_after", 0.0, 86400.0)
+        if self.options is not None and not isinstance(self.options, WelcomeOptions):
+            raise ProtocolError("WELCOME options must be WelcomeOptions", ErrorCode.BAD_FIELD)
 
     def serialize(self) -> bytes:
-        return _pack([MsgType.WELCOME, self.version, self.epoch, self.participant_id,
-                      self.model_id, self.dims, self.tick_hz, self.stale_after])
+        fields = [MsgType.WELCOME, self.version, self.epoch, self.participant_id,
+                  self.model_id, self.dims, self.tick_hz, self.stale_after]
+        if self.options is not None:
+            fields.append(self.options.to_map())
+        return _pack(fields)
 
 
 @dataclass(frozen=True, eq=False)

@@ -29,7 +29,7 @@ from ..protocol import (
     parse_hub,
     ws_frame_overhead,
 )
-from ..reconnect import ReconnectingClient
+from ..reconnect import ReconnectingClient, Timing
 from .table import ParticipantTable
 
 log = logging.getLogger("emolink.receiver")
@@ -42,8 +42,8 @@ class Receiver(ReconnectingClient):
                  token: str | None = None,
                  model: EmotionModel | None = None,
                  on_frame: Callable[[Frame, float], None] | None = None,
-                 ssl: SSLContext | None = None) -> None:
-        super().__init__(url, ssl)
+                 ssl: SSLContext | None = None, timing: Timing | None = None) -> None:
+        super().__init__(url, ssl, timing)
         self.room, self.name, self.token = room, name, token
         self.model = model or EmotionModel.builtin()
         self.on_frame = on_frame
@@ -83,8 +83,7 @@ class Receiver(ReconnectingClient):
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,
                             token=self.token).serialize())
-        async for data in ws:
-            assert isinstance(data, bytes)
+        async for data in self._messages(ws):
             now = time.monotonic()
             self.bytes_received += len(data)
             self.wire_bytes_received += len(data) + ws_frame_overhead(len(data), masked=False)

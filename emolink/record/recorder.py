@@ -55,9 +55,12 @@ class Recorder(ReconnectingClient):
             self._flusher = asyncio.create_task(self._flush_loop())
 
     async def _flush_loop(self) -> None:
-        while True:                        # a quiet room still gets its last chunk closed
-            await asyncio.sleep(self.writer.flush_s / 2)
-            self.writer.maybe_flush()
+        try:
+            while True:                    # a quiet room still gets its last chunk closed
+                await asyncio.sleep(self.writer.flush_s / 2)
+                self.writer.maybe_flush()
+        except Exception as exc:           # a full disk, say: surfaced, never silent
+            self._fail(exc)
 
     async def close(self) -> None:
         await super().close()
@@ -70,8 +73,7 @@ class Recorder(ReconnectingClient):
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=None,
                             token=self.token).serialize())
-        async for data in ws:
-            assert isinstance(data, bytes)
+        async for data in self._messages(ws):
             t_ns = time.time_ns()
             msg = parse_hub(data, self.dims)
             if isinstance(msg, ErrorMsg):
@@ -86,4 +88,5 @@ class Recorder(ReconnectingClient):
                 self.table.clear(msg.dims)
             elif isinstance(msg, Frame):
                 self.table.apply(msg, time.monotonic())
-                self.connected.set()
+                if not self.connected.is_set():
+                    self._joined()         # the backoff starts over, as for every client

@@ -22,6 +22,7 @@ from ..protocol import (
     ErrorCode,
     ErrorMsg,
     Hello,
+    HelloOptions,
     Point,
     Status,
     Welcome,
@@ -29,7 +30,7 @@ from ..protocol import (
     quantise,
     ws_frame_overhead,
 )
-from ..reconnect import CONNECT_TIMEOUT_S, ReconnectingClient
+from ..reconnect import ReconnectingClient, Timing
 
 log = logging.getLogger("emolink.sender")
 
@@ -44,8 +45,8 @@ class Sender(ReconnectingClient):
                  rate: float = DEFAULT_RATE_HZ,
                  token: str | None = None, roles: int = ROLE_SEND,
                  on_sent: Callable[[bytes, float], None] | None = None,
-                 ssl: SSLContext | None = None) -> None:
-        super().__init__(url, ssl)
+                 ssl: SSLContext | None = None, timing: Timing | None = None) -> None:
+        super().__init__(url, ssl, timing)
         self.room, self.name = room, name
         self.rate = rate
         self.token = token
@@ -58,6 +59,9 @@ class Sender(ReconnectingClient):
         self.bytes_sent = 0           # msgpack payload bytes of points
         self.wire_bytes_sent = 0      # the same as websocket frames (client frames are masked)
         self.last_error: ErrorMsg | None = None
+        self.resumes = 0              # reconnections that kept our participant id
+        self.resume_grace: float | None = None      # seconds the hub keeps our seat
+        self._resume: bytes | None = None           # the latest secret (never logged)
         self._latest: tuple[float, ...] | None = None
         self._sent_q: bytes | None = None
 
@@ -102,28 +106,35 @@ class Sender(ReconnectingClient):
         if self.on_sent is not None:
             self.on_sent(q, now)
 
-    async def _session(self, ws: ClientConnection) -> None:
-        await ws.send(Hello(self.room, self.name, self.roles, token=self.token).serialize())
-        msg = parse_hub(await asyncio.wait_for(ws.recv(), CONNECT_TIMEOUT_S))  # type: ignore
-        if isinstance(msg, ErrorMsg):
-            self.last_error = msg
-            raise ProtocolError(f"hub refused: {msg.text}", msg.code)
-        if not isinstance(msg, Welcome):
-            raise ProtocolError("expected WELCOME")
+    def _hello(self) -> Hello:
+        """Our HELLO: it asks for a resume secret, or presents the latest one we were given."""
+        return Hello(self.room, self.name, self.roles, token=self.token,
+                     options=HelloOptions(resume=self._resume))
+
+    def _welcomed(self, msg: Welcome) -> None:
+        old = self.welcome
+        if (old is not None and self._resume is not None and msg.epoch == old.epoch
+                and msg.participant_id == old.participant_id):
+            self.resumes += 1          # the hub gave our id back: viewers saw no leave
         self.welcome = msg
-        self._sent_q = None           # a new connection: re-send the latest point
+        self._resume = msg.options.resume if msg.options is not None else None
+        self.resume_grace = msg.options.grace if msg.options is not None else None
+        self._sent_q = None            # a new connection: re-send the latest point
         self._joined()
+
+    async def _session(self, ws: ClientConnection) -> None:
+        await ws.send(self._hello().serialize())
         reader = asyncio.create_task(self._read(ws))
         period = 1.0 / self.rate
         last_send = float("-inf")
         try:
             while not reader.done():
-                now = time.monotonic()
-                force = now - last_send >= REFRESH_S
-                before = self.points_sent
-                await self._send_latest(ws, force=force)
-                if self.points_sent != before:
-                    last_send = now
+                if self.connected.is_set():
+                    now = time.monotonic()
+                    before = self.points_sent
+                    await self._send_latest(ws, force=now - last_send >= REFRESH_S)
+                    if self.points_sent != before:
+                        last_send = now
                 await asyncio.sleep(period)
         finally:
             reader.cancel()
@@ -132,12 +143,20 @@ class Sender(ReconnectingClient):
         reader.result()
 
     async def _read(self, ws: ClientConnection) -> None:
-        async for data in ws:
-            msg = parse_hub(data)  # type: ignore[arg-type]
-            if isinstance(msg, Status):
-                self.watchers, self.participants = msg.watchers, msg.participants
-            elif isinstance(msg, ErrorMsg):
+        welcomed = False
+        async for data in self._messages(ws):
+            msg = parse_hub(data)
+            if isinstance(msg, ErrorMsg):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)
+                if not welcomed:
+                    raise ProtocolError(f"hub refused: {msg.text}", msg.code)
                 if msg.code == ErrorCode.AUTH:     # token expired or replaced: for good
                     raise AuthError(f"hub refused: {msg.text}", msg.code)
+            elif not welcomed:
+                if not isinstance(msg, Welcome):
+                    raise ProtocolError("expected WELCOME")
+                welcomed = True
+                self._welcomed(msg)
+            elif isinstance(msg, Status):
+                self.watchers, self.participants = msg.watchers, msg.participants

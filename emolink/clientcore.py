@@ -1,0 +1,210 @@
+"""The life of a Python client, without I/O: one core that Sender, Receiver and the recorder share.
+
+``ClientCore`` owns no socket, no task and no clock. The shell (``reconnect.ReconnectingClient``)
+feeds it what happened, each with the time it happened (``now``, monotonic seconds), and does
+what it answers:
+
+    connecting(now)          an attempt starts (or the socket just opened)
+    heard(now)               any message from the hub: the link lives
+    joined(now)              WELCOME (a viewer: its first frame): the backoff starts over
+    poll(now) -> Action      NONE, PROBE (send a ping), STALL (surfaced), RECONNECT (drop it)
+    next_poll() -> float     the time at which ``poll`` may answer something new
+    ended(now, ending)       the connection is over: the delay before the next attempt, or
+                             None when the refusal is permanent (state REFUSED)
+    failed(reason)           an unexpected exception ended the client (state FAILED)
+    close()                  the owner closed it (state CLOSED)
+
+The rules, in one place (protocol.md, *Clients*): a jittered exponential backoff (0.25 s
+doubling to 10 s, each delay uniform in [d/2, d]) that starts over after each WELCOME; a 1012
+close, or a joined link dropped for silence, is followed by a delay uniform in [0, 1 s] instead;
+ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404 and a bad URL are final. The hub sends
+every joined connection something at least once a second, so silence is a symptom: past
+``probe_after`` the client pings (a hub without that heartbeat still answers pings), past
+``stall_after`` the link is STALLED, past ``reconnect_after`` the socket is dropped and a new one
+opened, instead of waiting on TCP's back-off and a keepalive of tens of seconds.
+"""
+
+from __future__ import annotations
+
+import enum
+import random
+from dataclasses import dataclass
+
+from .protocol import CloseCode, ErrorCode
+
+BACKOFF_FIRST_S = 0.25
+BACKOFF_MAX_S = 10.0
+RESTART_JITTER_S = 1.0      # after a 1012 close or a stall cut: a delay uniform in [0, this]
+PROBE_AFTER_S = 1.5         # silence before a ping (the hub's heartbeat is once a second)
+STALL_AFTER_S = 3.0         # silence before the link counts as stalled
+RECONNECT_AFTER_S = 5.0     # silence before the socket is dropped and a new one opened
+
+# Refusals that the same HELLO would get again: the client stops and says why.
+PERMANENT_CODES = frozenset({ErrorCode.AUTH, ErrorCode.VERSION, ErrorCode.BAD_FIELD})
+PERMANENT_HTTP = frozenset({400, 401, 403, 404})
+
+
+class ClientState(enum.Enum):
+    CONNECTING = "connecting"       # an attempt is under way, not joined yet
+    JOINED = "joined"
+    STALLED = "stalled"             # joined, but nothing heard for ``stall_after`` seconds
+    BACKOFF = "reconnecting"        # waiting before the next attempt
+    REFUSED = "refused"             # a permanent refusal: no more attempts
+    FAILED = "failed"               # an unexpected exception ended the client (a bug)
+    CLOSED = "closed"               # close() was called
+
+
+ENDED = frozenset({ClientState.REFUSED, ClientState.FAILED, ClientState.CLOSED})
+LIVE = frozenset({ClientState.CONNECTING, ClientState.JOINED, ClientState.STALLED})
+
+
+class Action(enum.Enum):
+    NONE = "none"
+    PROBE = "probe"                 # send a ping: its pong counts as heard
+    STALL = "stall"                 # the state just became STALLED
+    RECONNECT = "reconnect"         # drop the socket now; then ``ended(now, Ending(stalled))``
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The client's clocks, in seconds; each threshold is larger than the one before."""
+
+    probe_after: float = PROBE_AFTER_S
+    stall_after: float = STALL_AFTER_S
+    reconnect_after: float = RECONNECT_AFTER_S
+    backoff_first: float = BACKOFF_FIRST_S
+    backoff_max: float = BACKOFF_MAX_S
+    restart_jitter: float = RESTART_JITTER_S
+
+    def __post_init__(self) -> None:
+        if not 0 < self.probe_after < self.stall_after < self.reconnect_after:
+            raise ValueError("need 0 < probe_after < stall_after < reconnect_after")
+        if not 0 < self.backoff_first <= self.backoff_max or self.restart_jitter < 0:
+            raise ValueError("need 0 < backoff_first <= backoff_max and restart_jitter >= 0")
+
+
+@dataclass(frozen=True)
+class Ending:
+    """How a connection (or an attempt) ended, as data: the shell reads it off the exception."""
+
+    reason: str                         # in words, for a status line
+    error_code: int | None = None       # the hub's ERROR that ended it
+    http_status: int | None = None      # the hub refused the handshake with this status
+    close_code: int | None = None       # the close code the hub sent
+    bad_url: bool = False
+    stalled: bool = False               # we dropped it: nothing heard for reconnect_after
+
+    @property
+    def permanent(self) -> bool:
+        """Whether the same attempt would be refused again."""
+        return (self.bad_url or self.error_code in PERMANENT_CODES
+                or self.http_status in PERMANENT_HTTP)
+
+
+class ClientCore:
+    """State, delays and deadlines of one client; ``rng`` makes the jitter reproducible."""
+
+    def __init__(self, timing: Timing | None = None, rng: random.Random | None = None) -> None:
+        self.timing = timing or Timing()
+        self.rng = rng or random.Random()
+        self.state = ClientState.CONNECTING
+        self.reason: str | None = None      # why the client is not (or not well) joined
+        self.reconnects = 0                 # attempts after the first
+        self.restarts = 0                   # 1012 closes: the hub asked us to reconnect now
+        self.stalls = 0                     # times the link went STALLED
+        self.stall_cuts = 0                 # sockets dropped for silence
+        self.probes = 0                     # pings sent for silence
+        self.last_heard = 0.0
+        self._probing = False               # a ping is out since the last message
+        self._backoff = self.timing.backoff_first
+
+    # -- events ----------------------------------------------------------------------------------
+
+    def connecting(self, now: float) -> None:
+        """An attempt starts; silence is counted from here (a hung handshake is cut too)."""
+        if self.state in ENDED:
+            return
+        self.state = ClientState.CONNECTING
+        self.last_heard = now
+        self._probing = False
+
+    def heard(self, now: float) -> None:
+        """Any message from the hub (a pong included)."""
+        self.last_heard = now
+        self._probing = False
+        if self.state is ClientState.STALLED:
+            self.state = ClientState.JOINED
+            self.reason = None
+
+    def joined(self, now: float) -> None:
+        if self.state in ENDED:
+            return
+        self.state = ClientState.JOINED
+        self.reason = None
+        self._backoff = self.timing.backoff_first
+        self.heard(now)
+
+    def poll(self, now: float) -> Action:
+        """What the silence since the last message calls for now."""
+        if self.state not in LIVE:
+            return Action.NONE
+        silent = now - self.last_heard
+        t = self.timing
+        if silent >= t.reconnect_after:
+            return Action.RECONNECT
+        if self.state is ClientState.CONNECTING:
+            return Action.NONE
+        if silent >= t.stall_after and self.state is ClientState.JOINED:
+            self.state = ClientState.STALLED
+            self.reason = f"link stalled: nothing heard for {silent:.1f} s"
+            self.stalls += 1
+            return Action.STALL
+        if silent >= t.probe_after and not self._probing:
+            self._probing = True
+            self.probes += 1
+            return Action.PROBE
+        return Action.NONE
+
+    def next_poll(self) -> float:
+        """The earliest time at which ``poll`` could answer something other than NONE."""
+        t = self.timing
+        if self.state is ClientState.JOINED:
+            after = t.stall_after if self._probing else t.probe_after
+        elif self.state is ClientState.STALLED and not self._probing:
+            after = t.probe_after
+        else:
+            after = t.reconnect_after
+        return self.last_heard + after
+
+    def ended(self, now: float, ending: Ending) -> float | None:
+        """The connection is over: seconds to wait before the next attempt, or None to stop."""
+        if self.state in ENDED:
+            return None
+        self.reason = ending.reason
+        if ending.permanent:
+            self.state = ClientState.REFUSED
+            return None
+        # A joined link that went silent comes back at once, like a 1012; a join that hung
+        # (no WELCOME in reconnect_after) is a failure like any other: the backoff grows.
+        was_joined = self.state in (ClientState.JOINED, ClientState.STALLED)
+        self.state = ClientState.BACKOFF
+        self.reconnects += 1
+        if ending.stalled:
+            self.stall_cuts += 1
+        if ending.close_code == CloseCode.SERVICE_RESTART:
+            self.restarts += 1
+            return self.rng.uniform(0.0, self.timing.restart_jitter)
+        if ending.stalled and was_joined:
+            return self.rng.uniform(0.0, self.timing.restart_jitter)
+        d = self._backoff
+        self._backoff = min(d * 2, self.timing.backoff_max)
+        return self.rng.uniform(d / 2, d)
+
+    def failed(self, reason: str) -> None:
+        if self.state is not ClientState.CLOSED:
+            self.state = ClientState.FAILED
+            self.reason = reason
+
+    def close(self) -> None:
+        if self.state is not ClientState.FAILED:
+            self.state = ClientState.CLOSED
