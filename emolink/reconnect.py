@@ -143,6 +143,7 @@ class ReconnectingClient:
         self.connected = asyncio.Event()    # set while joined (stalled included)
         self.failure: BaseException | None = None   # what ended the client, when FAILED
         self._ended = asyncio.Event()       # refused, failed or closed
+        self._rearm = asyncio.Event()       # the core's deadlines moved: recompute the sleep
         self._ws: ClientConnection | None = None
         self._task: asyncio.Task[None] | None = None
         self._closing: set[asyncio.Task[None]] = set()   # sockets dropped for silence
@@ -247,6 +248,7 @@ class ReconnectingClient:
         """The hub welcomed us: the backoff starts over after the next failure."""
         self.core.joined(time.monotonic())
         self.connected.set()
+        self._rearm.set()
 
     async def _run(self) -> None:
         try:
@@ -292,8 +294,15 @@ class ReconnectingClient:
         session = asyncio.create_task(self._session(ws))
         try:
             while True:
+                # Sleep until the core's next deadline, or until joining moves it earlier.
+                self._rearm.clear()
+                rearm = asyncio.ensure_future(self._rearm.wait())
                 timeout = max(0.0, self.core.next_poll() - time.monotonic())
-                await asyncio.wait([session], timeout=timeout)
+                try:
+                    await asyncio.wait([session, rearm], timeout=timeout,
+                                       return_when=asyncio.FIRST_COMPLETED)
+                finally:
+                    rearm.cancel()
                 if session.done():
                     return session.result()
                 action = self.core.poll(time.monotonic())
