@@ -8,11 +8,14 @@ import logging
 import math
 import time
 
+import msgpack
 import pytest
 from websockets.asyncio.server import ServerConnection, serve
 
 from emolink.hub import Hub, HubConfig
 from emolink.protocol import (
+    ErrorCode,
+    ErrorMsg,
     Frame,
     Hello,
     HelloOptions,
@@ -294,6 +297,31 @@ def test_the_sender_presents_its_latest_resume_secret_and_never_logs_it(
 
     with caplog.at_level(logging.DEBUG):
         run(main())
+
+
+def test_a_hub_that_refuses_hello_options_gets_the_short_hello() -> None:
+    hellos: list[bytes] = []
+
+    async def old_hub(ws: ServerConnection) -> None:
+        data = await ws.recv()
+        assert isinstance(data, bytes)
+        hellos.append(data)
+        if msgpack.unpackb(data)[7:]:          # what a hub before options answered
+            await ws.send(ErrorMsg(ErrorCode.MALFORMED, "HELLO must be an array of 7 "
+                                   "elements").serialize())
+            await ws.close(1002)
+            return
+        await ws.send(Welcome(7, 5, MODEL.id, 2, 20.0, 12.0).serialize())
+        await ws.wait_closed()
+
+    async def main() -> None:
+        async with serve(old_hub, "127.0.0.1", 0) as server:
+            port = server.sockets[0].getsockname()[1]
+            async with Sender(f"ws://127.0.0.1:{port}", "r", "Aiko") as s:
+                await s.wait_connected(5.0)
+                assert s.participant_id == 5 and s.reconnects == 1
+        assert [len(msgpack.unpackb(h)) for h in hellos] == [8, 7]
+    run(main())
 
 
 def test_a_sender_keeps_its_id_across_a_stall() -> None:

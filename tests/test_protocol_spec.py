@@ -9,22 +9,31 @@ from emolink.protocol import (
     ErrorMsg,
     Frame,
     Hello,
+    HelloOptions,
     Kick,
     ModelMsg,
     Point,
     Status,
     Welcome,
+    WelcomeOptions,
     parse_client,
     parse_hub,
 )
 
+SECRET = bytes.fromhex("00112233445566778899aabbccddeeff")
 SPEC = Path(__file__).resolve().parent.parent / "protocol.md"
 
 EXAMPLES = {
     "point_2d": Point.of(1.0, 0.0),
     "point_3d": Point.of(-1.0, 0.5, 0.0),
     "hello": Hello("class-7b", "Aiko", 3, "eacbe0519070", None),
+    "hello_resume": Hello("class-7b", "Aiko", 3, "eacbe0519070", None,
+                          options=HelloOptions(resume=None)),
+    "hello_presenting": Hello("class-7b", "Aiko", 1, None, None,
+                              options=HelloOptions(resume=SECRET)),
     "welcome": Welcome(0x1234ABCD, 5, "eacbe0519070", 2, 20.0, 12.0),
+    "welcome_resume": Welcome(0x1234ABCD, 5, "eacbe0519070", 2, 20.0, 12.0,
+                              options=WelcomeOptions(SECRET, 30.0)),
     "frame": Frame(42, 0, bytes.fromhex("0005fe7f0009007f"), ((9, "Ben"),), (3,), (), 2),
     "snapshot": Frame(1, 1, bytes.fromhex("0005fe7f"), ((5, "Aiko"),), (), (5,), 1),
     "model": ModelMsg("eacbe0519070", b"EMOW..."),
@@ -51,9 +60,9 @@ def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
 
 def test_spec_examples_parse_back() -> None:
     found = spec_examples()
-    for name in ("point_2d", "point_3d", "hello", "kick"):
+    for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick"):
         assert parse_client(found[name]) == EXAMPLES[name]
-    for name in ("welcome", "model", "status", "error"):
+    for name in ("welcome", "welcome_resume", "model", "status", "error"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

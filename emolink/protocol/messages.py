@@ -72,10 +72,12 @@ class HelloOptions:
     secret of an earlier WELCOME (give me my old participant id back, and a new secret).
     """
 
-    resume_asked: bool = True
     resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
+    resume_asked: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.resume_asked, bool):
+            raise ProtocolError("resume_asked must be a bool", ErrorCode.BAD_FIELD)
         if self.resume is not None:
             check_secret(self.resume)
             if not self.resume_asked:
@@ -91,7 +93,7 @@ class HelloOptions:
 
     @classmethod
     def from_map(cls, m: dict[str, Any]) -> HelloOptions:
-        return cls(resume_asked="resume" in m, resume=m.get("resume"))
+        return cls(resume=m.get("resume"), resume_asked="resume" in m)
 
 
 @dataclass(frozen=True)

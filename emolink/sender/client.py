@@ -62,6 +62,7 @@ class Sender(ReconnectingClient):
         self.resumes = 0              # reconnections that kept our participant id
         self.resume_grace: float | None = None      # seconds the hub keeps our seat
         self._resume: bytes | None = None           # the latest secret (never logged)
+        self._plain_hello = False     # the hub refused HELLO's options: send the 7 elements
         self._latest: tuple[float, ...] | None = None
         self._sent_q: bytes | None = None
 
@@ -108,8 +109,8 @@ class Sender(ReconnectingClient):
 
     def _hello(self) -> Hello:
         """Our HELLO: it asks for a resume secret, or presents the latest one we were given."""
-        return Hello(self.room, self.name, self.roles, token=self.token,
-                     options=HelloOptions(resume=self._resume))
+        options = None if self._plain_hello else HelloOptions(resume=self._resume)
+        return Hello(self.room, self.name, self.roles, token=self.token, options=options)
 
     def _welcomed(self, msg: Welcome) -> None:
         old = self.welcome
@@ -150,6 +151,8 @@ class Sender(ReconnectingClient):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)
                 if not welcomed:
+                    if msg.code == ErrorCode.MALFORMED and not self._plain_hello:
+                        self._plain_hello = True    # a hub older than HELLO's options
                     raise ProtocolError(f"hub refused: {msg.text}", msg.code)
                 if msg.code == ErrorCode.AUTH:     # token expired or replaced: for good
                     raise AuthError(f"hub refused: {msg.text}", msg.code)
