@@ -103,13 +103,13 @@ class HubConfig:
     health: bool = option(True, "answer GET /healthz (200 serving, 503 draining or unhealthy)")
     metrics: bool = option(True, "answer GET /metrics (Prometheus text format)")
     metrics_listen: str | None = option(None, "serve /metrics on this HOST:PORT only, not on "
-                                        "the hub's port", metavar="HOST:PORT")
+                                        "the hub's port", check="host:port", metavar="HOST:PORT")
     metrics_token: str | None = option(None, "require 'Authorization: Bearer TOKEN' for "
                                        "/metrics", secret=True)
     drain_seconds: float = option(DRAIN_SECONDS, "on SIGTERM, close every client with 1012 "
                                   "spread over this many seconds (0: at once)", check="nonneg")
     redis: str | None = option(None, "join a cluster: rooms are shared with every hub on this "
-                               "Redis (redis://HOST:PORT/DB)", metavar="URL")
+                               "Redis (redis://HOST:PORT/DB)", check="redis-url", metavar="URL")
     workers: int = option(1, "hub processes on this port, one per core (needs --redis)",
                           check="positive")
     reuse_port: bool = option(False, "share the port with other hub processes (SO_REUSEPORT; "

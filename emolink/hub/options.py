@@ -14,11 +14,13 @@ import argparse
 import dataclasses
 import math
 import os
+import re
 import tomllib
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 from ..errors import EmolinkError
 
@@ -40,8 +42,9 @@ def option(default: Any, help: str, *, check: str | tuple[str, ...] | None = Non
            secret: bool = False, metavar: str | None = None) -> Any:
     """A ``HubConfig`` field that is also a flag, a config key and an environment variable.
 
-    ``check``: "positive", "nonneg", "port" (0..65535) or a tuple of allowed words; ``secret``
-    values are masked by ``--print-config``."""
+    ``check``: "positive", "nonneg", "port" (0..65535), "host:port", "redis-url" or a tuple of
+    allowed words; ``secret`` values are masked by ``--print-config`` (and so are credentials
+    inside any URL)."""
     meta = {"help": help, "check": check, "secret": secret, "metavar": metavar}
     return dataclasses.field(default=default, metadata={"option": meta})
 
@@ -74,15 +77,19 @@ class Spec:
     def parse(self, value: Any) -> Any:
         """A value from a flag, the environment (strings) or TOML (native types), checked."""
         if isinstance(value, str) and self.optional and value.strip().lower() in ("", "none"):
-            if self.secret:
-                # An empty secret must not quietly turn a private hub open (a deploy template
-                # with an unset variable): leaving the option out is the way to say "none".
+            if self.secret or self.kind == "list":
+                # An empty secret or allowlist must not quietly turn a private hub open, or its
+                # Origin check off (a deploy template with an unset variable): leaving the
+                # option out is the way to say "none".
                 raise ConfigError(f"{self.key}: empty; leave it unset for none")
             return None
         try:
             out = _convert(self.kind, value)
         except (TypeError, ValueError):
-            raise ConfigError(f"{self.key}: expected {_describe(self)}, got {value!r}") from None
+            raise ConfigError(f"{self.key}: expected {_describe(self)}, "
+                              f"got {_shown(value)}") from None
+        if self.kind == "list" and not out:
+            raise ConfigError(f"{self.key}: empty; leave it unset for none")
         _check(self, out)
         return out
 
@@ -128,10 +135,63 @@ def _check(spec: Spec, value: Any) -> None:
         ok = math.isfinite(value) and 0 <= value <= MAX_NUMBER
     elif check == "port":
         ok = 0 <= value <= 65535
+    elif check == "host:port":
+        ok = _host_port_ok(value)
+    elif check == "redis-url":
+        ok = _redis_url_ok(value)
     else:
         raise AssertionError(f"unknown check {check!r}")
     if not ok:
-        raise ConfigError(f"{spec.key}: expected {_describe(spec)}, got {value!r}")
+        raise ConfigError(f"{spec.key}: expected {_describe(spec)}, got {_shown(value)}")
+
+
+_HOST = re.compile(r"[A-Za-z0-9.:\-]*")     # a name, IPv4, bare IPv6 (the port is after the last :)
+
+
+def _host_port_ok(value: str) -> bool:
+    host, sep, port = value.rpartition(":")
+    return (bool(sep) and port.isascii() and port.isdigit() and int(port) <= 65535
+            and _HOST.fullmatch(host) is not None)
+
+
+def _redis_url_ok(value: str) -> bool:
+    """A URL redis understands: redis:// or rediss:// with a host, a port in range and a numeric
+    database, or unix:// with a path."""
+    try:
+        url = urlsplit(value)
+        url.port                            # noqa: B018 - raises on a port out of range
+    except ValueError:
+        return False
+    if url.scheme == "unix":
+        return bool(url.path)
+    db = url.path.lstrip("/")
+    return (url.scheme in ("redis", "rediss") and bool(url.hostname)
+            and (not db or db.isascii() and db.isdigit()))
+
+
+_SECRET_QUERY = re.compile(r"(?i)((?:^|&)[^=&]*(?:pass|token|secret|key|auth)[^=&]*=)[^&]*")
+
+
+def mask_credentials(text: str) -> str:
+    """``text`` with any URL's password (or bare user info) and secret-looking query values
+    masked: ``redis://:hunter2@db/0`` -> ``redis://:********@db/0``."""
+    if "://" not in text:
+        return text
+    scheme, _, rest = text.partition("://")
+    netloc, slash, tail = rest.partition("/")
+    if "@" in netloc:
+        userinfo, _, hostport = netloc.rpartition("@")
+        user, colon, _ = userinfo.partition(":")
+        netloc = f"{user}:{MASK}@{hostport}" if colon else f"{MASK}@{hostport}"
+    path, qmark, query = tail.partition("?")
+    if qmark:
+        query = _SECRET_QUERY.sub(lambda m: m.group(1) + MASK, query)
+    return f"{scheme}://{netloc}{slash}{path}{qmark}{query}"
+
+
+def _shown(value: Any) -> str:
+    """A value for an error message, with credentials masked."""
+    return repr(mask_credentials(value)) if isinstance(value, str) else repr(value)
 
 
 def _describe(spec: Spec) -> str:
@@ -139,7 +199,9 @@ def _describe(spec: Spec) -> str:
         return "one of " + ", ".join(spec.check)
     words = {"positive": f"a positive number up to {MAX_NUMBER:g}",
              "nonneg": f"a number from 0 to {MAX_NUMBER:g}",
-             "port": "a port number 0..65535"}
+             "port": "a port number 0..65535",
+             "host:port": "HOST:PORT with a port number 0..65535",
+             "redis-url": "a redis://HOST:PORT/DB URL (or rediss://, unix://PATH)"}
     if spec.check in words:
         return words[spec.check]
     return {"bool": "on or off", "list": "a comma-separated list", "int": "an integer",
@@ -285,9 +347,9 @@ def render(cls: type[Any], resolved: Resolved) -> str:
         elif isinstance(value, bool):
             text = "true" if value else "false"
         elif isinstance(value, list):
-            text = "[" + ", ".join(_quote(v) for v in value) + "]"
+            text = "[" + ", ".join(_quote(mask_credentials(v)) for v in value) + "]"
         elif isinstance(value, str):
-            text = _quote(value)
+            text = _quote(mask_credentials(value))
         else:
             text = repr(value)
         lines.append(f"{spec.key} = {text}".ljust(40) + f"  # {source}")
