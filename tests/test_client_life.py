@@ -229,6 +229,25 @@ def test_an_unexpected_exception_is_logged_and_surfaced(caplog: pytest.LogCaptur
         run(main())
 
 
+def test_a_recorder_that_cannot_write_fails_loudly(caplog: pytest.LogCaptureFixture) -> None:
+    async def main() -> None:
+        async with running_hub() as hub:
+            rec = Recorder(hub.url, "r", "/dev/full", flush_s=0.2)   # every write: ENOSPC
+            rec.start()
+            async with Sender(hub.url, "r", "a") as s:
+                await s.wait_connected()
+                s.set_point(0.3, 0.3)
+                await until(lambda: rec.state is ClientState.FAILED, 5.0, "the recorder failed")
+            assert "No space left" in (rec.reason or "") and not rec.connected.is_set()
+            with pytest.raises(ClientFailedError) as info:
+                await rec.close()
+            assert isinstance(info.value.__cause__, OSError)
+        assert any(r.exc_info for r in caplog.records if r.levelno == logging.ERROR)
+
+    with caplog.at_level(logging.INFO, "emolink"):
+        run(main())
+
+
 def test_the_recorder_starts_its_backoff_over_after_a_welcome(tmp_path) -> None:  # type: ignore[no-untyped-def]
     port = free_port()
 

@@ -63,12 +63,18 @@ class Recorder(ReconnectingClient):
             self._fail(exc)
 
     async def close(self) -> None:
-        await super().close()
-        if self._flusher is not None:
-            self._flusher.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._flusher
-        self.writer.close()
+        try:
+            await super().close()          # raises if the client failed: finish the file first
+        finally:
+            if self._flusher is not None:
+                self._flusher.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await self._flusher
+            try:
+                self.writer.close()
+            except Exception:
+                if self.failure is None:   # else the failure being raised already says why
+                    raise
 
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=None,
