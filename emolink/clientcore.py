@@ -38,6 +38,7 @@ RESTART_JITTER_S = 1.0      # after a 1012 close or a stall cut: a delay uniform
 PROBE_AFTER_S = 1.5         # silence before a ping (the hub's heartbeat is once a second)
 STALL_AFTER_S = 3.0         # silence before the link counts as stalled
 RECONNECT_AFTER_S = 5.0     # silence before the socket is dropped and a new one opened
+OPEN_TIMEOUT_S = 5.0        # an attempt whose handshake takes longer fails
 
 # Refusals that the same HELLO would get again: the client stops and says why.
 PERMANENT_CODES = frozenset({ErrorCode.AUTH, ErrorCode.VERSION, ErrorCode.BAD_FIELD})
@@ -75,12 +76,15 @@ class Timing:
     backoff_first: float = BACKOFF_FIRST_S
     backoff_max: float = BACKOFF_MAX_S
     restart_jitter: float = RESTART_JITTER_S
+    open_timeout: float = OPEN_TIMEOUT_S      # TCP, TLS and the websocket upgrade together
 
     def __post_init__(self) -> None:
         if not 0 < self.probe_after < self.stall_after < self.reconnect_after:
             raise ValueError("need 0 < probe_after < stall_after < reconnect_after")
         if not 0 < self.backoff_first <= self.backoff_max or self.restart_jitter < 0:
             raise ValueError("need 0 < backoff_first <= backoff_max and restart_jitter >= 0")
+        if not self.open_timeout > 0:
+            raise ValueError("need open_timeout > 0")
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,7 @@ from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode
 
 log = logging.getLogger("emolink.client")
 
-CONNECT_TIMEOUT_S = 5.0
+CONNECT_TIMEOUT_S = 5.0     # how long wait_connected() waits by default
 CLOSE_TIMEOUT_S = 2.0       # a close frame the hub does not answer: the socket is cut after this
 
 __all__ = [
@@ -269,7 +269,8 @@ class ReconnectingClient:
         ws: ClientConnection | None = None
         try:
             ws = await connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
-                               open_timeout=CONNECT_TIMEOUT_S, close_timeout=CLOSE_TIMEOUT_S,
+                               open_timeout=self.core.timing.open_timeout,
+                               close_timeout=CLOSE_TIMEOUT_S,
                                ssl=self.ssl)
             self._ws = ws
             self.core.connecting(time.monotonic())

@@ -158,3 +158,18 @@ def test_timing_must_be_ordered() -> None:
     with pytest.raises(ValueError):
         Timing(backoff_first=0.0)
     Timing(probe_after=0.2, stall_after=0.5, reconnect_after=0.8)
+
+
+def test_status_words_for_every_state_that_is_not_plainly_joined() -> None:
+    from types import SimpleNamespace
+
+    from emolink.receiver.labels import connection_words
+
+    def words(state: ClientState, reason: str | None) -> str:
+        return connection_words(SimpleNamespace(state=state, reason=reason))
+
+    assert words(ClientState.REFUSED, "invalid token (AUTH)") == "refused: invalid token (AUTH)"
+    assert words(ClientState.FAILED, "KeyError: 3") == "failed: KeyError: 3"
+    assert words(ClientState.STALLED, "link stalled: nothing heard for 3.0 s") == "link stalled"
+    assert words(ClientState.BACKOFF, "connection lost") == "reconnecting (connection lost)"
+    assert words(ClientState.CONNECTING, None) == "connecting..."

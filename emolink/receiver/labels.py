@@ -61,12 +61,17 @@ def fit_status(label: Any, text: str, max_width: float) -> str:
 
 
 def connection_words(client: Any) -> str:
-    """A client that is not joined, in words: refused for good, or retrying, and why."""
+    """A client that is not (or not well) joined, in words: refused or failed for good, stalled,
+    or retrying, and why."""
     from ..reconnect import ClientState
 
     reason = client.reason
     if client.state is ClientState.REFUSED:
         return f"refused: {reason or 'by the hub'}"
+    if client.state is ClientState.FAILED:
+        return f"failed: {reason or 'unexpected error'}"
+    if client.state is ClientState.STALLED:
+        return "link stalled"
     if reason:
         return f"reconnecting ({reason})"
     return "connecting..."

@@ -339,7 +339,7 @@ class MapWindow:
 def sender_status(sender: Any) -> Any:
     """A status-line function for a Sender: connection, id and how many watch."""
     def status() -> str:
-        if not sender.connected.is_set():
+        if not sender.connected.is_set() or sender.stalled:
             return connection_words(sender)
         return f"connected as #{sender.participant_id}  |  {sender.watchers} watching"
     return status
