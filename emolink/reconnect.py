@@ -293,6 +293,7 @@ class ReconnectingClient:
     async def _watch(self, ws: ClientConnection) -> None:
         """Run the session while keeping the core's deadlines; StalledError on a silent link."""
         session = asyncio.create_task(self._session(ws))
+        probe: asyncio.Task[None] | None = None
         try:
             while True:
                 # Sleep until the core's next deadline, or until joining moves it earlier.
@@ -307,8 +308,8 @@ class ReconnectingClient:
                 if session.done():
                     return session.result()
                 action = self.core.poll(time.monotonic())
-                if action is Action.PROBE:
-                    await self._probe(ws)
+                if action is Action.PROBE and (probe is None or probe.done()):
+                    probe = asyncio.create_task(self._probe(ws))
                 elif action is Action.STALL:
                     log.info("%s: %s", type(self).__name__, self.core.reason)
                 elif action is Action.RECONNECT:
@@ -316,18 +317,19 @@ class ReconnectingClient:
                     raise StalledError(f"link stalled: nothing heard for {silent:.1f} s; "
                                        "reconnecting")
         finally:
-            session.cancel()
-            with contextlib.suppress(asyncio.CancelledError, *EXPECTED):
-                await session
+            for task in (session, probe):
+                if task is not None:
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError, *EXPECTED):
+                        await task
 
     async def _probe(self, ws: ClientConnection) -> None:
-        """A ping; its pong counts as heard (``ping`` only queues it: it never blocks)."""
-        def on_pong(pong: asyncio.Future[float]) -> None:
-            if not pong.cancelled() and pong.exception() is None:
-                self.core.heard(time.monotonic())
-
+        """A ping whose pong counts as heard. Its own task: ``ping`` waits for the socket to
+        drain, which on a stalled link is never, and the deadlines must go on."""
         with contextlib.suppress(ConnectionClosed):
-            asyncio.ensure_future(await ws.ping()).add_done_callback(on_pong)
+            pong = await ws.ping()
+            await pong
+            self.core.heard(time.monotonic())
 
     def _close_later(self, ws: ClientConnection) -> None:
         """Close the socket without waiting: a stalled hub never answers the close frame, and
