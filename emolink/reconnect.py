@@ -43,6 +43,10 @@ from .errors import EmolinkError, WireError
 from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode
 
 log = logging.getLogger("emolink.client")
+# websockets logs every frame's bytes at DEBUG: a HELLO's token and resume secret among them.
+# Our connections log through this logger, which never goes below INFO, whatever the root level.
+wire_log = logging.getLogger("emolink.client.websockets")
+wire_log.setLevel(logging.INFO)
 
 CONNECT_TIMEOUT_S = 5.0     # how long wait_connected() waits by default
 CLOSE_TIMEOUT_S = 2.0       # a close frame the hub does not answer: the socket is cut after this
@@ -270,7 +274,7 @@ class ReconnectingClient:
         try:
             ws = await connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
                                open_timeout=self.core.timing.open_timeout,
-                               close_timeout=CLOSE_TIMEOUT_S,
+                               close_timeout=CLOSE_TIMEOUT_S, logger=wire_log,
                                ssl=self.ssl)
             self._ws = ws
             self.core.connecting(time.monotonic())

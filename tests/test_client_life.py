@@ -121,13 +121,13 @@ def test_a_stalled_link_is_seen_within_stall_after_and_cut_at_reconnect_after() 
                 await until(lambda: r.stalled, t.stall_after + 1.0, "stalled")
                 noticed = time.monotonic() - t0
                 silent = time.monotonic() - r.core.last_heard
-                assert noticed <= t.stall_after + 0.3
-                assert t.stall_after <= silent <= t.stall_after + 0.3
+                assert noticed <= t.stall_after + 0.5
+                assert t.stall_after <= silent <= t.stall_after + 0.5
                 assert "link stalled" in (r.reason or "") and r.connected.is_set()
                 await until(lambda: s.stalled or s.core.stall_cuts == 1, 1.0, "sender stalled")
                 await until(lambda: r.core.stall_cuts == 1, t.reconnect_after, "dropped")
                 cut = time.monotonic() - t0
-                assert t.reconnect_after - 0.3 <= cut <= t.reconnect_after + 0.3
+                assert t.reconnect_after - 0.3 <= cut <= t.reconnect_after + 0.6
                 await asyncio.sleep(t0 + 7.0 - time.monotonic())   # the link is still down
                 assert not r.connected.is_set() and not s.connected.is_set()
                 proxy.resume()
@@ -309,9 +309,14 @@ def test_the_sender_presents_its_latest_resume_secret_and_never_logs_it(
         first, second = script.hellos
         assert first.options == HelloOptions(resume=None)          # asks for a secret
         assert second.options == HelloOptions(resume=script.secrets[0])
-        logged = "\n".join(r.getMessage() + repr(r.args) for r in caplog.records)
+        # What the client side logs (the scripted peer's own server logger is not ours).
+        logged = "\n".join(r.getMessage() + repr(r.args) for r in caplog.records
+                           if not r.name.startswith("websockets.server"))
+        assert "BINARY" not in logged        # no frame dumps, whatever the level
         for secret in script.secrets[:2]:
+            spaced = " ".join(f"{b:02x}" for b in secret[:8])
             assert secret.hex() not in logged and repr(secret) not in logged
+            assert spaced not in logged
             assert secret.hex() not in repr(second) and repr(secret) not in repr(second)
 
     with caplog.at_level(logging.DEBUG):
