@@ -50,6 +50,7 @@ wire_log.setLevel(logging.INFO)
 
 CONNECT_TIMEOUT_S = 5.0     # how long wait_connected() waits by default
 CLOSE_TIMEOUT_S = 2.0       # a close frame the hub does not answer: the socket is cut after this
+STALLED_CLOSE = CloseCode.STALLED   # the close of a silent link: the hub holds the seat
 
 __all__ = [
     "BACKOFF_FIRST_S", "BACKOFF_MAX_S", "CONNECT_TIMEOUT_S", "PERMANENT_CODES", "PERMANENT_HTTP",
@@ -271,6 +272,7 @@ class ReconnectingClient:
         """One connection, start to end: the delay before the next one, or None to stop."""
         self.core.connecting(time.monotonic())
         ws: ClientConnection | None = None
+        stalled = False
         try:
             ws = await connect(self.url, compression=None, max_size=MAX_HUB_MESSAGE_BYTES,
                                open_timeout=self.core.timing.open_timeout,
@@ -281,12 +283,13 @@ class ReconnectingClient:
             await self._watch(ws)
             ending = Ending("the hub closed the connection", close_code=ws.close_code)
         except EXPECTED as exc:
+            stalled = isinstance(exc, StalledError)
             ending = ending_of(exc, ws.close_code if ws is not None else None)
         finally:
             self._ws = None
             self.connected.clear()
             if ws is not None:
-                self._close_later(ws)
+                self._close_later(ws, stalled)
         delay = self.core.ended(time.monotonic(), ending)
         log.debug("%s: %s", type(self).__name__, ending.reason)
         if self.core.state is ClientState.REFUSED:
@@ -335,9 +338,11 @@ class ReconnectingClient:
             await pong
             self.core.heard(time.monotonic())
 
-    def _close_later(self, ws: ClientConnection) -> None:
+    def _close_later(self, ws: ClientConnection, stalled: bool) -> None:
         """Close the socket without waiting: a stalled hub never answers the close frame, and
-        the next attempt should not wait ``CLOSE_TIMEOUT_S`` for it."""
-        task = asyncio.create_task(ws.close())
+        the next attempt should not wait ``CLOSE_TIMEOUT_S`` for it. A stalled link closes
+        with 4000, which is no leave (protocol.md): the hub holds a resumable seat."""
+        task = asyncio.create_task(ws.close(STALLED_CLOSE, "link stalled") if stalled
+                                   else ws.close())
         self._closing.add(task)
         task.add_done_callback(self._closing.discard)

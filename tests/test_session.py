@@ -37,6 +37,7 @@ from emolink.hub.events import (
     Refused,
     Replaced,
     Restart,
+    Resumed,
     Send,
     StartTimer,
     Stuck,
@@ -280,3 +281,89 @@ def test_a_frame_for_the_join_counts_the_new_viewer() -> None:
     frames = [m for m in sent(b.receive(hello(name="b"), 0.0)) if isinstance(m, Frame)]
     assert frames[0].full and frames[0].watchers == 2
     assert any(isinstance(a, Abort) for a in a.receive(Stuck(), 1.0))
+
+
+def welcome_of(out: list[Action]) -> Welcome:
+    w = sent(out)[0]
+    assert isinstance(w, Welcome)
+    return w
+
+
+def resuming(secret: bytes | None, room: str = "r", name: str = "a", roles: int = 1,
+             **kw: object) -> Received:
+    from emolink.protocol import HelloOptions
+    return hello(room, name, roles, options=HelloOptions(resume=secret), **kw)
+
+
+def test_a_lost_sender_keeps_its_seat_stale_and_its_secret_works_once() -> None:
+    d = directory(resume_grace=30.0)
+    first = session(d, 1)
+    w = welcome_of(first.receive(resuming(None), 0.0))
+    assert w.options is not None and w.options.resume and w.options.grace == 30.0
+    room = d.rooms["r"]
+    first.receive(Lost(), 1.0)                     # the link went: the seat is held, stale
+    assert room.participants[w.participant_id].stale and w.participant_id not in room.delta.leaves
+    again = session(d, 2)
+    w2 = welcome_of(again.receive(resuming(w.options.resume), 5.0))
+    assert w2.participant_id == w.participant_id and w2.options is not None
+    assert w2.options.resume != w.options.resume   # a new secret for the next outage
+    replay = session(d, 3)                          # the old secret is spent
+    assert welcome_of(replay.receive(resuming(w.options.resume), 6.0)).participant_id != \
+        w.participant_id
+    for other in (resuming(w2.options.resume, room="elsewhere"),
+                  resuming(w2.options.resume, name="someone else"),
+                  resuming(w2.options.resume, roles=3)):
+        s = session(d, 9)
+        s.receive(other, 7.0)
+        assert d.rooms["r"].participants[w.participant_id].conn == 2   # not moved
+        s.receive(PeerClose(1000, ""), 7.1)
+
+
+def test_a_held_seat_leaves_after_the_grace_and_a_close_is_a_leave() -> None:
+    d = directory(resume_grace=10.0)
+    s = session(d, 1)
+    pid = welcome_of(s.receive(resuming(None), 0.0)).participant_id
+    s.receive(Lost(), 1.0)
+    d.expire(5.0)
+    assert pid in d.rooms["r"].participants
+    d.expire(11.5)
+    assert not d.rooms                              # gone, and the room with it
+    bye = session(d, 2)
+    bye.receive(resuming(None), 20.0)
+    bye.receive(PeerClose(1000, "bye"), 21.0)       # a client that means to leave
+    assert not d.rooms
+    stalled = session(d, 3)
+    stalled.receive(resuming(None), 30.0)
+    stalled.receive(PeerClose(CloseCode.STALLED, "link stalled"), 31.0)
+    assert len(d.rooms["r"].participants) == 1      # 4000: dropped a silent link, held
+
+
+def test_a_resume_while_the_old_connection_lingers_moves_the_seat() -> None:
+    d = directory()
+    old = session(d, 1)
+    w = welcome_of(old.receive(resuming(None), 0.0))
+    new = session(d, 2)
+    out = new.receive(resuming(w.options.resume if w.options else None), 3.0)
+    assert welcome_of(out).participant_id == w.participant_id and Notify(1, Resumed()) in out
+    assert closes(old.receive(Resumed(), 3.0)) == [CloseCode.NORMAL]
+    room = d.rooms["r"]
+    assert room.participants[w.participant_id].conn == 2 and not room.delta.leaves
+    assert list(room.by_conn) == [2]
+
+
+def test_a_private_hub_resumes_only_with_a_valid_token_for_that_name() -> None:
+    d = directory(secret=SECRET)
+    tok = mint_token(SECRET, "c", "Aiko", "sender")
+    s = session(d, 1)
+    w = welcome_of(s.receive(resuming(None, "c", "x", token=tok), 0.0))
+    s.receive(Lost(), 1.0)
+    thief = session(d, 2)                  # the secret without a token: refused at the door
+    out = thief.receive(resuming(w.options.resume if w.options else None, "c", "x"), 2.0)
+    assert closes(out) == [CloseCode.POLICY]
+    other = mint_token(SECRET, "c", "Ben", "sender")   # a token for someone else
+    b = session(d, 3)
+    assert welcome_of(b.receive(resuming(w.options.resume if w.options else None, "c", "x",
+                                         token=other), 2.0)).participant_id != w.participant_id
+    back = session(d, 4)
+    assert welcome_of(back.receive(resuming(w.options.resume if w.options else None, "c", "x",
+                                            token=tok), 3.0)).participant_id == w.participant_id

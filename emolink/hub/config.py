@@ -22,6 +22,7 @@ DEFAULT_PORT = 8765
 DEFAULT_TICK_HZ = 20.0
 JOIN_DEADLINE_S = 10.0          # a connection must send HELLO this soon after the handshake
 WRITE_BUFFER_LIMIT = 16 * 1024  # bytes queued for a viewer before it counts as blocked
+RESUME_GRACE_S = 30.0           # a lost sender's seat waits this long for its resume secret
 MAX_BACKLOG_S = 0.5             # ... or this many seconds of its link's measured rate
 SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubles it): a slow
                                 # peer's backlog shows up in our write buffer, not in the kernel
@@ -74,6 +75,8 @@ class HubConfig:
     max_backlog: float = option(MAX_BACKLOG_S, "seconds of frames queued for a viewer (at its "
                                 "link's measured rate) before it is skipped and coalesced",
                                 check="positive")
+    resume_grace: float = option(RESUME_GRACE_S, "seconds a lost sender's seat is held, stale, "
+                                 "for its resume secret", check="positive")
     join_deadline: float = option(JOIN_DEADLINE_S, "seconds a connection has to send HELLO",
                                   check="positive")
     write_buffer_limit: int = option(WRITE_BUFFER_LIMIT, "bytes queued for a viewer before it "

@@ -6,14 +6,16 @@ a token holds one seat on a hub, and a newer connection with it replaces the old
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import secrets
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from ..errors import LimitError
 from ..model import EmotionModel
-from ..protocol import ErrorCode, Hello
+from ..protocol import ROLE_SEND, ErrorCode, Hello, WelcomeOptions
 from .auth import Claims, admit, verify_token
 from .config import HubConfig, HubStats
 from .logs import fields
@@ -21,6 +23,23 @@ from .room import Room
 from .session import Joined
 
 log = logging.getLogger("emolink.hub")
+
+
+@dataclass
+class Held:
+    """What a resume secret gets back: participant ``pid`` of ``room``, for the same roles and
+    name, while ``until`` (None: its connection is up) has not passed."""
+
+    room: str
+    pid: int
+    roles: int
+    name: str
+    until: float | None = None
+
+
+def secret_key(secret: bytes) -> bytes:
+    """Secrets are kept only as their hash: a dump of the hub's memory holds none."""
+    return hashlib.sha256(secret).digest()
 
 
 class HubDirectory:
@@ -31,6 +50,8 @@ class HubDirectory:
         self.config, self.model, self.epoch, self.stats = config, model, epoch, stats
         self.rooms: dict[str, Room] = {}
         self.by_token: dict[str, int] = {}       # token -> the connection holding its seat
+        self.resumes: dict[bytes, Held] = {}     # hashed resume secret -> what it gets back
+        self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
 
@@ -69,34 +90,91 @@ class HubDirectory:
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
              pid: int | None) -> Joined:
         room = self.room_for(hello.room)
+        held = self._take_secret(hello) if pid is None else None
+        secret, options = self._options(hello)
+        old = room.local[held.pid].conn if held is not None else 0
         try:
-            greeting = room.join(conn, hello, now, pid)
+            greeting = room.join(conn, hello, now, held.pid if held else pid, options)
         except Exception:
             self.release_room(room)
             raise
         participant = room.by_conn.get(conn)
         joined = Joined(room, participant.pid if participant is not None else 0, greeting,
-                        hello.name)
+                        hello.name, resumed_from=old or None)
+        if secret is not None and joined.pid:
+            self.resumes[key := secret_key(secret)] = Held(room.name, joined.pid, hello.roles,
+                                                           hello.name)
+            self.secret_of[conn] = key
         if claims is not None:
-            old = self.by_token.get(claims.token)
+            prev = self.by_token.get(claims.token)
             self.by_token[claims.token] = conn
-            if old is not None and old != conn:
-                joined.replaced = old
-                log.info("token reused: replacing connection %d in room=%r", old, room.name,
+            if prev is not None and prev != conn and prev != old:
+                joined.replaced = prev
+                log.info("token reused: replacing connection %d in room=%r", prev, room.name,
                          extra=fields("replaced", room.name))
             joined.expires_in = max(0.0, claims.expires - time.time())
-        log.info("join %s roles=%d", self._who(joined), hello.roles,
-                 extra=fields("join", room.name, joined.pid, name=self._name(joined)))
+        log.info("%s %s roles=%d", "resume" if held else "join", self._who(joined), hello.roles,
+                 extra=fields("resume" if held else "join", room.name, joined.pid,
+                              name=self._name(joined)))
         return joined
 
-    def leave(self, conn: int, joined: Joined, token: str | None) -> None:
+    def _options(self, hello: Hello) -> tuple[bytes | None, WelcomeOptions | None]:
+        """A HELLO with options gets WELCOME options; a sender that asked, a new secret (none in
+        a cluster: a held seat is this hub's, and ids are the cluster's)."""
+        opts = hello.options
+        if opts is None:
+            return None, None
+        if not (opts.resume_asked and hello.roles & ROLE_SEND) or self.clustered:
+            return None, WelcomeOptions()
+        secret = secrets.token_bytes(16)
+        return secret, WelcomeOptions(resume=secret, grace=self.config.resume_grace)
+
+    def _take_secret(self, hello: Hello) -> Held | None:
+        """The seat a presented secret gets back: same room, roles and name, still in the
+        room. A secret works once; a wrong one is no error (the client joins afresh)."""
+        opts = hello.options
+        if opts is None or opts.resume is None or self.clustered:
+            return None
+        key = secret_key(opts.resume)
+        held = self.resumes.get(key)
+        room = self.rooms.get(hello.room)
+        if (held is None or room is None or held.room != hello.room or held.pid not in room.local
+                or (held.roles, held.name) != (hello.roles, hello.name)):
+            return None
+        del self.resumes[key]
+        return held
+
+    def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
+              hold: bool = False) -> None:
+        """Connection ``conn`` is gone. With ``hold`` (it was lost, not closed) a sender with a
+        resume secret keeps its seat, stale, for ``resume_grace`` seconds."""
         room = joined.room
-        room.leave(conn)
+        key = self.secret_of.pop(conn, None)
+        held = self.resumes.get(key) if key is not None else None
+        if hold and held is not None and conn in room.by_conn:
+            room.hold(conn)
+            held.until = now + self.config.resume_grace
+            what = "held"
+        else:
+            if key is not None:
+                self.resumes.pop(key, None)
+            what = "leave" if room.leave(conn) is not None or conn not in room.viewers else ""
         self.release_room(room)
         if token is not None and self.by_token.get(token) == conn:
             del self.by_token[token]
-        log.info("leave %s", self._who(joined),
-                 extra=fields("leave", room.name, joined.pid, name=self._name(joined)))
+        if what:
+            log.info("%s %s", what, self._who(joined),
+                     extra=fields(what, room.name, joined.pid, name=self._name(joined)))
+
+    def expire(self, now: float) -> None:
+        """Held seats whose grace is over leave their rooms."""
+        for key, held in list(self.resumes.items()):
+            if held.until is not None and held.until < now:
+                del self.resumes[key]
+                room = self.rooms.get(held.room)
+                if room is not None:
+                    room.drop(held.pid)
+                    self.release_room(room)
 
     def target(self, room: Room, pid: int) -> int:
         conn = room.kick(pid)

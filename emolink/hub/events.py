@@ -97,6 +97,11 @@ class Replaced(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Resumed(Event):
+    """This connection's participant goes on on a newer connection (a resume secret)."""
+
+
+@dataclass(frozen=True, slots=True)
 class Kicked(Event):
     """A host removed this participant."""
 

@@ -25,6 +25,7 @@ from ..protocol import (
     ModelMsg,
     Status,
     Welcome,
+    WelcomeOptions,
 )
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
@@ -115,6 +116,7 @@ class Room:
         self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
         self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
         self.by_conn: dict[int, Participant] = {}      # connection id -> local sender
+        self.held: set[int] = set()                    # local senders whose connection was lost
         self.participants: dict[int, Participant] = {}  # pid -> either: the two maps' union
         self.viewers: dict[int, Viewer] = {}
         self.send_only: set[int] = set()
@@ -136,7 +138,8 @@ class Room:
     @property
     def empty(self) -> bool:
         """No local connection is in the room (remote participants do not keep it)."""
-        return not self.by_conn and not self.viewers and not self.send_only and not self.joining
+        return (not self.by_conn and not self.viewers and not self.send_only
+                and not self.joining and not self.held)
 
     @property
     def watchers(self) -> int:
@@ -148,12 +151,13 @@ class Room:
         return (self.watchers,
                 len(self.local) + len(self.remote) + self.unseen_participants)
 
-    def welcome(self, pid: int) -> bytes:
+    def welcome(self, pid: int, options: WelcomeOptions | None = None) -> bytes:
         return Welcome(epoch=self.epoch, participant_id=pid, model_id=self.model_id,
-                       dims=self.dims, tick_hz=self.tick_hz,
-                       stale_after=self.stale_after).serialize()
+                       dims=self.dims, tick_hz=self.tick_hz, stale_after=self.stale_after,
+                       options=options).serialize()
 
-    def join(self, conn: int, hello: Hello, now: float, pid: int | None = None) -> list[bytes]:
+    def join(self, conn: int, hello: Hello, now: float, pid: int | None = None,
+             options: WelcomeOptions | None = None) -> list[bytes]:
         """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot).
 
         ``pid`` is an id already allocated room-wide (a cluster); without it the room picks one.
@@ -161,6 +165,8 @@ class Room:
         """
         if conn in self.by_conn or conn in self.viewers or conn in self.send_only:
             raise ProtocolError("already joined", ErrorCode.BAD_STATE)
+        if pid is not None and pid in self.local:
+            return self._resume(conn, hello, now, pid, options)
         sender = bool(hello.roles & ROLE_SEND)
         allocated = sender and pid is None
         if not sender:
@@ -171,7 +177,7 @@ class Room:
                                  ErrorCode.FULL)
             pid = self._free_id()
         assert pid is not None
-        out = [self.welcome(pid)]
+        out = [self.welcome(pid, options)]
         viewer = bool(hello.roles & ROLE_VIEW)
         if viewer and hello.model_id != self.model_id:
             out.append(ModelMsg(self.model_id, self.model_data).serialize())
@@ -192,6 +198,59 @@ class Room:
             self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
         return out
+
+    def _resume(self, conn: int, hello: Hello, now: float, pid: int,
+                options: WelcomeOptions | None) -> list[bytes]:
+        """Participant ``pid`` (held since its connection was lost, or still on an older one)
+        goes on on connection ``conn``: viewers see no leave and no join."""
+        p = self.local[pid]
+        out = [self.welcome(pid, options)]
+        viewer = bool(hello.roles & ROLE_VIEW)
+        if viewer and hello.model_id != self.model_id:
+            out.append(ModelMsg(self.model_id, self.model_data).serialize())
+        if p.conn:
+            self.detach(p.conn)
+        self.held.discard(pid)
+        p.conn, p.last_seen = conn, now
+        self.by_conn[conn] = p
+        if viewer:
+            out.append(self.snapshot(self.watchers + 1))
+            self.viewers[conn] = Viewer(conn, last_sent=now)
+        else:
+            self.send_only.add(conn)
+            out.append(Status(*self.counts()).serialize())
+        return out
+
+    def detach(self, conn: int) -> None:
+        """Forget connection ``conn`` but not its participant (a resume moved it)."""
+        self.viewers.pop(conn, None)
+        self.send_only.discard(conn)
+        p = self.by_conn.pop(conn, None)
+        if p is not None:
+            p.conn = 0
+
+    def hold(self, conn: int) -> int:
+        """Connection ``conn`` was lost: keep its participant, stale, for a resume; its id."""
+        p = self.by_conn.get(conn)
+        self.detach(conn)
+        if p is None:
+            return 0
+        self.held.add(p.pid)
+        if not p.stale:
+            p.stale = True
+            self.delta.stale.add(p.pid)
+        return p.pid
+
+    def drop(self, pid: int) -> None:
+        """A held participant's grace is over: it leaves."""
+        p = self.local.get(pid)
+        if p is None or pid not in self.held or p.conn:
+            return
+        self.held.discard(pid)
+        del self.local[pid], self.participants[pid]
+        self.delta.leaves.add(pid)
+        self.delta.points.discard(pid)
+        self.delta.joins.discard(pid)
 
     def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""

@@ -247,6 +247,10 @@ class Hub:
                     self._look_at(conn, now)
                 except Exception:
                     log.exception("sweep failed for connection %d", conn.id)
+            try:
+                self.directory.expire(now)
+            except Exception:
+                log.exception("expiring held seats failed")
 
     def _look_at(self, conn: Conn, now: float) -> None:
         cfg = self.config

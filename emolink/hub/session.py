@@ -47,6 +47,7 @@ from .events import (
     Refused,
     Replaced,
     Restart,
+    Resumed,
     Send,
     Shutdown,
     StartTimer,
@@ -76,6 +77,7 @@ class Joined:
     greeting: list[bytes]
     name: str = ""
     replaced: int | None = None        # the connection that held this token before
+    resumed_from: int | None = None    # the connection this participant was on before
     expires_in: float | None = None    # seconds until the token expires
 
 
@@ -87,7 +89,8 @@ class Directory(Protocol):
     def authorise(self, hello: Hello, url_token: str | None) -> tuple[Hello, Claims | None]: ...
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
              pid: int | None) -> Joined: ...
-    def leave(self, conn: int, joined: Joined, token: str | None) -> None: ...
+    def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
+              hold: bool = False) -> None: ...
     def target(self, room: Room, pid: int) -> int: ...
     def count_error(self, code: int) -> None: ...
     def count_close(self, code: int, reason: str) -> None: ...
@@ -183,18 +186,20 @@ class Session:
         self._out.append(Close(code, reason))
         self.state = State.CLOSING
 
-    def _abort(self, reason: str) -> None:
+    def _abort(self, reason: str, now: float = 0.0) -> None:
         if self.state is not State.CLOSED:
-            self._leave()
+            self._leave(now, hold=True)
             if self.state is not State.CLOSING:
                 self.directory.count_close(ABNORMAL_CLOSE, reason)
         self._out.append(Abort())
         self.state = State.CLOSED
 
-    def _leave(self) -> None:
+    def _leave(self, now: float = 0.0, hold: bool = False) -> None:
+        """Out of the room; ``hold``: the connection was lost, so a resumable seat is held."""
         joined, self.joined = self.joined, None
         if joined is not None:
-            self.directory.leave(self.conn, joined, self.claims.token if self.claims else None)
+            self.directory.leave(self.conn, joined, self.claims.token if self.claims else None,
+                                 now, hold)
 
     # -- handlers (named in TABLE) ---------------------------------------------------------------
 
@@ -220,6 +225,8 @@ class Session:
         self._out.extend(Send(m) for m in joined.greeting)
         if joined.replaced is not None:
             self._out.append(Notify(joined.replaced, Replaced()))
+        if joined.resumed_from is not None:
+            self._out.append(Notify(joined.resumed_from, Resumed()))
         if joined.expires_in is not None:
             self._out.append(StartTimer(Expired(), joined.expires_in))
 
@@ -308,8 +315,10 @@ class Session:
         self._close(event.code, event.reason)
 
     def _peer_close(self, event: PeerClose, now: float) -> None:
-        """The peer closes: echo its code (RFC 6455 5.5.1); the shell closes once flushed."""
-        self._leave()
+        """The peer closes: echo its code (RFC 6455 5.5.1); the shell closes once flushed.
+        1000 and 1001 are a leave; any other code (4000: the client dropped a silent link)
+        holds a resumable seat, as a lost connection does."""
+        self._leave(now, hold=event.code not in (CloseCode.NORMAL, CloseCode.GOING_AWAY))
         self.directory.count_close(event.code if event.code < 3000 else 0, "peer")
         self._out.append(Close(event.code if event.code != 1005 else CloseCode.NORMAL, "",
                                peer_closed=True))
@@ -317,15 +326,18 @@ class Session:
 
     def _lost(self, event: Lost, now: float) -> None:
         if self.state is not State.CLOSING:
-            self._leave()
+            self._leave(now, hold=True)
             self.directory.count_close(ABNORMAL_CLOSE, "peer")
         self.state = State.CLOSED
 
     def _overflow(self, event: Overflow, now: float) -> None:
-        self._abort("write buffer over its limit")
+        self._abort("write buffer over its limit", now)
 
     def _stuck(self, event: Stuck, now: float) -> None:
-        self._abort("dropped")
+        self._abort("dropped", now)
+
+    def _resumed(self, event: Resumed, now: float) -> None:
+        self._close(CloseCode.NORMAL, "resumed on a newer connection")
 
     def _deadline(self, event: Deadline, now: float) -> None:
         self._close(CloseCode.POLICY, "no HELLO before the join deadline")
@@ -376,6 +388,7 @@ def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
         (J, Expired): (S._expired, _OUT),
         (J, Replaced): (S._replaced, _OUT),
         (J, Kicked): (S._kicked, _OUT),
+        (J, Resumed): (S._resumed, _OUT),
         (J, Stuck): (S._stuck, _GONE),
         (L, Admitted): (S._abandon, frozenset((L,))),
         (X, Admitted): (S._abandon, _GONE),

@@ -61,6 +61,7 @@ class CloseCode(enum.IntEnum):
     INTERNAL = 1011
     SERVICE_RESTART = 1012      # the hub is draining or restarting: reconnect now, with jitter
     TRY_AGAIN = 1013            # hub or room full
+    STALLED = 4000              # client -> hub: dropping a silent link; not a leave
 
 
 def quantise(values: NDArray[np.floating] | list[float] | tuple[float, ...]) -> bytes:
