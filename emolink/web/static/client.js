@@ -1,7 +1,10 @@
-// One connection to the hub for a page: HELLO, the hub's messages, reconnecting with jittered
-// exponential backoff (as emolink/reconnect.py; after a 1012 "service restart" close: at once,
-// with up to RESTART_JITTER_S of jitter), and for a sender the point loop: at most
-// `rate` points a second, the latest point always, a refresh every 5 s, re-sent on reconnect.
+// One connection to the hub: HELLO, the hub's messages, reconnecting with jittered exponential
+// backoff (as emolink/reconnect.py; after a 1012 "service restart" close: at once, with up to
+// RESTART_JITTER_S of jitter), and for a sender the point loop: at most `rate` points a second,
+// the latest point always, a refresh every 5 s, re-sent on reconnect. A permanent refusal
+// (ERROR AUTH, VERSION or BAD_FIELD, before or after WELCOME: a token taken over by another tab
+// is one) ends the retries. Liveness: a joined connection that hears nothing for `stallAfter`
+// seconds is "stalled"; after `reconnectAfter` it is dropped and made again.
 import * as proto from "./protocol.js";
 
 export const BACKOFF_FIRST_S = 0.25;
@@ -10,6 +13,9 @@ export const RESTART_JITTER_S = 1.0;
 export const SERVICE_RESTART = 1012;
 export const RATE_HZ = 10;
 export const REFRESH_S = 5.0;
+export const STALL_AFTER_S = 3.0;
+export const RECONNECT_AFTER_S = 5.0;
+export const WATCHDOG_S = 0.25;
 
 // The hub's websocket URL: the page's own origin (the hub serves this page).
 export function hubUrl(loc = window.location) {
@@ -29,12 +35,31 @@ export function tokenClaims(token) {
   }
 }
 
+// Liveness (the `liveness` option): "on" watches every joined connection for silence; "off"
+// never; "auto" (the default) starts watching once the hub has shown that it keeps a quiet
+// connection alive (an empty FRAME, or a STATUS that repeats the last one): a hub that sends
+// nothing while nothing changes is not taken for a stalled one.
+export const LIVENESS = ["auto", "on", "off"];
+
 export class HubClient {
-  // opts: url, room, name, roles, token; handlers: onMessage(msg), onState(client).
+  // opts: url, room, name, roles, token, rate, stallAfter, reconnectAfter, liveness, WebSocket
+  // (a constructor; the global one by default); handlers: onMessage(msg), onState(client).
   constructor(opts) {
-    Object.assign(this, { rate: RATE_HZ, token: null, onMessage: () => {}, onState: () => {} },
-      opts);
-    this.state = "connecting";    // connecting | connected | waiting | refused | closed
+    Object.assign(this, { rate: RATE_HZ, token: null, onMessage: () => {}, onState: () => {},
+      stallAfter: STALL_AFTER_S, reconnectAfter: RECONNECT_AFTER_S, liveness: "auto",
+      WebSocket: globalThis.WebSocket }, opts);
+    this.WebSocket = this.WebSocket || globalThis.WebSocket;
+    if (typeof this.WebSocket !== "function") {
+      throw new Error("no WebSocket here: pass one (in Node 20: the ws package's WebSocket)");
+    }
+    this.urls = [].concat(this.url);      // one URL or several (hubs of a cluster)
+    if (this.urls.length === 0) throw new Error("no hub URL");
+    this.urlIndex = 0;
+    if (!LIVENESS.includes(this.liveness)) throw new Error(`liveness: one of ${LIVENESS}`);
+    if (!(this.stallAfter > 0 && this.reconnectAfter >= this.stallAfter)) {
+      throw new Error("stallAfter must be > 0 and reconnectAfter >= stallAfter");
+    }
+    this.state = "connecting";    // connecting | connected | stalled | waiting | refused | closed
     this.reason = "";             // the last refusal or close, in words
     this.welcome = null;
     this.ws = null;
@@ -46,13 +71,23 @@ export class HubClient {
     this.pointsSent = 0;
     this.connects = 0;
     this.restarts = 0;            // 1012 closes: the hub drains, reconnect now
+    this.stalls = 0;              // times the link went silent past stallAfter
+    this.drops = 0;               // ... and past reconnectAfter (dropped and made again)
+    this.lastHeard = 0;           // performance.now() of the hub's last message
+    this.keepsAlive = this.liveness === "on";   // watch for silence (see LIVENESS)
+    this.pending = null;          // a permanent refusal heard after WELCOME, final at the close
+    this.lastCounts = null;       // the last FRAME watchers or STATUS counts (heartbeat check)
     this.timer = null;
+    this.watchdog = null;
   }
 
   start() {
     this.connect();
     if (this.roles & proto.ROLE_SEND) {
       this.timer = setInterval(() => this.pump(), 1000 / this.rate);
+    }
+    if (this.liveness !== "off") {
+      this.watchdog = setInterval(() => this.watch(), WATCHDOG_S * 1000);
     }
     return this;
   }
@@ -65,10 +100,11 @@ export class HubClient {
 
   connect() {
     this.connects += 1;
+    this.pending = null;
     this.setState("connecting");
     let ws;
     try {
-      ws = new WebSocket(this.url);
+      ws = new this.WebSocket(this.urls[this.urlIndex % this.urls.length]);
     } catch (e) {
       this.retry(proto.closeWords(1006));
       return;
@@ -80,12 +116,17 @@ export class HubClient {
         modelId: this.modelId || null, token: this.token }));
     };
     ws.onmessage = (ev) => this.receive(ev.data);
+    ws.onerror = () => {};      // the close event that follows says what happened
     ws.onclose = (ev) => {
       if (this.ws !== ws) return;
+      if (!this.welcome) this.urlIndex += 1;    // never joined there: try the next hub
       this.ws = null;
       this.welcome = null;
       if (this.state === "refused" || this.state === "closed") return;
-      if (ev.code === SERVICE_RESTART) {
+      if (this.pending !== null) {
+        this.setState("refused", this.pending);
+        this.stop();
+      } else if (ev.code === SERVICE_RESTART) {
         this.restarts += 1;
         this.retry(proto.closeWords(ev.code), RESTART_JITTER_S * Math.random());
       } else {
@@ -108,6 +149,8 @@ export class HubClient {
 
   receive(data) {
     if (typeof data === "string") return;       // hubs send binary frames only
+    this.lastHeard = performance.now();
+    if (this.state === "stalled") this.setState("connected", "");
     let msg;
     try {
       msg = proto.parseHub(new Uint8Array(data), this.welcome ? this.welcome.dims : null);
@@ -124,13 +167,63 @@ export class HubClient {
       const words = proto.errorWords(msg.code, msg.text);
       if (!this.welcome && proto.isFinalRefusal(msg.code)) {
         this.setState("refused", words);
+        this.stop();
       } else {
+        // After WELCOME the hub closes right after a permanent refusal (a token taken over by
+        // a newer connection, or expired): final if the close follows before anything else.
+        this.pending = proto.isFinalRefusal(msg.code) ? words : null;
         this.refusal = words;
         this.reason = words;
         this.onState(this);
       }
+    } else {
+      this.pending = null;
+      this.heartbeat(msg);
     }
     this.onMessage(msg);
+  }
+
+  // "auto" liveness: an empty FRAME or a repeated STATUS is the hub's keepalive.
+  heartbeat(msg) {
+    let counts = null;
+    if (msg.type === "frame") {
+      counts = `${msg.watchers}`;
+      const empty = !msg.full && msg.points.length === 0 && msg.joins.length === 0 &&
+        msg.leaves.length === 0 && msg.stale.length === 0;
+      if (empty && counts === this.lastCounts) this.keepsAlive = true;
+    } else if (msg.type === "status") {
+      counts = `${msg.watchers}:${msg.participants}`;
+      if (counts === this.lastCounts) this.keepsAlive = true;
+    } else {
+      return;
+    }
+    this.lastCounts = counts;
+  }
+
+  // Every WATCHDOG_S: silence past stallAfter is a stall, past reconnectAfter a new connection.
+  watch() {
+    if (!this.keepsAlive || !this.welcome || !this.ws) return;
+    const silent = (performance.now() - this.lastHeard) / 1000;
+    if (silent > this.reconnectAfter) {
+      const ws = this.ws;
+      this.ws = null;                     // its close event, whenever it comes, is ignored
+      this.urlIndex += 1;
+      this.welcome = null;
+      this.drops += 1;
+      if (typeof ws.terminate === "function") ws.terminate();   // Node's ws: no handshake
+      else ws.close(1000);
+      this.retry(`the link stalled: nothing from the hub for ${this.reconnectAfter} s; ` +
+        "reconnecting");
+    } else if (silent > this.stallAfter && this.state === "connected") {
+      this.stalls += 1;
+      this.setState("stalled", `nothing from the hub for ${this.stallAfter} s`);
+    }
+  }
+
+  stop() {
+    clearInterval(this.timer);
+    clearInterval(this.watchdog);
+    this.timer = this.watchdog = null;
   }
 
   // The latest point, per axis in [-1, 1]; sent by the point loop.
@@ -139,23 +232,34 @@ export class HubClient {
   }
 
   pump() {
-    const ws = this.ws;
-    if (!ws || this.state !== "connected" || this.latest === null) return;
-    const dims = this.welcome.dims;
-    const q = [...this.latest, 127, 127].slice(0, dims);
-    const now = performance.now();
+    if (!this.ws || !this.welcome || this.latest === null) return;
+    const q = [...this.latest, 127, 127].slice(0, this.welcome.dims);
     const same = this.sentQ !== null && q.every((v, i) => v === this.sentQ[i]);
-    if (same && now - this.lastSend < REFRESH_S * 1000) return;
-    ws.send(proto.pointQ(q));
+    if (same && performance.now() - this.lastSend < REFRESH_S * 1000) return;
+    this.sendQ(q);
+  }
+
+  sendQ(q) {
+    this.ws.send(proto.pointQ(q));
     this.sentQ = q;
-    this.lastSend = now;
+    this.lastSend = performance.now();
     this.pointsSent += 1;
   }
 
+  // Leave: the latest point is sent first if it has not been (the final point always arrives).
   close() {
+    if (this.state === "closed") return;
+    this.flush();
+    this.stop();
     this.setState("closed", "");
-    clearInterval(this.timer);
     if (this.ws) this.ws.close(1000);
+  }
+
+  // Send the latest point now if the hub has not had it.
+  flush() {
+    if (!this.ws || !this.welcome || this.latest === null) return;
+    const q = [...this.latest, 127, 127].slice(0, this.welcome.dims);
+    if (this.sentQ === null || q.some((v, i) => v !== this.sentQ[i])) this.sendQ(q);
   }
 }
 

@@ -42,7 +42,12 @@ const CLOSE_WORDS = {
   1013: "the hub or the room is full",
 };
 
+export const REPLACED_TEXT = "replaced by a newer connection with this token";
+
 export function errorWords(code, text) {
+  if (code === ERROR.AUTH && text === REPLACED_TEXT) {
+    return "this link was opened somewhere else (another tab or device), so this page stopped";
+  }
   const words = ERROR_WORDS[code] || `error ${code}`;
   return text ? `${words} (${text})` : words;
 }

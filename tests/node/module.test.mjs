@@ -1,0 +1,177 @@
+// The emolink module (emolink/web/static/emolink.js) in Node 20 against a real hub: join, points
+// both ways with the Python Sender and Receiver, reconnect after the hub restarts, a permanent
+// refusal surfaced once and not retried (the two-tab case), and a stall after silence.
+import assert from "node:assert/strict";
+import { readFileSync } from "node:fs";
+import path from "node:path";
+import { after, test } from "node:test";
+import { WebSocket } from "ws";
+import { ROOT, SECRET, mintToken, pythonPeer, sleep, startHub, startProxy, until }
+  from "./hub.mjs";
+import { defaultModel, quantise, Receiver, Sender } from "../../emolink/web/static/emolink.js";
+
+const open = [];
+function link(Kind, opts) {
+  const l = new Kind({ WebSocket, ...opts });
+  open.push(l);
+  return l;
+}
+after(() => { for (const l of open) l.close(); });
+
+const q = (point) => point.map(quantise);
+
+test("the built-in model is the Python package's paper.emow", () => {
+  const file = readFileSync(path.join(ROOT, "emolink/model/data/paper.emow"));
+  const m = defaultModel();
+  assert.equal(m.id, "eacbe0519070");
+  assert.equal(m.dims, 2);
+  const again = new (m.constructor)(new Uint8Array(file), m.id);    // same bytes, same id
+  assert.deepEqual(Array.from(again.w1), Array.from(m.w1));
+});
+
+test("a JS sender reaches a Python receiver and a Python sender a JS receiver", async () => {
+  const hub = await startHub();
+  const py = pythonPeer("receive", hub.url, "r1");
+  const pySend = pythonPeer("send", hub.url, "r1", "Ben", "-1", "0.5");
+  try {
+    const me = link(Sender, { hub: hub.http, room: "r1", name: "Aiko" });
+    const joined = new Promise((r) => me.addEventListener("joined", (e) => r(e.detail)));
+    const j = await joined;
+    assert.ok(j.participantId >= 1);
+    assert.equal(j.modelId, defaultModel().id);
+    me.setPoint([0.8, -0.3]);
+    await until(() => py.last && py.last.people.some(([id, name, p]) =>
+      id === j.participantId && name === "Aiko" && p[0] === q([0.8])[0] &&
+      p[1] === q([-0.3])[0]), 8000, "the Python receiver to see Aiko's point");
+
+    const room = link(Receiver, { hub: hub.url, room: "r1" });
+    const events = [];
+    for (const t of ["join", "point", "leave"]) {
+      room.addEventListener(t, (e) => events.push([t, e.detail.id, e.detail.name]));
+    }
+    await until(() => {
+      const ben = room.participants().find((p) => p.name === "Ben");
+      return ben && ben.point[0] === -1 && Math.abs(ben.point[1] - 0.5) < 1 / 127;
+    }, 8000, "the JS receiver to see Ben's point");
+    assert.equal(room.model.id, defaultModel().id);
+    const aiko = room.participants().find((p) => p.name === "Aiko");
+    assert.deepEqual(q(aiko.point), q([0.8, -0.3]));
+    assert.ok(events.some(([t, , n]) => t === "join" && n === "Aiko"));
+    me.close();                            // the hub sees the leave; so does the receiver
+    await until(() => events.some(([t, , n]) => t === "leave" && n === "Aiko"), 5000,
+      "Aiko's leave");
+    assert.equal(room.get(j.participantId), null);
+  } finally {
+    await py.stop();
+    await pySend.stop();
+    await hub.stop();
+  }
+});
+
+test("after the hub restarts on its port, the sender is back with its point", async () => {
+  let hub = await startHub();
+  const port = hub.port;
+  const py = pythonPeer("receive", hub.url, "r2");
+  const me = link(Sender, { hub: hub.url, room: "r2", name: "Cleo" });
+  const states = [];
+  me.addEventListener("state", (e) => states.push(e.detail.state));
+  me.setPoint([0.25, 0.75]);
+  await until(() => me.state === "connected", 5000, "joined");
+  await py.stop();
+  await hub.stop();
+  await until(() => me.state === "waiting", 5000, "the sender to notice");
+  hub = await startHub({ port });
+  const py2 = pythonPeer("receive", hub.url, "r2");
+  try {
+    await until(() => py2.last && py2.last.people.some(([, n, p]) => n === "Cleo" &&
+      p[0] === quantise(0.25) && p[1] === quantise(0.75)), 15000, "Cleo's point again");
+    assert.ok(me.client.connects >= 2);
+    assert.ok(states.includes("waiting") && states.at(-1) === "connected");
+  } finally {
+    await py2.stop();
+    await hub.stop();
+  }
+});
+
+test("a link taken over by a second tab stops: refused once, never retried", async () => {
+  const hub = await startHub({ secret: SECRET });
+  try {
+    const token = mintToken("r3", "Dara", "sender");
+    const tab1 = link(Sender, { hub: hub.url, room: "r3", name: "Dara", token });
+    const refused = [];
+    tab1.addEventListener("refused", (e) => refused.push(e.detail.reason));
+    await until(() => tab1.state === "connected", 5000, "tab 1 joined");
+    const tab2 = link(Sender, { hub: hub.url, room: "r3", name: "Dara", token });
+    await until(() => tab2.state === "connected", 5000, "tab 2 joined");
+    await until(() => tab1.state === "refused", 5000, "tab 1 refused");
+    const connects1 = tab1.client.connects;
+    await sleep(3000);                     // the old client came back within 0.25 s, forever
+    assert.equal(tab1.state, "refused");
+    assert.equal(tab1.client.connects, connects1);
+    assert.equal(tab2.state, "connected");
+    assert.equal(tab2.client.connects, 1);
+    assert.deepEqual(refused, [tab1.reason]);
+    assert.match(tab1.reason, /opened somewhere else/);
+  } finally {
+    await hub.stop();
+  }
+});
+
+test("a refused HELLO (a forged token) is surfaced once and not retried", async () => {
+  const hub = await startHub({ secret: SECRET });
+  try {
+    const me = link(Receiver, { hub: hub.url, room: "r4", token: "not.a.token" });
+    const refused = [];
+    me.addEventListener("refused", (e) => refused.push(e.detail.reason));
+    await until(() => me.state === "refused", 5000, "refused");
+    await sleep(1500);
+    assert.equal(me.client.connects, 1);
+    assert.equal(refused.length, 1);
+    assert.match(refused[0], /not allowed/);
+  } finally {
+    await hub.stop();
+  }
+});
+
+test("a silent link is stalled after stallAfter and made again after reconnectAfter",
+  async () => {
+    const hub = await startHub();
+    const proxy = await startProxy(hub.port);
+    const ben = pythonPeer("send", hub.url, "r5", "Ben", "0.5", "0.5");
+    try {
+      // A viewer of a room that changes: FRAMEs keep coming (the hub's keepalive is not
+      // needed for that), until the proxy stops forwarding.
+      const room = link(Receiver, { hub: proxy.url, room: "r5", liveness: "on",
+        stallAfter: 1, reconnectAfter: 2 });
+      const seen = [];
+      let stalledAfter = null;
+      room.addEventListener("joined", () => seen.push("joined"));
+      room.addEventListener("stalled", () => {
+        seen.push("stalled");
+        stalledAfter = (performance.now() - room.client.lastHeard) / 1000;
+      });
+      await until(() => room.participants().some((p) => p.name === "Ben"), 8000, "Ben");
+      const moving = pythonPeer("send", hub.url, "r5", "Mover", "0", "0");
+      await until(() => room.participants().some((p) => p.name === "Mover"), 8000, "Mover");
+      // Mover sits still now (its refresh every 5 s makes no FRAME): today's hub sends nothing
+      // more, so the silence is the proxy's, and with the hub's keepalive it starts at the
+      // pause.
+      proxy.pause();
+      const silentFrom = room.client.lastHeard;
+      await until(() => room.state === "stalled", 3000, "stalled");
+      await until(() => room.client.drops === 1, 4000, "the drop");
+      const droppedAfter = (performance.now() - silentFrom) / 1000;
+      proxy.resume();
+      await until(() => room.state === "connected" && proxy.connections >= 2, 4000,
+        "joined again");
+      assert.ok(stalledAfter >= 1 && stalledAfter < 1.5, `stalled after ${stalledAfter} s`);
+      assert.ok(droppedAfter >= 2 && droppedAfter < 2.5, `dropped after ${droppedAfter} s`);
+      assert.deepEqual(seen, ["joined", "stalled", "joined"]);
+      assert.ok(room.participants().some((p) => p.name === "Mover"));   // a fresh snapshot
+      await moving.stop();
+    } finally {
+      await ben.stop();
+      await proxy.close();
+      await hub.stop();
+    }
+  });
