@@ -93,6 +93,10 @@ class HubConfig:
                                 "with this (at least 32 bytes)", secret=True)
     origins: list[str] | None = option(None, "allowed Origin headers (browsers); others get "
                                        "403", metavar="URL[,URL...]")
+    embed_origins: list[str] | None = option(None, "sites that may show /embed/map and "
+                                             "/embed/grid in an iframe (CSP frame-ancestors); "
+                                             "none by default", check="origins",
+                                             metavar="URL[,URL...]")
     require_origin: bool = option(False, "with --origins, also refuse clients that send no "
                                   "Origin (native ones)")
     certfile: str | None = option(None, "TLS certificate (PEM): serve wss://", metavar="FILE")

@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import math
 import os
+import re
 import tomllib
 import typing
 from collections.abc import Mapping
@@ -28,6 +29,10 @@ MAX_NUMBER = 1e9                 # numbers are finite and at most this (no inf, 
 MASK = "********"                # how --print-config shows a secret that is set
 TRUE_WORDS = frozenset({"on", "true", "yes", "1"})
 FALSE_WORDS = frozenset({"off", "false", "no", "0"})
+# An origin as CSP's frame-ancestors takes it: scheme://host[:port], the host possibly
+# "*.example.org" or an IPv6 literal in brackets; no path, no trailing slash.
+ORIGIN = re.compile(r"https?://(?:(?:\*\.)?[a-z0-9-]+(?:\.[a-z0-9-]+)*|\[[0-9a-f:.]+\])"
+                    r"(?::[0-9]{1,5})?\Z")
 
 Source = str                      # "default", "file", "env" or "flag"
 
@@ -40,7 +45,8 @@ def option(default: Any, help: str, *, check: str | tuple[str, ...] | None = Non
            secret: bool = False, metavar: str | None = None) -> Any:
     """A ``HubConfig`` field that is also a flag, a config key and an environment variable.
 
-    ``check``: "positive", "nonneg", "port" (0..65535) or a tuple of allowed words; ``secret``
+    ``check``: "positive", "nonneg", "port" (0..65535), "origins" (a list of origins, as
+    ``ORIGIN``) or a tuple of allowed words; ``secret``
     values are masked by ``--print-config``."""
     meta = {"help": help, "check": check, "secret": secret, "metavar": metavar}
     return dataclasses.field(default=default, metadata={"option": meta})
@@ -128,6 +134,8 @@ def _check(spec: Spec, value: Any) -> None:
         ok = math.isfinite(value) and 0 <= value <= MAX_NUMBER
     elif check == "port":
         ok = 0 <= value <= 65535
+    elif check == "origins":
+        ok = all(ORIGIN.match(v) for v in value)
     else:
         raise AssertionError(f"unknown check {check!r}")
     if not ok:
@@ -139,7 +147,9 @@ def _describe(spec: Spec) -> str:
         return "one of " + ", ".join(spec.check)
     words = {"positive": f"a positive number up to {MAX_NUMBER:g}",
              "nonneg": f"a number from 0 to {MAX_NUMBER:g}",
-             "port": "a port number 0..65535"}
+             "port": "a port number 0..65535",
+             "origins": "origins such as https://chat.example.org (scheme://host[:port], "
+                        "no path)"}
     if spec.check in words:
         return words[spec.check]
     return {"bool": "on or off", "list": "a comma-separated list", "int": "an integer",

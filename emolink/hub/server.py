@@ -112,7 +112,8 @@ class Hub:
         server = self.server
         if server is not None and len(server.connections) >= self.config.max_connections:
             return http_response(503, "hub full, try again later")
-        static = serve_static(request, self.model.data)    # a plain GET: the web app
+        static = serve_static(request, self.model.data,      # a plain GET: the web app
+                              embed_origins=self.config.embed_origins)
         if static is not None:
             return static
         token = url_token(request.path)

@@ -9,12 +9,18 @@ Routes::
 
     /            index.html  (join form, then the emotion map)
     /view        view.html   (the class grid)
-    /app/NAME    a file of the web folder (JS, CSS)
+    /embed/map   embed-map.html   (the map for another site's <iframe>)
+    /embed/grid  embed-grid.html  (the grid, likewise)
+    /app/NAME    a file of the web folder (JS, CSS): the module ``/app/emolink.js`` is here
     /model       the hub's weights file (every room on a hub runs the hub's model)
 
 Caching: every response carries a strong ``ETag`` (SHA-256 of the body) and ``Cache-Control:
 no-cache``, so browsers revalidate and get ``304 Not Modified`` for unchanged files; 404s are
-``no-store``. Every response carries the Content-Security-Policy ``CSP``.
+``no-store``. Every response carries the Content-Security-Policy ``CSP``; the embed pages may be
+framed by the origins the operator lists (``--embed-origins``: CSP ``frame-ancestors``), by
+nobody when none are listed. Scripts and the weights file are also readable from other origins
+(``Access-Control-Allow-Origin: *``): they are public, and another site's page imports the module
+from the hub.
 """
 
 from __future__ import annotations
@@ -26,7 +32,9 @@ from importlib import resources
 from urllib.parse import unquote, urlsplit
 
 ASSET_PREFIX = "/app/"
-ROUTES = {"/": "index.html", "/view": "view.html"}
+ROUTES = {"/": "index.html", "/view": "view.html", "/embed/map": "embed-map.html",
+          "/embed/grid": "embed-grid.html"}
+EMBED_PAGES = frozenset({"embed-map.html", "embed-grid.html"})
 MODEL_PATH = "/model"
 ASSET_NAME = re.compile(r"[a-z0-9][a-z0-9_-]*\.(?:html|js|css|txt)\Z")
 CONTENT_TYPES = {
@@ -49,6 +57,23 @@ SECURITY_HEADERS = (
     ("Referrer-Policy", "no-referrer"),
     ("X-Frame-Options", "DENY"),
 )
+CROSS_ORIGIN = (("Access-Control-Allow-Origin", "*"),)
+# What may stand in a frame-ancestors source list (the hub's options check the form of each
+# origin at start; this keeps anything else out of the header).
+CSP_SOURCE = re.compile(r"[A-Za-z0-9:/.*\[\]-]+\Z")
+
+
+def embed_headers(origins: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """The security headers of an embed page that ``origins`` may frame (none: nobody)."""
+    for origin in origins:
+        if not CSP_SOURCE.match(origin) or origin.startswith("'"):
+            raise ValueError(f"not an origin for frame-ancestors: {origin!r}")
+    if not origins:
+        return SECURITY_HEADERS
+    csp = CSP.replace("frame-ancestors 'none'", "frame-ancestors " + " ".join(origins))
+    # X-Frame-Options has no allowlist; browsers that know frame-ancestors ignore it anyway.
+    return (("Content-Security-Policy", csp),) + tuple(
+        h for h in SECURITY_HEADERS if h[0] not in ("Content-Security-Policy", "X-Frame-Options"))
 
 
 @dataclass(frozen=True)
@@ -82,9 +107,10 @@ def etag(body: bytes) -> str:
     return '"' + hashlib.sha256(body).hexdigest()[:32] + '"'
 
 
-def _ok(body: bytes, content_type: str, if_none_match: str | None) -> StaticResponse:
+def _ok(body: bytes, content_type: str, if_none_match: str | None,
+        security: tuple[tuple[str, str], ...] = SECURITY_HEADERS) -> StaticResponse:
     tag = etag(body)
-    common = (("ETag", tag), ("Cache-Control", "no-cache")) + SECURITY_HEADERS
+    common = (("ETag", tag), ("Cache-Control", "no-cache")) + security
     if if_none_match is not None and tag in (t.strip() for t in if_none_match.split(",")):
         return StaticResponse(304, "Not Modified", common + (("Content-Length", "0"),), b"")
     return StaticResponse(200, "OK", (("Content-Type", content_type),
@@ -116,15 +142,21 @@ def file_for(target: str) -> str | None:
 
 
 def respond(target: str, if_none_match: str | None = None,
-            model: bytes | None = None) -> StaticResponse:
+            model: bytes | None = None, embed_origins: tuple[str, ...] = ()) -> StaticResponse:
     """The response to ``GET target`` (a request target such as ``/view?room=r``).
 
     ``model`` is the hub's weights file, served at ``/model``; ``if_none_match`` the request's
-    ``If-None-Match`` header.
+    ``If-None-Match`` header; ``embed_origins`` the origins that may frame the embed pages.
     """
     if model is not None and target.split("?", 1)[0] == MODEL_PATH:
-        return _ok(model, MODEL_TYPE, if_none_match)
+        return _ok(model, MODEL_TYPE, if_none_match, SECURITY_HEADERS + CROSS_ORIGIN)
     name = file_for(target)
     if name is None:
         return not_found()
-    return _ok(SITE[name], CONTENT_TYPES[name.rsplit(".", 1)[1]], if_none_match)
+    kind = name.rsplit(".", 1)[1]
+    security = SECURITY_HEADERS
+    if name in EMBED_PAGES:
+        security = embed_headers(embed_origins)
+    elif kind == "js":
+        security = SECURITY_HEADERS + CROSS_ORIGIN
+    return _ok(SITE[name], CONTENT_TYPES[kind], if_none_match, security)

@@ -9,7 +9,7 @@ import { dequantise, ROLE_SEND, ROLE_VIEW } from "./protocol.js";
 import { makeRenderer } from "./renderer.js";
 import { PAPER_ID, PAPER_WEIGHTS_B64 } from "./weights.js";
 
-export { HubClient, RoomTable, tokenClaims, STALL_AFTER_S, RECONNECT_AFTER_S, RATE_HZ }
+export { HubClient, RoomTable, hubUrl, tokenClaims, STALL_AFTER_S, RECONNECT_AFTER_S, RATE_HZ }
   from "./client.js";
 export { EmotionModel, WeightsError, FACE_PARAMS, modelId } from "./model.js";
 export { ProtocolError, quantise, dequantise, VERSION, ROLE_SEND, ROLE_VIEW } from "./protocol.js";
@@ -205,23 +205,33 @@ export class Receiver extends Link {
   }
 }
 
-const renderers = new WeakMap();     // canvas -> its renderer, made once
+// drawFace draws with one shared renderer (one WebGL context for every face on the page:
+// browsers allow only a few contexts at once) and copies the result to the canvas's 2-D context.
+const shared = { webgl: null, "2d": null };
+const drawn = new Set();             // canvases drawFace drew on and releaseFace did not release
 
 // One face filling `canvas` (its pixel size): `face` is a point [x, y(, z)] run through `model`
-// (default: the built-in one), or six physical face parameters. Returns the renderer (WebGL,
-// or canvas 2D where WebGL is missing or `force2d`).
+// (default: the built-in one), or six physical face parameters. Drawn with WebGL, or canvas 2D
+// where WebGL is missing or `force2d`; the canvas itself is drawn on with its 2-D context.
+// Returns the renderer's kind, "webgl" or "2d".
 export function drawFace(canvas, face, { model = null, brightness = 1, force2d = false } = {}) {
-  let renderer = renderers.get(canvas);
-  if (!renderer) {
-    renderer = makeRenderer(canvas, force2d);
-    renderers.set(canvas, renderer);
-    renderers.set(renderer.canvas, renderer);
-  }
+  const ctx = canvas.getContext("2d");
+  if (!ctx) throw new Error("drawFace draws on a canvas's 2D context; this one has another");
   const params = faceParams(face, model || defaultModel());
-  const { width: w, height: h } = renderer.canvas;
-  const records = faceRecords(params, [w / 2, h / 2, 0.45 * Math.min(w, h)], [brightness], 1);
-  renderer.draw(records, 1, w, h);
-  return renderer;
+  let renderer = shared[force2d ? "2d" : "webgl"];
+  if (!renderer) {
+    renderer = makeRenderer(document.createElement("canvas"), force2d);
+    shared[force2d ? "2d" : "webgl"] = renderer;
+    if (renderer.kind === "2d") shared["2d"] = renderer;
+  }
+  const { width: w, height: h } = canvas;
+  const out = renderer.canvas;
+  if (out.width !== w || out.height !== h) { out.width = w; out.height = h; }
+  renderer.draw(faceRecords(params, [w / 2, h / 2, 0.45 * Math.min(w, h)], [brightness], 1),
+    1, w, h);
+  ctx.drawImage(out, 0, 0);
+  drawn.add(canvas);
+  return renderer.kind;
 }
 
 function faceParams(face, model) {
@@ -234,12 +244,14 @@ function faceParams(face, model) {
   return model.physical(Float32Array.from(values), 1);
 }
 
-// Give back the GL context `drawFace` took for `canvas` (browsers allow only a few at once).
+// `canvas` needs no more faces; when no canvas does, the shared WebGL context is given back.
 export function releaseFace(canvas) {
-  const renderer = renderers.get(canvas);
-  if (!renderer) return;
-  renderers.delete(canvas);
-  renderers.delete(renderer.canvas);
-  const lose = renderer.gl && renderer.gl.getExtension("WEBGL_lose_context");
-  if (lose) lose.loseContext();
+  drawn.delete(canvas);
+  if (drawn.size > 0) return;
+  for (const kind of ["webgl", "2d"]) {
+    const r = shared[kind];
+    const lose = r && r.gl && r.gl.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    shared[kind] = null;
+  }
 }

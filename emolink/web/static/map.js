@@ -2,7 +2,7 @@
 // keys (1-9 teaching faces, arrows nudge, 0 or space neutral, the wheel or the slider for a
 // third axis); the preview is your face as the receivers draw it; the point goes to the hub at
 // most 10 times a second, the last one always.
-import { HubClient, hubUrl, tokenClaims } from "./client.js";
+import { HubClient, hubUrl, tokenClaims } from "./emolink.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_SEND } from "./protocol.js";
@@ -69,8 +69,8 @@ function startMap() {
 
   function status() {
     const s = client ? client.state : "connecting";
-    const words = { connecting: "connecting...", connected: "connected", waiting: "reconnecting",
-      refused: "refused", closed: "closed" }[s] || s;
+    const words = { connecting: "connecting...", connected: "connected", stalled: "link stalled",
+      waiting: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
     const w = client && client.welcome;
     const who = w ? ` as ${name} (id ${w.participantId})` : "";
     const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";

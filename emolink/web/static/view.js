@@ -3,7 +3,7 @@
 // faces (and all while disconnected) dimmed. Key M or the button shows the mood overview beside
 // the grid (moodview.js); alerts (default: 20% or more in sadness for 30 s) show in the status
 // line whether it is shown or not. All computed here from the table: nothing new on the wire.
-import { HubClient, hubUrl, RoomTable, tokenClaims } from "./client.js";
+import { HubClient, hubUrl, RoomTable, tokenClaims } from "./emolink.js";
 import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_VIEW } from "./protocol.js";
@@ -93,8 +93,8 @@ showMood(params.get("mood") === "1");
 
 function status() {
   const s = client ? client.state : "no room";
-  const words = { connecting: "connecting...", connected: "connected", waiting: "reconnecting",
-    refused: "refused", closed: "closed" }[s] || s;
+  const words = { connecting: "connecting...", connected: "connected", stalled: "link stalled",
+    waiting: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
   const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
   const alert = view.mood.alert || view.mood.error;
   statusEl.textContent = `${room || "(no room)"}  |  ${words}${why}  |  ` +
