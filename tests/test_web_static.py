@@ -86,7 +86,7 @@ def test_only_files_of_the_web_folder_are_servable() -> None:
 
 
 def test_pages_load_nothing_from_elsewhere_and_no_inline_script() -> None:
-    for name in ("index.html", "view.html"):
+    for name in ("index.html", "view.html", "embed-map.html", "embed-grid.html"):
         html = (STATIC / name).read_text()
         for ref in re.findall(r'(?:src|href)="([^"]*)"', html):
             assert ref.startswith("/app/") or ref.startswith("data:"), (name, ref)
@@ -258,3 +258,80 @@ def test_token_link_command() -> None:
 
     claims = verify_token(secret, url.split("token=")[1])
     assert (claims.room, claims.name) == ("r", "Aiko")
+
+
+def test_embed_pages_are_framed_only_by_the_listed_origins() -> None:
+    for target, name in (("/embed/map?room=r&name=n&parent=https://chat.example", "embed-map.html"),
+                         ("/embed/grid?room=r", "embed-grid.html")):
+        r = respond(target)
+        assert r.status == 200 and r.body == (STATIC / name).read_bytes()
+        assert r.header("Content-Security-Policy") == CSP          # by default: nobody
+        assert "frame-ancestors 'none'" in CSP and r.header("X-Frame-Options") == "DENY"
+        origins = ("https://chat.example", "http://127.0.0.1:8000")
+        r = respond(target, embed_origins=origins)
+        csp = r.header("Content-Security-Policy") or ""
+        assert "frame-ancestors https://chat.example http://127.0.0.1:8000" in csp
+        assert csp.replace("frame-ancestors https://chat.example http://127.0.0.1:8000",
+                           "frame-ancestors 'none'") == CSP         # nothing else loosened
+        assert r.header("X-Frame-Options") is None
+    for target in ("/", "/view?room=r", "/app/emolink.js"):            # the rest stays unframed
+        r = respond(target, embed_origins=("https://chat.example",))
+        assert r.header("Content-Security-Policy") == CSP and r.header("X-Frame-Options") == "DENY"
+    for bad in ("https://a.example; script-src *", "'self'", "https://a.example\r\nX: y"):
+        with pytest.raises(ValueError):
+            respond("/embed/map", embed_origins=(bad,))
+
+
+def test_scripts_and_the_model_are_readable_from_other_origins_pages_are_not() -> None:
+    model = EmotionModel.builtin().data
+    for target in ("/app/emolink.js", "/app/components.js", "/model"):
+        assert respond(target, model=model).header("Access-Control-Allow-Origin") == "*", target
+    for target in ("/", "/view", "/embed/map", "/app/style.css"):
+        assert respond(target, model=model).header("Access-Control-Allow-Origin") is None
+
+
+def test_embed_origins_option_takes_origins_only() -> None:
+    from emolink.hub import HubConfig
+    from emolink.hub.options import ConfigError, resolve
+
+    ok = resolve(HubConfig, {}, env={"EMOLINK_EMBED_ORIGINS":
+                                     "https://chat.example, http://127.0.0.1:8000,"
+                                     "https://*.school.example,http://[::1]:9000"})
+    assert ok.values["embed_origins"] == ["https://chat.example", "http://127.0.0.1:8000",
+                                          "https://*.school.example", "http://[::1]:9000"]
+    assert resolve(HubConfig, {}, env={}).values["embed_origins"] is None
+    for bad in ("https://chat.example/", "https://chat.example/path", "*", "'self'",
+                "chat.example", "ftp://chat.example", "https://a.example;b"):
+        with pytest.raises(ConfigError, match="embed-origins"):
+            resolve(HubConfig, {}, env={"EMOLINK_EMBED_ORIGINS": bad})
+    out = subprocess.run([sys.executable, "-m", "emolink", "hub", "--embed-origins",
+                          "https://chat.example/x"], capture_output=True, text=True, timeout=60)
+    assert out.returncode != 0 and "embed-origins" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_the_npm_package_lists_every_file_the_module_imports() -> None:
+    package = json.loads((STATIC / "package.json").read_text())
+    files = set(package["files"])
+    todo, seen = ["emolink.js", "components.js"], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        todo += re.findall(r'(?:from|import) "\./([a-z0-9_-]+\.js)"', SITE[name].decode())
+    assert seen <= files, seen - files
+    for name in files:
+        assert (STATIC / name).is_file(), name
+    assert package["exports"]["."]["default"] == "./emolink.js"
+    assert package["types"] == "./emolink.d.ts" and "private" not in package
+
+
+def test_the_modules_built_in_weights_are_the_packages_paper_model() -> None:
+    import base64
+
+    text = SITE["weights.js"].decode()
+    b64 = "".join(re.findall(r'"([A-Za-z0-9+/=]+)"', text.split("PAPER_WEIGHTS_B64 =")[1]))
+    model = EmotionModel.builtin()
+    assert base64.b64decode(b64) == model.data
+    assert f'PAPER_ID = "{model.id}"' in text

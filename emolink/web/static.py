@@ -51,19 +51,20 @@ MAX_TARGET_CHARS = 4096          # longer request targets are refused (a token i
 # Referer ever leaves the page.
 CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
        "connect-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'")
-SECURITY_HEADERS = (
+Headers = tuple[tuple[str, str], ...]
+SECURITY_HEADERS: Headers = (
     ("Content-Security-Policy", CSP),
     ("X-Content-Type-Options", "nosniff"),
     ("Referrer-Policy", "no-referrer"),
     ("X-Frame-Options", "DENY"),
 )
-CROSS_ORIGIN = (("Access-Control-Allow-Origin", "*"),)
+CROSS_ORIGIN: Headers = (("Access-Control-Allow-Origin", "*"),)
 # What may stand in a frame-ancestors source list (the hub's options check the form of each
 # origin at start; this keeps anything else out of the header).
 CSP_SOURCE = re.compile(r"[A-Za-z0-9:/.*\[\]-]+\Z")
 
 
-def embed_headers(origins: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+def embed_headers(origins: tuple[str, ...]) -> Headers:
     """The security headers of an embed page that ``origins`` may frame (none: nobody)."""
     for origin in origins:
         if not CSP_SOURCE.match(origin) or origin.startswith("'"):
@@ -108,7 +109,7 @@ def etag(body: bytes) -> str:
 
 
 def _ok(body: bytes, content_type: str, if_none_match: str | None,
-        security: tuple[tuple[str, str], ...] = SECURITY_HEADERS) -> StaticResponse:
+        security: Headers = SECURITY_HEADERS) -> StaticResponse:
     tag = etag(body)
     common = (("ETag", tag), ("Cache-Control", "no-cache")) + security
     if if_none_match is not None and tag in (t.strip() for t in if_none_match.split(",")):

@@ -175,3 +175,59 @@ test("a silent link is stalled after stallAfter and made again after reconnectAf
       await hub.stop();
     }
   });
+
+test("liveness auto: a hub that sends nothing while nothing changes is not a stall", async () => {
+  const hub = await startHub();
+  try {
+    const opts = { hub: hub.url, room: "r6", stallAfter: 1, reconnectAfter: 2 };
+    const viewer = link(Receiver, opts);
+    const sender = link(Sender, { ...opts, name: "Still" });
+    sender.setPoint([0.1, 0.1]);
+    await until(() => viewer.state === "connected" && sender.state === "connected", 5000,
+      "both joined");
+    await until(() => viewer.participants().length === 1, 5000, "Still seen");
+    await sleep(3500);                     // silent past reconnectAfter: today's hub is quiet
+    assert.equal(viewer.state, "connected");
+    assert.equal(sender.state, "connected");
+    assert.equal(viewer.client.connects + sender.client.connects, 2);
+    assert.equal(viewer.client.keepsAlive || sender.client.keepsAlive, false);
+  } finally {
+    await hub.stop();
+  }
+});
+
+test("liveness auto: armed by a hub's keepalives, then its silence is a stall", async () => {
+  // A hub that keeps quiet links alive, as the hub's liveness design has it: WELCOME, the
+  // snapshot, then an empty FRAME every 200 ms, until `quiet` (then nothing, socket open).
+  const { WebSocketServer } = await import("ws");
+  const { encode } = await import("../../emolink/web/static/msgpack.js");
+  const server = new WebSocketServer({ host: "127.0.0.1", port: 0 });
+  await new Promise((r) => server.on("listening", r));
+  let quiet = false;
+  let hellos = 0;
+  server.on("connection", (ws) => {
+    ws.on("message", () => {
+      hellos += 1;
+      ws.send(encode([16, 1, 7, 0, defaultModel().id, 2, 20.0, 12.0]));
+      ws.send(encode([17, 1, 1, new Uint8Array(0), [], [], [], 1]));
+      const beat = setInterval(() => {
+        if (!quiet) ws.send(encode([17, 2, 0, new Uint8Array(0), [], [], [], 1]));
+      }, 200);
+      ws.on("close", () => clearInterval(beat));
+    });
+  });
+  try {
+    const url = `ws://127.0.0.1:${server.address().port}/`;
+    const viewer = link(Receiver, { hub: url, room: "r7", stallAfter: 1, reconnectAfter: 2 });
+    await until(() => viewer.client.keepsAlive, 3000, "armed");
+    assert.equal(viewer.state, "connected");
+    quiet = true;
+    await until(() => viewer.state === "stalled", 2500, "stalled");
+    await until(() => hellos === 2, 2500, "a new connection");
+    quiet = false;
+    await until(() => viewer.state === "connected", 2000, "joined again");
+  } finally {
+    for (const c of server.clients) c.terminate();
+    await new Promise((r) => server.close(r));
+  }
+});

@@ -16,6 +16,7 @@ export const REFRESH_S = 5.0;
 export const STALL_AFTER_S = 3.0;
 export const RECONNECT_AFTER_S = 5.0;
 export const WATCHDOG_S = 0.25;
+export const KEEPALIVES_TO_ARM = 3;
 
 // The hub's websocket URL: the page's own origin (the hub serves this page).
 export function hubUrl(loc = window.location) {
@@ -37,8 +38,9 @@ export function tokenClaims(token) {
 
 // Liveness (the `liveness` option): "on" watches every joined connection for silence; "off"
 // never; "auto" (the default) starts watching once the hub has shown that it keeps a quiet
-// connection alive (an empty FRAME, or a STATUS that repeats the last one): a hub that sends
-// nothing while nothing changes is not taken for a stalled one.
+// connection alive (KEEPALIVES_TO_ARM empty FRAMEs, or STATUSes that repeat the counts, in a
+// row; the watch then lasts for the client's life): a hub that sends nothing while nothing
+// changes is not taken for a stalled one.
 export const LIVENESS = ["auto", "on", "off"];
 
 export class HubClient {
@@ -77,6 +79,7 @@ export class HubClient {
     this.keepsAlive = this.liveness === "on";   // watch for silence (see LIVENESS)
     this.pending = null;          // a permanent refusal heard after WELCOME, final at the close
     this.lastCounts = null;       // the last FRAME watchers or STATUS counts (heartbeat check)
+    this.beats = 0;               // keepalive-like messages in a row
     this.timer = null;
     this.watchdog = null;
   }
@@ -161,6 +164,8 @@ export class HubClient {
     if (msg.type === "welcome") {
       this.welcome = msg;
       this.delay = BACKOFF_FIRST_S;
+      this.lastCounts = null;
+      this.beats = 0;
       this.sentQ = null;                        // a new connection: re-send the latest point
       this.setState("connected", "");
     } else if (msg.type === "error") {
@@ -183,21 +188,24 @@ export class HubClient {
     this.onMessage(msg);
   }
 
-  // "auto" liveness: an empty FRAME or a repeated STATUS is the hub's keepalive.
+  // "auto" liveness: an empty FRAME or a STATUS that repeats the last counts is a keepalive;
+  // KEEPALIVES_TO_ARM of them in a row arm the watchdog. (A hub without keepalives repeats
+  // itself at most twice: the counts a joiner got, again at the next tick.)
   heartbeat(msg) {
-    let counts = null;
+    let counts;
+    let empty = true;
     if (msg.type === "frame") {
       counts = `${msg.watchers}`;
-      const empty = !msg.full && msg.points.length === 0 && msg.joins.length === 0 &&
+      empty = !msg.full && msg.points.length === 0 && msg.joins.length === 0 &&
         msg.leaves.length === 0 && msg.stale.length === 0;
-      if (empty && counts === this.lastCounts) this.keepsAlive = true;
     } else if (msg.type === "status") {
       counts = `${msg.watchers}:${msg.participants}`;
-      if (counts === this.lastCounts) this.keepsAlive = true;
     } else {
       return;
     }
+    this.beats = empty && counts === this.lastCounts ? this.beats + 1 : 0;
     this.lastCounts = counts;
+    if (this.beats >= KEEPALIVES_TO_ARM) this.keepsAlive = true;
   }
 
   // Every WATCHDOG_S: silence past stallAfter is a stall, past reconnectAfter a new connection.

@@ -1,0 +1,293 @@
+"""emolink inside another site, in real headless Chromium: the example chat host
+(examples/chat, its own server on its own port: another origin than the hub) loads the module
+and the components from a real hub; real Python senders and receivers on the other side."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib.util
+import threading
+from collections.abc import AsyncIterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from benchmarks.browser import chromium
+from emolink.hub import Hub
+from emolink.protocol import quantise
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+from .helpers import running_hub, until
+from .test_web_browser import js_until, mouth_rows, open_page, run, screenshot
+
+ROOT = Path(__file__).resolve().parent.parent
+CHAT = ROOT / "examples" / "chat" / "server.py"
+
+
+def chat_module() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("example_chat_server", CHAT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@contextlib.asynccontextmanager
+async def chat_host() -> AsyncIterator[str]:
+    """The example chat's own server on a free port; yields its origin."""
+    server = chat_module().make_server("127.0.0.1", 0)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(5)
+
+
+def hub_http(hub: Hub) -> str:
+    return f"http://127.0.0.1:{hub.port}"
+
+
+async def open_chat(ctx: Any, host: str, hub: Hub, room: str, name: str,
+                    width: int = 1000, height: int = 640) -> Any:
+    page = await open_page(ctx, f"{host}/?hub={hub_http(hub)}&room={room}&name={name}",
+                           width, height)
+    await js_until(page, "window.chat && window.chat.map.sender && "
+                         "window.chat.map.sender.state === 'connected'", what="chat joins")
+    return page
+
+
+async def add_element(page: Any, html: str, size: int = 240) -> None:
+    """An element at the top left of the host page, `size` CSS pixels square."""
+    await page.evaluate("""([html, size]) => {
+      const box = document.createElement('div');
+      box.id = 'probe';
+      box.style.cssText = `position:fixed;left:0;top:0;width:${size}px;height:${size}px;` +
+        'z-index:10;background:#000';
+      box.innerHTML = html;
+      const el = box.firstElementChild;
+      el.style.width = '100%'; el.style.height = '100%';
+      document.body.append(box);
+    }""", [html, size])
+
+
+async def probe_shot(page: Any, size: int = 240) -> Any:
+    await asyncio.sleep(0.4)
+    img = await screenshot(page)
+    return img[:size, :size]
+
+
+def test_emolink_face_on_another_origin_smiles_for_1_1_and_frowns_for_minus_1() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chat_host() as host, chromium() as ctx:
+            page = await open_chat(ctx, host, hub, "f", "Ana")
+            rows = {}
+            for point in ("1,1", "-1,-1"):
+                await add_element(page, f'<emolink-face point="{point}"></emolink-face>')
+                centre, ends = mouth_rows(await probe_shot(page))
+                rows[point] = (centre, ends)
+                await page.evaluate("document.getElementById('probe').remove()")
+            # Rows grow downwards: corners up means the ends sit above (smaller row than) the
+            # centre of the mouth.
+            assert rows["1,1"][1] < rows["1,1"][0] - 3, rows
+            assert rows["-1,-1"][1] > rows["-1,-1"][0] + 3, rows
+            # The `point` property, too, and no network for a face: the page's sockets are
+            # the map's and the chat's receiver only.
+            await add_element(page, '<emolink-face point="-1,-1"></emolink-face>')
+            await page.evaluate("document.querySelector('#probe emolink-face').point = [1, 1]")
+            centre, ends = mouth_rows(await probe_shot(page))
+            assert ends < centre - 3
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_the_map_component_sends_the_exact_quantised_point_to_a_python_receiver() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "m") as rx, chat_host() as host, \
+                chromium() as ctx:
+            await rx.wait_connected()
+            page = await open_chat(ctx, host, hub, "m", "Mika")
+            await until(lambda: "Mika" in rx.table.names, what="Mika joins")
+            pid = int(rx.table.ids[rx.table.names.index("Mika")])
+            # It starts at neutral, sent at once (never touched is not stale).
+            await until(lambda: rx.table.point_of(pid) == bytes([127, 127]), what="neutral")
+            left, top, w, h = await page.evaluate(
+                "(() => { const r = window.chat.map.getBoundingClientRect();"
+                " return [r.left, r.top, r.width, r.height]; })()")
+            pad = await page.evaluate("window.chat.map.pad")
+            cx, cy = left + 0.27 * w, top + 0.81 * h
+            await page.mouse.click(cx, cy)
+            want = quantise([(cx - left - pad) / (w - 2 * pad) * 2 - 1,
+                             1 - (cy - top - pad) / (h - 2 * pad) * 2])
+            await until(lambda: rx.table.point_of(pid) == want, what=f"click {want!r}")
+            assert want[0] < 100 and want[1] < 60                 # left and down
+            shown = await page.evaluate("window.chat.map.point")
+            assert quantise(shown) == want
+            await page.keyboard.press("1")                         # the first teaching face
+            await until(lambda: rx.table.point_of(pid) == bytes([254, 254]), what="key 1")
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_the_grid_component_shows_a_python_senders_face() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Sender(hub.url, "g", "Pia") as pia, \
+                chat_host() as host, chromium() as ctx:
+            pia.set_point(1.0, 1.0)
+            await pia.wait_connected()
+            page = await open_chat(ctx, host, hub, "other-room", "Host")
+            await add_element(page, f'<emolink-grid hub="{hub_http(hub)}" room="g">'
+                                    '</emolink-grid>', 300)
+            await js_until(page, "(() => { const g = document.querySelector('emolink-grid');"
+                                 " return g.receiver && g.receiver.participants().length === 1"
+                                 " && g.receiver.participants()[0].point[0] === 1; })()",
+                           what="the grid sees Pia")
+            centre, ends = mouth_rows(await probe_shot(page, 300))
+            assert ends < centre - 3                              # happy
+            pia.set_point(-1.0, -1.0)
+            await js_until(page, "document.querySelector('emolink-grid').receiver"
+                                 ".participants()[0].point[1] === -1", what="Pia moves")
+            centre, ends = mouth_rows(await probe_shot(page, 300))
+            assert ends > centre + 3                              # sad
+            draws = await page.evaluate("document.querySelector('emolink-grid').draws")
+            await asyncio.sleep(1.0)                              # nothing arrives: no draws
+            assert await page.evaluate("document.querySelector('emolink-grid').draws") == draws
+            assert await page.evaluate(
+                "document.querySelector('emolink-grid').shadowRoot.querySelector('[role=img]')"
+                ".getAttribute('aria-label')") == "1 in the room: Pia"
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_removing_a_component_closes_its_socket_and_the_hub_sees_the_leave() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, Sender(hub.url, "x", "Watcher") as watched, \
+                Receiver(hub.url, "x") as rx, chat_host() as host, chromium() as ctx:
+            watched.set_point(0.0, 0.0)
+            await watched.wait_connected()
+            await rx.wait_connected()
+            page = await open_chat(ctx, host, hub, "elsewhere", "Host")
+            await add_element(page, f'<emolink-map hub="{hub_http(hub)}" room="x" '
+                                    'name="Temp"></emolink-map>')
+            await until(lambda: "Temp" in rx.table.names, what="the map joins")
+            await page.evaluate("document.getElementById('probe').remove()")
+            await until(lambda: "Temp" not in rx.table.names, what="the map's leave")
+            watchers = watched.watchers                           # rx, and now a grid
+            await add_element(page, f'<emolink-grid hub="{hub_http(hub)}" room="x">'
+                                    '</emolink-grid>')
+            await until(lambda: watched.watchers == watchers + 1, what="the grid watches")
+            lost = await page.evaluate("""() => {
+              const g = document.querySelector('emolink-grid');
+              const canvas = g.shadowRoot.querySelector('canvas');
+              const gl = canvas.getContext('webgl');
+              document.getElementById('probe').remove();
+              return gl ? gl.isContextLost() : 'no webgl';
+            }""")
+            await until(lambda: watched.watchers == watchers, what="the grid's leave")
+            assert lost is True                                   # its GL context given back
+            assert page.emolink_errors == []
+    run(main())
+
+
+async def embed_messages(page: Any) -> list[dict[str, Any]]:
+    return list(await page.evaluate("window.embedMessages"))
+
+
+async def frame_embed(page: Any, hub: Hub, host: str, room: str, name: str) -> None:
+    """An <iframe> of the hub's /embed/map on the host page, recording what it posts."""
+    await page.evaluate("""([src, hubOrigin]) => {
+      window.embedMessages = [];
+      window.addEventListener('message', (ev) => {
+        if (ev.origin === hubOrigin) window.embedMessages.push(ev.data);
+      });
+      const f = document.createElement('iframe');
+      f.id = 'embed';
+      f.src = src;
+      f.style.cssText = 'position:fixed;left:0;top:0;width:260px;height:260px;border:0';
+      document.body.append(f);
+    }""", [f"{hub_http(hub)}/embed/map?room={room}&name={name}&parent={host}", hub_http(hub)])
+
+
+def test_an_embed_works_framed_by_an_allowed_origin_and_is_refused_elsewhere() -> None:
+    async def main() -> None:
+        async with chat_host() as host, chat_host() as other:
+            async with running_hub(embed_origins=[host]) as hub, \
+                    Receiver(hub.url, "e") as rx, chromium() as ctx:
+                await rx.wait_connected()
+                page = await open_chat(ctx, host, hub, "chat-room", "Host")
+                await frame_embed(page, hub, host, "e", "Framed")
+                await until(lambda: "Framed" in rx.table.names, what="the embed joins")
+                pid = int(rx.table.ids[rx.table.names.index("Framed")])
+                await js_until(page, "window.embedMessages.some((m) => m.type === 'joined')",
+                               what="'joined' posted to the host")
+                msgs = await embed_messages(page)
+                assert msgs[0] == {"emolink": 1, "type": "ready", "kind": "map"}
+                joined = [m for m in msgs if m["type"] == "joined"]
+                assert joined == [{"emolink": 1, "type": "joined", "participantId": pid}]
+                # The host sets the point; the embed says which point it chose.
+                await page.evaluate("document.getElementById('embed').contentWindow"
+                                    ".postMessage({emolink: 1, type: 'set-point', "
+                                    "point: [0.5, -0.25]}, '*')")
+                await until(lambda: rx.table.point_of(pid) == quantise([0.5, -0.25]),
+                            what="the host's point")
+                await js_until(page, "window.embedMessages.some((m) => m.type === 'point')",
+                               what="'point' posted")
+                point = [m for m in await embed_messages(page) if m["type"] == "point"][-1]
+                assert quantise(point["point"]) == quantise([0.5, -0.25])
+                # A click inside the frame is a point too.
+                await page.mouse.click(200, 60)
+                await until(lambda: (rx.table.point_of(pid) or b"\0")[0] > 180,
+                            what="a click in the frame")
+                img = await screenshot(page)
+                assert np.ptp(img[20:240, 20:240].reshape(-1, 3), axis=0).max() > 100  # drawn
+                # Another origin: the browser refuses to show the frame; nothing joins.
+                page2 = await open_chat(ctx, other, hub, "chat-room", "Other")
+                await frame_embed(page2, hub, other, "e", "Intruder")
+                await asyncio.sleep(2.0)
+                assert await embed_messages(page2) == []
+                assert "Intruder" not in rx.table.names
+                frames = [f.url for f in page2.frames if "/embed/" in f.url]
+                assert frames == []                   # blocked: an error page, not the embed
+                assert page.emolink_errors == [] and page2.emolink_errors == []
+            # By default (no --embed-origins) nobody may frame it.
+            async with running_hub() as hub, Receiver(hub.url, "e") as rx, \
+                    chromium() as ctx:
+                await rx.wait_connected()
+                page = await open_chat(ctx, host, hub, "chat-room", "Host")
+                await frame_embed(page, hub, host, "e", "Framed")
+                await asyncio.sleep(2.0)
+                assert await embed_messages(page) == []
+                assert "Framed" not in rx.table.names
+    run(main())
+
+
+def test_the_embed_ignores_messages_from_other_origins() -> None:
+    async def main() -> None:
+        async with chat_host() as host, running_hub(embed_origins=[host]) as hub, \
+                Receiver(hub.url, "o") as rx, chromium() as ctx:
+            await rx.wait_connected()
+            page = await open_chat(ctx, host, hub, "chat-room", "Host")
+            # The embed names another parent than the page that frames it: it posts to that
+            # origin only (the browser drops it here) and reads only messages from it.
+            await page.evaluate("""(src) => {
+              window.embedMessages = [];
+              window.addEventListener('message', (ev) => window.embedMessages.push(ev.data));
+              const f = document.createElement('iframe');
+              f.id = 'embed'; f.src = src;
+              document.body.append(f);
+            }""", f"{hub_http(hub)}/embed/map?room=o&name=Wrong&parent=http://127.0.0.1:9")
+            await until(lambda: "Wrong" in rx.table.names, what="the embed joins")
+            pid = int(rx.table.ids[rx.table.names.index("Wrong")])
+            await until(lambda: rx.table.point_of(pid) == bytes([127, 127]), what="neutral")
+            await page.evaluate("document.getElementById('embed').contentWindow.postMessage("
+                                "{emolink: 1, type: 'set-point', point: [1, 1]}, '*')")
+            await asyncio.sleep(1.0)
+            assert rx.table.point_of(pid) == bytes([127, 127])   # not obeyed
+            assert await embed_messages(page) == []              # nothing reached this page
+    run(main())
