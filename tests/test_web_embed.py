@@ -291,3 +291,34 @@ def test_the_embed_ignores_messages_from_other_origins() -> None:
             assert rx.table.point_of(pid) == bytes([127, 127])   # not obeyed
             assert await embed_messages(page) == []              # nothing reached this page
     run(main())
+
+
+def test_components_size_to_their_box_and_follow_reduced_motion() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chat_host() as host, chromium() as ctx:
+            page = await open_chat(ctx, host, hub, "s", "Sol")
+            await add_element(page, '<emolink-face point="0,0"></emolink-face>', 120)
+            size_js = ("(() => { const c = document.querySelector('#probe emolink-face')"
+                       ".shadowRoot.querySelector('canvas'); return [c.width, c.height]; })()")
+            await asyncio.sleep(0.2)
+            dpr = await page.evaluate("window.devicePixelRatio")
+            assert await page.evaluate(size_js) == [round(120 * dpr)] * 2
+            await page.evaluate("document.getElementById('probe').style.width = '200px'")
+            await asyncio.sleep(0.3)
+            assert await page.evaluate(size_js) == [round(200 * dpr), round(120 * dpr)]
+            # One frame after a new point: gliding (part of the way), or with reduced motion
+            # there at once.
+            step_js = """async () => {
+              const f = document.querySelector('#probe emolink-face');
+              f.point = [0, 0];
+              await new Promise((r) => setTimeout(r, 300));
+              f.point = [1, 1];
+              await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
+              return f.shown[0];
+            }"""
+            gliding = await page.evaluate(step_js)
+            assert 0 < gliding < 0.9, gliding
+            await page.emulate_media(reduced_motion="reduce")
+            assert await page.evaluate(step_js) == 1
+            assert page.emolink_errors == []
+    run(main())

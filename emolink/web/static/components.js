@@ -17,6 +17,7 @@ import { Smoother } from "./smoothing.js";
 export const MAP_PAD_PX = 12;        // CSS pixels between the map canvas's edge and the square
 export const NUDGE = 0.05;
 export const STALE_BRIGHTNESS = 0.4;
+const FIRST_STEP_S = 1 / 60;        // the first step of a glide from rest: one frame
 
 const SHEET_TEXT = `
 :host { display: block; position: relative; overflow: hidden; contain: content;
@@ -184,7 +185,7 @@ export class EmolinkFace extends EmolinkElement {
     const model = this.model;
     const target = [...this.target, 0, 0].slice(0, model.dims).map((v) =>
       Math.min(1, Math.max(-1, v)));
-    const dt = this.last ? Math.min((now - this.last) / 1000, 1) : 1;
+    const dt = this.last ? Math.min((now - this.last) / 1000, 1) : FIRST_STEP_S;
     this.last = now;
     if (this.shown === null || this.shown.length !== target.length || reducedMotion()) {
       this.shown = target.slice();
@@ -384,7 +385,7 @@ export class EmolinkGrid extends EmolinkElement {
     const n = rows.ids.length;
     const labelPx = n && gridLayout(n, w, h)[2] > 14 * dpr ? 16 * dpr : 0;
     const layout = gridLayout(n, w, h, labelPx);
-    const dt = this.last ? Math.min((now - this.last) / 1000, 1) : 1;
+    const dt = this.last ? Math.min((now - this.last) / 1000, 1) : FIRST_STEP_S;
     this.last = now;
     if (this.smoother.dims !== r.table.dims) this.smoother = new Smoother(r.table.dims);
     const shown = this.smoother.update(rows.ids, rows.points, reducedMotion() ? 1e9 : dt);
