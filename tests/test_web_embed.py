@@ -155,6 +155,7 @@ def test_the_grid_component_shows_a_python_senders_face() -> None:
                                  ".participants()[0].point[1] === -1", what="Pia moves")
             centre, ends = mouth_rows(await probe_shot(page, 300))
             assert ends > centre + 3                              # sad
+            await asyncio.sleep(1.0)                              # the glide has ended
             draws = await page.evaluate("document.querySelector('emolink-grid').draws")
             await asyncio.sleep(1.0)                              # nothing arrives: no draws
             assert await page.evaluate("document.querySelector('emolink-grid').draws") == draws

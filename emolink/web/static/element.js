@@ -1,0 +1,127 @@
+// What the emolink elements share (components.js defines them): a shadow root with a constructed
+// style sheet, their box's size in device pixels, one pending draw at a time, and the link
+// (Sender or Receiver) whose events they pass on as "emolink-*" events.
+
+export const STALE_BRIGHTNESS = 0.4;
+export const FIRST_STEP_S = 1 / 60;  // the first step of a glide from rest: one frame
+
+const SHEET_TEXT = `
+:host { display: block; position: relative; overflow: hidden; contain: content;
+  background: #1c1f26; color: #e6e6eb; font: 13px/1.3 system-ui, sans-serif; }
+:host([hidden]) { display: none; }
+canvas { position: absolute; inset: 0; width: 100%; height: 100%; display: block; }
+.status { position: absolute; left: 0; right: 0; bottom: 0; padding: 2px 6px;
+  background: rgba(20, 22, 27, 0.85); white-space: nowrap; overflow: hidden;
+  text-overflow: ellipsis; }
+.status.bad { color: #ffb4a8; }
+.status:empty { display: none; }
+`;
+let sheet = null;
+
+function style(root) {
+  // A constructed sheet: no <style> element, so a host page's strict CSP (style-src 'self')
+  // lets it through.
+  if (sheet === null) {
+    sheet = new CSSStyleSheet();
+    sheet.replaceSync(SHEET_TEXT);
+  }
+  root.adoptedStyleSheets = [sheet];
+}
+
+export const reducedMotion = () =>
+  typeof matchMedia === "function" && matchMedia("(prefers-reduced-motion: reduce)").matches;
+
+const STATE_WORDS = { connecting: "connecting...", connected: "", stalled: "link stalled",
+  waiting: "reconnecting", refused: "refused", closed: "closed" };
+
+// What the three elements share: a shadow root, the size of their box in device pixels, one
+// pending draw at a time, and a link (Sender or Receiver) whose events they pass on.
+export class EmolinkElement extends HTMLElement {
+  constructor() {
+    super();
+    this.root = this.attachShadow({ mode: "open" });
+    style(this.root);
+    this.link = null;
+    this.pending = 0;
+    this.resizer = new ResizeObserver(() => this.redraw());
+  }
+
+  connectedCallback() {
+    this.started = true;
+    this.resizer.observe(this);
+    this.start();
+    this.redraw();
+  }
+
+  disconnectedCallback() {
+    this.started = false;
+    this.resizer.disconnect();
+    if (this.pending) cancelAnimationFrame(this.pending);
+    this.pending = 0;
+    this.stop();
+  }
+
+  attributeChangedCallback() {
+    if (!this.started) return;          // connectedCallback starts it
+    this.stop();
+    this.start();
+    this.redraw();
+  }
+
+  start() {}
+  stop() {
+    if (this.link) this.link.close();
+    this.link = null;
+  }
+
+  // Draw at the next animation frame (once, however many changes come before it).
+  redraw() {
+    if (!this.pending && this.isConnected) {
+      this.pending = requestAnimationFrame((now) => { this.pending = 0; this.draw(now); });
+    }
+  }
+
+  // The canvas at the element's size in device pixels; returns [w, h, dpr].
+  fit(canvas) {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(1, Math.round(this.clientWidth * dpr));
+    const h = Math.max(1, Math.round(this.clientHeight * dpr));
+    if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+    return [w, h, dpr];
+  }
+
+  emit(type, detail) {
+    this.dispatchEvent(new CustomEvent(`emolink-${type}`, { detail, bubbles: true,
+      composed: true }));
+  }
+
+  // Pass the link's events on as the element's, and show its state in the status line.
+  follow(link, statusEl) {
+    this.link = link;
+    const show = () => {
+      const words = STATE_WORDS[link.state] ?? link.state;
+      const why = link.reason && link.state !== "connected" ? `: ${link.reason}` : "";
+      statusEl.textContent = words ? words + why : "";
+      statusEl.classList.toggle("bad", ["refused", "waiting", "stalled"].includes(link.state));
+    };
+    link.addEventListener("state", (e) => { show(); this.emit("state", e.detail); });
+    link.addEventListener("joined", (e) => this.emit("joined", e.detail));
+    link.addEventListener("refused", (e) => this.emit("refused", e.detail));
+    link.addEventListener("stalled", (e) => this.emit("stalled", e.detail));
+    show();
+  }
+
+  linkOptions() {
+    const hub = this.getAttribute("hub");
+    const room = this.getAttribute("room");
+    if (!hub || !room) return null;
+    return { hub: hub.split(/\s+/).filter(Boolean), room, token: this.getAttribute("token") };
+  }
+}
+
+export function parsePoint(text) {
+  if (!text) return null;
+  const v = text.split(",").map(Number);
+  return v.length >= 2 && v.length <= 3 && v.every(Number.isFinite) ? v : null;
+}
+
