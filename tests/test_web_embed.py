@@ -247,6 +247,10 @@ def test_an_embed_works_framed_by_an_allowed_origin_and_is_refused_elsewhere() -
                             what="a click in the frame")
                 img = await screenshot(page)
                 assert np.ptp(img[20:240, 20:240].reshape(-1, 3), axis=0).max() > 100  # drawn
+                # The host says leave: the embed closes its link, the hub sees the leave.
+                await page.evaluate("document.getElementById('embed').contentWindow"
+                                    ".postMessage({emolink: 1, type: 'leave'}, '*')")
+                await until(lambda: "Framed" not in rx.table.names, what="the embed leaves")
                 # Another origin: the browser refuses to show the frame; nothing joins.
                 page2 = await open_chat(ctx, other, hub, "chat-room", "Other")
                 await frame_embed(page2, hub, other, "e", "Intruder")

@@ -231,3 +231,55 @@ test("liveness auto: armed by a hub's keepalives, then its silence is a stall", 
     await new Promise((r) => server.close(r));
   }
 });
+
+test("a room on another model: MODEL checked by id, three axes both ways", async () => {
+  const hub = await startHub({ args: ["--model", path.join(ROOT,
+    "emolink/model/data/ekman3d.emow")] });
+  try {
+    const room = link(Receiver, { hub: hub.url, room: "r8" });
+    const models = [];
+    room.addEventListener("model", (e) => models.push(e.detail.model));
+    const me = link(Sender, { hub: hub.http, room: "r8", name: "Tri" });
+    me.setPoint([0.5, 0.25, -0.75]);
+    await until(() => room.participants().some((p) => p.point.length === 3 &&
+      p.point.every((v, i) => quantise(v) === quantise([0.5, 0.25, -0.75][i]))), 8000,
+    "the 3-axis point");
+    assert.equal(room.dims, 3);
+    assert.equal(models.length, 1);
+    assert.equal(models[0].dims, 3);
+    assert.notEqual(models[0].id, defaultModel().id);
+    const preview = await me.loadModel();             // the sender's, from /model, by id
+    assert.equal(preview.id, models[0].id);
+    const face = preview.physical(Float32Array.from([0.5, 0.25, -0.75]), 1);
+    assert.equal(face.length, 6);
+    assert.ok(face.every(Number.isFinite));
+  } finally {
+    await hub.stop();
+  }
+});
+
+test("a sender sends at most 10 points a second, and the final one", async () => {
+  const hub = await startHub();
+  const py = pythonPeer("receive", hub.url, "r9");
+  try {
+    const me = link(Sender, { hub: hub.url, room: "r9", name: "Fast" });
+    await until(() => me.state === "connected", 5000, "joined");
+    const t0 = performance.now();
+    let i = 0;
+    while (performance.now() - t0 < 1500) {   // a drag: 300 points in 1.5 s
+      me.setPoint([Math.sin(i / 10), Math.cos(i / 10)]);
+      i += 1;
+      await sleep(5);
+    }
+    const last = me.point;
+    await until(() => py.last && py.last.people.some(([, n, p]) => n === "Fast" &&
+      p[0] === quantise(last[0]) && p[1] === quantise(last[1])), 5000, "the final point");
+    const seconds = (performance.now() - t0) / 1000;
+    assert.ok(i > 100, `${i} points set`);
+    assert.ok(me.pointsSent <= 10 * seconds + 2, `${me.pointsSent} sent in ${seconds} s`);
+    assert.ok(me.pointsSent >= 8, `${me.pointsSent} sent`);
+  } finally {
+    await py.stop();
+    await hub.stop();
+  }
+});

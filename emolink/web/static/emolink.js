@@ -1,7 +1,7 @@
 // emolink for other apps: the module a chat or teaching app imports (no build step). The hub's
 // own pages run the same files (client.js, protocol.js, model.js, renderer.js); this one adds
 // the public face: `Sender` and `Receiver` as EventTargets, the built-in model, `drawFace`.
-// Served by every hub at /app/emolink.js; declarations in emolink.d.ts; README-module.md.
+// Served by every hub at /app/emolink.js; declarations in emolink.d.ts; documented in README.md.
 import { HubClient, RoomTable } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel, OUTPUTS } from "./model.js";
