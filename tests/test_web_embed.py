@@ -97,10 +97,25 @@ def test_emolink_face_on_another_origin_smiles_for_1_1_and_frowns_for_minus_1() 
             # centre of the mouth.
             assert rows["1,1"][1] < rows["1,1"][0] - 3, rows
             assert rows["-1,-1"][1] > rows["-1,-1"][0] + 3, rows
-            # The `point` property, too, and no network for a face: the page's sockets are
-            # the map's and the chat's receiver only.
+            # The `point` property, too.
             await add_element(page, '<emolink-face point="-1,-1"></emolink-face>')
             await page.evaluate("document.querySelector('#probe emolink-face').point = [1, 1]")
+            centre, ends = mouth_rows(await probe_shot(page))
+            assert ends < centre - 3
+            await page.evaluate("document.getElementById('probe').remove()")
+            # drawFace itself, with the canvas-2D renderer: the same smile.
+            kind = await page.evaluate("""async (hub) => {
+              const { drawFace } = await import(hub + '/app/emolink.js');
+              const box = document.createElement('div');
+              box.id = 'probe';
+              box.style.cssText = 'position:fixed;left:0;top:0;z-index:10';
+              const canvas = document.createElement('canvas');
+              canvas.width = canvas.height = 240;
+              box.append(canvas);
+              document.body.append(box);
+              return drawFace(canvas, [1, 1], { force2d: true });
+            }""", hub_http(hub))
+            assert kind == "2d"
             centre, ends = mouth_rows(await probe_shot(page))
             assert ends < centre - 3
             assert page.emolink_errors == []
