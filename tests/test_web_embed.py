@@ -50,6 +50,38 @@ async def chat_host() -> AsyncIterator[str]:
         thread.join(5)
 
 
+class PausingProxy:
+    """A TCP proxy to a port on 127.0.0.1: while ``paused`` it forwards nothing (and drops what
+    comes), with every socket left open: a link gone silent without a close."""
+
+    def __init__(self, port: int) -> None:
+        self.port_to, self.paused, self.connections = port, False, 0
+        self.server: asyncio.Server | None = None
+
+    async def __aenter__(self) -> PausingProxy:
+        self.server = await asyncio.start_server(self.accept, "127.0.0.1", 0)
+        self.port = self.server.sockets[0].getsockname()[1]
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        assert self.server is not None
+        self.server.close()
+
+    async def accept(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.connections += 1
+        up_reader, up_writer = await asyncio.open_connection("127.0.0.1", self.port_to)
+
+        async def pipe(src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
+            with contextlib.suppress(OSError):
+                while data := await src.read(65536):
+                    if not self.paused:
+                        dst.write(data)
+                        await dst.drain()
+            dst.close()
+
+        await asyncio.gather(pipe(reader, up_writer), pipe(up_reader, writer))
+
+
 def hub_http(hub: Hub) -> str:
     return f"http://127.0.0.1:{hub.port}"
 
@@ -340,5 +372,51 @@ def test_components_size_to_their_box_and_follow_reduced_motion() -> None:
             assert 0 < gliding < 0.9, gliding
             await page.emulate_media(reduced_motion="reduce")
             assert await page.evaluate(step_js) == 1
+            assert page.emolink_errors == []
+    run(main())
+
+
+def test_a_silent_link_is_stalled_then_made_again_and_the_embed_tells_its_host() -> None:
+    async def main() -> None:
+        async with chat_host() as host, running_hub(embed_origins=[host]) as hub, \
+                PausingProxy(hub.port) as proxy, Sender(hub.url, "st", "Mover") as mover, \
+                chromium() as ctx:
+            mover.set_point(0.0, 0.0)
+            await mover.wait_connected()
+            page = await open_chat(ctx, host, hub, "chat-room", "Host")
+            # The grid embed, served through the proxy (so its websocket goes through it too),
+            # watching for silence from the start (today's hub sends nothing in a still room).
+            proxied = f"http://127.0.0.1:{proxy.port}"
+            await page.evaluate("""([src, origin]) => {
+              window.embedMessages = [];
+              window.addEventListener('message', (ev) => {
+                if (ev.origin === origin) window.embedMessages.push(ev.data);
+              });
+              const f = document.createElement('iframe');
+              f.src = src;
+              document.body.append(f);
+            }""", [f"{proxied}/embed/grid?room=st&parent={host}&liveness=on&stall-after=1"
+                   "&reconnect-after=2", proxied])
+            await js_until(page, "window.embedMessages.some((m) => m.type === 'room' && "
+                                 "m.participants === 1)", what="the grid sees Mover")
+            (frame,) = [f for f in page.frames if "/embed/grid" in f.url]
+            proxy.paused = True
+            await js_until(page, "window.embedMessages.some((m) => m.type === 'stalled')",
+                           timeout=3.0, what="'stalled' posted")
+            status = await frame.evaluate(
+                "document.getElementById('embedded').shadowRoot.querySelector('.status')"
+                ".textContent")
+            assert status.startswith("link stalled"), status
+            await js_until(page, "window.embedMessages.filter((m) => m.type === 'state' && "
+                                 "m.state === 'waiting').length === 1", timeout=3.0,
+                           what="dropped after 2 s of silence")
+            proxy.paused = False
+            await js_until(page, "window.embedMessages.filter((m) => m.type === 'joined')"
+                                 ".length === 2", what="joined again")
+            assert proxy.connections >= 3           # the page, its module, the new socket ...
+            states = [m["state"] for m in await embed_messages(page) if m["type"] == "state"]
+            i = states.index("stalled")
+            assert states[i - 1:i + 4] == ["connected", "stalled", "waiting", "connecting",
+                                           "connected"], states
             assert page.emolink_errors == []
     run(main())

@@ -41,5 +41,7 @@ declare global {
     "emolink-refused": CustomEvent<ReasonDetail>;
     "emolink-stalled": CustomEvent<ReasonDetail>;
     "emolink-point": CustomEvent<{ point: number[] }>;
+    /** A bad attribute (the element did not start): the message says which. */
+    "emolink-error": CustomEvent<ReasonDetail>;
   }
 }

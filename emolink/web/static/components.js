@@ -6,8 +6,8 @@
 // Each sizes to its box (give it a width and height), follows prefers-reduced-motion (no
 // gliding), draws only when something changed, and on removal closes its socket and gives back
 // its GL context. Events on the element (bubbling, composed): "emolink-state" {state, reason},
-// "emolink-joined" {participantId}, "emolink-refused" / "emolink-stalled" {reason}, and from the
-// map "emolink-point" {point}.
+// "emolink-joined" {participantId}, "emolink-refused" / "emolink-stalled" {reason}, from the
+// map "emolink-point" {point}, and "emolink-error" {reason} for an unusable attribute.
 import { defaultModel, drawFace, releaseFace } from "./emolink.js";
 import { EmolinkElement, FIRST_STEP_S, parsePoint, reducedMotion, STALE_BRIGHTNESS }
   from "./element.js";

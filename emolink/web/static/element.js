@@ -4,6 +4,8 @@
 
 export const STALE_BRIGHTNESS = 0.4;
 export const FIRST_STEP_S = 1 / 60;  // the first step of a glide from rest: one frame
+export const LINK_ATTRIBUTES = ["hub", "room", "token", "liveness", "stall-after",
+  "reconnect-after"];
 
 const SHEET_TEXT = `
 :host { display: block; position: relative; overflow: hidden; contain: content;
@@ -49,8 +51,7 @@ export class EmolinkElement extends HTMLElement {
   connectedCallback() {
     this.started = true;
     this.resizer.observe(this);
-    this.start();
-    this.redraw();
+    this.begin();
   }
 
   disconnectedCallback() {
@@ -64,7 +65,20 @@ export class EmolinkElement extends HTMLElement {
   attributeChangedCallback() {
     if (!this.started) return;          // connectedCallback starts it
     this.stop();
-    this.start();
+    this.begin();
+  }
+
+  // Start, or say in the status line why not (a bad attribute: the message names it).
+  begin() {
+    try {
+      this.start();
+    } catch (e) {
+      if (this.statusEl) {
+        this.statusEl.textContent = `not started: ${e.message}`;
+        this.statusEl.classList.add("bad");
+      }
+      this.emit("error", { reason: e.message });       // ours, not the hub's: not "refused"
+    }
     this.redraw();
   }
 
@@ -111,11 +125,22 @@ export class EmolinkElement extends HTMLElement {
     show();
   }
 
+  // The link's options from the attributes: hub (one address, or several separated by
+  // spaces), room, token, and liveness, stall-after, reconnect-after (seconds) as the module's.
   linkOptions() {
     const hub = this.getAttribute("hub");
     const room = this.getAttribute("room");
     if (!hub || !room) return null;
-    return { hub: hub.split(/\s+/).filter(Boolean), room, token: this.getAttribute("token") };
+    const opts = { hub: hub.split(/\s+/).filter(Boolean), room,
+      token: this.getAttribute("token") };
+    const liveness = this.getAttribute("liveness");
+    if (liveness) opts.liveness = liveness;
+    const seconds = [["stall-after", "stallAfter"], ["reconnect-after", "reconnectAfter"]];
+    for (const [attr, key] of seconds) {
+      const v = this.getAttribute(attr);
+      if (v !== null && v !== "") opts[key] = Number(v);
+    }
+    return opts;
   }
 }
 

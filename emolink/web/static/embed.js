@@ -1,4 +1,5 @@
-// The embed pages (/embed/map?room=R&name=N[&token=T]&parent=ORIGIN, /embed/grid?room=R...):
+// The embed pages (/embed/map?room=R&name=N[&token=T]&parent=ORIGIN, /embed/grid?room=R...;
+// also liveness, stall-after, reconnect-after as the components' attributes):
 // one component filling an <iframe> on another site, and the messages it exchanges with the
 // page that framed it. Which sites may frame these pages is the hub's --embed-origins (CSP
 // frame-ancestors); `parent` names the one this page talks to: every message goes to that
@@ -64,7 +65,7 @@ function roomCounts() {
   if (key !== counts) { counts = key; post("room", now); }
 }
 
-for (const name of ["room", "name", "token"]) {
+for (const name of ["room", "name", "token", "liveness", "stall-after", "reconnect-after"]) {
   const v = params.get(name);
   if (v) el.setAttribute(name, v);
 }

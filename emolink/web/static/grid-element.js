@@ -1,5 +1,6 @@
 import { Receiver } from "./emolink.js";
-import { EmolinkElement, FIRST_STEP_S, reducedMotion, STALE_BRIGHTNESS } from "./element.js";
+import { EmolinkElement, FIRST_STEP_S, LINK_ATTRIBUTES, reducedMotion, STALE_BRIGHTNESS }
+  from "./element.js";
 import { faceRecords, gridLayout } from "./geometry.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
@@ -7,7 +8,7 @@ import { Smoother } from "./smoothing.js";
 // <emolink-grid hub room [token]>: every participant as a face with the name under it, stale
 // ones dimmed (all of them while the link is down). The `receiver` property is the Receiver.
 export class EmolinkGrid extends EmolinkElement {
-  static observedAttributes = ["hub", "room", "token"];
+  static observedAttributes = LINK_ATTRIBUTES;
 
   constructor() {
     super();

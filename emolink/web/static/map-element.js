@@ -1,5 +1,5 @@
 import { Sender, TEACHING } from "./emolink.js";
-import { EmolinkElement } from "./element.js";
+import { EmolinkElement, LINK_ATTRIBUTES } from "./element.js";
 import { dequantise, quantise } from "./protocol.js";
 
 export const MAP_PAD_PX = 12;        // CSS pixels between the map canvas's edge and the square
@@ -10,7 +10,7 @@ export const NUDGE = 0.05;
 // the Sender sends (at most 10 a second, the final one always). It starts at neutral, sent at
 // once, so a student who never touches it is not marked stale.
 export class EmolinkMap extends EmolinkElement {
-  static observedAttributes = ["hub", "room", "name", "token"];
+  static observedAttributes = [...LINK_ATTRIBUTES, "name"];
 
   constructor() {
     super();
