@@ -52,7 +52,7 @@ function checkText(value, what) {
 //   "state"   {state, reason}   every change (connecting, connected, stalled, waiting, refused,
 //                               closed)
 //   "joined"  {participantId, dims, modelId}   each WELCOME (again after a reconnect)
-//   "stalled" {reason}   "refused" {reason}   "closed" {}
+//   "stalled" {reason}   "refused" {reason}   "closed" {reason}
 class Link extends EventTarget {
   constructor(opts, roles) {
     super();
