@@ -30,6 +30,10 @@ MAX_NUMBER = 1e9                 # numbers are finite and at most this (no inf, 
 MASK = "********"                # how --print-config shows a secret that is set
 TRUE_WORDS = frozenset({"on", "true", "yes", "1"})
 FALSE_WORDS = frozenset({"off", "false", "no", "0"})
+# An origin as CSP's frame-ancestors takes it: scheme://host[:port], the host possibly
+# "*.example.org" or an IPv6 literal in brackets; no path, no trailing slash.
+ORIGIN = re.compile(r"https?://(?:(?:\*\.)?[a-z0-9-]+(?:\.[a-z0-9-]+)*|\[[0-9a-f:.]+\])"
+                    r"(?::[0-9]{1,5})?\Z")
 
 Source = str                      # "default", "file", "env" or "flag"
 
@@ -42,9 +46,9 @@ def option(default: Any, help: str, *, check: str | tuple[str, ...] | None = Non
            secret: bool = False, metavar: str | None = None) -> Any:
     """A ``HubConfig`` field that is also a flag, a config key and an environment variable.
 
-    ``check``: "positive", "nonneg", "port" (0..65535), "host:port", "redis-url" or a tuple of
-    allowed words; ``secret`` values are masked by ``--print-config`` (and so are credentials
-    inside any URL)."""
+    ``check``: "positive", "nonneg", "port" (0..65535), "host:port", "redis-url", "origins" (a
+    list of origins, as ``ORIGIN``) or a tuple of allowed words; ``secret`` values are masked
+    by ``--print-config`` (and so are credentials inside any URL)."""
     meta = {"help": help, "check": check, "secret": secret, "metavar": metavar}
     return dataclasses.field(default=default, metadata={"option": meta})
 
@@ -139,6 +143,8 @@ def _check(spec: Spec, value: Any) -> None:
         ok = _host_port_ok(value)
     elif check == "redis-url":
         ok = _redis_url_ok(value)
+    elif check == "origins":
+        ok = all(ORIGIN.match(v) for v in value)
     else:
         raise AssertionError(f"unknown check {check!r}")
     if not ok:
@@ -201,7 +207,9 @@ def _describe(spec: Spec) -> str:
              "nonneg": f"a number from 0 to {MAX_NUMBER:g}",
              "port": "a port number 0..65535",
              "host:port": "HOST:PORT with a port number 0..65535",
-             "redis-url": "a redis://HOST:PORT/DB URL (or rediss://, unix://PATH)"}
+             "redis-url": "a redis://HOST:PORT/DB URL (or rediss://, unix://PATH)",
+             "origins": "origins such as https://chat.example.org (scheme://host[:port], "
+                        "no path)"}
     if spec.check in words:
         return words[spec.check]
     return {"bool": "on or off", "list": "a comma-separated list", "int": "an integer",

@@ -22,6 +22,7 @@ from ..errors import AuthError, WireError
 from ..model import EmotionModel
 from ..protocol import Status, Welcome
 from ..web import serve_static
+from ..web.static import embed_headers
 from .auth import verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
@@ -61,6 +62,10 @@ def check_config(config: HubConfig, model: EmotionModel) -> None:
         raise ConfigError(f"the configuration cannot go on the wire: {exc}") from None
     if config.max_participants > 65535:
         raise ConfigError("max-participants: at most 65535 (participant ids are 16-bit)")
+    try:
+        embed_headers(tuple(config.embed_origins or ()))
+    except ValueError as exc:
+        raise ConfigError(f"embed-origins: {exc}") from None
 
 
 class Hub:
@@ -113,7 +118,8 @@ class Hub:
             return answer
         if self.open_sessions >= self.config.max_connections:
             return http_response(503, "hub full, try again later")
-        static = serve_static(request, self.model.data)    # a plain GET: the web app
+        static = serve_static(request, self.model.data,      # a plain GET: the web app
+                              embed_origins=self.config.embed_origins)
         if static is not None:
             return static
         token = url_token(request.path)
