@@ -176,7 +176,7 @@ test("a silent link is stalled after stallAfter and made again after reconnectAf
     }
   });
 
-test("liveness auto: a hub that sends nothing while nothing changes is not a stall", async () => {
+test("a still room on the hub is no stall: its 1 s heartbeat keeps both clients hearing", async () => {
   const hub = await startHub();
   try {
     const opts = { hub: hub.url, room: "r6", stallAfter: 1, reconnectAfter: 2 };
@@ -186,11 +186,11 @@ test("liveness auto: a hub that sends nothing while nothing changes is not a sta
     await until(() => viewer.state === "connected" && sender.state === "connected", 5000,
       "both joined");
     await until(() => viewer.participants().length === 1, 5000, "Still seen");
-    await sleep(3500);                     // silent past reconnectAfter: today's hub is quiet
+    await sleep(3500);                     // still past reconnectAfter: only heartbeats arrive
     assert.equal(viewer.state, "connected");
     assert.equal(sender.state, "connected");
     assert.equal(viewer.client.connects + sender.client.connects, 2);
-    assert.equal(viewer.client.keepsAlive || sender.client.keepsAlive, false);
+    assert.equal(viewer.client.keepsAlive && sender.client.keepsAlive, true);
   } finally {
     await hub.stop();
   }
@@ -218,7 +218,8 @@ test("liveness auto: armed by a hub's keepalives, then its silence is a stall", 
   });
   try {
     const url = `ws://127.0.0.1:${server.address().port}/`;
-    const viewer = link(Receiver, { hub: url, room: "r7", stallAfter: 1, reconnectAfter: 2 });
+    const viewer = link(Receiver, { hub: url, room: "r7", stallAfter: 1, reconnectAfter: 2,
+      liveness: "auto" });
     await until(() => viewer.client.keepsAlive, 3000, "armed");
     assert.equal(viewer.state, "connected");
     quiet = true;

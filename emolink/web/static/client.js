@@ -36,8 +36,9 @@ export function tokenClaims(token) {
   }
 }
 
-// Liveness (the `liveness` option): "on" watches every joined connection for silence; "off"
-// never; "auto" (the default) starts watching once the hub has shown that it keeps a quiet
+// Liveness (the `liveness` option): "on" (the default: this hub sends every connection
+// something at least once a second, protocol.md) watches every joined connection for silence;
+// "off" never; "auto" starts watching once the hub has shown that it keeps a quiet
 // connection alive (KEEPALIVES_TO_ARM empty FRAMEs, or STATUSes that repeat the counts, in a
 // row; the watch then lasts for the client's life): a hub that sends nothing while nothing
 // changes is not taken for a stalled one.
@@ -48,7 +49,7 @@ export class HubClient {
   // (a constructor; the global one by default); handlers: onMessage(msg), onState(client).
   constructor(opts) {
     Object.assign(this, { rate: RATE_HZ, token: null, onMessage: () => {}, onState: () => {},
-      stallAfter: STALL_AFTER_S, reconnectAfter: RECONNECT_AFTER_S, liveness: "auto",
+      stallAfter: STALL_AFTER_S, reconnectAfter: RECONNECT_AFTER_S, liveness: "on",
       WebSocket: globalThis.WebSocket }, opts);
     this.WebSocket = this.WebSocket || globalThis.WebSocket;
     if (typeof this.WebSocket !== "function") {

@@ -17,7 +17,7 @@ export interface LinkOptions {
   stallAfter?: number;
   /** Seconds of silence before it is dropped and made again (default 5, >= stallAfter). */
   reconnectAfter?: number;
-  /** "auto" (default): watch once the hub shows it keeps quiet links alive; "on"; "off". */
+  /** "on" (default: the hub sends something every second); "auto": watch once the hub shows it keeps quiet links alive; "off". */
   liveness?: "auto" | "on" | "off";
 }
 
