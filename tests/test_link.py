@@ -10,7 +10,7 @@ import msgpack
 
 from benchmarks.hostile import UPGRADE, frame, hub_messages
 from emolink.hub.link import LinkMeter, LinkSample
-from emolink.protocol import Frame, Hello, Status, parse_hub, quantise
+from emolink.protocol import Frame, Hello, HelloOptions, Status, parse_hub, quantise
 from emolink.receiver import ParticipantTable
 from emolink.sender import Sender
 
@@ -99,8 +99,8 @@ def test_a_blocked_viewer_is_closed_only_when_its_link_stops_moving() -> None:
     assert room.tick(5.1, lambda c: True, lambda c: moving[c]).close == ["v"]
 
 
-async def slow_reader(port: int, rate_bps: int, seconds: float, table: ParticipantTable
-                      ) -> list[Frame]:
+async def slow_reader(port: int, rate_bps: int, seconds: float, table: ParticipantTable,
+                      rates: list[float] | None = None) -> list[Frame]:
     """A viewer that takes ``rate_bps`` bytes a second off a socket with a small receive buffer
     (its kernel acknowledges no faster): a slow link, as the hub sees it."""
     loop = asyncio.get_running_loop()
@@ -108,7 +108,8 @@ async def slow_reader(port: int, rate_bps: int, seconds: float, table: Participa
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
     sock.setblocking(False)
     await loop.sock_connect(sock, ("127.0.0.1", port))
-    await loop.sock_sendall(sock, UPGRADE + frame(Hello("slow", "v", 2).serialize()))
+    hello = Hello("slow", "v", 2, options=HelloOptions(resume_asked=False, rate=True))
+    await loop.sock_sendall(sock, UPGRADE + frame(hello.serialize()))
     data = b""
     end = loop.time() + seconds
     beat = 0.0
@@ -124,6 +125,8 @@ async def slow_reader(port: int, rate_bps: int, seconds: float, table: Participa
     sock.close()
     frames = []
     for m in hub_messages(data[data.find(b"\r\n\r\n") + 4:])[0]:
+        if isinstance(m, list) and m and m[0] == 21 and rates is not None:
+            rates.append(m[1])
         if isinstance(m, list) and m and m[0] == 17:
             f = parse_hub(msgpack.packb(m), 2)
             assert isinstance(f, Frame)
@@ -153,10 +156,12 @@ def test_a_slow_reader_is_paced_never_cut_and_gets_the_latest_points() -> None:
                     s.set_point(0.5, -0.5)
 
             mover = asyncio.ensure_future(move())
-            frames = await slow_reader(hub.port, 1500, 12.0, table)   # GPRS-like: 1.5 KB/s
+            rates: list[float] = []
+            frames = await slow_reader(hub.port, 1500, 12.0, table, rates)  # GPRS-like
             await mover
             assert hub.stats.closed_slow == 0
             assert len(frames) < 12 * 20 / 2          # paced well below the tick rate
+            assert rates and min(rates) < 20.0        # and told so (it asked: options.rate)
             want = quantise([0.5, -0.5])
             assert len(table) == 40 and all(q == want for q in table.snapshot().values())
             await asyncio.gather(*(s.close() for s in senders))

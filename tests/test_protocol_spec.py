@@ -13,6 +13,7 @@ from emolink.protocol import (
     Kick,
     ModelMsg,
     Point,
+    RateMsg,
     Status,
     Welcome,
     WelcomeOptions,
@@ -40,6 +41,10 @@ EXAMPLES = {
     "status": Status(2, 31),
     "error": ErrorMsg(10, "this connection has no send role"),
     "kick": Kick(5),
+    "rate": RateMsg(5.0),
+    "hello_rate": Hello("class-7b", "Ben", 2, "eacbe0519070", None,
+                        options=HelloOptions(resume_asked=False, rate=True)),
+    "heartbeat": Frame(43, 0, b"", (), (), (), 2),
 }
 
 
@@ -60,9 +65,10 @@ def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
 
 def test_spec_examples_parse_back() -> None:
     found = spec_examples()
-    for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick"):
+    for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
+                 "hello_rate"):
         assert parse_client(found[name]) == EXAMPLES[name]
-    for name in ("welcome", "welcome_resume", "model", "status", "error"):
+    for name in ("welcome", "welcome_resume", "model", "status", "error", "rate"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

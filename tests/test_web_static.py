@@ -176,7 +176,12 @@ DECODED = {
     "model": [18, "eacbe0519070", {"bin": b"EMOW...".hex()}],
     "status": [19, 2, 31],
     "error": [20, 10, "this connection has no send role"],
+    "rate": [21, {"f64": 5.0}],
+    "heartbeat": [17, 43, 0, {"bin": ""}, [], [], [], 2],
 }
+# Examples with an options map: the browser client sends no options (so it is never sent any),
+# and its codec refuses maps, as it refuses every value the protocol does not send it.
+WITH_MAPS = {"hello_resume", "hello_presenting", "welcome_resume", "hello_rate"}
 
 NODE_CODEC = """
 import { decode, encode, Float64 } from './msgpack.js';
@@ -195,6 +200,7 @@ for (const [name, [h, want]] of Object.entries(vectors)) {
   let got = toJson(decode(bytes));
   // 20.0 decodes to a whole number; say it was a float64 as the bytes do
   if (name === 'welcome') got = got.map((x, i) => (i >= 6 ? { f64: x } : x));
+  if (name === 'rate') got = got.map((x, i) => (i === 1 ? { f64: x } : x));
   out[name] = { decoded: got, encoded: hex(encode(fromJson(want))) };
   if (Array.isArray(want) && want[0] >= 16) out[name].parsed = parseHub(bytes, 2).type;
 }
@@ -218,21 +224,22 @@ MALFORMED = {"trailing": "9302050000", "truncated_array": "9302", "truncated_str
 
 def test_js_codec_on_every_protocol_md_example() -> None:
     found = spec_examples()
-    assert set(found) == set(DECODED)
+    assert set(found) == set(DECODED) | WITH_MAPS
+    maps = {name: found.pop(name).hex() for name in WITH_MAPS}
     vectors = {name: [found[name].hex(), DECODED[name]] for name in found}
     r = subprocess.run(["node", "--input-type=module", "-e", NODE_CODEC, json.dumps(vectors),
-                        json.dumps(MALFORMED)], capture_output=True, text=True, timeout=30,
-                       cwd=STATIC)
+                        json.dumps(MALFORMED | maps)], capture_output=True, text=True,
+                       timeout=30, cwd=STATIC)
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
     for name, data in found.items():
         assert out[name]["decoded"] == DECODED[name], name
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
-    for name in ("welcome", "frame", "snapshot", "model", "status", "error"):
-        assert out[name]["parsed"] == {"snapshot": "frame"}.get(name, name)
+    for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat"):
+        assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame"}.get(name, name)
     for name, h in out["builders"].items():
         assert h == found[name].hex(), name
-    assert out["bad"] == dict.fromkeys(MALFORMED, "MsgpackError")
+    assert out["bad"] == dict.fromkeys(MALFORMED | maps, "MsgpackError")
 
 
 def test_join_links() -> None:

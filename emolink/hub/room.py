@@ -426,11 +426,15 @@ class Room:
         if blocked and v.blocked_since is None:
             v.blocked_since = now
 
-    def pace(self, conn: int, hz: float) -> None:
-        """Send viewer ``conn`` at most ``hz`` frames a second (its link's rate)."""
+    def pace(self, conn: int, hz: float) -> bool:
+        """Send viewer ``conn`` at most ``hz`` frames a second (its link's rate); whether that
+        changed its rate."""
         v = self.viewers.get(conn)
-        if v is not None:
-            v.interval = 0.0 if hz >= self.tick_hz else 1.0 / hz
+        if v is None:
+            return False
+        interval = 0.0 if hz >= self.tick_hz else 1.0 / hz
+        changed, v.interval = interval != v.interval, interval
+        return changed
 
     # -- remote participants (a cluster's backplane feeds these; pure like the rest) -------------
 

@@ -20,7 +20,7 @@ from websockets.server import ServerProtocol
 
 from ..errors import AuthError, WireError
 from ..model import EmotionModel
-from ..protocol import Status, Welcome
+from ..protocol import RateMsg, Status, Welcome
 from ..web import serve_static
 from ..web.static import embed_headers
 from .auth import verify_token
@@ -43,6 +43,7 @@ from .options import ConfigError
 from .room import Room
 from .session import Session, State
 from .shell import HANDSHAKE_LOG, Conn, Limits
+from .wsframe import encode_binary
 
 if TYPE_CHECKING:
     from .cluster.backplane import Backplane
@@ -180,8 +181,9 @@ class Hub:
 
     def _send(self, recipients: list[int], data: bytes) -> None:
         conns = self.connections
+        framed = encode_binary(data)         # framed once, written to every recipient
         for cid in recipients:
-            conns[cid].send(data)
+            conns[cid].send(data, framed)
         self.stats.frames_out += len(recipients)
         self.stats.bytes_out += len(data) * len(recipients)
 
@@ -270,7 +272,10 @@ class Hub:
         if viewer or silent > cfg.ping_interval:
             conn.sample_link(now)
         if viewer and room is not None:
-            room.pace(conn.id, conn.meter.frame_hz())
+            hz = conn.meter.frame_hz()
+            if room.pace(conn.id, hz) and session.hello is not None and session.hello.options \
+                    and session.hello.options.rate:
+                conn.send(RateMsg(hz).serialize())     # it asked to be told its rate
         if conn.unanswered(now, cfg.ping_timeout, cfg.ping_interval + cfg.ping_timeout):
             log.info("dropping connection %d: silent for %.0f s", conn.id, silent)
             conn.feed(Lost())

@@ -328,13 +328,15 @@ class Conn(asyncio.Protocol):
                 case Failure(error=error, where=where):
                     log.error("%s", where, exc_info=error)
 
-    def send(self, data: bytes) -> None:
-        """Queue one binary message (no await); the peer's queue is bounded here."""
+    def send(self, data: bytes, frame: bytes | None = None) -> None:
+        """Queue one binary message (no await); the peer's queue is bounded here. ``frame``:
+        ``data`` already framed (a tick frames a message once for all its viewers)."""
         if self._write_closed:
             return
         if len(data) > self.allowance:
             self.allowance = len(data)
-        frame = wf.encode_binary(data)
+        if frame is None:
+            frame = wf.encode_binary(data)
         self._write(frame)
         self.meter.sent(len(frame))
         self._check_buffer()

@@ -45,6 +45,7 @@ from .messages import (
     Kick,
     ModelMsg,
     Point,
+    RateMsg,
     Status,
     Welcome,
     WelcomeOptions,
@@ -56,6 +57,7 @@ __all__ = [
     "MAX_TOKEN_BYTES", "PROTOCOL_VERSION", "Q_MAX", "RESUME_SECRET_BYTES", "ROLES_ALL",
     "ROLE_SEND", "ROLE_VIEW", "TRANSITIONS", "ClientMessage", "CloseCode", "ConnState",
     "ErrorCode", "ErrorMsg", "Frame", "Hello", "HelloOptions", "HubMessage", "Kick", "ModelMsg",
-    "MsgType", "Point", "Status", "Welcome", "WelcomeOptions", "check_text", "dequantise",
+    "MsgType", "Point", "RateMsg", "Status", "Welcome", "WelcomeOptions", "check_text",
+    "dequantise",
     "next_state", "parse_client", "parse_hub", "quantise", "record_dtype", "ws_frame_overhead",
 ]

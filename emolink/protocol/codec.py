@@ -36,6 +36,7 @@ from .messages import (
     Kick,
     ModelMsg,
     Point,
+    RateMsg,
     Status,
     Welcome,
     WelcomeOptions,
@@ -146,6 +147,9 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     if kind == MsgType.ERROR:
         _, code, text = _array(v, 3, "ERROR")
         return ErrorMsg(code, text)
+    if kind == MsgType.RATE:
+        _, hz = _array(v, 2, "RATE")
+        return RateMsg(hz)
     raise ProtocolError("hubs do not send HELLO or KICK", ErrorCode.UNKNOWN_TYPE)
 
 

@@ -36,6 +36,7 @@ class MsgType(enum.IntEnum):
     MODEL = 18
     STATUS = 19
     ERROR = 20
+    RATE = 21
 
 
 class ErrorCode(enum.IntEnum):

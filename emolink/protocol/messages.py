@@ -74,10 +74,11 @@ class HelloOptions:
 
     resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
     resume_asked: bool = True
+    rate: bool = False       # tell me my frame rate (RATE) when the hub paces my link
 
     def __post_init__(self) -> None:
-        if not isinstance(self.resume_asked, bool):
-            raise ProtocolError("resume_asked must be a bool", ErrorCode.BAD_FIELD)
+        if not isinstance(self.resume_asked, bool) or not isinstance(self.rate, bool):
+            raise ProtocolError("resume_asked and rate must be bools", ErrorCode.BAD_FIELD)
         if self.resume is not None:
             check_secret(self.resume)
             if not self.resume_asked:
@@ -89,11 +90,15 @@ class HelloOptions:
         return f"HelloOptions(resume={shown})"
 
     def to_map(self) -> dict[str, Any]:
-        return {"resume": self.resume} if self.resume_asked else {}
+        out: dict[str, Any] = {"resume": self.resume} if self.resume_asked else {}
+        if self.rate:
+            out["rate"] = True
+        return out
 
     @classmethod
     def from_map(cls, m: dict[str, Any]) -> HelloOptions:
-        return cls(resume=m.get("resume"), resume_asked="resume" in m)
+        return cls(resume=m.get("resume"), resume_asked="resume" in m,
+                   rate=m.get("rate", False))
 
 
 @dataclass(frozen=True)
@@ -293,6 +298,19 @@ class Status:
 
 
 @dataclass(frozen=True)
+class RateMsg:
+    """Hub -> viewer that asked (HELLO options ``rate``): the frames a second its link gets."""
+
+    frames_per_s: float
+
+    def __post_init__(self) -> None:
+        check_num(self.frames_per_s, "frames_per_s", 0.1, 1000.0)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.RATE, float(self.frames_per_s)])
+
+
+@dataclass(frozen=True)
 class ErrorMsg:
     """Hub -> client: a message was refused (``code`` from ErrorCode). The hub sends at most
     ``MAX_TEXT_BYTES`` of ``text``, cut at a character boundary."""
@@ -310,4 +328,4 @@ class ErrorMsg:
 
 
 ClientMessage = Hello | Point | Kick
-HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg
+HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg

@@ -24,7 +24,9 @@ from ..protocol import (
     ErrorMsg,
     Frame,
     Hello,
+    HelloOptions,
     ModelMsg,
+    RateMsg,
     Welcome,
     parse_hub,
     ws_frame_overhead,
@@ -57,6 +59,7 @@ class Receiver(ReconnectingClient):
         self.wire_bytes_received = 0     # the same with websocket frame headers
         self.epoch_changes = 0
         self.last_error: ErrorMsg | None = None
+        self.frame_hz: float | None = None   # frames a second the hub sends us (RATE), if paced
 
     def copy_state(self) -> tuple[list[int], list[str], object, object, int]:
         """(ids, names, points (n, d) copy, stale (n,) copy, version) under the lock."""
@@ -82,7 +85,8 @@ class Receiver(ReconnectingClient):
 
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,
-                            token=self.token).serialize())
+                            token=self.token,
+                            options=HelloOptions(resume_asked=False, rate=True)).serialize())
         async for data in self._messages(ws):
             now = time.monotonic()
             self.bytes_received += len(data)
@@ -106,6 +110,8 @@ class Receiver(ReconnectingClient):
                     self.table.clear(msg.dims)   # the snapshot that follows refills it
             elif isinstance(msg, ModelMsg):
                 self._adopt_model(msg)
+            elif isinstance(msg, RateMsg):
+                self.frame_hz = msg.frames_per_s
             elif isinstance(msg, ErrorMsg):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)

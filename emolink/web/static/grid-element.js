@@ -1,4 +1,5 @@
 import { Receiver } from "./emolink.js";
+import { frameChanges } from "./protocol.js";
 import { EmolinkElement, FIRST_STEP_S, LINK_ATTRIBUTES, reducedMotion, STALE_BRIGHTNESS }
   from "./element.js";
 import { faceRecords, gridLayout } from "./geometry.js";
@@ -37,9 +38,12 @@ export class EmolinkGrid extends EmolinkElement {
     }
     const receiver = new Receiver(opts);
     this.follow(receiver, this.statusEl);
-    for (const t of ["frame", "model", "state", "joined"]) {
+    for (const t of ["model", "state", "joined", "watchers"]) {
       receiver.addEventListener(t, () => this.redraw());
     }
+    receiver.addEventListener("frame", (e) => {    // a heartbeat changes nothing: no draw
+      if (frameChanges(e.detail.frame)) this.redraw();
+    });
   }
 
   stop() {

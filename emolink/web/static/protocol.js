@@ -7,7 +7,9 @@ export const ROLE_SEND = 1;
 export const ROLE_VIEW = 2;
 export const FLAG_FULL = 1;
 export const Q_MAX = 254;
-export const MSG = { HELLO: 1, KICK: 2, WELCOME: 16, FRAME: 17, MODEL: 18, STATUS: 19, ERROR: 20 };
+export const MSG = {
+  HELLO: 1, KICK: 2, WELCOME: 16, FRAME: 17, MODEL: 18, STATUS: 19, ERROR: 20, RATE: 21,
+};
 export const ERROR = {
   MALFORMED: 1, UNKNOWN_TYPE: 2, BAD_FIELD: 3, BAD_STATE: 4, VERSION: 5, TOO_LARGE: 6,
   RATE: 7, AUTH: 8, FULL: 9, NOT_SENDER: 10, INTERNAL: 11,
@@ -111,6 +113,12 @@ function ids(list, what) {
 
 // Bytes from the hub -> a message object; ProtocolError for anything protocol.md does not allow.
 // `dims` (from WELCOME) checks FRAME records.
+// Whether a FRAME changes anything: the hub's 1 s heartbeat is an empty one.
+export function frameChanges(f) {
+  return f.full || f.points.length > 0 || f.joins.length > 0 || f.leaves.length > 0 ||
+    f.stale.length > 0;
+}
+
 export function parseHub(data, dims = null) {
   let v;
   try {
@@ -170,6 +178,11 @@ export function parseHub(data, dims = null) {
       len(3, "ERROR");
       check(isInt(v[1], 0, 65535) && typeof v[2] === "string", "ERROR fields");
       return { type: "error", code: v[1], text: v[2] };
+    }
+    case MSG.RATE: {
+      len(2, "RATE");
+      check(isNum(v[1]), "RATE frames_per_s");
+      return { type: "rate", framesPerS: v[1] };
     }
     default:
       throw new ProtocolError(`unknown message type ${type}`);
