@@ -7,6 +7,7 @@ import asyncio
 import os
 import subprocess
 import sys
+import tempfile
 from collections.abc import Awaitable, Callable
 from io import BytesIO
 from pathlib import Path
@@ -28,7 +29,8 @@ from emolink.sender import Sender
 from .helpers import running_hub, until
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCS = ROOT / "docs"
+# Pictures go to a temporary folder: docs/ images are made on purpose by scripts/docs_shots.
+DOCS = Path(tempfile.gettempdir()) / "emolink-test-shots"
 SECRET = "a-test-secret-that-is-long-enough-0123456789"
 
 
@@ -162,7 +164,7 @@ def test_a_click_and_keys_on_the_web_map_reach_a_python_receiver() -> None:
             await page.keyboard.press("1")
             await until(lambda: rx.table.point_of(pid) == bytes([254, 254]), what="key 1")
             await asyncio.sleep(0.5)                          # the preview glides to happy
-            DOCS.mkdir(exist_ok=True)
+            DOCS.mkdir(parents=True, exist_ok=True)
             await page.screenshot(path=str(DOCS / "web-map.png"))
             status = await page.text_content("#status")
             assert "connected as Webby" in status and "1 watching" in status
@@ -229,6 +231,7 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                                what="re-flow on resize")
                 await page.set_viewport_size({"width": 960, "height": 560})
                 await asyncio.sleep(0.5)
+                DOCS.mkdir(parents=True, exist_ok=True)
                 img = await screenshot(page, DOCS / "web-grid.png")
                 assert (img[..., 0] > 150).mean() > 0.1          # faces cover the canvas
                 status = await page.text_content("#status")
@@ -241,16 +244,12 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                 for s, (x, y) in zip(senders[:7], spots[:7], strict=True):
                     s.set_point(0.9 * x + 0.05, 0.9 * y + 0.05)   # every one moves
                 await js_until(page, "window.emolinkView.dimmed === 0", what="fresh faces")
-                drawn = await page.evaluate("window.emolinkView.frames")
-                await js_until(page, f"window.emolinkView.frames > {drawn} + 10",
-                               what="frames after the re-flow")
+                await asyncio.sleep(0.5)                          # the faces settle
                 bright = (await screenshot(page))[..., 0].astype(np.float32).mean()
                 # Senders refresh only every 5 s, so all seven go stale (> stale_after): dimmed.
                 await js_until(page, "window.emolinkView.dimmed === 7", what="stale faces",
                                timeout=10)
-                drawn = await page.evaluate("window.emolinkView.frames")
-                await js_until(page, f"window.emolinkView.frames > {drawn} + 10",
-                               what="frames after dimming")
+                await asyncio.sleep(0.2)                          # dimmed in the last draw
                 dim = (await screenshot(page))[..., 0].astype(np.float32).mean()
                 assert dim < 0.75 * bright, (bright, dim)
             finally:
@@ -383,22 +382,25 @@ def test_js_mood_regions_counts_and_mean_equal_the_python_ones() -> None:
             # Stale dots are hollow, active ones filled: the overview's map drawn by the page.
             hollow = await page.evaluate("""async () => {
               const { MoodTracker, regionsFromTeaching } = await import('/app/mood.js');
-              const { MoodView, mapPixel } = await import('/app/moodview.js');
+              const { MoodView, mapInset, mapPixel } = await import('/app/moodview.js');
               const { TEACHING } = await import('/app/teach.js');
               const els = {};
-              for (const k of ['title', 'map', 'face', 'spark', 'status']) {
-                els[k] = document.createElement(k === 'title' || k === 'status' ? 'div'
-                                                : 'canvas');
+              for (const k of ['title', 'map', 'face', 'spark', 'status', 'region',
+                               'attention']) {
+                els[k] = document.createElement(['map', 'face', 'spark'].includes(k)
+                                                ? 'canvas' : 'div');
                 els[k].style.cssText = 'width: 200px; height: 200px; display: block';
                 document.body.appendChild(els[k]);
               }
               const tr = new MoodTracker(regionsFromTeaching(TEACHING[2]));
               const pts = [0.5, 0.5, -0.5, -0.5], stale = [false, true];
               const v = new MoodView(els);
-              v.draw(tr, tr.update(pts, stale, 2, 2, 0), pts, stale, 2, null);
+              const rows = { ids: [1, 2], names: ['a', 'b'], stale, points: pts };
+              v.draw(tr, tr.update(pts, stale, 2, 2, 0), rows, 2, null);
               const ctx = els.map.getContext('2d');
               const px = (x, y) => Array.from(ctx.getImageData(x, y, 1, 1).data.slice(0, 3));
-              const [ax, ay] = mapPixel(0.5, 0.5, 200), [sx, sy] = mapPixel(-0.5, -0.5, 200);
+              const m = mapInset(window.devicePixelRatio || 1);
+              const [ax, ay] = mapPixel(0.5, 0.5, 200, m), [sx, sy] = mapPixel(-0.5, -0.5, 200, m);
               return { size: els.map.width, active: px(ax, ay), staleCentre: px(sx, sy),
                        staleRing: px(sx + 3, sy), title: els.title.textContent };
             }""")
@@ -446,17 +448,17 @@ def test_mood_overview_shows_python_senders_as_dots_where_their_points_are() -> 
                 await page.keyboard.press("m")                          # key M shows it
                 await js_until(page, "window.emolinkView.mood.shown && "
                                "window.emolinkView.mood.summary.nActive === 6", what="six dots")
-                draws = await page.evaluate("window.emolinkView.mood.draws")
-                await js_until(page, f"window.emolinkView.mood.draws > {draws} + 2",
-                               what="overview redrawn")
+                await js_until(page, "window.emolinkView.mood.draws >= 1", what="overview drawn")
                 left, top, size = await _map_box(page)
+                m = await page.evaluate("(async () => (await import('/app/moodview.js'))"
+                                        ".mapInset(window.devicePixelRatio || 1))()")
                 assert size >= 300
                 img = await screenshot(page)
                 q = [dequantise(bytes(quantise(p))) for p in spots]    # what the hub relays
                 for x, y in q:
-                    col = int(left) + int(np.clip(round((x + 1) * 0.5 * (size - 1)), 0, size - 1))
-                    row = int(top) + int(np.clip(round((1 - (y + 1) * 0.5) * (size - 1)), 0,
-                                                 size - 1))
+                    span = size - 1 - 2 * m                     # the map inset by m px
+                    col = int(left) + m + int(round((x + 1) * 0.5 * span))
+                    row = int(top) + m + int(round((1 - (y + 1) * 0.5) * span))
                     assert _dot_at(img, col, row), (x, y, img[row, col])
                     # Nothing at the mirrored point (no participant there).
                     mcol, mrow = int(left) + size - 1 - (col - int(left)), \
@@ -526,6 +528,7 @@ def test_mood_alert_fires_after_its_hold_and_the_status_line_says_so() -> None:
                 assert "ALERT sadness 60%" in await page.text_content("#mood-status")
                 await asyncio.sleep(2.5)                  # a few sparkline samples
                 left, top, size = await _map_box(page)
+                DOCS.mkdir(parents=True, exist_ok=True)
                 img = await screenshot(page, DOCS / "web-mood.png")
 
                 def px(x: float, y: float) -> NDArray[np.uint8]:

@@ -1,20 +1,26 @@
 // The join page and the emotion map (/?room=R&name=N[&token=T]): point with mouse, touch or
-// keys (1-9 teaching faces, arrows nudge, 0 or space neutral, the wheel or the slider for a
-// third axis); the preview is your face as the receivers draw it; the point goes to the hub at
-// most 10 times a second, the last one always.
+// keys (1-N teaching faces, arrows nudge, 0 or space neutral, the wheel or the slider for a
+// third axis), or pick a face from the radio group; the preview is your face as the receivers
+// draw it; the point goes to the hub at most 10 times a second, the last one always, and the
+// starting point (neutral) as soon as the page joins. The map and the preview draw only when
+// something changed.
 import { HubClient, hubUrl, tokenClaims } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_SEND } from "./protocol.js";
-import { makeRenderer } from "./renderer.js";
+import { Canvas2DRenderer, makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
+import { advice, plural, setText, utf8Bytes } from "./ui.js";
 
 export const NUDGE = 0.05;
 export const WHEEL_STEP = 0.1;
 export const EDGE_SLACK = 1.05;      // presses this far past the map's edge still count
 export const PAD_PX = 12;            // CSS pixels between the canvas edge and the map square,
                                      // so the pointer shows whole at the corners
+export const MAX_NAME_BYTES = 64;    // protocol.md: a name is at most 64 bytes of UTF-8
+export const THUMB_PX = 34;          // teaching-face thumbnails on the map, CSS pixels
+export const SETTLED = 1e-3;         // the preview stops drawing once this close to its target
 
 const params = new URLSearchParams(window.location.search);
 const token = params.get("token");
@@ -23,23 +29,56 @@ const room = params.get("room") || (claims && claims.room) || "";
 const name = (claims && claims.name) || params.get("name") || "";
 const statusEl = document.getElementById("status");
 
+const bannerEl = document.getElementById("banner");
+
 const state = { room, name, point: [0, 0], dims: 2, sent: 0, modelId: null, state: "",
-  reason: "", renderer: "", pointsSent: 0, pad: PAD_PX };
+  reason: "", renderer: "", pointsSent: 0, pad: PAD_PX, mapDraws: 0, previewDraws: 0,
+  showing: "neutral", enabled: true };
 window.emolinkMap = state;
+
+// The name field counts bytes as the hub does, so a name the hub would refuse never leaves.
+function checkName(input) {
+  const bytes = utf8Bytes(input.value);
+  input.setCustomValidity(bytes > MAX_NAME_BYTES ? `This name is ${bytes} bytes; the limit is ` +
+    `${MAX_NAME_BYTES} (about ${MAX_NAME_BYTES} letters, ${Math.floor(MAX_NAME_BYTES / 3)} in ` +
+    "Japanese or Chinese): please shorten it." : "");
+}
 
 if (!room || !name) {
   const form = document.getElementById("join");
   form.hidden = false;
   document.getElementById("room").value = room;
-  document.getElementById("name").value = name;
+  const nameInput = document.getElementById("name");
+  nameInput.value = name;
+  nameInput.addEventListener("input", () => checkName(nameInput));
+  form.addEventListener("submit", (ev) => {
+    checkName(nameInput);
+    if (!form.reportValidity()) ev.preventDefault();
+  });
   if (token) {
     const t = document.getElementById("token");
     t.value = token;
     t.disabled = false;
   }
-  statusEl.textContent = "not joined: choose a room and a name";
+  statusEl.textContent = "not joined: type the room code your teacher gave and your name";
+} else if (utf8Bytes(name) > MAX_NAME_BYTES) {
+  bannerEl.hidden = false;
+  bannerEl.textContent = `Your name is ${utf8Bytes(name)} bytes; the limit is ` +
+    `${MAX_NAME_BYTES}. Go back and shorten it.`;
+  statusEl.textContent = `${room}  |  not joined: the name is too long`;
 } else {
   startMap();
+}
+
+// The nearest teaching face to point p (the first of equals).
+function nearestFace(teaching, p) {
+  let best = 0, bestD = Infinity;
+  teaching.faces.forEach(([, at], i) => {
+    let d = 0;
+    for (let k = 0; k < at.length; k++) d += (at[k] - (p[k] || 0)) ** 2;
+    if (d < bestD) { bestD = d; best = i; }
+  });
+  return teaching.faces[best][0];
 }
 
 function startMap() {
@@ -50,21 +89,60 @@ function startMap() {
     params.get("render") === "2d");
   const previewCanvas = renderer.canvas;
   const zInput = document.getElementById("z");
+  const showingEl = document.getElementById("showing");
+  const facesEl = document.getElementById("faces");
   state.renderer = renderer.kind;
   let model = null;
   let teaching = TEACHING[2];
   let smoother = null;
   let last = performance.now();
   let client = null;
+  let thumbs = null;                   // {key, canvas}: the teaching faces, drawn once a size
+  let previewPending = false;
 
   const clamp = (v) => Math.min(1, Math.max(-1, v));
 
   function setPoint(p) {
+    if (!state.enabled) return;
     state.point = p.map(clamp);
     if (state.dims === 3) zInput.value = String(state.point[2]);
     if (client) client.setPoint(state.point);
     state.sent += 1;
+    showing();
     drawMap();
+    wakePreview();
+  }
+
+  // "you are showing: happy" in words, the slider's value text and the radio group's choice.
+  function showing() {
+    const label = nearestFace(teaching, state.point);
+    state.showing = label;
+    setText(showingEl, `you are showing: ${label}`);
+    const [x, y] = state.point;
+    mapCanvas.setAttribute("aria-valuetext", `${label} (x ${x.toFixed(2)}, y ${y.toFixed(2)})`);
+    mapCanvas.setAttribute("aria-valuenow", x.toFixed(2));
+    for (const r of facesEl.querySelectorAll("input")) {
+      const at = teaching.faces[Number(r.value)][1];
+      r.checked = at.every((v, k) => Math.abs(v - state.point[k]) < 1e-6);
+    }
+  }
+
+  // One radio button per teaching face (a 44 px tap target each) and the keys hint.
+  function buildFaces() {
+    facesEl.querySelectorAll("label").forEach((el) => el.remove());
+    teaching.faces.forEach(([label], i) => {
+      const l = document.createElement("label");
+      const r = document.createElement("input");
+      r.type = "radio";
+      r.name = "face";
+      r.value = String(i);
+      r.addEventListener("change", () => { if (r.checked) setPoint([...teaching.faces[i][1]]); });
+      l.append(r, ` ${label}`);
+      facesEl.append(l);
+    });
+    const n = Math.min(teaching.faces.length, 9);
+    setText(document.getElementById("keys"), `keys: 1-${n} faces, arrows nudge, 0 neutral`);
+    showing();
   }
 
   function status() {
@@ -72,12 +150,24 @@ function startMap() {
     const words = { connecting: "connecting...", connected: "connected", waiting: "reconnecting",
       refused: "refused", closed: "closed" }[s] || s;
     const w = client && client.welcome;
-    const who = w ? ` as ${name} (id ${w.participantId})` : "";
+    const who = w ? ` as ${name}` : "";
     const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
     const counts = client && client.counts ? `  |  ${client.counts.watchers} watching  |  ` +
-      `${client.counts.participants} in the room` : "";
-    statusEl.textContent = `${room}  |  ${words}${who}${why}${counts}`;
+      `${plural(client.counts.participants, "participant")} in the room` : "";
+    setText(statusEl, `${room}  |  ${words}${who}${why}${counts}`);
     statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
+    // The cause and what to do, in full, where a phone shows it: a banner that wraps.
+    const help = advice(s, client ? client.reason : "");
+    bannerEl.hidden = !help;
+    setText(bannerEl, help ? `${words}${why}. ${help}` : "");
+    const enabled = s !== "refused" && s !== "closed";
+    if (enabled !== state.enabled) {
+      state.enabled = enabled;
+      document.getElementById("mapper").classList.toggle("off", !enabled);
+      mapCanvas.setAttribute("aria-disabled", String(!enabled));
+      for (const r of facesEl.querySelectorAll("input")) r.disabled = !enabled;
+      drawMap();
+    }
     state.state = s;
     state.reason = client ? client.reason : "";
   }
@@ -88,6 +178,9 @@ function startMap() {
       const r = await fetch("/model", { cache: "no-cache" });
       model = new EmotionModel(new Uint8Array(await r.arrayBuffer()), id);
       state.modelId = model.id;
+      thumbs = null;
+      drawMap();
+      wakePreview();
     } catch (e) {
       client.reason = `cannot load the room's model (${e.message})`;
       status();
@@ -100,6 +193,8 @@ function startMap() {
         state.dims = msg.dims;
         teaching = TEACHING[msg.dims] || teaching;
         zInput.hidden = msg.dims !== 3;
+        thumbs = null;
+        buildFaces();
         setPoint([...state.point, 0, 0].slice(0, msg.dims));
       }
       loadModel(msg.modelId);
@@ -111,6 +206,7 @@ function startMap() {
 
   client = new HubClient({ url: hubUrl(), room, name, roles: ROLE_SEND, token, onMessage,
     onState: status });
+  client.setPoint(state.point);        // the starting point goes out on join: never stale
   client.start();
   Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });
   Object.defineProperty(state, "connects", { get: () => client.connects });
@@ -122,6 +218,25 @@ function startMap() {
     const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
     if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
     return [w, h, dpr];
+  }
+
+  // The teaching faces as thumbnails (canvas 2D, drawn once per size and model).
+  function thumbnails(dpr) {
+    const key = `${dpr}:${model ? model.id : ""}:${teaching.name}`;
+    if (!model || model.dims !== teaching.faces[0][1].length) return null;
+    if (thumbs && thumbs.key === key) return thumbs.canvas;
+    const px = Math.round(THUMB_PX * dpr), n = teaching.faces.length;
+    const c = document.createElement("canvas");
+    c.width = px * n; c.height = px;
+    const r2d = new Canvas2DRenderer(c);
+    r2d.background = [0.125, 0.137, 0.173];
+    const pts = Float32Array.from(teaching.faces.flatMap(([, at]) => at));
+    const layout = new Float32Array(n * 3);
+    for (let i = 0; i < n; i++) layout.set([(i + 0.5) * px, px / 2, 0.45 * px], i * 3);
+    const rec = faceRecords(model.physical(pts, n), layout, new Float32Array(n).fill(1), n);
+    r2d.draw(rec, n, c.width, c.height);
+    thumbs = { key, canvas: c };
+    return c;
   }
 
   function drawMap() {
@@ -142,13 +257,19 @@ function startMap() {
       const u = pad + Math.round(i / 8 * (h - 1)) + 0.5;
       ctx.beginPath(); ctx.moveTo(pad, u); ctx.lineTo(pad + w, u); ctx.stroke();
     }
-    ctx.font = `${12 * dpr}px system-ui, sans-serif`;
+    const thumbCanvas = thumbnails(dpr);
+    const tp = THUMB_PX * dpr;
+    ctx.font = `${13 * dpr}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
     ctx.fillStyle = "#fadc78";
     teaching.faces.forEach(([label, at], i) => {
       const x = Math.min(Math.max(px(at[0]), pad + 40 * dpr), pad + w - 40 * dpr);
-      const y = Math.min(Math.max(py(at[1]), pad + 12 * dpr), pad + h - 12 * dpr);
+      const y = Math.min(Math.max(py(at[1]), pad + (thumbCanvas ? tp + 10 * dpr : 12 * dpr)),
+        pad + h - 12 * dpr);
+      if (thumbCanvas) {
+        ctx.drawImage(thumbCanvas, i * tp, 0, tp, tp, x - tp / 2, y - tp - 8 * dpr, tp, tp);
+      }
       const z = at.length === 3 ? ` (z ${at[2] >= 0 ? "+" : ""}${at[2].toFixed(1)})` : "";
       ctx.fillText(i < 9 ? `${i + 1} ${label}${z}` : label, x, y);
     });
@@ -159,10 +280,11 @@ function startMap() {
         pad + 6 * dpr, pad + h - 10 * dpr);
     }
     const [x, y] = [px(state.point[0]), py(state.point[1])];
-    ctx.fillStyle = "white";
+    ctx.fillStyle = state.enabled ? "white" : "#777";
     ctx.beginPath(); ctx.arc(x, y, 9 * dpr, 0, 2 * Math.PI); ctx.fill();
-    ctx.fillStyle = "#eb503c";
+    ctx.fillStyle = state.enabled ? "#eb503c" : "#555";
     ctx.beginPath(); ctx.arc(x, y, 5 * dpr, 0, 2 * Math.PI); ctx.fill();
+    state.mapDraws += 1;
   }
 
   // A press or drag at client pixel (cx, cy); returns whether it was on the map.
@@ -177,7 +299,7 @@ function startMap() {
 
   let dragging = null;
   mapCanvas.addEventListener("pointerdown", (ev) => {
-    if (fromPointer(ev.clientX, ev.clientY)) {
+    if (state.enabled && fromPointer(ev.clientX, ev.clientY)) {
       dragging = ev.pointerId;
       mapCanvas.setPointerCapture(ev.pointerId);
       mapCanvas.focus();
@@ -219,25 +341,38 @@ function startMap() {
     ev.preventDefault();
   });
 
+  // The preview draws while the face glides toward the point, then stops until it moves.
+  function wakePreview() {
+    if (previewPending) return;
+    previewPending = true;
+    last = performance.now();
+    requestAnimationFrame(frame);
+  }
+
   const rec = new Float32Array(16);
   function frame(now) {
+    previewPending = false;
     const dt = Math.min((now - last) / 1000, 1);
     last = now;
     const [w, h] = size(previewCanvas);
+    let moving = false;
     if (model) {
       const target = Float32Array.from([...state.point, 0, 0].slice(0, model.dims));
       if (!smoother || smoother.dims !== model.dims) smoother = new Smoother(model.dims);
       const shown = smoother.update([1], target, dt);
+      moving = shown.some((v, k) => Math.abs(v - target[k]) > SETTLED);
       const r = 0.45 * Math.min(w, h);
       faceRecords(model.physical(shown, 1), [w / 2, h / 2, r], [1], 1, rec);
       renderer.draw(rec, 1, w, h);
     } else {
       renderer.clear(w, h);
     }
-    requestAnimationFrame(frame);
+    state.previewDraws += 1;
+    if (moving) wakePreview();
   }
-  window.addEventListener("resize", drawMap);
+  window.addEventListener("resize", () => { drawMap(); wakePreview(); });
+  buildFaces();
   drawMap();
   status();
-  requestAnimationFrame(frame);
+  wakePreview();
 }

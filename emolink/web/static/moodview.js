@@ -1,10 +1,16 @@
-// The mood overview of the class grid, drawn as emolink/mood/overview.py and raster.py draw it:
-// the emotion map (alerting regions tinted, density shading, region borders, a dot per
-// participant, stale ones hollow, a label per region with its count), the room's mean point as
-// a face (the page's face renderer), a sparkline of the mean and a line for alerts.
+// The mood overview of the class grid, as emolink/mood/overview.py draws it: the emotion map
+// (alerting regions tinted, density shading, region borders, a dot per participant, stale ones
+// hollow, a label per region with its count and share), the room's mean point as a face with
+// the spread beside it, a sparkline of the mean, the alerts with since when and who, and who
+// needs attention. A click on a region lists who is in it.
+//
+// Cost: the region picture (background, tint, borders) is made once per size and alert set;
+// the density is a DENSITY_BINS x DENSITY_BINS image the browser scales (bilinear); dots and
+// labels are a few canvas calls. Nothing is drawn when nothing changed.
 import { faceRecords } from "./geometry.js";
 import { classify, DENSITY_BINS, pct } from "./mood.js";
 import { makeRenderer } from "./renderer.js";
+import { setText } from "./ui.js";
 
 export const MAP_BG = [38, 41, 52];
 export const PANEL = [24, 26, 33];
@@ -19,52 +25,109 @@ export const LABEL = "#fadc78";
 export const DOT_RADIUS_PX = 4.0;
 export const DENSITY_ALPHA = 0.75;
 export const LABEL_PULL = 0.62;     // region labels sit this far from the centre toward their face
+export const SPLIT_SPREAD = 0.6;    // a spread (RMS distance from the mean) above this is "split"
+export const MAX_NAMES = 12;        // names listed in an alert or a region before "and N more"
 
 const rgb = (c) => `rgb(${c.join(",")})`;
 
-// Pixel (column, row) of map point (x, y) on a size-pixel map, as raster.map_pixel.
-export function mapPixel(x, y, size) {
-  const clamp = (v) => Math.min(Math.max(Math.round(v), 0), size - 1);
-  return [clamp((x + 1) * 0.5 * (size - 1)), clamp((1 - (y + 1) * 0.5) * (size - 1))];
+// The map's inset in canvas pixels: a dot at the edge of the map shows whole.
+export function mapInset(dpr = 1) {
+  return Math.ceil((DOT_RADIUS_PX + 1) * dpr);
 }
 
-// The region index of every pixel (size * size, row 0 at the top), a third axis at 0.
-export function regionMap(regions, size) {
-  const pts = new Float64Array(size * size * regions.dims);
-  for (let row = 0; row < size; row++) {
-    for (let col = 0; col < size; col++) {
-      const i = (row * size + col) * regions.dims;
-      pts[i] = (col + 0.5) / size * 2 - 1;
-      pts[i + 1] = 1 - (row + 0.5) / size * 2;
+// Pixel (column, row) of map point (x, y) on a size-pixel canvas whose map is inset by m.
+export function mapPixel(x, y, size, m = 0) {
+  const span = size - 1 - 2 * m;
+  const clamp = (v) => Math.min(Math.max(Math.round(v), m), size - 1 - m);
+  return [clamp(m + (x + 1) * 0.5 * span), clamp(m + (1 - (y + 1) * 0.5) * span)];
+}
+
+// Map point of canvas pixel (col, row), the inverse of mapPixel.
+export function pixelPoint(col, row, size, m = 0) {
+  const span = Math.max(size - 1 - 2 * m, 1);
+  return [(col - m) / span * 2 - 1, 1 - (row - m) / span * 2];
+}
+
+// The region index of every cell of a side x side grid (row 0 at the top), a third axis at 0.
+export function regionMap(regions, side) {
+  const pts = new Float64Array(side * side * regions.dims);
+  for (let row = 0; row < side; row++) {
+    for (let col = 0; col < side; col++) {
+      const i = (row * side + col) * regions.dims;
+      pts[i] = (col + 0.5) / side * 2 - 1;
+      pts[i + 1] = 1 - (row + 0.5) / side * 2;
     }
   }
-  return classify(regions, pts, size * size, regions.dims);
+  return classify(regions, pts, side * side, regions.dims);
 }
 
-// Linear interpolation from bin centres to pixel centres: [lo, hi, weight of hi] per pixel.
-function interp(bins, size) {
-  const out = [];
-  for (let p = 0; p < size; p++) {
-    const x = Math.min(Math.max((p + 0.5) / size * bins - 0.5, 0), bins - 1);
-    const lo = Math.floor(x);
-    out.push([lo, Math.min(lo + 1, bins - 1), x - lo]);
+// The region picture: background, alerting regions tinted, region borders, the axes.
+function regionPicture(regions, side, alerting) {
+  const c = document.createElement("canvas");
+  c.width = c.height = side;
+  const ctx = c.getContext("2d");
+  const img = ctx.createImageData(side, side);
+  const px = img.data;
+  const reg = regionMap(regions, side);
+  const mid = side >> 1;
+  for (let row = 0; row < side; row++) {
+    for (let col = 0; col < side; col++) {
+      const i = row * side + col;
+      let v = MAP_BG;
+      if (alerting.has(reg[i])) v = MAP_BG.map((u, k) => 0.55 * u + 0.45 * ALERT[k]);
+      const edge = (col > 0 && reg[i] !== reg[i - 1]) || (row > 0 && reg[i] !== reg[i - side]);
+      if (edge || row === mid || col === mid || row === 0 || col === 0 || row === side - 1 ||
+          col === side - 1) v = GRID;
+      px[i * 4] = v[0]; px[i * 4 + 1] = v[1]; px[i * 4 + 2] = v[2]; px[i * 4 + 3] = 255;
+    }
   }
-  return out;
+  ctx.putImageData(img, 0, 0);
+  return c;
 }
+
+// The spread of the active points: the RMS distance from their mean (0 when all agree).
+export function spread(points, stale, n, pd, mean) {
+  let s = 0, k = 0;
+  for (let i = 0; i < n; i++) {
+    if (stale[i]) continue;
+    for (let a = 0; a < Math.min(pd, 2); a++) s += (points[i * pd + a] - mean[a]) ** 2;
+    k += 1;
+  }
+  return k ? Math.sqrt(s / k) : 0;
+}
+
+export function listNames(names) {
+  if (names.length <= MAX_NAMES) return names.join(", ");
+  return `${names.slice(0, MAX_NAMES).join(", ")} and ${names.length - MAX_NAMES} more`;
+}
+
+const clock = (ms) => new Date(ms).toLocaleTimeString([], { hour: "2-digit", minute: "2-digit",
+  second: "2-digit" });
 
 export class MoodView {
-  // els: {panel, title, map, face, spark, status} elements of view.html.
+  // els: {panel, title, map, region, face, spark, status, attention} elements of view.html.
   constructor(els, force2d = false) {
     this.els = els;
     this.ctx = els.map.getContext("2d");
     this.spark = els.spark.getContext("2d");
     this.renderer = makeRenderer(els.face, force2d);
     this.renderer.background = PANEL.map((v) => v / 255);
-    this.size = 0;
-    this.regionsPx = null;
-    this.regions = null;
-    this.rec = new Float32Array(16);
+    this.density = document.createElement("canvas");
+    this.density.width = this.density.height = DENSITY_BINS;
+    this.densityCtx = this.density.getContext("2d");
+    this.picture = null;
+    this.pictureKey = "";
+    this.mapKey = "";
+    this.sparkKey = "";
+    this.faceKey = "";
+    this.chosen = -1;             // the region clicked, or -1
+    this.rows = null;
+    this.tracker = null;
+    this.summary = null;
+    els.map.addEventListener("click", (ev) => this.choose(ev));
   }
+
+  reset() { this.pictureKey = this.mapKey = this.sparkKey = this.faceKey = ""; }
 
   fit(canvas) {
     const dpr = window.devicePixelRatio || 1;
@@ -74,61 +137,112 @@ export class MoodView {
     return [w, h, dpr];
   }
 
-  // Draw summary s of tracker (points: n * pd map units, stale: n flags); model draws the mean.
-  draw(tracker, s, points, stale, pd, model) {
-    const { title, status } = this.els;
-    title.textContent = `mood  |  ${s.nActive} active, ${s.nStale} stale  |  mean ` +
-      s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ");
-    status.textContent = tracker.statusLine() || "no alerts";
-    status.classList.toggle("bad", s.alerts.length > 0);
-    this.drawMap(tracker, s, points, stale, pd);
-    this.drawSpark(tracker.history);
-    this.drawFace(s.mean, model);
+  // Draw summary s of tracker for rows {ids, names, stale, points} (pd axes); model draws the
+  // mean. Returns whether anything was drawn.
+  draw(tracker, s, rows, pd, model) {
+    this.tracker = tracker; this.summary = s; this.rows = rows; this.pd = pd;
+    const { points, stale, names } = rows;
+    const n = names.length;
+    const sp = spread(points, stale, n, pd, s.mean);
+    const split = sp > SPLIT_SPREAD ? " (split: the mean hides two groups)" : "";
+    setText(this.els.title, `mood  |  ${s.nActive} active, ${s.nStale} stale  |  mean ` +
+      s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
+      `  |  spread ${sp.toFixed(2)}${split}`);
+    const reg = classify(tracker.regions, points, n, pd);
+    setText(this.els.status, this.alertWords(tracker, reg, names, stale) || "no alerts");
+    this.els.status.classList.toggle("bad", s.alerts.length > 0);
+    const quiet = names.filter((_, i) => stale[i]);
+    const inAlert = names.filter((_, i) => !stale[i] &&
+      s.alerts.includes(tracker.regions.labels[reg[i]]));
+    setText(this.els.attention, inAlert.length + quiet.length ? "needs attention: " +
+      [inAlert.length ? `in ${s.alerts.join(", ")}: ${listNames(inAlert)}` : "",
+        quiet.length ? `quiet: ${listNames(quiet)}` : ""].filter(Boolean).join("; ") : "");
+    this.showRegion(reg, names, stale);
+    let drew = this.drawMap(tracker, s, points, stale, pd);
+    drew = this.drawSpark(tracker.history) || drew;
+    return this.drawFace(s.mean, model) || drew;
+  }
+
+  // "ALERT sadness 60% since 10:42:05: Aiko, Ben, ..." for each active alert.
+  alertWords(tracker, reg, names, stale) {
+    const m = tracker.monitor, s = tracker.latest;
+    if (!s) return "";
+    return m.rules.map((rule, i) => {
+      if (!m.isActive[i]) return "";
+      const r = tracker.regions.labels.indexOf(rule.region);
+      const who = names.filter((_, j) => !stale[j] && reg[j] === r);
+      const at = m.since[i] !== null ? m.since[i] * 1000 + performance.timeOrigin : null;
+      const since = at !== null ? ` since ${clock(at)}` : "";
+      return `ALERT ${rule.region} ${pct(s.shares[r])}${since}: ${listNames(who)}`;
+    }).filter(Boolean).join("  |  ");
+  }
+
+  // A click on the map picks the region under it (again: none) and lists who is in it.
+  choose(ev) {
+    if (!this.tracker) return;
+    const r = this.els.map.getBoundingClientRect();
+    const size = this.els.map.width, dpr = window.devicePixelRatio || 1;
+    const [x, y] = pixelPoint((ev.clientX - r.left) * dpr, (ev.clientY - r.top) * dpr, size,
+      mapInset(dpr));
+    const pt = new Float64Array(this.tracker.regions.dims);
+    pt[0] = x; pt[1] = y;
+    const k = classify(this.tracker.regions, pt, 1, pt.length)[0];
+    this.chosen = this.chosen === k ? -1 : k;
+    const { points, names, stale } = this.rows;
+    this.showRegion(classify(this.tracker.regions, points, names.length, this.pd), names, stale);
+    this.mapKey = "";
+    this.drawMap(this.tracker, this.summary, points, stale, this.pd);
+  }
+
+  showRegion(reg, names, stale) {
+    if (this.chosen < 0 || !this.tracker) { setText(this.els.region, ""); return; }
+    const label = this.tracker.regions.labels[this.chosen];
+    const who = names.filter((_, i) => reg[i] === this.chosen).sort((a, b) => a.localeCompare(b));
+    const quiet = names.filter((_, i) => reg[i] === this.chosen && stale[i]).length;
+    setText(this.els.region, `${label}: ${who.length ? listNames(who) : "nobody"}` +
+      (quiet ? ` (${quiet} quiet)` : ""));
   }
 
   drawMap(tracker, s, points, stale, pd) {
     const [w, h, dpr] = this.fit(this.els.map);
     const size = Math.min(w, h);
-    if (size !== this.size || tracker.regions !== this.regions) {
-      this.size = size;
-      this.regions = tracker.regions;
-      this.regionsPx = regionMap(tracker.regions, size);
-    }
-    const reg = this.regionsPx;
-    const hl = new Set(s.alerts.map((a) => tracker.regions.labels.indexOf(a)));
-    const img = this.ctx.createImageData(size, size);
-    const px = img.data;
-    const d = s.density;
-    let dmax = 0;
-    for (const v of d) dmax = Math.max(dmax, v);
-    const ip = interp(DENSITY_BINS, size);
-    for (let row = 0; row < size; row++) {
-      const [y0, y1, wy] = ip[size - 1 - row];        // row 0 is the top: y = +1
-      for (let col = 0; col < size; col++) {
-        const i = row * size + col;
-        let c = MAP_BG.slice();
-        if (hl.has(reg[i])) c = c.map((v, k) => 0.55 * v + 0.45 * ALERT[k]);
-        if (dmax > 0) {
-          const [x0, x1, wx] = ip[col];
-          const v = (1 - wy) * ((1 - wx) * d[y0 * DENSITY_BINS + x0] + wx * d[y0 * DENSITY_BINS + x1])
-            + wy * ((1 - wx) * d[y1 * DENSITY_BINS + x0] + wx * d[y1 * DENSITY_BINS + x1]);
-          const a = DENSITY_ALPHA * Math.sqrt(Math.max(v, 0) / dmax);
-          c = c.map((u, k) => u * (1 - a) + DENSITY[k] * a);
-        }
-        const edge = (col > 0 && reg[i] !== reg[i - 1]) || (row > 0 && reg[i] !== reg[i - size]);
-        const mid = size >> 1;
-        if (edge || row === mid || col === mid || row === 0 || col === 0 ||
-            row === size - 1 || col === size - 1) c = GRID;
-        px[i * 4] = c[0]; px[i * 4 + 1] = c[1]; px[i * 4 + 2] = c[2]; px[i * 4 + 3] = 255;
-      }
+    const m = mapInset(dpr);
+    const alerting = new Set(s.alerts.map((a) => tracker.regions.labels.indexOf(a)));
+    const pkey = `${size}:${m}:${[...alerting].join(",")}:${tracker.regions.labels.join(",")}`;
+    const key = `${pkey}:${this.chosen}:${Array.from(points).join(",")}:${stale.join(",")}:` +
+      `${s.counts.join(",")}`;
+    if (key === this.mapKey) return false;
+    this.mapKey = key;
+    if (pkey !== this.pictureKey) {
+      this.pictureKey = pkey;
+      this.picture = regionPicture(tracker.regions, size - 2 * m, alerting);
     }
     const ctx = this.ctx;
     ctx.fillStyle = rgb(PANEL);
     ctx.fillRect(0, 0, w, h);
-    ctx.putImageData(img, 0, 0);
+    ctx.drawImage(this.picture, m, m);
+    this.drawDensity(s.density, m, size - 2 * m);
+    // Labels first: a dot is never hidden under one.
+    ctx.font = `${12 * dpr}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    tracker.regions.centres.forEach((c, k) => {
+      const x = (1 + LABEL_PULL * c[0]) * size / 2, y = (1 - LABEL_PULL * c[1]) * size / 2;
+      const text = `${s.labels[k]} ${s.counts[k]} (${pct(s.shares[k])})`;
+      ctx.fillStyle = "rgba(24,26,33,0.75)";          // a backing so the label stays readable
+      const tw = ctx.measureText(text).width;
+      ctx.fillRect(x - tw / 2 - 3 * dpr, y - 8 * dpr, tw + 6 * dpr, 16 * dpr);
+      ctx.fillStyle = LABEL;
+      ctx.fillText(text, x, y);
+      if (k === this.chosen) {
+        ctx.strokeStyle = LABEL;
+        ctx.lineWidth = dpr;
+        ctx.strokeRect(x - tw / 2 - 3 * dpr, y - 8 * dpr, tw + 6 * dpr, 16 * dpr);
+      }
+    });
     const r = DOT_RADIUS_PX * dpr;
     for (let i = 0; i < stale.length; i++) {
-      const [cx, cy] = mapPixel(points[i * pd], points[i * pd + 1], size);
+      const [cx, cy] = mapPixel(points[i * pd], points[i * pd + 1], size, m);
       ctx.beginPath();
       if (stale[i]) {
         ctx.strokeStyle = rgb(STALE);
@@ -141,52 +255,68 @@ export class MoodView {
         ctx.fill();
       }
     }
-    ctx.font = `${12 * dpr}px system-ui, sans-serif`;
-    ctx.textAlign = "center";
-    ctx.textBaseline = "middle";
-    ctx.fillStyle = LABEL;
-    tracker.regions.centres.forEach((c, k) => {
-      ctx.fillText(`${s.labels[k]} ${s.counts[k]} (${pct(s.shares[k])})`,
-        (1 + LABEL_PULL * c[0]) * size / 2, (1 - LABEL_PULL * c[1]) * size / 2);
-    });
+    return true;
+  }
+
+  // The density as a coarse image, scaled by the browser with bilinear filtering.
+  drawDensity(d, at, side) {
+    let dmax = 0;
+    for (const v of d) dmax = Math.max(dmax, v);
+    if (!(dmax > 0)) return;
+    const b = DENSITY_BINS;
+    const img = this.densityCtx.createImageData(b, b);
+    for (let row = 0; row < b; row++) {
+      for (let col = 0; col < b; col++) {
+        const v = d[(b - 1 - row) * b + col];              // row 0 of the image is y = +1
+        const i = (row * b + col) * 4;
+        img.data[i] = DENSITY[0]; img.data[i + 1] = DENSITY[1]; img.data[i + 2] = DENSITY[2];
+        img.data[i + 3] = Math.round(255 * DENSITY_ALPHA * Math.sqrt(Math.max(v, 0) / dmax));
+      }
+    }
+    this.densityCtx.putImageData(img, 0, 0);
+    this.ctx.imageSmoothingEnabled = true;
+    this.ctx.drawImage(this.density, at, at, side, side);
   }
 
   // The mean's x (blue) and y (orange) over the history's span, newest at the right.
   drawSpark(history) {
-    const [w, h] = this.fit(this.els.spark);
-    const img = this.spark.createImageData(w, h);
-    const px = img.data;
-    const put = (row, col, c) => {
-      const i = (row * w + col) * 4;
-      px[i] = c[0]; px[i + 1] = c[1]; px[i + 2] = c[2]; px[i + 3] = 255;
-    };
-    for (let row = 0; row < h; row++) for (let col = 0; col < w; col++) put(row, col, MAP_BG);
-    for (let col = 0; col < w; col++) put(h >> 1, col, GRID);
+    const [w, h, dpr] = this.fit(this.els.spark);
     const t = history.times;
+    const key = `${w}x${h}:${t.length}:${t[t.length - 1]}`;
+    if (key === this.sparkKey) return false;
+    this.sparkKey = key;
+    const c = this.spark;
+    c.fillStyle = rgb(MAP_BG);
+    c.fillRect(0, 0, w, h);
+    c.fillStyle = rgb(GRID);
+    c.fillRect(0, h >> 1, w, Math.max(1, Math.round(dpr)));
     if (t.length >= 2) {
       const span = history.capacity * history.sampleS;
+      const t1 = t[t.length - 1];
       for (const [axis, colour] of [[0, LINE_X], [1, LINE_Y]]) {
-        let j = -1, prev = null;
-        for (let col = 0; col < w; col++) {
-          const ct = t[t.length - 1] - span + (col + 1) * (span / w);
-          while (j + 1 < t.length && t[j + 1] <= ct) j += 1;
-          if (j < 0) continue;
-          const v = history.means[j][axis];
-          const r = Math.min(Math.max(Math.round((1 - (v + 1) * 0.5) * (h - 1)), 0), h - 1);
-          const p = prev === null ? r : prev;
-          for (let row = Math.min(r, p); row <= Math.max(r, p); row++) put(row, col, colour);
-          prev = r;
-        }
+        c.strokeStyle = rgb(colour);
+        c.lineWidth = 1.5 * dpr;
+        c.beginPath();
+        t.forEach((ti, j) => {
+          const x = (1 - (t1 - ti) / span) * (w - 1);
+          const y = (1 - (history.means[j][axis] + 1) * 0.5) * (h - 1);
+          if (j === 0) c.moveTo(x, y); else c.lineTo(x, y);
+        });
+        c.stroke();
       }
     }
-    this.spark.putImageData(img, 0, 0);
+    return true;
   }
 
   drawFace(mean, model) {
     const [w, h] = this.fit(this.renderer.canvas);
-    if (!model || model.dims > mean.length) { this.renderer.clear(w, h); return; }
+    const key = `${w}x${h}:${model ? model.id : ""}:${mean.join(",")}`;
+    if (key === this.faceKey) return false;
+    this.faceKey = key;
+    if (!model || model.dims > mean.length) { this.renderer.clear(w, h); return true; }
     const at = Float32Array.from(mean.slice(0, model.dims));
-    faceRecords(model.physical(at, 1), [w / 2, h / 2, 0.45 * Math.min(w, h)], [1], 1, this.rec);
-    this.renderer.draw(this.rec, 1, w, h);
+    const rec = faceRecords(model.physical(at, 1), [w / 2, h / 2, 0.45 * Math.min(w, h)], [1], 1);
+    this.renderer.draw(rec, 1, w, h);
+    return true;
   }
 }

@@ -1,38 +1,54 @@
-// The class grid (/view?room=R[&token=T][&mood=1][&alert=REGION:SHARE:SECONDS]): every
-// participant as a face, re-flowing on joins, leaves and resizes; names under the faces; stale
-// faces (and all while disconnected) dimmed. Key M or the button shows the mood overview beside
-// the grid (moodview.js); alerts (default: 20% or more in sadness for 30 s) show in the status
-// line whether it is shown or not. All computed here from the table: nothing new on the wire.
+// The class grid (/view?room=R[&token=T][&mood=1][&alert=REGION:SHARE:SECONDS][&list=1]
+// [&text=1.5]): every participant as a face, re-flowing on joins, leaves and resizes; names
+// under the faces, cut with "…" to their cell (the full name on hover or tap); stale faces (and
+// all while disconnected) dimmed. Key M or the button shows the mood overview beside the grid
+// (moodview.js), key L the list of everyone with their region, key T larger names. Alerts show
+// in the status line whether the overview is shown or not. The grid draws only when something
+// changed (a frame with news, a face still gliding, a resize, the connection's state); the mood
+// statistics are computed when the table changes (at most 10 times a second) and once a second
+// so that alerts fire in a still room. All computed here from the table: nothing new travels.
 import { HubClient, hubUrl, RoomTable, tokenClaims } from "./client.js";
 import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_VIEW } from "./protocol.js";
-import { DEFAULT_HOLD_S, DEFAULT_SHARE, MoodTracker, parseRule, regionsFromTeaching }
-  from "./mood.js";
+import { classify, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
 import { MoodView } from "./moodview.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
+import { advice, Announcer, fitText, plural, setText } from "./ui.js";
 
 export const STALE_BRIGHTNESS = 0.4;
 export const MIN_LABEL_RADIUS_PX = 14;
 export const LABEL_PX = 18;
 export const MOOD_UPDATE_S = 0.1;    // recompute the mood statistics at most 10 times a second
+export const MOOD_TICK_S = 1.0;      // and at least once a second (alerts hold in still rooms)
+export const SETTLED = 1e-3;         // a face this close to its point has stopped gliding
+export const TEXT_SIZES = [1, 1.5, 2];
+// The default alert: twice chance (one region of R holds 1/R of a random room) for 60 s.
+export const DEFAULT_CHANCE_FACTOR = 2;
+export const DEFAULT_ALERT_HOLD_S = 60;
 
 const params = new URLSearchParams(window.location.search);
 const token = params.get("token");
 const claims = token ? tokenClaims(token) : null;
 const room = params.get("room") || (claims && claims.room) || "";
 const statusEl = document.getElementById("status");
+const bannerEl = document.getElementById("banner");
+const summaryEl = document.getElementById("summary");
+const announcer = new Announcer(document.getElementById("announce"));
 const labelsCanvas = document.getElementById("labels");
 const renderer = makeRenderer(document.getElementById("faces"), params.get("render") === "2d");
 const facesCanvas = renderer.canvas;
 const labels = labelsCanvas.getContext("2d");
+const tip = document.getElementById("tip");
 
 const view = {
   room, renderer: renderer.kind, modelId: null, faces: 0, frames: 0, hubFrames: 0,
-  layoutKey: "", state: "connecting", reason: "", dimmed: 0,
-  mood: { shown: false, summary: null, alert: "", rule: null, error: "", fired: 0, draws: 0 },
+  layoutKey: "", state: "connecting", reason: "", dimmed: 0, labels: [], cellWidth: 0,
+  textSize: Number(params.get("text")) || 1, listShown: false, announced: 0,
+  mood: { shown: false, summary: null, alert: "", rule: null, error: "", fired: 0, draws: 0,
+    updates: 0 },
 };
 window.emolinkView = view;
 
@@ -47,8 +63,12 @@ let client = null;
 let tracker = null;
 let moodView = null;
 let moodAt = -Infinity;
+let moodTimer = null;
+let drawPending = false;
+let rows = { ids: [], names: [], stale: [], points: new Float32Array(0) };
+let rowsVersion = -1;
 
-// The alert rule: &alert=REGION[:SHARE[:SECONDS]], or the default where there is a sadness region.
+// The alert rule: &alert=REGION[:SHARE[:SECONDS]], or twice chance in sadness for 60 s.
 function makeTracker(dims) {
   const regions = regionsFromTeaching(TEACHING[dims] || TEACHING[2]);
   const text = params.get("alert");
@@ -57,7 +77,8 @@ function makeTracker(dims) {
   try {
     if (text) rules = [parseRule(text)];
     else if (regions.labels.includes("sadness")) {
-      rules = [{ region: "sadness", share: DEFAULT_SHARE, hold: DEFAULT_HOLD_S }];
+      const share = Math.min(1, DEFAULT_CHANCE_FACTOR / regions.labels.length);
+      rules = [{ region: "sadness", share, hold: DEFAULT_ALERT_HOLD_S }];
     }
     tracker = new MoodTracker(regions, rules);
   } catch (e) {
@@ -65,6 +86,7 @@ function makeTracker(dims) {
     tracker = new MoodTracker(regions, []);
   }
   view.mood.rule = tracker.monitor.rules[0] || null;
+  if (moodView) moodView.reset();
 }
 makeTracker(2);
 
@@ -78,18 +100,47 @@ function showMood(on) {
   if (on && !moodView) {
     moodView = new MoodView({ panel: moodEl, title: document.getElementById("mood-title"),
       map: document.getElementById("mood-map"), face: document.getElementById("mood-face"),
-      spark: document.getElementById("mood-spark"),
+      spark: document.getElementById("mood-spark"), region: document.getElementById("mood-region"),
+      attention: document.getElementById("mood-attention"),
       status: document.getElementById("mood-status") }, params.get("render") === "2d");
   }
   moodAt = -Infinity;
+  if (on) updateMood();
+  requestDraw();
 }
+
+const listEl = document.getElementById("list");
+const listButton = document.getElementById("list-toggle");
+function showList(on) {
+  view.listShown = on;
+  listEl.hidden = !on;
+  document.body.classList.toggle("list-on", on);
+  listButton.setAttribute("aria-pressed", String(on));
+  if (on) fillList();
+  requestDraw();
+}
+
+const sizeButton = document.getElementById("text-size");
+function setTextSize(v) {
+  view.textSize = TEXT_SIZES.includes(v) ? v : 1;
+  sizeButton.textContent = `A ${view.textSize}x`;
+  view.layoutKey = "";
+  requestDraw();
+}
+
 moodButton.addEventListener("click", () => showMood(!view.mood.shown));
+listButton.addEventListener("click", () => showList(!view.listShown));
+sizeButton.addEventListener("click", () => setTextSize(
+  TEXT_SIZES[(TEXT_SIZES.indexOf(view.textSize) + 1) % TEXT_SIZES.length]));
 document.addEventListener("keydown", (ev) => {
-  if (ev.ctrlKey || ev.metaKey || ev.altKey || ev.key.toLowerCase() !== "m") return;
-  showMood(!view.mood.shown);
+  if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
+  const k = ev.key.toLowerCase();
+  if (k === "m") showMood(!view.mood.shown);
+  else if (k === "l") showList(!view.listShown);
+  else if (k === "t") sizeButton.click();
+  else return;
   ev.preventDefault();
 });
-showMood(params.get("mood") === "1");
 
 function status() {
   const s = client ? client.state : "no room";
@@ -97,11 +148,15 @@ function status() {
     refused: "refused", closed: "closed" }[s] || s;
   const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
   const alert = view.mood.alert || view.mood.error;
-  statusEl.textContent = `${room || "(no room)"}  |  ${words}${why}  |  ` +
-    `${table.people.size} participants  |  ${table.watchers} watching` +
-    (alert ? `  |  ${alert}` : "");
+  setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
+    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` +
+    (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
+  const help = s === "refused" ? advice(s, client.reason) : "";
+  bannerEl.hidden = !help;
+  setText(bannerEl, help ? `${words}${why}. ${help}` : "");
+  if (s !== view.state) requestDraw();          // connected or not: the faces dim
   view.state = s;
   view.reason = client ? client.reason : "";
 }
@@ -118,12 +173,19 @@ function onMessage(msg) {
       model = new EmotionModel(msg.weights, msg.modelId);
       view.modelId = model.id;
       client.modelId = model.id;      // a reconnect names it, so the hub need not resend it
+      requestDraw();
     } catch (e) {
       client.reason = `the hub's model is unusable (${e.message})`;
     }
   } else if (msg.type === "frame") {
+    const before = [table.version, table.staleVersion, table.updates];
     table.apply(msg);
     view.hubFrames += 1;
+    if (before[0] !== table.version || before[1] !== table.staleVersion ||
+        before[2] !== table.updates) {
+      requestDraw();
+      scheduleMood();
+    }
   }
   status();
 }
@@ -132,6 +194,12 @@ if (room) {
   client = new HubClient({ url: hubUrl(), room, name: "web viewer", roles: ROLE_VIEW, token,
     onMessage, onState: status });
   client.start();
+}
+
+function currentRows() {
+  const v = `${table.version}:${table.staleVersion}:${table.updates}:${table.dims}`;
+  if (v !== rowsVersion) { rowsVersion = v; rows = table.rows(); }
+  return rows;
 }
 
 function fit() {
@@ -144,28 +212,54 @@ function fit() {
   return [w, h, dpr];
 }
 
+// The width of one grid cell: the distance between neighbours in a row, or the whole width.
+function cellWidth(n, w) {
+  if (n > 1 && layout[4] === layout[1]) return layout[3] - layout[0];
+  return w;
+}
+
+const fitCache = new Map();
 function drawLabels(names, stale, w, h, dpr, labelPx) {
   labels.clearRect(0, 0, w, h);
+  view.labels = [];
   if (!labelPx) return;
-  const size = Math.min(14 * dpr, Math.max(8 * dpr, layout[2] * 0.22));
-  labels.font = `${size}px system-ui, sans-serif`;
+  const size = Math.min(14 * dpr * view.textSize, Math.max(8 * dpr, labelPx * 0.78));
+  const font = `${Math.round(size)}px system-ui, sans-serif`;
+  if (labels.font !== font) fitCache.clear();
+  labels.font = font;
   labels.textAlign = "center";
   labels.textBaseline = "top";
+  const maxW = Math.max(1, cellWidth(names.length, w) - 6 * dpr);
+  view.cellWidth = maxW;
+  if (fitCache.size > 5000) fitCache.clear();
   names.forEach((name, i) => {
-    labels.fillStyle = stale[i] ? "rgba(230,230,235,0.43)" : "rgb(230,230,235)";
-    labels.fillText(name, layout[i * 3], h - layout[i * 3 + 1] + layout[i * 3 + 2] + 4 * dpr);
+    const text = fitText(labels, name, maxW, fitCache);
+    view.labels.push(text);
+    labels.fillStyle = stale[i] ? "rgba(230,230,235,0.6)" : "rgb(230,230,235)";
+    labels.fillText(text, layout[i * 3], h - layout[i * 3 + 1] + layout[i * 3 + 2] + 4 * dpr);
   });
 }
 
+// Draw at the next animation frame (once however many things asked for it).
+function requestDraw() {
+  if (drawPending) return;
+  drawPending = true;
+  last = performance.now();
+  requestAnimationFrame(frame);
+}
+
 function frame(now) {
-  const dt = Math.min((now - last) / 1000, 1);
+  drawPending = false;
+  const dt = Math.min((now - last) / 1000, 0.25);
   last = now;
   const [w, h, dpr] = fit();
-  const { ids, names, stale, points } = table.rows();
+  const { ids, names, stale, points } = currentRows();
   const n = ids.length;
-  const key = `${table.version}:${w}x${h}:${n}`;
+  const key = `${table.version}:${w}x${h}:${n}:${view.textSize}`;
   let labelPx = 0;
-  if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) labelPx = LABEL_PX * dpr;
+  if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) {
+    labelPx = LABEL_PX * dpr * view.textSize;
+  }
   if (key !== view.layoutKey) {
     view.layoutKey = key;
     layout = gridLayout(n, w, h, labelPx);
@@ -175,6 +269,10 @@ function frame(now) {
   const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
   if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
   const shown = smoother.update(ids, points, dt);
+  let moving = false;
+  for (let i = 0; i < shown.length; i++) {
+    if (Math.abs(shown[i] - points[i]) > SETTLED) { moving = true; break; }
+  }
   if (model && n && model.dims === table.dims) {
     const faces = model.physical(shown, n);
     const dim = stale.map((s) => (s || !connected ? STALE_BRIGHTNESS : 1));
@@ -186,28 +284,102 @@ function frame(now) {
     renderer.clear(w, h);
     view.faces = 0;
   }
-  if (now - moodAt >= MOOD_UPDATE_S * 1000) {
-    moodAt = now;
-    mood(now / 1000, points, stale, n);
-  }
   view.frames += 1;
-  requestAnimationFrame(frame);
+  if (moving) requestDraw();
 }
 
-// The room's mood from the table's points (not the smoothed ones): alerts always, the overview
-// when shown.
-function mood(t, points, stale, n) {
-  const s = tracker.update(points, stale, n, table.dims, t);
+// The mood statistics after a change, at most every MOOD_UPDATE_S.
+function scheduleMood() {
+  if (moodTimer !== null) return;
+  const wait = Math.max(0, moodAt + MOOD_UPDATE_S * 1000 - performance.now());
+  moodTimer = setTimeout(() => { moodTimer = null; updateMood(); }, wait);
+}
+
+// The room's mood from the table's points (not the smoothed ones): alerts always, the
+// overview, the list and the spoken summary when they changed.
+function updateMood() {
+  const now = performance.now();
+  moodAt = now;
+  const { ids, names, stale, points } = currentRows();
+  const n = ids.length;
+  const s = tracker.update(points, stale, n, table.dims, now / 1000);
   view.mood.summary = s;
+  view.mood.updates += 1;
   view.mood.fired += tracker.fired.length;
   const alert = tracker.statusLine();
   if (alert !== view.mood.alert) { view.mood.alert = alert; status(); }
-  if (view.mood.shown) {
-    moodView.draw(tracker, s, points, stale, table.dims, model);
-    view.mood.draws += 1;
-  }
+  const words = roomWords(s);
+  setText(summaryEl, words);
+  announcer.say(alert ? `${alert}. ${words}` : words);
+  view.announced = announcer.spoken;
+  if (view.mood.shown && moodView.draw(tracker, s, { ids, names, stale, points },
+    table.dims, model)) view.mood.draws += 1;
+  if (view.listShown) fillList();
+}
+setInterval(updateMood, MOOD_TICK_S * 1000);
+
+// The room in one sentence: how many, and where they are.
+function roomWords(s) {
+  if (!s.n) return "nobody in the room yet";
+  const parts = s.labels.map((lb, k) => [lb, s.counts[k]]).filter(([, c]) => c > 0)
+    .sort((a, b) => b[1] - a[1]).map(([lb, c]) => `${c} ${lb}`);
+  return `${plural(s.n, "participant")}, ${s.nStale} quiet` +
+    (parts.length ? `: ${parts.join(", ")}` : "");
 }
 
+// The list view: everyone with their region, in name order.
+function fillList() {
+  const { names, stale, points } = currentRows();
+  const n = names.length;
+  const reg = classify(tracker.regions, points, n, table.dims);
+  const order = [...names.keys()].sort((a, b) => names[a].localeCompare(names[b]));
+  const body = document.getElementById("list-body");
+  const html = order.map((i) => [names[i], tracker.regions.labels[reg[i]],
+    stale[i] ? "quiet" : "active"]);
+  const key = JSON.stringify(html);
+  if (body.dataset.key === key) return;
+  body.dataset.key = key;
+  body.replaceChildren(...html.map((cells) => {
+    const tr = document.createElement("tr");
+    for (const c of cells) {
+      const td = document.createElement("td");
+      td.textContent = c;
+      tr.append(td);
+    }
+    return tr;
+  }));
+}
+
+// The full name of the face under the pointer (hover with a mouse, a tap on a touch screen).
+function showTip(ev) {
+  const r = facesCanvas.getBoundingClientRect();
+  const dpr = window.devicePixelRatio || 1;
+  const x = (ev.clientX - r.left) * dpr, y = (r.bottom - ev.clientY) * dpr;
+  const { names } = currentRows();
+  let found = -1;
+  for (let i = 0; i < names.length; i++) {
+    const dx = x - layout[i * 3], dy = y - layout[i * 3 + 1], rad = layout[i * 3 + 2];
+    if (Math.abs(dx) <= rad * 1.1 && dy <= rad && dy >= -rad - LABEL_PX * dpr * view.textSize) {
+      found = i;
+      break;
+    }
+  }
+  tip.hidden = found < 0;
+  if (found < 0) return;
+  setText(tip, names[found]);
+  tip.style.left = `${Math.min(ev.clientX - r.left + 12, r.width - 160)}px`;
+  tip.style.top = `${ev.clientY - r.top + 12}px`;
+}
+const stage = document.getElementById("stage");
+stage.addEventListener("pointermove", showTip);
+stage.addEventListener("pointerdown", showTip);
+stage.addEventListener("pointerleave", () => { tip.hidden = true; });
+
+window.addEventListener("resize", requestDraw);
+new ResizeObserver(requestDraw).observe(facesCanvas);
+setTextSize(view.textSize);
 status();
 if (!room) statusEl.textContent = "no room: open /view?room=NAME";
-requestAnimationFrame(frame);
+showMood(params.get("mood") === "1");
+showList(params.get("list") === "1");
+requestDraw();

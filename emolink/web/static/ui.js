@@ -1,0 +1,85 @@
+// Small page helpers shared by the map and the grid: text that fits, writes that happen only
+// on change, a throttled live region, byte lengths as the protocol counts them. Pure DOM.
+
+export const ANNOUNCE_MIN_S = 5.0;   // a screen reader hears the room at most this often
+const ELLIPSIS = "\u2026";
+
+// Bytes of `text` in UTF-8: the protocol's limits (64 for a name) are bytes, not characters.
+export function utf8Bytes(text) {
+  return new TextEncoder().encode(text).length;
+}
+
+// `text` cut with "…" so that it measures at most `maxWidth` in ctx's current font (cut on
+// code points, never inside a surrogate pair). `cache` (a Map) keeps the answers of one font.
+export function fitText(ctx, text, maxWidth, cache = null) {
+  const key = `${maxWidth}\u0000${text}`;
+  if (cache && cache.has(key)) return cache.get(key);
+  let out = text;
+  if (ctx.measureText(text).width > maxWidth) {
+    const chars = Array.from(text);
+    let lo = 0, hi = chars.length;           // the longest prefix that fits with the ellipsis
+    while (lo < hi) {
+      const mid = (lo + hi + 1) >> 1;
+      if (ctx.measureText(chars.slice(0, mid).join("") + ELLIPSIS).width <= maxWidth) lo = mid;
+      else hi = mid - 1;
+    }
+    out = lo > 0 ? chars.slice(0, lo).join("").trimEnd() + ELLIPSIS : "";
+  }
+  if (cache) cache.set(key, out);
+  return out;
+}
+
+// Set an element's text only when it differs: a rewrite with the same words still makes
+// a screen reader speak and the browser lay out again.
+export function setText(el, text) {
+  if (el.textContent !== text) { el.textContent = text; return true; }
+  return false;
+}
+
+// A polite live region that speaks at most every `minS` seconds, and only new words: the
+// latest text waits for its turn, earlier ones are dropped.
+export class Announcer {
+  constructor(el, minS = ANNOUNCE_MIN_S) {
+    this.el = el;
+    this.minS = minS;
+    this.lastAt = -Infinity;
+    this.pending = null;
+    this.timer = null;
+    this.spoken = 0;
+  }
+
+  say(text) {
+    if (text === this.el.textContent) { this.pending = null; return; }
+    this.pending = text;
+    const wait = this.lastAt + this.minS * 1000 - performance.now();
+    if (wait <= 0) this.flush();
+    else if (this.timer === null) this.timer = setTimeout(() => this.flush(), wait);
+  }
+
+  flush() {
+    this.timer = null;
+    if (this.pending === null) return;
+    this.el.textContent = this.pending;
+    this.pending = null;
+    this.lastAt = performance.now();
+    this.spoken += 1;
+  }
+}
+
+// What a refusal or a lost connection means for the person at the page, and what to do.
+export function advice(state, reason) {
+  const r = (reason || "").toLowerCase();
+  if (state === "refused") {
+    if (r.includes("expired")) return "Your link has expired: ask your teacher for a new one.";
+    if (r.includes("token") || r.includes("private") || r.includes("not allowed")) {
+      return "This room needs your own link: ask your teacher for it.";
+    }
+    if (r.includes("version")) return "This page is older than the hub: reload it.";
+    return "Check the room and your name, or ask your teacher for a link.";
+  }
+  if (state === "waiting") return "Trying again by itself; check your network if this stays.";
+  return "";
+}
+
+// "1 participant", "2 participants".
+export const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;

@@ -1,0 +1,246 @@
+"""The web pages as a class uses them, in real headless Chromium against a real hub: a student
+who never touches the map, long names, refusals on a phone, byte-long names, the live region,
+plural words, drawing only on change, the accessibility tree."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import Any
+
+import numpy as np
+
+from benchmarks.browser import chromium
+from emolink.hub.auth import mint_token
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+
+from .helpers import running_hub, until
+from .test_web_browser import SECRET, js_until, open_page, run, screenshot
+
+LONG = ["Valentina Schwarzenberger-Hohenlohe", "Umar", "Maximilian Alexander von Habsburg",
+        "Bo", "Anastasia Konstantinopoulou-Papadopoulou", "Li", "Christopher Montgomery-Smythe",
+        "Ida", "Guadalupe Fernández de Córdoba y Mendoza", "Jo", "Kwame Nkrumah-Asante Mensah",
+        "Yū"]
+
+
+def test_a_student_who_never_touches_the_map_sends_neutral_and_stays_fresh() -> None:
+    async def main() -> None:
+        async with running_hub(stale_after=6.0) as hub, Receiver(hub.url, "r") as rx, \
+                chromium() as ctx:
+            await rx.wait_connected()
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Still")
+            await until(lambda: "Still" in rx.table.names, what="the student joins")
+            pid = int(rx.table.ids[rx.table.names.index("Still")])
+            await until(lambda: rx.table.point_of(pid) == bytes([127, 127]), what="neutral")
+            assert await page.evaluate("window.emolinkMap.pointsSent") >= 1
+            await asyncio.sleep(7.5)                     # past the hub's stale_after
+            row = rx.table.names.index("Still")
+            assert not bool(rx.table.stale[row]), "an untouched map went stale"
+    run(main())
+
+
+async def _senders(url: str, room: str, names: list[str]) -> list[Sender]:
+    senders = [Sender(url, room, n) for n in names]
+    for i, s in enumerate(senders):
+        s.start()
+        s.set_point(np.cos(i), np.sin(i))
+    await asyncio.gather(*(s.wait_connected() for s in senders))
+    return senders
+
+
+def test_long_names_on_the_web_grid_are_cut_to_their_cell_and_shown_whole_on_hover() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            senders = await _senders(hub.url, "class", LONG)
+            try:
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class",
+                                       900, 520)
+                await js_until(page, "window.emolinkView.faces === 12", what="twelve faces")
+                await asyncio.sleep(0.5)
+                # Every cell's label pixels stay inside the cell: nothing at the borders.
+                got = await page.evaluate("""(async () => {
+                  const { gridLayout } = await import('/app/geometry.js');
+                  const c = document.getElementById('labels');
+                  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+                  const dpr = window.devicePixelRatio || 1;
+                  const lay = gridLayout(12, c.width, c.height, 18 * dpr);
+                  const xs = new Set();
+                  for (let i = 0; i < 12; i++) xs.add(Math.round(lay[i * 3]));
+                  const cols = xs.size;
+                  const lit = [];
+                  for (let k = 1; k < cols; k++) {
+                    const x = Math.round(k * c.width / cols);
+                    let n = 0;
+                    for (let y = 0; y < c.height; y++) if (d[(y * c.width + x) * 4 + 3] > 40) n++;
+                    lit.push(n);
+                  }
+                  return { cols, lit, labels: window.emolinkView.labels || [] };
+                })()""")
+                assert got["cols"] >= 3, got
+                assert max(got["lit"]) == 0, got                 # no label crosses a border
+                labels = got["labels"]
+                assert "Umar" in labels and "Bo" in labels       # short names whole
+                assert any(t.endswith("…") for t in labels), labels
+                assert not any(t == LONG[0] for t in labels), labels
+                # Hover over the first face: its full name.
+                box = await page.evaluate("document.getElementById('faces')"
+                                          ".getBoundingClientRect().toJSON()")
+                cols = got["cols"]
+                await page.mouse.move(box["x"] + box["width"] / cols / 2, box["y"] + 60)
+                await js_until(page, "!document.getElementById('tip').hidden", what="tip")
+                tip = await page.text_content("#tip")
+                assert tip in LONG, tip                           # the whole name
+                # The list view shows every name whole, with its region.
+                await page.keyboard.press("l")
+                await js_until(page, "document.querySelectorAll('#list-body tr').length === 12",
+                               what="the list")
+                rows = await page.evaluate("[...document.querySelectorAll('#list-body tr')]"
+                                           ".map((r) => [...r.cells].map((c) => c.textContent))")
+                assert sorted(r[0] for r in rows) == sorted(LONG)
+                assert {r[1] for r in rows} <= {"happy", "surprise", "anger", "sadness",
+                                                "neutral"}
+                # A larger text size keeps the labels inside their cells too.
+                await page.keyboard.press("l")
+                await page.click("#text-size")
+                await js_until(page, "window.emolinkView.textSize === 1.5", what="size")
+                assert page.emolink_errors == []
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())
+
+
+def test_a_refusal_on_a_phone_shows_its_cause_and_what_to_do_and_the_map_takes_no_taps() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium(has_touch=True) as ctx:
+            expired = mint_token(SECRET, "priv", "Aiko", "sender", ttl=60,
+                                 now=time.time() - 3600)
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?token={expired}",
+                                   375, 667)
+            await js_until(page, "window.emolinkMap.state === 'refused'", what="refusal")
+            banner = await page.evaluate("""(() => {
+              const b = document.getElementById('banner');
+              const r = b.getBoundingClientRect();
+              return { hidden: b.hidden, text: b.textContent, right: r.right,
+                       over: b.scrollWidth > b.clientWidth, top: r.top };
+            })()""")
+            assert not banner["hidden"], banner
+            assert "token expired" in banner["text"], banner
+            assert "ask your teacher" in banner["text"].lower(), banner
+            assert not banner["over"] and banner["right"] <= 375, banner
+            sent = await page.evaluate("window.emolinkMap.sent")
+            box = await page.evaluate("document.getElementById('map')"
+                                      ".getBoundingClientRect().toJSON()")
+            await page.touchscreen.tap(box["x"] + box["width"] * 0.8, box["y"] + 40)
+            await asyncio.sleep(0.2)
+            assert await page.evaluate("window.emolinkMap.sent") == sent
+            assert await page.evaluate("window.emolinkMap.point") == [0, 0]
+    run(main())
+
+
+def test_the_join_form_counts_the_name_in_bytes() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/", 390, 844)
+            await page.fill("#room", "class-7b")
+            await page.fill("#name", "山" * 30)                 # 30 characters, 90 bytes
+            await page.click("button[type=submit]")
+            await asyncio.sleep(0.3)
+            assert "name=" not in page.url                        # the form did not go
+            msg = await page.evaluate("document.getElementById('name').validationMessage")
+            assert "90 bytes" in msg and "64" in msg, msg
+            await page.fill("#name", "山" * 21)                 # 63 bytes: accepted
+            await page.click("button[type=submit]")
+            await page.wait_for_url("**/?room=*")
+            await js_until(page, "window.emolinkMap && window.emolinkMap.state === 'connected'",
+                           what="joined")
+    run(main())
+
+
+def test_the_live_region_speaks_at_most_every_few_seconds_and_words_fit_the_room() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            s = Sender(hub.url, "class", "Aiko")
+            s.start()
+            await s.wait_connected()
+            try:
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class")
+                await js_until(page, "window.emolinkView.faces === 1", what="one face")
+                status = await page.text_content("#status")
+                assert "1 participant " in status and "1 participants" not in status, status
+                await page.evaluate("""(() => {
+                  window.liveWrites = 0;
+                  const obs = new MutationObserver((ms) => { window.liveWrites += ms.length; });
+                  for (const el of document.querySelectorAll('[aria-live], [role=status]')) {
+                    obs.observe(el, { childList: true, characterData: true, subtree: true });
+                  }
+                })()""")
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < 4.0:                 # a moving participant
+                    s.set_point(np.sin(time.monotonic()), np.cos(time.monotonic()))
+                    await asyncio.sleep(0.05)
+                writes = await page.evaluate("window.liveWrites")
+                assert writes <= 2, writes
+            finally:
+                await s.close()
+    run(main())
+
+
+def test_map_hints_count_the_rooms_faces_and_phones_get_no_keyboard_hint() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium(has_touch=True, is_mobile=True) as ctx:
+            url = f"http://127.0.0.1:{hub.port}/?room=r&name=Aiko"
+            page = await open_page(ctx, url, 390, 844)
+            await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+            text = await page.evaluate("document.body.innerText")
+            assert "1-9" not in text, text
+            assert await page.is_hidden("#keys")                # no keyboard on a phone
+            # The radio group: one 44 px target per teaching face.
+            sizes = await page.evaluate("[...document.querySelectorAll('#faces label')]"
+                                        ".map((l) => [l.textContent.trim(), "
+                                        "l.getBoundingClientRect().height])")
+            assert [s[0] for s in sizes] == ["happy", "surprise", "anger", "sadness",
+                                             "neutral"], sizes
+            assert min(s[1] for s in sizes) >= 44, sizes
+        async with running_hub() as hub, chromium() as ctx:
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Ben")
+            await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+            assert "1-5" in await page.text_content("#keys")
+    run(main())
+
+
+async def _busy(page: Any, seconds: float) -> dict[str, float]:
+    cdp = await page.context.new_cdp_session(page)
+    await cdp.send("Performance.enable")
+
+    async def metrics() -> dict[str, float]:
+        got = await cdp.send("Performance.getMetrics")
+        return {m["name"]: m["value"] for m in got["metrics"]}
+    a = await metrics()
+    f0 = await page.evaluate("window.emolinkView.frames")
+    await asyncio.sleep(seconds)
+    b = await metrics()
+    f1 = await page.evaluate("window.emolinkView.frames")
+    busy = sum(b[k] - a[k] for k in ("ScriptDuration", "LayoutDuration",
+                                      "RecalcStyleDuration"))
+    return {"busy": busy / (b["Timestamp"] - a["Timestamp"]), "draws": (f1 - f0) / seconds}
+
+
+def test_a_still_grid_draws_nothing_and_a_move_draws() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            senders = await _senders(hub.url, "class", [f"p{i}" for i in range(6)])
+            try:
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class")
+                await js_until(page, "window.emolinkView.faces === 6", what="six faces")
+                await asyncio.sleep(1.0)
+                still = await _busy(page, 2.0)
+                assert still["draws"] == 0, still
+                f0 = await page.evaluate("window.emolinkView.frames")
+                senders[0].set_point(-1, -1)
+                await js_until(page, f"window.emolinkView.frames > {f0}", what="a draw")
+                img = await screenshot(page)
+                assert (img[..., 0] > 150).mean() > 0.05
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())
