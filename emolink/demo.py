@@ -38,6 +38,25 @@ def print_web_links(url: str) -> None:
           f"              the grid {grid_url(url, ROOM)}", flush=True)
 
 
+def missing_extras() -> list[str]:
+    """The extras the demo would use that are not installed: ``record`` (mcap, zstandard) to
+    record the room, ``report`` (matplotlib) to draw its report. A plain install has neither."""
+    missing: list[str] = []
+    for module, extra in (("mcap", "record"), ("zstandard", "record"), ("matplotlib", "report")):
+        try:
+            __import__(module)
+        except ImportError:
+            if extra not in missing:
+                missing.append(extra)
+    return missing
+
+
+def extras_line(missing: list[str]) -> str:
+    """One line saying what the demo leaves out, and what to install for it."""
+    what = "recording and its report" if "record" in missing else "report"
+    return f"not writing the {what}: pip install 'emolink[{','.join(missing)}]' adds it"
+
+
 def participant_name(i: int) -> str:
     return NAMES[i] if i < len(NAMES) else f"guest {i + 1}"
 
@@ -112,7 +131,10 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
     from .receiver.viewer import GridView, NetworkThread, RateMeter, save_gif
 
     net = NetworkThread(url, ROOM).start()
-    recorder = start_recording(room, url, out / "demo.mcap")
+    left_out = missing_extras()
+    if left_out:
+        print(extras_line(left_out), flush=True)
+    recorder = None if "record" in left_out else start_recording(room, url, out / "demo.mcap")
     r = net.receiver
     r.on_frame = lambda frame, now: room.probe.on_frame(frame, now, r.table.dims)
     meter = RateMeter()
@@ -153,7 +175,8 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
         image = read_pixels(*size)
         save_png(image, out / "grid.png")
         save_gif(gif, str(out / "grid.gif"), gif_fps)
-        mood = write_mood_and_report(room, recorder, r, image, out)
+        mood = write_mood_and_report(room, recorder, r, image, out,
+                                     report="report" not in left_out)
         ms = np.array(room.probe.samples or [np.nan]) * 1000.0
         return {
             "participants": n, "seconds": round(elapsed, 1), "frames_drawn": frames,
@@ -182,22 +205,28 @@ def start_recording(room: DemoRoom, url: str, path: Path) -> Any:
 
 
 def write_mood_and_report(room: DemoRoom, recorder: Any, receiver: Any, grid: Any,
-                          out: Path) -> dict[str, Any]:
-    """The mood overview beside the grid (``grid-mood.png``); stop the recording and write
-    its report (``report.png``); the figures for the demo's report."""
+                          out: Path, report: bool = True) -> dict[str, Any]:
+    """The mood overview beside the grid (``grid-mood.png``); stop the recording (if any) and
+    write its report (``report.png``, if ``report``); the figures for the demo's report."""
     from .face.capture import save_png
     from .mood.overview import make_overview, snapshot_beside
-    from .record.mcapio import read_recording
-    from .record.report import render, report_data
-    from .record.timeline import build_timeline
 
     save_png(snapshot_beside(make_overview(), receiver, grid), out / "grid-mood.png")
+    figures: dict[str, Any] = {"mood_snapshot": str(out / "grid-mood.png")}
+    if recorder is None:
+        return figures
     room.loop.submit(recorder.close(), 15.0)
-    tl = build_timeline(read_recording(out / "demo.mcap"))
-    render(report_data(tl, rules=tuple(make_overview().tracker.monitor.rules)),
-           out / "report.png", "demo room")
-    return {"mood_snapshot": str(out / "grid-mood.png"), "recording": str(out / "demo.mcap"),
-            "recorded_frames": recorder.frames, "report": str(out / "report.png")}
+    figures |= {"recording": str(out / "demo.mcap"), "recorded_frames": recorder.frames}
+    if report:
+        from .record.mcapio import read_recording
+        from .record.report import render, report_data
+        from .record.timeline import build_timeline
+
+        tl = build_timeline(read_recording(out / "demo.mcap"))
+        render(report_data(tl, rules=tuple(make_overview().tracker.monitor.rules)),
+               out / "report.png", "demo room")
+        figures["report"] = str(out / "report.png")
+    return figures
 
 
 def run_window_demo(n: int) -> None:

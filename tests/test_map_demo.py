@@ -197,3 +197,20 @@ def test_demo_and_map_argument_errors() -> None:
                         "--room", "r", "--name", "n"], capture_output=True, text=True,
                        timeout=60, env=env)
     assert r.returncode == 2 and "no display" in r.stderr
+
+
+def test_demo_headless_runs_without_the_record_and_report_extras(tmp_path: Path) -> None:
+    """A plain install has neither mcap nor matplotlib: the demo runs and says so in one line."""
+    out = tmp_path / "plain"
+    code = ("import sys\n"
+            "for m in ('mcap', 'zstandard', 'matplotlib'): sys.modules[m] = None\n"
+            "from emolink.cli import main\n"
+            f"sys.exit(main(['demo', '--headless', '--participants', '3', '--seconds', '2', "
+            f"'--out', {str(out)!r}]))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = [ln for ln in r.stdout.splitlines() if "not writing" in ln]
+    assert lines == ["not writing the recording and its report: pip install "
+                     "'emolink[record,report]' adds it"], r.stdout
+    assert (out / "grid.png").exists() and not (out / "demo.mcap").exists()
+    assert "convergence                            1.0" in r.stdout

@@ -65,8 +65,9 @@ def run_demo(args: argparse.Namespace) -> int:
         report.pop("image")
         for k, v in report.items():
             print(f"  {k:<38} {v}")
-        print(f"wrote {report['snapshot']}, {report['gif']}, {report['mood_snapshot']}, "
-              f"{report['recording']} and {report['report']}")
+        files = [report[k] for k in ("snapshot", "gif", "mood_snapshot", "recording", "report")
+                 if k in report]
+        print(f"wrote {', '.join(files[:-1])} and {files[-1]}")
         return 0 if report["convergence"] == 1.0 else 1
     run_window_demo(args.participants)
     return 0
