@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -245,3 +246,58 @@ def _status(net: NetworkThread) -> Callable[[], str]:
     from emolink.receiver.viewer import _status_fn
 
     return _status_fn(net, "r")
+
+
+WINDOW_SCRIPT = """
+import sys, time
+import pyglet
+import emolink.mood.overview as ov
+from emolink.mood import AlertRule
+from emolink.receiver.viewer import open_grid_window
+
+made = []
+real = ov.make_overview
+def make(rules=None, dims=2):
+    o = real([AlertRule("sadness", 0.5, 4.0)], dims)
+    made.append(o)
+    return o
+ov.make_overview = make
+window, net = open_grid_window(sys.argv[1], "r", mood=True)
+t0 = time.monotonic()
+while time.monotonic() - t0 < float(sys.argv[2]):
+    pyglet.clock.tick()
+    window.dispatch_events()
+    time.sleep(0.01)
+events = made[0].tracker.monitor.events
+print("alerts", len(events), "status", made[0].status.text)
+net.stop()
+"""
+
+
+def test_the_desktop_mood_alert_fires_in_a_still_room(loop: LoopThread, tmp_path: Path) -> None:
+    """The grid window draws only on change; its overview's tracker must still run, or an
+    alert whose hold ends while nobody moves never fires (the web page feeds it on a timer)."""
+    import os
+    import subprocess
+    import sys
+
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    senders = [join(loop, url, n, -0.8, -0.7) for n in ("Aiko", "Ben")]
+    display = f":{90 + os.getpid() % 100}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1400x800x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        (tmp_path / "window.py").write_text(WINDOW_SCRIPT)
+        r = subprocess.run([sys.executable, str(tmp_path / "window.py"), url, "7"],
+                           capture_output=True, text=True, timeout=60,
+                           env={**os.environ, "DISPLAY": display})
+        assert r.returncode == 0, r.stderr
+        assert "alerts 1" in r.stdout and "ALERT sadness 100%" in r.stdout, r.stdout
+    finally:
+        xvfb.terminate()
+        xvfb.wait(10)
+        for s in senders:
+            loop.submit(s.close())
+        hub.stop()

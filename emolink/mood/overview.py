@@ -58,6 +58,8 @@ class MoodOverview:
         self._size = (0, 0)
         self._regions_px: NDArray[np.intp] | None = None
         self._last = float("-inf")
+        self._images_due = True            # the summary changed since the images were made
+        self._shown_key: tuple[Any, ...] = ()
         self.map_rect = (0, 0, 0)          # x, y (bottom-left, window px), side
 
     def _textures(self, side: int, spark_w: int) -> None:
@@ -74,6 +76,24 @@ class MoodOverview:
         data = self.pyglet.image.ImageData(w, h, "RGBA", rgba.tobytes(), pitch=-w * 4)
         texture.blit_into(data, 0, 0, 0)
 
+    def tick(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
+             now: float | None = None) -> bool:
+        """Feed the tracker (at most every ``UPDATE_S``) whether or not anything is drawn, so
+        an alert's hold runs out in a still room too; True when what the panel shows changed
+        (counts, alerts, the mean), so the window should draw."""
+        now = time.monotonic() if now is None else now
+        if self.summary is not None and now - self._last < UPDATE_S:
+            return False
+        self._last = now
+        s = self.tracker.update(points, stale, now)
+        self.summary = s
+        key = (tuple(s.counts), s.n_active, s.n_stale, s.alerts,
+               tuple(np.round(s.mean, 2)), points.tobytes(), stale.tobytes())
+        changed = key != self._shown_key
+        self._shown_key = key
+        self._images_due = self._images_due or changed
+        return changed
+
     def draw(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
              rect: tuple[int, int, int, int], window_size: tuple[int, int],
              model: EmotionModel | None = None, now: float | None = None) -> MoodSummary:
@@ -81,13 +101,15 @@ class MoodOverview:
         x, y, w, h = rect
         side = max(32, min(w - 2 * PAD_PX, h - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX))
         spark_w = max(16, w - 2 * PAD_PX - SPARK_PX - PAD_PX)
+        if self._size != (side, spark_w):
+            self._images_due = True
         self._textures(side, spark_w)
-        now = time.monotonic() if now is None else now
-        fresh = self.summary is None or now - self._last >= UPDATE_S
+        self.tick(points, stale, now)
+        fresh = self._images_due
         if fresh:
-            self._last = now
-            s = self.tracker.update(points, stale, now)
-            self.summary = s
+            self._images_due = False
+            s = self.summary
+            assert s is not None
             hl = tuple(self.tracker.regions.index(a) for a in s.alerts)
             self._upload(self._map_tex, map_image(side, points, stale, s.density,
                                                   self._regions_px, hl))

@@ -305,7 +305,13 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         # (the demo has a second window).
         window.switch_to()
         w, h = window.get_framebuffer_size()
-        if view.update(dt, w, h, connected=net.connected):
+        changed = view.update(dt, w, h, connected=net.connected)
+        if overview[0] is not None:
+            # The tracker runs on the clock, not on draws: a still room draws nothing, yet
+            # its alert's hold must still run out and show.
+            _, _, points, stale, _ = net.receiver.copy_state()
+            changed = overview[0].tick(points, stale) or changed
+        if changed:
             window.draw(dt)             # switch_to, on_draw, flip
 
     @window.event  # type: ignore[untyped-decorator]
@@ -344,6 +350,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             window.set_fullscreen(not window.fullscreen)
         elif symbol == key.M:
             overview[0] = None if overview[0] else make_overview(dims=net.receiver.model.dims)
+            view.invalidate()
         elif symbol == key.S:
             w, h = window.get_framebuffer_size()
             path = time.strftime("emolink-%Y%m%d-%H%M%S.png")
