@@ -310,7 +310,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             # The tracker runs on the clock, not on draws: a still room draws nothing, yet
             # its alert's hold must still run out and show.
             _, _, points, stale, _ = net.receiver.copy_state()
-            changed = overview[0].tick(points, stale) or changed
+            changed = overview[0].tick(np.asarray(points), np.asarray(stale, bool)) or changed
         if changed:
             window.draw(dt)             # switch_to, on_draw, flip
 
