@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -191,3 +192,40 @@ def test_recording_survives_a_hub_restart(tmp_path: Path) -> None:
     assert tl.names == ["Aiko", "Aiko"]                # one key per epoch
     assert tl.final_by_name() == {"Aiko": quantise((-0.5, 0.25))}
     assert tl.left[0] > tl.joined[0] and tl.joined[1] >= tl.left[0]
+
+
+SECRET = "a-test-secret-that-is-long-enough-0123456789"
+
+
+def test_replay_into_a_private_hub_mints_a_token_per_participant(recorded: dict[str, Any]
+                                                                   ) -> None:
+    """One token is one seat: a shared one made every join replace the last (29 of 30)."""
+    from emolink.hub.auth import mint_token
+
+    env = {**os.environ, "EMOLINK_SECRET": SECRET}
+
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, \
+                Receiver(hub.url, "class", token=mint_token(SECRET, "class", "t", "host")) as r:
+            await r.wait_connected()
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "replay", str(recorded["path"]), "--url",
+                hub.url, "--room", "class", "--speed", "4", "--linger", "3", env=env,
+                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+            got = lambda: {n: r.table.point_of(int(i))  # noqa: E731
+                           for i, n in zip(r.table.ids[:r.table.n], r.table.names, strict=True)}
+            await until(lambda: got() == recorded["final"], timeout=30, what="replayed state")
+            out, err = await asyncio.wait_for(proc.communicate(), 60)
+            assert proc.returncode == 0, err.decode()
+            assert f"replayed {N} participants" in out.decode()
+            assert "replaced" not in err.decode() and "error" not in err.decode().lower()
+    asyncio.run(main())
+    # One --token for a room of ten, and no secret to mint more: one line, exit 2.
+    token = mint_token(SECRET, "class", "pupil 0", "sender")
+    env.pop("EMOLINK_SECRET")
+    r = subprocess.run(
+        [sys.executable, "-m", "emolink", "replay", str(recorded["path"]), "--url",
+         "ws://127.0.0.1:9", "--room", "class", "--token", token], capture_output=True,
+        text=True, timeout=60, env=env)
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "EMOLINK_SECRET" in r.stderr and "10 participants" in r.stderr

@@ -8,13 +8,19 @@ import contextlib
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..errors import EmolinkError
+from ..errors import AuthError, EmolinkError
 from .args import SubParsers, add_command, positive_float
 from .wire_cmds import add_client_options, add_where, client_ssl
 
+if TYPE_CHECKING:
+    from ..record.timeline import Timeline
+
 PROGRESS_S = 10.0
+REPLAY_TOKEN_MARGIN_S = 600.0       # replay tokens outlive the replay by this much
 
 
 def register(sub: SubParsers) -> None:
@@ -35,6 +41,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--linger", type=float, default=2.0,
                    help="seconds the last participants stay at the end (default 2)")
     add_client_options(p)
+    p.epilog = ("On a private hub, set EMOLINK_SECRET (the hub's secret) and replay mints one "
+                "sender token per participant; --token suits a recording of one participant.")
 
     p = add_command(sub, "report", "draw a recording's mood over time (PNG, and HTML)",
                     run_report)
@@ -91,13 +99,42 @@ def run_replay(args: argparse.Namespace) -> int:
     tl = build_timeline(read_recording(args.recording))
     if not tl.names:
         raise EmolinkError(f"{args.recording}: no participants recorded")
+    token_for = replay_tokens(tl, args)
     print(f"replaying {len(tl.names)} participants, {len(tl.t)} points at {args.speed:g}x ...",
           file=sys.stderr, flush=True)
     rep = run(replay(tl, args.url, args.room, args.speed, token=args.token,
-                     ssl=client_ssl(args), linger_s=max(0.0, args.linger)))
+                     ssl=client_ssl(args), linger_s=max(0.0, args.linger),
+                     token_for=token_for))
     print(f"replayed {rep.participants} participants, {rep.points} points in "
           f"{rep.seconds:.1f} s")
     return 0
+
+
+def replay_tokens(tl: Timeline, args: argparse.Namespace) -> Callable[[str], str] | None:
+    """One sender token per replayed participant, minted with ``EMOLINK_SECRET`` (valid for
+    the replay's length and a margin); None for an open hub. A single ``--token`` is one seat,
+    so it may stand only for a recording of one participant."""
+    import os
+
+    import numpy as np
+
+    from ..hub.auth import SECRET_ENV, mint_token
+
+    secret = os.environ.get(SECRET_ENV)
+    names = set(tl.names)
+    if not secret:
+        if args.token and len(names) > 1:
+            raise EmolinkError(f"--token is one seat, and this recording has {len(names)} "
+                               f"participants: set {SECRET_ENV} to the hub's secret so replay "
+                               "mints a token for each")
+        return None
+    span = float(np.nanmax(tl.t) - np.nanmin(tl.joined)) if len(tl.t) else 0.0
+    ttl = span / args.speed + max(0.0, args.linger) + REPLAY_TOKEN_MARGIN_S
+    try:
+        tokens = {n: mint_token(secret, args.room, n, "sender", ttl=ttl) for n in names}
+    except AuthError as exc:
+        raise EmolinkError(f"cannot mint replay tokens: {exc}") from None
+    return tokens.__getitem__
 
 
 def run_report(args: argparse.Namespace) -> int:

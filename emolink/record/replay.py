@@ -4,6 +4,10 @@ Every recorded participant (each key of the timeline) becomes a ``Sender`` with 
 name, joining when it joined and leaving when it left, sending each recorded point at its
 recorded time divided by ``speed``. Senders send at most ``rate`` points a second (coalescing, as
 the hub did), and always the last.
+
+On a private hub a token is one seat, so each participant needs its own: ``token_for(name)``
+gives it (``emolink replay`` mints them with the hub's secret). One ``token`` for everyone
+would make each join replace the last.
 """
 
 from __future__ import annotations
@@ -35,11 +39,16 @@ class ReplayReport:
 async def replay(tl: Timeline, url: str, room: str, speed: float = 1.0,
                  token: str | None = None, ssl: SSLContext | None = None,
                  progress: Callable[[float, int], None] | None = None,
-                 linger_s: float = 1.0) -> ReplayReport:
+                 linger_s: float = 1.0,
+                 token_for: Callable[[str], str] | None = None) -> ReplayReport:
     """Play ``tl`` into ``room``; those still there at the end stay ``linger_s`` seconds more
-    (so viewers see the final state), then everyone leaves and this returns."""
+    (so viewers see the final state), then everyone leaves and this returns. ``token_for``
+    (a participant's name -> its token) wins over ``token``, which suits one participant."""
     if speed <= 0:
         raise ValueError("speed must be positive")
+    if token is not None and token_for is None and len(set(tl.names)) > 1:
+        raise ValueError("a token is one seat: replaying several participants needs one token "
+                         "each (token_for)")
     rate = min(DEFAULT_RATE_HZ * speed, MAX_RATE_HZ)
     t0 = float(np.nanmin(tl.joined)) if len(tl.joined) else 0.0
     # One schedule of actions by time: (time after start in s, order, key, action index).
@@ -58,7 +67,9 @@ async def replay(tl: Timeline, url: str, room: str, speed: float = 1.0,
             await asyncio.sleep(delay)
 
     async def join(k: int) -> None:
-        s = Sender(url, room, tl.names[k], rate=rate, token=token, ssl=ssl)
+        name = tl.names[k]
+        s = Sender(url, room, name, rate=rate, ssl=ssl,
+                   token=token_for(name) if token_for is not None else token)
         senders[k] = s
         s.start()
 
