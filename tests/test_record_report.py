@@ -62,13 +62,17 @@ def test_report_data_shows_the_known_shares_alerts_and_times(tmp_path: Path) -> 
     ax_mean, ax_share = fig.axes[0], fig.axes[1]
     np.testing.assert_allclose(ax_mean.lines[0].get_ydata(), data.mean[:, 0])
     band = ax_share.collections[sad].get_paths()[0].vertices
-    early = band[band[:, 0] < 0.4]                      # the first 24 s, in minutes
+    x0 = ax_share.get_xlim()[0]                         # matplotlib dates: days
+    band[:, 0] = (band[:, 0] - x0) * 86400              # seconds since the start
+    early = band[band[:, 0] < 24]
     assert set(np.round(early[:, 1], 6)) == {70.0, 100.0}
-    late = band[band[:, 0] > 0.6]
+    late = band[band[:, 0] > 36]
     assert np.allclose(late[:, 1], 100.0)               # no sadness after 30 s: a zero band
-    assert any(abs(ln.get_xdata()[0] - 10 / 60) < 1e-9 for ln in ax_share.lines)   # the alert
+    from matplotlib.dates import date2num
+    alert_x = [(float(date2num(ln.get_xdata()[0])) - x0) * 86400 for ln in ax_share.lines]
+    assert any(abs(v - 10.0) < 1e-3 for v in alert_x), alert_x      # the alert at 10 s
     img = np.asarray(Image.open(tmp_path / "r.png").convert("RGB"))
-    assert img.shape == (950, 1100, 3) and img.std() > 20
+    assert img.shape == (1000, 1100, 3) and img.std() > 20
     write_html(data, tmp_path / "r.png", tmp_path / "r.html", "made")
     page = (tmp_path / "r.html").read_text()
     assert "kid 9" in page and "data:image/png;base64," in page
@@ -91,5 +95,62 @@ def test_report_command_on_a_synthetic_class_writes_the_readme_picture(tmp_path:
     calm = data.t < 200
     assert data.shares[turn, sad].mean() > 0.3 > data.shares[calm, sad].mean()
     assert any(250 < e.t < 340 for e in data.alerts)
-    (ROOT / "docs").mkdir(exist_ok=True)
-    (ROOT / "docs" / "report.png").write_bytes((tmp_path / "report.png").read_bytes())
+    assert (tmp_path / "report.csv").exists()
+
+
+def named(path: Path, names: list[str], room: str = "made") -> None:
+    """Participants who stay 60 s: the first is sad 40 s, the second 20 s, the rest happy."""
+    w = RecordingWriter(path, {"room": room})
+    w.add(Welcome(7, 0, MODEL.id, 2, 20.0, 12.0).serialize(), T0)
+    w.add(ModelMsg(MODEL.id, MODEL.data).serialize(), T0)
+    joins = tuple((i + 1, n) for i, n in enumerate(names))
+    w.add(Frame(0, 1, b"", joins, (), (), 1).serialize(), T0)
+    sad_for = [0] * len(names)
+    sad_for[-1], sad_for[-2] = 40, 20                    # the last joiners were the sad ones
+    for s in range(61):
+        pts = b"".join((i + 1).to_bytes(2, "big") + (SAD if s < sad_for[i] else HAPPY)
+                       for i in range(len(names)))
+        w.add(Frame(s + 1, 0, pts, (), (), (), 1).serialize(), T0 + s * 10**9)
+    w.close()
+
+
+def test_report_draws_names_as_text_in_cjk_fonts_sorted_by_the_alert_region(
+        tmp_path: Path) -> None:
+    import warnings
+
+    names = ["Aiko", "$\\notacommand$ Ben", "山田 花子", "Zoë"]
+    named(tmp_path / "n.mcap", names)
+    tl = build_timeline(read_recording(tmp_path / "n.mcap"))
+    data = report_data(tl, rules=(AlertRule("sadness", 0.2, 5.0),))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fig = render(data, tmp_path / "n.png", "room $\\alpha$ 7b")   # no mathtext error
+    missing = [str(w.message) for w in caught if "missing from font" in str(w.message)]
+    assert missing == []                                   # CJK glyphs, not empty boxes
+    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))
+             if hasattr(t, "get_text")]
+    assert any("room $\\alpha$ 7b" in t for t in texts)    # the title as typed
+    table = fig.axes[2].tables[0]
+    col = [table[r, 0].get_text().get_text() for r in range(1, len(names) + 1)]
+    assert col[:2] == ["Zoë", "山田 花子"], col           # most time in sadness first
+    # The legend says what the axes mean on this map: anger is at x = +1 on the paper's.
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "happy, anger (+1)" in legend[0] and "pleasure" not in " ".join(legend), legend
+
+
+def test_a_short_report_counts_seconds_and_the_command_writes_a_csv(tmp_path: Path) -> None:
+    named(tmp_path / "s.mcap", ["Aiko", "Ben", "Chloé"], room="secret-class")
+    out = subprocess.run([sys.executable, "-m", "emolink", "report", str(tmp_path / "s.mcap"),
+                          "--out", str(tmp_path / "s.html"), "--anonymise"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    rows = (tmp_path / "s.csv").read_text(encoding="utf-8").splitlines()
+    assert rows[0].startswith("participant,seconds recorded,seconds happy")
+    assert len(rows) == 4 and rows[1].startswith("P003,")       # 40 s in sadness: first
+    page = (tmp_path / "s.html").read_text(encoding="utf-8")
+    assert "secret-class" not in page and "room (anonymised)" in page
+    tl = build_timeline(read_recording(tmp_path / "s.mcap"))
+    fig = render(report_data(tl), tmp_path / "s.png", "short")
+    top = [a for a in fig.axes[0].child_axes]
+    labels = [a.get_xlabel() for a in top]
+    assert labels == ["elapsed seconds"], labels           # 60 s: not 0.02-minute steps

@@ -47,7 +47,8 @@ def register(sub: SubParsers) -> None:
     p = add_command(sub, "report", "draw a recording's mood over time (PNG, and HTML)",
                     run_report)
     p.add_argument("recording", help="an MCAP file written by emolink record")
-    p.add_argument("--out", required=True, help="PNG (or .pdf/.svg) to write; .html: both")
+    p.add_argument("--out", required=True,
+                   help="PNG (or .pdf/.svg) to write; .html: both; a .csv of the table beside")
     p.add_argument("--teach", default=None,
                    help="teaching set naming the regions (default: paper, or ekman3d for 3-D)")
     p.add_argument("--alert", action="append", default=[], metavar="REGION[:SHARE[:SECONDS]]",
@@ -141,7 +142,7 @@ def run_report(args: argparse.Namespace) -> int:
     from ..model import load_teaching
     from ..mood import Regions, parse_rule
     from ..record.mcapio import read_recording
-    from ..record.report import render, report_data, write_html
+    from ..record.report import render, report_data, write_csv, write_html
     from ..record.timeline import build_timeline
 
     rec = read_recording(args.recording)
@@ -159,12 +160,16 @@ def run_report(args: argparse.Namespace) -> int:
     data = report_data(tl, regions, rules, anonymise=args.anonymise)
     out = Path(args.out)
     png = out.with_suffix(".png") if out.suffix == ".html" else out
-    title = f"room {rec.metadata.get('room', '?')}"
+    # An anonymised report names no room either: a class's room is often its name.
+    title = "room (anonymised)" if args.anonymise else f"room {rec.metadata.get('room', '?')}"
     render(data, png, title)
     wrote = [str(png)]
     if out.suffix == ".html":
         write_html(data, png, out, title)
         wrote.append(str(out))
+    csv = out.with_suffix(".csv")
+    write_csv(data, csv)
+    wrote.append(str(csv))
     cut = "" if rec.complete else " (the file was cut short; read up to its last chunk)"
     print(f"{len(tl.names)} participants, {data.t[-1] / 60:.1f} min, {len(data.alerts)} "
           f"alert(s){cut}; wrote {', '.join(wrote)}")

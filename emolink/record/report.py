@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..mood import AlertEvent, AlertRule, MoodTracker, Regions
-from .mcapio import Pseudonyms, RecordingError
+from .mcapio import Pseudonyms
 from .timeline import Timeline
 
-TABLE_ROWS_PNG = 24          # the PNG's table shows the participants with most time recorded
+TABLE_ROWS_PNG = 24          # the PNG's table shows the first rows; the HTML and CSV all
 
 
 @dataclass
@@ -39,6 +39,8 @@ class ReportData:
     time_in_region: NDArray[np.float64]
     names: list[str]
     labels: tuple[str, ...]
+    axes: tuple[str, ...] = ()      # each axis in words, from the teaching set's faces
+    sort_by: str | None = None      # the table's sorting region when no alert fired
 
 
 def report_data(tl: Timeline, regions: Regions | None = None,
@@ -67,7 +69,20 @@ def report_data(tl: Timeline, regions: Regions | None = None,
         pseud = Pseudonyms()
         names = [pseud(n) for n in names]
     return ReportData(start, ts, mean, shares, active, list(tracker.monitor.events), tir, names,
-                      regions.labels)
+                      regions.labels, axis_words(regions),
+                      rules[0].region if rules else None)
+
+
+def axis_words(regions: Regions) -> tuple[str, ...]:
+    """Each map axis in words from the regions' faces, e.g. the paper's x: "surprise, sadness
+    (-1) to happy, anger (+1)": never a fixed pleasure/arousal that the map may not mean."""
+    out = []
+    for j, axis in enumerate("xyz"[: regions.dims]):
+        c = regions.centres[:, j]
+        neg = [lb for lb, v in zip(regions.labels, c, strict=True) if v <= -0.3]
+        pos = [lb for lb, v in zip(regions.labels, c, strict=True) if v >= 0.3]
+        out.append(f"{axis}: {', '.join(neg) or 'low'} (-1) to {', '.join(pos) or 'high'} (+1)")
+    return tuple(out)
 
 
 def _merge_by_name(data: ReportData) -> tuple[list[str], NDArray[np.float64]]:
@@ -80,87 +95,90 @@ def _merge_by_name(data: ReportData) -> tuple[list[str], NDArray[np.float64]]:
     return uniq, out
 
 
-REGION_COLOURS = {"happy": "#f2c14e", "surprise": "#5fb3d9", "anger": "#d1495b",
-                  "sadness": "#5b6fc7", "neutral": "#9aa0a6"}
+def sort_region(data: ReportData) -> str | None:
+    """The region the table is sorted by: the first alert rule's, else none (by total time)."""
+    return data.sort_by if data.sort_by in data.labels else None
 
 
-def colours(labels: tuple[str, ...]) -> list[str]:
-    import matplotlib
+def participant_rows(data: ReportData) -> tuple[list[str], NDArray[np.float64], str | None]:
+    """(names, seconds per region, sorting region) in table order: most time in the sorting
+    region first (who needs a word after class), then most time recorded; ties by name."""
+    names, tir = _merge_by_name(data)
+    region = sort_region(data)
+    key_region = tir[:, data.labels.index(region)] if region else np.zeros(len(names))
+    order = sorted(range(len(names)), key=lambda i: (-key_region[i], -tir[i].sum(), names[i]))
+    return [names[i] for i in order], tir[order], region
 
-    cycle = matplotlib.colormaps["tab10"]
-    return [REGION_COLOURS.get(lb, matplotlib.colors.to_hex(cycle(i % 10)))
-            for i, lb in enumerate(labels)]
+
+def shares_of(seconds: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each row's seconds per region as a share of its recorded time (0 for an empty row)."""
+    total = seconds.sum(axis=1, keepdims=True)
+    out = np.zeros_like(seconds)
+    np.divide(seconds, total, out=out, where=total > 0)
+    return out
+
+
+def write_csv(data: ReportData, out: str | Path) -> None:
+    """The participants' table as CSV (a spreadsheet opens it): name, seconds recorded, then
+    seconds and share (%) per region, in the table's order."""
+    import csv
+
+    names, tir, _ = participant_rows(data)
+    shares = shares_of(tir)
+    with open(out, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["participant", "seconds recorded",
+                    *(f"seconds {lb}" for lb in data.labels),
+                    *(f"% {lb}" for lb in data.labels)])
+        for i, n in enumerate(names):
+            w.writerow([n, f"{tir[i].sum():.0f}", *(f"{v:.0f}" for v in tir[i]),
+                        *(f"{100 * v:.0f}" for v in shares[i])])
 
 
 def render(data: ReportData, out: str | Path, title: str = "emolink room") -> Any:
-    """Draw the report to ``out`` (PNG, or any format matplotlib knows by its suffix).
+    """Draw the report to ``out`` (PNG, or any format matplotlib knows by its suffix)."""
+    from .reportplot import render as draw
 
-    Returns the matplotlib Figure (closed after saving; its artists keep their data).
-    """
-    try:
-        import matplotlib
-    except ImportError:
-        raise RecordingError("reports need matplotlib: pip install 'emolink[report]'") from None
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
+    return draw(data, out, title)
 
-    fig = Figure(figsize=(11, 9.5), dpi=100, layout="constrained")
-    gs = fig.add_gridspec(3, 1, height_ratios=[1.0, 1.2, 1.5])
-    ax_mean, ax_share, ax_tab = (fig.add_subplot(gs[i]) for i in range(3))
-    minutes = data.t / 60.0
-    axes_names = ("x (pleasure)", "y (arousal)", "z")
-    for j in range(data.mean.shape[1]):
-        ax_mean.plot(minutes, data.mean[:, j], label=f"mean {axes_names[j]}", lw=1.6)
-    ax_mean.axhline(0, color="#888", lw=0.6)
-    ax_mean.set_ylim(-1.05, 1.05)
-    ax_mean.set_ylabel("map units")
-    ax_mean.set_title(f"{title}: the room's mean point", loc="left")
-    ax_mean.legend(loc="upper right", fontsize=8)
-    ax_share.stackplot(minutes, data.shares.T * 100, labels=data.labels,
-                       colors=colours(data.labels), alpha=0.9)
-    ax_share.set_ylim(0, 100)
-    ax_share.set_ylabel("% of active participants")
-    ax_share.set_title("share of the room per region", loc="left")
-    ax_share.legend(loc="upper left", fontsize=8, ncol=len(data.labels))
-    for ax in (ax_mean, ax_share):
-        ax.set_xlim(0, max(float(minutes[-1]) if len(minutes) else 1.0, 1e-3))
-        ax.set_xlabel("minutes")
-        for e in data.alerts:
-            ax.axvline((e.t) / 60.0, color="#c00", lw=1.2, ls="--")
-    for e in data.alerts:
-        ax_share.annotate(f"alert: {e.rule.region} {e.share:.0%}", (e.t / 60.0, 96),
-                          color="#c00", fontsize=8, ha="left", va="top")
-    names, tir = _merge_by_name(data)
-    order = np.argsort(-tir.sum(axis=1), kind="stable")[:TABLE_ROWS_PNG]
-    ax_tab.axis("off")
-    ax_tab.set_title(f"time in region (s), {len(names)} participants"
-                     + (f", top {len(order)}" if len(order) < len(names) else ""), loc="left")
-    if len(order):
-        cells = [[names[i], *(f"{v:.0f}" for v in tir[i])] for i in order]
-        table = ax_tab.table(cellText=cells, colLabels=["participant", *data.labels],
-                             loc="upper center", cellLoc="right")
-        table.auto_set_font_size(False)
-        table.set_fontsize(7 if len(order) > 12 else 8)
-        table.scale(1, 0.9)
-    fig.savefig(out)
-    return fig
+
+def clock(data: ReportData, t: float) -> str:
+    """Local clock time of ``t`` s into the recording, HH:MM:SS."""
+    import datetime
+
+    return datetime.datetime.fromtimestamp(data.start + t).strftime("%H:%M:%S")
+
+
+def span_words(data: ReportData) -> str:
+    """The recording's date and clock span, e.g. "Tue 15 Dec 2026, 10:02:00-10:47:00"."""
+    import datetime
+
+    day = datetime.datetime.fromtimestamp(data.start).strftime("%a %d %b %Y")
+    end = float(data.t[-1]) if len(data.t) else 0.0
+    return f"{day}, {clock(data, 0.0)}-{clock(data, end)}"
 
 
 def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -> None:
-    """An HTML page: the PNG inline, the alerts and the full time-in-region table."""
-    names, tir = _merge_by_name(data)
+    """An HTML page: the date, the PNG inline, the alerts (clock time, since when) and the
+    full table, sorted as the PNG's, in minutes and shares."""
+    names, tir, region = participant_rows(data)
+    shares = shares_of(tir)
     img = base64.b64encode(Path(png).read_bytes()).decode()
     head = "".join(f"<th>{html.escape(lb)}</th>" for lb in data.labels)
-    rows = "".join("<tr><td>" + html.escape(n) + "</td>" +
-                   "".join(f"<td>{v:.0f}</td>" for v in tir[i]) + "</tr>"
+    rows = "".join("<tr><td>" + html.escape(n) + f"</td><td>{tir[i].sum() / 60:.1f}</td>" +
+                   "".join(f"<td>{100 * v:.0f}%</td>" for v in shares[i]) + "</tr>"
                    for i, n in enumerate(names))
-    alerts = "".join(f"<li>{e.t / 60:.1f} min: {html.escape(e.rule.describe())} "
-                     f"({e.share:.0%})</li>" for e in data.alerts) or "<li>none</li>"
+    alerts = "".join(f"<li>{clock(data, e.t)} (since {clock(data, e.since)}): "
+                     f"{html.escape(e.rule.describe())} ({e.share:.0%})</li>"
+                     for e in data.alerts) or "<li>none</li>"
+    order = f", most time in {html.escape(region)} first" if region else ""
     Path(out).write_text(
         f"<!doctype html><meta charset=utf-8><title>{html.escape(title)}</title>"
-        f"<h1>{html.escape(title)}</h1><img src='data:image/png;base64,{img}' "
+        f"<h1>{html.escape(title)}</h1><p>{html.escape(span_words(data))}</p>"
+        f"<img src='data:image/png;base64,{img}' alt='the room over time' "
         f"style='max-width:100%'><h2>Alerts</h2><ul>{alerts}</ul>"
-        f"<h2>Time in region (s)</h2><table border=1 cellpadding=3><tr><th>participant</th>"
+        f"<h2>Share of each participant's time per region{order}</h2>"
+        f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
         f"{head}</tr>{rows}</table>", encoding="utf-8")
 
 

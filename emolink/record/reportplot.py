@@ -1,0 +1,194 @@
+"""The report's picture, drawn with matplotlib (Agg), for a teacher to read after class.
+
+Clock time along the bottom and elapsed time along the top (seconds for a short recording,
+minutes for a lesson); the mean point smoothed over about a hundredth of the recording, the raw
+values as a faint band; the shares per region stacked, in percent; alert moments as dashed lines
+with short captions under the legend's corner, never over it; the table sorted by time in the
+alert's region. Every string a person chose (names, the room, region labels) is drawn as plain
+text: matplotlib would otherwise read ``$...$`` as mathematics. Fonts that have CJK glyphs are
+used when installed.
+"""
+
+from __future__ import annotations
+
+import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .mcapio import RecordingError
+from .report import TABLE_ROWS_PNG, ReportData, participant_rows, shares_of, span_words
+
+SMOOTH_FRACTION = 0.01       # the smoothing window: this share of the recording's samples
+MAX_CAPTIONS = 6             # alert captions drawn; later alerts are dashed lines only
+ELAPSED_MINUTES_FROM_S = 180.0   # shorter recordings count elapsed time in seconds
+NAME_COLUMN = 0.3            # the table's name column, a share of its width
+NAME_CHARS = 34              # names longer than this are cut in the picture
+CJK_FONTS = ("Noto Sans CJK JP", "Noto Sans CJK SC", "Source Han Sans", "Hiragino Sans",
+             "Yu Gothic UI", "Meiryo", "Microsoft YaHei", "Malgun Gothic")
+REGION_COLOURS = {"happy": "#f2c14e", "surprise": "#5fb3d9", "anger": "#d1495b",
+                  "sadness": "#5b6fc7", "neutral": "#9aa0a6"}
+
+
+def font_families() -> list[str]:
+    """The installed CJK-capable families first, then DejaVu Sans (matplotlib falls back from
+    one family to the next glyph by glyph)."""
+    from matplotlib import font_manager
+
+    have = {f.name for f in font_manager.fontManager.ttflist}
+    return [f for f in CJK_FONTS if f in have] + ["DejaVu Sans"]
+
+
+def colours(labels: tuple[str, ...]) -> list[str]:
+    import matplotlib
+
+    cycle = matplotlib.colormaps["tab10"]
+    return [REGION_COLOURS.get(lb, matplotlib.colors.to_hex(cycle(i % 10)))
+            for i, lb in enumerate(labels)]
+
+
+def smooth(values: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """Centred moving average of each column over ``window`` samples (shorter at the ends)."""
+    if window <= 1 or len(values) < 2:
+        return values.astype(np.float64)
+    kernel = np.ones(window)
+    ones = np.convolve(np.ones(len(values)), kernel, mode="same")
+    cols = [np.convolve(values[:, j], kernel, mode="same") / ones for j in range(values.shape[1])]
+    return np.stack(cols, axis=1)
+
+
+def band(values: NDArray[np.float64], window: int) -> tuple[NDArray[np.float64],
+                                                             NDArray[np.float64]]:
+    """Moving minimum and maximum of each column over ``window`` samples: the raw's spread."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    half = window // 2
+    padded = np.pad(values, ((half, window - 1 - half), (0, 0)), mode="edge")
+    view = sliding_window_view(padded, window, axis=0)
+    return view.min(axis=-1), view.max(axis=-1)
+
+
+def clock_at(data: ReportData, t: float) -> datetime.datetime:
+    """Local wall-clock time ``t`` s into the recording (naive: drawn as it reads)."""
+    return datetime.datetime.fromtimestamp(data.start + float(t))
+
+
+def plain(*texts: Any) -> None:
+    """Draw these matplotlib Text objects as they are, with no mathtext."""
+    for t in texts:
+        t.set_parse_math(False)
+
+
+def _time_axes(data: ReportData, ax: Any, x: NDArray[np.float64], top: bool) -> None:
+    """Clock time below (local), elapsed time above (the first axes only)."""
+    import matplotlib.dates as mdates
+
+    locator = mdates.AutoDateLocator(minticks=4, maxticks=10)  # type: ignore[no-untyped-call]
+    ax.xaxis.set_major_locator(locator)
+    ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(  # type: ignore[no-untyped-call]
+        locator, show_offset=False))
+    ax.set_xlim(x[0], max(x[-1], x[0] + np.timedelta64(1, "s")))
+    if not top:
+        return
+    x0 = float(ax.get_xlim()[0])                       # matplotlib's date number: days
+    seconds = float(data.t[-1]) if len(data.t) else 0.0
+    unit = 60.0 if seconds >= ELAPSED_MINUTES_FROM_S else 1.0
+    sec = ax.secondary_xaxis("top", functions=(lambda v: (v - x0) * 86400 / unit,
+                                               lambda e: x0 + e * unit / 86400))
+    sec.set_xlabel("elapsed " + ("minutes" if unit == 60.0 else "seconds"), fontsize=8)
+
+
+def _alerts(data: ReportData, axes: list[Any], x_of: Any) -> None:
+    for e in data.alerts:
+        for ax in axes:
+            ax.axvline(x_of(e.t), color="#c00", lw=1.1, ls="--")
+    for e in data.alerts[:MAX_CAPTIONS]:
+        axes[-1].annotate(f"alert: {e.rule.region} {e.share:.0%}", (x_of(e.t), 2),
+                          color="#c00", fontsize=8, ha="left", va="bottom", rotation=90,
+                          annotation_clip=True)
+
+
+def cut(name: str, limit: int = NAME_CHARS) -> str:
+    """A name cut with "…" to ``limit`` characters (the HTML and CSV have it whole)."""
+    return name if len(name) <= limit else name[: limit - 1].rstrip() + "\u2026"
+
+
+def _table(data: ReportData, ax: Any) -> None:
+    names, tir, region = participant_rows(data)
+    rows = min(len(names), TABLE_ROWS_PNG)
+    ax.axis("off")
+    order = f", most time in {region} first" if region else ", most time recorded first"
+    shown = f"; the first {rows} (all in the HTML and CSV)" if rows < len(names) else ""
+    plain(ax.set_title(f"share of each participant's time per region{order}: "
+                       f"{len(names)} participants{shown}", loc="left", fontsize=10))
+    if not rows:
+        return
+    shares = shares_of(tir[:rows])
+    cells = [[cut(names[i]), f"{tir[i].sum() / 60:.1f}",
+              *(f"{100 * v:.0f}%" for v in shares[i])] for i in range(rows)]
+    rest = (1.0 - NAME_COLUMN - 0.08) / max(len(data.labels), 1)
+    table = ax.table(cellText=cells, colLabels=["participant", "minutes", *data.labels],
+                     loc="upper center", cellLoc="right",
+                     colWidths=[NAME_COLUMN, 0.08, *([rest] * len(data.labels))])
+    table.auto_set_font_size(False)
+    table.set_fontsize(7 if rows > 12 else 8)
+    table.scale(1, 0.9)
+    plain(*(c.get_text() for c in table.get_celld().values()))
+
+
+def render(data: ReportData, out: str | Path, title: str = "emolink room") -> Any:
+    """Draw the report to ``out`` (PNG, or any format matplotlib knows by its suffix).
+
+    Returns the matplotlib Figure (closed after saving; its artists keep their data).
+    """
+    try:
+        import matplotlib
+    except ImportError:
+        raise RecordingError("reports need matplotlib: pip install 'emolink[report]'") from None
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    with matplotlib.rc_context({"font.family": font_families()}):
+        fig = Figure(figsize=(11, 10), dpi=100, layout="constrained")
+        gs = fig.add_gridspec(3, 1, height_ratios=[1.0, 1.2, 1.5])
+        ax_mean, ax_share, ax_tab = (fig.add_subplot(gs[i]) for i in range(3))
+        x = np.array([clock_at(data, t) for t in (data.t if len(data.t) else [0.0])],
+                     dtype="datetime64[us]")
+
+        def x_of(t: float) -> datetime.datetime:
+            return clock_at(data, t)
+        window = max(1, round(len(data.t) * SMOOTH_FRACTION))
+        mean = smooth(data.mean, window)
+        lo, hi = band(data.mean, window) if window > 1 else (data.mean, data.mean)
+        for j in range(data.mean.shape[1]):
+            words = data.axes[j] if j < len(data.axes) else "xyz"[j]
+            line, = ax_mean.plot(x, mean[:, j], lw=1.6, label=f"mean {words}")
+            if window > 1:
+                ax_mean.fill_between(x, lo[:, j], hi[:, j], color=line.get_color(), alpha=0.15,
+                                     lw=0)
+        ax_mean.axhline(0, color="#888", lw=0.6)
+        ax_mean.set_ylim(-1.05, 1.05)
+        ax_mean.set_ylabel("map units")
+        step = float(np.median(np.diff(data.t))) if len(data.t) > 1 else 1.0
+        smoothing = (f" (smoothed over {window * step:.0f} s; raw as a band)" if window > 1
+                     else "")
+        plain(ax_mean.set_title(f"{title}, {span_words(data)}: the room's mean point"
+                                f"{smoothing}", loc="left", fontsize=10))
+        plain(*ax_mean.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+              .get_texts())
+        ax_share.stackplot(x, smooth(data.shares, window).T * 100, labels=data.labels,
+                           colors=colours(data.labels), alpha=0.9)
+        ax_share.set_ylim(0, 100)
+        ax_share.set_ylabel("% of active participants")
+        ax_share.set_title("share of the room per region", loc="left", fontsize=10)
+        plain(*ax_share.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+              .get_texts())
+        for ax in (ax_mean, ax_share):
+            _time_axes(data, ax, x, top=ax is ax_mean)
+        ax_share.set_xlabel("clock time")
+        _alerts(data, [ax_mean, ax_share], x_of)
+        _table(data, ax_tab)
+        fig.savefig(out)
+    return fig
