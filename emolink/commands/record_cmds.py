@@ -52,7 +52,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--teach", default=None,
                    help="teaching set naming the regions (default: paper, or ekman3d for 3-D)")
     p.add_argument("--alert", action="append", default=[], metavar="REGION[:SHARE[:SECONDS]]",
-                   help="an alert rule to mark (default sadness:0.2:30); repeatable")
+                   help="an alert rule to mark (default: sadness at twice chance for 60 s, "
+                        "sadness:0.4:60 on the paper's map); repeatable")
     p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
 
 
@@ -141,6 +142,7 @@ def replay_tokens(tl: Timeline, args: argparse.Namespace) -> Callable[[str], str
 def run_report(args: argparse.Namespace) -> int:
     from ..model import load_teaching
     from ..mood import Regions, parse_rule
+    from ..mood.alerts import default_rule
     from ..record.mcapio import read_recording
     from ..record.report import render, report_data, write_csv, write_html
     from ..record.timeline import build_timeline
@@ -152,7 +154,9 @@ def run_report(args: argparse.Namespace) -> int:
     regions = Regions.from_teaching(load_teaching(
         args.teach or ("paper" if tl.dims == 2 else "ekman3d")))
     try:
-        rules = tuple(parse_rule(a) for a in (args.alert or ["sadness:0.2:30"]))
+        default = default_rule(regions.labels)
+        rules = tuple(parse_rule(a) for a in args.alert) if args.alert else \
+            ((default,) if default is not None else ())
         for r in rules:
             regions.index(r.region)
     except ValueError as exc:

@@ -15,6 +15,11 @@ from .stats import MoodSummary
 
 DEFAULT_SHARE = 0.2
 DEFAULT_HOLD_S = 30.0
+# The default rule watches sadness at twice chance: one region of R holds about 1/R of a room
+# pointing at random, so "20 % in sadness" on a five-region map fires at chance.
+DEFAULT_CHANCE_FACTOR = 2.0
+DEFAULT_RULE_HOLD_S = 60.0
+DEFAULT_RULE_REGION = "sadness"
 MIN_ACTIVE = 1             # an empty room raises no alert
 
 
@@ -34,6 +39,15 @@ class AlertRule:
 
     def describe(self) -> str:
         return f"{self.share:.0%} or more in {self.region} for {self.hold_s:g} s"
+
+
+def default_rule(labels: tuple[str, ...]) -> AlertRule | None:
+    """Sadness at ``DEFAULT_CHANCE_FACTOR`` times chance for 60 s (40 % on the paper's five
+    regions), or None for a map with no sadness region."""
+    if DEFAULT_RULE_REGION not in labels:
+        return None
+    share = min(1.0, DEFAULT_CHANCE_FACTOR / len(labels))
+    return AlertRule(DEFAULT_RULE_REGION, share, DEFAULT_RULE_HOLD_S)
 
 
 def parse_rule(text: str) -> AlertRule:

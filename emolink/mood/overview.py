@@ -154,10 +154,11 @@ PANEL_W = 460                # the overview's width in the viewer, px
 
 
 def default_rules(tracker_regions: tuple[str, ...]) -> list[Any]:
-    """The issue's rule, 20 % or more in sadness for 30 s, where the map has a sadness region."""
-    from .alerts import AlertRule
+    """``alerts.default_rule``: sadness at twice chance for 60 s, where the map has it."""
+    from .alerts import default_rule
 
-    return [AlertRule("sadness")] if "sadness" in tracker_regions else []
+    rule = default_rule(tracker_regions)
+    return [rule] if rule is not None else []
 
 
 def make_overview(rules: list[Any] | None = None, dims: int = 2) -> MoodOverview:
