@@ -16,7 +16,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    from benchmarks import bandwidth, browser, capacity, cluster, mlp, recording, render, viewer_cpu
+    from benchmarks import (
+        bandwidth,
+        browser,
+        capacity,
+        cluster,
+        mlp,
+        recording,
+        render,
+        viewer_cpu,
+        weak_laptop,
+    )
 
     def step(name: str) -> None:
         print(f"[{time.monotonic() - t0:6.1f} s] {name} ...", file=sys.stderr, flush=True)
@@ -38,6 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     web_frames = 5 if args.quick else 60
     web = browser.table(*browser.measure(browser.COUNTS, web_frames, 2 if args.quick else 10),
                         web_frames)
+    step("browser on a weak laptop")
+    weak_s = 2.0 if args.quick else 6.0
+    weak = weak_laptop.table(weak_laptop.measure((4,) if args.quick else weak_laptop.RATES,
+                                                 weak_s), weak_s)
     step("recording size")
     rec = recording.table(args.quick)
     step("viewer CPU")
@@ -55,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     out.write_text(head + "\n\n" + (text[first:] if first >= 0 else ""), encoding="utf-8")
     for name, body in (("bandwidth", bw), ("capacity", cap), ("cluster", clu),
                        ("model", model),
-                       ("render", rend), ("browser", web), ("recording", rec),
+                       ("render", rend), ("browser", web), ("weak-laptop", weak),
+                       ("recording", rec),
                        ("viewer", viewer)):
         write_section(name, body, out)
     print(out.read_text(encoding="utf-8"))

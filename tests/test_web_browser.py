@@ -531,11 +531,15 @@ def test_mood_alert_fires_after_its_hold_and_the_status_line_says_so() -> None:
                 DOCS.mkdir(parents=True, exist_ok=True)
                 img = await screenshot(page, DOCS / "web-mood.png")
 
+                m = await page.evaluate("(async () => (await import('/app/moodview.js'))"
+                                        ".mapInset(window.devicePixelRatio || 1))()")
+                span = size - 1 - 2 * m                          # the map, inset by m px
+
                 def px(x: float, y: float) -> NDArray[np.uint8]:
-                    return img[int(top + (1 - (y + 1) / 2) * (size - 1)),
-                               int(left + (x + 1) / 2 * (size - 1))].astype(int)
+                    return img[int(top + m + (1 - (y + 1) / 2) * span),
+                               int(left + m + (x + 1) / 2 * span)].astype(int)
                 # The sadness region is tinted red; the anger region beside it is not.
-                sadness, anger = px(-0.97, -0.08), px(0.97, -0.08)
+                sadness, anger = px(-0.9, -0.08), px(0.9, -0.08)
                 assert sadness[0] > anger[0] + 40 and sadness[0] > sadness[2] + 40, (sadness,
                                                                                       anger)
                 # The mean face is drawn (skin colour in its canvas).

@@ -153,7 +153,7 @@ export class WebGLRenderer {
   // Throws when the canvas has no WebGL; callers fall back to Canvas2DRenderer.
   constructor(canvas) {
     const gl = canvas.getContext("webgl", { antialias: false, alpha: false,
-      preserveDrawingBuffer: true });
+      preserveDrawingBuffer: false });
     if (!gl) throw new Error("no WebGL");
     this.kind = "webgl";
     this.gl = gl;

@@ -24,6 +24,7 @@ export const LABEL_PX = 18;
 export const MOOD_UPDATE_S = 0.1;    // recompute the mood statistics at most 10 times a second
 export const MOOD_TICK_S = 1.0;      // and at least once a second (alerts hold in still rooms)
 export const SETTLED = 1e-3;         // a face this close to its point has stopped gliding
+export const MAX_DRAW_HZ = 30;       // gliding faces draw at most this often (as the viewer)
 export const TEXT_SIZES = [1, 1.5, 2];
 // The default alert: twice chance (one region of R holds 1/R of a random room) for 60 s.
 export const DEFAULT_CHANCE_FACTOR = 2;
@@ -65,6 +66,7 @@ let moodView = null;
 let moodAt = -Infinity;
 let moodTimer = null;
 let drawPending = false;
+let drawnAt = -Infinity;
 let rows = { ids: [], names: [], stale: [], points: new Float32Array(0) };
 let rowsVersion = -1;
 
@@ -250,6 +252,12 @@ function requestDraw() {
 
 function frame(now) {
   drawPending = false;
+  if (now - drawnAt < 1000 / MAX_DRAW_HZ - 4) {       // too soon: wait for the next frame
+    drawPending = true;
+    requestAnimationFrame(frame);
+    return;
+  }
+  drawnAt = now;
   const dt = Math.min((now - last) / 1000, 0.25);
   last = now;
   const [w, h, dpr] = fit();
