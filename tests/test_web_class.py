@@ -244,3 +244,93 @@ def test_a_still_grid_draws_nothing_and_a_move_draws() -> None:
             finally:
                 await asyncio.gather(*(s.close() for s in senders))
     run(main())
+
+
+async def _ax_nodes(page: Any) -> list[dict[str, Any]]:
+    """Chromium's accessibility tree (DevTools protocol), as (role, name, value) records."""
+    cdp = await page.context.new_cdp_session(page)
+    tree = await cdp.send("Accessibility.getFullAXTree")
+    out = []
+    def get(n: dict[str, Any], k: str) -> Any:
+        return (n.get(k) or {}).get("value", "")
+    for n in tree["nodes"]:
+        if n.get("ignored"):
+            continue
+        props = {p["name"]: p["value"].get("value") for p in n.get("properties", [])}
+        out.append({"role": get(n, "role"), "name": get(n, "name"), "value": get(n, "value"),
+                    "description": get(n, "description"), "props": props})
+    return out
+
+
+CONTRAST_JS = """(() => {
+  const lum = (c) => {
+    const v = c.map((x) => {
+      x /= 255;
+      return x <= 0.03928 ? x / 12.92 : ((x + 0.055) / 1.055) ** 2.4;
+    });
+    return 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
+  };
+  const rgba = (s) => (s.match(/[\\d.]+/g) || []).map(Number);
+  const bg = (el) => {
+    for (let e = el; e; e = e.parentElement) {
+      const c = rgba(getComputedStyle(e).backgroundColor);
+      if (c.length >= 3 && (c.length < 4 || c[3] > 0.9)) return c.slice(0, 3);
+    }
+    return [28, 31, 38];
+  };
+  const worst = [];
+  for (const el of document.querySelectorAll('body *')) {
+    const text = [...el.childNodes].filter((n) => n.nodeType === 3).map((n) => n.textContent)
+      .join('').trim();
+    if (!text || !el.getClientRects().length) continue;
+    if (getComputedStyle(el).visibility === 'hidden') continue;
+    const fg = rgba(getComputedStyle(el).color).slice(0, 3);
+    const [a, b] = [lum(fg), lum(bg(el))].sort((x, y) => y - x);
+    worst.push([(a + 0.05) / (b + 0.05), el.id || el.className || el.tagName, text.slice(0, 30)]);
+  }
+  return worst.sort((x, y) => x[0] - y[0]).slice(0, 3);
+})()"""
+
+
+def test_the_map_and_the_grid_in_the_accessibility_tree_with_aa_contrast() -> None:
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            s = Sender(hub.url, "class", "Aiko")
+            s.start()
+            await s.wait_connected()
+            s.set_point(-0.8, -0.8)
+            try:
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=class&name=Ben")
+                await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+                await page.focus("#map")
+                await page.keyboard.press("1")
+                nodes = await _ax_nodes(page)
+                slider = [n for n in nodes if n["role"] == "slider"]
+                # The 2-D slider announces the nearest emotion (its description; Chromium's
+                # DevTools tree leaves aria-valuetext out, though the attribute is set).
+                assert slider and slider[0]["name"] == "emotion map", slider
+                assert "you are showing: happy" in slider[0]["description"], slider
+                radios = [n["name"] for n in nodes if n["role"] == "radio"]
+                assert radios == ["happy", "surprise", "anger", "sadness", "neutral"], radios
+                checked = [n["name"] for n in nodes if n["role"] == "radio"
+                           and n["props"].get("checked") in ("true", True)]
+                assert checked == ["happy"], checked
+                await page.click("#faces label:nth-of-type(4)")          # sadness by tap
+                await js_until(page, "window.emolinkMap.showing === 'sadness'", what="radio")
+                assert "you are showing: sadness" in await page.text_content("#showing")
+                worst = await page.evaluate(CONTRAST_JS)
+                assert worst[0][0] >= 4.5, worst
+                grid = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class")
+                await js_until(grid, "window.emolinkView.faces === 2", what="two faces")
+                await js_until(grid, "document.getElementById('summary').textContent"
+                               ".includes('2 participants')", what="summary")
+                names = " ".join(n["name"] for n in await _ax_nodes(grid))
+                summary = await grid.text_content("#summary")
+                assert "sadness" in summary and summary in names, (summary, names[:400])
+                assert "list (L)" in names and "mood (M)" in names
+                worst = await grid.evaluate(CONTRAST_JS)
+                assert worst[0][0] >= 4.5, worst
+                assert page.emolink_errors == [] and grid.emolink_errors == []
+            finally:
+                await s.close()
+    run(main())
