@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import demo_cmds, model_cmds, record_cmds, view_cmds, wire_cmds
+from . import demo_cmds, model_cmds, record_cmds, token_cmds, view_cmds, wire_cmds
 from .args import SubParsers
 
-MODULES: list[Any] = [model_cmds, wire_cmds, view_cmds, demo_cmds, record_cmds]
+MODULES: list[Any] = [model_cmds, wire_cmds, token_cmds, view_cmds, demo_cmds, record_cmds]
 
 
 def register_all(sub: SubParsers) -> None:

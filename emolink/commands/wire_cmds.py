@@ -15,7 +15,7 @@ import time
 
 from .. import aio
 from ..errors import EmolinkError
-from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, check_secret, mint_token
+from ..hub.auth import check_secret
 from ..hub.config import HubConfig
 from ..hub.logs import setup_hub_logging
 from ..hub.options import CONFIG_ENV, ConfigError, add_arguments, render, resolve
@@ -23,7 +23,6 @@ from ..hub.server import Hub
 from ..reconnect import CONNECT_TIMEOUT_S, RefusedError
 from ..sender.client import DEFAULT_RATE_HZ, Sender
 from ..sender.motion import Wander, load_path
-from ..web.links import DEFAULT_HUB_URL, join_url
 from .args import (
     SubParsers,
     add_command,
@@ -68,23 +67,6 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="seed of --wander, to repeat a walk (default: random, printed)")
     add_client_options(p)
-
-    p = add_command(sub, "token", f"mint a token for a private room (reads {SECRET_ENV})",
-                    run_token)
-    p.add_argument("--room", required=True, help="the room the token admits to")
-    p.add_argument("--name", required=True, help="the name the holder appears under")
-    p.add_argument("--role", required=True, choices=sorted(ROLES),
-                   help="sender: sends a point; viewer: watches; host: both, and may kick")
-    p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
-                   help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
-    p.add_argument("--secret", default=None,
-                   help=f"the hub's secret; prefer setting {SECRET_ENV}, since a command line "
-                        "shows in ps")
-    p.add_argument("--link", action="store_true",
-                   help="print a browser link with the token (the map for a sender, the grid "
-                        "for a viewer or host) instead of the bare token")
-    p.add_argument("--hub-url", default=DEFAULT_HUB_URL,
-                   help=f"the hub's address for --link (default {DEFAULT_HUB_URL})")
 
     p = add_command(sub, "simulate", "wandering senders and receivers on loopback, and a report",
                     run_simulate)
@@ -185,23 +167,6 @@ async def probe_hub(url: str, ssl: ssl.SSLContext | None = None,
         raise EmolinkError(f"cannot connect to {url}: {why}") from None
     except TimeoutError:
         raise EmolinkError(f"cannot connect to {url}: no answer in {timeout:g} s") from None
-
-
-def run_token(args: argparse.Namespace) -> int:
-    secret = args.secret or os.environ.get(SECRET_ENV)
-    if not secret:
-        print(f"emolink token: error: give --secret or set {SECRET_ENV}", file=sys.stderr)
-        return 2
-    token = mint_token(secret, args.room, args.name, args.role, args.ttl)
-    if args.link:
-        try:
-            print(join_url(args.hub_url, args.room, args.name, args.role, token))
-        except ValueError as exc:
-            print(f"emolink token: error: {exc}", file=sys.stderr)
-            return 2
-        return 0
-    print(token)
-    return 0
 
 
 def run_hub(args: argparse.Namespace) -> int:

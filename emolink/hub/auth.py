@@ -4,12 +4,18 @@ A private hub (``emolink hub --secret S``) admits a connection only with a token
 the token names the room, the participant's name and role, and expires. Identity comes from the
 token, never from the HELLO: the name shown to others is the token's, and the HELLO may ask for
 no more roles than the token grants.
+
+A *class* token (``role: "class"``, ``max: N``) is one link for a whole class: it grants sending
+in its room, each student chooses a name within the HELLO rules (``Claims.for_name``), each
+name is its own seat (a second tab with the same name replaces the first), and at most ``N``
+names hold a seat at once (``check_class_seats``).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 
 import jwt
 
@@ -30,6 +36,9 @@ SECRET_ENV = "EMOLINK_SECRET"
 ROLE_HOST = 4                    # may also remove participants (KICK)
 
 ROLES = {"sender": ROLE_SEND, "viewer": ROLE_VIEW, "host": ROLE_SEND | ROLE_VIEW | ROLE_HOST}
+CLASS_ROLE = "class"             # one link for a class: students choose their names
+MAX_CLASS_SEATS = 5000           # as the hub's --max-participants default
+SEAT_SEPARATOR = "\n"            # a class seat is "token\nname" (neither may hold a newline)
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,25 @@ class Claims:
     roles: int
     expires: float                  # unix time, seconds
     token: str = ""                 # the token itself: one connection per token at a time
+    max_seats: int = 0              # a class token: how many names may hold a seat; else 0
+
+    @property
+    def chooses_name(self) -> bool:
+        return self.max_seats > 0
+
+    def for_name(self, name: str) -> Claims:
+        """The claims of a HELLO naming ``name``: a class token's student, with the name and
+        a seat of its own (``token``); any other token keeps its own name and seat."""
+        if not self.chooses_name:
+            return self
+        try:
+            name = check_text(name, "name", MAX_NAME_BYTES)
+        except ProtocolError:
+            raise AuthError("choose a name of at most 64 bytes, without control characters",
+                            ErrorCode.AUTH) from None
+        if not name.strip():
+            raise AuthError("type your name to join", ErrorCode.AUTH)
+        return replace(self, name=name, token=self.token + SEAT_SEPARATOR + name)
 
 
 def check_secret(secret: str) -> str:
@@ -65,6 +93,34 @@ def mint_token(secret: str, room: str, name: str, role: str, ttl: float = DEFAUL
     return jwt.encode(claims, check_secret(secret), algorithm=ALGORITHM)
 
 
+def mint_class_token(secret: str, room: str, max_seats: int, ttl: float = DEFAULT_TTL_S,
+                     now: float | None = None) -> str:
+    """One token for a class in ``room``: each holder chooses a name; ``max_seats`` at once."""
+    if not 1 <= max_seats <= MAX_CLASS_SEATS:
+        raise AuthError(f"a class token admits 1 to {MAX_CLASS_SEATS} students",
+                        ErrorCode.AUTH)
+    try:
+        check_text(room, "room", MAX_ROOM_BYTES)
+    except ProtocolError as exc:
+        raise AuthError(str(exc), ErrorCode.AUTH) from None
+    issued = time.time() if now is None else now
+    claims = {"room": room, "name": "", "role": CLASS_ROLE, "max": int(max_seats),
+              "iat": int(issued), "exp": int(issued + ttl)}
+    return jwt.encode(claims, check_secret(secret), algorithm=ALGORITHM)
+
+
+def check_class_seats(claims: Claims, held: Iterable[str]) -> None:
+    """Refuse a class token's student when ``max_seats`` other names hold a seat (``held``:
+    the seats, i.e. ``Claims.token``, of the connections now on the hub)."""
+    if not claims.chooses_name:
+        return
+    prefix = claims.token.rsplit(SEAT_SEPARATOR, 1)[0] + SEAT_SEPARATOR
+    others = sum(1 for seat in held if seat.startswith(prefix) and seat != claims.token)
+    if others >= claims.max_seats:
+        raise AuthError(f"this class link is full ({claims.max_seats} have joined)",
+                        ErrorCode.AUTH)
+
+
 def verify_token(secret: str, token: str | None) -> Claims:
     """Claims of a valid, unexpired token; AuthError with a fixed, safe text otherwise."""
     if not token:
@@ -78,6 +134,8 @@ def verify_token(secret: str, token: str | None) -> Claims:
         # Never echo why: the detail could help forge one.
         raise AuthError("invalid token", ErrorCode.AUTH) from None
     room, name, role = data.get("room"), data.get("name"), data.get("role")
+    if role == CLASS_ROLE:
+        return _class_claims(data, token)
     try:
         # Exactly the HELLO rules (UTF-8 bytes, no controls): a name the hub could not send in
         # a FRAME is never admitted, however validly it was signed.
@@ -90,6 +148,21 @@ def verify_token(secret: str, token: str | None) -> Claims:
         raise AuthError("invalid token", ErrorCode.AUTH)
     return Claims(room=room, name=name, roles=ROLES[role], expires=float(data["exp"]),
                   token=token)
+
+
+def _class_claims(data: dict[str, object], token: str) -> Claims:
+    """The claims of a verified class token (its name is chosen later, ``for_name``)."""
+    room, seats = data.get("room"), data.get("max")
+    try:
+        room = check_text(room, "room", MAX_ROOM_BYTES)
+    except ProtocolError:
+        raise AuthError("invalid token: its room breaks the protocol's rules",
+                        ErrorCode.AUTH) from None
+    if type(seats) is not int or not 1 <= seats <= MAX_CLASS_SEATS or data.get("name") != "" \
+            or type(data["exp"]) not in (int, float):
+        raise AuthError("invalid token", ErrorCode.AUTH)
+    return Claims(room=room, name="", roles=ROLE_SEND, expires=float(data["exp"]),  # type: ignore[arg-type]
+                  token=token, max_seats=seats)
 
 
 def admit(claims: Claims, room: str, roles: int) -> None:

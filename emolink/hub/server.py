@@ -27,7 +27,7 @@ from ..protocol import (
     Hello,
 )
 from ..web import serve_static
-from .auth import Claims, admit, verify_token
+from .auth import Claims, admit, check_class_seats, verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
     LISTEN_BACKLOG,
@@ -130,6 +130,8 @@ class Hub:
         token = hello.token or url_token(ws.request.path if ws.request else "")
         claims = verify_token(self.config.secret, token)
         admit(claims, hello.room, hello.roles)
+        claims = claims.for_name(hello.name)        # a class token: the student's name, seat
+        check_class_seats(claims, self.by_token)
         return replace(hello, name=claims.name, token=None), claims
 
     async def handler(self, ws: HubConnection) -> None:  # type: ignore[override]

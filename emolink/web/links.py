@@ -35,3 +35,56 @@ def join_url(hub_url: str, room: str, name: str, role: str, token: str) -> str:
     if role == "sender":
         return map_url(hub_url, room, name, token)
     return grid_url(hub_url, room, token)
+
+
+def class_url(hub_url: str, room: str, token: str) -> str:
+    """A class link: the join page with the room filled in and a class token, so each student
+    types only a name."""
+    return f"{base_url(hub_url)}/?{urlencode({'room': room, 'token': token})}"
+
+
+def teacher_url(hub_url: str, room: str, token: str | None = None) -> str:
+    """The teacher's grid with the mood overview open."""
+    query = {"room": room, "mood": "1"} | ({"token": token} if token else {})
+    return f"{base_url(hub_url)}/view?{urlencode(query)}"
+
+
+def reachable_host(host: str) -> str:
+    """The address others use for a hub bound to ``host``: for 0.0.0.0 (or ::), this machine's
+    address on its default route (a UDP socket is connected, nothing is sent), else ``host``."""
+    import socket
+
+    if host not in ("0.0.0.0", "::", ""):
+        return host
+    family = socket.AF_INET6 if host == "::" else socket.AF_INET
+    probe = "2001:db8::1" if family == socket.AF_INET6 else "192.0.2.1"   # documentation nets
+    try:
+        with socket.socket(family, socket.SOCK_DGRAM) as s:
+            s.connect((probe, 9))
+            return str(s.getsockname()[0])
+    except OSError:
+        return "127.0.0.1"
+
+
+def hub_base(host: str, port: int, tls: bool = False) -> str:
+    """``http(s)://HOST:PORT`` of a hub bound to ``host`` and ``port`` (IPv6 in brackets)."""
+    addr = reachable_host(host)
+    if ":" in addr:
+        addr = f"[{addr}]"
+    return f"{'https' if tls else 'http'}://{addr}:{port}"
+
+
+def start_lines(host: str, port: int, private: bool, tls: bool = False,
+                room: str = "CODE") -> list[str]:
+    """What ``emolink hub`` prints at start: where students join and where the teacher
+    watches, on the hub's own address and port."""
+    base = hub_base(host, port, tls)
+    if private:
+        return [f"students: {base}/ with a class link: emolink token --class --room {room} "
+                f"--link --hub-url {base}",
+                f"  (or one link each: emolink token --roster names.txt --room {room} "
+                f"--hub-url {base})",
+                f"teacher:  emolink token --room {room} --name teacher --role host --link "
+                f"--hub-url {base}"]
+    return [f"students: {base}/  (type the room code {room} and a name)",
+            f"teacher:  {teacher_url(base, room)}"]

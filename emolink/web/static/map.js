@@ -60,7 +60,13 @@ if (!room || !name) {
     t.value = token;
     t.disabled = false;
   }
-  statusEl.textContent = "not joined: type the room code your teacher gave and your name";
+  if (claims && claims.role === "class" && room) {     // a class link: only the name to type
+    document.getElementById("room").readOnly = true;
+    nameInput.focus();
+    statusEl.textContent = `${room}  |  type your name to join`;
+  } else {
+    statusEl.textContent = "not joined: type the room code your teacher gave and your name";
+  }
 } else if (utf8Bytes(name) > MAX_NAME_BYTES) {
   bannerEl.hidden = false;
   bannerEl.textContent = `Your name is ${utf8Bytes(name)} bytes; the limit is ` +

@@ -1,0 +1,156 @@
+"""``emolink token``: a token or a link for a private room, a class link, or a roster's links.
+
+The hub's address for links defaults to the one ``emolink hub`` would use with the same
+configuration (``--config``/``EMOLINK_CONFIG``, ``EMOLINK_HOST``, ``EMOLINK_PORT``), so a link
+names the hub's real port.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import html
+import os
+import sys
+from pathlib import Path
+
+from ..errors import AuthError, EmolinkError
+from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, mint_class_token, mint_token
+from ..protocol import MAX_NAME_BYTES
+from .args import SubParsers, add_command, positive_float, positive_int
+
+MAX_ROSTER = 5000
+
+
+def register(sub: SubParsers) -> None:
+    p = add_command(sub, "token", f"mint a token for a private room (reads {SECRET_ENV})",
+                    run_token)
+    p.add_argument("--room", required=True, help="the room the token admits to")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--name", help="the name the holder appears under")
+    what.add_argument("--class", dest="class_seats", type=positive_int, metavar="N",
+                      help="one link for a class of at most N students, each choosing a name")
+    what.add_argument("--roster", metavar="NAMES.txt",
+                      help="a link for each name in the file (one a line): writes CSV and a "
+                           "printable HTML page with a QR code per student")
+    p.add_argument("--role", choices=sorted(ROLES), default=None,
+                   help="with --name: sender sends a point; viewer watches; host: both, and "
+                        "may kick (default sender)")
+    p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
+                   help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
+    p.add_argument("--secret", default=None,
+                   help=f"the hub's secret; prefer setting {SECRET_ENV}, since a command line "
+                        "shows in ps")
+    p.add_argument("--link", action="store_true",
+                   help="print a browser link with the token (the map for a sender, the grid "
+                        "for a viewer or host) instead of the bare token")
+    p.add_argument("--hub-url", default=None,
+                   help="the hub's address for links (default: the address and port "
+                        "emolink hub takes from the same configuration)")
+    p.add_argument("--out", default=None,
+                   help="with --roster: the files' path without suffix (default: the roster's)")
+
+
+def default_hub_url(config_path: str | None = None) -> str:
+    """``http://HOST:PORT`` of the hub this machine's configuration describes."""
+    from ..hub.config import HubConfig
+    from ..hub.options import ConfigError, resolve
+    from ..web.links import hub_base
+
+    try:
+        values = resolve(HubConfig, {}, os.environ, config_path).values
+    except ConfigError as exc:
+        raise EmolinkError(f"cannot read the hub's configuration: {exc}") from None
+    return hub_base(str(values["host"]), int(values["port"]), bool(values.get("certfile")))
+
+
+def read_roster(path: str) -> list[str]:
+    """Names, one a line (blank lines and # comments skipped); each within the HELLO rules,
+    none twice."""
+    from ..errors import ProtocolError
+    from ..protocol import check_text
+
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise EmolinkError(f"--roster {path}: {exc}") from None
+    names = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if not names or len(names) > MAX_ROSTER:
+        raise EmolinkError(f"--roster {path}: give 1 to {MAX_ROSTER} names, one a line")
+    for i, n in enumerate(names):
+        try:
+            check_text(n, "name", MAX_NAME_BYTES)
+        except ProtocolError as exc:
+            raise EmolinkError(f"--roster {path}: name {i + 1} ({n[:20]!r}): {exc}") from None
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise EmolinkError(f"--roster {path}: names given twice: {', '.join(dup[:5])}")
+    return names
+
+
+def qr_svg(link: str) -> str | None:
+    """The link as an inline SVG QR code (segno, the ``roster`` extra); None without it."""
+    try:
+        import segno
+    except ImportError:
+        return None
+    qr = segno.make(link, error="m")
+    return str(qr.svg_inline(scale=3, dark="#000", light="#fff"))
+
+
+def write_roster(names: list[str], links: list[str], room: str, out: Path) -> list[str]:
+    """``out``.csv (name, link) and ``out``.html (a card per student, with a QR code when
+    segno is installed); returns what was written, and a line if the QR codes are left out."""
+    csv_path, html_path = out.with_suffix(".csv"), out.with_suffix(".html")
+    with open(csv_path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["name", "link"])
+        w.writerows(zip(names, links, strict=True))
+    cards, missing = [], False
+    for n, link in zip(names, links, strict=True):
+        svg = qr_svg(link)
+        missing = missing or svg is None
+        cards.append(f"<div class=card><h2>{html.escape(n)}</h2>{svg or ''}"
+                     f"<p><a href='{html.escape(link)}'>{html.escape(link)}</a></p></div>")
+    html_path.write_text(
+        "<!doctype html><meta charset=utf-8><title>emolink: " + html.escape(room) + "</title>"
+        "<style>body{font:14px sans-serif}.card{display:inline-block;width:30%;margin:1%;"
+        "padding:8px;border:1px dashed #888;vertical-align:top;break-inside:avoid}"
+        ".card p{word-break:break-all;font-size:9px}h2{font-size:16px;margin:0}</style>"
+        f"<h1>Room {html.escape(room)}: scan your code or open your link</h1>"
+        + "".join(cards), encoding="utf-8")
+    wrote = [str(csv_path), str(html_path)]
+    if missing:
+        wrote.append("(no QR codes: pip install 'emolink[roster]' adds them)")
+    return wrote
+
+
+def run_token(args: argparse.Namespace) -> int:
+    from ..web.links import class_url, join_url
+
+    secret = args.secret or os.environ.get(SECRET_ENV)
+    if not secret:
+        print(f"emolink token: error: give --secret or set {SECRET_ENV}", file=sys.stderr)
+        return 2
+    if args.role and args.name is None:
+        raise EmolinkError("--role goes with --name")
+    try:
+        hub_url = args.hub_url or (default_hub_url() if args.link or args.roster else "")
+        if args.class_seats:
+            token = mint_class_token(secret, args.room, args.class_seats, args.ttl)
+            print(class_url(hub_url, args.room, token) if args.link else token)
+        elif args.roster:
+            names = read_roster(args.roster)
+            links = [join_url(hub_url, args.room, n, "sender",
+                              mint_token(secret, args.room, n, "sender", args.ttl))
+                     for n in names]
+            out = Path(args.out) if args.out else Path(args.roster).with_suffix("")
+            print(f"{len(names)} links: wrote " + ", ".join(write_roster(names, links,
+                                                                            args.room, out)))
+        else:
+            role = args.role or "sender"
+            token = mint_token(secret, args.room, args.name, role, args.ttl)
+            print(join_url(hub_url, args.room, args.name, role, token) if args.link else token)
+    except (AuthError, ValueError) as exc:
+        raise EmolinkError(str(exc)) from None
+    return 0

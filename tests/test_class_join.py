@@ -1,0 +1,121 @@
+"""Joining a class: a class token (one link, each student types a name, at most N), a roster's
+links with QR codes, and the links a hub prints at start."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
+
+import pytest
+
+from benchmarks.browser import chromium
+from emolink.errors import AuthError
+from emolink.hub.auth import (
+    check_class_seats,
+    mint_class_token,
+    mint_token,
+    verify_token,
+)
+from emolink.receiver import Receiver
+from emolink.sender import Sender
+from emolink.web.links import start_lines
+
+from .helpers import running_hub, until
+from .test_web_browser import SECRET, js_until, open_page, run
+
+
+def token_cmd(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "emolink", "token", *args],
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "EMOLINK_SECRET": SECRET, **(env or {})})
+
+
+def test_a_class_token_gives_each_chosen_name_its_own_seat_up_to_its_limit() -> None:
+    claims = verify_token(SECRET, mint_class_token(SECRET, "7b", 2))
+    assert claims.chooses_name and claims.name == "" and claims.max_seats == 2
+    aiko, ben = claims.for_name("Aiko"), claims.for_name("Ben")
+    assert (aiko.name, ben.name) == ("Aiko", "Ben") and aiko.token != ben.token
+    check_class_seats(ben, [aiko.token])                       # one other: room for Ben
+    check_class_seats(aiko, [aiko.token, ben.token])           # Aiko again: her own seat
+    with pytest.raises(AuthError, match="full"):
+        check_class_seats(claims.for_name("Chloé"), [aiko.token, ben.token])
+    for bad in ("", "   ", "x" * 65, "a\x00b"):
+        with pytest.raises(AuthError):
+            claims.for_name(bad)
+    named = verify_token(SECRET, mint_token(SECRET, "7b", "Dana", "sender"))
+    assert named.for_name("Someone else").name == "Dana"         # a named token keeps its name
+    check_class_seats(named, [aiko.token, ben.token])
+
+
+def test_one_class_link_lets_students_type_their_names_and_stops_at_its_limit() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium() as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            r = token_cmd("--room", "7b", "--class", "2", "--link", "--hub-url", base)
+            assert r.returncode == 0, r.stderr
+            link = r.stdout.strip()
+            assert link.startswith(f"{base}/?room=7b&token=")
+            host = mint_token(SECRET, "7b", "teacher", "host")
+            async with Receiver(hub.url, "7b", token=host) as rx:
+                await rx.wait_connected()
+                pages = []
+                for name in ("Aiko", "Ben", "Chloé"):
+                    page = await open_page(ctx, link, 390, 844)
+                    assert await page.evaluate("document.getElementById('room').readOnly")
+                    await page.fill("#name", name)
+                    await page.click("button[type=submit]")
+                    await page.wait_for_url("**name=*")
+                    pages.append(page)
+                await js_until(pages[0], "window.emolinkMap.state === 'connected'", what="A")
+                await js_until(pages[1], "window.emolinkMap.state === 'connected'", what="B")
+                await until(lambda: sorted(rx.table.names) == ["Aiko", "Ben"], what="names")
+                await js_until(pages[2], "window.emolinkMap.state === 'refused'", what="full")
+                assert "class link is full" in await pages[2].text_content("#banner")
+    run(main())
+
+
+def test_a_roster_writes_a_link_and_a_qr_code_per_student(tmp_path: Path) -> None:
+    roster = tmp_path / "names.txt"
+    roster.write_text("# class 7b\nAiko\n山田 花子\n\nValentina Schwarzenberger-Hohenlohe\n",
+                      encoding="utf-8")
+
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub:
+            r = token_cmd("--room", "7b", "--roster", str(roster), "--hub-url",
+                          f"http://127.0.0.1:{hub.port}")
+            assert r.returncode == 0, r.stderr
+            assert r.stdout.startswith("3 links: wrote ")
+            rows = list(csv.reader((tmp_path / "names.csv").open(encoding="utf-8")))
+            assert rows[0] == ["name", "link"] and [r[0] for r in rows[1:]] == [
+                "Aiko", "山田 花子", "Valentina Schwarzenberger-Hohenlohe"]
+            page = (tmp_path / "names.html").read_text(encoding="utf-8")
+            assert page.count("<svg") == 3 and "山田 花子" in page
+            # A student's link admits exactly that student, under the roster's name.
+            token = parse_qs(urlsplit(rows[2][1]).query)["token"][0]
+            host = mint_token(SECRET, "7b", "teacher", "host")
+            async with Receiver(hub.url, "7b", token=host) as rx, \
+                    Sender(hub.url, "7b", "ignored", token=token) as s:
+                await s.wait_connected()
+                await until(lambda: rx.table.names == ["山田 花子"], what="the roster's name")
+    asyncio.run(main())
+    bad = tmp_path / "bad.txt"
+    bad.write_text("Aiko\nAiko\n", encoding="utf-8")
+    r = token_cmd("--room", "7b", "--roster", str(bad))
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
+    assert "twice" in r.stderr
+
+
+def test_links_name_the_hubs_real_port() -> None:
+    r = token_cmd("--room", "7b", "--name", "Aiko", "--link", env={"EMOLINK_PORT": "9123"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("http://127.0.0.1:9123/?room=7b&name=Aiko&token="), r.stdout
+    lines = start_lines("127.0.0.1", 9123, private=False, room="7b")
+    assert lines[0].startswith("students: http://127.0.0.1:9123/")
+    assert "http://127.0.0.1:9123/view?room=7b&mood=1" in lines[1]
+    lines = start_lines("0.0.0.0", 8765, private=True)
+    assert "--class" in lines[0] and "0.0.0.0" not in " ".join(lines)
