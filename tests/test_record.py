@@ -229,3 +229,39 @@ def test_replay_into_a_private_hub_mints_a_token_per_participant(recorded: dict[
         text=True, timeout=60, env=env)
     assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "EMOLINK_SECRET" in r.stderr and "10 participants" in r.stderr
+
+
+def test_replay_from_to_plays_that_part_of_the_lesson(recorded: dict[str, Any]) -> None:
+    from emolink.record.timeline import parse_offset, window
+
+    assert [parse_offset(t) for t in ("90", "1:30", "1:02:03", "0.5")] == [90, 90, 3723, 0.5]
+    for bad in ("", "a", "1:-2", "1:2:3:4"):
+        with pytest.raises(ValueError):
+            parse_offset(bad)
+    tl = build_timeline(read_recording(recorded["path"]))
+    t0 = float(tl.joined.min())
+    part = window(tl, 1.0, 2.0)
+    want = {}
+    for t, k, q in zip(tl.t, tl.key, tl.q, strict=True):
+        if t <= t0 + 2.0:
+            want[tl.names[int(k)]] = bytes(q)               # the last point by 2 s in
+    assert part.final_by_name() == want and len(want) == N
+    assert part.t.min() >= t0 + 1.0 and part.t.max() <= t0 + 2.0
+    assert want != recorded["final"]                          # not the end of the lesson
+
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "part") as r:
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "replay", str(recorded["path"]), "--url",
+                hub.url, "--room", "part", "--from", "1", "--to", "0:02", "--linger", "3",
+                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+            got = lambda: {n: r.table.point_of(int(i))  # noqa: E731
+                           for i, n in zip(r.table.ids[:r.table.n], r.table.names, strict=True)}
+            await until(lambda: got() == want, timeout=20, what="the state 2 s in")
+            _, err = await asyncio.wait_for(proc.communicate(), 30)
+            assert proc.returncode == 0, err.decode()
+    asyncio.run(main())
+    r = subprocess.run([sys.executable, "-m", "emolink", "replay", str(recorded["path"]),
+                        "--url", "ws://127.0.0.1:9", "--room", "x", "--from", "5", "--to", "2"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "--to must come after --from" in r.stderr

@@ -38,6 +38,10 @@ def register(sub: SubParsers) -> None:
     p.add_argument("recording", help="an MCAP file written by emolink record")
     add_where(p, name=False)
     p.add_argument("--speed", type=positive_float, default=1.0, help="time factor (default 1)")
+    p.add_argument("--from", dest="from_", default=None, metavar="TIME",
+                   help="start this far into the recording: 90, 1:30 or 1:02:03")
+    p.add_argument("--to", default=None, metavar="TIME",
+                   help="stop this far into the recording (same forms)")
     p.add_argument("--linger", type=float, default=2.0,
                    help="seconds the last participants stay at the end (default 2)")
     add_client_options(p)
@@ -96,11 +100,16 @@ def run_replay(args: argparse.Namespace) -> int:
     from ..aio import run
     from ..record.mcapio import read_recording
     from ..record.replay import replay
-    from ..record.timeline import build_timeline
+    from ..record.timeline import build_timeline, parse_offset, window
 
     tl = build_timeline(read_recording(args.recording))
     if not tl.names:
         raise EmolinkError(f"{args.recording}: no participants recorded")
+    try:
+        tl = window(tl, parse_offset(args.from_) if args.from_ else 0.0,
+                    parse_offset(args.to) if args.to else None)
+    except ValueError as exc:
+        raise EmolinkError(str(exc)) from None
     token_for = replay_tokens(tl, args)
     print(f"replaying {len(tl.names)} participants, {len(tl.t)} points at {args.speed:g}x ...",
           file=sys.stderr, flush=True)

@@ -50,7 +50,8 @@ async def replay(tl: Timeline, url: str, room: str, speed: float = 1.0,
         raise ValueError("a token is one seat: replaying several participants needs one token "
                          "each (token_for)")
     rate = min(DEFAULT_RATE_HZ * speed, MAX_RATE_HZ)
-    t0 = float(np.nanmin(tl.joined)) if len(tl.joined) else 0.0
+    joined_at = tl.joined[np.isfinite(tl.joined)]
+    t0 = float(joined_at.min()) if len(joined_at) else 0.0
     # One schedule of actions by time: (time after start in s, order, key, action index).
     n_keys = len(tl.names)
     order = np.argsort(tl.t, kind="stable")
@@ -79,7 +80,7 @@ async def replay(tl: Timeline, url: str, room: str, speed: float = 1.0,
             await s.close()
 
     events: list[tuple[float, int, int, int]] = []       # (time, kind, key, point index)
-    events += [(float(joins[k]), 0, k, -1) for k in range(n_keys)]
+    events += [(float(joins[k]), 0, k, -1) for k in range(n_keys) if np.isfinite(joins[k])]
     events += [(float(leaves[k]), 2, k, -1) for k in range(n_keys) if not np.isnan(leaves[k])]
     events.sort()
     i_point = 0

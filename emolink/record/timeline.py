@@ -121,3 +121,52 @@ def build_timeline(rec: Recording, step: float = SAMPLE_S) -> Timeline:
     return tl
 
 
+
+
+def parse_offset(text: str) -> float:
+    """Seconds from ``S``, ``M:SS`` or ``H:MM:SS`` (elapsed time into a recording)."""
+    parts = text.strip().split(":")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"a time into the recording looks like 90, 1:30 or 1:02:03, not "
+                         f"{text!r}") from None
+    if not 1 <= len(values) <= 3 or any(v < 0 or not np.isfinite(v) for v in values):
+        raise ValueError(f"a time into the recording looks like 90, 1:30 or 1:02:03, not "
+                         f"{text!r}")
+    seconds = 0.0
+    for v in values:
+        seconds = seconds * 60 + v
+    return seconds
+
+
+def window(tl: Timeline, from_s: float = 0.0, to_s: float | None = None) -> Timeline:
+    """The part of ``tl`` from ``from_s`` to ``to_s`` seconds after its first join: those
+    present at ``from_s`` join then, at the point they last had; later events as they were;
+    those still there at ``to_s`` stay to the end (``left`` NaN)."""
+    if not len(tl.joined):
+        return tl
+    t0 = float(np.nanmin(tl.joined))
+    start = t0 + from_s
+    end = t0 + to_s if to_s is not None else np.inf
+    if end <= start:
+        raise ValueError("--to must come after --from")
+    keep_point = (tl.t >= start) & (tl.t <= end)
+    # The last point of each key before the window, replayed at its start.
+    before = np.flatnonzero(tl.t < start)
+    last_before: dict[int, int] = {int(tl.key[i]): int(i) for i in before}
+    present = (tl.joined <= end) & ~(tl.left < start)
+    carried = np.array([i for k, i in last_before.items() if present[k]], dtype=np.intp)
+    idx = np.concatenate([carried, np.flatnonzero(keep_point)]).astype(np.intp)
+    t = tl.t[idx].copy()
+    t[: len(carried)] = start
+    joined = np.where(present, np.maximum(tl.joined, start), np.inf)
+    # Those still there at the end stay (NaN), as at a recording's end: replay lingers them.
+    left = np.where(present & ~(tl.left > end), tl.left, np.nan)
+    samples = [s for s in tl.samples if start <= s.t <= end]
+    out = Timeline(tl.dims, tl.step, list(tl.names), list(tl.epochs), samples, t, tl.key[idx],
+                   tl.q[idx], joined, left, {})
+    final_idx: dict[int, int] = {int(out.key[i]): i for i in range(len(out.t))}
+    gone = ~np.isnan(left) & (left < end)
+    out.final = {k: bytes(out.q[i]) for k, i in final_idx.items() if not gone[k]}
+    return out
