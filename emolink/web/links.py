@@ -31,9 +31,12 @@ def grid_url(hub_url: str, room: str, token: str | None = None) -> str:
 
 
 def join_url(hub_url: str, room: str, name: str, role: str, token: str) -> str:
-    """The link for a token's role: a sender gets the map, a viewer or host the grid."""
+    """The link for a token's role: a sender gets the map, a viewer the grid, a host (the
+    teacher) the grid with the mood overview."""
     if role == "sender":
         return map_url(hub_url, room, name, token)
+    if role == "host":
+        return teacher_url(hub_url, room, token)
     return grid_url(hub_url, room, token)
 
 
