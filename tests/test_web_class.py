@@ -334,3 +334,39 @@ def test_the_map_and_the_grid_in_the_accessibility_tree_with_aa_contrast() -> No
             finally:
                 await s.close()
     run(main())
+
+
+def test_the_overview_names_who_is_where_and_who_needs_attention() -> None:
+    spots = {"Aiko": (-0.7, -0.6), "Ben": (-0.5, -0.8), "Chloé": (0.7, 0.6), "Dmitri": (0.6, 0.8)}
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            senders = [Sender(hub.url, "class", n) for n in spots]
+            for s in senders:
+                s.start()
+            await asyncio.gather(*(s.wait_connected() for s in senders))
+            for s, p in zip(senders, spots.values(), strict=True):
+                s.set_point(*p)
+            try:
+                page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=class"
+                                       "&mood=1&alert=sadness:0.4:0", 1180, 640)
+                await js_until(page, "window.emolinkView.mood.fired === 1", what="the alert")
+                status = await page.text_content("#mood-status")
+                assert "ALERT sadness 50% since " in status and "Aiko, Ben" in status, status
+                attention = await page.text_content("#mood-attention")
+                assert attention == "needs attention: in sadness: Aiko, Ben", attention
+                title = await page.text_content("#mood-title")
+                assert "split" in title, title                     # two groups, mean ~0
+                words = await page.text_content("#mood-region")
+                assert "x: surprise, sadness (-1) to happy, anger (+1)" in words, words
+                box = await page.evaluate("document.getElementById('mood-map')"
+                                          ".getBoundingClientRect().toJSON()")
+                await page.mouse.click(box["x"] + 0.8 * box["width"],
+                                       box["y"] + 0.2 * box["height"])      # happy's quadrant
+                await js_until(page, "document.getElementById('mood-region').textContent"
+                               ".startsWith('happy')", what="the region list")
+                assert await page.text_content("#mood-region") == "happy: Chloé, Dmitri"
+                assert page.emolink_errors == []
+            finally:
+                await asyncio.gather(*(s.close() for s in senders))
+    run(main())

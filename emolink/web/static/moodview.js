@@ -96,6 +96,16 @@ export function spread(points, stale, n, pd, mean) {
   return k ? Math.sqrt(s / k) : 0;
 }
 
+// Each map axis in words from the regions' faces (never a fixed pleasure/arousal): the paper's
+// x runs from "surprise, sadness" (-1) to "happy, anger" (+1).
+export function axisWords(regions) {
+  return ["x", "y", "z"].slice(0, regions.dims).map((axis, j) => {
+    const neg = regions.labels.filter((_, k) => regions.centres[k][j] <= -0.3);
+    const pos = regions.labels.filter((_, k) => regions.centres[k][j] >= 0.3);
+    return `${axis}: ${neg.join(", ") || "low"} (-1) to ${pos.join(", ") || "high"} (+1)`;
+  }).join("; ");
+}
+
 export function listNames(names) {
   if (names.length <= MAX_NAMES) return names.join(", ");
   return `${names.slice(0, MAX_NAMES).join(", ")} and ${names.length - MAX_NAMES} more`;
@@ -195,7 +205,12 @@ export class MoodView {
   }
 
   showRegion(reg, names, stale) {
-    if (this.chosen < 0 || !this.tracker) { setText(this.els.region, ""); return; }
+    if (!this.tracker) return;
+    if (this.chosen < 0) {
+      setText(this.els.region, `${axisWords(this.tracker.regions)}. Click a region to list ` +
+        "who is in it.");
+      return;
+    }
     const label = this.tracker.regions.labels[this.chosen];
     const who = names.filter((_, i) => reg[i] === this.chosen).sort((a, b) => a.localeCompare(b));
     const quiet = names.filter((_, i) => reg[i] === this.chosen && stale[i]).length;
