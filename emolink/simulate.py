@@ -41,6 +41,15 @@ class SimConfig:
     tick_hz: float = 20.0
     hubs: int = 1                 # hub processes (a cluster when redis is set)
     redis: str | None = None      # redis://HOST:PORT/DB: the hubs share rooms through it
+    secret: str | None = None     # a private hub's secret: one token minted per client
+
+    def token(self, name: str, role: str) -> str | None:
+        """A token for client ``name`` on a private hub (one seat each), else None."""
+        if not self.secret:
+            return None
+        from .hub.auth import mint_token
+
+        return mint_token(self.secret, self.room, name, role, self.seconds + 600.0)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -169,9 +178,11 @@ async def _run(cfg: SimConfig, url: str, hub_pid: int, progress: bool,
         def on_frame(frame: Frame, now: float, i: int = i) -> None:
             lat.on_frame(frame, now, receivers[i].table.dims)
         rurl = receiver_urls[i % len(receiver_urls)] if receiver_urls else url
-        receivers.append(Receiver(rurl, cfg.room, name=f"viewer{i}", on_frame=on_frame))
+        receivers.append(Receiver(rurl, cfg.room, name=f"viewer{i}", on_frame=on_frame,
+                                  token=cfg.token(f"viewer{i}", "viewer")))
     senders = [Sender(sender_urls[i % len(sender_urls)] if sender_urls else url, cfg.room,
-                      f"sim{i:04d}", rate=cfg.rate) for i in range(cfg.senders)]
+                      f"sim{i:04d}", rate=cfg.rate, token=cfg.token(f"sim{i:04d}", "sender"))
+               for i in range(cfg.senders)]
     for s in senders:
         s.on_sent = lambda q, t, s=s: lat.on_sent(s, q, t)
     walks = [Wander(seed=i) for i in range(cfg.senders)]

@@ -68,3 +68,22 @@ def test_wander_is_smooth_bounded_and_visits_the_emotions() -> None:
     assert all(-1 <= x <= 1 and -1 <= y <= 1 for x, y in pts)
     corners = {(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)}
     assert len(corners & {(round(x, 3), round(y, 3)) for x, y in pts}) >= 3
+
+
+def test_simulate_fills_a_private_room_with_a_token_per_client() -> None:
+    import os
+
+    secret = "a-test-secret-that-is-long-enough-0123456789"
+
+    async def main() -> None:
+        async with running_hub(secret=secret) as hub:
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "simulate", "--url", hub.url, "--senders", "12",
+                "--receivers", "2", "--seconds", "2", "--json",
+                env={**os.environ, "EMOLINK_SECRET": secret},
+                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+            out, err = await asyncio.wait_for(proc.communicate(), 90)
+            assert proc.returncode == 0, err.decode()
+            report = json.loads(out)
+            assert report["senders"] == 12 and report["convergence"] == 1.0
+    asyncio.run(main())

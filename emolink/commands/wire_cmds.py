@@ -79,7 +79,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--seconds", type=positive_float, default=5.0,
                    help="how long the senders wander (default 5)")
     p.add_argument("--url", default=None,
-                   help="use the hub at this address instead of starting one")
+                   help="use the hub at this address instead of starting one (a private one "
+                        "when EMOLINK_SECRET is set: a token is minted for each client)")
     p.add_argument("--room", default="sim", help="room to simulate in (default sim)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--hubs", type=positive_int, default=1,
@@ -258,9 +259,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.url is not None:
         check_url(args.url)
         aio.run(probe_hub(args.url))    # one line now, not a 30 s wait and a traceback
+    from ..hub.auth import SECRET_ENV
+
+    # With --url and EMOLINK_SECRET set, the hub is taken to be private: a token per client.
+    secret = os.environ.get(SECRET_ENV) if args.url is not None else None
     cfg = SimConfig(senders=args.senders, receivers=args.receivers, rate=args.rate,
                     seconds=args.seconds, url=args.url, room=args.room, hubs=args.hubs,
-                    redis=args.redis)
+                    redis=args.redis, secret=secret or None)
     try:
         report = aio.run(simulate(cfg, progress=not args.json))
     except TimeoutError:
