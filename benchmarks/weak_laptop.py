@@ -86,7 +86,7 @@ def share(a: dict[str, float], b: dict[str, float], wall: float, *keys: str) -> 
 
 
 async def measure_page(ctx: Any, port: int, room: str, overview: bool, rates: tuple[int, ...],
-                       seconds: float) -> dict[int, dict[str, float]]:
+                       seconds: float, settle: float = SETTLE_S) -> dict[int, dict[str, float]]:
     page = await ctx.new_page()
     await page.set_viewport_size({"width": WIDTH, "height": HEIGHT})
     await page.goto(f"http://127.0.0.1:{port}/view?room={room}" + ("&mood=1" if overview else ""))
@@ -102,7 +102,7 @@ async def measure_page(ctx: Any, port: int, room: str, overview: bool, rates: tu
 
     for rate in rates:
         await cdp.send("Emulation.setCPUThrottlingRate", {"rate": rate})
-        await asyncio.sleep(SETTLE_S)
+        await asyncio.sleep(settle)
         (a, ca), t0 = await sample(), time.monotonic()
         await asyncio.sleep(seconds)
         (b, cb), wall = await sample(), time.monotonic() - t0
@@ -118,7 +118,7 @@ async def measure_page(ctx: Any, port: int, room: str, overview: bool, rates: tu
     return out
 
 
-async def measure_async(rates: tuple[int, ...], seconds: float
+async def measure_async(rates: tuple[int, ...], seconds: float, settle: float = SETTLE_S
                         ) -> dict[str, dict[int, dict[str, float]]]:
     from emolink.hub import Hub, HubConfig
 
@@ -128,20 +128,20 @@ async def measure_async(rates: tuple[int, ...], seconds: float
         for k, (label, n, moving, overview) in enumerate(PAGES):
             print(f"{label} ...", file=sys.stderr, flush=True)
             room = f"weak{k}"
-            span = len(rates) * (SETTLE_S + seconds) + 20
+            span = len(rates) * (settle + seconds) + 20
             proc = await asyncio.to_thread(people, hub.url, room, n, moving, span)
             try:
                 results[label] = await measure_page(ctx, hub.port, room, overview, rates,
-                                                    seconds)
+                                                    seconds, settle)
             finally:
                 proc.terminate()
                 await asyncio.to_thread(proc.wait, 30)
     return results
 
 
-def measure(rates: tuple[int, ...] = RATES, seconds: float = 6.0
+def measure(rates: tuple[int, ...] = RATES, seconds: float = 6.0, settle: float = SETTLE_S
             ) -> dict[str, dict[int, dict[str, float]]]:
-    return asyncio.run(asyncio.wait_for(measure_async(rates, seconds), 900))
+    return asyncio.run(asyncio.wait_for(measure_async(rates, seconds, settle), 900))
 
 
 def verdict(label: str, r: dict[str, float]) -> str:

@@ -19,6 +19,7 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
                     "### The peer: a relay written with Node's `ws`",
                     "## Receiver cost: the model",
                     "## Rendering", "## Rendering in the browser", "## Viewer CPU",
+                    "## Browser on a weak laptop",
                     "## Recording size"):
         assert heading in text
     # Figures were measured, not left empty: every table row has numbers.
