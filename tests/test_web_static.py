@@ -243,7 +243,10 @@ def test_join_links() -> None:
     assert map_url("http://h:1", "class 7b", "Aiko") == "http://h:1/?room=class+7b&name=Aiko"
     assert grid_url("http://h:1", "r", "T") == "http://h:1/view?room=r&token=T"
     assert join_url("http://h:1", "r", "A", "sender", "T") == "http://h:1/?room=r&name=A&token=T"
-    assert join_url("http://h:1", "r", "A", "host", "T") == "http://h:1/view?room=r&token=T"
+    assert join_url("http://h:1", "r", "A", "viewer", "T") == "http://h:1/view?room=r&token=T"
+    # The teacher (a host) gets the grid with the mood overview open.
+    assert join_url("http://h:1", "r", "A", "host", "T") == \
+        "http://h:1/view?room=r&mood=1&token=T"
 
 
 def test_token_link_command() -> None:
