@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -369,4 +370,39 @@ def test_the_overview_names_who_is_where_and_who_needs_attention() -> None:
                 assert page.emolink_errors == []
             finally:
                 await asyncio.gather(*(s.close() for s in senders))
+    run(main())
+
+
+AXE = Path(__file__).resolve().parent / "vendor" / "axe-core" / "axe.min.js"
+AXE_RUN = """async () => {
+  const r = await axe.run(document, { runOnly: ['wcag2a', 'wcag2aa', 'wcag21aa',
+                                                 'best-practice'] });
+  return r.violations.map((v) => [v.id, v.impact, v.nodes.map((n) => n.target.join(' '))]);
+}"""
+
+
+def test_axe_core_finds_nothing_on_the_join_page_the_map_and_the_grid() -> None:
+    async def main() -> None:
+        # The hub's CSP allows scripts from itself only; axe is injected by the test.
+        async with running_hub() as hub, chromium(bypass_csp=True) as ctx:
+            s = Sender(hub.url, "c", "Aiko")
+            s.start()
+            await s.wait_connected()
+            s.set_point(-0.8, -0.8)
+            try:
+                base = f"http://127.0.0.1:{hub.port}"
+                for url, ready in ((f"{base}/", "true"),
+                                   (f"{base}/?room=c&name=Ben",
+                                    "window.emolinkMap.state === 'connected'"),
+                                   (f"{base}/view?room=c&mood=1",
+                                    "window.emolinkView.mood.draws >= 1"),
+                                   (f"{base}/view?room=c&list=1",
+                                    "document.querySelectorAll('#list-body tr').length === 2")):
+                    page = await open_page(ctx, url)
+                    await js_until(page, ready, what=url)
+                    await page.add_script_tag(path=str(AXE))
+                    violations = await page.evaluate(AXE_RUN)
+                    assert violations == [], (url, violations)
+            finally:
+                await s.close()
     run(main())

@@ -125,7 +125,7 @@ function showList(on) {
 const sizeButton = document.getElementById("text-size");
 function setTextSize(v) {
   view.textSize = TEXT_SIZES.includes(v) ? v : 1;
-  sizeButton.textContent = `A ${view.textSize}x`;
+  sizeButton.textContent = `names ${view.textSize}x`;
   view.layoutKey = "";
   requestDraw();
 }
