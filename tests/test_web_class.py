@@ -129,6 +129,12 @@ def test_a_refusal_on_a_phone_shows_its_cause_and_what_to_do_and_the_map_takes_n
             assert "token expired" in banner["text"], banner
             assert "ask your teacher" in banner["text"].lower(), banner
             assert not banner["over"] and banner["right"] <= 375, banner
+            assert await page.evaluate("document.documentElement.scrollHeight > innerHeight")
+            await page.mouse.wheel(0, 2000)                          # the page scrolls...
+            await asyncio.sleep(0.3)
+            top = await page.evaluate("document.getElementById('banner')"
+                                      ".getBoundingClientRect().top")
+            assert 0 <= top < 100, top                                # ...the banner stays
             sent = await page.evaluate("window.emolinkMap.sent")
             box = await page.evaluate("document.getElementById('map')"
                                       ".getBoundingClientRect().toJSON()")
@@ -207,6 +213,16 @@ def test_map_hints_count_the_rooms_faces_and_phones_get_no_keyboard_hint() -> No
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Ben")
             await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
             assert "1-5" in await page.text_content("#keys")
+            # Still, the map and the preview draw nothing; a key draws both again.
+            await asyncio.sleep(1.0)
+            counts = "[window.emolinkMap.mapDraws, window.emolinkMap.previewDraws]"
+            before = await page.evaluate(counts)
+            await asyncio.sleep(1.5)
+            assert await page.evaluate(counts) == before
+            await page.keyboard.press("2")
+            await js_until(page, f"window.emolinkMap.previewDraws > {before[1]} + 3",
+                           what="the preview glides")
+            assert (await page.evaluate(counts))[0] > before[0]
     run(main())
 
 

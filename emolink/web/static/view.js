@@ -47,7 +47,7 @@ const tip = document.getElementById("tip");
 const view = {
   room, renderer: renderer.kind, modelId: null, faces: 0, frames: 0, hubFrames: 0,
   layoutKey: "", state: "connecting", reason: "", dimmed: 0, labels: [], cellWidth: 0,
-  textSize: Number(params.get("text")) || 1, listShown: false, announced: 0,
+  textSize: Number(params.get("text")) || 1, listShown: false, announced: 0, namesHidden: false,
   mood: { shown: false, summary: null, alert: "", rule: null, error: "", fired: 0, draws: 0,
     updates: 0 },
 };
@@ -119,6 +119,7 @@ function showList(on) {
   document.body.classList.toggle("list-on", on);
   listButton.setAttribute("aria-pressed", String(on));
   if (on) fillList();
+  status();
   requestDraw();
 }
 
@@ -150,8 +151,9 @@ function status() {
     refused: "refused", closed: "closed" }[s] || s;
   const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
   const alert = view.mood.alert || view.mood.error;
+  const hidden = view.namesHidden && !view.listShown ? "  |  names too small: L lists them" : "";
   setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
-    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` +
+    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` + hidden +
     (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
@@ -272,6 +274,10 @@ function frame(now) {
     view.layoutKey = key;
     layout = gridLayout(n, w, h, labelPx);
     records = new Float32Array(n * 16);
+    if (view.namesHidden !== (n > 0 && !labelPx)) {
+      view.namesHidden = n > 0 && !labelPx;          // a big room: the list has the names
+      status();
+    }
   }
   const connected = client !== null && client.state === "connected";
   const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
