@@ -139,7 +139,8 @@ def run_headless_demo(n: int, seconds: float, out: Path, size: tuple[int, int] =
     r.on_frame = lambda frame, now: room.probe.on_frame(frame, now, r.table.dims)
     meter = RateMeter()
     view = GridView(r.copy_state, lambda: r.model,
-                    lambda: f"emolink demo  |  {len(r.table)} participants  |  "
+                    lambda: f"emolink demo  |  {len(r.table)} participant"
+                            f"{'' if len(r.table) == 1 else 's'}  |  "
                             f"{meter(r.table.updates):.0f} updates/s")
     gif: list[Any] = []
     try:

@@ -214,7 +214,8 @@ def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
     def status() -> str:
         r = net.receiver
         state = "connected" if net.connected else connection_words(r)
-        return (f"{room}  |  {state}  |  {len(r.table)} participants  |  "
+        n = len(r.table)
+        return (f"{room}  |  {state}  |  {n} participant{'' if n == 1 else 's'}  |  "
                 f"{meter(r.table.updates):.0f} updates/s  |  {r.watchers} watching")
     return status
 
