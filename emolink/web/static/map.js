@@ -8,7 +8,8 @@ import { HubClient, hubUrl, tokenClaims } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_SEND } from "./protocol.js";
-import { Canvas2DRenderer, makeRenderer } from "./renderer.js";
+import { fitCanvas, MapPicture } from "./mapdraw.js";
+import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
 import { advice, plural, setText, utf8Bytes } from "./ui.js";
@@ -19,7 +20,6 @@ export const EDGE_SLACK = 1.05;      // presses this far past the map's edge sti
 export const PAD_PX = 12;            // CSS pixels between the canvas edge and the map square,
                                      // so the pointer shows whole at the corners
 export const MAX_NAME_BYTES = 64;    // protocol.md: a name is at most 64 bytes of UTF-8
-export const THUMB_PX = 34;          // teaching-face thumbnails on the map, CSS pixels
 export const SETTLED = 1e-3;         // the preview stops drawing once this close to its target
 
 const params = new URLSearchParams(window.location.search);
@@ -90,7 +90,7 @@ function nearestFace(teaching, p) {
 function startMap() {
   document.getElementById("mapper").hidden = false;
   const mapCanvas = document.getElementById("map");
-  const ctx = mapCanvas.getContext("2d");
+  const picture = new MapPicture(mapCanvas, PAD_PX);
   const renderer = makeRenderer(document.getElementById("preview"),
     params.get("render") === "2d");
   const previewCanvas = renderer.canvas;
@@ -103,7 +103,6 @@ function startMap() {
   let smoother = null;
   let last = performance.now();
   let client = null;
-  let thumbs = null;                   // {key, canvas}: the teaching faces, drawn once a size
   let previewPending = false;
 
   const clamp = (v) => Math.min(1, Math.max(-1, v));
@@ -184,7 +183,6 @@ function startMap() {
       const r = await fetch("/model", { cache: "no-cache" });
       model = new EmotionModel(new Uint8Array(await r.arrayBuffer()), id);
       state.modelId = model.id;
-      thumbs = null;
       drawMap();
       wakePreview();
     } catch (e) {
@@ -199,7 +197,6 @@ function startMap() {
         state.dims = msg.dims;
         teaching = TEACHING[msg.dims] || teaching;
         zInput.hidden = msg.dims !== 3;
-        thumbs = null;
         buildFaces();
         setPoint([...state.point, 0, 0].slice(0, msg.dims));
       }
@@ -218,79 +215,9 @@ function startMap() {
   Object.defineProperty(state, "connects", { get: () => client.connects });
   Object.defineProperty(state, "restarts", { get: () => client.restarts });
 
-  function size(canvas) {
-    const dpr = window.devicePixelRatio || 1;
-    const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
-    const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
-    if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
-    return [w, h, dpr];
-  }
-
-  // The teaching faces as thumbnails (canvas 2D, drawn once per size and model).
-  function thumbnails(dpr) {
-    const key = `${dpr}:${model ? model.id : ""}:${teaching.name}`;
-    if (!model || model.dims !== teaching.faces[0][1].length) return null;
-    if (thumbs && thumbs.key === key) return thumbs.canvas;
-    const px = Math.round(THUMB_PX * dpr), n = teaching.faces.length;
-    const c = document.createElement("canvas");
-    c.width = px * n; c.height = px;
-    const r2d = new Canvas2DRenderer(c);
-    r2d.background = [0.125, 0.137, 0.173];
-    const pts = Float32Array.from(teaching.faces.flatMap(([, at]) => at));
-    const layout = new Float32Array(n * 3);
-    for (let i = 0; i < n; i++) layout.set([(i + 0.5) * px, px / 2, 0.45 * px], i * 3);
-    const rec = faceRecords(model.physical(pts, n), layout, new Float32Array(n).fill(1), n);
-    r2d.draw(rec, n, c.width, c.height);
-    thumbs = { key, canvas: c };
-    return c;
-  }
-
   function drawMap() {
-    const [cw, ch, dpr] = size(mapCanvas);
-    const pad = PAD_PX * dpr;
-    const w = cw - 2 * pad, h = ch - 2 * pad;
-    const px = (x) => pad + (x + 1) / 2 * w;
-    const py = (y) => pad + (1 - y) / 2 * h;
-    ctx.fillStyle = "#1c1f26";
-    ctx.fillRect(0, 0, cw, ch);
-    ctx.fillStyle = "#20232c";
-    ctx.fillRect(pad, pad, w, h);
-    for (let i = 0; i <= 8; i++) {
-      ctx.strokeStyle = i === 4 ? "#787d8c" : "#343844";
-      ctx.lineWidth = dpr;
-      const t = pad + Math.round(i / 8 * (w - 1)) + 0.5;
-      ctx.beginPath(); ctx.moveTo(t, pad); ctx.lineTo(t, pad + h); ctx.stroke();
-      const u = pad + Math.round(i / 8 * (h - 1)) + 0.5;
-      ctx.beginPath(); ctx.moveTo(pad, u); ctx.lineTo(pad + w, u); ctx.stroke();
-    }
-    const thumbCanvas = thumbnails(dpr);
-    const tp = THUMB_PX * dpr;
-    ctx.font = `${13 * dpr}px system-ui, sans-serif`;
-    ctx.textAlign = "center";
-    ctx.textBaseline = "middle";
-    ctx.fillStyle = "#fadc78";
-    teaching.faces.forEach(([label, at], i) => {
-      const x = Math.min(Math.max(px(at[0]), pad + 40 * dpr), pad + w - 40 * dpr);
-      const y = Math.min(Math.max(py(at[1]), pad + (thumbCanvas ? tp + 10 * dpr : 12 * dpr)),
-        pad + h - 12 * dpr);
-      if (thumbCanvas) {
-        ctx.drawImage(thumbCanvas, i * tp, 0, tp, tp, x - tp / 2, y - tp - 8 * dpr, tp, tp);
-      }
-      const z = at.length === 3 ? ` (z ${at[2] >= 0 ? "+" : ""}${at[2].toFixed(1)})` : "";
-      ctx.fillText(i < 9 ? `${i + 1} ${label}${z}` : label, x, y);
-    });
-    if (state.dims === 3) {
-      ctx.textAlign = "left";
-      ctx.fillStyle = "#aaaab9";
-      ctx.fillText(`x: ${teaching.axes[0]}  y: ${teaching.axes[1]}  slider: ${teaching.axes[2]}`,
-        pad + 6 * dpr, pad + h - 10 * dpr);
-    }
-    const [x, y] = [px(state.point[0]), py(state.point[1])];
-    ctx.fillStyle = state.enabled ? "white" : "#777";
-    ctx.beginPath(); ctx.arc(x, y, 9 * dpr, 0, 2 * Math.PI); ctx.fill();
-    ctx.fillStyle = state.enabled ? "#eb503c" : "#555";
-    ctx.beginPath(); ctx.arc(x, y, 5 * dpr, 0, 2 * Math.PI); ctx.fill();
-    state.mapDraws += 1;
+    picture.draw(teaching, model, state.point, state.enabled);
+    state.mapDraws = picture.draws;
   }
 
   // A press or drag at client pixel (cx, cy); returns whether it was on the map.
@@ -360,7 +287,7 @@ function startMap() {
     previewPending = false;
     const dt = Math.min((now - last) / 1000, 1);
     last = now;
-    const [w, h] = size(previewCanvas);
+    const [w, h] = fitCanvas(previewCanvas);
     let moving = false;
     if (model) {
       const target = Float32Array.from([...state.point, 0, 0].slice(0, model.dims));
