@@ -8,13 +8,19 @@ import contextlib
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..errors import EmolinkError
+from ..errors import AuthError, EmolinkError
 from .args import SubParsers, add_command, positive_float
 from .wire_cmds import add_client_options, add_where, client_ssl
 
+if TYPE_CHECKING:
+    from ..record.timeline import Timeline
+
 PROGRESS_S = 10.0
+REPLAY_TOKEN_MARGIN_S = 600.0       # replay tokens outlive the replay by this much
 
 
 def register(sub: SubParsers) -> None:
@@ -32,18 +38,26 @@ def register(sub: SubParsers) -> None:
     p.add_argument("recording", help="an MCAP file written by emolink record")
     add_where(p, name=False)
     p.add_argument("--speed", type=positive_float, default=1.0, help="time factor (default 1)")
+    p.add_argument("--from", dest="from_", default=None, metavar="TIME",
+                   help="start this far into the recording: 90, 1:30 or 1:02:03")
+    p.add_argument("--to", default=None, metavar="TIME",
+                   help="stop this far into the recording (same forms)")
     p.add_argument("--linger", type=float, default=2.0,
                    help="seconds the last participants stay at the end (default 2)")
     add_client_options(p)
+    p.epilog = ("On a private hub, set EMOLINK_SECRET (the hub's secret) and replay mints one "
+                "sender token per participant; --token suits a recording of one participant.")
 
     p = add_command(sub, "report", "draw a recording's mood over time (PNG, and HTML)",
                     run_report)
     p.add_argument("recording", help="an MCAP file written by emolink record")
-    p.add_argument("--out", required=True, help="PNG (or .pdf/.svg) to write; .html: both")
+    p.add_argument("--out", required=True,
+                   help="PNG (or .pdf/.svg) to write; .html: both; a .csv of the table beside")
     p.add_argument("--teach", default=None,
                    help="teaching set naming the regions (default: paper, or ekman3d for 3-D)")
     p.add_argument("--alert", action="append", default=[], metavar="REGION[:SHARE[:SECONDS]]",
-                   help="an alert rule to mark (default sadness:0.2:30); repeatable")
+                   help="an alert rule to mark (default: sadness at twice chance for 60 s, "
+                        "sadness:0.4:60 on the paper's map); repeatable")
     p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
 
 
@@ -86,25 +100,60 @@ def run_replay(args: argparse.Namespace) -> int:
     from ..aio import run
     from ..record.mcapio import read_recording
     from ..record.replay import replay
-    from ..record.timeline import build_timeline
+    from ..record.timeline import build_timeline, parse_offset, window
 
     tl = build_timeline(read_recording(args.recording))
     if not tl.names:
         raise EmolinkError(f"{args.recording}: no participants recorded")
+    try:
+        tl = window(tl, parse_offset(args.from_) if args.from_ else 0.0,
+                    parse_offset(args.to) if args.to else None)
+    except ValueError as exc:
+        raise EmolinkError(str(exc)) from None
+    token_for = replay_tokens(tl, args)
     print(f"replaying {len(tl.names)} participants, {len(tl.t)} points at {args.speed:g}x ...",
           file=sys.stderr, flush=True)
     rep = run(replay(tl, args.url, args.room, args.speed, token=args.token,
-                     ssl=client_ssl(args), linger_s=max(0.0, args.linger)))
+                     ssl=client_ssl(args), linger_s=max(0.0, args.linger),
+                     token_for=token_for))
     print(f"replayed {rep.participants} participants, {rep.points} points in "
           f"{rep.seconds:.1f} s")
     return 0
 
 
+def replay_tokens(tl: Timeline, args: argparse.Namespace) -> Callable[[str], str] | None:
+    """One sender token per replayed participant, minted with ``EMOLINK_SECRET`` (valid for
+    the replay's length and a margin); None for an open hub. A single ``--token`` is one seat,
+    so it may stand only for a recording of one participant."""
+    import os
+
+    import numpy as np
+
+    from ..hub.auth import SECRET_ENV, mint_token
+
+    secret = os.environ.get(SECRET_ENV)
+    names = set(tl.names)
+    if not secret:
+        if args.token and len(names) > 1:
+            raise EmolinkError(f"--token is one seat, and this recording has {len(names)} "
+                               f"participants: set {SECRET_ENV} to the hub's secret so replay "
+                               "mints a token for each")
+        return None
+    span = float(np.nanmax(tl.t) - np.nanmin(tl.joined)) if len(tl.t) else 0.0
+    ttl = span / args.speed + max(0.0, args.linger) + REPLAY_TOKEN_MARGIN_S
+    try:
+        tokens = {n: mint_token(secret, args.room, n, "sender", ttl=ttl) for n in names}
+    except AuthError as exc:
+        raise EmolinkError(f"cannot mint replay tokens: {exc}") from None
+    return tokens.__getitem__
+
+
 def run_report(args: argparse.Namespace) -> int:
     from ..model import load_teaching
     from ..mood import Regions, parse_rule
+    from ..mood.alerts import default_rule
     from ..record.mcapio import read_recording
-    from ..record.report import render, report_data, write_html
+    from ..record.report import render, report_data, write_csv, write_html
     from ..record.timeline import build_timeline
 
     rec = read_recording(args.recording)
@@ -114,7 +163,9 @@ def run_report(args: argparse.Namespace) -> int:
     regions = Regions.from_teaching(load_teaching(
         args.teach or ("paper" if tl.dims == 2 else "ekman3d")))
     try:
-        rules = tuple(parse_rule(a) for a in (args.alert or ["sadness:0.2:30"]))
+        default = default_rule(regions.labels)
+        rules = tuple(parse_rule(a) for a in args.alert) if args.alert else \
+            ((default,) if default is not None else ())
         for r in rules:
             regions.index(r.region)
     except ValueError as exc:
@@ -122,12 +173,16 @@ def run_report(args: argparse.Namespace) -> int:
     data = report_data(tl, regions, rules, anonymise=args.anonymise)
     out = Path(args.out)
     png = out.with_suffix(".png") if out.suffix == ".html" else out
-    title = f"room {rec.metadata.get('room', '?')}"
+    # An anonymised report names no room either: a class's room is often its name.
+    title = "room (anonymised)" if args.anonymise else f"room {rec.metadata.get('room', '?')}"
     render(data, png, title)
     wrote = [str(png)]
     if out.suffix == ".html":
         write_html(data, png, out, title)
         wrote.append(str(out))
+    csv = out.with_suffix(".csv")
+    write_csv(data, csv)
+    wrote.append(str(csv))
     cut = "" if rec.complete else " (the file was cut short; read up to its last chunk)"
     print(f"{len(tl.names)} participants, {data.t[-1] / 60:.1f} min, {len(data.alerts)} "
           f"alert(s){cut}; wrote {', '.join(wrote)}")

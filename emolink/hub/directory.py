@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from ..errors import LimitError
 from ..model import EmotionModel
 from ..protocol import ROLE_SEND, ErrorCode, Hello, WelcomeOptions
-from .auth import Claims, admit, verify_token
+from .auth import Claims, admit, check_class_seats, verify_token
 from .config import HubConfig, HubStats
 from .logs import fields
 from .room import Room
@@ -85,6 +85,8 @@ class HubDirectory:
             return hello, None
         claims = verify_token(self.config.secret, hello.token or url_token)
         admit(claims, hello.room, hello.roles)
+        claims = claims.for_name(hello.name)        # a class token: the student's own seat
+        check_class_seats(claims, self.by_token)
         return replace(hello, name=claims.name, token=None), claims
 
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,

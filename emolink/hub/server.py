@@ -22,6 +22,7 @@ from ..errors import AuthError, WireError
 from ..model import EmotionModel
 from ..protocol import RateMsg, Status, Welcome
 from ..web import serve_static
+from ..web.links import start_lines
 from ..web.static import embed_headers
 from .auth import verify_token
 from .config import (
@@ -394,6 +395,9 @@ class Hub:
         async with self.running():
             print(f"emolink hub listening on {self.url} (model {self.model.id}, "
                   f"tick {self.config.tick_hz:g} Hz, epoch {self.epoch:08x})", flush=True)
+            for line in start_lines(self.config.host, self.port, bool(self.config.secret),
+                                    tls=bool(self.config.certfile)):
+                print(line, flush=True)
             if self.config.secret:
                 log.info("private rooms: every connection needs a token (emolink token)")
             elif is_loopback(self.config.host):
