@@ -34,7 +34,8 @@ def test_a_student_who_never_touches_the_map_sends_neutral_and_stays_fresh() -> 
             await until(lambda: "Still" in rx.table.names, what="the student joins")
             pid = int(rx.table.ids[rx.table.names.index("Still")])
             await until(lambda: rx.table.point_of(pid) == bytes([127, 127]), what="neutral")
-            assert await page.evaluate("window.emolinkMap.pointsSent") >= 1
+            await js_until(page, "window.emolinkMap.pointsSent >= 1",
+                           what="the starting point sent")
             await asyncio.sleep(7.5)                     # past the hub's stale_after
             row = rx.table.names.index("Still")
             assert not bool(rx.table.stale[row]), "an untouched map went stale"
