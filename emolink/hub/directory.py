@@ -18,11 +18,16 @@ from ..model import EmotionModel
 from ..protocol import ROLE_SEND, ErrorCode, Hello, WelcomeOptions
 from .auth import Claims, admit, check_class_seats, verify_token
 from .config import HubConfig, HubStats
+from .limits import TokenBucket
 from .logs import fields
 from .room import Room
 from .session import Joined
 
 log = logging.getLogger("emolink.hub")
+
+TAKEOVER_RATE_HZ = 1.0          # a token may replace its connection once a second ...
+TAKEOVER_BURST = 3.0            # ... after a few at once (reconnections, a second tab)
+MAX_TAKEOVER_BUCKETS = 10_000
 
 
 @dataclass
@@ -52,6 +57,8 @@ class HubDirectory:
         self.by_token: dict[str, int] = {}       # token -> the connection holding its seat
         self.resumes: dict[bytes, Held] = {}     # hashed resume secret -> what it gets back
         self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
+        self._takeovers: dict[str, TokenBucket] = {}   # token -> its replacements' allowance
+        self._takeover_logged = float("-inf")
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
 
@@ -91,6 +98,8 @@ class HubDirectory:
 
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
              pid: int | None) -> Joined:
+        if claims is not None:
+            self._check_takeover(claims.token, conn, now)
         room = self.room_for(hello.room)
         held = self._take_secret(hello) if pid is None else None
         secret, options = self._options(hello)
@@ -112,13 +121,30 @@ class HubDirectory:
             self.by_token[claims.token] = conn
             if prev is not None and prev != conn and prev != old:
                 joined.replaced = prev
-                log.info("token reused: replacing connection %d in room=%r", prev, room.name,
-                         extra=fields("replaced", room.name))
+                if now - self._takeover_logged >= 1.0:      # a log line a second at most
+                    self._takeover_logged = now
+                    log.info("token reused: replacing connection %d in room=%r", prev,
+                             room.name, extra=fields("replaced", room.name))
             joined.expires_in = max(0.0, claims.expires - time.time())
         log.info("%s %s roles=%d", "resume" if held else "join", self._who(joined), hello.roles,
                  extra=fields("resume" if held else "join", room.name, joined.pid,
                               name=self._name(joined)))
         return joined
+
+    def _check_takeover(self, token: str, conn: int, now: float) -> None:
+        """A token may replace its own connection (a reconnection) a few times, then once a
+        second: a loop of takeovers is refused RATE before it costs anything."""
+        if self.by_token.get(token, conn) == conn:
+            return
+        bucket = self._takeovers.get(token)
+        if bucket is None:
+            if len(self._takeovers) >= MAX_TAKEOVER_BUCKETS:
+                self._takeovers.clear()        # bounded whatever the tokens: forget old ones
+            bucket = self._takeovers[token] = TokenBucket(TAKEOVER_RATE_HZ, TAKEOVER_BURST,
+                                                          limit=0)
+        if not bucket.take(now):
+            raise LimitError("this token is replacing its connection too often",
+                             ErrorCode.RATE)
 
     def _options(self, hello: Hello) -> tuple[bytes | None, WelcomeOptions | None]:
         """A HELLO with options gets WELCOME options; a sender that asked, a new secret (none in

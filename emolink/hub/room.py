@@ -412,7 +412,10 @@ class Room:
             sends.append((shared, in_sync))
         if beats:
             sends.append((self.build(Delta()).serialize(), beats))
-        if self.send_only and (counts_changed or now - self._status_at >= HEARTBEAT_S):
+        # STATUS once a second with the counts as they are: at most that often (viewers churning
+        # through a big room must not make every sender hear each change) and at least that
+        # often (the heartbeat).
+        if self.send_only and now - self._status_at >= HEARTBEAT_S - 0.5 / self.tick_hz:
             sends.append((Status(*counts).serialize(), list(self.send_only)))
             self._status_at = now
         return TickOutput(sends, close)

@@ -51,6 +51,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("emolink.hub")
 
+# Headers the hub reads as one value: given twice, the request is refused (400), never a 500.
+SINGLE_HEADERS = ("Host", "Authorization", "If-None-Match", "Origin", "Sec-WebSocket-Key",
+                  "Sec-WebSocket-Version", "X-Forwarded-For")
+DRAINED_CLOSE_S = 0.5           # after a drain, how long shutdown waits for closes to finish
 SWEEP_S = 0.5                    # how often connections are looked at: links, keepalive
 
 
@@ -115,6 +119,9 @@ class Hub:
     def request(self, request: Request) -> Response | None:
         """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
         answer a plain GET with the web app (``/healthz`` and ``/metrics``: ``ops.py``)."""
+        for name in SINGLE_HEADERS:
+            if len(request.headers.get_all(name)) > 1:
+                return http_response(400, f"the {name} header is given more than once")
         answer = self.ops.http(request)
         if answer is not None:
             return answer
@@ -353,7 +360,8 @@ class Hub:
                 conn.feed(Shutdown())
             else:
                 conn.abort()
-        end = time.monotonic() + CLOSE_TIMEOUT_S
+        # After a drain every client has had its 1012: exit within a second of the window.
+        end = time.monotonic() + (DRAINED_CLOSE_S if self.ops.drained else CLOSE_TIMEOUT_S)
         while self.connections and time.monotonic() < end:
             await asyncio.sleep(0.02)
         for conn in list(self.connections.values()):

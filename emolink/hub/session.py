@@ -101,7 +101,7 @@ def refusal_close_code(exc: WireError) -> int:
     """The close code after a refused first message (protocol.md, "Closing")."""
     if exc.code == ErrorCode.FULL:
         return CloseCode.TRY_AGAIN
-    if isinstance(exc, AuthError):
+    if isinstance(exc, AuthError) or exc.code == ErrorCode.RATE:
         return CloseCode.POLICY
     return CloseCode.PROTOCOL_ERROR
 
