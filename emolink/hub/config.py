@@ -6,6 +6,7 @@ import contextlib
 from collections import Counter
 from dataclasses import dataclass, field
 
+from .admission import MAX_HANDSHAKES, NEW_PER_S, PER_ADDRESS, UNJOINED_PER_ADDRESS
 from .limits import (
     ABUSE_LIMIT,
     MAX_BAD_MESSAGES,
@@ -34,7 +35,7 @@ LISTEN_BACKLOG = 4096           # pending connections the kernel may queue (a cl
 MAX_CONNECTIONS = 10_000        # open websocket connections; the next gets HTTP 503
 PING_INTERVAL_S = 10.0          # keepalive ping every this long ...
 PING_TIMEOUT_S = 10.0           # ... and a peer that does not answer in this long is dropped
-HANDSHAKE_TIMEOUT_S = 10.0      # a connection must finish its HTTP request this soon
+HANDSHAKE_TIMEOUT_S = 5.0       # a connection must finish its HTTP request this soon
 CLOSE_TIMEOUT_S = 2.0           # a closing handshake the peer ignores is cut after this long
 __all__ = ["MAX_BAD_MESSAGES"]  # re-exported: the limit tests name
 DRAIN_SECONDS = 10.0            # SIGTERM: clients are closed with 1012 over this window
@@ -88,6 +89,22 @@ class HubConfig:
     max_participants: int = option(MAX_PARTICIPANTS, "senders per room", check="positive")
     max_connections: int = option(MAX_CONNECTIONS, "open websocket connections; the next gets "
                                   "HTTP 503", check="positive")
+    max_unauthenticated: int = option(0, "private hub: websockets without a valid token yet "
+                                      "(0: a quarter of max-connections)", check="nonneg")
+    handshake_timeout: float = option(HANDSHAKE_TIMEOUT_S, "seconds a connection has to finish "
+                                      "its HTTP request", check="positive")
+    max_handshakes: int = option(MAX_HANDSHAKES, "connections in their HTTP handshake; at the "
+                                 "cap the address holding most gives one up", check="positive")
+    per_address: int = option(PER_ADDRESS, "connections from one address", check="positive")
+    unjoined_per_address: int = option(UNJOINED_PER_ADDRESS, "connections from one address "
+                                       "that have not joined yet", check="positive")
+    new_per_address: float = option(NEW_PER_S, "new connections a second from one address "
+                                    "(bursts of 10 times as many)", check="positive")
+    trusted_proxies: list[str] | None = option(None, "addresses of proxies in front of the hub: "
+                                               "their clients' address is the last of "
+                                               "--client-address-header", metavar="IP[,IP...]")
+    client_address_header: str = option("X-Forwarded-For", "the header a trusted proxy names "
+                                        "its client in")
     point_rate: float = option(POINT_RATE_HZ, "points/s per connection before excess is "
                                "counted", check="positive")
     point_burst: float = option(POINT_BURST, "points a connection may send at once",
@@ -147,6 +164,7 @@ class HubStats:
     bytes_out: int = 0
     closed_slow: int = 0
     tick_errors: int = 0
+    refused_connections: int = 0     # TCP connections refused by the limits per address
     errors: Counter[int] = field(default_factory=Counter)            # ERROR code -> count
     closes: Counter[tuple[int, str]] = field(default_factory=Counter)  # (close code, reason)
     _last: tuple[float, int, int] = field(default=(0.0, 0, 0))

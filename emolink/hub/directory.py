@@ -61,6 +61,7 @@ class HubDirectory:
         self._takeover_logged = float("-inf")
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
+        self.on_join: Callable[[int], None] | None = None   # admission: it joined
 
     # -- rooms -----------------------------------------------------------------------------------
 
@@ -126,6 +127,8 @@ class HubDirectory:
                     log.info("token reused: replacing connection %d in room=%r", prev,
                              room.name, extra=fields("replaced", room.name))
             joined.expires_in = max(0.0, claims.expires - time.time())
+        if self.on_join is not None:
+            self.on_join(conn)
         log.info("%s %s roles=%d", "resume" if held else "join", self._who(joined), hello.roles,
                  extra=fields("resume" if held else "join", room.name, joined.pid,
                               name=self._name(joined)))

@@ -24,10 +24,10 @@ from ..protocol import RateMsg, Status, Welcome
 from ..web import serve_static
 from ..web.links import start_lines
 from ..web.static import embed_headers
+from .admission import Admission
 from .auth import verify_token
 from .config import (
     CLOSE_TIMEOUT_S,
-    HANDSHAKE_TIMEOUT_S,
     LISTEN_BACKLOG,
     MAX_WRITE_BUFFER,
     HubConfig,
@@ -35,7 +35,18 @@ from .config import (
     raise_open_file_limit,
 )
 from .directory import HubDirectory
-from .events import Abandon, Admit, AdmitFailed, Admitted, Event, Forward, Lost, Shutdown, Stuck
+from .events import (
+    Abandon,
+    Admit,
+    AdmitFailed,
+    Admitted,
+    Deadline,
+    Event,
+    Forward,
+    Lost,
+    Shutdown,
+    Stuck,
+)
 from .limits import SessionLimits
 from .logs import fields
 from .metrics import HubMetrics
@@ -97,7 +108,13 @@ class Hub:
             point_burst=config.point_burst, abuse_limit=config.abuse_limit,
             ping_rate=config.ping_rate, ping_burst=config.ping_burst,
             forward_each=config.forward_each)
-        self.shell_limits = Limits(HANDSHAKE_TIMEOUT_S, CLOSE_TIMEOUT_S, MAX_WRITE_BUFFER,
+        self.admission = Admission(
+            config.per_address, config.unjoined_per_address, config.new_per_address,
+            config.new_per_address * 10, config.max_handshakes,
+            config.max_unauthenticated or max(1, config.max_connections // 4))
+        self.trusted_proxies = frozenset(config.trusted_proxies or ())
+        self.directory.on_join = self.admission.joined
+        self.shell_limits = Limits(config.handshake_timeout, CLOSE_TIMEOUT_S, MAX_WRITE_BUFFER,
                                    config.socket_send_buffer, config.max_backlog,
                                    config.tick_hz)
         self._ids = itertools.count(1)
@@ -116,8 +133,23 @@ class Hub:
     def handshake(self) -> ServerProtocol:
         return ServerProtocol(origins=self.allowed_origins(), logger=HANDSHAKE_LOG)  # type: ignore[arg-type]
 
-    def request(self, request: Request) -> Response | None:
-        """Before the upgrade: refuse over the connection cap (503) or with a bad token (401);
+    def accept(self, conn: Conn, address: str) -> bool:
+        """A new TCP connection: within the limits per address and the handshake cap?"""
+        verdict = self.admission.admit(conn.id, address, time.monotonic(),
+                                       proxy=address in self.trusted_proxies)
+        for victim in verdict.evict:            # the address holding the most handshakes
+            other = self.connections.get(victim)
+            if other is not None:
+                other.abort()
+        if not verdict.ok:
+            self.stats.refused_connections += 1
+        return verdict.ok
+
+    def handshake_done(self, conn: Conn) -> None:
+        self.admission.handshake_done(conn.id)
+
+    def request(self, conn: Conn, request: Request) -> Response | None:
+        """Before the upgrade: refuse over the limits (503) or with a bad token (401);
         answer a plain GET with the web app (``/healthz`` and ``/metrics``: ``ops.py``)."""
         for name in SINGLE_HEADERS:
             if len(request.headers.get_all(name)) > 1:
@@ -125,6 +157,12 @@ class Hub:
         answer = self.ops.http(request)
         if answer is not None:
             return answer
+        if conn.address in self.trusted_proxies:
+            client = request.headers.get_all(self.config.client_address_header)
+            why = self.admission.rekey(conn.id, client[-1].split(",")[-1].strip()) if client \
+                else ""
+            if why:
+                return http_response(503, why)
         if self.open_sessions >= self.config.max_connections:
             return http_response(503, "hub full, try again later")
         static = serve_static(request, self.model.data,      # a plain GET: the web app
@@ -137,6 +175,12 @@ class Hub:
                 verify_token(self.config.secret, token)
             except AuthError as exc:
                 return http_response(401, str(exc))
+        elif self.config.secret:          # no token yet: the small budget, oldest out first
+            for victim in self.admission.mark_unauthenticated(conn.id):
+                other = self.connections.get(victim)
+                if other is not None:
+                    other.feed(Deadline())         # closed as a connection without HELLO
+                    other.abort()
         return None
 
     def opened(self, conn: Conn, request: Request) -> Session:
@@ -144,6 +188,7 @@ class Hub:
         return Session(conn.id, self.directory, self.session_limits, url_token(request.path))
 
     def closed(self, conn: Conn) -> None:
+        self.admission.closed(conn.id)
         if self.connections.pop(conn.id, None) is not None and conn.session is not None:
             self.open_sessions -= 1
 

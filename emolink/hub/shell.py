@@ -87,8 +87,10 @@ _TOO_LARGE = (b"HTTP/1.1 431 Request Header Fields Too Large\r\nContent-Type: te
 class ShellHost(Protocol):
     """What a connection's shell needs of the hub."""
 
-    def request(self, request: Request) -> Response | None: ...
+    def accept(self, conn: Conn, address: str) -> bool: ...
+    def request(self, conn: Conn, request: Request) -> Response | None: ...
     def handshake(self) -> ServerProtocol: ...
+    def handshake_done(self, conn: Conn) -> None: ...
     def opened(self, conn: Conn, request: Request) -> Session: ...
     def closed(self, conn: Conn) -> None: ...
     def admit(self, conn: Conn, action: Admit) -> None: ...
@@ -116,6 +118,7 @@ class Conn(asyncio.Protocol):
         self.host, self.limits, self.id = host, limits, conn_id
         self.transport: asyncio.Transport | None = None
         self.session: Session | None = None
+        self.address = ""
         self.allowance = 0                  # the largest message the hub queued for this peer
         self.last_heard = time.monotonic()  # when the peer last sent anything (keepalive)
         self.ping_sent: float | None = None       # a keepalive ping is out since then ...
@@ -137,6 +140,11 @@ class Conn(asyncio.Protocol):
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport = cast(asyncio.Transport, transport)  # uvloop's too
+        peer = transport.get_extra_info("peername")
+        self.address = str(peer[0]) if isinstance(peer, tuple) and peer else "?"
+        if not self.host.accept(self, self.address):
+            self._drop(abort=True)          # O(1): a flood is not answered
+            return
         sock = self._sock = transport.get_extra_info("socket")
         if sock is not None and self.limits.socket_send_buffer:
             with contextlib.suppress(OSError):
@@ -206,7 +214,7 @@ class Conn(asyncio.Protocol):
             return
         request = events[0]
         try:
-            answer = self.host.request(request)
+            answer = self.host.request(self, request)
         except Exception:
             log.exception("internal error answering a request")
             answer = proto.reject(500, "internal error")
@@ -214,6 +222,7 @@ class Conn(asyncio.Protocol):
             answer = proto.accept(request)
         proto.send_response(answer)
         self._write(b"".join(proto.data_to_send()))
+        self.host.handshake_done(self)
         if answer.status_code != 101:
             self._write_closed = True
             self._finish_http()
@@ -225,6 +234,7 @@ class Conn(asyncio.Protocol):
 
     def _respond_raw(self, response: bytes) -> None:
         self._write(response)
+        self.host.handshake_done(self)
         self._finish_http()
 
     def _finish_http(self) -> None:
