@@ -133,3 +133,55 @@ def test_a_drain_cuts_handshakes_at_once_and_exits_within_its_window() -> None:
         assert proc.returncode == 0 and took <= 2 + 1, took
     finally:
         proc.kill()
+
+
+async def big_room_and_lurkers(n: int, **config: object) -> tuple[int, int, int, list[int]]:
+    """A 3000-sender room with 64-byte names and ``n`` viewers that never read: (snapshot
+    size, bytes the hub allocated for them, viewers admitted, close codes of the refused)."""
+    import socket
+    import tracemalloc
+
+    from emolink.hub.config import HubConfig
+    from emolink.hub.server import Hub
+    from emolink.protocol import quantise
+
+    hub = Hub(HubConfig(host="127.0.0.1", port=0, **config))  # type: ignore[arg-type]
+    async with hub.running():
+        room = hub.directory.room_for("big")
+        for i in range(3000):                 # senders held in the room itself, no sockets
+            room.join(-1 - i, Hello("big", f"{i:04d}" + "x" * 60, 1), time.monotonic())
+            room.point(-1 - i, quantise([i / 3000, 0.5]), time.monotonic())
+        room.send_only.clear()
+        size = len(room.snapshot())
+        loop = asyncio.get_running_loop()
+        socks = []
+        tracemalloc.start()
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(n):
+            s = socket.socket()
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            s.setblocking(False)
+            await loop.sock_connect(s, ("127.0.0.1", hub.port))
+            await loop.sock_sendall(s, UPGRADE + frame(Hello("big", f"v{k}", 2).serialize()))
+            socks.append(s)
+        await asyncio.sleep(1.0)
+        grown = tracemalloc.get_traced_memory()[0] - before
+        tracemalloc.stop()
+        admitted = len(hub.rooms["big"].viewers)
+        refused = [c for (c, why), k in hub.stats.closes.items() if why == "refused"]
+        for s in socks:
+            s.close()
+        return size, grown, admitted, refused
+
+
+def test_viewers_that_never_read_share_one_snapshot_and_a_budget_bounds_them() -> None:
+    import uvloop                               # the hub's loop (emolink.aio)
+
+    n = 60
+    size, grown, admitted, _ = uvloop.run(big_room_and_lurkers(n))
+    assert size > 200_000 and admitted == n
+    # Each lurker holds the rest of its snapshot in its write queue: the same buffer for all
+    # (a few, one per tick the joins spanned), not a copy each.
+    assert grown <= n * 16 * 1024 + 8 * size, (grown / n / 1024, size)
+    size, _, admitted, refused = uvloop.run(big_room_and_lurkers(20, snapshot_budget=1 << 20))
+    assert admitted <= (1 << 20) // size + 1 and refused and set(refused) == {CloseCode.TRY_AGAIN}

@@ -39,6 +39,7 @@ from emolink.hub.events import (
     Restart,
     Resumed,
     Send,
+    SendShared,
     StartTimer,
     Stuck,
 )
@@ -72,7 +73,8 @@ def session(d: HubDirectory, conn: int = 1, **limits: object) -> Session:
 
 
 def sent(actions: list[Action]) -> list[object]:
-    return [parse_hub(a.data) for a in actions if isinstance(a, Send)]
+    return [parse_hub(a.data if isinstance(a, Send) else a.body + a.tail) for a in actions
+            if isinstance(a, Send | SendShared)]
 
 
 def closes(actions: list[Action]) -> list[int]:

@@ -14,6 +14,7 @@ from .limits import (
     PING_RATE_HZ,
     POINT_BURST,
     POINT_RATE_HZ,
+    SNAPSHOT_BUDGET,
 )
 from .options import option
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
@@ -93,6 +94,9 @@ class HubConfig:
                                       "(0: a quarter of max-connections)", check="nonneg")
     handshake_timeout: float = option(HANDSHAKE_TIMEOUT_S, "seconds a connection has to finish "
                                       "its HTTP request", check="positive")
+    snapshot_budget: int = option(SNAPSHOT_BUDGET, "bytes of room snapshots on their way to "
+                                  "viewers, hub-wide; past it a viewer's HELLO is refused FULL",
+                                  check="positive")
     max_handshakes: int = option(MAX_HANDSHAKES, "connections in their HTTP handshake; at the "
                                  "cap the address holding most gives one up", check="positive")
     per_address: int = option(PER_ADDRESS, "connections from one address", check="positive")

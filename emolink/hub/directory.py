@@ -15,10 +15,10 @@ from dataclasses import dataclass, replace
 
 from ..errors import LimitError
 from ..model import EmotionModel
-from ..protocol import ROLE_SEND, ErrorCode, Hello, WelcomeOptions
+from ..protocol import ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, WelcomeOptions
 from .auth import Claims, admit, check_class_seats, verify_token
 from .config import HubConfig, HubStats
-from .limits import TokenBucket
+from .limits import SnapshotBudget, TokenBucket
 from .logs import fields
 from .room import Room
 from .session import Joined
@@ -58,6 +58,7 @@ class HubDirectory:
         self.resumes: dict[bytes, Held] = {}     # hashed resume secret -> what it gets back
         self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
         self._takeovers: dict[str, TokenBucket] = {}   # token -> its replacements' allowance
+        self.snapshots = SnapshotBudget(config.snapshot_budget)
         self._takeover_logged = float("-inf")
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
@@ -105,14 +106,22 @@ class HubDirectory:
         held = self._take_secret(hello) if pid is None else None
         secret, options = self._options(hello)
         old = room.local[held.pid].conn if held is not None else 0
+        snapshot = room.snapshot_parts(room.watchers + 1) if hello.roles & ROLE_VIEW else None
+        size = len(snapshot[0]) if snapshot is not None else 0
         try:
-            greeting = room.join(conn, hello, now, held.pid if held else pid, options)
+            if not self.snapshots.fits(size):
+                raise LimitError("the hub is busy sending rooms to viewers; try again",
+                                 ErrorCode.FULL)
+            greeting = room.join(conn, hello, now, held.pid if held else pid, options,
+                                 snapshot=False)
         except Exception:
             self.release_room(room)
             raise
+        if snapshot is not None:
+            self.snapshots.take(conn, size)
         participant = room.by_conn.get(conn)
         joined = Joined(room, participant.pid if participant is not None else 0, greeting,
-                        hello.name, resumed_from=old or None)
+                        hello.name, snapshot=snapshot, resumed_from=old or None)
         if secret is not None and joined.pid:
             self.resumes[key := secret_key(secret)] = Held(room.name, joined.pid, hello.roles,
                                                            hello.name)
@@ -180,6 +189,7 @@ class HubDirectory:
         """Connection ``conn`` is gone. With ``hold`` (it was lost, not closed) a sender with a
         resume secret keeps its seat, stale, for ``resume_grace`` seconds."""
         room = joined.room
+        self.snapshots.release(conn)
         key = self.secret_of.pop(conn, None)
         held = self.resumes.get(key) if key is not None else None
         if hold and held is not None and conn in room.by_conn:

@@ -135,6 +135,15 @@ class Send(Action):
 
 
 @dataclass(frozen=True, slots=True)
+class SendShared(Action):
+    """Write one binary message made of ``body`` (a buffer shared with other connections,
+    written as it is) and ``tail``."""
+
+    body: bytes
+    tail: bytes
+
+
+@dataclass(frozen=True, slots=True)
 class Pong(Action):
     payload: bytes
 

@@ -63,3 +63,28 @@ class SessionLimits:
     ping_burst: float = PING_BURST
     max_bad: int = MAX_BAD_MESSAGES
     forward_each: bool = False
+
+
+SNAPSHOT_BUDGET = 64 * 1024 * 1024   # bytes of snapshots on their way to viewers, hub-wide
+
+
+class SnapshotBudget:
+    """Snapshots on their way to viewers, bounded hub-wide: a viewer that never reads holds its
+    snapshot's bytes until it is dropped, so joins past the budget are refused (FULL) instead
+    of growing the hub's memory. Released when the snapshot is out or the viewer gone."""
+
+    def __init__(self, limit: int = SNAPSHOT_BUDGET) -> None:
+        self.limit = limit
+        self.pending: dict[int, int] = {}     # connection -> its snapshot's size
+        self.total = 0
+
+    def fits(self, size: int) -> bool:
+        return self.total + size <= self.limit or not self.pending
+
+    def take(self, conn: int, size: int) -> None:
+        self.release(conn)
+        self.pending[conn] = size
+        self.total += size
+
+    def release(self, conn: int) -> None:
+        self.total -= self.pending.pop(conn, 0)

@@ -32,6 +32,7 @@ STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
 SLOW_CLOSE_S = 10.0            # a viewer blocked this long, its link not moving, is closed
 HEARTBEAT_S = 1.0              # every connection hears something at least this often
+PENDING_MAX = 64               # ids a behind viewer's pending set holds before it is a snapshot
 MAX_PARTICIPANTS = 5000        # senders in one room
 
 
@@ -47,6 +48,9 @@ class Delta:
 
     def __bool__(self) -> bool:
         return bool(self.full or self.points or self.joins or self.leaves or self.stale)
+
+    def size(self) -> int:
+        return len(self.points) + len(self.joins) + len(self.leaves) + len(self.stale)
 
     def merge(self, other: Delta) -> None:
         self.points |= other.points
@@ -157,8 +161,9 @@ class Room:
                        options=options).serialize()
 
     def join(self, conn: int, hello: Hello, now: float, pid: int | None = None,
-             options: WelcomeOptions | None = None) -> list[bytes]:
-        """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot).
+             options: WelcomeOptions | None = None, snapshot: bool = True) -> list[bytes]:
+        """Admit a connection; return the messages it gets at once (WELCOME, MODEL, snapshot;
+        the snapshot left out with ``snapshot=False``: the caller sends ``snapshot_parts``).
 
         ``pid`` is an id already allocated room-wide (a cluster); without it the room picks one.
         Every message is built before anything changes, so a join that fails leaves nothing.
@@ -166,7 +171,7 @@ class Room:
         if conn in self.by_conn or conn in self.viewers or conn in self.send_only:
             raise ProtocolError("already joined", ErrorCode.BAD_STATE)
         if pid is not None and pid in self.local:
-            return self._resume(conn, hello, now, pid, options)
+            return self._resume(conn, hello, now, pid, options, snapshot)
         sender = bool(hello.roles & ROLE_SEND)
         allocated = sender and pid is None
         if not sender:
@@ -192,7 +197,8 @@ class Room:
             self.local[pid] = self.by_conn[conn] = self.participants[pid] = p
             self.delta.joins.add(pid)
         if viewer:
-            out.append(self.snapshot(self.watchers + 1))
+            if snapshot:
+                out.append(self.snapshot(self.watchers + 1))
             self.viewers[conn] = Viewer(conn, last_sent=now)
         else:
             self.send_only.add(conn)
@@ -200,7 +206,7 @@ class Room:
         return out
 
     def _resume(self, conn: int, hello: Hello, now: float, pid: int,
-                options: WelcomeOptions | None) -> list[bytes]:
+                options: WelcomeOptions | None, snapshot: bool) -> list[bytes]:
         """Participant ``pid`` (held since its connection was lost, or still on an older one)
         goes on on connection ``conn``: viewers see no leave and no join."""
         p = self.local[pid]
@@ -214,7 +220,8 @@ class Room:
         p.conn, p.last_seen = conn, now
         self.by_conn[conn] = p
         if viewer:
-            out.append(self.snapshot(self.watchers + 1))
+            if snapshot:
+                out.append(self.snapshot(self.watchers + 1))
             self.viewers[conn] = Viewer(conn, last_sent=now)
         else:
             self.send_only.add(conn)
@@ -350,13 +357,17 @@ class Room:
         return self.build(delta).serialize()
 
     def snapshot(self, watchers: int | None = None) -> bytes:
-        """A full FRAME: every participant, point and stale mark.
+        """A full FRAME: every participant, point and stale mark (``snapshot_parts`` joined)."""
+        return b"".join(self.snapshot_parts(watchers))
+
+    def snapshot_parts(self, watchers: int | None = None) -> tuple[bytes, bytes]:
+        """A full FRAME as two parts: the body, shared by every viewer that joins in this tick
+        (one buffer, not a copy each), and the watcher count, its last field.
 
         Encoded at most once per tick: a room of thousands costs milliseconds to encode, and
         viewers joining in a loop must not make the hub do it each time. A snapshot from earlier
         in this tick is still right for a new viewer, because every change since the last tick
-        is in ``delta``, which that viewer gets at the next tick. The watcher count, the last
-        field, is appended per call.
+        is in ``delta``, which that viewer gets at the next tick.
         """
         if self._snapshot is None or self._snapshot[0] != self.tick_count:
             full = Delta()
@@ -364,7 +375,7 @@ class Room:
             data = self.build(full, watchers=0).serialize()
             self._snapshot = (self.tick_count, data[:-1])   # watchers 0 packs as one byte
         count = self.watchers if watchers is None else watchers
-        return self._snapshot[1] + bytes(msgpack.packb(count))
+        return self._snapshot[1], bytes(msgpack.packb(count))
 
     def tick(self, now: float, blocked: Callable[[int], bool],
              moving: Callable[[int], bool] = lambda conn: False) -> TickOutput:
@@ -422,10 +433,16 @@ class Room:
 
     @staticmethod
     def _hold(v: Viewer, delta: Delta, now: float, blocked: bool) -> None:
-        if v.pending is None:
-            v.pending = delta.copy()
-        else:
-            v.pending.merge(delta)
+        """Coalesce ``delta`` into what ``v`` missed. Past ``PENDING_MAX`` ids that becomes
+        "a snapshot when it drains": what a viewer that never reads holds stays small, however
+        big the room (the snapshot itself is encoded once a tick and shared)."""
+        pending = v.pending
+        if pending is None:
+            pending = v.pending = Delta()
+        if not pending.full:
+            pending.merge(delta)
+            if pending.size() > PENDING_MAX:
+                v.pending = Delta(full=True)
         if blocked and v.blocked_since is None:
             v.blocked_since = now
 

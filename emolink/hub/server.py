@@ -236,7 +236,9 @@ class Hub:
         conns = self.connections
         framed = encode_binary(data)         # framed once, written to every recipient
         for cid in recipients:
-            conns[cid].send(data, framed)
+            conn = conns.get(cid)
+            if conn is not None:
+                conn.send(data, framed)
         self.stats.frames_out += len(recipients)
         self.stats.bytes_out += len(data) * len(recipients)
 
@@ -310,8 +312,17 @@ class Hub:
                     log.exception("sweep failed for connection %d", conn.id)
             try:
                 self.directory.expire(now)
+                self._release_snapshots()
             except Exception:
                 log.exception("expiring held seats failed")
+
+    def _release_snapshots(self) -> None:
+        """A snapshot counts against the budget until its viewer's queue has taken it in."""
+        budget = self.directory.snapshots
+        for cid, size in list(budget.pending.items()):
+            conn = self.connections.get(cid)
+            if conn is None or conn.buffered() <= size // 2:
+                budget.release(cid)
 
     def _look_at(self, conn: Conn, now: float) -> None:
         cfg = self.config

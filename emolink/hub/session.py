@@ -49,6 +49,7 @@ from .events import (
     Restart,
     Resumed,
     Send,
+    SendShared,
     Shutdown,
     StartTimer,
     Stuck,
@@ -76,6 +77,7 @@ class Joined:
     pid: int
     greeting: list[bytes]
     name: str = ""
+    snapshot: tuple[bytes, bytes] | None = None   # a viewer's snapshot: shared body, count
     replaced: int | None = None        # the connection that held this token before
     resumed_from: int | None = None    # the connection this participant was on before
     expires_in: float | None = None    # seconds until the token expires
@@ -223,6 +225,8 @@ class Session:
         joined = self.directory.join(self.conn, hello, claims, now, pid)
         self.joined, self.state = joined, State.JOINED
         self._out.extend(Send(m) for m in joined.greeting)
+        if joined.snapshot is not None:
+            self._out.append(SendShared(*joined.snapshot))
         if joined.replaced is not None:
             self._out.append(Notify(joined.replaced, Replaced()))
         if joined.resumed_from is not None:

@@ -52,6 +52,7 @@ from .events import (
     Refused,
     Restart,
     Send,
+    SendShared,
     StartTimer,
 )
 from .link import LinkMeter, LinkSample
@@ -318,6 +319,8 @@ class Conn(asyncio.Protocol):
             match action:
                 case Send(data=data):
                     self.send(data)
+                case SendShared(body=body, tail=tail):
+                    self.send_shared(body, tail)
                 case Close():
                     self._close(action)
                 case Abort():
@@ -349,6 +352,19 @@ class Conn(asyncio.Protocol):
             frame = wf.encode_binary(data)
         self._write(frame)
         self.meter.sent(len(frame))
+        self._check_buffer()
+
+    def send_shared(self, body: bytes, tail: bytes) -> None:
+        """Queue the message ``body + tail`` without copying ``body``: it is written as it is,
+        so every viewer that joins in a tick queues the same snapshot buffer."""
+        if self._write_closed:
+            return
+        n = len(body) + len(tail)
+        self.allowance = max(self.allowance, n)
+        head = wf.header(wf.OP_BINARY, n)
+        for part in (head, body, tail):
+            self._write(part)
+        self.meter.sent(len(head) + n)
         self._check_buffer()
 
     def sample_link(self, now: float) -> None:
