@@ -38,6 +38,8 @@ from benchmarks.hostile import (
 )
 from benchmarks.rawclient import RawPeer, open_peers
 from benchmarks.report import write_section
+from benchmarks.soak_attacks import rows as attack_rows
+from benchmarks.soak_attacks import run_attacks
 from emolink.hub.auth import mint_token
 from emolink.hub.config import raise_open_file_limit
 from emolink.protocol import ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, Point, quantise
@@ -363,6 +365,7 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
          h["hostile_names_refused"] == h["hostile_names"]),
         ("... and the room's frames go on", h["room_goes_on"], h["room_goes_on"]),
         ("hostile part: hub crashes (0)", h["crashes"], h["crashes"] == 0),
+        *attack_rows(results["attacks"]),
     ]
     lines = ["## Soak (`scripts/soak`)", "",
              f"Each part against its own `emolink hub` process on loopback; {took / 60:.1f} "
@@ -380,7 +383,8 @@ async def run_all(quick: bool) -> dict[str, dict[str, Any]]:
              ("slow", soak_slow_receiver(50 if quick else 400)),
              ("dead", soak_dead_peers()),
              ("idle", soak_idle(200 if quick else 5000)),
-             ("hostile", soak_hostile(60 if quick else 1000))]
+             ("hostile", soak_hostile(60 if quick else 1000)),
+             ("attacks", run_attacks(quick))]
     for name, coro in steps:
         print(f"soak: {name} ...", file=sys.stderr, flush=True)
         out[name] = await coro

@@ -28,7 +28,8 @@ def test_limits_per_address_and_the_new_connection_rate() -> None:
         a.closed(c)
     assert not a.open.get("10.0.0.1") and not a.unjoined.get("10.0.0.1")
     b = Admission(new_per_s=2.0, new_burst=2.0)
-    assert [b.admit(i, "x", 0.0).ok for i in range(3)] == [True, True, False]
+    verdicts = [b.admit(i, "x", 0.0) for i in range(3)]
+    assert [v.ok for v in verdicts] == [True, True, False] and verdicts[2].flood
     assert b.admit(9, "x", 0.6).ok                        # the rate refills
 
 

@@ -175,7 +175,7 @@ async def big_room_and_lurkers(n: int, **config: object) -> tuple[int, int, int,
 
 
 def test_viewers_that_never_read_share_one_snapshot_and_a_budget_bounds_them() -> None:
-    import uvloop                               # the hub's loop (emolink.aio)
+    import uvloop  # the hub's loop (emolink.aio)
 
     n = 60
     size, grown, admitted, _ = uvloop.run(big_room_and_lurkers(n))

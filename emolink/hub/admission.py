@@ -39,6 +39,7 @@ class Verdict:
     ok: bool
     why: str = ""
     evict: list[int] = field(default_factory=list)
+    flood: bool = False          # over the new-connection rate: cut, not answered
 
 
 class Admission:
@@ -65,17 +66,17 @@ class Admission:
         are told apart by their request (``rekey``), so only the handshake cap applies now."""
         if proxy:
             return self._enter(conn, address, Verdict(True), address)
-        if self.open[address] >= self.per_address:
-            return Verdict(False, "too many connections from this address")
-        if self.unjoined[address] >= self.unjoined_per_address:
-            return Verdict(False, "too many connections from this address have not joined")
         bucket = self._rates.get(address)
         if bucket is None:
             if len(self._rates) >= MAX_BUCKETS:
                 self._rates.clear()
             bucket = self._rates[address] = TokenBucket(self.new_per_s, self.new_burst, limit=0)
-        if not bucket.take(now):
-            return Verdict(False, "too many new connections from this address")
+        if not bucket.take(now):          # a flood: cut without a word (O(1))
+            return Verdict(False, "too many new connections from this address", flood=True)
+        if self.open[address] >= self.per_address:
+            return Verdict(False, "too many connections from this address")
+        if self.unjoined[address] >= self.unjoined_per_address:
+            return Verdict(False, "too many connections from this address have not joined")
         return self._enter(conn, address, Verdict(True), address)
 
     def _enter(self, conn: int, address: str, verdict: Verdict, queue_as: str) -> Verdict:

@@ -133,17 +133,19 @@ class Hub:
     def handshake(self) -> ServerProtocol:
         return ServerProtocol(origins=self.allowed_origins(), logger=HANDSHAKE_LOG)  # type: ignore[arg-type]
 
-    def accept(self, conn: Conn, address: str) -> bool:
-        """A new TCP connection: within the limits per address and the handshake cap?"""
+    def accept(self, conn: Conn, address: str) -> str | None:
+        """A new TCP connection: None to serve it, "" to cut it (a flood), or why it is
+        refused (answered with HTTP 503)."""
         verdict = self.admission.admit(conn.id, address, time.monotonic(),
                                        proxy=address in self.trusted_proxies)
         for victim in verdict.evict:            # the address holding the most handshakes
             other = self.connections.get(victim)
             if other is not None:
                 other.abort()
-        if not verdict.ok:
-            self.stats.refused_connections += 1
-        return verdict.ok
+        if verdict.ok:
+            return None
+        self.stats.refused_connections += 1
+        return "" if verdict.flood else verdict.why
 
     def handshake_done(self, conn: Conn) -> None:
         self.admission.handshake_done(conn.id)

@@ -85,10 +85,17 @@ _TOO_LARGE = (b"HTTP/1.1 431 Request Header Fields Too Large\r\nContent-Type: te
               b"Content-Length: 19\r\nConnection: close\r\n\r\nrequest too large.\n")
 
 
+def busy(why: str) -> bytes:
+    """An HTTP 503 that says why, ready to write."""
+    body = why.encode() + b"\n"
+    return (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
+            b"Content-Length: %d\r\nConnection: close\r\n\r\n" % len(body)) + body
+
+
 class ShellHost(Protocol):
     """What a connection's shell needs of the hub."""
 
-    def accept(self, conn: Conn, address: str) -> bool: ...
+    def accept(self, conn: Conn, address: str) -> str | None: ...
     def request(self, conn: Conn, request: Request) -> Response | None: ...
     def handshake(self) -> ServerProtocol: ...
     def handshake_done(self, conn: Conn) -> None: ...
@@ -143,8 +150,13 @@ class Conn(asyncio.Protocol):
         self.transport = transport = cast(asyncio.Transport, transport)  # uvloop's too
         peer = transport.get_extra_info("peername")
         self.address = str(peer[0]) if isinstance(peer, tuple) and peer else "?"
-        if not self.host.accept(self, self.address):
+        refused = self.host.accept(self, self.address)
+        if refused == "":
             self._drop(abort=True)          # O(1): a flood is not answered
+            return
+        if refused is not None:             # over a limit: said at once, before the request
+            self._answered = True
+            self._respond_raw(busy(refused))
             return
         sock = self._sock = transport.get_extra_info("socket")
         if sock is not None and self.limits.socket_send_buffer:

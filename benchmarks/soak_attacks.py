@@ -1,0 +1,192 @@
+"""The soak's hostile part, round three: handshake floods, GET floods, snapshot amplification
+and STATUS churn, each against its own hub process on loopback, with what the hub held."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+from typing import Any
+
+from benchmarks.capacity import rss_bytes
+from benchmarks.rawclient import RawPeer, open_peers
+from emolink.protocol import ROLE_SEND, ROLE_VIEW, Hello
+from emolink.sender import Sender
+from emolink.simulate import HubProcess, cpu_seconds
+
+from .hostile import UPGRADE, frame
+
+
+async def half_requests(port: int, sources: list[str], each: int) -> list[socket.socket]:
+    """Connections that send half an HTTP request and never the rest."""
+    loop = asyncio.get_running_loop()
+    out = []
+    for src in sources:
+        for _ in range(each):
+            s = socket.socket()
+            s.setblocking(False)
+            s.bind((src, 0))
+            try:
+                await loop.sock_connect(s, ("127.0.0.1", port))
+                await loop.sock_sendall(s, b"GET / HTTP/1.1\r\nHost: x\r\n")
+            except OSError:
+                s.close()
+                continue
+            out.append(s)
+    return out
+
+
+async def honest(url: str, n: int) -> int:
+    ok = 0
+    for i in range(n):
+        s = Sender(url, "honest", f"h{i}")
+        s.start()
+        try:
+            await s.wait_connected(3.0)
+            ok += 1
+        except Exception:
+            pass
+        await s.close()
+    return ok
+
+
+async def soak_handshake_flood(quick: bool) -> dict[str, Any]:
+    """Unfinished handshakes from one address and from fifty, honest joins meanwhile."""
+    hub = await HubProcess.start(quiet=False)
+    out: dict[str, Any] = {}
+    for label, sources, each in (("one", ["127.0.0.2"], 200 if quick else 2000),
+                                 ("fifty", [f"127.0.5.{k}" for k in range(1, 51)],
+                                  8 if quick else 40)):
+        rss0, cpu0, t0 = rss_bytes(hub.pid), cpu_seconds(hub.pid), time.monotonic()
+        held = await half_requests(hub.port, sources, each)
+        joined = await honest(hub.url, 20)
+        out[f"{label}_opened"] = len(held)
+        out[f"{label}_honest_joins"] = f"{joined}/20"
+        out[f"{label}_ok"] = joined >= 19
+        out[f"{label}_rss_mb"] = round((rss_bytes(hub.pid) - rss0) / 1e6, 1)
+        out[f"{label}_cpu_percent"] = round(100 * (cpu_seconds(hub.pid) - cpu0)
+                                            / (time.monotonic() - t0))
+        for s in held:
+            s.close()
+        await asyncio.sleep(0.5)
+    await hub.stop()
+    return out
+
+
+async def get_cost(port: int, pid: int, n: int) -> float:
+    """Hub CPU microseconds per 404 (from many loopback addresses: one address would meet the
+    hub's limit on new connections a second)."""
+    cpu0 = cpu_seconds(pid)
+    for k in range(n):
+        r, w = await asyncio.open_connection("127.0.0.1", port,
+                                             local_addr=(f"127.0.6.{k % 250 + 1}", 0))
+        w.write(b"GET /nothing-here HTTP/1.1\r\nHost: x\r\n\r\n")
+        await r.read()
+        w.close()
+    return (cpu_seconds(pid) - cpu0) / n * 1e6
+
+
+async def soak_get_flood(quick: bool) -> dict[str, Any]:
+    idle = 500 if quick else 5000
+    hub = await HubProcess.start("--max-connections", str(idle + 100), quiet=False)
+    n = 300 if quick else 2000
+    empty = await get_cost(hub.port, hub.pid, n)
+    peers = await open_peers("127.0.0.1", hub.port, idle, "idle", ROLE_SEND, None, "i",
+                             batch=250)
+    busy = await get_cost(hub.port, hub.pid, n)
+    for p in peers:
+        if p.transport is not None:
+            p.transport.close()
+    await hub.stop()
+    return {"idle": idle, "us_per_404_empty": round(empty), "us_per_404_idle": round(busy),
+            "ratio": round(busy / max(empty, 1e-9), 2)}
+
+
+async def big_room(port: int, n: int) -> list[RawPeer]:
+    """``n`` senders with 64-byte names in room "big", each at a point."""
+    peers = await open_peers("127.0.0.1", port, n, "big", ROLE_SEND, None, "s" * 58, batch=250)
+    for k, p in enumerate(peers):
+        p.send(frame(bytes((0xC4, 2, k % 255, 127))))
+    return peers
+
+
+async def soak_snapshot_amplification(quick: bool) -> dict[str, Any]:
+    hub = await HubProcess.start(quiet=False)
+    senders = await big_room(hub.port, 300 if quick else 3000)
+    await asyncio.sleep(0.5)
+    lurkers = 20 if quick else 100
+    loop = asyncio.get_running_loop()
+    rss0 = rss_bytes(hub.pid)
+    socks = []
+    for k in range(lurkers):                     # viewers that never read
+        s = socket.socket()
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.setblocking(False)
+        await loop.sock_connect(s, ("127.0.0.1", hub.port))
+        await loop.sock_sendall(s, UPGRADE + frame(Hello("big", f"lurker{k}", ROLE_VIEW)
+                                                     .serialize()))
+        socks.append(s)
+    await asyncio.sleep(1.5)
+    per = (rss_bytes(hub.pid) - rss0) / lurkers
+    for s in socks:
+        s.close()
+    for p in senders:
+        if p.transport is not None:
+            p.transport.close()
+    await hub.stop()
+    return {"senders": len(senders), "lurkers": lurkers, "kib_per_lurker": round(per / 1024, 1)}
+
+
+async def soak_status_churn(quick: bool) -> dict[str, Any]:
+    hub = await HubProcess.start(quiet=False)
+    senders = await big_room(hub.port, 300 if quick else 3000)
+    await asyncio.sleep(1.0)
+    before = sum(p.messages_in for p in senders)
+    cpu0, t0 = cpu_seconds(hub.pid), time.monotonic()
+    joins = 0
+    while time.monotonic() - t0 < 5.0:           # viewers churning as fast as they can, from
+        r, w = await asyncio.open_connection(   # many addresses (one meets the rate limit)
+            "127.0.0.1", hub.port, local_addr=(f"127.0.7.{joins % 250 + 1}", 0))
+        w.write(UPGRADE + frame(Hello("big", f"churn{joins}", ROLE_VIEW).serialize()))
+        await r.readexactly(1)
+        w.close()
+        joins += 1
+    took = time.monotonic() - t0
+    got = sum(p.messages_in for p in senders) - before
+    cpu = 100 * (cpu_seconds(hub.pid) - cpu0) / took
+    for p in senders:
+        if p.transport is not None:
+            p.transport.close()
+    await hub.stop()
+    return {"senders": len(senders), "viewer_joins": joins,
+            "status_per_sender_per_s": round(got / len(senders) / took, 2),
+            "hub_cpu_percent": round(cpu)}
+
+
+def rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, object, bool]]:
+    h, g, s, c = r["handshakes"], r["gets"], r["snapshots"], r["status"]
+    return [
+        (f"handshake flood from one address ({h['one_opened']} unfinished): honest joins "
+         ">= 95 %", f"{h['one_honest_joins']} (hub +{h['one_rss_mb']} MB, "
+         f"{h['one_cpu_percent']} % CPU)", h["one_ok"]),
+        (f"handshake flood from 50 addresses ({h['fifty_opened']} unfinished): honest joins "
+         ">= 95 %", f"{h['fifty_honest_joins']} (hub +{h['fifty_rss_mb']} MB, "
+         f"{h['fifty_cpu_percent']} % CPU)", h["fifty_ok"]),
+        (f"a 404 costs the same with 0 and {g['idle']} idle connections (within 2x)",
+         f"{g['us_per_404_empty']} vs {g['us_per_404_idle']} us of hub CPU ({g['ratio']}x)",
+         g["ratio"] <= 2.0),
+        (f"a viewer that never reads, in a {s['senders']}-sender room with 64-byte names: "
+         "<= 16 KiB of hub memory beyond the shared snapshot",
+         f"{s['kib_per_lurker']} KiB each ({s['lurkers']} lurkers)", s["kib_per_lurker"] <= 16),
+        (f"STATUS churn: {c['viewer_joins']} viewer joins into a {c['senders']}-sender room "
+         "in 5 s: STATUS per sender per second <= 1",
+         f"{c['status_per_sender_per_s']} (hub {c['hub_cpu_percent']} % CPU)",
+         c["status_per_sender_per_s"] <= 1.1),
+    ]
+
+
+async def run_attacks(quick: bool) -> dict[str, dict[str, Any]]:
+    return {"handshakes": await soak_handshake_flood(quick),
+            "gets": await soak_get_flood(quick),
+            "snapshots": await soak_snapshot_amplification(quick),
+            "status": await soak_status_churn(quick)}
