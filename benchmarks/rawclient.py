@@ -139,6 +139,14 @@ class RawPeer(asyncio.Protocol):
             self.transport.write(data)
 
 
+def source_address(host: str, i: int) -> tuple[str, int] | None:
+    """Peer ``i``'s own loopback address (127.1.x.y), as many clients have many addresses: one
+    address for thousands of peers would meet the hub's limits per address."""
+    if not host.startswith("127."):
+        return None
+    return (f"127.1.{i // 250 % 250}.{i % 250 + 1}", 0)
+
+
 async def open_peers(host: str, port: int, n: int, room: str, roles: int, model_id: str | None,
                      prefix: str = "p", batch: int = 200, timeout: float = 60.0,
                      on_message: Callable[[RawPeer, bytes, float], None] | None = None,
@@ -150,7 +158,7 @@ async def open_peers(host: str, port: int, n: int, room: str, roles: int, model_
     for start in range(0, n, batch):
         made = await asyncio.gather(*(loop.create_connection(
             lambda i=i: RawPeer(f"{host}:{port}", room, f"{prefix}{i:05d}", roles, model_id,
-                                on_message), host, port)
+                                on_message), host, port, local_addr=source_address(host, i))
             for i in range(start, min(n, start + batch))))
         group = [p for _, p in made]
         await asyncio.wait_for(asyncio.gather(*(p.joined for p in group)),

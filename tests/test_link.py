@@ -19,8 +19,8 @@ from .helpers import MemoryViewer, make_room, run, running_hub, tick, until
 
 def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     m = LinkMeter(max_backlog_s=0.5)
-    m.sample(LinkSample(0.0, acked=0, kernel=5000))
-    m.sample(LinkSample(1.0, acked=2500, kernel=4000))        # GPRS: 2.5 KB/s
+    m.sample(LinkSample(0.0, acked=0, kernel=5000, unsent=4000))
+    m.sample(LinkSample(1.0, acked=2500, kernel=4000, unsent=3000))   # GPRS: 2.5 KB/s
     assert m.measured and abs(m.rate - 2500) < 1
     assert m.blocked(0, 1.0) and round(m.backlog_seconds(1000, 1.0), 1) == 2.0
     assert not m.blocked(0, 3.0)        # drained by now at that rate
@@ -30,21 +30,25 @@ def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, 0, 0))
     idle.sample(LinkSample(1.0, 60, 0))     # app-limited: 60 B/s says nothing of the link
+    busy = LinkMeter()
+    busy.sample(LinkSample(0.0, 0, 9000))   # bytes in flight but none waiting: a busy link
+    busy.sample(LinkSample(0.5, 90_000, 9000))
+    assert not busy.measured
     assert not idle.measured and idle.frame_hz() == 20.0 and not idle.blocked(10**6, 1.0)
 
 
 def test_a_link_that_clears_is_probed_upwards_and_a_silent_one_is_not_moving() -> None:
     m = LinkMeter()
-    m.sample(LinkSample(0.0, 0, 3000))
-    m.sample(LinkSample(1.0, 2000, 3000))
+    m.sample(LinkSample(0.0, 0, 3000, unsent=2000))
+    m.sample(LinkSample(1.0, 2000, 3000, unsent=2000))
     hz = [m.frame_hz()]
     for k in range(2, 12):              # the queue clears and stays clear: the link is faster
         m.sample(LinkSample(float(k), 2000 + 3000 * k, 0))
         hz.append(m.frame_hz())
     assert hz[0] < 20.0 and hz[-1] == 20.0 and hz == sorted(hz)
     assert m.progressing(11.5, heard=0.0, dead_after=5.0)
-    m.sample(LinkSample(12.0, 35000, 800))   # something queued ...
-    m.sample(LinkSample(30.0, 35000, 900))   # ... and nothing acknowledged since
+    m.sample(LinkSample(12.0, 35000, 800, unsent=500))   # something queued ...
+    m.sample(LinkSample(30.0, 35000, 900, unsent=600))   # ... and nothing acknowledged since
     assert not m.progressing(30.0, heard=0.0, dead_after=5.0)
     assert m.progressing(30.0, heard=28.0, dead_after=5.0)   # but it spoke
 

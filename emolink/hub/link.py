@@ -36,6 +36,7 @@ class LinkSample:
     acked: int               # bytes the peer acknowledged (tcpi_bytes_acked)
     kernel: int              # bytes in the kernel's send queue, unsent or unacknowledged
     user: int = 0            # bytes in our own write buffer
+    unsent: int = 0          # of ``kernel``, bytes TCP has not sent yet (tcpi_notsent_bytes)
     delivery: int = 0        # the kernel's per-ACK delivery-rate estimate, bytes/s (0: none)
 
 
@@ -65,8 +66,10 @@ class LinkMeter:
             self.last_progress = s.at
         if dt <= 0.05:
             return
-        if last.kernel + last.user > 0 and s.kernel + s.user > 0:
-            self._measure(moved / dt)    # backlogged from start to end: the link's pace
+        if last.unsent + last.user > 0 and s.unsent + s.user > 0:
+            # Bytes waiting to be sent from start to end (not merely in flight, as on any busy
+            # link): the link set the pace.
+            self._measure(moved / dt)
         elif self.measured:
             # The queue cleared: the link carried all we gave it. Probe upwards, gently (a
             # doubling takes ~2.5 s), never past the kernel's per-ACK delivery rate.

@@ -64,9 +64,10 @@ try:                                    # the kernel's send queue, where the pla
 except ImportError:                     # pragma: no cover - not POSIX
     fcntl = termios = None              # type: ignore[assignment]
 TCP_INFO: int | None = getattr(socket, "TCP_INFO", None) if fcntl is not None else None
-# struct tcp_info (linux/tcp.h): __u64 tcpi_bytes_acked (Linux >= 4.1), __u64
-# tcpi_delivery_rate (>= 4.9).
+# struct tcp_info (linux/tcp.h): __u64 tcpi_bytes_acked (Linux >= 4.1), __u32
+# tcpi_notsent_bytes (>= 4.6), __u64 tcpi_delivery_rate (>= 4.9).
 TCPI_BYTES_ACKED = slice(120, 128)
+TCPI_NOTSENT_BYTES = slice(144, 148)
 TCPI_DELIVERY_RATE = slice(160, 168)
 
 log = logging.getLogger("emolink.hub")
@@ -397,7 +398,8 @@ class Conn(asyncio.Protocol):
         rate = info[TCPI_DELIVERY_RATE]
         self.meter.sample(LinkSample(
             now, int.from_bytes(info[TCPI_BYTES_ACKED], order), int.from_bytes(queued, order),
-            self.buffered(), int.from_bytes(rate, order) if len(rate) == 8 else 0))
+            self.buffered(), int.from_bytes(rate, order) if len(rate) == 8 else 0,
+            int.from_bytes(info[TCPI_NOTSENT_BYTES], order)))
 
     def blocked(self, now: float, limit: int) -> bool:
         """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
