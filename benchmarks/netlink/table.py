@@ -1,0 +1,85 @@
+"""The "Poor links" section of BENCHMARKS.md from a list of results."""
+
+from __future__ import annotations
+
+from .bench import Result, Side
+from .netns import ETHERNET_HEADER
+
+
+def _ms(v: tuple[float, float, float] | None) -> str:
+    return "—" if v is None else "/".join(f"{x * 1e3:.0f}" for x in v) + " ms"
+
+
+def _s(v: tuple[float, float, float] | None) -> str:
+    return "—" if v is None else f"{v[1]:.1f} / {v[2]:.1f} s"
+
+
+def _opt(vals: list[float | None]) -> str:
+    return ", ".join("never" if v is None else f"{v:.1f} s" for v in vals) or "—"
+
+
+def _ids(side: Side) -> str:
+    if not side.ids:
+        return "—"
+    return "yes" if len(side.ids) == 1 else "**no** (" + " → ".join(map(str, side.ids)) + ")"
+
+
+def row(r: Result, side: Side, who: str) -> str:
+    p = r.profile
+    conv = f"{side.converged[0]}/{side.converged[1]}"
+    if side.converged_after is not None:
+        conv += f" ({side.converged_after:.1f} s)"
+    stall = "—"
+    if p.stalls:
+        stall = f"noticed {_opt(side.noticed)}; back {_opt(side.back)}"
+        if side.fresh:
+            stall += f"; fresh point {_opt(side.fresh)}"
+    return (f"| {p.label} | {who} | {_ms(side.latency)} | {side.moves[0]}/{side.moves[1]} | "
+            f"{_s(side.staleness)} | {conv} | {r.down_bps:,.0f} / {r.up_bps:,.0f} | {r.cuts} | "
+            f"{side.reconnects} | {_ids(side)} | {stall} |")
+
+
+def section(results: list[Result], where: str) -> str:
+    lines = [
+        "## Poor links (`scripts/netlink`)", "",
+        "One run per row, against the hub as it is at this commit; " + where + ". The hub and "
+        "a room of wandering senders (raw peers at 10 Hz, each sending only a changed point) "
+        "run in one network namespace; the impaired client, the project's own `Receiver` and "
+        "`Sender` beside each other, in another, joined by a veth pair. `tc tbf` shapes the "
+        "rate on both ends of the pair, `iptables -m statistic` drops packets at random, "
+        "iptables DROP rules added and removed on a schedule make stalls and tunnels, and an "
+        "order-keeping TCP proxy in the client's namespace adds the one-way delay and jitter "
+        "to each direction (the kernel here has no netem; the proxy terminates TCP, so the "
+        "TCP leg over the veth sees the veth's round trip, not the added delay).", "",
+        "Latency: a probe sender in the hub's namespace jumps to a new point every 0.5 s; "
+        "the receiver row is the time from a jump to the impaired receiver showing it (moves "
+        "shown/made: a jump superseded before it arrived is never shown); the sender row is "
+        "the impaired sender's points (10 Hz while it wanders) to a viewer beside the hub. "
+        "Staleness: ten times a second the receiver's table is compared with what every "
+        "participant had sent; a participant whose latest point is shown is 0 s stale, "
+        "otherwise as old as the first point the view has not shown (p95 / max over every "
+        "participant and sample while the senders move). Converged: after the senders stop, "
+        "participants whose last point the receiver's final table shows (the seconds after "
+        "the stop at which it first showed all). IP B/s: the client's veth counters while "
+        f"the senders move, Ethernet headers ({ETHERNET_HEADER} B a frame) taken off; down "
+        "is everything the client's side received, up everything it sent, both clients and "
+        "ACKs together. Cuts: connections the hub closed itself (its `/metrics` closes whose "
+        "reason is not the peer). Id kept: the participant ids of the client's WELCOMEs over "
+        "the run. Stalls: when the client noticed (left the joined state) after the stall "
+        "began, when it was joined again after the link came back, and when the receiver was "
+        "shown the probe's point as it was at the return.", "",
+        "| link (impaired side) | client | latency p50/p95/max | moves shown | staleness "
+        "p95 / max | converged | IP B/s down / up | cuts | reconnects | id kept | stalls |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|:---|:---|",
+    ]
+    for r in results:
+        lines.append(row(r, r.receiver, "receiver"))
+        if r.sender is not None:
+            lines.append(row(r, r.sender, "sender"))
+    leaves = [f"{r.profile.label}: {r.leaves_seen}" for r in results if r.leaves_seen]
+    lines += ["", "Leaves seen by a viewer (the impaired sender leaving, at the observer; "
+              "anyone leaving, at the impaired receiver): " + ("; ".join(leaves) or "none") + "."]
+    notes = [f"{r.profile.label}: {n}" for r in results for n in r.notes]
+    if notes:
+        lines += ["", "Notes: " + "; ".join(notes) + "."]
+    return "\n".join(lines)
