@@ -87,6 +87,7 @@ class Side:
     noticed: list[float | None] = field(default_factory=list)   # per stall, s after start
     back: list[float | None] = field(default_factory=list)      # per stall, s after return
     fresh: list[float | None] = field(default_factory=list)     # per stall, s after return
+    left: list[float | None] = field(default_factory=list)      # seen leaving, s after start
 
 
 @dataclass
@@ -215,12 +216,18 @@ def measure(p: Profile, room: Any, imp: Any, down: float, up: float, seconds: fl
                                    t0 + p.move_s + p.settle_s)
             sender.noticed.append(v.noticed_s)
             sender.back.append(v.back_s)
+            gone = room["obsleave_t"][np.isin(room["obsleave_pid"], sender_pids)
+                                      & (room["obsleave_t"] >= t0 + s.start)]
+            sender.left.append(float(gone.min() - t0 - s.start) if gone.size else None)
     leaves = int(np.isin(room["obsleave_pid"], sender_pids).sum()
                  + (imp["seenleave_t"] >= t0).sum())
-    cuts = analyse.hub_cuts(rmeta["metrics0"], rmeta["metrics1"])
+    cuts = sum(t >= t0 for t in imeta["hub_closed_at"])
+    closes = analyse.hub_cuts(rmeta["metrics0"], rmeta["metrics1"])
     notes = [f"{who} reconnected; its last failure: {imeta[who + '_reason']}"
              for who, side in (("receiver", receiver), ("sender", sender))
              if side is not None and side.reconnects and imeta.get(who + "_reason")]
+    if closes:
+        notes.append(f"the hub's /metrics counted {closes} closes of its own (not the peer's)")
     if rmeta["wanderers_lost"]:
         notes.append(f"{rmeta['wanderers_lost']} wanderers lost their connection")
     return Result(p, receiver, sender, down, up, cuts, leaves, seconds, notes)

@@ -118,6 +118,7 @@ async def main(cfg: dict[str, Any]) -> None:
     ids = np.concatenate([ids for _, ids, _ in tables]) if tables else np.zeros(0, np.int32)
     qs = np.concatenate([q for _, _, q in tables]) if tables else np.zeros(0, np.int32)
     save(cfg["out"], {"t0": t0, "proxy_connections": proxy.connections,
+                      "hub_closed_at": proxy.hub_closed_at,
                       "sender_reason": sender.reason, "receiver_reason": receiver.reason},
          **seen.points.arrays("seen"), **seen.leaves.arrays("seenleave"),
          **sends.arrays("send"), states=np.array(states.rows),

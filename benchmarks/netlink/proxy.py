@@ -34,6 +34,7 @@ class DelayLine:
         self.room = asyncio.Event()
         self.room.set()
         self.eof = False
+        self.ended_at: float | None = None    # when the reading side closed or reset
 
     def due(self, now: float) -> float:
         jitter = self.rng.uniform(-self.jitter_s, self.jitter_s) if self.jitter_s else 0.0
@@ -53,6 +54,7 @@ class DelayLine:
             pass
         finally:
             self.eof = True
+            self.ended_at = time.monotonic()
             self.ready.set()
 
     async def pump_out(self, writer: asyncio.StreamWriter) -> None:
@@ -88,6 +90,11 @@ class DelayProxy:
         self.server: asyncio.Server | None = None
         self.port = 0
         self.connections = 0
+        # Relays whose upstream (the hub's end) closed or reset while the client's end was
+        # open: connections the hub ended. A client's own give-up (websockets' keepalive
+        # timeout) aborts its end first and is not counted.
+        self.hub_closed = 0
+        self.hub_closed_at: list[float] = []
         self.tasks: set[asyncio.Task[None]] = set()
 
     async def start(self) -> None:
@@ -123,6 +130,9 @@ class DelayProxy:
             try:
                 # Either side's end (after the bytes ahead of it) ends the relay.
                 await asyncio.wait([parts[1], parts[3]], return_when=asyncio.FIRST_COMPLETED)
+                if down.ended_at is not None and up.ended_at is None:
+                    self.hub_closed += 1
+                    self.hub_closed_at.append(down.ended_at)
             finally:
                 for p in parts:
                     p.cancel()

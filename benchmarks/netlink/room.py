@@ -1,7 +1,8 @@
 """The hub's side (run in the hub's namespace): a room of wanderers, a probe, an observer.
 
-- ``wanderers`` light raw senders (benchmarks/rawclient.py) moving smoothly at ``rate`` Hz,
-  sending a point only when it changed, each send logged;
+- ``wanderers`` light raw senders (benchmarks/rawclient.py) on emolink's own wandering walk
+  (glide to a waypoint, rest, go on), sampled at ``rate`` Hz and sent only when the quantised
+  point changed, as ``Sender`` does; each send logged;
 - a probe sender that jumps to a new random point every ``probe_period`` seconds (its moves
   are the point updates whose latency the impaired receiver reports);
 - an observer, the project's own ``Receiver`` on loopback, logging every point and leave of a
@@ -24,9 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.rawclient import Motion, RawPeer, open_peers, point_frame
+from benchmarks.rawclient import RawPeer, open_peers, point_frame
 from emolink.protocol import ROLE_SEND, Frame
 from emolink.receiver import Receiver
+from emolink.sender.motion import Wander
 
 from .child import Log, qcode, ready_then_go, save, sleep_until
 
@@ -68,35 +70,46 @@ class Observer:
                 self.points.add(pid, qcode(q), now)
 
 
-def first(peers: list[RawPeer], probe: RawPeer, cfg: dict[str, Any], sends: Log) -> None:
+class Walks:
+    """Every wanderer's walk (emolink's own ``Wander``: glides and rests), quantised."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.walks = [Wander(seed * 100_000 + i) for i in range(n)]
+
+    def q(self, idx: np.ndarray, t: float) -> np.ndarray:
+        """Points ``(len(idx), 2)`` uint8 at time ``t`` for wanderers ``idx``."""
+        xy = np.array([self.walks[i].at(t) for i in idx.tolist()]).reshape(-1, 2)
+        return np.rint((np.clip(xy, -1.0, 1.0) + 1.0) * 127.0).astype(np.uint8)
+
+
+def first(peers: list[RawPeer], probe: RawPeer, walks: Walks, sends: Log) -> np.ndarray:
     """Everyone's first point, before T0: every participant has a last point from the start."""
     now = time.monotonic()
-    q = Motion(len(peers), seed=cfg.get("seed", 0)).q(np.arange(len(peers)), 0.0)
+    q = walks.q(np.arange(len(peers)), 0.0)
     for p, qi in zip([*peers, probe], [*q, np.array([127, 127], np.uint8)], strict=True):
         p.send(point_frame(qi.tobytes()))
         sends.add(p.pid, qcode(qi), now)
+    return q.astype(np.int32)
 
 
-async def wander(peers: list[RawPeer], probe: RawPeer, cfg: dict[str, Any], t0: float,
-                 sends: Log) -> None:
+async def wander(peers: list[RawPeer], probe: RawPeer, walks: Walks, last: np.ndarray,
+                 cfg: dict[str, Any], t0: float, sends: Log) -> None:
     """Move every wanderer and the probe until ``T0 + move_s``; log every send."""
     pids = np.array([p.pid for p in peers])
-    motion = Motion(len(peers), seed=cfg.get("seed", 0))
     groups = max(1, round(1.0 / (cfg["rate"] * STEP_S)))
-    last = np.full((len(peers), 2), -1, dtype=np.int32)
     rng = random.Random(cfg.get("seed", 0))
     probe_next, k = t0, 0
     while (now := time.monotonic()) < t0 + cfg["move_s"]:
         idx = np.arange(k % groups, len(peers), groups)
         k += 1
-        q = motion.q(idx, now - t0)
+        q = walks.q(idx, now - t0)
         changed = (q != last[idx]).any(axis=1)
         for i, qi in zip(idx[changed].tolist(), q[changed], strict=True):
             peers[i].send(point_frame(qi.tobytes()))
             sends.add(int(pids[i]), qcode(qi), now)
         last[idx] = q
         if now >= probe_next:
-            qp = bytes([rng.randrange(256), rng.randrange(256)])
+            qp = bytes([rng.randrange(255), rng.randrange(255)])
             probe.send(point_frame(qp))
             sends.add(probe.pid, qcode(qp), now)
             probe_next += cfg["probe_period"]
@@ -115,10 +128,11 @@ async def main(cfg: dict[str, Any]) -> None:
     watch.start()
     await watch.wait_connected(15.0)
     sends = Log()
-    first(peers, probe, cfg, sends)
+    walks = Walks(len(peers), cfg.get("seed", 0))
+    last = first(peers, probe, walks, sends)
     t0 = await ready_then_go({"probe": probe.pid, "own": sorted(own)})
     metrics0 = scrape(port)
-    await wander(peers, probe, cfg, t0, sends)
+    await wander(peers, probe, walks, last, cfg, t0, sends)
     await sleep_until(t0 + cfg["move_s"] + cfg["settle_s"])
     metrics1 = scrape(port)
     lost = sum(p.closed for p in peers) + probe.closed

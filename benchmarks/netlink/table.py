@@ -34,6 +34,8 @@ def row(r: Result, side: Side, who: str) -> str:
         stall = f"noticed {_opt(side.noticed)}; back {_opt(side.back)}"
         if side.fresh:
             stall += f"; fresh point {_opt(side.fresh)}"
+        if side.left:
+            stall += f"; seen leaving {_opt(side.left)}"
     return (f"| {p.label} | {who} | {_ms(side.latency)} | {side.moves[0]}/{side.moves[1]} | "
             f"{_s(side.staleness)} | {conv} | {r.down_bps:,.0f} / {r.up_bps:,.0f} | {r.cuts} | "
             f"{side.reconnects} | {_ids(side)} | {stall} |")
@@ -63,11 +65,14 @@ def section(results: list[Result], where: str) -> str:
         "the stop at which it first showed all). IP B/s: the client's veth counters while "
         f"the senders move, Ethernet headers ({ETHERNET_HEADER} B a frame) taken off; down "
         "is everything the client's side received, up everything it sent, both clients and "
-        "ACKs together. Cuts: connections the hub closed itself (its `/metrics` closes whose "
-        "reason is not the peer). Id kept: the participant ids of the client's WELCOMEs over "
-        "the run. Stalls: when the client noticed (left the joined state) after the stall "
-        "began, when it was joined again after the link came back, and when the receiver was "
-        "shown the probe's point as it was at the return.", "",
+        "ACKs together. Cuts: connections the hub ended, both clients together (the proxy's "
+        "leg to the hub closed or reset while the client's leg was open; a client giving up "
+        "on its own closes its leg first and is not counted). Id kept: the participant ids "
+        "of the client's WELCOMEs over the run. Stalls: when the client noticed (left the "
+        "joined state) after the stall began, when it was joined again after the link came "
+        "back, and when the receiver was shown the probe's point as it was at the return; "
+        "for the sender, when the viewer beside the hub saw it leave (the hub dropped it).",
+        "",
         "| link (impaired side) | client | latency p50/p95/max | moves shown | staleness "
         "p95 / max | converged | IP B/s down / up | cuts | reconnects | id kept | stalls |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|:---|:---|",
