@@ -50,6 +50,10 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
             settle_s=6.0),
     Profile("gprs300", "GPRS 20 kbit/s, 500 ms, room of 300", wanderers=300, move_s=30.0,
             settle_s=10.0, **GPRS),                                      # type: ignore[arg-type]
+    Profile("gprs300small", "same, hub run with `--socket-send-buffer 2048 "
+            "--write-buffer-limit 1024`", wanderers=300, move_s=30.0, settle_s=10.0,
+            hub_args=("--socket-send-buffer", "2048", "--write-buffer-limit", "1024"),
+            **GPRS),                                                     # type: ignore[arg-type]
     Profile("edge300", "EDGE 50 kbit/s, 300 ms ±100, room of 300", wanderers=300,
             move_s=30.0, settle_s=10.0, **EDGE),                         # type: ignore[arg-type]
     Profile("still", "still room of 30, one viewer, good link", still=True, sender=False,
