@@ -156,5 +156,5 @@ def fresh_after(move_t: np.ndarray, move_q: np.ndarray, seen_t: np.ndarray,
     later = {int(q): i for i, q in enumerate(move_q.tolist()) if i >= j}
     for t, q in zip(seen_t.tolist(), seen_q.tolist(), strict=True):
         if t >= back and q in later and float(move_t[later[q]]) <= t:
-            return t - back
+            return float(t) - back
     return None

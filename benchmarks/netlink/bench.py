@@ -219,8 +219,11 @@ def measure(p: Profile, room: Any, imp: Any, down: float, up: float, seconds: fl
             gone = room["obsleave_t"][np.isin(room["obsleave_pid"], sender_pids)
                                       & (room["obsleave_t"] >= t0 + s.start)]
             sender.left.append(float(gone.min() - t0 - s.start) if gone.size else None)
-    leaves = int(np.isin(room["obsleave_pid"], sender_pids).sum()
-                 + (imp["seenleave_t"] >= t0).sum())
+    # Leaves while the run lasts: at its end the room's peers close, and a viewer may see it.
+    run_end = t0 + p.move_s + p.settle_s
+    obs_leave_t, seen_leave_t = room["obsleave_t"], imp["seenleave_t"]
+    leaves = int((np.isin(room["obsleave_pid"], sender_pids) & (obs_leave_t < run_end)).sum()
+                 + ((seen_leave_t >= t0) & (seen_leave_t < run_end)).sum())
     cuts = sum(t >= t0 for t in imeta["hub_closed_at"])
     closes = analyse.hub_cuts(rmeta["metrics0"], rmeta["metrics1"])
     notes = [f"{who} reconnected; its last failure: {imeta[who + '_reason']}"

@@ -55,4 +55,5 @@ async def sleep_until(t: float) -> None:
 
 
 def save(path: str, meta: dict[str, Any], **arrays: np.ndarray) -> None:
-    np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
+    columns: dict[str, Any] = {"meta": np.array(json.dumps(meta)), **arrays}
+    np.savez(path, **columns)

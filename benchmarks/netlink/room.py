@@ -37,7 +37,7 @@ STEP_S = 0.01
 
 def scrape(port: int) -> str:
     with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5) as r:
-        return r.read().decode()
+        return str(r.read().decode())
 
 
 async def connect(port: int, n: int, room: str, deadline: float) -> list[RawPeer]:
@@ -79,7 +79,8 @@ class Walks:
     def q(self, idx: np.ndarray, t: float) -> np.ndarray:
         """Points ``(len(idx), 2)`` uint8 at time ``t`` for wanderers ``idx``."""
         xy = np.array([self.walks[i].at(t) for i in idx.tolist()]).reshape(-1, 2)
-        return np.rint((np.clip(xy, -1.0, 1.0) + 1.0) * 127.0).astype(np.uint8)
+        q: np.ndarray = np.rint((np.clip(xy, -1.0, 1.0) + 1.0) * 127.0).astype(np.uint8)
+        return q
 
 
 def first(peers: list[RawPeer], probe: RawPeer, walks: Walks, sends: Log) -> np.ndarray:
