@@ -97,6 +97,7 @@ class Result:
     sender: Side | None
     down_bps: float                 # IP bytes/s on the client's link while moving
     up_bps: float
+    frames_per_s: float             # FRAMEs the receiver had a second, while moving
     cuts: int
     leaves_seen: int                # the impaired sender leaving (observer), anyone (receiver)
     seconds: float
@@ -114,6 +115,11 @@ def _schedule(p: Profile, t0: float) -> list[tuple[float, str, Any]]:
 def run_profile(p: Profile, keep: Path | None = None) -> Result:
     """Run one profile (``p.move_s + p.settle_s`` seconds plus setup) and measure it."""
     netns.ensure_tools()
+    with netns.exclusive():
+        return _run_profile(p, keep)
+
+
+def _run_profile(p: Profile, keep: Path | None) -> Result:
     started = time.monotonic()
     children: list[Child] = []
     tmp = tempfile.TemporaryDirectory(prefix="netlink-")
@@ -164,73 +170,100 @@ def run_profile(p: Profile, keep: Path | None = None) -> Result:
         tmp.cleanup()
 
 
-def measure(p: Profile, room: Any, imp: Any, down: float, up: float, seconds: float) -> Result:
-    rmeta, imeta = json.loads(str(room["meta"])), json.loads(str(imp["meta"]))
-    t0 = rmeta["t0"]
-    move_end = t0 + p.move_s
-    probe, own = rmeta["probe"], rmeta["own"]
-    states = imp["states"]
-    sender_pids = sorted(set(imp["send_pid"].tolist()) - {0})
-    hist = analyse.History(np.concatenate([room["send_pid"], imp["send_pid"]]),
-                           np.concatenate([room["send_q"], imp["send_q"]]),
-                           np.concatenate([room["send_t"], imp["send_t"]]))
-    last = {pid: q for pid, q in hist.last().items() if pid in own}
-    final_sender = int(states[-1, 6]) if p.sender and len(states) else 0
-    if final_sender and final_sender in hist.q:
-        last[final_sender] = int(hist.q[final_sender][-1])
-    tables = (imp["table_t"], imp["table_n"], imp["table_id"], imp["table_q"])
+class Logs:
+    """The two children's logs of one run, and what every figure needs from them."""
 
-    def pick(prefix: str, data: Any, pid: int) -> tuple[np.ndarray, np.ndarray]:
+    def __init__(self, p: Profile, room: Any, imp: Any) -> None:
+        self.p, self.room, self.imp = p, room, imp
+        self.rmeta, self.imeta = json.loads(str(room["meta"])), json.loads(str(imp["meta"]))
+        self.t0 = float(self.rmeta["t0"])
+        self.move_end = self.t0 + p.move_s
+        self.end = self.move_end + p.settle_s
+        self.states = imp["states"]
+        self.sender_pids = sorted(set(imp["send_pid"].tolist()) - {0})
+        self.hist = analyse.History(*(np.concatenate([room[f"send_{c}"], imp[f"send_{c}"]])
+                                      for c in ("pid", "q", "t")))
+        own = set(self.rmeta["own"])
+        self.last = {pid: q for pid, q in self.hist.last().items() if pid in own}
+        self.final_sender = int(self.states[-1, 6]) if p.sender and len(self.states) else 0
+        if self.final_sender in self.hist.q:
+            self.last[self.final_sender] = int(self.hist.q[self.final_sender][-1])
+        self.tables = (imp["table_t"], imp["table_n"], imp["table_id"], imp["table_q"])
+
+    def pick(self, data: Any, prefix: str, pid: int) -> tuple[np.ndarray, np.ndarray]:
         sel = data[f"{prefix}_pid"] == pid
         return data[f"{prefix}_t"][sel], data[f"{prefix}_q"][sel]
 
-    mt, mq = pick("send", room, probe)
-    moving = mt >= t0
-    st, sq = pick("seen", imp, probe)
-    lat = analyse.move_latencies(mt[moving], mq[moving], st, sq)
-    stale = analyse.table_staleness(hist, sorted(last), *tables, t0, move_end)
-    matched, total, after = analyse.converged(last, *tables, move_end)
-    receiver = Side(analyse.spread(lat), (len(lat), int(moving.sum())), analyse.spread(stale),
-                    (matched, total), after, int(states[-1, 2] - states[0, 2]),
-                    analyse.stall_view(states, 1, t0, t0, t0 + p.move_s + p.settle_s).ids)
-    for s in p.stalls:
-        v = analyse.stall_view(states, 1, t0 + s.start, t0 + s.end, t0 + p.move_s + p.settle_s)
-        receiver.noticed.append(v.noticed_s)
-        receiver.back.append(v.back_s)
-        receiver.fresh.append(analyse.fresh_after(mt, mq, st, sq, t0 + s.end))
-    sender = None
-    if p.sender:
-        lat_s: list[float] = []
-        for pid in sender_pids:
-            a, b = pick("send", imp, pid)
-            c, d = pick("obs", room, pid)
-            lat_s += analyse.move_latencies(a[a >= t0], b[a >= t0], c, d)
-        obs_last = [int(q) for q in room["obs_q"][room["obs_pid"] == final_sender][-1:]]
-        ok = int(bool(obs_last) and final_sender in last and obs_last[0] == last[final_sender])
-        sent = int((imp["send_t"] >= t0).sum())
-        sender = Side(analyse.spread(lat_s), (len(lat_s), sent), None, (ok, 1), None,
-                      int(states[-1, 5] - states[0, 5]),
-                      analyse.stall_view(states, 4, t0, t0, t0 + p.move_s + p.settle_s).ids)
-        for s in p.stalls:
-            v = analyse.stall_view(states, 4, t0 + s.start, t0 + s.end,
-                                   t0 + p.move_s + p.settle_s)
-            sender.noticed.append(v.noticed_s)
-            sender.back.append(v.back_s)
-            gone = room["obsleave_t"][np.isin(room["obsleave_pid"], sender_pids)
+    def stall_views(self, column: int) -> list[analyse.StallView]:
+        return [analyse.stall_view(self.states, column, self.t0 + s.start, self.t0 + s.end,
+                                   self.end) for s in self.p.stalls]
+
+    def receiver(self) -> Side:
+        t0 = self.t0
+        mt, mq = self.pick(self.room, "send", self.rmeta["probe"])
+        moving = mt >= t0
+        st, sq = self.pick(self.imp, "seen", self.rmeta["probe"])
+        lat = analyse.move_latencies(mt[moving], mq[moving], st, sq)
+        stale = analyse.table_staleness(self.hist, sorted(self.last), *self.tables, t0,
+                                        self.move_end)
+        matched, total, after = analyse.converged(self.last, *self.tables, self.move_end)
+        views = self.stall_views(1)
+        return Side(analyse.spread(lat), (len(lat), int(moving.sum())), analyse.spread(stale),
+                    (matched, total), after, int(self.states[-1, 2] - self.states[0, 2]),
+                    analyse.stall_view(self.states, 1, t0, t0, self.end).ids,
+                    [v.noticed_s for v in views], [v.back_s for v in views],
+                    [analyse.fresh_after(mt, mq, st, sq, t0 + s.end) for s in self.p.stalls])
+
+    def sender(self) -> Side:
+        t0, room = self.t0, self.room
+        lat: list[float] = []
+        for pid in self.sender_pids:
+            a, b = self.pick(self.imp, "send", pid)
+            c, d = self.pick(room, "obs", pid)
+            lat += analyse.move_latencies(a[a >= t0], b[a >= t0], c, d)
+        shown = room["obs_q"][room["obs_pid"] == self.final_sender][-1:].tolist()
+        ok = int(bool(shown) and shown[0] == self.last.get(self.final_sender))
+        views = self.stall_views(4)
+        left: list[float | None] = []
+        for s in self.p.stalls:
+            gone = room["obsleave_t"][np.isin(room["obsleave_pid"], self.sender_pids)
                                       & (room["obsleave_t"] >= t0 + s.start)]
-            sender.left.append(float(gone.min() - t0 - s.start) if gone.size else None)
-    # Leaves while the run lasts: at its end the room's peers close, and a viewer may see it.
-    run_end = t0 + p.move_s + p.settle_s
-    obs_leave_t, seen_leave_t = room["obsleave_t"], imp["seenleave_t"]
-    leaves = int((np.isin(room["obsleave_pid"], sender_pids) & (obs_leave_t < run_end)).sum()
-                 + ((seen_leave_t >= t0) & (seen_leave_t < run_end)).sum())
-    cuts = sum(t >= t0 for t in imeta["hub_closed_at"])
-    closes = analyse.hub_cuts(rmeta["metrics0"], rmeta["metrics1"])
-    notes = [f"{who} reconnected; its last failure: {imeta[who + '_reason']}"
-             for who, side in (("receiver", receiver), ("sender", sender))
-             if side is not None and side.reconnects and imeta.get(who + "_reason")]
-    if closes:
-        notes.append(f"the hub's /metrics counted {closes} closes of its own (not the peer's)")
-    if rmeta["wanderers_lost"]:
-        notes.append(f"{rmeta['wanderers_lost']} wanderers lost their connection")
-    return Result(p, receiver, sender, down, up, cuts, leaves, seconds, notes)
+            left.append(float(gone.min() - t0 - s.start) if gone.size else None)
+        return Side(analyse.spread(lat), (len(lat), int((self.imp["send_t"] >= t0).sum())),
+                    None, (ok, 1), None, int(self.states[-1, 5] - self.states[0, 5]),
+                    analyse.stall_view(self.states, 4, t0, t0, self.end).ids,
+                    [v.noticed_s for v in views], [v.back_s for v in views], [], left)
+
+    def leaves(self) -> int:
+        """The impaired sender leaving (at the observer), anyone leaving (at the receiver),
+        while the run lasts: at its end the room's peers close, and a viewer may see that."""
+        obs_t, seen_t = self.room["obsleave_t"], self.imp["seenleave_t"]
+        return int((np.isin(self.room["obsleave_pid"], self.sender_pids) & (obs_t < self.end)
+                    ).sum() + ((seen_t >= self.t0) & (seen_t < self.end)).sum())
+
+    def frames_per_s(self) -> float:
+        t = self.states[:, 0]
+        i0, i1 = np.searchsorted(t, [self.t0, self.move_end])
+        i1 = min(int(i1), len(t) - 1)
+        return float((self.states[i1, -1] - self.states[i0, -1]) / max(t[i1] - t[i0], 1e-9))
+
+    def notes(self, sides: dict[str, Side | None]) -> list[str]:
+        notes = [f"{who} reconnected; its last failure: {self.imeta[who + '_reason']}"
+                 for who, side in sides.items()
+                 if side is not None and side.reconnects and self.imeta.get(who + "_reason")]
+        closes = analyse.hub_cuts(self.rmeta["metrics0"], self.rmeta["metrics1"])
+        if closes:
+            notes.append(f"the hub's /metrics counted {closes} closes of its own "
+                         "(not the peer's)")
+        if self.rmeta["wanderers_lost"]:
+            notes.append(f"{self.rmeta['wanderers_lost']} wanderers lost their connection")
+        return notes
+
+
+def measure(p: Profile, room: Any, imp: Any, down: float, up: float, seconds: float) -> Result:
+    logs = Logs(p, room, imp)
+    receiver = logs.receiver()
+    sender = logs.sender() if p.sender else None
+    cuts = sum(t >= logs.t0 for t in logs.imeta["hub_closed_at"])
+    return Result(p, receiver, sender, down, up, logs.frames_per_s(), cuts, logs.leaves(),
+                  seconds, logs.notes({"receiver": receiver, "sender": sender}))

@@ -55,7 +55,8 @@ def stalled(client: ReconnectingClient) -> bool:
 
 
 class States:
-    """Both clients' state over time (a row every ``STATE_EVERY_S``)."""
+    """Both clients' state over time (a row every ``STATE_EVERY_S``): t, then stalled,
+    reconnects and participant id per client, then the frames the receiver has had."""
 
     def __init__(self, clients: list[ReconnectingClient]) -> None:
         self.clients = clients
@@ -66,7 +67,9 @@ class States:
         for c in self.clients:
             pid = c.welcome.participant_id if getattr(c, "welcome", None) else 0  # type: ignore
             row += [float(stalled(c)), float(c.reconnects), float(pid)]
-        self.rows.append(row)
+        receiver = self.clients[0]
+        assert isinstance(receiver, Receiver)
+        self.rows.append([*row, float(receiver.frames)])
 
 
 async def sample(receiver: Receiver, states: States, tables: list[tuple[float, Any, Any]],

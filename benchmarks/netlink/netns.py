@@ -9,11 +9,14 @@ crashed leaves namespaces behind under the same names; ``cleanup()`` at start re
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import shutil
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 HUB_NS, CLIENT_NS = "emolink-nl-hub", "emolink-nl-client"
@@ -21,6 +24,7 @@ HUB_IF, CLIENT_IF = "nlhub0", "nlcli0"
 HUB_ADDR, CLIENT_ADDR = "10.77.0.1", "10.77.0.2"
 ETHERNET_HEADER = 14          # veth counters count whole Ethernet frames; IP bytes are less this
 CHAIN_IN, CHAIN_OUT = "NETLINK_IN", "NETLINK_OUT"
+LOCK_PATH = "/tmp/emolink-netlink.lock"
 
 
 class NetnsError(RuntimeError):
@@ -58,6 +62,27 @@ def ensure_tools() -> None:
                               capture_output=True, text=True, env=env, timeout=300)
         if done.returncode != 0 or shutil.which("iptables") is None:
             raise NetnsError(f"apt-get install iptables failed: {done.stderr.strip()[-200:]}")
+
+
+@contextlib.contextmanager
+def exclusive(timeout: float = 120.0) -> Iterator[None]:
+    """One run at a time on this machine: the namespaces have fixed names, and a second run's
+    cleanup would remove the first's."""
+    with open(LOCK_PATH, "w") as f:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise NetnsError(f"another poor-link run held {LOCK_PATH} for "
+                                     f"{timeout:.0f} s") from None
+                time.sleep(0.2)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def _namespaces() -> set[str]:
