@@ -6,6 +6,7 @@ Needs root: it makes two network namespaces joined by a veth pair and removes th
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -30,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     from .bench import run_profile
+
+    # SIGTERM ends the run through its finally blocks: children stopped, namespaces removed.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     results = []
     t0 = time.monotonic()
