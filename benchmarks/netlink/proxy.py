@@ -20,6 +20,7 @@ import time
 
 MAX_QUEUED_BYTES = 256 * 1024
 CHUNK = 65536
+CONNECT_TIMEOUT_S = 10.0     # a SYN lost in a stall is retried by the kernel for minutes
 
 
 class DelayLine:
@@ -118,8 +119,9 @@ class DelayProxy:
         self.connections += 1
         try:
             try:
-                u_reader, u_writer = await asyncio.open_connection(*self.upstream)
-            except OSError:
+                u_reader, u_writer = await asyncio.wait_for(
+                    asyncio.open_connection(*self.upstream), CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError):
                 c_writer.close()
                 return
             up = DelayLine(self.delay_s, self.jitter_s, self.rng)
