@@ -125,11 +125,13 @@ def _run_profile(p: Profile, keep: Path | None) -> Result:
     tmp = tempfile.TemporaryDirectory(prefix="netlink-")
     work = keep or Path(tmp.name)
     work.mkdir(parents=True, exist_ok=True)
-    log = (work / f"{p.name}.log").open("w")
+    log = (work / "children.log").open("w")
+    hub_log = (work / "hub.log").open("w")
     try:
         netns.create(netns.Shape(p.rate_kbit, p.loss))
         children.append(Child(netns.HUB_NS, ["-m", "emolink", "hub", "--host", "0.0.0.0",
-                                             "--port", str(HUB_PORT), *p.hub_args], log))
+                                             "--port", str(HUB_PORT), *p.hub_args],
+                              hub_log))
         room_cfg = {"port": HUB_PORT, "room": ROOM, "wanderers": p.wanderers, "rate": 10.0,
                     "probe_period": 0.5, "move_s": 0.0 if p.still else p.move_s,
                     "settle_s": p.settle_s + (p.move_s if p.still else 0.0),
@@ -162,11 +164,20 @@ def _run_profile(p: Profile, keep: Path | None) -> Result:
         down, up = counts[0].ip_rates(counts[1])
         return measure(p, np.load(work / "room.npz"), np.load(work / "impaired.npz"),
                        down, up, time.monotonic() - started)
+    except (TimeoutError, RuntimeError) as exc:
+        # The children's stderr (the hub's log among them) says why; the folder goes away.
+        words = []
+        for f in (hub_log, log):
+            f.flush()
+            words += Path(f.name).read_text(errors="replace").splitlines()[-8:]
+        raise RuntimeError(f"profile {p.name}: {exc}; the hub's and the children's last "
+                           "words:\n" + "\n".join(words)) from exc
     finally:
         for child in reversed(children):
             child.stop()
         netns.cleanup()
         log.close()
+        hub_log.close()
         tmp.cleanup()
 
 
