@@ -101,3 +101,23 @@ def test_fresh_point_after_the_link_returns() -> None:
     # Back at 6: the point then was move 1 (2); shown at 7.5.
     assert analyse.fresh_after(move_t, move_q, np.array([6.5, 7.5]), np.array([1, 2]), 6.0) \
         == 1.5
+
+
+def test_the_proxy_sees_which_side_began_the_close() -> None:
+    from benchmarks.netlink.proxy import CloseWatch
+
+    watch = CloseWatch()
+    stream = (b"HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\n\r\n"
+              + b"\x82\x7e\x01\x00" + bytes(256)          # a 256-byte binary frame
+              + b"\x88\x02\x0f\xa0")                      # close 4000
+    for i in range(0, len(stream), 7):                    # in pieces across frame bounds
+        watch.feed(stream[i:i + 7], float(i))             # 'now' is the piece's offset
+        if i + 7 < len(stream) - 4:
+            assert watch.closed_at is None, i             # not fooled by the payload
+    close_at = len(stream) - 4
+    assert watch.closed_at is not None and close_at - 7 < watch.closed_at <= close_at
+    masked = CloseWatch()
+    masked.feed(b"GET / HTTP/1.1\r\n\r\n" + b"\x82\x8a" + bytes(14), 1.0)   # masked POINT
+    assert masked.closed_at is None
+    masked.feed(b"\x88\x82" + bytes(6), 2.0)
+    assert masked.closed_at == 2.0

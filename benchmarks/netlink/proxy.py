@@ -23,6 +23,59 @@ CHUNK = 65536
 CONNECT_TIMEOUT_S = 10.0     # a SYN lost in a stall is retried by the kernel for minutes
 
 
+class CloseWatch:
+    """Watches one direction of a websocket connection for its first close frame.
+
+    Only frame headers are read (after the HTTP upgrade's blank line), to learn which side
+    began the closing handshake: the relay itself never changes a byte.
+    """
+
+    def __init__(self) -> None:
+        self.buf = bytearray()
+        self.upgraded = False
+        self.skip = 0                      # payload bytes of the current frame still to pass
+        self.closed_at: float | None = None
+
+    def feed(self, data: bytes, now: float) -> None:
+        if self.closed_at is not None:
+            return
+        if self.skip >= len(data):
+            self.skip -= len(data)
+            return
+        self.buf += data[self.skip:]
+        self.skip = 0
+        if not self.upgraded:
+            end = self.buf.find(b"\r\n\r\n")
+            if end < 0:
+                del self.buf[:-3]
+                return
+            del self.buf[:end + 4]
+            self.upgraded = True
+        self._frames(now)
+
+    def _frames(self, now: float) -> None:
+        buf = self.buf
+        while len(buf) >= 2:
+            n, head = buf[1] & 0x7F, 2
+            if n == 126:
+                head = 4
+            elif n == 127:
+                head = 10
+            head += 4 if buf[1] & 0x80 else 0          # the mask key of a client frame
+            if len(buf) < head:
+                return
+            if n >= 126:
+                n = int.from_bytes(buf[2:4] if n == 126 else buf[2:10], "big")
+            if buf[0] & 0x0F == 8:
+                self.closed_at = now
+                return
+            if len(buf) < head + n:
+                self.skip = head + n - len(buf)
+                buf.clear()
+                return
+            del buf[:head + n]
+
+
 class DelayLine:
     """One direction: read, hold each chunk until its due time, write, keeping order."""
 
@@ -36,6 +89,7 @@ class DelayLine:
         self.room.set()
         self.eof = False
         self.ended_at: float | None = None    # when the reading side closed or reset
+        self.watch = CloseWatch()
 
     def due(self, now: float) -> float:
         jitter = self.rng.uniform(-self.jitter_s, self.jitter_s) if self.jitter_s else 0.0
@@ -45,7 +99,9 @@ class DelayLine:
     async def pump_in(self, reader: asyncio.StreamReader) -> None:
         try:
             while data := await reader.read(CHUNK):
-                self.queue.append((self.due(time.monotonic()), data))
+                now = time.monotonic()
+                self.watch.feed(data, now)
+                self.queue.append((self.due(now), data))
                 self.queued += len(data)
                 self.ready.set()
                 if self.queued > MAX_QUEUED_BYTES:
@@ -91,9 +147,7 @@ class DelayProxy:
         self.server: asyncio.Server | None = None
         self.port = 0
         self.connections = 0
-        # Relays whose upstream (the hub's end) closed or reset while the client's end was
-        # open: connections the hub ended. A client's own give-up (websockets' keepalive
-        # timeout) aborts its end first and is not counted.
+        # Connections the hub ended (``hub_ended``), and when.
         self.hub_closed = 0
         self.hub_closed_at: list[float] = []
         self.tasks: set[asyncio.Task[None]] = set()
@@ -132,9 +186,10 @@ class DelayProxy:
             try:
                 # Either side's end (after the bytes ahead of it) ends the relay.
                 await asyncio.wait([parts[1], parts[3]], return_when=asyncio.FIRST_COMPLETED)
-                if down.ended_at is not None and up.ended_at is None:
+                at = hub_ended(up, down)
+                if at is not None:
                     self.hub_closed += 1
-                    self.hub_closed_at.append(down.ended_at)
+                    self.hub_closed_at.append(at)
             finally:
                 for p in parts:
                     p.cancel()
@@ -143,3 +198,18 @@ class DelayProxy:
                         w.close()
         finally:
             self.tasks.discard(task)
+
+
+def hub_ended(up: DelayLine, down: DelayLine) -> float | None:
+    """When the hub ended a finished relay, or None if the client did: the hub began the
+    closing handshake, or its end closed or reset while the client's was open and the client
+    had not begun one (a client closing a stalled link with 4000 may get the hub's echo and
+    FIN before its own end closes: that is the client's close)."""
+    client_close, hub_close = up.watch.closed_at, down.watch.closed_at
+    if client_close is not None and (hub_close is None or client_close < hub_close):
+        return None
+    if hub_close is not None:
+        return hub_close
+    if down.ended_at is not None and up.ended_at is None:
+        return down.ended_at
+    return None
