@@ -264,8 +264,8 @@ class Logs:
                  if side is not None and side.reconnects and self.imeta.get(who + "_reason")]
         closes = analyse.hub_cuts(self.rmeta["metrics0"], self.rmeta["metrics1"])
         if closes:
-            notes.append(f"the hub's /metrics counted {closes} closes of its own "
-                         "(not the peer's)")
+            notes.append(f"the hub's /metrics counted {closes} closes with a reason other "
+                         "than 'peer'")
         if self.rmeta["wanderers_lost"]:
             notes.append(f"{self.rmeta['wanderers_lost']} wanderers lost their connection")
         return notes
