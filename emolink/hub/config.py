@@ -6,6 +6,7 @@ import contextlib
 from collections import Counter
 from dataclasses import dataclass, field
 
+from .cluster.keys import HEARTBEAT_TTL_S, REAP_INTERVAL_S
 from .limits import ABUSE_LIMIT, PING_BURST, PING_RATE_HZ, POINT_BURST, POINT_RATE_HZ
 from .options import option
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
@@ -109,7 +110,12 @@ class HubConfig:
     drain_seconds: float = option(DRAIN_SECONDS, "on SIGTERM, close every client with 1012 "
                                   "spread over this many seconds (0: at once)", check="nonneg")
     redis: str | None = option(None, "join a cluster: rooms are shared with every hub on this "
-                               "Redis (redis://HOST:PORT/DB)", metavar="URL")
+                               "Redis (redis://HOST:PORT/DB), or on this Redis Cluster "
+                               "(redis+cluster://HOST:PORT[,HOST:PORT...])", metavar="URL")
+    heartbeat_ttl: float = option(HEARTBEAT_TTL_S, "cluster: a hub silent this long is dead "
+                                  "and its participants leave, seconds", check="positive")
+    reap_interval: float = option(REAP_INTERVAL_S, "cluster: each hub looks for dead hubs this "
+                                  "often, seconds", check="positive")
     workers: int = option(1, "hub processes on this port, one per core (needs --redis)",
                           check="positive")
     reuse_port: bool = option(False, "share the port with other hub processes (SO_REUSEPORT; "

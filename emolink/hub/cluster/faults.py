@@ -1,12 +1,15 @@
-"""A hub's cluster faults: Redis lost and back, its heartbeat, and reaping hubs that died.
+"""A hub's cluster faults: a Redis node lost and back, the heartbeat, reaping hubs that died.
 
-Any connection error marks Redis down (logged once). The hub keeps serving its local
-participants, refuses new senders (FULL, try again), and reconnects with jittered exponential
-backoff; on return it rewrites its own part of every room, publishes it as FULL frames, and
-reloads the rooms it shows to viewers, whose next frame is FULL. A hub that dies is reaped by
-the others once its heartbeat key expires (``keys.DEAD_HUB_GONE_S``).
+Each node is a fault domain (the one server, or each primary of a Redis Cluster). An error
+from a node marks it down (logged once): rooms whose slot it serves are served locally only
+(new senders refused FULL, so clients retry), rooms on the other nodes go on, and /healthz says
+which node is lost and how many rooms it holds. The hub reconnects with jittered exponential
+backoff; when the node answers again (or the heartbeat sees it restarted: a new ``run_id``),
+the hub rewrites its own part of every room on it, publishes those as FULL frames, and makes a
+new PubSub and reloads every room it shows to viewers, whose next frame is FULL.
 
-``Faults`` is the part of ``backplane.Backplane`` that does this; it holds no state of its own.
+A hub that dies is reaped by the others once its heartbeat key expires (``heartbeat_ttl``): the
+first to claim it removes its participants and viewer counts from every room in its own set.
 """
 
 from __future__ import annotations
@@ -14,184 +17,236 @@ from __future__ import annotations
 import asyncio
 import logging
 import random
-from collections.abc import Coroutine
-from typing import TYPE_CHECKING, Any
+import time
+from collections.abc import Iterable
 
 import msgpack
-import redis.asyncio as aioredis
-from redis.asyncio.client import PubSub
-from redis.exceptions import ConnectionError as RedisConnectionError
-from redis.exceptions import TimeoutError as RedisTimeoutError
 
+from ...protocol import FLAG_FULL, Frame
+from ..room import Participant, Room
 from . import keys as K
-
-if TYPE_CHECKING:
-    from ...protocol import Frame
-    from ..server import Hub
-    from .backplane import BackplaneStats, Link
+from .connect import OUTAGE_ERRORS, SINGLE, Command
+from .state import BackplaneState, Batch
 
 log = logging.getLogger("emolink.hub.cluster")
 
-OUTAGE_ERRORS = (RedisConnectionError, RedisTimeoutError, OSError)
-Command = tuple[Any, ...]
 
-
-class Faults:
+class Faults(BackplaneState):
     """Outage, recovery, heartbeat and reaper of one hub's backplane (mixed into it)."""
 
-    hub: Hub
-    id: str
-    _idb: bytes
-    redis: aioredis.Redis
-    up: bool
-    sharded: bool
-    links: dict[str, Link]
-    stats: BackplaneStats
-    _pubsub: PubSub | None
-    _batch: list[Command]
-    _queue: asyncio.Queue[list[Command]]
-    _viewers_sent: dict[str, int]
-    _recovering: bool
+    def mark_down(self, node: str, exc: BaseException) -> None:
+        if node not in self.down:
+            self.down[node] = time.monotonic()
+            self.stats.outages += 1
+            log.warning("redis node %s unavailable (%s): its rooms are served on this hub "
+                        "only; reconnecting", node, exc or type(exc).__name__)
+        self._say_health()
+        if node not in self._recovering:
+            self._recovering.add(node)
+            self.spawn(self._recover(node))
 
-    if TYPE_CHECKING:
-        def _spawn(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]: ...
-        async def _execute(self, batch: list[Command]) -> None: ...
-        async def _load(self, link: Link, full: bool = False) -> None: ...
-        def _publish(self, room: str, data: bytes) -> Command: ...
-        def _frame_commands(self, room: str, frame: Frame) -> list[Command]: ...
-        def _viewer_commands(self, room: str, count: int) -> list[Command]: ...
-        def _leave_commands(self, room: str, pids: list[int], publish: bool = True,
-                            hub: str | None = None) -> list[Command]: ...
-
-    def _down(self, exc: BaseException) -> None:
-        if not self.up and self._recovering:
+    def _say_health(self) -> None:
+        if not self.down:
+            self.host.health_problem = None
             return
-        self.up = False
-        self.stats.outages += 1
-        self.hub.health_problem = "lost its Redis backplane; reconnecting"   # /healthz: 503
-        log.warning("redis unavailable (%s): serving local participants only, reconnecting",
-                    exc or type(exc).__name__)
-        self._batch.clear()
-        while not self._queue.empty():
-            self._queue.get_nowait()
-        self._pubsub = None
-        if not self._recovering:
-            self._recovering = True
-            self._spawn(self._recover())
+        nodes = sorted(self.down)
+        rooms = sum(1 for r in self.host.rooms if self.node_of_room(r) in self.down)
+        what = ("lost its Redis backplane" if nodes == [SINGLE]
+                else f"lost Redis node {', '.join(nodes)}")
+        self.host.health_problem = (f"{what} ({rooms} rooms served on this hub only); "
+                                    "reconnecting")   # /healthz: 503 with this
 
-    async def _recover(self) -> None:
+    async def connect(self) -> None:
+        """First contact: learn the servers, then resync every node (in the background for
+        the ones not answering yet)."""
+        try:
+            if hasattr(self.redis, "initialize"):
+                await self.redis.initialize()
+            self.down = {n: self.down.get(n, time.monotonic()) for n in self.shards.nodes()}
+        except OUTAGE_ERRORS as exc:
+            for node in list(self.down):
+                self.mark_down(node, exc)
+            return
+        for node in list(self.down):
+            try:
+                await self.resync(node)
+            except OUTAGE_ERRORS as exc:
+                self.mark_down(node, exc)
+
+    async def _recover(self, node: str) -> None:
         delay = K.RECONNECT_MIN_S
         try:
             while True:
                 await asyncio.sleep(delay * random.uniform(0.5, 1.5))
                 try:
-                    await self._resync()
+                    if node not in self.shards.nodes():
+                        # The slots moved away from it for good: rewrite everything.
+                        self.down.pop(node, None)
+                        for other in self.shards.nodes():
+                            await self.resync(other)
+                    else:
+                        await self.resync(node)
                     break
                 except OUTAGE_ERRORS:
                     delay = min(delay * 2, K.RECONNECT_MAX_S)
         finally:
-            self._recovering = False
-        self.hub.health_problem = None
-        self.hub.metrics.redis_reconnects.inc()
-        log.warning("redis is back: resynchronised %d rooms", len(self.hub.rooms))
+            self._recovering.discard(node)
+        self.host.metrics.redis_reconnects.inc()
+        log.warning("redis node %s is back: resynchronised its rooms", node)
 
-    async def _resync(self) -> None:
-        """Write this hub's whole part of every room to Redis, then reload what viewers see."""
-        info = await self.redis.info("server")
+    async def resync(self, node: str) -> None:
+        """Write this hub's whole part of every room on ``node``, then reload what viewers
+        see. Raises OUTAGE_ERRORS if ``node`` does not answer."""
+        info = await self.shards.server_info(node)
         self.sharded = int(str(info["redis_version"]).split(".")[0]) >= K.SHARDED_PUBSUB_VERSION
-        owned = await self.redis.smembers(K.own_key(self.id))
-        # From here to ``self.up = True`` nothing is awaited, so no change falls in between.
-        batch: list[Command] = [
-            ("SET", K.heartbeat_key(self.id), 1, "PX", int(K.HEARTBEAT_TTL_S * 1000)),
-            ("SADD", K.HUBS, self.id)]
-        local: set[tuple[str, int]] = set()
-        self._viewers_sent.clear()
-        for room in self.hub.rooms.values():
-            ps = list(room.by_key.values())
-            local |= {(room.name, p.pid) for p in ps}
-            if ps:
-                batch.append(("HSET", K.names_key(room.name),
-                              *(x for p in ps for x in (b"%d" % p.pid,
-                                                        msgpack.packb([p.name, self.id])))))
-                batch.append(("SADD", K.own_key(self.id),
-                              *(K.own_member(room.name, p.pid) for p in ps)))
-                batch.append(("EVAL", K.RAISE_NEXT_LUA, 1, K.next_key(room.name),
-                              max(p.pid for p in ps)))
-            batch.append(self._publish(room.name, self._idb + room.local_snapshot().serialize()))
-            frame = room.local_snapshot()
-            if frame.points or frame.stale:
-                batch.extend(c for c in self._frame_commands(room.name, frame)
-                             if c[0] == "HSET")
-            if room.viewers:
-                batch.extend(self._viewer_commands(room.name, len(room.viewers)))
-        for member in owned:
-            name, pid = K.parse_own_member(member)
-            if pid and (name, pid) not in local:
-                batch.extend(self._leave_commands(name, [pid]))
-            elif not pid and name not in self._viewers_sent:
-                batch.extend(self._viewer_commands(name, 0))
-        self.up = True
-        self._queue.put_nowait(batch)
-        self._pubsub = None
+        run_id = str(info.get("run_id", ""))
+        hub_keys = node == self.hub_node
+        if hub_keys:
+            owned = {K.text(m) for m in await self.redis.smembers(K.own_key(self.id))}
+            self.owned = owned | self.owned
+        rooms = [r for r in self.host.rooms.values() if self.node_of_room(r.name) == node]
+        gone = [r for r in self.owned if r not in self.host.rooms
+                and self.node_of_room(r) == node]
+        # What of ours is on the node now, to take out whatever left during the outage.
+        pipe = self.redis.pipeline(transaction=False)
+        for name in [r.name for r in rooms] + gone:
+            pipe.hgetall(K.names_key(name))
+        names = await pipe.execute()
+        # From here to marking the node up nothing is awaited, so no change falls in between.
+        batch = Batch()
+        if hub_keys:
+            batch.commands += [("SET", K.heartbeat_key(self.id), 1, "PX",
+                                int(self.host.config.heartbeat_ttl * 1000)),
+                               ("SADD", K.HUBS, self.id)]
+            self.owned = set()      # every room written below is (re-)added to the own set
+            batch.own |= set(self.host.rooms) | set(gone)
+        mine = [self._stale_ids(held, room.by_key.values()) for room, held in
+                zip(rooms, names[:len(rooms)], strict=True)]
+        for room, stale in zip(rooms, mine, strict=True):
+            if stale:
+                batch.commands += self.leave_commands(room.name, stale)
+            batch.commands += self._rewrite(room)
+        for name, held in zip(gone, names[len(rooms):], strict=True):
+            stale = self._stale_ids(held, ())
+            if stale:
+                batch.commands += self.leave_commands(name, stale)
+            batch.commands += self.viewer_commands(name, 0)
+            batch.disown.add(name)
+        self.down.pop(node, None)
+        self.run_ids[node] = run_id
+        self.queue.put_nowait(batch)
+        self._say_health()
+        await self._reload_links()
+
+    def _stale_ids(self, held: dict[bytes, bytes], local: Iterable[Participant]) -> list[int]:
+        """Ids this hub holds in a room's names hash that are not connected here any more."""
+        here = {p.pid for p in local}
+        return [int(k) for k, v in held.items()
+                if msgpack.unpackb(v)[1] == self.id and int(k) not in here]
+
+    def _rewrite(self, room: Room) -> list[Command]:
+        """This hub's whole part of ``room``: names, points, counter, viewers, a FULL frame."""
+        cmds: list[Command] = []
+        ps = list(room.by_key.values())
+        if ps:
+            cmds.append(("HSET", K.names_key(room.name),
+                         *(x for p in ps for x in (b"%d" % p.pid,
+                                                   msgpack.packb([p.name, self.id])))))
+            cmds.append(("EVAL", K.RAISE_NEXT_LUA, 1, K.next_key(room.name),
+                         max(p.pid for p in ps)))
+        snapshot = room.local_snapshot()
+        cmds.append(self.publish(room.name, self._idb + snapshot.serialize()))
+        if snapshot.points or snapshot.stale:
+            cmds += [c for c in self.frame_commands(room, snapshot) if c[0] == "HSET"]
+        self.viewers_sent.pop(room.name, None)
+        if room.viewers:
+            cmds += self.viewer_commands(room.name, len(room.viewers))
+        return cmds
+
+    async def _reload_links(self) -> None:
+        """A new PubSub (the old one closed), and every shown room loaded again, FULL."""
+        await self.close_pubsub()
         for link in list(self.links.values()):
-            link.buffer = []
-            link.ready = asyncio.Event()
-            self._spawn(self._load(link, full=True))
+            if self.room_up(link.room.name):
+                link.buffer = []
+                link.ready = asyncio.Event()
+                self.spawn(self.load(link, full=True))
 
     async def _heartbeat(self) -> None:
         while True:
-            await asyncio.sleep(K.HEARTBEAT_INTERVAL_S)
-            if not self.up:
+            await asyncio.sleep(self.host.config.heartbeat_ttl / K.HEARTBEAT_PER_TTL)
+            node = self.hub_node
+            if node not in self.down:
+                try:
+                    ok = await self.redis.set(K.heartbeat_key(self.id), 1, xx=True,
+                                              px=int(self.host.config.heartbeat_ttl * 1000))
+                    self.stats.commands += 1
+                    if not ok:
+                        log.warning("this hub's heartbeat had expired: resynchronising")
+                        await self.resync(node)
+                except OUTAGE_ERRORS as exc:
+                    self.mark_down(node, exc)
+            await self._check_restarts()
+
+    async def _check_restarts(self) -> None:
+        """A node that restarted between two commands lost our state without an error: its
+        ``run_id`` says so."""
+        for node in self.shards.nodes():
+            if node in self.down:
                 continue
             try:
-                ok = await self.redis.set(K.heartbeat_key(self.id), 1,
-                                          px=int(K.HEARTBEAT_TTL_S * 1000), xx=True)
-                self.stats.commands += 1
-                if not ok:
-                    log.warning("this hub's heartbeat had expired: resynchronising")
-                    await self._resync()
+                run_id = str((await self.shards.server_info(node)).get("run_id", ""))
             except OUTAGE_ERRORS as exc:
-                self._down(exc)
+                self.mark_down(node, exc)
+                continue
+            if self.run_ids.get(node, run_id) != run_id:
+                self.mark_down(node, ConnectionError("it restarted"))
+            self.run_ids.setdefault(node, run_id)
 
     async def _reaper(self) -> None:
         while True:
-            await asyncio.sleep(K.REAP_INTERVAL_S)
-            if not self.up:
+            await asyncio.sleep(self.host.config.reap_interval)
+            if self.shards.node_of(K.HUBS) in self.down:
                 continue
             try:
                 await self._reap()
             except OUTAGE_ERRORS as exc:
-                self._down(exc)
+                self.mark_down(self.shards.node_of(K.HUBS), exc)
 
     async def _reap(self) -> None:
         others = [K.text(h) for h in await self.redis.smembers(K.HUBS)]
         others = [h for h in others if h != self.id]
         if not others:
             return
-        pipe = self.redis.pipeline(transaction=False)
+        out = await self.send([("EXISTS", K.heartbeat_key(h)) for h in others])
+        alive: dict[str, bool] = {}
+        for h in others:        # replies per node, in order; a node that failed: unknown
+            res = out.get(self.shards.node_of(K.heartbeat_key(h)))
+            alive[h] = not isinstance(res, list) or bool(res.pop(0))
         for h in others:
-            pipe.exists(K.heartbeat_key(h))
-        alive = await pipe.execute()
-        self.stats.commands += 1 + len(others)
-        for h, up in zip(others, alive, strict=True):
-            if up or not await self.redis.set(f"emolink:reap:{h}", self.id, nx=True,
-                                              px=int(K.REAP_LOCK_S * 1000)):
+            if alive[h] or not await self.redis.set(f"emolink:reap:{h}", self.id, nx=True,
+                                                    px=int(K.REAP_LOCK_S * 1000)):
                 continue
-            n = await self._remove_hub(h)
+            n = await self.remove_hub(h)
+            if n < 0:           # a node did not answer: another hub (or we) will try again
+                await self.redis.delete(f"emolink:reap:{h}")
+                continue
             log.warning("hub %s stopped answering: its %d participants left their rooms", h, n)
 
-    async def _remove_hub(self, hub: str) -> int:
-        """Every participant and viewer count of ``hub`` out of every room, leaves published."""
-        by_room: dict[str, list[int]] = {}
-        for member in await self.redis.smembers(K.own_key(hub)):
-            name, pid = K.parse_own_member(member)
-            by_room.setdefault(name, []).append(pid)
-        batch: list[Command] = []
-        for name, pids in by_room.items():
-            real = [p for p in pids if p]
-            if real:
-                batch.extend(self._leave_commands(name, real, hub=hub))
-            batch.append(("HDEL", K.viewers_key(name), hub))
-        batch += [("DEL", K.own_key(hub)), ("SREM", K.HUBS, hub), ("DEL", K.heartbeat_key(hub))]
-        await self._execute(batch)
-        return sum(len([p for p in pids if p]) for pids in by_room.values())
+    async def remove_hub(self, hub: str) -> int:
+        """Every participant and viewer count of ``hub`` out of every room in its own set,
+        FULL-and-empty frames published for it; then its own keys. How many participants left,
+        or -1 if a node did not answer (nothing of the hub's own keys is removed then)."""
+        rooms = sorted(K.text(m) for m in await self.redis.smembers(K.own_key(hub)))
+        empty = Frame(0, FLAG_FULL, b"", (), (), (), 0).serialize()
+        cmds: list[Command] = []
+        for name in rooms:
+            cmds.append(("EVAL", K.DROP_HUB_LUA, 4, *K.room_keys(name), hub))
+            cmds.append(self.publish(name, hub.encode() + empty))
+        out = await self.send(cmds)
+        if any(isinstance(v, BaseException) for v in out.values()):
+            return -1
+        await self.send([("DEL", K.own_key(hub)), ("SREM", K.HUBS, hub),
+                         ("DEL", K.heartbeat_key(hub))])
+        return sum(int(v) for res in out.values() if isinstance(res, list)
+                   for v in res[0::2])

@@ -10,25 +10,41 @@ Per room R (the ``{R}`` hash tag keeps a room's keys on one Redis Cluster slot):
 | ``emolink:{R}:next`` | string | the last participant id handed out |
 | ``emolink:{R}:ch`` | channel | one message per hub per tick: hub id (16 bytes) + a FRAME |
 
-Per hub H: ``emolink:hub:H`` (heartbeat, expires after ``HEARTBEAT_TTL_S``) and
-``emolink:hub:H:own`` (set of ``R NUL id`` it owns; id 0 marks a viewer count), and the set
-``emolink:hubs`` of every registered hub.
+Per hub H, in the hub's own slot (the ``{hub:H}`` tag; no room's script touches it):
+``emolink:{hub:H}:hb`` (heartbeat, expires after the heartbeat TTL) and ``emolink:{hub:H}:own``
+(the rooms where H may hold participants or a viewer count, for reaping H if it dies). The set
+``emolink:hubs`` lists every registered hub. Only the room keys and the room's channel are ever
+in one script or one slot's pipeline; in a Redis Cluster the hub keys and each room may live on
+different shards, and the backplane treats each shard as its own fault domain.
 """
 
 from __future__ import annotations
 
 HUB_ID_BYTES = 16                # hub ids are 16 hex characters, at the head of every message
-HEARTBEAT_INTERVAL_S = 2.0       # each hub refreshes its heartbeat key this often ...
-HEARTBEAT_TTL_S = 6.0            # ... and the key expires this long after the last refresh
+# Defaults of the hub's settings ``heartbeat_ttl`` and ``reap_interval`` (HubConfig): each hub
+# refreshes its heartbeat key every TTL / HEARTBEAT_PER_TTL seconds, and the key expires TTL
+# after the last refresh.
+HEARTBEAT_TTL_S = 6.0
+HEARTBEAT_PER_TTL = 3
 REAP_INTERVAL_S = 2.0            # every hub looks for hubs whose heartbeat expired this often
-REAP_LOCK_S = 30.0               # one hub reaps a dead one; the claim lasts this long
+REAP_LOCK_S = 30.0               # one hub reaps a dead one; the claim lasts this long at most
+DEAD_HUB_MARGIN_S = 2.0          # the reap's own commands and a tick or two
+HEARTBEAT_INTERVAL_S = HEARTBEAT_TTL_S / HEARTBEAT_PER_TTL
 # A hub killed with SIGKILL loses its participants room-wide within this bound: the heartbeat
-# expires (<= HEARTBEAT_TTL_S), the next reap notices (<= REAP_INTERVAL_S), then a tick or two.
-DEAD_HUB_GONE_S = 10.0
+# expires (<= TTL), the next reap notices (<= reap interval), then its commands and a tick.
+DEAD_HUB_GONE_S = HEARTBEAT_TTL_S + REAP_INTERVAL_S + DEAD_HUB_MARGIN_S
+
+
+def dead_hub_gone(heartbeat_ttl: float, reap_interval: float) -> float:
+    """The documented bound for a dead hub's participants to leave, for these settings."""
+    return heartbeat_ttl + reap_interval + DEAD_HUB_MARGIN_S
+
+
 COUNTS_POLL_S = 1.0              # room-wide watcher and participant counts are polled this often
 RECONNECT_MIN_S = 0.2            # backoff after losing Redis: first wait ...
 RECONNECT_MAX_S = 5.0            # ... doubling up to this, with +-50% jitter
-REDIS_POOL_CONNECTIONS = 16      # connections one hub opens to Redis (plus one for pub/sub)
+REDIS_POOL_CONNECTIONS = 16      # connections one hub opens to Redis (per node in a cluster),
+                                 # pub/sub's included
 REDIS_TIMEOUT_S = 2.0            # a Redis command or connect taking longer counts as an outage
 MAX_QUEUED_BATCHES = 40          # tick batches waiting for Redis (2 s at 20 Hz); beyond: resync
 LOAD_TIMEOUT_S = 5.0             # loading a room's state for a first viewer
@@ -67,44 +83,65 @@ def room_of_channel(name: bytes | str) -> str:
 
 
 def heartbeat_key(hub: str) -> str:
-    return f"emolink:hub:{hub}"
+    return f"emolink:{{hub:{hub}}}:hb"
 
 
 def own_key(hub: str) -> str:
-    return f"emolink:hub:{hub}:own"
+    return f"emolink:{{hub:{hub}}}:own"
 
 
-def own_member(room: str, pid: int) -> str:
-    return f"{room}\0{pid}"
+def room_keys(room: str) -> tuple[str, str, str, str]:
+    """The KEYS of ``DROP_HUB_LUA`` and ``FORGET_EMPTY_LUA``: names, pts, viewers, next."""
+    return names_key(room), points_key(room), viewers_key(room), next_key(room)
 
 
-def parse_own_member(member: bytes | str) -> tuple[str, int]:
-    text = member.decode() if isinstance(member, bytes) else member
-    room, _, pid = text.rpartition("\0")
-    return room, int(pid)
+def key_of(cmd: tuple[object, ...]) -> str:
+    """The key (or shard channel) that decides which node a command of ours goes to."""
+    key = cmd[3] if cmd[0] == "EVAL" else cmd[1]
+    return key.decode() if isinstance(key, bytes) else str(key)
 
 
-# KEYS: names, next, own;  ARGV: max participants, packed [name, hub], room.
-# Returns the new id, 0 when the room is full room-wide, -1 when every id is taken.
+# KEYS: names, next (one room's slot);  ARGV: max participants, packed [name, hub].
+# Returns the new id, 0 when the room is full room-wide, -1 when every id is taken. The hub has
+# put the room in its own set (its slot, another script-free command) before this runs.
 ADMIT_LUA = """
 if redis.call('HLEN', KEYS[1]) >= tonumber(ARGV[1]) then return 0 end
 for _ = 1, 65535 do
   local id = redis.call('INCR', KEYS[2])
   if id > 65535 then redis.call('SET', KEYS[2], 1); id = 1 end
-  if redis.call('HSETNX', KEYS[1], id, ARGV[2]) == 1 then
-    redis.call('SADD', KEYS[3], ARGV[3] .. '\\0' .. id)
-    return id
-  end
+  if redis.call('HSETNX', KEYS[1], id, ARGV[2]) == 1 then return id end
 end
 return -1
 """
 
-# KEYS: names, viewers, next, pts. A room nobody is in, on any hub, leaves nothing behind (its
+# KEYS: names, pts, viewers, next (one room's slot); ARGV: a hub id. Everything of that hub out
+# of the room (a hub that died, or one leaving a room it forgot during an outage), then the
+# room's keys go if nobody is left. Returns how many participants left.
+DROP_HUB_LUA = """
+local flat = redis.call('HGETALL', KEYS[1])
+local gone = {}
+for i = 1, #flat, 2 do
+  local entry = cmsgpack.unpack(flat[i + 1])
+  if entry[2] == ARGV[1] then gone[#gone + 1] = flat[i] end
+end
+for i = 1, #gone, 1000 do
+  local part = {unpack(gone, i, math.min(i + 999, #gone))}
+  redis.call('HDEL', KEYS[1], unpack(part))
+  redis.call('HDEL', KEYS[2], unpack(part))
+end
+redis.call('HDEL', KEYS[3], ARGV[1])
+if redis.call('HLEN', KEYS[1]) == 0 and redis.call('HLEN', KEYS[3]) == 0 then
+  redis.call('DEL', KEYS[2], KEYS[4])
+end
+return #gone
+"""
+
+# KEYS: names, pts, viewers, next. A room nobody is in, on any hub, leaves nothing behind (its
 # ids start over, as on one hub that forgets an empty room): a client making rooms in a loop
 # must not grow Redis without bound.
 FORGET_EMPTY_LUA = """
-if redis.call('HLEN', KEYS[1]) == 0 and redis.call('HLEN', KEYS[2]) == 0 then
-  redis.call('DEL', KEYS[3], KEYS[4])
+if redis.call('HLEN', KEYS[1]) == 0 and redis.call('HLEN', KEYS[3]) == 0 then
+  redis.call('DEL', KEYS[2], KEYS[4])
 end
 return 1
 """
