@@ -144,6 +144,31 @@ class RedisClusterServer:
         finally:
             client.close()
 
+    def begin_migration(self, slot: int, src: int, dst: int) -> None:
+        """Mark ``slot`` as moving from node ``src`` to ``dst`` (clients now get ASK for its
+        keys already moved), and move half its keys."""
+        a, b = self._node(src), self._node(dst)
+        a_id, b_id = a.cluster("MYID"), b.cluster("MYID")
+        b.execute_command("CLUSTER", "SETSLOT", slot, "IMPORTING", a_id)
+        a.execute_command("CLUSTER", "SETSLOT", slot, "MIGRATING", b_id)
+        keys = a.execute_command("CLUSTER", "GETKEYSINSLOT", slot, 1000)
+        if keys[:len(keys) // 2 or 1]:
+            a.execute_command("MIGRATE", "127.0.0.1", self.ports[dst], "", 0, 5000, "KEYS",
+                              *keys[:len(keys) // 2 or 1])
+
+    def end_migration(self, slot: int, src: int, dst: int) -> None:
+        """Move the rest of ``slot``'s keys and give the slot to ``dst`` (MOVED from now)."""
+        a, b = self._node(src), self._node(dst)
+        while keys := a.execute_command("CLUSTER", "GETKEYSINSLOT", slot, 1000):
+            a.execute_command("MIGRATE", "127.0.0.1", self.ports[dst], "", 0, 5000, "KEYS",
+                              *keys)
+        b_id = b.cluster("MYID")
+        for n in range(len(self.ports)):
+            self._node(n).execute_command("CLUSTER", "SETSLOT", slot, "NODE", b_id)
+
+    def _node(self, i: int) -> redis.Redis:
+        return redis.Redis(port=self.ports[i], socket_timeout=5.0)
+
     def keys(self) -> list[bytes]:
         """Every key on every running node."""
         out: list[bytes] = []

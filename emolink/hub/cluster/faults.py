@@ -53,7 +53,8 @@ class Faults(BackplaneState):
         rooms = sum(1 for r in self.host.rooms if self.node_of_room(r) in self.down)
         what = ("lost its Redis backplane" if nodes == [SINGLE]
                 else f"lost Redis node {', '.join(nodes)}")
-        self.host.health_problem = (f"{what} ({rooms} rooms served on this hub only); "
+        plural = "" if rooms == 1 else "s"
+        self.host.health_problem = (f"{what} ({rooms} room{plural} served on this hub only); "
                                     "reconnecting")   # /healthz: 503 with this
 
     async def connect(self) -> None:
@@ -101,6 +102,15 @@ class Faults(BackplaneState):
         self.sharded = int(str(info["redis_version"]).split(".")[0]) >= K.SHARDED_PUBSUB_VERSION
         run_id = str(info.get("run_id", ""))
         hub_keys = node == self.hub_node
+        register: list[Command] = []
+        if hub_keys:
+            register.append(("SET", K.heartbeat_key(self.id), 1, "PX",
+                             int(self.host.config.heartbeat_ttl * 1000)))
+        if node == self.shards.node_of(K.HUBS):
+            register.append(("SADD", K.HUBS, self.id))
+        for res in (await self.shards.run(register)).values():
+            if isinstance(res, BaseException):
+                raise res
         if hub_keys:
             owned = {K.text(m) for m in await self.redis.smembers(K.own_key(self.id))}
             self.owned = owned | self.owned
@@ -115,9 +125,6 @@ class Faults(BackplaneState):
         # From here to marking the node up nothing is awaited, so no change falls in between.
         batch = Batch()
         if hub_keys:
-            batch.commands += [("SET", K.heartbeat_key(self.id), 1, "PX",
-                                int(self.host.config.heartbeat_ttl * 1000)),
-                               ("SADD", K.HUBS, self.id)]
             self.owned = set()      # every room written below is (re-)added to the own set
             batch.own |= set(self.host.rooms) | set(gone)
         mine = [self._stale_ids(held, room.by_key.values()) for room, held in

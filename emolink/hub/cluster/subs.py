@@ -98,7 +98,7 @@ class Subscriptions(BackplaneState):
     async def _subscribe(self, room: str) -> None:
         ps = self.pubsub
         if ps is None:
-            ps = self.pubsub = self.redis.pubsub(ignore_subscribe_messages=True)
+            ps = self.pubsub = self.redis.pubsub()
         if self.sharded:
             await ps.ssubscribe(K.channel(room))
         else:
@@ -140,17 +140,41 @@ class Subscriptions(BackplaneState):
                     continue
                 if sharded_cluster:
                     assert isinstance(ps, ClusterPubSub)
-                    msg = await ps.get_sharded_message(ignore_subscribe_messages=True,
-                                                       timeout=READ_TIMEOUT_S)
+                    msg = await ps.get_sharded_message(timeout=READ_TIMEOUT_S)
                 else:
-                    msg = await ps.get_message(ignore_subscribe_messages=True,
-                                               timeout=READ_TIMEOUT_S)
-                if msg is not None and msg["type"] in ("message", "smessage"):
+                    msg = await ps.get_message(timeout=READ_TIMEOUT_S)
+                if msg is None:
+                    continue
+                kind = K.text(msg["type"])
+                if kind in ("message", "smessage"):
                     self._on_message(msg["channel"], msg["data"])
+                elif kind in ("sunsubscribe", "unsubscribe"):
+                    self._unsubscribed(K.room_of_channel(msg["channel"]))
         except OUTAGE_ERRORS as exc:
             # Every node it reads from failed (a cluster's pubsub shields one node's loss).
             for node in {self.node_of_room(name) for name in self.links} or {self.hub_node}:
                 self.mark_down(node, exc)
+
+    def _unsubscribed(self, room: str) -> None:
+        """The server dropped our subscription to a room we still show: its slot moved to
+        another node (a cluster unsubscribes a moved slot's shard channels). Subscribe again,
+        on the new owner, and reload it: messages may have gone by meanwhile."""
+        link = self.links.get(room)
+        if link is None or link.buffer is not None:
+            return                       # we left it ourselves, or it is loading already
+        log.info("room=%r: its shard channel moved; subscribing again", room)
+        self.spawn(self._relink(link))
+
+    async def _relink(self, link: Link) -> None:
+        try:
+            # Any command on the room's slot follows MOVED, so the slot map is current.
+            await self.redis.exists(K.names_key(link.room.name))
+        except OUTAGE_ERRORS as exc:
+            self.mark_down(self.node_of_room(link.room.name), exc)
+            return
+        if self.links.get(link.room.name) is link:
+            link.buffer = []
+            await self.load(link, full=True)
 
     def _on_message(self, chan: bytes, data: bytes) -> None:
         self.host.metrics.redis_messages_in.inc()
