@@ -8,6 +8,8 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from emolink.hub import Hub, HubConfig
+from emolink.hub.cluster import dead_hub_gone
+from emolink.hub.cluster.keys import REDIS_POOL_CONNECTIONS
 from emolink.protocol import ErrorCode, Frame, quantise
 from emolink.receiver import Receiver
 from emolink.sender import Sender
@@ -165,12 +167,15 @@ def test_redis_stopped_and_restarted(redis_server: RedisServer) -> None:
 
 def test_sigkilled_hub_loses_its_participants_and_clients_move(
         redis_server: RedisServer) -> None:
-    from emolink.hub.cluster import DEAD_HUB_GONE_S
     from emolink.simulate import HubProcess
 
+    ttl, reap = 1.5, 0.5          # the settings, short: the bound below follows them
+    gone_within = dead_hub_gone(ttl, reap)
+    fast = ("--heartbeat-ttl", str(ttl), "--reap-interval", str(reap))
+
     async def main() -> None:
-        async with cluster_hub(redis_server.url) as b:
-            killed = await HubProcess.start("--redis", redis_server.url)
+        async with cluster_hub(redis_server.url, heartbeat_ttl=ttl, reap_interval=reap) as b:
+            killed = await HubProcess.start("--redis", redis_server.url, *fast)
             port = killed.port
             async with Receiver(b.url, "r") as rb, Sender(killed.url, "r", "mover") as s:
                 await asyncio.gather(rb.wait_connected(), s.wait_connected())
@@ -181,10 +186,10 @@ def test_sigkilled_hub_loses_its_participants_and_clients_move(
                 killed.proc.kill()
                 await killed.proc.wait()
                 took = await until(lambda: pid not in rb.table.snapshot(),
-                                   timeout=DEAD_HUB_GONE_S + 2, what="dead hub's participant")
-                assert took <= DEAD_HUB_GONE_S
+                                   timeout=gone_within + 2, what="dead hub's participant")
+                assert took <= gone_within
                 # Another hub takes the address; the client reconnects and re-sends its point.
-                again = await HubProcess.start("--redis", redis_server.url, port=port)
+                again = await HubProcess.start("--redis", redis_server.url, *fast, port=port)
                 try:
                     await until(lambda: s.participant_id not in (0, pid)
                                 and rb.table.point_of(s.participant_id)
@@ -257,4 +262,76 @@ def test_rooms_used_once_leave_nothing_in_redis(redis_server: RedisServer) -> No
                     assert {s1.participant_id, s2.participant_id} == {1, 2}
             finally:
                 await r.aclose()
+    run(main())
+
+
+def test_twenty_outages_leave_the_pool_bounded(redis_server: RedisServer) -> None:
+    # Each outage replaces the hub's PubSub; one not closed keeps a connection of the bounded
+    # pool (16) for good, so without aclose() the 17th connection would never come.
+    async def main() -> None:
+        async with cluster_hub(redis_server.url, heartbeat_ttl=1.5) as a, \
+                cluster_hub(redis_server.url, heartbeat_ttl=1.5) as b:
+            async with Receiver(a.url, "r") as ra, Sender(b.url, "r", "remote") as sb:
+                await asyncio.gather(ra.wait_connected(), sb.wait_connected())
+                assert a.cluster is not None and b.cluster is not None
+                most = 0
+                for i in range(20):
+                    redis_server.stop()
+                    await until(lambda: not a.cluster.up, what=f"outage {i}")  # type: ignore
+                    redis_server.start()
+                    await until(lambda: a.cluster.up and b.cluster.up,  # type: ignore
+                                timeout=20.0, what=f"back after outage {i}")
+                    q = quantise([i / 20, -i / 20])
+                    sb.set_point(i / 20, -i / 20)
+                    await until(lambda q=q: ra.table.point_of(sb.participant_id) == q,
+                                timeout=10.0, what=f"a remote point after outage {i}")
+                    client = redis_server.client()
+                    most = max(most, len(client.client_list()) - 1)   # less this client
+                    client.close()
+                assert a.cluster.stats.outages >= 20
+                # Two hubs, each within its pool (pub/sub included).
+                assert most <= 2 * REDIS_POOL_CONNECTIONS, most
+    run(main(), )
+
+
+def test_workers_restart_with_backoff_and_their_output_is_logged(
+        redis_server: RedisServer) -> None:
+    import os
+    import signal
+
+    from emolink.hub.cluster.workers import RESTART_DELAY_S
+    from emolink.simulate import HubProcess
+
+    async def main() -> None:
+        sup = await HubProcess.start("--redis", redis_server.url, "--workers", "2",
+                                     "--heartbeat-ttl", "1.5", "--reap-interval", "0.5",
+                                     quiet=False)
+        try:
+            client = redis_server.client()
+            await until(lambda: client.scard("emolink:hubs") == 2, what="two workers joined")
+            for n in range(3):      # killed again and again: started again each time, later
+                await until(lambda n=n: sup.logged("worker 0 pid") and sum(
+                    "worker 0 pid" in line for line in sup.log) == n + 1,
+                    timeout=15.0, what=f"worker 0 started ({n})")
+                pid = int(next(line for line in reversed(sup.log) if "worker 0 pid" in line)
+                          .split("worker 0 pid ")[1].split(":")[0])
+                os.kill(pid, signal.SIGKILL)
+                delay = RESTART_DELAY_S * 2 ** n
+                await until(lambda d=delay: sup.logged(f"restarting in {d:.1f} s"),
+                            what=f"restart {n} after {delay} s")
+            await until(lambda: sum("worker 0 pid" in line for line in sup.log) == 4,
+                        timeout=15.0, what="the last restart")
+            # The restarted worker's first line went to the supervisor's log, as the first did.
+            assert sum("emolink hub listening" in line for line in sup.log
+                       if "worker 0 pid" in line) == 4
+            # The dead workers were reaped, the live two serve one room together.
+            await until(lambda: client.scard("emolink:hubs") == 2, timeout=10.0,
+                        what="dead workers reaped")
+            async with Sender(sup.url, "r", "s") as s, Receiver(sup.url, "r") as v:
+                await asyncio.gather(s.wait_connected(10.0), v.wait_connected(10.0))
+                s.set_point(0.5, 0.5)
+                await until(lambda: v.table.point_of(s.participant_id) == quantise([.5, .5]),
+                            timeout=10.0, what="a point through the restarted workers")
+        finally:
+            await sup.stop()
     run(main())

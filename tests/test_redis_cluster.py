@@ -16,7 +16,7 @@ from emolink.receiver import Receiver
 from emolink.sender import Sender
 
 from .helpers import until
-from .redis_cluster import RedisClusterServer, redis_cluster  # noqa: F401  (the fixture)
+from .redis_cluster import RedisClusterServer
 
 FAST = {"heartbeat_ttl": 1.5, "reap_interval": 0.5}
 

@@ -38,8 +38,8 @@ class Faults(BackplaneState):
         if node not in self.down:
             self.down[node] = time.monotonic()
             self.stats.outages += 1
-            log.warning("redis node %s unavailable (%s): its rooms are served on this hub "
-                        "only; reconnecting", node, exc or type(exc).__name__)
+            log.warning("%s unavailable (%s): its rooms are served on this hub only; "
+                        "reconnecting", _label(node), exc or type(exc).__name__)
         self._say_health()
         if node not in self._recovering:
             self._recovering.add(node)
@@ -93,7 +93,7 @@ class Faults(BackplaneState):
         finally:
             self._recovering.discard(node)
         self.host.metrics.redis_reconnects.inc()
-        log.warning("redis node %s is back: resynchronised its rooms", node)
+        log.warning("%s is back: resynchronised its rooms", _label(node))
 
     async def resync(self, node: str) -> None:
         """Write this hub's whole part of every room on ``node``, then reload what viewers
@@ -257,3 +257,7 @@ class Faults(BackplaneState):
                          ("DEL", K.heartbeat_key(hub))])
         return sum(int(v) for res in out.values() if isinstance(res, list)
                    for v in res[0::2])
+
+
+def _label(node: str) -> str:
+    return "redis" if node == SINGLE else f"redis node {node}"
