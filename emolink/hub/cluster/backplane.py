@@ -60,6 +60,10 @@ class Backplane(Subscriptions, Faults):
         self._reader = None
         self._recovering = set()
         self._admit = self.redis.register_script(K.ADMIT_LUA)
+        # A class joining at once waits here for a connection: a cluster client's pool does
+        # not wait (it raises when full), and a full pool is not an outage.
+        self.gate = asyncio.Semaphore(K.CONCURRENT_COMMANDS)
+        self._owning: dict[str, asyncio.Future[None]] = {}
 
     # -- life ------------------------------------------------------------------------------------
 
@@ -108,8 +112,9 @@ class Backplane(Subscriptions, Faults):
         limit = self.host.config.max_participants
         try:
             await self._own(room)
-            pid = int(await self._admit(keys=[K.names_key(room), K.next_key(room)],
-                                        args=[limit, msgpack.packb([hello.name, self.id])]))
+            async with self.gate:
+                pid = int(await self._admit(keys=[K.names_key(room), K.next_key(room)],
+                                            args=[limit, msgpack.packb([hello.name, self.id])]))
         except OUTAGE_ERRORS as exc:
             self.mark_down(node, exc)
             raise LimitError(UNAVAILABLE, ErrorCode.FULL) from exc
@@ -125,9 +130,12 @@ class Backplane(Subscriptions, Faults):
         a reaper finds it if this hub dies right after). Sent through the writer, in order."""
         if room in self.owned:
             return
-        done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        self.queue.put_nowait(Batch(own={room}, done=done))
-        await asyncio.wait_for(done, K.REDIS_TIMEOUT_S * 2)
+        done = self._owning.get(room)
+        if done is None or done.done():     # one request per room, however many join at once
+            done = self._owning[room] = asyncio.get_running_loop().create_future()
+            done.add_done_callback(lambda _: self._owning.pop(room, None))
+            self.queue.put_nowait(Batch(own={room}, done=done))
+        await asyncio.wait_for(asyncio.shield(done), K.REDIS_TIMEOUT_S * 2)
 
     def abandon(self, room: str, pid: int) -> None:
         """An admitted participant never joined (its connection went first): free its id."""

@@ -39,7 +39,7 @@ class Faults(BackplaneState):
             self.down[node] = time.monotonic()
             self.stats.outages += 1
             log.warning("%s unavailable (%s): its rooms are served on this hub only; "
-                        "reconnecting", _label(node), exc or type(exc).__name__)
+                        "reconnecting", _label(node), f"{type(exc).__name__}: {exc}")
         self._say_health()
         if node not in self._recovering:
             self._recovering.add(node)

@@ -45,6 +45,8 @@ RECONNECT_MIN_S = 0.2            # backoff after losing Redis: first wait ...
 RECONNECT_MAX_S = 5.0            # ... doubling up to this, with +-50% jitter
 REDIS_POOL_CONNECTIONS = 16      # connections one hub opens to Redis (per node in a cluster),
                                  # pub/sub's included
+CONCURRENT_COMMANDS = 8          # admissions and room loads in flight at once (the writer,
+                                 # pub/sub and the polls take the rest of the pool)
 REDIS_TIMEOUT_S = 2.0            # a Redis command or connect taking longer counts as an outage
 MAX_QUEUED_BATCHES = 40          # tick batches waiting for Redis (2 s at 20 Hz); beyond: resync
 LOAD_TIMEOUT_S = 5.0             # loading a room's state for a first viewer

@@ -68,6 +68,7 @@ class BackplaneState:
     owned: set[str]                   # rooms in this hub's own set, as far as it knows
     viewers_sent: dict[str, int]
     run_ids: dict[str, str]
+    gate: asyncio.Semaphore           # bounds this hub's concurrent commands
     _tasks: set[asyncio.Task[Any]]
     _reader: asyncio.Task[None] | None
     _recovering: set[str]

@@ -59,10 +59,11 @@ class Subscriptions(BackplaneState):
         node = self.node_of_room(room.name)
         try:
             await self._subscribe(room.name)
-            pipe = self.redis.pipeline(transaction=False)
-            pipe.hgetall(K.names_key(room.name))
-            pipe.hgetall(K.points_key(room.name))
-            names, points = await pipe.execute()
+            async with self.gate:
+                pipe = self.redis.pipeline(transaction=False)
+                pipe.hgetall(K.names_key(room.name))
+                pipe.hgetall(K.points_key(room.name))
+                names, points = await pipe.execute()
             self.stats.commands += 2
             self._apply_state(room, names, points)
             if full:
