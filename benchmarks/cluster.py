@@ -39,6 +39,7 @@ from benchmarks.cluster_load import (
     worker_sockets,
 )
 from benchmarks.cluster_peer import measure_node, peer_table
+from benchmarks.report import git_rev, write_section
 from emolink.hub.cluster import keys as K
 from emolink.hub.cluster.connect import open_client
 from emolink.protocol import ROLE_SEND, ROLE_VIEW
@@ -51,8 +52,8 @@ CARRIED = 0.99                   # a load "carried": at least this share of upda
 # cluster, for the ratios. AT_20K: the cross-hub latency target's 20k points/s, receivers
 # on the other worker. SATURATE: the load that fills one hub's core (issue 11).
 LOW, QUICK_LOW = (1000, 10.0, 10), (50, 10.0, 3)
-AT_20K, QUICK_20K = (2000, 10.0, 10), (60, 10.0, 3)
-FEW, QUICK_FEW = (500, 10.0, 10), (20, 10.0, 3)
+AT_20K, QUICK_20K = (2000, 10.0, 4), (60, 10.0, 3)
+FEW, QUICK_FEW = (500, 10.0, 4), (20, 10.0, 3)
 SATURATE, QUICK_SATURATE = (4000, 20.0, 50), (100, 10.0, 5)
 SPREAD_ROOMS = 6                 # "rooms spread over shards": two rooms per master
 SECONDS, QUICK_SECONDS = 8.0, 2.0
@@ -297,7 +298,9 @@ async def _all(quick: bool) -> dict[str, Run]:
 
 def table(quick: bool = False) -> str:
     """Run the cluster configurations; return the BENCHMARKS.md section."""
+    load_before = os.getloadavg()[0]
     runs = asyncio.run(_all(quick))
+    load_after = os.getloadavg()[0]
     seconds = QUICK_SECONDS if quick else SECONDS
     carried = [runs[k] for k in ("mem", "one", "c_one", "two", "two_few", "c_two", "c_spread")]
     lines = [
@@ -311,7 +314,11 @@ def table(quick: bool = False) -> str:
         "crosses Redis. *Offered*: the updates the load asks for (points/s x viewers of the "
         "room); *delivered*: what reached the receivers. "
         f"**This machine has {os.cpu_count()} cores**, shared by the generator, Redis and "
-        "the hubs.", "",
+        f"the hubs. This section was measured on {time.strftime('%Y-%m-%d %H:%M %Z')} at "
+        f"commit {git_rev()} (`python -m benchmarks.cluster --write` writes it alone), "
+        f"the machine's load average {load_before:.1f} before and {load_after:.1f} after "
+        "(other work on it shows up as a generator that does not send its full rate, and "
+        "as updates not delivered).", "",
         "Redis columns per hub: commands/s and bytes/s into Redis (`INFO stats` of every "
         "node, `total_commands_processed` and `total_net_input_bytes`, divided by hubs; "
         "deliveries out of Redis are not in them); Redis CPU is every node's process. "
@@ -392,4 +399,7 @@ def _one_more_core(runs: dict[str, Run]) -> list[str]:
 if __name__ == "__main__":
     import sys
 
-    print(table("--quick" in sys.argv))
+    body = table("--quick" in sys.argv)
+    print(body)
+    if "--write" in sys.argv:           # replace the cluster section of BENCHMARKS.md
+        write_section("cluster", body)

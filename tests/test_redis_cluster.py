@@ -265,3 +265,33 @@ def test_a_room_whose_slot_migrates_goes_on(redis_cluster: RedisClusterServer) -
                 assert redis_cluster.node_of(K.names_key(room)) == 1
                 assert not a.cluster.down and not b.cluster.down  # type: ignore[union-attr]
     run(main())
+
+
+def test_cluster_urls_are_read_or_refused_clearly() -> None:
+    import pytest
+
+    from emolink.hub.cluster.connect import cluster_seeds, open_client
+    from emolink.hub.options import ConfigError
+
+    assert cluster_seeds("redis://h:1/0") is None
+    assert cluster_seeds("redis+cluster://a:7000,b:7001") == ("redis://a:7000", [("b", 7001)])
+    assert cluster_seeds("rediss+cluster://u:pw@a:7000,[::1]:7001?ssl_cert_reqs=none") == (
+        "rediss://u:pw@a:7000?ssl_cert_reqs=none", [("::1", 7001)])
+    for bad in ("redis+cluster://a", "redis+cluster://a:0", "redis+cluster://a:1,:2",
+                "redis+cluster://a:1/3"):
+        with pytest.raises(ConfigError):
+            cluster_seeds(bad)
+    with pytest.raises(ConfigError, match="redis"):
+        open_client("http://a:1")
+
+
+def test_a_plain_url_to_a_cluster_node_is_refused_at_start(
+        redis_cluster: RedisClusterServer) -> None:
+    import subprocess
+    import sys
+
+    plain = f"redis://127.0.0.1:{redis_cluster.ports[0]}/0"
+    out = subprocess.run([sys.executable, "-m", "emolink", "hub", "--port", "0", "--redis",
+                          plain], capture_output=True, text=True, timeout=30)
+    assert out.returncode != 0
+    assert "redis+cluster://" in out.stderr and "Traceback" not in out.stderr, out.stderr

@@ -20,13 +20,14 @@ from collections.abc import Coroutine
 from typing import Any
 
 import msgpack
+from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 
 from ...errors import LimitError
 from ...protocol import ROLE_SEND, ErrorCode, Frame, Hello
 from ..room import Room
 from . import keys as K
-from .connect import LEAVE_ERRORS, OUTAGE_ERRORS, Command, Shards, open_client
+from .connect import LEAVE_ERRORS, OUTAGE_ERRORS, UNKNOWN, Command, Shards, open_client
 from .faults import Faults
 from .host import ClusterHost
 from .state import BackplaneStats, Batch
@@ -46,7 +47,8 @@ class Backplane(Subscriptions, Faults):
         self._idb = self.id.encode()
         self.redis, cluster = open_client(url)
         self.shards = Shards(self.redis, cluster)
-        self.down = {n: time.monotonic() for n in self.shards.nodes()}   # up once resynced
+        # Every node is down until resynced (a cluster's nodes are learnt at connect).
+        self.down = {n: time.monotonic() for n in self.shards.nodes() or [UNKNOWN]}
         self.sharded = True
         self.links = {}
         self.stats = BackplaneStats()
@@ -223,26 +225,31 @@ class Backplane(Subscriptions, Faults):
     async def _writer(self) -> None:
         while True:
             batch = await self.queue.get()
+            owned = False
             try:
                 await self.execute(batch)
+                owned = batch.own <= self.owned
             finally:
                 if batch.done is not None and not batch.done.done():
-                    batch.done.set_result(None)
+                    if owned:
+                        batch.done.set_result(None)
+                    else:       # the admission waiting for it is refused (FULL, try again)
+                        batch.done.set_exception(RedisConnectionError("own set unavailable"))
 
     async def execute(self, batch: Batch) -> None:
         """Own-set additions, then the commands (one pipeline per node), then removals; a node
         that fails is marked down, and its commands are dropped (its resync rewrites them)."""
         hub_node = self.hub_node
         add = sorted(r for r in batch.own if r not in self.owned)
-        if add:
-            if hub_node in self.down:
-                return
+        if add and hub_node not in self.down:
             await self.send([("SADD", K.own_key(self.id), *add)])
-            if hub_node in self.down:
-                return
-            self.owned.update(add)
+            if hub_node not in self.down:
+                self.owned.update(add)
+        # Nothing of this hub goes into a room that its own set could not list.
+        unlisted = set(add) - self.owned
         await self.send([c for c in batch.commands
-                         if self.shards.node_of(K.key_of(c)) not in self.down])
+                         if self.shards.node_of(K.key_of(c)) not in self.down
+                         and K.room_of_key(K.key_of(c)) not in unlisted])
         # A room is taken out only if it is still gone now, here in the writer's order: an
         # admission since would have made it again (and queued its own addition after this).
         gone = sorted(r for r in batch.disown if r in self.owned and r not in self.host.rooms

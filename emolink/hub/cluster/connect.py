@@ -67,7 +67,8 @@ def cluster_seeds(url: str) -> tuple[str, list[tuple[str, int]]] | None:
         raise ConfigError("redis: a Redis Cluster has only database 0")
     netloc = f"{userinfo}@" if userinfo else ""
     first_host, first_port = seeds[0]
-    first = urlunsplit((scheme, f"{netloc}{first_host}:{first_port}", "", parts.query, ""))
+    shown = f"[{first_host}]" if ":" in first_host else first_host
+    first = urlunsplit((scheme, f"{netloc}{shown}:{first_port}", "", parts.query, ""))
     return first, seeds[1:]
 
 

@@ -21,8 +21,10 @@ import time
 from collections.abc import Iterable
 
 import msgpack
+from redis.asyncio.cluster import RedisCluster
 
 from ...protocol import FLAG_FULL, Frame
+from ..options import ConfigError
 from ..room import Participant, Room
 from . import keys as K
 from .connect import OUTAGE_ERRORS, SINGLE, Command
@@ -61,9 +63,7 @@ class Faults(BackplaneState):
         """First contact: learn the servers, then resync every node (in the background for
         the ones not answering yet)."""
         try:
-            if hasattr(self.redis, "initialize"):
-                await self.redis.initialize()
-            self.down = {n: self.down.get(n, time.monotonic()) for n in self.shards.nodes()}
+            await self._learn_nodes()
         except OUTAGE_ERRORS as exc:
             for node in list(self.down):
                 self.mark_down(node, exc)
@@ -74,6 +74,14 @@ class Faults(BackplaneState):
             except OUTAGE_ERRORS as exc:
                 self.mark_down(node, exc)
 
+    async def _learn_nodes(self) -> None:
+        """Ask a cluster for its nodes (a single server has one); each is down until resynced.
+        Raises OUTAGE_ERRORS when no seed answers."""
+        if isinstance(self.redis, RedisCluster):
+            await self.redis.initialize()
+        now = time.monotonic()
+        self.down = {n: self.down.get(n, now) for n in self.shards.nodes()}
+
     async def _recover(self, node: str) -> None:
         delay = K.RECONNECT_MIN_S
         try:
@@ -81,15 +89,19 @@ class Faults(BackplaneState):
                 await asyncio.sleep(delay * random.uniform(0.5, 1.5))
                 try:
                     if node not in self.shards.nodes():
-                        # The slots moved away from it for good: rewrite everything.
+                        # Never reached, or its slots moved away for good: rewrite everything.
+                        await self._learn_nodes()
                         self.down.pop(node, None)
-                        for other in self.shards.nodes():
+                        for other in list(self.down):
                             await self.resync(other)
                     else:
                         await self.resync(node)
                     break
                 except OUTAGE_ERRORS:
                     delay = min(delay * 2, K.RECONNECT_MAX_S)
+                except ConfigError as exc:      # it came back as something else: say so
+                    log.error("%s", exc)
+                    delay = K.RECONNECT_MAX_S
         finally:
             self._recovering.discard(node)
         self.host.metrics.redis_reconnects.inc()
@@ -99,6 +111,9 @@ class Faults(BackplaneState):
         """Write this hub's whole part of every room on ``node``, then reload what viewers
         see. Raises OUTAGE_ERRORS if ``node`` does not answer."""
         info = await self.shards.server_info(node)
+        if node == SINGLE and info.get("redis_mode") == "cluster":
+            raise ConfigError("redis: that server is a Redis Cluster node; give its nodes "
+                              "as redis+cluster://HOST:PORT[,HOST:PORT...]")
         self.sharded = int(str(info["redis_version"]).split(".")[0]) >= K.SHARDED_PUBSUB_VERSION
         run_id = str(info.get("run_id", ""))
         hub_keys = node == self.hub_node

@@ -84,6 +84,13 @@ def room_of_channel(name: bytes | str) -> str:
     return text[len("emolink:{"):-len("}:ch")]
 
 
+def room_of_key(key: str) -> str | None:
+    """The room of a room key or channel (``emolink:{R}:...``); None for any other key."""
+    if not key.startswith("emolink:{") or key.startswith("emolink:{hub:"):
+        return None
+    return key[len("emolink:{"):key.rfind("}:")]
+
+
 def heartbeat_key(hub: str) -> str:
     return f"emolink:{{hub:{hub}}}:hb"
 
