@@ -180,22 +180,21 @@ class Backplane(Subscriptions, Faults):
         self.queue.put_nowait(batch)
 
     def frame_commands(self, room: Room, frame: Frame) -> list[Command]:
-        cmds: list[Command] = []
-        size = 2 + room.dims
-        mapping: list[bytes] = []
-        for i in range(0, len(frame.points), size):
-            r = frame.points[i:i + size]
-            mapping += [b"%d" % int.from_bytes(r[:2], "big"), r[2:] + b"\0"]
-        for pid in frame.stale:
-            p = room.participants.get(pid)
-            if p is not None and p.record is not None:
-                mapping += [b"%d" % pid, p.record[2:] + b"\1"]
-        if mapping:
-            cmds.append(("HSET", K.points_key(room.name), *mapping))
+        cmds = self.points_commands(room, frame)
         if frame.leaves:
             cmds.extend(self.leave_commands(room.name, list(frame.leaves), publish=False))
         cmds.append(self.publish(room.name, self._idb + frame.serialize()))
         return cmds
+
+    def points_commands(self, room: Room, frame: Frame) -> list[Command]:
+        """The points (and stale marks) of ``frame`` into the room's state hash: the FRAME's
+        own records, split into fields by Redis (no Python loop per point here)."""
+        stale = b"".join(p.record for p in map(room.participants.get, frame.stale)
+                         if p is not None and p.record is not None)
+        if not frame.points and not stale:
+            return []
+        return [("EVAL", K.POINTS_LUA, 1, K.points_key(room.name), frame.points, stale,
+                 2 + room.dims)]
 
     def leave_commands(self, room: str, pids: list[int], publish: bool = True) -> list[Command]:
         ids = [b"%d" % pid for pid in pids]

@@ -178,8 +178,7 @@ class Faults(BackplaneState):
                          max(p.pid for p in ps)))
         snapshot = room.local_snapshot()
         cmds.append(self.publish(room.name, self._idb + snapshot.serialize()))
-        if snapshot.points or snapshot.stale:
-            cmds += [c for c in self.frame_commands(room, snapshot) if c[0] == "HSET"]
+        cmds += self.points_commands(room, snapshot)
         self.viewers_sent.pop(room.name, None)
         if room.viewers:
             cmds += self.viewer_commands(room.name, len(room.viewers))

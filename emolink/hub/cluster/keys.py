@@ -123,6 +123,24 @@ end
 return -1
 """
 
+# KEYS: pts; ARGV: point records as in a FRAME (id u16 + q), records of stale participants
+# (the same), the record size. Each id's field gets its q and a stale byte (0 or 1): the hub
+# sends a tick's points as the FRAME already holds them, and Redis splits them.
+POINTS_LUA = """
+local size = tonumber(ARGV[3])
+for part = 1, 2 do
+  local blob, flag = ARGV[part], part == 1 and '\\0' or '\\1'
+  local args = {}
+  for i = 1, #blob - size + 1, size do
+    args[#args + 1] = tostring(string.byte(blob, i) * 256 + string.byte(blob, i + 1))
+    args[#args + 1] = string.sub(blob, i + 2, i + size - 1) .. flag
+    if #args >= 2000 then redis.call('HSET', KEYS[1], unpack(args)); args = {} end
+  end
+  if #args > 0 then redis.call('HSET', KEYS[1], unpack(args)) end
+end
+return 1
+"""
+
 # KEYS: names, pts, viewers, next (one room's slot); ARGV: a hub id. Everything of that hub out
 # of the room (a hub that died, or one leaving a room it forgot during an outage), then the
 # room's keys go if nobody is left. Returns how many participants left.

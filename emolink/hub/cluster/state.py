@@ -103,6 +103,9 @@ class BackplaneState:
     def frame_commands(self, room: Room, frame: Frame) -> list[Command]:
         raise NotImplementedError
 
+    def points_commands(self, room: Room, frame: Frame) -> list[Command]:
+        raise NotImplementedError
+
     def leave_commands(self, room: str, pids: list[int], publish: bool = True) -> list[Command]:
         raise NotImplementedError
 
