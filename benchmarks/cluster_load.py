@@ -158,6 +158,7 @@ class Run:
     cross_hub: bool = False
     offered_per_s: float = 0.0      # updates the load asks for: points x viewers of the room
     rooms: int = 1
+    attempts: int = 1               # measured this many times (the best shown)
 
     @property
     def carried(self) -> float:
