@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import os
 import shutil
 import socket
@@ -258,7 +259,7 @@ async def measure(name: str, load: tuple[int, float, int], seconds: float,
 # -- the section ---------------------------------------------------------------------------------
 
 HEADER = ("| configuration | rooms | senders | Hz | receivers | points sent/s | updates "
-          "offered/s | updates delivered/s | delivered | p50 ms | p99 ms | hub CPU % | "
+          "offered/s | updates delivered/s | delivered % | p50 ms | p99 ms | hub CPU % | "
           "Redis CPU % | Redis commands/s per hub | Redis bytes/s per hub | messages/s to a "
           "room per hub | updates per hub CPU-second |")
 RULE = "|---|" + "---:|" * 16
@@ -271,19 +272,20 @@ def _row(r: Run) -> str:
     rcpu = f"{100 * r.redis_cpu_s / r.seconds:.0f}" if r.redis_cmds else "-"
     return (f"| {r.name} | {r.rooms} | {r.senders} | {r.rate:g} | {r.receivers} | "
             f"{r.points_per_s:,.0f} | {r.offered_per_s:,.0f} | {r.delivered_per_s:,.0f} | "
-            f"{100 * r.carried:.1f}% | {r.p50_ms:.1f} | {r.p99_ms:.1f} | "
+            f"{100 * r.carried:.1f} | {r.p50_ms:.1f} | {r.p99_ms:.1f} | "
             f"{r.hub_cpu_percent:.0f} | {rcpu} | {redis} | {pub} | {r.per_cpu_second:,.0f} |")
 
 
 async def carried(name: str, load: tuple[int, float, int], seconds: float,
-                  backend: Backend | None = None, workers: int = 1, rooms: int = 1) -> Run:
+                  backend: Backend | None = None, workers: int = 1, rooms: int = 1,
+                  again: bool = True) -> Run:
     """``measure``, once more if the load was not carried: the better of the two by delivered
     share (the machine is shared, and other work on it only ever lowers delivery)."""
     best = await measure(name, load, seconds, backend, workers, rooms)
-    if best.carried < CARRIED:
-        again = await measure(name, load, seconds, backend, workers, rooms)
-        again.attempts = best.attempts = 2
-        best = max(best, again, key=lambda r: r.carried)
+    if again and best.carried < CARRIED:
+        second = await measure(name, load, seconds, backend, workers, rooms)
+        second.attempts = best.attempts = 2
+        best = max(best, second, key=lambda r: r.carried)
     return best
 
 
@@ -291,18 +293,19 @@ async def _all(quick: bool) -> dict[str, Run]:
     low, at20k, few = (QUICK_LOW, QUICK_20K, QUICK_FEW) if quick else (LOW, AT_20K, FEW)
     sat = QUICK_SATURATE if quick else SATURATE
     seconds = QUICK_SECONDS if quick else SECONDS
-    runs = {"mem": await carried("1 hub, in memory", low, seconds),
+    carried_ = functools.partial(carried, again=not quick)   # a smoke run: each load once
+    runs = {"mem": await carried_("1 hub, in memory", low, seconds),
             "mem_sat": await measure("1 hub, in memory", sat, seconds)}
     with redis_server() as one:
-        runs["one"] = await carried("1 hub, Redis", low, seconds, one)
-        runs["two"] = await carried("2 workers, Redis", at20k, seconds, one, workers=2)
-        runs["two_few"] = await carried("2 workers, Redis", few, seconds, one, workers=2)
+        runs["one"] = await carried_("1 hub, Redis", low, seconds, one)
+        runs["two"] = await carried_("2 workers, Redis", at20k, seconds, one, workers=2)
+        runs["two_few"] = await carried_("2 workers, Redis", few, seconds, one, workers=2)
     with redis_cluster() as cl:
-        runs["c_one"] = await carried("1 hub, Redis Cluster", low, seconds, cl)
-        runs["c_two"] = await carried("2 workers, Redis Cluster", at20k, seconds, cl, workers=2)
-        runs["c_spread"] = await carried("2 workers, Redis Cluster",
-                                         QUICK_SPREAD if quick else SPREAD, seconds, cl,
-                                         workers=2, rooms=SPREAD_ROOMS)
+        runs["c_one"] = await carried_("1 hub, Redis Cluster", low, seconds, cl)
+        runs["c_two"] = await carried_("2 workers, Redis Cluster", at20k, seconds, cl, workers=2)
+        runs["c_spread"] = await carried_("2 workers, Redis Cluster",
+                                          QUICK_SPREAD if quick else SPREAD, seconds, cl,
+                                          workers=2, rooms=SPREAD_ROOMS)
         runs["c_sat"] = await measure("1 hub, Redis Cluster", sat, seconds, cl)
     peer = QUICK_PEER if quick else PEER
     runs["peer_hub"] = await measure("emolink hub, in memory", peer, seconds)

@@ -10,20 +10,15 @@ from __future__ import annotations
 import contextlib
 import time
 
-import redis.asyncio as aioredis
-
+from .hub.cluster.connect import open_client
+from .hub.cluster.connect import server_counters as _redis_counters
 from .simulate import HubProcess, SimConfig, _run, cpu_seconds
-
-
-async def _redis_counters(client: aioredis.Redis) -> tuple[int, int]:
-    info = await client.info("stats")
-    return int(info["total_commands_processed"]), int(info["total_net_input_bytes"])
 
 
 async def simulate_cluster(cfg: SimConfig, progress: bool = True) -> dict[str, object]:
     """Run the simulation on ``cfg.hubs`` hub processes sharing ``cfg.redis``; the report."""
     assert cfg.redis is not None
-    client = aioredis.from_url(cfg.redis)
+    client, _ = open_client(cfg.redis)          # one server, or every node of a cluster
     hubs: list[HubProcess] = []
     try:
         for _ in range(cfg.hubs):

@@ -103,8 +103,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--hubs", type=positive_int, default=1,
                    help="hub processes sharing the room through --redis (default 1)")
     p.add_argument("--redis", default=None, metavar="URL",
-                   help="run the hubs as a cluster on this Redis (redis://HOST:PORT/DB); "
-                        "receivers on another hub")
+                   help="run the hubs as a cluster on this Redis (redis://HOST:PORT/DB) or "
+                        "Redis Cluster (redis+cluster://HOST:PORT,...); receivers on another "
+                        "hub")
 
 
 def add_where(p: argparse.ArgumentParser, name: bool) -> None:

@@ -95,6 +95,17 @@ def open_client(url: str) -> tuple[Client, bool]:
     return aioredis.Redis(connection_pool=pool), False
 
 
+async def server_counters(client: Client) -> tuple[int, int]:
+    """(commands processed, bytes in) from ``INFO stats``, summed over every primary."""
+    if isinstance(client, RedisCluster):
+        await client.initialize()
+        infos = list((await client.info("stats", target_nodes=RedisCluster.PRIMARIES)).values())
+    else:
+        infos = [await client.info("stats")]
+    return (sum(int(i["total_commands_processed"]) for i in infos),
+            sum(int(i["total_net_input_bytes"]) for i in infos))
+
+
 class Shards:
     """Which node serves a key, and batches sent as one pipeline per node."""
 

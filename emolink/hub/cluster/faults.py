@@ -139,9 +139,9 @@ class Faults(BackplaneState):
         names = await pipe.execute()
         # From here to marking the node up nothing is awaited, so no change falls in between.
         batch = Batch()
-        if hub_keys:
-            self.owned = set()      # every room written below is (re-)added to the own set
-            batch.own |= set(self.host.rooms) | set(gone)
+        if hub_keys:                # the own set may be empty now: list every room again
+            batch.own |= set(self.host.rooms) | self.owned
+            self.owned = set()
         mine = [self._stale_ids(held, room.by_key.values()) for room, held in
                 zip(rooms, names[:len(rooms)], strict=True)]
         for room, stale in zip(rooms, mine, strict=True):
