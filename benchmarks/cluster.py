@@ -289,13 +289,27 @@ async def carried(name: str, load: tuple[int, float, int], seconds: float,
     return best
 
 
+async def saturate(name: str, load: tuple[int, float, int], seconds: float,
+                   backend: Backend | None = None) -> Run:
+    """``measure`` at a saturating load. Opening thousands of connections on a busy machine
+    can outlast the hub's handshake timeout: then once more, and if it fails again a row that
+    says so (this load is not what the comparisons read)."""
+    for _ in range(2):
+        try:
+            return await measure(name, load, seconds, backend)
+        except (ConnectionError, RuntimeError, TimeoutError) as exc:
+            failed = exc
+    run = Run(f"{name} (not every peer connected: {failed})", 1, *load)
+    run.seconds = seconds
+    return run
+
+
 async def _all(quick: bool) -> dict[str, Run]:
     low, at20k, few = (QUICK_LOW, QUICK_20K, QUICK_FEW) if quick else (LOW, AT_20K, FEW)
     sat = QUICK_SATURATE if quick else SATURATE
     seconds = QUICK_SECONDS if quick else SECONDS
     carried_ = functools.partial(carried, again=not quick)   # a smoke run: each load once
-    runs = {"mem": await carried_("1 hub, in memory", low, seconds),
-            "mem_sat": await measure("1 hub, in memory", sat, seconds)}
+    runs = {"mem": await carried_("1 hub, in memory", low, seconds)}
     with redis_server() as one:
         runs["one"] = await carried_("1 hub, Redis", low, seconds, one)
         runs["two"] = await carried_("2 workers, Redis", at20k, seconds, one, workers=2)
@@ -306,7 +320,8 @@ async def _all(quick: bool) -> dict[str, Run]:
         runs["c_spread"] = await carried_("2 workers, Redis Cluster",
                                           QUICK_SPREAD if quick else SPREAD, seconds, cl,
                                           workers=2, rooms=SPREAD_ROOMS)
-        runs["c_sat"] = await measure("1 hub, Redis Cluster", sat, seconds, cl)
+        runs["c_sat"] = await saturate("1 hub, Redis Cluster", sat, seconds, cl)
+    runs["mem_sat"] = await saturate("1 hub, in memory", sat, seconds)
     peer = QUICK_PEER if quick else PEER
     runs["peer_hub"] = await measure("emolink hub, in memory", peer, seconds)
     runs["peer_node"] = await measure_node(peer, seconds)
