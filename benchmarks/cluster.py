@@ -323,8 +323,8 @@ async def _all(quick: bool) -> dict[str, Run]:
         runs["c_sat"] = await saturate("1 hub, Redis Cluster", sat, seconds, cl)
     runs["mem_sat"] = await saturate("1 hub, in memory", sat, seconds)
     peer = QUICK_PEER if quick else PEER
-    runs["peer_hub"] = await measure("emolink hub, in memory", peer, seconds)
-    runs["peer_node"] = await measure_node(peer, seconds)
+    runs["peer_hub"] = await carried_("emolink hub, in memory", peer, seconds)
+    runs["peer_node"] = await measure_node(peer, seconds, 0.0 if quick else CARRIED)
     return runs
 
 
@@ -372,7 +372,7 @@ def table(quick: bool = False) -> str:
         *(_row(runs[k]) for k in ("mem_sat", "c_sat")),
         "", *_targets(runs), "", *_one_more_core(runs),
     ]
-    lines += peer_table(runs["peer_hub"], runs["peer_node"])
+    lines += peer_table(runs["peer_hub"], runs["peer_node"], CARRIED)
     if quick:
         lines.append("\n(quick smoke run: small loads, not the targets' configuration)")
     return "\n".join(lines)
@@ -414,24 +414,34 @@ def _targets(runs: dict[str, Run]) -> list[str]:
 
 
 def _one_more_core(runs: dict[str, Run]) -> list[str]:
-    """What another core buys, from CPU per update (this machine cannot show it)."""
-    c_two, c_one = runs["c_two"], runs["c_one"]
+    """What another core buys, from CPU per point and per update (this machine cannot show
+    it: its second core runs the generator)."""
+    c_one, c_two, spread = runs["c_one"], runs["c_two"], runs["c_spread"]
     per_update_us = 1e6 / max(c_one.per_cpu_second, 1e-9)
+    sender_cpu, viewer_cpu = (c_two.hub_cpu_each + [0.0, 0.0])[:2]
+    per_point_us = 1e6 * sender_cpu / max(c_two.points_per_s * c_two.seconds, 1e-9)
+    per_remote_us = 1e6 * viewer_cpu / max(c_two.delivered_per_s * c_two.seconds, 1e-9)
     redis_per_hub = 100 * c_two.redis_cpu_s / c_two.seconds / max(c_two.hubs, 1)
-    cmds, _ = c_two.redis_per_hub()
+    redis_spread = 100 * spread.redis_cpu_s / spread.seconds / max(spread.hubs, 1)
     return [
         "### What one more core buys (a model, from the rows above)", "",
-        f"A hub spends about {per_update_us:.1f} us of CPU per delivered update on the Redis "
-        f"Cluster (1 hub row: {c_one.per_cpu_second:,.0f} updates per hub CPU-second), and "
-        "almost all of it is its viewers' frames: what it sends Redis is one pipeline per "
-        f"room per tick (about {cmds:,.0f} commands/s per hub in the 2-worker row), whatever "
-        "the number of senders. So each core given to one more worker adds about "
-        f"{c_one.per_cpu_second:,.0f} updates/s of viewers' frames, as long as Redis keeps "
-        f"up: each hub cost Redis about {redis_per_hub:.0f}% of a core here (all nodes "
-        "together), and a cluster spreads that over its masters by room, so a room's load "
-        "stays on one shard and more rooms use more shards. A room's own receivers are the "
-        "limit: they are fed by the hubs their connections reached, each hub sending only "
-        "to its own viewers.",
+        "This machine cannot show it (its second core runs the generator), so here is the "
+        "model the rows give. A hub's CPU goes to two things: points in from its senders, "
+        "and frames out to its viewers; what it sends Redis is one pipeline per room per "
+        "tick, whatever the number of senders. In the 2-worker Redis Cluster row the "
+        f"senders' worker spent about {per_point_us:.1f} us per point received (and "
+        "published), the viewers' worker about "
+        f"{per_remote_us:.1f} us per update delivered (remote messages applied included); "
+        f"one hub alone on the cluster, {per_update_us:.1f} us per delivered update with "
+        "its own senders. So one more core, running one more worker behind the same port, "
+        f"carries about {1e6 / max(per_point_us, 1e-9):,.0f} more points/s of senders, or "
+        f"about {1e6 / max(per_remote_us, 1e-9):,.0f} more updates/s to viewers, as long "
+        f"as Redis keeps up: each hub cost Redis about {redis_per_hub:.1f}% of a core at "
+        f"{c_two.points_per_s:,.0f} points/s in one room, and {redis_spread:.1f}% with "
+        f"{SPREAD_ROOMS} rooms spread over three masters. Redis's cost grows with rooms "
+        "and ticks, not with viewers, and a cluster spreads rooms over its masters (a "
+        "room's traffic stays on its shard), so one more master takes its share of the "
+        "rooms.",
     ]
 
 

@@ -149,6 +149,7 @@ class Run:
     p50_ms: float = float("nan")
     p99_ms: float = float("nan")
     hub_cpu_s: float = 0.0          # all hub processes
+    hub_cpu_each: list[float] = field(default_factory=list)     # per hub process, in order
     redis_cpu_s: float = 0.0
     generator_cpu_s: float = 0.0
     redis_cmds: int = 0
@@ -243,6 +244,7 @@ async def drive(run: Run, rooms: list[RoomLoad], seconds: float, hub_pids: list[
         load.counter.measuring = False
     d = [b - a for a, b in zip(cpu0, cpu1, strict=True)]
     run.hub_cpu_s = sum(d[:len(hub_pids)])
+    run.hub_cpu_each = d[:len(hub_pids)]
     run.redis_cpu_s = sum(d[len(hub_pids):-1])
     run.generator_cpu_s = d[-1]
     run.points_per_s = sent / run.seconds

@@ -57,8 +57,19 @@ async def node_relay() -> AsyncIterator[tuple[int, int]]:
                 await proc.wait()
 
 
-async def measure_node(load: tuple[int, float, int], seconds: float) -> Run:
-    """The Node relay under ``load`` from the same generator as the hubs."""
+async def measure_node(load: tuple[int, float, int], seconds: float,
+                       carried_share: float = 0.0) -> Run:
+    """The Node relay under ``load`` from the same generator as the hubs (once more if it
+    delivered less than ``carried_share``: the better of the two)."""
+    best = await _measure_node(load, seconds)
+    if best.carried < carried_share:
+        second = await _measure_node(load, seconds)
+        best.attempts = second.attempts = 2
+        best = max(best, second, key=lambda r: r.carried)
+    return best
+
+
+async def _measure_node(load: tuple[int, float, int], seconds: float) -> Run:
     senders_n, rate, receivers_n = load
     async with node_relay() as (port, pid):
         host = "127.0.0.1"
@@ -71,7 +82,7 @@ async def measure_node(load: tuple[int, float, int], seconds: float) -> Run:
         return await drive(run, [RoomLoad(counter, viewers, senders)], seconds, [pid])
 
 
-def peer_table(hub: Run, node: Run) -> list[str]:
+def peer_table(hub: Run, node: Run, carried_share: float) -> list[str]:
     lines = [
         "", "### The peer: a relay written with Node's `ws`", "",
         "What a chat app might write instead (`benchmarks/node_relay/relay.js`, `ws` pinned in "
@@ -81,16 +92,21 @@ def peer_table(hub: Run, node: Run) -> list[str]:
         "or backpressure. It reads the generator's HELLO only for its role, answers a "
         "WELCOME-shaped message with an id, and forwards POINTs. Same generator and load for "
         "both; CPU is the server process's user + system time.", "",
-        "| server | senders | Hz | receivers | points sent/s | updates delivered/s | p50 ms | "
-        "p99 ms | server CPU % | updates per CPU-second |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| server | runs | senders | Hz | receivers | points sent/s | updates delivered/s | "
+        "delivered % | p50 ms | p99 ms | server CPU % | updates per CPU-second |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in (hub, node):
-        lines.append(f"| {r.name} | {r.senders} | {r.rate:g} | {r.receivers} | "
-                     f"{r.points_per_s:,.0f} | {r.delivered_per_s:,.0f} | {r.p50_ms:.1f} | "
-                     f"{r.p99_ms:.1f} | {r.hub_cpu_percent:.0f} | {r.per_cpu_second:,.0f} |")
-    lines += ["", f"Per CPU-second the hub delivers "
-              f"{hub.per_cpu_second / max(node.per_cpu_second, 1e-9):.1f}x the relay's updates "
-              "(the hub sends each viewer one frame per tick holding every change; the relay "
-              "one message per point and viewer)."]
+        lines.append(f"| {r.name} | {r.attempts} | {r.senders} | {r.rate:g} | {r.receivers} | "
+                     f"{r.points_per_s:,.0f} | {r.delivered_per_s:,.0f} | "
+                     f"{100 * r.carried:.1f} | {r.p50_ms:.1f} | {r.p99_ms:.1f} | "
+                     f"{r.hub_cpu_percent:.0f} | {r.per_cpu_second:,.0f} |")
+    ratio = hub.per_cpu_second / max(node.per_cpu_second, 1e-9)
+    if min(hub.carried, node.carried) >= carried_share:
+        lines += ["", f"Both carried the load; per CPU-second the hub delivers {ratio:.1f}x "
+                  "the relay's updates (the hub sends each viewer one frame per tick holding "
+                  "every change; the relay one message per point and viewer)."]
+    else:
+        lines += ["", "Not both carried the load in this run (delivered % above), so no ratio "
+                  "is read from it."]
     return lines
