@@ -295,3 +295,52 @@ def test_a_plain_url_to_a_cluster_node_is_refused_at_start(
                           plain], capture_output=True, text=True, timeout=30)
     assert out.returncode != 0
     assert "redis+cluster://" in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_node_outages_leave_every_node_with_bounded_connections(
+        redis_cluster: RedisClusterServer) -> None:
+    import redis as sync_redis
+
+    from emolink.hub.cluster.keys import REDIS_POOL_CONNECTIONS
+
+    async def main() -> None:
+        async with cluster_hub(redis_cluster.url) as a, cluster_hub(redis_cluster.url) as b:
+            busy = {hub_node(redis_cluster, a), hub_node(redis_cluster, b)}
+            lost = next(i for i in range(3) if i not in busy)
+            # Rooms on every shard, shown on both hubs: each hub's PubSub reads from every
+            # node, so one left open at a recovery would keep connections to the others.
+            room, *others = rooms_on(redis_cluster, [lost, *(i for i in range(3) if i != lost)])
+            async with contextlib.AsyncExitStack() as stack:
+                enter = stack.enter_async_context
+                v = await enter(Receiver(a.url, room))
+                s = await enter(Sender(b.url, room, "s"))
+                watchers = [await enter(Receiver(h.url, r)) for h in (a, b) for r in others]
+                await asyncio.gather(*(c.wait_connected() for c in [v, s, *watchers]))
+                counts: list[int] = []
+                for i in range(5):
+                    redis_cluster.stop(lost)
+                    await until(lambda: bool(a.cluster and a.cluster.down), timeout=10.0,
+                                what=f"outage {i} noticed")
+                    redis_cluster.start(lost)
+                    await until(lambda: bool(a.cluster and b.cluster and a.cluster.up
+                                             and b.cluster.up), timeout=20.0,
+                                what=f"back after outage {i}")
+                    q = quantise([i / 5, 0.5])
+                    s.set_point(i / 5, 0.5)
+                    await until(lambda q=q: v.table.point_of(s.participant_id) == q,
+                                timeout=10.0, what=f"the room after outage {i}")
+                    total = 0
+                    for port in redis_cluster.ports:
+                        node = sync_redis.Redis(port=port, socket_timeout=2.0)
+                        here = len(node.client_list()) - 1      # less this one
+                        node.close()
+                        # Two hubs, each within its pool on each node (pub/sub included).
+                        assert here <= 2 * REDIS_POOL_CONNECTIONS, (i, port, here)
+                        total += here
+                    counts.append(total)
+                # A PubSub left open at each recovery would hold one more connection per
+                # hub on every node it read from, every time: past the first recovery (which
+                # opens what the pools need), the count does not grow.
+                print("connections on the nodes after each outage:", counts)
+                assert counts[-1] <= counts[1], counts
+    run(main())
