@@ -338,9 +338,10 @@ def test_node_outages_leave_every_node_with_bounded_connections(
                         assert here <= 2 * REDIS_POOL_CONNECTIONS, (i, port, here)
                         total += here
                     counts.append(total)
-                # A PubSub left open at each recovery would hold one more connection per
-                # hub on every node it read from, every time: past the first recovery (which
-                # opens what the pools need), the count does not grow.
+                # A PubSub left open at each recovery would keep one connection per hub on
+                # each of the two nodes that stayed up, every time: 4 more per outage, 12 over
+                # the last three (measured so: 24 to 39). Closed, the pools only settle (a
+                # connection or two more for whatever ran at once).
                 print("connections on the nodes after each outage:", counts)
-                assert counts[-1] <= counts[1], counts
+                assert counts[-1] - counts[1] <= 4, counts
     run(main())
