@@ -220,7 +220,8 @@ def write_mood_and_report(room: DemoRoom, recorder: Any, receiver: Any, grid: An
     figures |= {"recording": str(out / "demo.mcap"), "recorded_frames": recorder.frames}
     if report:
         from .record.mcapio import read_recording
-        from .record.report import render, report_data
+        from .record.report import report_data
+        from .record.reportplot import render
         from .record.timeline import build_timeline
 
         tl = build_timeline(read_recording(out / "demo.mcap"))

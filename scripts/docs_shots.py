@@ -96,7 +96,8 @@ def report() -> None:
     from emolink.mood.alerts import default_rule
     from emolink.mood.regions import Regions
     from emolink.record.mcapio import read_recording
-    from emolink.record.report import render, report_data
+    from emolink.record.report import report_data
+    from emolink.record.reportplot import render
     from emolink.record.synth import MoodTurn, synth_recording
     from emolink.record.timeline import build_timeline
 

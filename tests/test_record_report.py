@@ -14,7 +14,8 @@ from emolink.model import EmotionModel
 from emolink.mood import AlertRule
 from emolink.protocol import Frame, ModelMsg, Welcome, dequantise, quantise
 from emolink.record.mcapio import RecordingWriter, read_recording
-from emolink.record.report import render, report_data, write_html
+from emolink.record.report import report_data, write_html
+from emolink.record.reportplot import render
 from emolink.record.synth import MoodTurn, synth_recording
 from emolink.record.timeline import build_timeline
 

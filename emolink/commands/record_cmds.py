@@ -153,7 +153,8 @@ def run_report(args: argparse.Namespace) -> int:
     from ..mood import Regions, parse_rule
     from ..mood.alerts import default_rule
     from ..record.mcapio import read_recording
-    from ..record.report import render, report_data, write_csv, write_html
+    from ..record.report import report_data, write_csv, write_html
+    from ..record.reportplot import render
     from ..record.timeline import build_timeline
 
     rec = read_recording(args.recording)

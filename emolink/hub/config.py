@@ -24,6 +24,8 @@ DEFAULT_PORT = 8765
 DEFAULT_TICK_HZ = 20.0
 JOIN_DEADLINE_S = 10.0          # a connection must send HELLO this soon after the handshake
 WRITE_BUFFER_LIMIT = 16 * 1024  # bytes queued for a viewer before it counts as blocked
+HEARTBEAT_TTL_S = 6.0           # cluster: a hub whose heartbeat is this old is dead ...
+REAP_INTERVAL_S = 2.0           # ... looked for this often by every hub (cluster/keys.py)
 RESUME_GRACE_S = 30.0           # a lost sender's seat waits this long for its resume secret
 MAX_BACKLOG_S = 0.5             # ... or this many seconds of its link's measured rate
 SOCKET_SEND_BUFFER = 32 * 1024  # kernel send buffer per connection (Linux doubles it): a slow
@@ -148,7 +150,13 @@ class HubConfig:
     drain_seconds: float = option(DRAIN_SECONDS, "on SIGTERM, close every client with 1012 "
                                   "spread over this many seconds (0: at once)", check="nonneg")
     redis: str | None = option(None, "join a cluster: rooms are shared with every hub on this "
-                               "Redis (redis://HOST:PORT/DB)", check="redis-url", metavar="URL")
+                               "Redis (redis://HOST:PORT/DB), or on this Redis Cluster "
+                               "(redis+cluster://HOST:PORT[,HOST:PORT...])", check="redis-url",
+                               metavar="URL")
+    heartbeat_ttl: float = option(HEARTBEAT_TTL_S, "cluster: a hub silent this long is dead "
+                                  "and its participants leave, seconds", check="positive")
+    reap_interval: float = option(REAP_INTERVAL_S, "cluster: each hub looks for dead hubs this "
+                                  "often, seconds", check="positive")
     workers: int = option(1, "hub processes on this port, one per core (needs --redis)",
                           check="positive")
     reuse_port: bool = option(False, "share the port with other hub processes (SO_REUSEPORT; "

@@ -162,7 +162,7 @@ def _host_port_ok(value: str) -> bool:
 
 def _redis_url_ok(value: str) -> bool:
     """A URL redis understands: redis:// or rediss:// with a host, a port in range and a numeric
-    database, or unix:// with a path."""
+    database, unix:// with a path, or redis+cluster:// with HOST:PORT seeds."""
     try:
         url = urlsplit(value)
         url.port                            # noqa: B018 - raises on a port out of range
@@ -170,6 +170,8 @@ def _redis_url_ok(value: str) -> bool:
         return False
     if url.scheme == "unix":
         return bool(url.path)
+    if url.scheme in ("redis+cluster", "rediss+cluster"):     # seeds: HOST:PORT[,HOST:PORT...]
+        return all(_host_port_ok(seed) for seed in url.netloc.rpartition("@")[2].split(","))
     db = url.path.lstrip("/")
     return (url.scheme in ("redis", "rediss") and bool(url.hostname)
             and (not db or db.isascii() and db.isdigit()))

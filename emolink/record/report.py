@@ -135,13 +135,6 @@ def write_csv(data: ReportData, out: str | Path) -> None:
                         *(f"{100 * v:.0f}" for v in shares[i])])
 
 
-def render(data: ReportData, out: str | Path, title: str = "emolink room") -> Any:
-    """Draw the report to ``out`` (PNG, or any format matplotlib knows by its suffix)."""
-    from .reportplot import render as draw
-
-    return draw(data, out, title)
-
-
 def clock(data: ReportData, t: float) -> str:
     """Local clock time of ``t`` s into the recording, HH:MM:SS."""
     import datetime
