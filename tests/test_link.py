@@ -30,10 +30,6 @@ def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, 0, 0))
     idle.sample(LinkSample(1.0, 60, 0))     # app-limited: 60 B/s says nothing of the link
-    busy = LinkMeter()
-    busy.sample(LinkSample(0.0, 0, 9000))   # bytes in flight but none waiting: a busy link
-    busy.sample(LinkSample(0.5, 90_000, 9000))
-    assert not busy.measured
     assert not idle.measured and idle.frame_hz() == 20.0 and not idle.blocked(10**6, 1.0)
 
 

@@ -66,9 +66,9 @@ class LinkMeter:
             self.last_progress = s.at
         if dt <= 0.05:
             return
-        if last.unsent + last.user > 0 and s.unsent + s.user > 0:
-            # Bytes waiting to be sent from start to end (not merely in flight, as on any busy
-            # link): the link set the pace.
+        if last.kernel + last.user > 0 and s.kernel + s.user > 0:
+            # Bytes queued from start to end (waiting in the kernel, or in flight through a
+            # shaper's queue, as on a mobile link): the link set the pace.
             self._measure(moved / dt)
         elif self.measured:
             # The queue cleared: the link carried all we gave it. Probe upwards, gently (a
