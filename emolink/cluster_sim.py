@@ -43,7 +43,7 @@ async def simulate_cluster(cfg: SimConfig, progress: bool = True) -> dict[str, o
         "hubs": cfg.hubs,
         "cross_hub_latency_ms_p50": report.pop("latency_ms_p50"),
         "cross_hub_latency_ms_p99": report.pop("latency_ms_p99"),
-        "redis_messages_per_s_per_hub": round((cmds1 - cmds0) / n / elapsed, 1),
+        "redis_commands_per_s_per_hub": round((cmds1 - cmds0) / n / elapsed, 1),
         "redis_bytes_per_s_per_hub": round((bytes1 - bytes0) / n / elapsed, 1),
         "hub_cpu_percent": [round(100.0 * c / elapsed, 1) for c in cpu],
     })

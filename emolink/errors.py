@@ -4,12 +4,14 @@
     ├── ModelError               a teaching set or weights file is unusable
     │   ├── TeachingSetError     a teaching file is malformed (names the field)
     │   └── WeightsError         a weights file is malformed or of the wrong shape
-    ├── ProtocolError            a peer sent bytes that break protocol.md (has a ``code``)
-    ├── AuthError                a peer is not allowed to do what it asked (has a ``code``)
-    └── LimitError               a named limit was exceeded (has a ``code``)
+    └── WireError                an error a peer may be told, as its numeric ``code``
+        ├── ProtocolError        a peer sent bytes that break protocol.md
+        ├── AuthError            a peer is not allowed to do what it asked
+        └── LimitError           a named limit was exceeded
 
-Only ``ProtocolError``, ``AuthError`` and ``LimitError`` ever reach a peer, and then only as their
-numeric ``code`` and a fixed short text: never the text of an unexpected exception.
+Only a ``WireError`` (``ProtocolError``, ``AuthError``, ``LimitError``) ever reaches a peer, and
+then only as its numeric ``code`` and a fixed short text: never the text of an unexpected
+exception, which is ours (INTERNAL, logged with its traceback).
 """
 
 from __future__ import annotations

@@ -107,17 +107,6 @@ positive_int = _positive(int)
 positive_float = _positive(float)
 
 
-def port_arg(text: str) -> int:
-    """A TCP port, 0 (pick a free one) to 65535."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be a number, got {text!r}") from None
-    if not 0 <= port <= MAX_PORT:
-        raise argparse.ArgumentTypeError(f"port must be 0..{MAX_PORT}, got {port}")
-    return port
-
-
 def check_readable(path: str | None, what: str) -> None:
     """Fail with one line unless ``path`` (if given) is a readable file."""
     if path is None:

@@ -50,7 +50,8 @@ def http_response(status: int, body: bytes | str, content_type: str = "text/plai
 
 def split_target(target: str) -> SplitResult | None:
     """A request target split into its parts; None if it does not parse (``http://[``):
-    the one place the hub parses one, so a malformed target is a 400, never a traceback."""
+    the hub's routes all go through it (the web app's own lookup in ``web/static.py`` catches
+    its ValueError too), so a malformed target is a 400, never a traceback."""
     try:
         return urlsplit(target)
     except ValueError:

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -173,9 +171,3 @@ def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -
         f"<h2>Share of each participant's time per region{order}</h2>"
         f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
         f"{head}</tr>{rows}</table>", encoding="utf-8")
-
-
-def buffer_png(fig: Any) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    return buf.getvalue()
