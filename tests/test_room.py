@@ -254,3 +254,25 @@ def test_viewers_joining_in_a_loop_share_one_snapshot_per_tick() -> None:
     assert v.table.point_of(8) == quantise([1, 1])
     room.join("v4", Hello("r", "v", 2, MODEL_ID), 0.1)
     assert len(builds) == 3                             # the tick's frame, then a new snapshot
+
+
+def test_a_viewer_far_behind_a_big_room_gets_every_point_but_no_names_and_keeps_stale_marks(
+        ) -> None:
+    room = make_room(stale_after=1.0)
+    fast, slow = MemoryViewer(room, "fast"), MemoryViewer(room, "slow")
+    for i in range(200):
+        join_sender(room, f"s{i}")
+    tick(room, [fast, slow], 0.05)
+    slow.blocked = True
+    for k in range(2, 30):                     # everyone moves, s0 goes silent and stale
+        for i in range(1, 200):
+            room.point(f"s{i}", quantise([(k + i) % 50 / 50, 0.0]), k * 0.05)
+        tick(room, [fast, slow], k * 0.05)
+    v = room.viewers["slow"]
+    assert v.pending is not None and v.pending.all_points and not v.pending.points
+    slow.blocked = False
+    tick(room, [fast, slow], 1.6)
+    last = slow.frames()[-1]
+    assert not last.full and not last.joins and len(last.points) == 199 * 4
+    assert slow.table.snapshot() == fast.table.snapshot()
+    assert list(slow.table.stale[:slow.table.n]) == list(fast.table.stale[:fast.table.n])

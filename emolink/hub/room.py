@@ -32,7 +32,7 @@ STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
 SLOW_CLOSE_S = 10.0            # a viewer blocked this long, its link not moving, is closed
 HEARTBEAT_S = 1.0              # every connection hears something at least this often
-PENDING_MAX = 64               # ids a behind viewer's pending set holds before it is a snapshot
+PENDING_MAX = 64               # ids a behind viewer's pending sets hold before they are summed up
 MAX_PARTICIPANTS = 5000        # senders in one room
 
 
@@ -45,15 +45,20 @@ class Delta:
     leaves: set[int] = field(default_factory=set)
     stale: set[int] = field(default_factory=set)
     full: bool = False
+    all_points: bool = False      # every participant's point (``points`` then stays empty)
 
     def __bool__(self) -> bool:
-        return bool(self.full or self.points or self.joins or self.leaves or self.stale)
+        return bool(self.full or self.all_points or self.points or self.joins or self.leaves
+                    or self.stale)
 
-    def size(self) -> int:
-        return len(self.points) + len(self.joins) + len(self.leaves) + len(self.stale)
+    def members(self) -> int:
+        """Ids in its joins, leaves and stale marks."""
+        return len(self.joins) + len(self.leaves) + len(self.stale)
 
     def merge(self, other: Delta) -> None:
-        self.points |= other.points
+        self.all_points = self.all_points or other.all_points
+        if not self.all_points:
+            self.points |= other.points
         self.joins |= other.joins
         self.leaves |= other.leaves
         self.stale |= other.stale
@@ -342,8 +347,12 @@ class Room:
                          tuple(p.pid for p in every if p.stale), watchers)
         joins = tuple((pid, ps[pid].name) for pid in sorted(delta.joins) if pid in ps)
         # Record order carries no meaning, so the hot set of points is not sorted.
-        points = b"".join(r for pid in delta.points
-                          if pid in ps and (r := ps[pid].record) is not None)
+        if delta.all_points:     # (a stale point only with its stale mark: points clear it)
+            points = b"".join(r for p in ps.values() if (r := p.record) is not None
+                              and (not p.stale or p.pid in delta.stale))
+        else:
+            points = b"".join(r for pid in delta.points
+                              if pid in ps and (r := ps[pid].record) is not None)
         stale = tuple(pid for pid in sorted(delta.stale) if pid in ps and ps[pid].stale)
         gone = self.remote if local_only else {}
         leaves = tuple(pid for pid in sorted(delta.leaves)
@@ -433,15 +442,18 @@ class Room:
 
     @staticmethod
     def _hold(v: Viewer, delta: Delta, now: float, blocked: bool) -> None:
-        """Coalesce ``delta`` into what ``v`` missed. Past ``PENDING_MAX`` ids that becomes
-        "a snapshot when it drains": what a viewer that never reads holds stays small, however
-        big the room (the snapshot itself is encoded once a tick and shared)."""
+        """Coalesce ``delta`` into what ``v`` missed. Past ``PENDING_MAX`` points that becomes
+        "every point when it drains" (no names: the size a slow link can carry), past as many
+        joins, leaves and stale marks "a snapshot": what a viewer that never reads holds stays
+        small, however big the room (the snapshot itself is encoded once a tick and shared)."""
         pending = v.pending
         if pending is None:
             pending = v.pending = Delta()
         if not pending.full:
             pending.merge(delta)
-            if pending.size() > PENDING_MAX:
+            if len(pending.points) > PENDING_MAX:     # then: every point, no names (cheap)
+                pending.points, pending.all_points = set(), True
+            if pending.members() > PENDING_MAX:      # many joins or leaves: a snapshot
                 v.pending = Delta(full=True)
         if blocked and v.blocked_since is None:
             v.blocked_since = now
