@@ -5,9 +5,9 @@ loopback addresses while honest clients join."""
 from __future__ import annotations
 
 import asyncio
-import socket
 
 from benchmarks.hostile import UPGRADE
+from benchmarks.soak_attacks import half_requests, honest
 from emolink.hub.admission import Admission
 from emolink.hub.auth import mint_token
 from emolink.sender import Sender
@@ -64,46 +64,13 @@ def test_the_budget_for_connections_without_a_token() -> None:
     assert a.mark_unauthenticated(4) == [2]               # over the budget: the oldest goes
 
 
-async def unfinished_handshakes(port: int, sources: list[str], each: int) -> list[socket.socket]:
-    """Connections that send half a request and never more, from each of ``sources``."""
-    loop = asyncio.get_running_loop()
-    out = []
-    for src in sources:
-        for _ in range(each):
-            s = socket.socket()
-            s.setblocking(False)
-            s.bind((src, 0))
-            try:
-                await loop.sock_connect(s, ("127.0.0.1", port))
-                await loop.sock_sendall(s, b"GET / HTTP/1.1\r\nHost: x\r\n")
-            except OSError:
-                s.close()
-                continue
-            out.append(s)
-    return out
-
-
-async def honest_joins(url: str, n: int) -> int:
-    ok = 0
-    for i in range(n):
-        s = Sender(url, "honest", f"h{i}")
-        s.start()
-        try:
-            await s.wait_connected(3.0)
-            ok += 1
-        except (TimeoutError, Exception):
-            pass
-        await s.close()
-    return ok
-
-
 def test_honest_clients_join_during_a_handshake_flood_from_one_and_from_fifty_addresses() -> None:
     async def main() -> None:
         async with running_hub(max_handshakes=256) as hub:
             for sources, each in ((["127.0.0.2"], 450), ([f"127.0.3.{k}" for k in range(1, 51)],
                                                          12)):
-                held = await unfinished_handshakes(hub.port, sources, each)
-                got = await honest_joins(hub.url, 20)
+                held = await half_requests(hub.port, sources, each)
+                got = await honest(hub.url, 20)
                 assert got >= 19, (sources[0], got)
                 assert len(hub.admission.handshaking) <= 256
                 for s in held:

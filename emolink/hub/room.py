@@ -187,10 +187,7 @@ class Room:
                                  ErrorCode.FULL)
             pid = self._free_id()
         assert pid is not None
-        out = [self.welcome(pid, options)]
-        viewer = bool(hello.roles & ROLE_VIEW)
-        if viewer and hello.model_id != self.model_id:
-            out.append(ModelMsg(self.model_id, self.model_data).serialize())
+        out = self._greeting(hello, pid, options)
         # -- nothing has changed yet; from here nothing raises --
         if sender:
             if pid in self.remote:      # a stale remote copy of a reused id
@@ -201,7 +198,20 @@ class Room:
             p = Participant(pid, hello.name, conn, last_seen=now)
             self.local[pid] = self.by_conn[conn] = self.participants[pid] = p
             self.delta.joins.add(pid)
-        if viewer:
+        return self._attach(conn, hello, now, snapshot, out)
+
+    def _greeting(self, hello: Hello, pid: int, options: WelcomeOptions | None) -> list[bytes]:
+        """WELCOME, and MODEL for a viewer whose HELLO named another model."""
+        out = [self.welcome(pid, options)]
+        if hello.roles & ROLE_VIEW and hello.model_id != self.model_id:
+            out.append(ModelMsg(self.model_id, self.model_data).serialize())
+        return out
+
+    def _attach(self, conn: int, hello: Hello, now: float, snapshot: bool,
+                out: list[bytes]) -> list[bytes]:
+        """Connection ``conn`` as a viewer (its snapshot, if ``snapshot``) or a send-only
+        client (STATUS); ``out`` with what it gets."""
+        if hello.roles & ROLE_VIEW:
             if snapshot:
                 out.append(self.snapshot(self.watchers + 1))
             self.viewers[conn] = Viewer(conn, last_sent=now)
@@ -215,23 +225,13 @@ class Room:
         """Participant ``pid`` (held since its connection was lost, or still on an older one)
         goes on on connection ``conn``: viewers see no leave and no join."""
         p = self.local[pid]
-        out = [self.welcome(pid, options)]
-        viewer = bool(hello.roles & ROLE_VIEW)
-        if viewer and hello.model_id != self.model_id:
-            out.append(ModelMsg(self.model_id, self.model_data).serialize())
+        out = self._greeting(hello, pid, options)
         if p.conn:
             self.detach(p.conn)
         self.held.discard(pid)
         p.conn, p.last_seen = conn, now
         self.by_conn[conn] = p
-        if viewer:
-            if snapshot:
-                out.append(self.snapshot(self.watchers + 1))
-            self.viewers[conn] = Viewer(conn, last_sent=now)
-        else:
-            self.send_only.add(conn)
-            out.append(Status(*self.counts()).serialize())
-        return out
+        return self._attach(conn, hello, now, snapshot, out)
 
     def detach(self, conn: int) -> None:
         """Forget connection ``conn`` but not its participant (a resume moved it)."""
