@@ -335,3 +335,45 @@ def test_workers_restart_with_backoff_and_their_output_is_logged(
         finally:
             await sup.stop()
     run(main())
+
+
+def test_a_killed_hub_that_held_a_rooms_only_viewers_leaves_no_key(
+        redis_server: RedisServer) -> None:
+    # The reaper's path must forget an empty room as the normal path does (its id counter
+    # stayed in Redis forever once).
+    import redis.asyncio as aioredis
+
+    from emolink.simulate import HubProcess
+
+    ttl, reap = 1.5, 0.5
+    fast = ("--heartbeat-ttl", str(ttl), "--reap-interval", str(reap))
+
+    async def main() -> None:
+        async with cluster_hub(redis_server.url, heartbeat_ttl=ttl, reap_interval=reap):
+            killed = await HubProcess.start("--redis", redis_server.url, *fast)
+            r = aioredis.from_url(redis_server.url)
+            try:
+                async with Sender(killed.url, "lonely", "once") as s:   # makes the id counter
+                    await s.wait_connected()
+                v = Receiver(killed.url, "lonely")
+                v.start()
+                await v.wait_connected()
+                keys = [k async for k in r.scan_iter(match="emolink:{lonely}*")]
+                assert keys, "the room should have keys while its viewer is there"
+                killed.proc.kill()
+                await killed.proc.wait()
+                left: list[bytes] = keys
+
+                async def poll() -> bool:
+                    left[:] = [k async for k in r.scan_iter(match="emolink:{lonely}*")]
+                    return not left
+                for _ in range(int((dead_hub_gone(ttl, reap) + 5) / 0.1)):
+                    if await poll():
+                        break
+                    await asyncio.sleep(0.1)
+                assert left == [], left
+                await v.close()
+            finally:
+                await r.aclose()
+                await killed.stop()
+    run(main())

@@ -179,9 +179,16 @@ DECODED = {
     "rate": [21, {"f64": 5.0}],
     "heartbeat": [17, 43, 0, {"bin": ""}, [], [], [], 2],
 }
-# Examples with an options map: the browser client sends no options (so it is never sent any),
-# and its codec refuses maps, as it refuses every value the protocol does not send it.
-WITH_MAPS = {"hello_resume", "hello_presenting", "welcome_resume", "hello_rate"}
+SECRET_HEX = "00112233445566778899aabbccddeeff"
+DECODED |= {    # the options maps: a JS Map both ways
+    "hello_resume": [1, 1, "class-7b", "Aiko", 3, "eacbe0519070", None,
+                     {"map": {"resume": None}}],
+    "hello_presenting": [1, 1, "class-7b", "Aiko", 1, None, None,
+                         {"map": {"resume": {"bin": SECRET_HEX}}}],
+    "welcome_resume": [16, 1, 0x1234ABCD, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0},
+                       {"map": {"resume": {"bin": SECRET_HEX}, "grace": {"f64": 30.0}}}],
+    "hello_rate": [1, 1, "class-7b", "Ben", 2, "eacbe0519070", None, {"map": {"rate": True}}],
+}
 
 NODE_CODEC = """
 import { decode, encode, Float64 } from './msgpack.js';
@@ -189,17 +196,20 @@ import { parseHub, hello, point, kick } from './protocol.js';
 const vectors = JSON.parse(process.argv[1]);
 const hex = (b) => Buffer.from(b).toString('hex');
 const toJson = (v) => v instanceof Uint8Array ? { bin: hex(v) }
+  : v instanceof Map ? { map: Object.fromEntries([...v].map(([k, x]) => [k, toJson(x)])) }
   : Array.isArray(v) ? v.map(toJson) : (typeof v === 'number' && !Number.isInteger(v))
   ? { f64: v } : v;
 const fromJson = (v) => v === null ? null : Array.isArray(v) ? v.map(fromJson)
   : typeof v === 'object' ? ('bin' in v ? Uint8Array.from(Buffer.from(v.bin, 'hex'))
+  : 'map' in v ? new Map(Object.entries(v.map).map(([k, x]) => [k, fromJson(x)]))
   : new Float64(v.f64)) : v;
 const out = {};
 for (const [name, [h, want]] of Object.entries(vectors)) {
   const bytes = Uint8Array.from(Buffer.from(h, 'hex'));
   let got = toJson(decode(bytes));
   // 20.0 decodes to a whole number; say it was a float64 as the bytes do
-  if (name === 'welcome') got = got.map((x, i) => (i >= 6 ? { f64: x } : x));
+  if (name.startsWith('welcome')) got = got.map((x, i) => (i === 6 || i === 7 ? { f64: x } : x));
+  if (name === 'welcome_resume') got[8].map.grace = { f64: got[8].map.grace };
   if (name === 'rate') got = got.map((x, i) => (i === 1 ? { f64: x } : x));
   out[name] = { decoded: got, encoded: hex(encode(fromJson(want))) };
   if (Array.isArray(want) && want[0] >= 16) out[name].parsed = parseHub(bytes, 2).type;
@@ -218,28 +228,29 @@ console.log(JSON.stringify(out));
 """
 
 MALFORMED = {"trailing": "9302050000", "truncated_array": "9302", "truncated_str": "a54169",
-             "map": "81a161a162", "ext": "d40100", "bad_utf8": "a2c328", "empty": "",
-             "huge_array": "ddffffffff"}
+             "map_int_key": "810102", "big_map": "de0001a161a162", "ext": "d40100",
+             "bad_utf8": "a2c328", "empty": "", "huge_array": "ddffffffff"}
 
 
 def test_js_codec_on_every_protocol_md_example() -> None:
     found = spec_examples()
-    assert set(found) == set(DECODED) | WITH_MAPS
-    maps = {name: found.pop(name).hex() for name in WITH_MAPS}
+    assert set(found) == set(DECODED)
     vectors = {name: [found[name].hex(), DECODED[name]] for name in found}
     r = subprocess.run(["node", "--input-type=module", "-e", NODE_CODEC, json.dumps(vectors),
-                        json.dumps(MALFORMED | maps)], capture_output=True, text=True,
+                        json.dumps(MALFORMED)], capture_output=True, text=True,
                        timeout=30, cwd=STATIC)
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
     for name, data in found.items():
         assert out[name]["decoded"] == DECODED[name], name
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
-    for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat"):
-        assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame"}.get(name, name)
+    for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat",
+                 "welcome_resume"):
+        assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame",
+                                       "welcome_resume": "welcome"}.get(name, name)
     for name, h in out["builders"].items():
         assert h == found[name].hex(), name
-    assert out["bad"] == dict.fromkeys(MALFORMED | maps, "MsgpackError")
+    assert out["bad"] == dict.fromkeys(MALFORMED, "MsgpackError")
 
 
 def test_join_links() -> None:

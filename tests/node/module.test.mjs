@@ -284,3 +284,30 @@ test("a sender sends at most 10 points a second, and the final one", async () =>
     await hub.stop();
   }
 });
+
+test("a viewer asks to be told its rate and keeps what RATE says", async () => {
+  // A hub that paces this viewer: WELCOME, the snapshot, then RATE 5 (protocol.md).
+  const { WebSocketServer } = await import("ws");
+  const { decode, encode, Float64 } = await import("../../emolink/web/static/msgpack.js");
+  const server = new WebSocketServer({ host: "127.0.0.1", port: 0 });
+  await new Promise((r) => server.on("listening", r));
+  const hellos = [];
+  server.on("connection", (ws) => {
+    ws.on("message", (data) => {
+      hellos.push(decode(new Uint8Array(data)));
+      ws.send(encode([16, 1, 7, 0, defaultModel().id, 2, new Float64(20.0), new Float64(12.0)]));
+      ws.send(encode([17, 1, 1, new Uint8Array(0), [], [], [], 1]));
+      ws.send(encode([21, new Float64(5.0)]));
+    });
+  });
+  try {
+    const viewer = link(Receiver, { hub: `ws://127.0.0.1:${server.address().port}/`,
+      room: "r9" });
+    await until(() => viewer.client.framesPerS === 5, 3000, "the rate");
+    assert.equal(hellos[0].length, 8);
+    assert.equal(hellos[0][7].get("rate"), true);
+  } finally {
+    for (const c of server.clients) c.terminate();
+    await new Promise((r) => server.close(r));
+  }
+});

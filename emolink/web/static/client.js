@@ -72,6 +72,7 @@ export class HubClient {
     this.sentQ = null;
     this.lastSend = -Infinity;
     this.pointsSent = 0;
+    this.framesPerS = null;       // the hub's RATE for this viewer, while it paces our link
     this.connects = 0;
     this.restarts = 0;            // 1012 closes: the hub drains, reconnect now
     this.stalls = 0;              // times the link went silent past stallAfter
@@ -116,8 +117,10 @@ export class HubClient {
     ws.binaryType = "arraybuffer";
     this.ws = ws;
     ws.onopen = () => {
+      // A viewer asks to be told when the hub paces its link (RATE): "slow link" in words.
+      const options = this.roles & proto.ROLE_VIEW ? new Map([["rate", true]]) : null;
       ws.send(proto.hello({ room: this.room, name: this.name, roles: this.roles,
-        modelId: this.modelId || null, token: this.token }));
+        modelId: this.modelId || null, token: this.token, options }));
     };
     ws.onmessage = (ev) => this.receive(ev.data);
     ws.onerror = () => {};      // the close event that follows says what happened
@@ -162,8 +165,11 @@ export class HubClient {
       this.reason = `a message from the hub was not understood (${e.message})`;
       return;
     }
-    if (msg.type === "welcome") {
+    if (msg.type === "rate") {
+      this.framesPerS = msg.framesPerS;         // what the hub sends us now (a slow link)
+    } else if (msg.type === "welcome") {
       this.welcome = msg;
+      this.framesPerS = null;
       this.delay = BACKOFF_FIRST_S;
       this.lastCounts = null;
       this.beats = 0;

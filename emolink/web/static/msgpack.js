@@ -1,6 +1,7 @@
 // A small msgpack codec for exactly the types the emolink protocol uses (protocol.md):
 // nil, booleans, integers (smallest encoding), float64 (float32 decoded too), str (UTF-8),
-// bin (Uint8Array) and arrays. Maps and extension types are refused. decode() throws
+// bin (Uint8Array), arrays, and the small maps with string keys of HELLO's and WELCOME's options
+// (a JS Map both ways). Other maps and extension types are refused. decode() throws
 // MsgpackError on anything malformed, truncated, or followed by trailing bytes.
 
 export class MsgpackError extends Error {}
@@ -55,6 +56,13 @@ export function encode(value) {
     } else if (Array.isArray(v)) {
       length(v.length, 0x90, 15, null, 0xdc, 0xdd);
       v.forEach(walk);
+    } else if (v instanceof Map && v.size <= 15) {
+      push(0x80 | v.size);
+      for (const [k, x] of v) {
+        if (typeof k !== "string") throw new MsgpackError("map keys must be strings");
+        walk(k);
+        walk(x);
+      }
     } else throw new MsgpackError(`cannot encode ${typeof v}`);
   };
   walk(value);
@@ -87,6 +95,15 @@ export function decode(bytes) {
     for (let i = 0; i < n; i++) a[i] = value();
     return a;
   };
+  const map = (n) => {            // a fixmap with string keys (the protocol's options)
+    const m = new Map();
+    for (let i = 0; i < n; i++) {
+      const k = value();
+      if (typeof k !== "string") throw new MsgpackError("map keys must be strings");
+      m.set(k, value());
+    }
+    return m;
+  };
   const big = (b) => {
     if (b > BigInt(Number.MAX_SAFE_INTEGER) || b < -BigInt(Number.MAX_SAFE_INTEGER)) {
       throw new MsgpackError("64-bit integer beyond 2^53");
@@ -99,6 +116,7 @@ export function decode(bytes) {
     if (t >= 0xe0) return t - 0x100;
     if ((t & 0xe0) === 0xa0) return str(t & 0x1f);
     if ((t & 0xf0) === 0x90) return array(t & 0x0f);
+    if ((t & 0xf0) === 0x80) return map(t & 0x0f);
     switch (t) {
       case 0xc0: return null;
       case 0xc2: return false;

@@ -82,8 +82,10 @@ export function dequantise(q) {
   return q / 127 - 1;
 }
 
-export function hello({ room, name, roles, modelId = null, token = null }) {
-  return encode([MSG.HELLO, VERSION, room, name, roles, modelId, token]);
+// HELLO; `options` (a Map, protocol.md) makes it the 8-element form, e.g. {rate: true}.
+export function hello({ room, name, roles, modelId = null, token = null, options = null }) {
+  const fields = [MSG.HELLO, VERSION, room, name, roles, modelId, token];
+  return encode(options ? [...fields, options] : fields);
 }
 
 // POINT: a bare bin of the quantised coordinates, x first.
@@ -132,7 +134,7 @@ export function parseHub(data, dims = null) {
   const len = (n, what) => check(v.length === n, `${what} length`);
   switch (type) {
     case MSG.WELCOME: {
-      len(8, "WELCOME");
+      if (v.length !== 9) len(8, "WELCOME");    // a 9th element: options (we ask only for rate)
       const [, version, epoch, participantId, modelId, d, tickHz, staleAfter] = v;
       check(version === VERSION, "WELCOME version");
       check(isInt(epoch, 0, 0xffffffff) && isInt(participantId, 0, 0xffff), "WELCOME ids");

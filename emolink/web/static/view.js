@@ -145,6 +145,12 @@ document.addEventListener("keydown", (ev) => {
   ev.preventDefault();
 });
 
+// The hub paces a slow link (protocol.md RATE): say so, in words.
+function slowWords(hz) {
+  return hz >= 1 ? `slow link: ${hz} ${hz === 1 ? "update" : "updates"} a second`
+    : `slow link: an update every ${Math.round(1 / hz)} seconds`;
+}
+
 function status() {
   const s = client ? client.state : "no room";
   const words = { connecting: "connecting...", connected: "connected", stalled: "link stalled",
@@ -152,8 +158,10 @@ function status() {
   const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
   const alert = view.mood.alert || view.mood.error;
   const hidden = view.namesHidden && !view.listShown ? "  |  names too small: L lists them" : "";
+  const hz = client && s === "connected" && client.welcome ? client.framesPerS : null;
+  const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
   setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
-    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` + hidden +
+    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` + slow + hidden +
     (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
