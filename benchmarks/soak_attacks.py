@@ -4,6 +4,7 @@ and STATUS churn, each against its own hub process on loopback, with what the hu
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
 import time
 from typing import Any
@@ -15,6 +16,14 @@ from emolink.sender import Sender
 from emolink.simulate import HubProcess, cpu_seconds
 
 from .hostile import UPGRADE, frame
+
+_started: list[HubProcess] = []       # every hub a part starts: stopped at the end, however
+
+
+async def start_hub(*args: str) -> HubProcess:
+    hub = await HubProcess.start(*args, quiet=False)
+    _started.append(hub)
+    return hub
 
 
 async def half_requests(port: int, sources: list[str], each: int) -> list[socket.socket]:
@@ -52,7 +61,7 @@ async def honest(url: str, n: int) -> int:
 
 async def soak_handshake_flood(quick: bool) -> dict[str, Any]:
     """Unfinished handshakes from one address and from fifty, honest joins meanwhile."""
-    hub = await HubProcess.start(quiet=False)
+    hub = await start_hub()
     out: dict[str, Any] = {}
     for label, sources, each in (("one", ["127.0.0.2"], 200 if quick else 2000),
                                  ("fifty", [f"127.0.5.{k}" for k in range(1, 51)],
@@ -88,7 +97,7 @@ async def get_cost(port: int, pid: int, n: int) -> float:
 
 async def soak_get_flood(quick: bool) -> dict[str, Any]:
     idle = 500 if quick else 5000
-    hub = await HubProcess.start("--max-connections", str(idle + 100), quiet=False)
+    hub = await start_hub("--max-connections", str(idle + 100))
     n = 300 if quick else 2000
     empty = await get_cost(hub.port, hub.pid, n)
     peers = await open_peers("127.0.0.1", hub.port, idle, "idle", ROLE_SEND, None, "i",
@@ -111,7 +120,7 @@ async def big_room(port: int, n: int) -> list[RawPeer]:
 
 
 async def soak_snapshot_amplification(quick: bool) -> dict[str, Any]:
-    hub = await HubProcess.start(quiet=False)
+    hub = await start_hub()
     senders = await big_room(hub.port, 300 if quick else 3000)
     await asyncio.sleep(0.5)
     lurkers = 20 if quick else 100
@@ -138,7 +147,7 @@ async def soak_snapshot_amplification(quick: bool) -> dict[str, Any]:
 
 
 async def soak_status_churn(quick: bool) -> dict[str, Any]:
-    hub = await HubProcess.start(quiet=False)
+    hub = await start_hub()
     senders = await big_room(hub.port, 300 if quick else 3000)
     await asyncio.sleep(1.0)
     before = sum(p.messages_in for p in senders)
@@ -163,9 +172,34 @@ async def soak_status_churn(quick: bool) -> dict[str, Any]:
             "hub_cpu_percent": round(cpu)}
 
 
+async def soak_condemned(quick: bool) -> dict[str, Any]:
+    """Peers that join, then send 64 KiB of invalid frames in one write: what each costs the
+    hub (it must stop parsing at the frame that condemns the connection)."""
+    hub = await start_hub()
+    n = 30 if quick else 150
+    bad = frame(b"\xc1") * (64 * 1024 // 7)           # 7-byte frames of an invalid msgpack byte
+    hello = frame(Hello("bad", "b", 1).serialize())
+    cpu0 = cpu_seconds(hub.pid)
+    for k in range(n):
+        r, w = await asyncio.open_connection("127.0.0.1", hub.port,
+                                             local_addr=(f"127.0.8.{k % 250 + 1}", 0))
+        w.write(UPGRADE + hello)
+        await r.readuntil(b"\r\n\r\n")
+        await r.read(1)                               # WELCOME has come: joined
+        w.write(bad)
+        with contextlib.suppress(ConnectionError, TimeoutError):
+            await asyncio.wait_for(r.read(), 3.0)
+        w.close()
+    await asyncio.sleep(0.3)
+    return {"peers": n, "ms_each": round((cpu_seconds(hub.pid) - cpu0) / n * 1000, 2)}
+
+
 def rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, object, bool]]:
     h, g, s, c = r["handshakes"], r["gets"], r["snapshots"], r["status"]
+    d = r["condemned"]
     return [
+        (f"{d['peers']} peers, joined, x 64 KiB of invalid frames in one write: <= 5 ms of hub "
+         "CPU each", f"{d['ms_each']} ms each", d["ms_each"] <= 5),
         (f"handshake flood from one address ({h['one_opened']} unfinished): honest joins "
          ">= 95 %", f"{h['one_honest_joins']} (hub +{h['one_rss_mb']} MB, "
          f"{h['one_cpu_percent']} % CPU)", h["one_ok"]),
@@ -186,7 +220,13 @@ def rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, object, bool]]:
 
 
 async def run_attacks(quick: bool) -> dict[str, dict[str, Any]]:
-    return {"handshakes": await soak_handshake_flood(quick),
-            "gets": await soak_get_flood(quick),
-            "snapshots": await soak_snapshot_amplification(quick),
-            "status": await soak_status_churn(quick)}
+    try:
+        return {"handshakes": await soak_handshake_flood(quick),
+                "gets": await soak_get_flood(quick),
+                "snapshots": await soak_snapshot_amplification(quick),
+                "status": await soak_status_churn(quick),
+                "condemned": await soak_condemned(quick)}
+    finally:                           # a part that failed must not leave its hub running
+        for hub in _started:
+            await hub.stop()
+        _started.clear()

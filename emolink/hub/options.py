@@ -163,6 +163,10 @@ def _host_port_ok(value: str) -> bool:
 def _redis_url_ok(value: str) -> bool:
     """A URL redis understands: redis:// or rediss:// with a host, a port in range and a numeric
     database, unix:// with a path, or redis+cluster:// with HOST:PORT seeds."""
+    scheme, sep, rest = value.partition("://")
+    if sep and scheme in ("redis+cluster", "rediss+cluster"):   # seeds: HOST:PORT[,HOST:PORT...]
+        seeds = rest.split("/", 1)[0].split("?", 1)[0].rpartition("@")[2]
+        return all(_host_port_ok(seed) for seed in seeds.split(","))
     try:
         url = urlsplit(value)
         url.port                            # noqa: B018 - raises on a port out of range
@@ -170,8 +174,6 @@ def _redis_url_ok(value: str) -> bool:
         return False
     if url.scheme == "unix":
         return bool(url.path)
-    if url.scheme in ("redis+cluster", "rediss+cluster"):     # seeds: HOST:PORT[,HOST:PORT...]
-        return all(_host_port_ok(seed) for seed in url.netloc.rpartition("@")[2].split(","))
     db = url.path.lstrip("/")
     return (url.scheme in ("redis", "rediss") and bool(url.hostname)
             and (not db or db.isascii() and db.isdigit()))
@@ -209,7 +211,8 @@ def _describe(spec: Spec) -> str:
              "nonneg": f"a number from 0 to {MAX_NUMBER:g}",
              "port": "a port number 0..65535",
              "host:port": "HOST:PORT with a port number 0..65535",
-             "redis-url": "a redis://HOST:PORT/DB URL (or rediss://, unix://PATH)",
+             "redis-url": "a redis://HOST:PORT/DB URL (or rediss://, unix://PATH, or "
+                          "redis+cluster://HOST:PORT[,HOST:PORT...])",
              "origins": "origins such as https://chat.example.org (scheme://host[:port], "
                         "no path)"}
     if spec.check in words:

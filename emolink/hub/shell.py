@@ -303,15 +303,17 @@ class Conn(asyncio.Protocol):
         return Refused(str(payload)) if kind == wf.REFUSED else None
 
     def _linger(self, data: bytes) -> None:
-        """After our close frame: look for the peer's (a few KiB at most), drop the rest."""
+        """After our close frame: look for the peer's in the first few KiB, drop the rest
+        unparsed (what condemned a connection costs nothing more, however much it sent)."""
         self._lingered += len(data)
         if self._lingered > LINGER_MAX_BYTES:
             self._drop(abort=True)
             return
         reader = self._reader
+        if reader.buffered + len(data) > LINGER_PARSE_BYTES:
+            reader.clear()                   # past the parsing budget: wait for FIN, unparsed
+            return
         if data:
-            if reader.buffered + len(data) > LINGER_PARSE_BYTES:
-                return                       # past the parsing budget: wait for FIN, unparsed
             reader.feed(data)
         with contextlib.suppress(wf.FrameError):
             while (frame := reader.next()) is not None:

@@ -65,6 +65,10 @@ class FrameReader:
             self._pos = 0
         self._buf += data
 
+    def clear(self) -> None:
+        """Drop what is buffered, unparsed."""
+        self._buf, self._pos = bytearray(), 0
+
     @property
     def buffered(self) -> int:
         """Bytes fed and not yet returned as frames."""
