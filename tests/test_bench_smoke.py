@@ -6,9 +6,12 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.timeout(360)      # every section once, the Redis Cluster rows included
 def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     out = tmp_path / "bench.md"
     r = subprocess.run([str(ROOT / "scripts" / "bench"), "--quick", "--out", str(out)],

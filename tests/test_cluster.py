@@ -146,7 +146,8 @@ def test_redis_stopped_and_restarted(redis_server: RedisServer) -> None:
                             timeout=20.0, what="both hubs back")
                 await until(lambda: a.ops.health()[0] == 200, what="/healthz back to 200")
                 sample = a.metrics.registry.get_sample_value
-                assert (sample("emolink_hub_redis_reconnects_total") or 0) >= 1
+                await until(lambda: (sample("emolink_hub_redis_reconnects_total") or 0) >= 1,
+                            what="the reconnection counted")     # right after the resync
                 assert (sample("emolink_hub_redis_messages_out_total") or 0) > 0
                 assert (sample("emolink_hub_redis_messages_in_total") or 0) > 0
                 sb.set_point(0.9, -0.9)
