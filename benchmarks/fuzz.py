@@ -9,6 +9,7 @@ set, latency. The figures: frames thrown, errors answered, hub crashes, invalid 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import random
 import socket
 import struct
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 import msgpack
 import numpy as np
 
-from benchmarks.rawclient import RawPeer, client_frame
+from benchmarks.rawclient import RawPeer, client_frame, source_address
 from emolink.protocol import ROLE_SEND, Frame, Hello, Kick, Point, quantise
 from emolink.receiver import Receiver
 from emolink.sender import Sender
@@ -126,7 +127,8 @@ async def fuzz(host: str, port: int, frames: int, seconds: float, peers: int = 8
             try:
                 _, peer = await loop.create_connection(
                     lambda room=room: RawPeer(f"{host}:{port}", room, f"mallory{i}", ROLE_SEND,
-                                              None, on_message), host, port)
+                                              None, on_message), host, port,
+                    local_addr=source_address(host, report.connections))
             except OSError:
                 await asyncio.sleep(0.05)
                 continue
@@ -142,8 +144,9 @@ async def fuzz(host: str, port: int, frames: int, seconds: float, peers: int = 8
                 report.frames_sent += 5
                 sock = peer.transport.get_extra_info("socket")
                 if sock is not None:
-                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
-                                    struct.pack("ii", 1, 0))
+                    with contextlib.suppress(OSError):     # the hub may have cut it already
+                        sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
+                                        struct.pack("ii", 1, 0))
                 peer.transport.abort()
                 continue
             while not peer.closed and report.frames_sent < frames and \
