@@ -309,9 +309,10 @@ def test_the_page_reconnects_to_a_restarted_hub_and_resends_its_point() -> None:
                 await js_until(page, "window.emolinkMap.state === 'connected'", what="join")
                 await page.keyboard.press("2")                        # surprise (-1, 1)
                 await js_until(page, "window.emolinkMap.pointsSent >= 1", what="sent")
-            await js_until(page, "window.emolinkMap.state === 'waiting'", what="noticed")
-            status = await page.text_content("#status")
-            assert "reconnecting" in status
+            # Read the state and the words together: the next attempt follows within 0.25 s.
+            await js_until(page, "window.emolinkMap.state === 'waiting' && document"
+                                 ".querySelector('#status').textContent.includes('reconnecting')",
+                           what="noticed, and said so")
 
             async def check(hub2: Hub) -> None:
                 async with Receiver(hub2.url, "r") as rx:
