@@ -79,7 +79,12 @@ class LinkMeter:
             self.rate = min(FAST_B_PER_S, up)
 
     def _measure(self, rate: float) -> None:
-        self.rate = rate if not self.measured else EWMA * rate + (1 - EWMA) * self.rate
+        """A rate read while backlogged: taken at once when lower (an estimate above the link's
+        rate is what lets a backlog grow), smoothed when higher."""
+        if not self.measured or rate < self.rate:
+            self.rate = rate
+        else:
+            self.rate = EWMA * rate + (1 - EWMA) * self.rate
         self.measured = True
 
     def sent(self, payload_bytes: int, frame: bool = True) -> None:
