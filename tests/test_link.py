@@ -19,11 +19,13 @@ from .helpers import MemoryViewer, make_room, run, running_hub, tick, until
 
 def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     m = LinkMeter(max_backlog_s=0.5)
-    m.sample(LinkSample(0.0, acked=0, kernel=5000, unsent=4000))
-    m.sample(LinkSample(1.0, acked=2500, kernel=4000, unsent=3000))   # GPRS: 2.5 KB/s
+    m.sample(LinkSample(0.0, acked=0, kernel=7000, unsent=6000))
+    m.sample(LinkSample(1.0, acked=2500, kernel=5000, unsent=4000))   # GPRS: 2.5 KB/s ...
+    assert not m.measured               # ... but 2500 B is two segments: a read needs more
+    m.sample(LinkSample(2.0, acked=5000, kernel=4000, unsent=3000))
     assert m.measured and abs(m.rate - 2500) < 1
-    assert m.blocked(0, 1.0) and round(m.backlog_seconds(1000, 1.0), 1) == 2.0
-    assert not m.blocked(0, 3.0)        # drained by now at that rate
+    assert m.blocked(0, 2.0) and round(m.backlog_seconds(1000, 2.0), 1) == 2.0
+    assert not m.blocked(0, 4.0)        # drained by now at that rate
     for _ in range(30):
         m.sent(1200)                    # 1.2 KB frames: ~0.5 s of this link each
     assert m.frame_hz() == 1.0          # (1200 + 67) * 2 > 0.7 * 2500
@@ -37,9 +39,10 @@ def test_a_link_that_clears_is_probed_upwards_and_a_silent_one_is_not_moving() -
     m = LinkMeter()
     m.sample(LinkSample(0.0, 0, 3000, unsent=2000))
     m.sample(LinkSample(1.0, 2000, 3000, unsent=2000))
+    m.sample(LinkSample(2.0, 4000, 3000, unsent=2000))
     hz = [m.frame_hz()]
-    for k in range(2, 12):              # the queue clears and stays clear: the link is faster
-        m.sample(LinkSample(float(k), 2000 + 3000 * k, 0))
+    for k in range(3, 12):              # the queue clears and stays clear: the link is faster
+        m.sample(LinkSample(float(k), 4000 + 3000 * k, 0))
         hz.append(m.frame_hz())
     assert hz[0] < 20.0 and hz[-1] == 20.0 and hz == sorted(hz)
     assert m.progressing(11.5, heard=0.0, dead_after=5.0)
@@ -47,6 +50,47 @@ def test_a_link_that_clears_is_probed_upwards_and_a_silent_one_is_not_moving() -
     m.sample(LinkSample(30.0, 35000, 900, unsent=600))   # ... and nothing acknowledged since
     assert not m.progressing(30.0, heard=0.0, dead_after=5.0)
     assert m.progressing(30.0, heard=28.0, dead_after=5.0)   # but it spoke
+
+
+def test_a_slow_links_reads_are_not_thrown_by_whole_segments() -> None:
+    """GPRS acknowledges a 1225-byte segment every half second: read every 0.5 s while
+    backlogged, some reads see none and some two. The rate stays near the link's."""
+    m = LinkMeter()
+    acked = 0
+    for k, segments in enumerate([0, 1, 2, 0, 1, 0, 2, 1, 0, 2, 1, 1, 0, 2] * 2):
+        acked += 1225 * segments
+        m.sample(LinkSample(0.5 * k, acked, kernel=4000, unsent=1000))
+        if m.measured:
+            assert 1200 < m.rate < 3700, (k, m.rate)
+    assert m.measured
+
+
+def test_a_clear_slow_link_is_not_probed_far_past_its_last_read() -> None:
+    """Once read at 2.4 KB/s, a link that carries 1 KB frames once a second with its queue
+    clear (a shaper's burst lets each pass at once) is probed at most a quarter higher: an
+    estimate of several times the link lets seconds of frames queue before the next read."""
+    m = LinkMeter()
+    for k in range(5):
+        m.sample(LinkSample(0.5 * k, 1200 * k, kernel=6000, unsent=2000))
+    assert m.measured and 2000 < m.rate < 2600
+    for k in range(5, 65):             # 30 s
+        if k % 2:
+            m.sent(1000)
+        m.sample(LinkSample(0.5 * k, 1200 * 5 + 500 * (k - 5), kernel=0))
+    assert m.rate <= 1.25 * 2400 and m.frame_hz() == 1.0
+
+
+def test_bytes_in_flight_on_a_long_path_are_not_a_read_of_its_rate() -> None:
+    """20 frames a second over a 150 ms round trip always have some in flight; with round
+    trips at the path's least, they say the link keeps up, not what its rate is."""
+    m = LinkMeter()
+    for k in range(20):
+        m.sample(LinkSample(0.5 * k, 3000 * k, kernel=1100, rtt=0.155, min_rtt=0.15))
+    assert not m.measured and m.frame_hz() == 20.0
+    m.sample(LinkSample(10.0, 60000, kernel=6000, rtt=0.9, min_rtt=0.15))   # a queue now
+    m.sample(LinkSample(11.0, 62000, kernel=6000, rtt=1.0, min_rtt=0.15))
+    m.sample(LinkSample(12.0, 64000, kernel=6000, rtt=1.0, min_rtt=0.15))
+    assert m.measured and abs(m.rate - 2000) < 1
 
 
 def test_a_paced_viewer_gets_at_most_its_rate_and_always_the_latest() -> None:

@@ -12,6 +12,11 @@ samples into a drain rate and answers three questions:
 * ``progressing`` — whether the link moves at all: bytes acknowledged or bytes received
   recently. Slow is not dead; only a link with no progress for the dead timeout is cut.
 
+A rate is read only while bytes wait on the link itself (queued at both readings, with a queue
+in front of a slow hop or in our own kernel: bytes merely in flight on a long path say nothing),
+over at least a second and a few segments of it; a clear link is probed upwards a little past
+its last read, further only when it carried most of what was allowed or sat mostly idle.
+
 Where the platform has no ``TCP_INFO`` the meter sees no samples and assumes a fast link (the
 write-buffer limit still holds).
 """
@@ -25,7 +30,17 @@ FRAME_OVERHEAD_B = 67        # TCP/IP (with timestamps), websocket and msgpack h
 LINK_SHARE = 0.7             # frames may use this share of the measured rate
 EWMA = 0.3                   # weight of the newest rate sample
 FAST_B_PER_S = 1e7           # the rate assumed before any sample: no pacing
-PROBE_STEP = 1.15            # a clear queue raises the estimate this much per sample
+PROBE_STEP = 1.15            # a clear queue raises the estimate this much per sample ...
+PROBE_CAP = 1.25             # ... up to this much over the last rate the link was seen to carry
+QUEUE_RTT_FACTOR = 1.5       # a round trip this much over the least ...
+QUEUE_RTT_SLACK_S = 0.02     # ... plus this means a queue on the path
+CARRIED_WINDOW_S = 2.0       # what a clear link carried is read over this long ...
+LIFT_SHARE = 0.8             # ... and lifts the ceiling when this share of the frames' budget
+IDLE_SHARE = 0.5             # ... or when the link was busy less than this share of the time
+WINDOW_S = 1.0               # a rate is read over at least this long of backlogged link ...
+MIN_READ_B = 3000            # ... and this many bytes acknowledged (or twice as long): on a slow
+                             # link one segment takes ~0.5 s, so shorter reads see 0 or 2 of them
+UNMEASURED_QUEUE_B = 4096    # before any rate is read, this much queued means wait for one
 
 
 @dataclass
@@ -38,6 +53,18 @@ class LinkSample:
     user: int = 0            # bytes in our own write buffer
     unsent: int = 0          # of ``kernel``, bytes TCP has not sent yet (tcpi_notsent_bytes)
     delivery: int = 0        # the kernel's per-ACK delivery-rate estimate, bytes/s (0: none)
+    busy: float = -1.0       # seconds the connection had data outstanding (-1: not known)
+    rtt: float = 0.0         # smoothed round trip, s (0: not known)
+    min_rtt: float = 0.0     # the least round trip seen: the path without its queues
+
+    def queueing(self) -> bool:
+        """Whether the link, not the round trip, holds our bytes back: data waits in our
+        kernel (the peer's window or the congestion window is full), or round trips run well
+        over the path's least (a queue in front of a slow hop). Bytes merely in flight on a
+        long path with neither say nothing of its rate."""
+        if self.unsent > 0 or self.user > 0 or self.min_rtt <= 0:
+            return True
+        return self.rtt > QUEUE_RTT_FACTOR * self.min_rtt + QUEUE_RTT_SLACK_S
 
 
 class LinkMeter:
@@ -53,6 +80,10 @@ class LinkMeter:
         self.kernel_queued = 0               # unsent + in flight at the last sample
         self.written = 0                     # bytes handed to the kernel since that sample
         self.frame_bytes = 64.0              # smoothed payload size of this peer's frames
+        self.window = [0.0, 0.0]             # backlogged bytes acknowledged, over seconds
+        self.ceiling = FAST_B_PER_S          # probing goes no higher than this
+        self.carried = [0.0, 0.0, 0.0]       # with the queue clear: bytes acknowledged, over
+                                             # seconds, of which the link was busy
 
     def sample(self, s: LinkSample) -> None:
         last, self.last = self.last, s
@@ -66,26 +97,58 @@ class LinkMeter:
             self.last_progress = s.at
         if dt <= 0.05:
             return
-        if last.kernel + last.user > 0 and s.kernel + s.user > 0:
+        if last.kernel + last.user > 0 and s.kernel + s.user > 0 and last.queueing() \
+                and s.queueing():
             # Bytes queued from start to end (waiting in the kernel, or in flight through a
-            # shaper's queue, as on a mobile link): the link set the pace.
-            self._measure(moved / dt)
-        elif self.measured:
-            # The queue cleared: the link carried all we gave it. Probe upwards, gently (a
-            # doubling takes ~2.5 s), never past the kernel's per-ACK delivery rate.
-            up = self.rate * PROBE_STEP
-            if s.delivery:
-                up = min(up, max(self.rate, float(s.delivery)))
-            self.rate = min(FAST_B_PER_S, up)
+            # shaper's queue, as on a mobile link): the link set the pace. The kernel's busy
+            # time leaves out a gap in which the queue emptied and filled again.
+            busy = s.busy - last.busy if s.busy >= 0 and last.busy >= 0 else dt
+            self.window[0] += moved
+            self.window[1] += min(dt, max(busy, 0.0))
+            if self.window[1] >= WINDOW_S and self.window[0] >= MIN_READ_B \
+                    or self.window[1] >= 2 * WINDOW_S:
+                self._measure(self.window[0] / self.window[1])
+                self.window = [0.0, 0.0]
+        elif not self.measured:
+            if s.kernel + s.user == 0 and moved >= UNMEASURED_QUEUE_B:
+                self.measured = True        # it took that much at once: fast until read slower
+        else:
+            busy = s.busy - last.busy if s.busy >= 0 and last.busy >= 0 else dt
+            self.carried = [self.carried[0] + moved, self.carried[1] + dt,
+                            self.carried[2] + min(dt, max(busy, 0.0))]
+            if self.carried[1] >= CARRIED_WINDOW_S:
+                self._lift(self.carried[0] / self.carried[1], self.carried[2] / self.carried[1])
+                self.carried = [0.0, 0.0, 0.0]
+            self._probe(s)
 
     def _measure(self, rate: float) -> None:
         """A rate read while backlogged: taken at once when lower (an estimate above the link's
         rate is what lets a backlog grow), smoothed when higher."""
         if not self.measured or rate < self.rate:
-            self.rate = rate
+            self.rate = max(rate, 1.0)
         else:
             self.rate = EWMA * rate + (1 - EWMA) * self.rate
         self.measured = True
+        self.ceiling = self.rate * PROBE_CAP
+
+    def _lift(self, carried: float, busy: float) -> None:
+        """The link carried ``carried`` bytes/s with its queue clear, busy a ``busy`` share of
+        the time: it carries at least that (after a stall, the backlog's drain says so at once);
+        and if that is most of what the estimate lets frames use, or the link sat mostly idle,
+        the estimate may be short of the link: probe on."""
+        self.rate = max(self.rate, carried)
+        if carried >= LIFT_SHARE * LINK_SHARE * self.rate or busy < IDLE_SHARE:
+            self.ceiling = max(self.ceiling, self.rate * PROBE_CAP)
+
+    def _probe(self, s: LinkSample) -> None:
+        """The queue cleared: the link carried all we gave it. Probe upwards, gently (a
+        doubling takes ~2.5 s), never past the kernel's per-ACK delivery rate nor far past the
+        last rate read: an estimate well over the link's lets a backlog build before the next
+        read (a slow link's frames then wait seconds)."""
+        up = min(self.rate * PROBE_STEP, self.ceiling)
+        if s.delivery:
+            up = min(up, max(self.rate, float(s.delivery)))
+        self.rate = min(FAST_B_PER_S, max(self.rate, up))
 
     def sent(self, payload_bytes: int, frame: bool = True) -> None:
         """``payload_bytes`` more went to the peer (a frame of the room's, if ``frame``)."""
@@ -96,8 +159,13 @@ class LinkMeter:
     def backlog_seconds(self, user_queued: int, now: float) -> float:
         """Seconds to drain what is queued (ours plus the kernel's, estimated since the last
         sample from what was written and the rate) at the measured rate."""
-        if not self.measured or self.last is None:
+        if self.last is None:
             return 0.0
+        if not self.measured:
+            # Before any rate is known, a few KiB in the kernel are enough: a slow link's
+            # shaper holds about a second and drops the rest (a retransmission costs seconds).
+            queued = self.kernel_queued + self.written
+            return self.max_backlog_s * 2 if queued > UNMEASURED_QUEUE_B else 0.0
         rate = max(self.rate, 1.0)
         kernel = max(0.0, self.kernel_queued + self.written - rate * (now - self.last.at))
         return (user_queued + kernel) / rate

@@ -69,6 +69,9 @@ TCP_INFO: int | None = getattr(socket, "TCP_INFO", None) if fcntl is not None el
 TCPI_BYTES_ACKED = slice(120, 128)
 TCPI_NOTSENT_BYTES = slice(144, 148)
 TCPI_DELIVERY_RATE = slice(160, 168)
+TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
+TCPI_MIN_RTT = slice(148, 152)
+TCPI_BUSY = (slice(168, 176), slice(176, 184), slice(184, 192))  # busy, rwnd-, sndbuf-limited
 
 log = logging.getLogger("emolink.hub")
 # websockets logs the request line at debug level, and a request line can carry a token: its
@@ -91,6 +94,17 @@ def busy(why: str) -> bytes:
     body = why.encode() + b"\n"
     return (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
             b"Content-Length: %d\r\nConnection: close\r\n\r\n" % len(body)) + body
+
+
+def link_sample(now: float, info: bytes, kernel: int, user: int) -> LinkSample:
+    """A ``LinkSample`` from Linux's ``struct tcp_info`` (fields past the end of an older
+    kernel's struct read as unknown)."""
+    def field(at: slice) -> int:
+        return int.from_bytes(info[at], sys.byteorder) if len(info) >= at.stop else 0
+    busy = sum(field(at) for at in TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY[2].stop else -1.0
+    return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
+                      field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
+                      field(TCPI_MIN_RTT) / 1e6)
 
 
 class ShellHost(Protocol):
@@ -396,12 +410,8 @@ class Conn(asyncio.Protocol):
         if len(info) < TCPI_BYTES_ACKED.stop:
             self._sock = None
             return
-        order = sys.byteorder
-        rate = info[TCPI_DELIVERY_RATE]
-        self.meter.sample(LinkSample(
-            now, int.from_bytes(info[TCPI_BYTES_ACKED], order), int.from_bytes(queued, order),
-            self.buffered(), int.from_bytes(rate, order) if len(rate) == 8 else 0,
-            int.from_bytes(info[TCPI_NOTSENT_BYTES], order)))
+        self.meter.sample(link_sample(now, info, int.from_bytes(queued, sys.byteorder),
+                                      self.buffered()))
 
     def blocked(self, now: float, limit: int) -> bool:
         """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
