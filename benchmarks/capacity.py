@@ -152,8 +152,10 @@ async def _run(host: str, port: int, hub_pid: int, senders: int, rate: float, re
 
 
 async def measure(senders: int, rate: float, receivers: int, seconds: float,
-                  mode: str = "batched", repeats: int = 1) -> LoadResult:
-    """Median (by delivered/s) of ``repeats`` runs, each on a fresh hub process."""
+                  mode: str = "batched", repeats: int = 1,
+                  python_flags: tuple[str, ...] = ()) -> LoadResult:
+    """Median (by delivered/s) of ``repeats`` runs, each on a fresh hub process (its
+    interpreter given ``python_flags``)."""
     from emolink.hub.config import raise_open_file_limit
 
     raise_open_file_limit()
@@ -161,7 +163,7 @@ async def measure(senders: int, rate: float, receivers: int, seconds: float,
     extra = ("--forward-each",) if mode == "per-update" else ()
     for _ in range(repeats):
         async with hub_process(20.0, (*extra, "--stats-interval", "0.25"),
-                               quiet=False) as (url, pid, log):
+                               quiet=False, python_flags=python_flags) as (url, pid, log):
             host, port = url[5:].split(":")
 
             def hub_points() -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
+import site
 import subprocess
 import sys
 import time
@@ -20,6 +21,7 @@ from pathlib import Path
 from benchmarks.capacity import LoadResult, measure
 from benchmarks.report import machine, write_section
 
+WHERE = "import emolink; print(emolink.__file__)"
 CONFIGS = ((2000, 10.0, 10), (4000, 10.0, 100))
 
 
@@ -29,12 +31,23 @@ def rev(src: str) -> str:
 
 
 def run_with(src: str | None, cfg: tuple[int, float, int], seconds: float) -> LoadResult:
-    """One measurement with the hub process importing emolink from ``src`` (None: this tree)."""
+    """One measurement with the hub process importing emolink from ``src`` (None: this tree).
+
+    An editable install puts a finder on ``sys.meta_path`` that answers ``import emolink``
+    before ``PYTHONPATH`` is looked at, and ``-m`` puts the working directory (this tree) first:
+    the hub from ``src`` runs without either (``python -S -P``), with ``src`` and the
+    site-packages on its path instead."""
     old = os.environ.get("PYTHONPATH")
+    flags: tuple[str, ...] = ()
     if src is not None:
-        os.environ["PYTHONPATH"] = src
+        os.environ["PYTHONPATH"] = os.pathsep.join([src, *site.getsitepackages()])
+        flags = ("-S", "-P")
+        found = subprocess.run([sys.executable, *flags, "-c", WHERE],
+                               capture_output=True, text=True).stdout.strip()
+        if not found.startswith(str(Path(src).resolve())):
+            raise SystemExit(f"the hub from {src} would import emolink from {found or 'nowhere'}")
     try:
-        return asyncio.run(measure(*cfg, seconds, "batched", 1))
+        return asyncio.run(measure(*cfg, seconds, "batched", 1, python_flags=flags))
     finally:
         if old is None:
             os.environ.pop("PYTHONPATH", None)

@@ -81,9 +81,9 @@ class HubProcess:
 
     @classmethod
     async def start(cls, *extra: str, port: int = 0, tick_hz: float = 20.0,
-                    quiet: bool = True) -> HubProcess:
+                    quiet: bool = True, python_flags: tuple[str, ...] = ()) -> HubProcess:
         proc = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "emolink", "hub", "--port", str(port),
+            sys.executable, *python_flags, "-m", "emolink", "hub", "--port", str(port),
             *(["--quiet"] if quiet else []), "--tick-hz", str(tick_hz), *extra,
             stdout=asyncio.subprocess.PIPE, stderr=None if quiet else asyncio.subprocess.PIPE)
         log: list[str] = []
@@ -125,10 +125,13 @@ class HubProcess:
 
 
 @contextlib.asynccontextmanager
-async def hub_process(tick_hz: float = 20.0, extra: tuple[str, ...] = (),
-                      quiet: bool = True) -> AsyncIterator[tuple[str, int, list[str]]]:
-    """A hub process for the length of the block: yields (url, pid, log lines so far)."""
-    hub = await HubProcess.start(*extra, tick_hz=tick_hz, quiet=quiet)
+async def hub_process(tick_hz: float = 20.0, extra: tuple[str, ...] = (), quiet: bool = True,
+                      python_flags: tuple[str, ...] = ()
+                      ) -> AsyncIterator[tuple[str, int, list[str]]]:
+    """A hub process for the length of the block: yields (url, pid, log lines so far).
+    ``python_flags`` go to its interpreter."""
+    hub = await HubProcess.start(*extra, tick_hz=tick_hz, quiet=quiet,
+                                 python_flags=python_flags)
     try:
         yield hub.url, hub.pid, hub.log
     finally:
