@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
+import select
+import subprocess
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
 
 from emolink.aio import LoopThread
@@ -77,3 +80,24 @@ async def until(cond: Callable[[], bool], timeout: float = 5.0, what: str = "con
 
 
 BackgroundLoop = LoopThread
+
+
+@contextlib.contextmanager
+def xvfb(screen: str = "1400x900x24") -> Iterator[str]:
+    """A fresh Xvfb for the block; yields its display name. Xvfb picks a free display number
+    itself (``-displayfd``) and writes it once it accepts clients, so test processes running
+    side by side never race for one."""
+    read_end, write_end = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", screen,
+                             "-nolisten", "tcp"], pass_fds=(write_end,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_end)
+    try:
+        ready, _, _ = select.select([read_end], [], [], 20.0)
+        number = os.read(read_end, 64).decode().strip() if ready else ""
+        assert number.isdigit(), "Xvfb did not start"
+        yield f":{number}"
+    finally:
+        os.close(read_end)
+        proc.terminate()
+        proc.wait(10)

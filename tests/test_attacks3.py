@@ -135,9 +135,11 @@ def test_a_drain_cuts_handshakes_at_once_and_exits_within_its_window() -> None:
         proc.kill()
 
 
-async def big_room_and_lurkers(n: int, **config: object) -> tuple[int, int, int, list[int]]:
+async def big_room_and_lurkers(n: int, **config: object
+                               ) -> tuple[int, int, int, list[int], int]:
     """A 3000-sender room with 64-byte names and ``n`` viewers that never read: (snapshot
-    size, bytes the hub allocated for them, viewers admitted, close codes of the refused)."""
+    size, bytes the hub allocated for them, viewers admitted, close codes of the refused,
+    ticks the joins spanned)."""
     import socket
     import tracemalloc
 
@@ -157,6 +159,7 @@ async def big_room_and_lurkers(n: int, **config: object) -> tuple[int, int, int,
         socks = []
         tracemalloc.start()
         before = tracemalloc.get_traced_memory()[0]
+        first_tick = room.tick_count
         for k in range(n):
             s = socket.socket()
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -164,24 +167,29 @@ async def big_room_and_lurkers(n: int, **config: object) -> tuple[int, int, int,
             await loop.sock_connect(s, ("127.0.0.1", hub.port))
             await loop.sock_sendall(s, UPGRADE + frame(Hello("big", f"v{k}", 2).serialize()))
             socks.append(s)
-        await asyncio.sleep(1.0)
+        spanned = 0
+        for _ in range(20):
+            await asyncio.sleep(0.05)
+            if not spanned and len(room.viewers) + len(hub.stats.closes) >= n:
+                spanned = room.tick_count - first_tick + 1
         grown = tracemalloc.get_traced_memory()[0] - before
         tracemalloc.stop()
         admitted = len(hub.rooms["big"].viewers)
         refused = [c for (c, why), k in hub.stats.closes.items() if why == "refused"]
         for s in socks:
             s.close()
-        return size, grown, admitted, refused
+        return size, grown, admitted, refused, spanned or room.tick_count - first_tick
 
 
 def test_viewers_that_never_read_share_one_snapshot_and_a_budget_bounds_them() -> None:
     import uvloop  # the hub's loop (emolink.aio)
 
     n = 60
-    size, grown, admitted, _ = uvloop.run(big_room_and_lurkers(n))
+    size, grown, admitted, _, ticks = uvloop.run(big_room_and_lurkers(n))
     assert size > 200_000 and admitted == n
     # Each lurker holds the rest of its snapshot in its write queue: the same buffer for all
-    # (a few, one per tick the joins spanned), not a copy each.
-    assert grown <= n * 16 * 1024 + 8 * size, (grown / n / 1024, size)
-    size, _, admitted, refused = uvloop.run(big_room_and_lurkers(20, snapshot_budget=1 << 20))
+    # (one per tick the joins spanned: a few, more on a loaded machine), not a copy each.
+    assert ticks < n // 2, ticks
+    assert grown <= n * 16 * 1024 + (ticks + 2) * size, (grown / n / 1024, size, ticks)
+    size, _, admitted, refused, _ = uvloop.run(big_room_and_lurkers(20, snapshot_budget=1 << 20))
     assert admitted <= (1 << 20) // size + 1 and refused and set(refused) == {CloseCode.TRY_AGAIN}

@@ -11,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.bench             # two minutes: scripts/bench runs it, scripts/test does not
 @pytest.mark.timeout(360)      # every section once, the Redis Cluster rows included
 def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     out = tmp_path / "bench.md"

@@ -13,6 +13,9 @@ from benchmarks.netlink.netns import NetnsError
 from benchmarks.netlink.profiles import PROFILES
 from benchmarks.netlink.table import row
 
+# The namespaces have fixed names: these run one after the other, in one test process.
+pytestmark = pytest.mark.xdist_group("netns")
+
 
 def run(name: str) -> Result:
     try:

@@ -16,7 +16,7 @@ from emolink.hub import Hub, HubConfig
 from emolink.receiver.viewer import GridView, NetworkThread
 from emolink.sender import Sender
 
-from .helpers import until
+from .helpers import until, xvfb
 
 W, H = 640, 360
 
@@ -284,20 +284,13 @@ def test_the_desktop_mood_alert_fires_in_a_still_room(loop: LoopThread, tmp_path
     hub = HubOnLoop(loop)
     url = hub.start()
     senders = [join(loop, url, n, -0.8, -0.7) for n in ("Aiko", "Ben")]
-    display = f":{90 + os.getpid() % 100}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1400x800x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        time.sleep(1.0)
+    with xvfb("1400x800x24") as display:
         (tmp_path / "window.py").write_text(WINDOW_SCRIPT)
         r = subprocess.run([sys.executable, str(tmp_path / "window.py"), url, "7"],
                            capture_output=True, text=True, timeout=60,
                            env={**os.environ, "DISPLAY": display})
         assert r.returncode == 0, r.stderr
         assert "alerts 1" in r.stdout and "ALERT sadness 100%" in r.stdout, r.stdout
-    finally:
-        xvfb.terminate()
-        xvfb.wait(10)
         for s in senders:
             loop.submit(s.close())
         hub.stop()

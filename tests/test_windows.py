@@ -19,33 +19,16 @@ from emolink.receiver import Receiver
 from emolink.sender import Sender
 from emolink.sender.map_window import MAP_SIZE, MAP_X, MAP_Y
 
-from .helpers import until
-
-_DISPLAYS = iter(range(200 + os.getpid() % 500, 10_000))
+from .helpers import until, xvfb
 
 
 @pytest.fixture()
 def display() -> Iterator[str]:
-    """A fresh Xvfb on a display number not used before in this run (reusing a number races
-    with the previous server's cleanup of its socket)."""
+    """A fresh Xvfb on a display of its own."""
     assert shutil.which("Xvfb") and shutil.which("xdotool"), \
         "scripts/test installs xvfb and xdotool"
-    number = next(n for n in _DISPLAYS if not os.path.exists(f"/tmp/.X{n}-lock"))
-    name = f":{number}"
-    proc = subprocess.Popen(["Xvfb", name, "-screen", "0", "1400x900x24", "-nolisten", "tcp"],
-                            stderr=subprocess.DEVNULL)
-    try:
-        for _ in range(200):               # ready when a client can connect
-            if os.path.exists(f"/tmp/.X11-unix/X{number}") and \
-                    xdotool(name, "getdisplaygeometry"):
-                break
-            time.sleep(0.05)
-        else:
-            raise AssertionError("Xvfb did not start")
+    with xvfb() as name:
         yield name
-    finally:
-        proc.terminate()
-        proc.wait(10)
 
 
 def xdotool(display: str, *args: str) -> str:

@@ -43,7 +43,8 @@ def dead_hub_gone(heartbeat_ttl: float, reap_interval: float) -> float:
 
 COUNTS_POLL_S = 1.0              # room-wide watcher and participant counts are polled this often
 RECONNECT_MIN_S = 0.2            # backoff after losing Redis: first wait ...
-RECONNECT_MAX_S = 5.0            # ... doubling up to this, with +-50% jitter
+RECONNECT_MAX_S = 2.0            # ... doubling up to this, with +-50% jitter: a node back
+                                 # is written to within 3 s, its rooms whole again within 5 s
 REDIS_POOL_CONNECTIONS = 16      # connections one hub opens to Redis (per node in a cluster),
                                  # pub/sub's included
 CONCURRENT_COMMANDS = 8          # admissions and room loads in flight at once (the writer,
