@@ -31,6 +31,9 @@ class TokenBucket:
     excess: int = 0
 
     def take(self, now: float) -> bool:
+        if self.tokens >= self.burst and now - self.window_start < self.window:
+            self.tokens, self.last = self.burst - 1.0, now     # full: the common case
+            return True
         if self.tokens < 0:
             self.tokens, self.last, self.window_start = self.burst, now, now
         self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)

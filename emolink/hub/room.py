@@ -82,6 +82,10 @@ class Participant:
     record: bytes | None = None     # id (u16 big-endian) + q, ready to join into a FRAME
     stale: bool = False
     hub: str | None = None          # None: local
+    head: bytes = b""               # the record's id part, made once (a point is ~40k a second)
+
+    def __post_init__(self) -> None:
+        self.head = self.pid.to_bytes(2, "big")
 
 
 @dataclass
@@ -312,7 +316,7 @@ class Room:
             raise ProtocolError(f"this room's points have {self.dims} coordinates",
                                 ErrorCode.BAD_FIELD)
         p.last_seen = now
-        record = p.pid.to_bytes(2, "big") + q
+        record = p.head + q
         if record == p.record and not p.stale:
             return False
         p.record = record

@@ -307,7 +307,14 @@ class Hub:
         while True:
             await asyncio.sleep(SWEEP_S)
             now = time.monotonic()
+            # A sender heard from lately with no ping out has nothing to look at: skipped
+            # cheaply (thousands of them, twice a second).
+            heard_after = now - self.config.ping_interval
+            viewing = {c for room in self.rooms.values() for c in room.viewers}
             for conn in list(self.connections.values()):
+                if conn.last_heard >= heard_after and conn.ping_sent is None \
+                        and conn.id not in viewing:
+                    continue
                 try:
                     self._look_at(conn, now)
                 except Exception:

@@ -182,7 +182,8 @@ class Conn(asyncio.Protocol):
 
     def data_received(self, data: bytes) -> None:
         self.last_heard = now = time.monotonic()
-        self.ping_sent = self.ping_delivered = None
+        if self.ping_sent is not None:
+            self.ping_sent = self.ping_delivered = None
         session = self.session
         n = len(data)
         # The hot path: one whole small binary frame (a POINT, most often) in one read.
