@@ -60,6 +60,11 @@ REDIS_START_TIMEOUT_S = 10.0
 # (senders, Hz, receivers). LOW: a load one hub carries in memory, on Redis and on the
 # cluster, for the ratios. AT_20K: the cross-hub latency target's 20k points/s, receivers
 # on the other worker. SATURATE: the load that fills one hub's core (issue 11).
+# Every connection of the load comes from 127.0.0.1, and every socket is connected before its
+# handshake (to place it on a worker): the per-address and handshake limits, made for clients
+# that each have an address of their own, are lifted for the generator's one address.
+ONE_ADDRESS_MANY_CLIENTS = ("--max-handshakes", "100000", "--per-address", "100000",
+                            "--unjoined-per-address", "100000", "--new-per-address", "100000")
 LOW, QUICK_LOW = (1000, 10.0, 10), (50, 10.0, 3)
 AT_20K, QUICK_20K = (2000, 10.0, 4), (60, 10.0, 3)
 FEW, QUICK_FEW = (500, 10.0, 4), (20, 10.0, 3)
@@ -209,10 +214,10 @@ async def measure(name: str, load: tuple[int, float, int], seconds: float,
 
     raise_open_file_limit()
     senders_n, rate, receivers_n = load
-    extra: tuple[str, ...] = ()
+    extra: tuple[str, ...] = ONE_ADDRESS_MANY_CLIENTS
     names = [ROOM]
     if backend is not None:
-        extra = ("--redis", backend.url, "--workers", str(workers))
+        extra += ("--redis", backend.url, "--workers", str(workers))
         await _flush(backend)
         if rooms > 1:
             names = spread_rooms(backend, rooms)
