@@ -63,6 +63,8 @@ class HubDirectory:
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
         self.on_join: Callable[[int], None] | None = None   # admission: it joined
+        # A cluster: a held seat goes to Redis, so any hub of the room may give it back.
+        self.on_hold: Callable[[bytes, Held, float], None] | None = None
 
     # -- rooms -----------------------------------------------------------------------------------
 
@@ -99,22 +101,30 @@ class HubDirectory:
         return replace(hello, name=claims.name, token=None), claims
 
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
-             pid: int | None) -> Joined:
+             pid: int | None, resumed: bool = False) -> Joined:
+        """Connection ``conn`` joins; ``pid``: the id a cluster admitted, ``resumed``: a seat
+        its secret took back (held here, on an older connection here, or on another hub)."""
         if claims is not None:
             self._check_takeover(claims.token, conn, now)
         room = self.room_for(hello.room)
-        held = self._take_secret(hello) if pid is None else None
+        held = self._take_secret(hello) if pid is None and not self.clustered else None
+        seat = held.pid if held is not None else pid if resumed else None
         secret, options = self._options(hello)
-        old = room.local[held.pid].conn if held is not None else 0
+        old = room.local[seat].conn if seat in room.local else 0
         snapshot = room.snapshot_parts(room.watchers + 1) if hello.roles & ROLE_VIEW else None
         size = len(snapshot[0]) if snapshot is not None else 0
         try:
             if not self.snapshots.fits(size):
                 raise LimitError("the hub is busy sending rooms to viewers; try again",
                                  ErrorCode.FULL)
-            greeting = room.join(conn, hello, now, held.pid if held else pid, options,
+            if resumed and pid:
+                self._forget_secret(hello)
+                room.adopt(pid)         # resumed from another hub: its seat is this hub's now
+            greeting = room.join(conn, hello, now, seat if seat is not None else pid, options,
                                  snapshot=False)
         except Exception:
+            if resumed and pid:
+                room.drop(pid)
             self.release_room(room)
             raise
         if snapshot is not None:
@@ -138,9 +148,9 @@ class HubDirectory:
             joined.expires_in = max(0.0, claims.expires - time.time())
         if self.on_join is not None:
             self.on_join(conn)
-        log.info("%s %s roles=%d", "resume" if held else "join", self._who(joined), hello.roles,
-                 extra=fields("resume" if held else "join", room.name, joined.pid,
-                              name=self._name(joined)))
+        what = "resume" if seat is not None else "join"
+        log.info("%s %s roles=%d", what, self._who(joined), hello.roles,
+                 extra=fields(what, room.name, joined.pid, name=self._name(joined)))
         return joined
 
     def _check_takeover(self, token: str, conn: int, now: float) -> None:
@@ -159,30 +169,43 @@ class HubDirectory:
                              ErrorCode.RATE)
 
     def _options(self, hello: Hello) -> tuple[bytes | None, WelcomeOptions | None]:
-        """A HELLO with options gets WELCOME options; a sender that asked, a new secret (none in
-        a cluster: a held seat is this hub's, and ids are the cluster's)."""
+        """A HELLO with options gets WELCOME options; a sender that asked, a new secret."""
         opts = hello.options
         if opts is None:
             return None, None
-        if not (opts.resume_asked and hello.roles & ROLE_SEND) or self.clustered:
+        if not (opts.resume_asked and hello.roles & ROLE_SEND):
             return None, WelcomeOptions()
         secret = secrets.token_bytes(16)
         return secret, WelcomeOptions(resume=secret, grace=self.config.resume_grace)
 
-    def _take_secret(self, hello: Hello) -> Held | None:
+    def _take_secret(self, hello: Hello, lingering: bool = False) -> Held | None:
         """The seat a presented secret gets back: same room, roles and name, still in the
-        room. A secret works once; a wrong one is no error (the client joins afresh)."""
+        room (with ``lingering``, only one whose connection is still up). A secret works once;
+        a wrong one is no error (the client joins afresh)."""
         opts = hello.options
-        if opts is None or opts.resume is None or self.clustered:
+        if opts is None or opts.resume is None:
             return None
         key = secret_key(opts.resume)
         held = self.resumes.get(key)
         room = self.rooms.get(hello.room)
         if (held is None or room is None or held.room != hello.room or held.pid not in room.local
-                or (held.roles, held.name) != (hello.roles, hello.name)):
+                or (held.roles, held.name) != (hello.roles, hello.name)
+                or (lingering and held.until is not None)):
             return None
         del self.resumes[key]
         return held
+
+    def take_lingering(self, hello: Hello) -> int:
+        """In a cluster: the id of the seat ``hello``'s secret names if its connection is still
+        up on this hub (the loss not noticed yet, so Redis holds no key for it); else 0. A held
+        seat is taken through Redis instead, wherever the HELLO arrives."""
+        held = self._take_secret(hello, lingering=True)
+        return held.pid if held is not None else 0
+
+    def _forget_secret(self, hello: Hello) -> None:
+        """A secret taken through the cluster: its entry here (if it was held here) is spent."""
+        if hello.options is not None and hello.options.resume is not None:
+            self.resumes.pop(secret_key(hello.options.resume), None)
 
     def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
               hold: bool = False) -> None:
@@ -195,6 +218,8 @@ class HubDirectory:
         if hold and held is not None and conn in room.by_conn:
             room.hold(conn)
             held.until = now + self.config.resume_grace
+            if self.on_hold is not None and key is not None:
+                self.on_hold(key, held, self.config.resume_grace)
             what = "held"
         else:
             if key is not None:

@@ -81,9 +81,11 @@ class Expired(Event):
 
 @dataclass(frozen=True, slots=True)
 class Admitted(Event):
-    """The cluster admitted the HELLO room-wide with id ``pid`` (0: no send role)."""
+    """The cluster admitted the HELLO room-wide with id ``pid`` (0: no send role); ``resumed``:
+    its resume secret took that participant's seat back."""
 
     pid: int
+    resumed: bool = False
 
 
 @dataclass(frozen=True, slots=True)

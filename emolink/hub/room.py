@@ -519,6 +519,34 @@ class Room:
                 self.delta.joins.discard(pid)
                 self._remote_left.add(pid)
 
+    def hand_over(self, pid: int, name: str, hub: str) -> bool:
+        """Hub ``hub`` says ``pid`` is its own: the seat was resumed there. A seat held here,
+        or one known on another hub, becomes ``hub``'s as it is (viewers see no leave and no
+        join); False when there is no such seat."""
+        p = self.local.get(pid)
+        if p is not None:
+            if pid not in self.held or p.conn or p.name != name:
+                return False
+            self.held.discard(pid)
+            del self.local[pid]
+        else:
+            p = self.remote.get(pid)
+            if p is None or p.name != name or p.hub == hub:
+                return False
+        p.hub, p.last_seen = hub, float("inf")
+        self.remote[pid] = p
+        return True
+
+    def adopt(self, pid: int) -> None:
+        """The seat of remote participant ``pid`` was resumed on this hub: it is held here, for
+        the connection that joins next (``join`` with ``pid``), with no leave and no join."""
+        p = self.remote.pop(pid, None)
+        if p is not None:
+            p.hub, p.conn = None, 0
+            self.local[pid] = p
+            self.held.add(pid)
+            self._remote_left.discard(pid)
+
     def remote_ids(self, hub: str | None = None) -> list[int]:
         """Ids of remote participants (of one hub, if given)."""
         return [p.pid for p in self.remote.values() if hub is None or p.hub == hub]

@@ -39,7 +39,6 @@ from .events import (
     Abandon,
     Admit,
     AdmitFailed,
-    Admitted,
     Deadline,
     Event,
     Forward,
@@ -207,11 +206,11 @@ class Hub:
 
         assert self.cluster is not None
         try:
-            pid = await cluster_admit(self.cluster, self.directory, action.hello)
+            admitted = await cluster_admit(self.cluster, self.directory, action.hello)
         except WireError as exc:
             conn.feed(AdmitFailed(exc))
             return
-        conn.feed(Admitted(pid))
+        conn.feed(admitted)
 
     def abandon(self, action: Abandon) -> None:
         if self.cluster is not None:
@@ -402,6 +401,7 @@ class Hub:
             self.cluster = Backplane(self, cfg.redis)
             self.directory.clustered = True
             self.directory.on_release = self.cluster.released
+            self.directory.on_hold = self.cluster.hold_seat
             await self.cluster.start()
         loop = asyncio.get_running_loop()
         self.server = await loop.create_server(

@@ -90,7 +90,7 @@ class Directory(Protocol):
 
     def authorise(self, hello: Hello, url_token: str | None) -> tuple[Hello, Claims | None]: ...
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
-             pid: int | None) -> Joined: ...
+             pid: int | None, resumed: bool = False) -> Joined: ...
     def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
               hold: bool = False) -> None: ...
     def target(self, room: Room, pid: int) -> int: ...
@@ -221,8 +221,9 @@ class Session:
         except WireError as exc:
             self._refuse_first(exc)
 
-    def _join(self, hello: Hello, claims: Claims | None, pid: int | None, now: float) -> None:
-        joined = self.directory.join(self.conn, hello, claims, now, pid)
+    def _join(self, hello: Hello, claims: Claims | None, pid: int | None, now: float,
+              resumed: bool = False) -> None:
+        joined = self.directory.join(self.conn, hello, claims, now, pid, resumed)
         self.joined, self.state = joined, State.JOINED
         self._out.extend(Send(m) for m in joined.greeting)
         if joined.snapshot is not None:
@@ -249,7 +250,7 @@ class Session:
     def _admitted(self, event: Admitted, now: float) -> None:
         assert self.hello is not None
         try:
-            self._join(self.hello, self.claims, event.pid or None, now)
+            self._join(self.hello, self.claims, event.pid or None, now, event.resumed)
         except WireError as exc:
             self._out.append(Abandon(self.hello.room, event.pid))
             self._refuse_first(exc)

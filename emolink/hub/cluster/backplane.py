@@ -30,15 +30,14 @@ from . import keys as K
 from .connect import LEAVE_ERRORS, OUTAGE_ERRORS, UNKNOWN, Command, Shards, open_client
 from .faults import Faults
 from .host import ClusterHost
+from .resume import UNAVAILABLE, Resumes
 from .state import BackplaneStats, Batch
 from .subs import Subscriptions
 
 log = logging.getLogger("emolink.hub.cluster")
 
-UNAVAILABLE = "the hub's cluster is unavailable for this room; try again"
 
-
-class Backplane(Subscriptions, Faults):
+class Backplane(Subscriptions, Faults, Resumes):
     """One hub's membership in a cluster (``emolink hub --redis URL``)."""
 
     def __init__(self, host: ClusterHost, url: str) -> None:
@@ -197,9 +196,9 @@ class Backplane(Subscriptions, Faults):
                  2 + room.dims)]
 
     def leave_commands(self, room: str, pids: list[int], publish: bool = True) -> list[Command]:
-        ids = [b"%d" % pid for pid in pids]
-        cmds: list[Command] = [("HDEL", K.names_key(room), *ids),
-                               ("HDEL", K.points_key(room), *ids)]
+        ids = [b"%d" % pid for pid in pids]     # only seats still this hub's (not resumed)
+        cmds: list[Command] = [("EVAL", K.LEAVE_LUA, 2, K.names_key(room), K.points_key(room),
+                                self._idb, *ids)]
         if publish:
             leave = Frame(0, 0, b"", (), tuple(sorted(pids)), (), 0).serialize()
             cmds.append(self.publish(room, self._idb + leave))

@@ -9,6 +9,8 @@ Per room R (the ``{R}`` hash tag keeps a room's keys on one Redis Cluster slot):
 | ``emolink:{R}:viewers`` | hash | hub id -> viewers of R on that hub |
 | ``emolink:{R}:next`` | string | the last participant id handed out |
 | ``emolink:{R}:ch`` | channel | one message per hub per tick: hub id (16 bytes) + a FRAME |
+| ``emolink:{R}:resume:<sha256 hex>`` | string | a held seat: msgpack ``[id, roles, name, hub
+  id]``, written when the seat is held, expiring after the grace, taken once by ``CLAIM_LUA`` |
 
 Per hub H, in the hub's own slot (the ``{hub:H}`` tag; no room's script touches it):
 ``emolink:{hub:H}:hb`` (heartbeat, expires after the heartbeat TTL) and ``emolink:{hub:H}:own``
@@ -93,6 +95,11 @@ def room_of_key(key: str) -> str | None:
     return key[len("emolink:{"):key.rfind("}:")]
 
 
+def resume_key(room: str, digest: bytes) -> str:
+    """A held seat of ``room``, named by its resume secret's SHA-256 (never the secret)."""
+    return f"emolink:{{{room}}}:resume:{digest.hex()}"
+
+
 def heartbeat_key(hub: str) -> str:
     return f"emolink:{{hub:{hub}}}:hb"
 
@@ -123,6 +130,38 @@ for _ = 1, 65535 do
   if redis.call('HSETNX', KEYS[1], id, ARGV[2]) == 1 then return id end
 end
 return -1
+"""
+
+# KEYS: resume key, names (one room's slot); ARGV: roles, name, packed [name, hub] of the hub
+# taking the seat. A held seat for these roles and this name is taken once: the key goes, and
+# the participant's names entry moves to the new hub if the holder still has it there (a reaped
+# or reused id is not taken). Returns the id, or 0 (unknown, expired, spent, another role or
+# name, or the seat is gone): the HELLO joins afresh. One GET, one DEL, one HGET, one HSET.
+CLAIM_LUA = """
+local v = redis.call('GET', KEYS[1])
+if not v then return 0 end
+local e = cmsgpack.unpack(v)
+if e[2] ~= tonumber(ARGV[1]) or e[3] ~= ARGV[2] then return 0 end
+redis.call('DEL', KEYS[1])
+local n = redis.call('HGET', KEYS[2], e[1])
+if not n then return 0 end
+local seat = cmsgpack.unpack(n)
+if seat[1] ~= e[3] or seat[2] ~= e[4] then return 0 end
+redis.call('HSET', KEYS[2], e[1], ARGV[3])
+return e[1]
+"""
+
+# KEYS: names, pts; ARGV: a hub id, then ids. Each id leaves the room's hashes unless another
+# hub holds it there now (a seat resumed on another hub is not taken from it).
+LEAVE_LUA = """
+for i = 2, #ARGV do
+  local n = redis.call('HGET', KEYS[1], ARGV[i])
+  if not n or cmsgpack.unpack(n)[2] == ARGV[1] then
+    redis.call('HDEL', KEYS[1], ARGV[i])
+    redis.call('HDEL', KEYS[2], ARGV[i])
+  end
+end
+return 1
 """
 
 # KEYS: pts; ARGV: point records as in a FRAME (id u16 + q), records of stale participants

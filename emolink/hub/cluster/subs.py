@@ -85,6 +85,7 @@ class Subscriptions(BackplaneState):
                 present[int(k)] = (name, hub)
         room.remote_leave([pid for pid in room.remote_ids() if pid not in present])
         for pid, (name, hub) in present.items():
+            room.hand_over(pid, name, hub)      # a seat resumed on another hub meanwhile
             room.remote_join(pid, name, hub)
         records, stale = [], []
         for k, v in points.items():
@@ -203,6 +204,7 @@ class Subscriptions(BackplaneState):
             keep = {pid for pid, _ in frame.joins}
             room.remote_leave([pid for pid in room.remote_ids(hub) if pid not in keep])
         for pid, name in frame.joins:
+            room.hand_over(pid, name, hub)      # a seat resumed there: no leave, no join
             if not room.remote_join(pid, name, hub):
                 log.error("room=%r: id %d is local here and on hub %s", room.name, pid, hub)
         room.remote_points(frame.points)

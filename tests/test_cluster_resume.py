@@ -1,0 +1,210 @@
+"""Resume on any hub of a room, on one redis-server and on a three-master Redis Cluster.
+
+Raw websocket clients, so the test decides exactly how a link dies (the socket aborted, no close
+frame) and sees every FRAME a viewer gets: a resumed sender keeps its id, and no viewer on any
+hub ever sees it leave or join again.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator
+from typing import Any
+
+import msgpack
+import pytest
+from redis.cluster import RedisCluster
+from websockets.asyncio.client import ClientConnection, connect
+
+from emolink.errors import WireError
+from emolink.hub import Hub, HubConfig
+from emolink.hub.cluster import keys as K
+from emolink.protocol import (
+    ROLE_SEND,
+    ROLE_VIEW,
+    Frame,
+    Hello,
+    HelloOptions,
+    Point,
+    Welcome,
+    parse_hub,
+    quantise,
+)
+
+from .helpers import until
+from .redis_cluster import RedisClusterServer
+from .redis_server import RedisServer
+
+FAST = {"heartbeat_ttl": 1.5, "reap_interval": 0.5}
+GRACE = 3.0
+
+
+def run(coro: Any) -> None:
+    asyncio.run(asyncio.wait_for(coro, 120))
+
+
+@contextlib.asynccontextmanager
+async def cluster_hub(url: str, **config: Any) -> AsyncIterator[Hub]:
+    hub = Hub(HubConfig(host="127.0.0.1", port=0, redis=url,
+                        **{"resume_grace": GRACE, **FAST, **config}))
+    async with hub.running():
+        await until(lambda: hub.cluster is not None and hub.cluster.up, timeout=10.0,
+                    what="hub joined the cluster")
+        yield hub
+
+
+class Watcher:
+    """A raw viewer: every FRAME it gets, and what it makes of them."""
+
+    def __init__(self, hub: Hub, room: str) -> None:
+        self.hub, self.room = hub, room
+        self.points: dict[int, bytes] = {}
+        self.joins: list[int] = []
+        self.leaves: list[int] = []
+        self.ws: ClientConnection | None = None
+        self.task: asyncio.Task[None] | None = None
+        self.frames = 0
+
+    async def __aenter__(self) -> Watcher:
+        self.ws = await connect(self.hub.url)
+        await self.ws.send(Hello(self.room, "viewer", ROLE_VIEW).serialize())
+        self.task = asyncio.create_task(self._read(self.ws))
+        await until(lambda: self.frames > 0, what="the viewer's snapshot")   # joined first
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        assert self.ws is not None and self.task is not None
+        await self.ws.close()
+        self.task.cancel()
+        await asyncio.gather(self.task, return_exceptions=True)
+
+    async def _read(self, ws: ClientConnection) -> None:
+        async for data in ws:
+            assert isinstance(data, bytes)
+            with contextlib.suppress(WireError):
+                msg = parse_hub(data, 2)
+                if isinstance(msg, Frame):
+                    self.frames += 1
+                    self.joins += [pid for pid, _ in msg.joins]
+                    self.leaves += list(msg.leaves)
+                    for i in range(0, len(msg.points), 4):
+                        rec = msg.points[i:i + 4]
+                        self.points[int.from_bytes(rec[:2], "big")] = rec[2:]
+
+
+async def join(hub: Hub, room: str, name: str, secret: bytes | None = None,
+               roles: int = ROLE_SEND) -> tuple[ClientConnection, Welcome]:
+    """A raw sender: HELLO asking for a secret (or presenting ``secret``); its WELCOME."""
+    ws = await connect(hub.url)
+    await ws.send(Hello(room, name, roles, options=HelloOptions(resume=secret)).serialize())
+    welcome = parse_hub(await ws.recv(), 2)          # type: ignore[arg-type]
+    assert isinstance(welcome, Welcome), welcome
+    return ws, welcome
+
+
+def secret_of(welcome: Welcome) -> bytes:
+    assert welcome.options is not None and welcome.options.resume is not None
+    return welcome.options.resume
+
+
+def cut(ws: ClientConnection) -> None:
+    """The link dies: the socket is aborted, no close frame (a phone losing its network)."""
+    ws.transport.abort()
+
+
+def held_in_redis(client: Any, room: str) -> list[Any]:
+    """The room's held-seat keys, each with its value and milliseconds to live."""
+    pattern = K.resume_key(room, b"") + "*"
+    if isinstance(client, RedisCluster):
+        keys = client.keys(pattern, target_nodes=RedisCluster.ALL_NODES)
+    else:
+        keys = client.keys(pattern)
+    return [(key, client.get(key), client.pttl(key)) for key in keys]
+
+
+async def resume_across_hubs(url: str, room: str, caplog: pytest.LogCaptureFixture,
+                             redis: Any) -> None:
+    async with cluster_hub(url) as a, cluster_hub(url) as b, \
+            Watcher(a, room) as va, Watcher(b, room) as vb:
+        ws, w = await join(a, room, "Aiko")
+        pid, secret = w.participant_id, secret_of(w)
+        await ws.send(Point(quantise([0.5, 0.5])).serialize())
+        await until(lambda: va.points.get(pid) == vb.points.get(pid) == quantise([0.5, 0.5]),
+                    what="the point on both hubs")
+        cut(ws)
+        await until(lambda: pid in a.rooms[room].held, what="A holds the seat")
+        await until(lambda: held_in_redis(redis, room) != [], what="the held seat in Redis")
+        [(key, value, ttl)] = held_in_redis(redis, room)
+        # Hashed, in the room's slot, expiring after the grace; the secret nowhere in clear.
+        assert secret not in key and secret.hex().encode() not in key
+        assert secret not in value and 0 < ttl <= GRACE * 1000
+        assert msgpack.unpackb(value)[:3] == [pid, ROLE_SEND, "Aiko"]
+        ws2, w2 = await join(b, room, "Aiko", secret)
+        assert w2.participant_id == pid and secret_of(w2) != secret
+        assert held_in_redis(redis, room) == []          # taken once
+        await ws2.send(Point(quantise([-0.5, 0.25])).serialize())
+        await until(lambda: va.points.get(pid) == vb.points.get(pid) == quantise([-0.5, 0.25]),
+                    what="B's point for the resumed id on both hubs")
+        assert b.cluster is not None
+        assert pid in b.rooms[room].local and a.rooms[room].remote[pid].hub == b.cluster.id
+        await asyncio.sleep(GRACE + 1.0)       # A's grace passes: nothing leaves
+        await ws2.send(Point(quantise([0.0, 1.0])).serialize())
+        await until(lambda: va.points.get(pid) == vb.points.get(pid) == quantise([0.0, 1.0]),
+                    what="a point after A's grace")
+        assert pid not in va.leaves and pid not in vb.leaves
+        assert va.joins.count(pid) == 1 and vb.joins.count(pid) == 1   # the first join only
+        await ws2.close()
+        await until(lambda: pid in va.leaves and pid in vb.leaves, what="a real leave")
+    logged = "\n".join(r.getMessage() + repr(r.args) for r in caplog.records)
+    for s in (secret, secret_of(w2)):
+        assert s.hex() not in logged and repr(s) not in logged
+
+
+def test_a_sender_cut_from_one_hub_resumes_on_another(
+        redis_server: RedisServer, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.DEBUG):
+        run(resume_across_hubs(redis_server.url, "r", caplog, redis_server.client()))
+
+
+def test_resume_across_hubs_on_a_redis_cluster(
+        redis_cluster: RedisClusterServer, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.DEBUG):
+        run(resume_across_hubs(redis_cluster.url, "resume-room", caplog, redis_cluster.client()))
+
+
+def test_a_spent_foreign_or_misnamed_secret_gets_no_seat(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url, resume_grace=10.0) as a, \
+                cluster_hub(url, resume_grace=10.0) as b, Watcher(b, "r") as vb:
+            ws, w = await join(a, "r", "Aiko")
+            pid, secret = w.participant_id, secret_of(w)
+            cut(ws)
+            await until(lambda: pid in a.rooms["r"].held, what="A holds the seat")
+            await until(lambda: redis_server.client().keys("emolink:{r}:resume:*") != [],
+                        what="the held seat in Redis")
+            # Another room, another name, other roles: a plain new join, the seat stays held.
+            for hub, room, name, roles in ((b, "elsewhere", "Aiko", ROLE_SEND),
+                                           (b, "r", "Mallory", ROLE_SEND),
+                                           (a, "r", "Mallory", ROLE_SEND),
+                                           (b, "r", "Aiko", ROLE_SEND | ROLE_VIEW)):
+                other, wo = await join(hub, room, name, secret, roles)
+                assert room != "r" or wo.participant_id not in (0, pid)
+                assert pid in a.rooms["r"].held
+                assert redis_server.client().keys("emolink:{r}:resume:*") != []
+                await other.close()
+            ws2, w2 = await join(b, "r", "Aiko", secret)       # the owner: its seat back
+            assert w2.participant_id == pid
+            for hub in (a, b):                                  # the same secret again
+                replay, wr = await join(hub, "r", "Aiko", secret)
+                assert wr.participant_id != pid
+                await replay.close()
+            assert pid in b.rooms["r"].local
+            await ws2.send(Point(quantise([0.25, 0.25])).serialize())
+            await until(lambda: vb.points.get(pid) == quantise([0.25, 0.25]),
+                        what="the owner's point")
+            assert pid not in vb.leaves and vb.joins.count(pid) == 1
+            await ws2.close()
+    run(main())
