@@ -20,10 +20,13 @@ from websockets.asyncio.client import ClientConnection, connect
 
 from emolink.errors import WireError
 from emolink.hub import Hub, HubConfig
+from emolink.hub.auth import mint_token
 from emolink.hub.cluster import keys as K
 from emolink.protocol import (
     ROLE_SEND,
     ROLE_VIEW,
+    ErrorCode,
+    ErrorMsg,
     Frame,
     Hello,
     HelloOptions,
@@ -58,8 +61,8 @@ async def cluster_hub(url: str, **config: Any) -> AsyncIterator[Hub]:
 class Watcher:
     """A raw viewer: every FRAME it gets, and what it makes of them."""
 
-    def __init__(self, hub: Hub, room: str) -> None:
-        self.hub, self.room = hub, room
+    def __init__(self, hub: Hub, room: str, token: str | None = None) -> None:
+        self.hub, self.room, self.token = hub, room, token
         self.points: dict[int, bytes] = {}
         self.joins: list[int] = []
         self.leaves: list[int] = []
@@ -69,7 +72,7 @@ class Watcher:
 
     async def __aenter__(self) -> Watcher:
         self.ws = await connect(self.hub.url)
-        await self.ws.send(Hello(self.room, "viewer", ROLE_VIEW).serialize())
+        await self.ws.send(Hello(self.room, "viewer", ROLE_VIEW, token=self.token).serialize())
         self.task = asyncio.create_task(self._read(self.ws))
         await until(lambda: self.frames > 0, what="the viewer's snapshot")   # joined first
         return self
@@ -94,12 +97,20 @@ class Watcher:
                         self.points[int.from_bytes(rec[:2], "big")] = rec[2:]
 
 
-async def join(hub: Hub, room: str, name: str, secret: bytes | None = None,
-               roles: int = ROLE_SEND) -> tuple[ClientConnection, Welcome]:
-    """A raw sender: HELLO asking for a secret (or presenting ``secret``); its WELCOME."""
+async def attempt(hub: Hub, room: str, name: str, secret: bytes | None = None,
+                  roles: int = ROLE_SEND, token: str | None = None) -> tuple[ClientConnection, Any]:
+    """A raw sender: HELLO asking for a secret (or presenting ``secret``); the first answer."""
     ws = await connect(hub.url)
-    await ws.send(Hello(room, name, roles, options=HelloOptions(resume=secret)).serialize())
-    welcome = parse_hub(await ws.recv(), 2)          # type: ignore[arg-type]
+    await ws.send(Hello(room, name, roles, token=token,
+                        options=HelloOptions(resume=secret)).serialize())
+    return ws, parse_hub(await ws.recv(), 2)          # type: ignore[arg-type]
+
+
+async def join(hub: Hub, room: str, name: str, secret: bytes | None = None,
+               roles: int = ROLE_SEND, token: str | None = None
+               ) -> tuple[ClientConnection, Welcome]:
+    """A raw sender that is welcomed; its WELCOME."""
+    ws, welcome = await attempt(hub, room, name, secret, roles, token)
     assert isinstance(welcome, Welcome), welcome
     return ws, welcome
 
@@ -205,6 +216,42 @@ def test_a_spent_foreign_or_misnamed_secret_gets_no_seat(redis_server: RedisServ
             await ws2.send(Point(quantise([0.25, 0.25])).serialize())
             await until(lambda: vb.points.get(pid) == quantise([0.25, 0.25]),
                         what="the owner's point")
+            assert pid not in vb.leaves and vb.joins.count(pid) == 1
+            await ws2.close()
+    run(main())
+
+
+def test_a_private_cluster_resumes_only_with_a_valid_token_and_the_old_hub_lets_go(
+        redis_server: RedisServer) -> None:
+    """The held seat's hub shows no viewer of the room, so it never hears of the resume: its
+    grace ends, and still nobody sees a leave and Redis keeps the seat as the new hub's."""
+    key = "a-test-secret-that-is-long-enough-0123456789"
+    aiko, ben = (mint_token(key, "c", n, "sender") for n in ("Aiko", "Ben"))
+
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url, secret=key) as a, cluster_hub(url, secret=key) as b, \
+                Watcher(b, "c", mint_token(key, "c", "v", "viewer")) as vb:
+            ws, w = await join(a, "c", "x", token=aiko)
+            pid, secret = w.participant_id, secret_of(w)
+            cut(ws)
+            await until(lambda: redis_server.client().keys("emolink:{c}:resume:*") != [],
+                        what="the held seat in Redis")
+            thief, answer = await attempt(b, "c", "Aiko", secret)       # no token: refused
+            assert isinstance(answer, ErrorMsg) and answer.code == ErrorCode.AUTH
+            await thief.close()
+            other, wo = await join(b, "c", "x", secret, token=ben)      # someone else's
+            assert wo.participant_id != pid
+            await other.close()
+            ws2, w2 = await join(b, "c", "x", secret, token=aiko)
+            assert w2.participant_id == pid
+            assert b.cluster is not None and pid in a.rooms["c"].held   # A never heard
+            await until(lambda: "c" not in a.rooms, timeout=GRACE + 3.0, what="A's grace over")
+            await ws2.send(Point(quantise([0.75, -0.75])).serialize())
+            await until(lambda: vb.points.get(pid) == quantise([0.75, -0.75]),
+                        what="the point after A let go")
+            entry = redis_server.client().hget(K.names_key("c"), str(pid))
+            assert entry is not None and msgpack.unpackb(entry) == ["Aiko", b.cluster.id]
             assert pid not in vb.leaves and vb.joins.count(pid) == 1
             await ws2.close()
     run(main())
