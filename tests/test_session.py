@@ -321,6 +321,37 @@ def test_a_lost_sender_keeps_its_seat_stale_and_its_secret_works_once() -> None:
         s.receive(PeerClose(1000, ""), 7.1)
 
 
+def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave() -> None:
+    import hashlib
+
+    from emolink.hub.directory import Held
+    from emolink.hub.room import Delta
+    a, b = directory(resume_grace=30.0), directory(resume_grace=30.0)
+    written: list[tuple[bytes, Held, float]] = []
+    a.clustered = b.clustered = True
+    a.on_hold = lambda key, seat, grace: written.append((key, dataclasses.replace(seat), grace))
+    s = session(a, 1)
+    assert any(isinstance(x, Admit) for x in s.receive(resuming(None), 0.0))
+    w = welcome_of(s.receive(Admitted(7), 0.0))            # the cluster's id, and a secret
+    assert w.participant_id == 7 and w.options is not None and w.options.resume
+    s.receive(Lost(), 1.0)
+    assert written == [(hashlib.sha256(w.options.resume).digest(), Held("r", 7, 1, "a", 31.0),
+                        30.0)]
+    on_b = b.room_for("r")                                 # hub B knew 7 as A's
+    on_b.remote_join(7, "a", "A")
+    on_b.delta = Delta()
+    back = session(b, 1)
+    back.receive(resuming(w.options.resume), 2.0)
+    assert welcome_of(back.receive(Admitted(7, resumed=True), 2.0)).participant_id == 7
+    assert on_b.local[7].conn == 1 and 7 not in on_b.remote
+    assert not (on_b.delta.joins or on_b.delta.leaves)     # B's viewers: nothing happened
+    on_a = a.rooms["r"]
+    on_a.delta = Delta()
+    assert on_a.hand_over(7, "a", "B") and on_a.remote[7].hub == "B"   # A hears of it
+    a.expire(40.0)                                         # A's grace: nothing leaves
+    assert not on_a.delta.leaves and 7 in on_a.participants
+
+
 def test_a_held_seat_leaves_after_the_grace_and_a_close_is_a_leave() -> None:
     d = directory(resume_grace=10.0)
     s = session(d, 1)
