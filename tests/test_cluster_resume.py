@@ -35,6 +35,8 @@ from emolink.protocol import (
     parse_hub,
     quantise,
 )
+from emolink.receiver import Receiver
+from emolink.sender import Sender
 
 from .helpers import until
 from .redis_cluster import RedisClusterServer
@@ -154,6 +156,7 @@ async def resume_across_hubs(url: str, room: str, caplog: pytest.LogCaptureFixtu
         assert msgpack.unpackb(value)[:3] == [pid, ROLE_SEND, "Aiko"]
         ws2, w2 = await join(b, room, "Aiko", secret)
         assert w2.participant_id == pid and secret_of(w2) != secret
+        assert w2.options is not None and w2.options.resumed          # the client is told
         assert held_in_redis(redis, room) == []          # taken once
         await ws2.send(Point(quantise([-0.5, 0.25])).serialize())
         await until(lambda: va.points.get(pid) == vb.points.get(pid) == quantise([-0.5, 0.25]),
@@ -211,6 +214,7 @@ def test_a_spent_foreign_or_misnamed_secret_gets_no_seat(redis_server: RedisServ
             for hub in (a, b):                                  # the same secret again
                 replay, wr = await join(hub, "r", "Aiko", secret)
                 assert wr.participant_id != pid
+                assert wr.options is not None and not wr.options.resumed
                 await replay.close()
             assert pid in b.rooms["r"].local
             await ws2.send(Point(quantise([0.25, 0.25])).serialize())
@@ -254,4 +258,28 @@ def test_a_private_cluster_resumes_only_with_a_valid_token_and_the_old_hub_lets_
             assert entry is not None and msgpack.unpackb(entry) == ["Aiko", b.cluster.id]
             assert pid not in vb.leaves and vb.joins.count(pid) == 1
             await ws2.close()
+    run(main())
+
+
+def test_the_python_sender_keeps_its_id_when_it_comes_back_through_the_other_hub(
+        redis_server: RedisServer) -> None:
+    """``Sender`` given both hubs tries the next one after a lost link (a load balancer's
+    choice, here made certain): it presents its secret there and is the same participant."""
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url) as a, cluster_hub(url) as b, Watcher(a, "r") as va, \
+                Receiver(b.url, "r") as rb, Sender([a.url, b.url], "r", "Aiko") as s:
+            await asyncio.gather(s.wait_connected(), rb.wait_connected())
+            pid = s.participant_id
+            s.set_point(0.5, -0.5)
+            await until(lambda: rb.table.point_of(pid) == quantise([0.5, -0.5]), what="point")
+            assert s._ws is not None          # the test cuts the client's own socket
+            cut(s._ws)
+            await until(lambda: s.resumes == 1 and s.url == b.url, timeout=10.0,
+                        what="the resume on hub B")
+            assert s.participant_id == pid and pid in b.rooms["r"].local
+            s.set_point(-0.5, 0.5)
+            await until(lambda: rb.table.point_of(pid) == va.points.get(pid)
+                        == quantise([-0.5, 0.5]), what="B's point on both hubs")
+            assert pid not in va.leaves and va.joins.count(pid) == 1
     run(main())

@@ -45,7 +45,8 @@ def test_hello_options_round_trip(options: HelloOptions) -> None:
 
 
 @pytest.mark.parametrize("options", [WelcomeOptions(SECRET, 30.0), WelcomeOptions(),
-                                     WelcomeOptions(grace=5.0)])
+                                     WelcomeOptions(grace=5.0),
+                                     WelcomeOptions(SECRET, 30.0, resumed=True)])
 def test_welcome_options_round_trip(options: WelcomeOptions) -> None:
     welcome = Welcome(7, 5, "eacbe0519070", 2, 20.0, 12.0, options=options)
     assert parse_hub(welcome.serialize()) == welcome

@@ -35,6 +35,8 @@ EXAMPLES = {
     "welcome": Welcome(0x1234ABCD, 5, "eacbe0519070", 2, 20.0, 12.0),
     "welcome_resume": Welcome(0x1234ABCD, 5, "eacbe0519070", 2, 20.0, 12.0,
                               options=WelcomeOptions(SECRET, 30.0)),
+    "welcome_resumed": Welcome(0x5678EF01, 5, "eacbe0519070", 2, 20.0, 12.0,
+                               options=WelcomeOptions(SECRET[::-1], 30.0, resumed=True)),
     "frame": Frame(42, 0, bytes.fromhex("0005fe7f0009007f"), ((9, "Ben"),), (3,), (), 2),
     "snapshot": Frame(1, 1, bytes.fromhex("0005fe7f"), ((5, "Aiko"),), (), (5,), 1),
     "model": ModelMsg("eacbe0519070", b"EMOW..."),
@@ -68,7 +70,8 @@ def test_spec_examples_parse_back() -> None:
     for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
                  "hello_rate"):
         assert parse_client(found[name]) == EXAMPLES[name]
-    for name in ("welcome", "welcome_resume", "model", "status", "error", "rate"):
+    for name in ("welcome", "welcome_resume", "welcome_resumed", "model", "status", "error",
+                 "rate"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

@@ -342,7 +342,9 @@ def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave
     on_b.delta = Delta()
     back = session(b, 1)
     back.receive(resuming(w.options.resume), 2.0)
-    assert welcome_of(back.receive(Admitted(7, resumed=True), 2.0)).participant_id == 7
+    w2 = welcome_of(back.receive(Admitted(7, resumed=True), 2.0))
+    assert w2.participant_id == 7 and w2.options is not None and w2.options.resumed
+    assert not w.options.resumed
     assert on_b.local[7].conn == 1 and 7 not in on_b.remote
     assert not (on_b.delta.joins or on_b.delta.leaves)     # B's viewers: nothing happened
     on_a = a.rooms["r"]

@@ -110,6 +110,8 @@ class HubDirectory:
         held = self._take_secret(hello) if pid is None and not self.clustered else None
         seat = held.pid if held is not None else pid if resumed else None
         secret, options = self._options(hello)
+        if seat is not None and options is not None:
+            options = replace(options, resumed=True)    # the client: its seat is back
         old = room.local[seat].conn if seat in room.local else 0
         snapshot = room.snapshot_parts(room.watchers + 1) if hello.roles & ROLE_VIEW else None
         size = len(snapshot[0]) if snapshot is not None else 0

@@ -105,12 +105,16 @@ class HelloOptions:
 class WelcomeOptions:
     """WELCOME's optional 9th element, sent only to a HELLO that had options: a map with string
     keys (a client ignores keys it does not know). ``resume``: a new secret that gets this
-    participant id back within ``grace`` seconds of losing the connection."""
+    participant id back within ``grace`` seconds of losing the connection; ``resumed``: this
+    WELCOME gave back the seat the HELLO's secret named (on any hub of a cluster)."""
 
     resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
     grace: float | None = None
+    resumed: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.resumed, bool):
+            raise ProtocolError("resumed must be a bool", ErrorCode.BAD_FIELD)
         if self.resume is not None:
             check_secret(self.resume)
         if self.grace is not None:
@@ -118,7 +122,7 @@ class WelcomeOptions:
 
     def __repr__(self) -> str:
         shown = "<secret>" if self.resume is not None else "nil"
-        return f"WelcomeOptions(resume={shown}, grace={self.grace})"
+        return f"WelcomeOptions(resume={shown}, grace={self.grace}, resumed={self.resumed})"
 
     def to_map(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -126,11 +130,13 @@ class WelcomeOptions:
             out["resume"] = self.resume
         if self.grace is not None:
             out["grace"] = float(self.grace)
+        if self.resumed:
+            out["resumed"] = True
         return out
 
     @classmethod
     def from_map(cls, m: dict[str, Any]) -> WelcomeOptions:
-        return cls(resume=m.get("resume"), grace=m.get("grace"))
+        return cls(resume=m.get("resume"), grace=m.get("grace"), resumed=m.get("resumed") is True)
 
 
 @dataclass(frozen=True)

@@ -114,8 +114,10 @@ class Sender(ReconnectingClient):
 
     def _welcomed(self, msg: Welcome) -> None:
         old = self.welcome
-        if (old is not None and self._resume is not None and msg.epoch == old.epoch
-                and msg.participant_id == old.participant_id):
+        back = msg.options is not None and msg.options.resumed   # any hub of a cluster
+        if (old is not None and self._resume is not None
+                and msg.participant_id == old.participant_id
+                and (back or msg.epoch == old.epoch)):
             self.resumes += 1          # the hub gave our id back: viewers saw no leave
         self.welcome = msg
         self._resume = msg.options.resume if msg.options is not None else None
