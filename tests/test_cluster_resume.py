@@ -283,3 +283,27 @@ def test_the_python_sender_keeps_its_id_when_it_comes_back_through_the_other_hub
                         == quantise([-0.5, 0.5]), what="B's point on both hubs")
             assert pid not in va.leaves and va.joins.count(pid) == 1
     run(main())
+
+
+def test_on_its_own_hub_of_a_cluster_a_lingering_or_held_seat_comes_back(
+        redis_server: RedisServer) -> None:
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url) as a, cluster_hub(url) as b, Watcher(b, "r") as vb:
+            old, w = await join(a, "r", "Aiko")
+            pid = w.participant_id
+            # The old connection is still up here: the seat moves, the old one is closed.
+            ws, w2 = await join(a, "r", "Aiko", secret_of(w))
+            assert w2.participant_id == pid and w2.options is not None and w2.options.resumed
+            await old.wait_closed()
+            assert old.close_code == 1000 and old.close_reason == "resumed on a newer connection"
+            cut(ws)                                    # now held, and written to Redis
+            await until(lambda: held_in_redis(redis_server.client(), "r") != [],
+                        what="the held seat in Redis")
+            ws3, w3 = await join(a, "r", "Aiko", secret_of(w2))
+            assert w3.participant_id == pid and held_in_redis(redis_server.client(), "r") == []
+            await ws3.send(Point(quantise([0.5, 0.0])).serialize())
+            await until(lambda: vb.points.get(pid) == quantise([0.5, 0.0]), what="the point")
+            assert pid not in vb.leaves and vb.joins.count(pid) == 1
+            await ws3.close()
+    run(main())
