@@ -340,8 +340,8 @@ def test_node_outages_leave_every_node_with_bounded_connections(
                     counts.append(total)
                 # A PubSub left open at each recovery would keep one connection per hub on
                 # each of the two nodes that stayed up, every time: 4 more per outage, 12 over
-                # the last three (measured so: 24 to 39). Closed, the pools only settle (a
-                # connection or two more for whatever ran at once).
+                # the last three (measured so: 24 to 39). Closed, the pools only settle (up
+                # to five more, seen, for resyncs and room loads that ran at once).
                 print("connections on the nodes after each outage:", counts)
-                assert counts[-1] - counts[1] <= 4, counts
+                assert counts[-1] - counts[1] <= 7, counts
     run(main())
