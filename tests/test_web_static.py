@@ -187,6 +187,9 @@ DECODED |= {    # the options maps: a JS Map both ways
                          {"map": {"resume": {"bin": SECRET_HEX}}}],
     "welcome_resume": [16, 1, 0x1234ABCD, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0},
                        {"map": {"resume": {"bin": SECRET_HEX}, "grace": {"f64": 30.0}}}],
+    "welcome_resumed": [16, 1, 0x5678EF01, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0},
+                        {"map": {"resume": {"bin": "ffeeddccbbaa99887766554433221100"},
+                                 "grace": {"f64": 30.0}, "resumed": True}}],
     "hello_rate": [1, 1, "class-7b", "Ben", 2, "eacbe0519070", None, {"map": {"rate": True}}],
 }
 
@@ -209,7 +212,7 @@ for (const [name, [h, want]] of Object.entries(vectors)) {
   let got = toJson(decode(bytes));
   // 20.0 decodes to a whole number; say it was a float64 as the bytes do
   if (name.startsWith('welcome')) got = got.map((x, i) => (i === 6 || i === 7 ? { f64: x } : x));
-  if (name === 'welcome_resume') got[8].map.grace = { f64: got[8].map.grace };
+  if (name.startsWith('welcome_resume')) got[8].map.grace = { f64: got[8].map.grace };
   if (name === 'rate') got = got.map((x, i) => (i === 1 ? { f64: x } : x));
   out[name] = { decoded: got, encoded: hex(encode(fromJson(want))) };
   if (Array.isArray(want) && want[0] >= 16) out[name].parsed = parseHub(bytes, 2).type;
@@ -245,9 +248,10 @@ def test_js_codec_on_every_protocol_md_example() -> None:
         assert out[name]["decoded"] == DECODED[name], name
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
     for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat",
-                 "welcome_resume"):
+                 "welcome_resume", "welcome_resumed"):
         assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame",
-                                       "welcome_resume": "welcome"}.get(name, name)
+                                       "welcome_resume": "welcome",
+                                       "welcome_resumed": "welcome"}.get(name, name)
     for name, h in out["builders"].items():
         assert h == found[name].hex(), name
     assert out["bad"] == dict.fromkeys(MALFORMED, "MsgpackError")
