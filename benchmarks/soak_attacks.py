@@ -17,6 +17,8 @@ from emolink.simulate import HubProcess, cpu_seconds
 
 from .hostile import UPGRADE, frame
 
+IDLE_MEASURE_S = 2.0        # the hub's own background CPU is read over this long
+
 _started: list[HubProcess] = []       # every hub a part starts: stopped at the end, however
 
 
@@ -84,15 +86,20 @@ async def soak_handshake_flood(quick: bool) -> dict[str, Any]:
 
 async def get_cost(port: int, pid: int, n: int) -> float:
     """Hub CPU microseconds per 404 (from many loopback addresses: one address would meet the
-    hub's limit on new connections a second)."""
-    cpu0 = cpu_seconds(pid)
+    hub's limit on new connections a second), less what the hub spends meanwhile on its
+    connections anyway (heartbeats, the sweep): measured idle just before, per second."""
+    idle0, t_idle = cpu_seconds(pid), time.monotonic()
+    await asyncio.sleep(IDLE_MEASURE_S)
+    background = (cpu_seconds(pid) - idle0) / (time.monotonic() - t_idle)
+    cpu0, t0 = cpu_seconds(pid), time.monotonic()
     for k in range(n):
         r, w = await asyncio.open_connection("127.0.0.1", port,
                                              local_addr=(f"127.0.6.{k % 250 + 1}", 0))
         w.write(b"GET /nothing-here HTTP/1.1\r\nHost: x\r\n\r\n")
         await r.read()
         w.close()
-    return (cpu_seconds(pid) - cpu0) / n * 1e6
+    spent = cpu_seconds(pid) - cpu0 - background * (time.monotonic() - t0)
+    return max(spent, 0.0) / n * 1e6
 
 
 async def soak_get_flood(quick: bool) -> dict[str, Any]:
