@@ -44,7 +44,7 @@ def run_with(src: str | None, cfg: tuple[int, float, int], seconds: float) -> Lo
         flags = ("-S", "-P")
         found = subprocess.run([sys.executable, *flags, "-c", WHERE],
                                capture_output=True, text=True).stdout.strip()
-        if not found.startswith(str(Path(src).resolve())):
+        if not found or not Path(found).resolve().is_relative_to(Path(src).resolve()):
             raise SystemExit(f"the hub from {src} would import emolink from {found or 'nowhere'}")
     try:
         return asyncio.run(measure(*cfg, seconds, "batched", 1, python_flags=flags))

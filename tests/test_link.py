@@ -17,10 +17,16 @@ from emolink.sender import Sender
 from .helpers import MemoryViewer, make_room, run, running_hub, tick, until
 
 
+def feed(m: LinkMeter, s: LinkSample) -> None:
+    """A reading, then a tick asking whether the viewer must wait (as the hub's do)."""
+    m.sample(s)
+    m.blocked(0, s.at)
+
+
 def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     m = LinkMeter(max_backlog_s=0.5)
-    m.sample(LinkSample(0.0, acked=0, kernel=7000, unsent=6000))
-    m.sample(LinkSample(1.0, acked=2500, kernel=5000, unsent=4000))   # GPRS: 2.5 KB/s ...
+    feed(m, LinkSample(0.0, acked=0, kernel=7000, unsent=6000))
+    feed(m, LinkSample(1.0, acked=2500, kernel=5000, unsent=4000))   # GPRS: 2.5 KB/s ...
     assert not m.measured               # ... but 2500 B is two segments: a read needs more
     m.sample(LinkSample(2.0, acked=5000, kernel=4000, unsent=3000))
     assert m.measured and abs(m.rate - 2500) < 1
@@ -32,14 +38,14 @@ def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, 0, 0))
     idle.sample(LinkSample(1.0, 60, 0))     # app-limited: 60 B/s says nothing of the link
-    assert not idle.measured and idle.frame_hz() == 20.0 and not idle.blocked(10**6, 1.0)
+    assert not idle.measured and idle.frame_hz() == 20.0 and not idle.blocked(0, 1.0)
 
 
 def test_a_link_that_clears_is_probed_upwards_and_a_silent_one_is_not_moving() -> None:
     m = LinkMeter()
-    m.sample(LinkSample(0.0, 0, 3000, unsent=2000))
-    m.sample(LinkSample(1.0, 2000, 3000, unsent=2000))
-    m.sample(LinkSample(2.0, 4000, 3000, unsent=2000))
+    feed(m, LinkSample(0.0, 0, 5000, unsent=4000))
+    feed(m, LinkSample(1.0, 2000, 5000, unsent=4000))
+    feed(m, LinkSample(2.0, 4000, 5000, unsent=4000))
     hz = [m.frame_hz()]
     for k in range(3, 12):              # the queue clears and stays clear: the link is faster
         m.sample(LinkSample(float(k), 4000 + 3000 * k, 0))
@@ -59,7 +65,7 @@ def test_a_slow_links_reads_are_not_thrown_by_whole_segments() -> None:
     acked = 0
     for k, segments in enumerate([0, 1, 2, 0, 1, 0, 2, 1, 0, 2, 1, 1, 0, 2] * 2):
         acked += 1225 * segments
-        m.sample(LinkSample(0.5 * k, acked, kernel=4000, unsent=1000))
+        feed(m, LinkSample(0.5 * k, acked, kernel=5000, unsent=1000))
         if m.measured:
             assert 1200 < m.rate < 3700, (k, m.rate)
     assert m.measured
@@ -71,7 +77,7 @@ def test_a_clear_slow_link_is_not_probed_far_past_its_last_read() -> None:
     estimate of several times the link lets seconds of frames queue before the next read."""
     m = LinkMeter()
     for k in range(5):
-        m.sample(LinkSample(0.5 * k, 1200 * k, kernel=6000, unsent=2000))
+        feed(m, LinkSample(0.5 * k, 1200 * k, kernel=6000, unsent=2000))
     assert m.measured and 2000 < m.rate < 2600
     for k in range(5, 65):             # 30 s
         if k % 2:
@@ -87,10 +93,26 @@ def test_bytes_in_flight_on_a_long_path_are_not_a_read_of_its_rate() -> None:
     for k in range(20):
         m.sample(LinkSample(0.5 * k, 3000 * k, kernel=1100, rtt=0.155, min_rtt=0.15))
     assert not m.measured and m.frame_hz() == 20.0
-    m.sample(LinkSample(10.0, 60000, kernel=6000, rtt=0.9, min_rtt=0.15))   # a queue now
-    m.sample(LinkSample(11.0, 62000, kernel=6000, rtt=1.0, min_rtt=0.15))
-    m.sample(LinkSample(12.0, 64000, kernel=6000, rtt=1.0, min_rtt=0.15))
+    feed(m, LinkSample(10.0, 60000, kernel=6000, rtt=0.9, min_rtt=0.15))   # a queue now
+    feed(m, LinkSample(11.0, 62000, kernel=6000, rtt=1.0, min_rtt=0.15))
+    feed(m, LinkSample(12.0, 64000, kernel=6000, rtt=1.0, min_rtt=0.15))
     assert m.measured and abs(m.rate - 2000) < 1
+
+
+def test_a_fast_link_with_long_jittery_round_trips_keeps_its_frame_rate() -> None:
+    """A Wi-Fi or a long path: round trips of 300 ms (jittery: 60 ms over their least of
+    240 ms) keep 20 frames a second of 150 bytes in flight at every reading. What was sent is
+    all the link was given: no rung is taken off for it (that would send less, read less,
+    and spiral down)."""
+    m = LinkMeter()
+    acked = 0
+    for k in range(120):                # 60 s, a reading every 0.5 s
+        for _ in range(10):
+            m.sent(150)
+        acked += 1500
+        feed(m, LinkSample(0.5 * k, acked, kernel=900 + 150 * (k % 3), busy=0.5 * k * 0.9,
+                           rtt=0.3, min_rtt=0.24))
+    assert m.frame_hz() == 20.0 and not m.blocked(900, 60.0)
 
 
 def test_a_paced_viewer_gets_at_most_its_rate_and_always_the_latest() -> None:

@@ -31,7 +31,7 @@ class TokenBucket:
     excess: int = 0
 
     def take(self, now: float) -> bool:
-        if self.tokens >= self.burst and now - self.window_start < self.window:
+        if self.tokens >= self.burst >= 1.0 and now - self.window_start < self.window:
             self.tokens, self.last = self.burst - 1.0, now     # full: the common case
             return True
         if self.tokens < 0:

@@ -37,6 +37,8 @@ QUEUE_RTT_SLACK_S = 0.02     # ... plus this means a queue on the path
 CARRIED_WINDOW_S = 2.0       # what a clear link carried is read over this long ...
 LIFT_SHARE = 0.8             # ... and lifts the ceiling when this share of the frames' budget
 IDLE_SHARE = 0.5             # ... or when the link was busy less than this share of the time
+QUEUE_DELAY_S = 0.1          # round trips this much over the least: our bytes wait in a queue
+GREW_B = 1500                # a window's queue grew by more than a segment: the link held it
 WINDOW_S = 1.0               # a rate is read over at least this long of backlogged link ...
 MIN_READ_B = 3000            # ... and this many bytes acknowledged (or twice as long): on a slow
                              # link one segment takes ~0.5 s, so shorter reads see 0 or 2 of them
@@ -53,7 +55,7 @@ class LinkSample:
     user: int = 0            # bytes in our own write buffer
     unsent: int = 0          # of ``kernel``, bytes TCP has not sent yet (tcpi_notsent_bytes)
     delivery: int = 0        # the kernel's per-ACK delivery-rate estimate, bytes/s (0: none)
-    busy: float = -1.0       # seconds the connection had data outstanding (-1: not known)
+    busy: float = -1.0       # seconds with data unacknowledged or unsent (-1: not known)
     rtt: float = 0.0         # smoothed round trip, s (0: not known)
     min_rtt: float = 0.0     # the least round trip seen: the path without its queues
 
@@ -82,6 +84,8 @@ class LinkMeter:
         self.frame_bytes = 64.0              # smoothed payload size of this peer's frames
         self.window = [0.0, 0.0]             # backlogged bytes acknowledged, over seconds
         self.ceiling = FAST_B_PER_S          # probing goes no higher than this
+        self.window_queue = 0                # bytes queued when the window began
+        self.held_back = False               # frames waited for the link in this window
         self.carried = [0.0, 0.0, 0.0]       # with the queue clear: bytes acknowledged, over
                                              # seconds, of which the link was busy
 
@@ -103,12 +107,24 @@ class LinkMeter:
             # shaper's queue, as on a mobile link): the link set the pace. The kernel's busy
             # time leaves out a gap in which the queue emptied and filled again.
             busy = s.busy - last.busy if s.busy >= 0 and last.busy >= 0 else dt
+            if not self.window[1]:
+                self.window_queue = last.kernel + last.user
             self.window[0] += moved
             self.window[1] += min(dt, max(busy, 0.0))
             if self.window[1] >= WINDOW_S and self.window[0] >= MIN_READ_B \
                     or self.window[1] >= 2 * WINDOW_S:
-                self._measure(self.window[0] / self.window[1])
-                self.window = [0.0, 0.0]
+                # Only a window in which the link held us back says what it carries: the
+                # queue grew, stood longer than the backlog bound, round trips waited over
+                # 100 ms behind a queue, or frames waited for it. Otherwise the link took all
+                # we gave (a long or jittery path keeps bytes in flight, no more): a lower
+                # bound, and a reason to probe on.
+                read = self.window[0] / self.window[1]
+                queued = s.kernel + s.user
+                grew = queued - self.window_queue > GREW_B
+                standing = (queued / max(read, 1.0) - s.min_rtt > self.max_backlog_s
+                            or s.rtt - s.min_rtt > QUEUE_DELAY_S)
+                self._measure(read, grew or standing or self.held_back)
+                self.window, self.held_back = [0.0, 0.0], False
         elif not self.measured:
             if s.kernel + s.user == 0 and moved >= UNMEASURED_QUEUE_B:
                 self.measured = True        # it took that much at once: fast until read slower
@@ -118,12 +134,20 @@ class LinkMeter:
                             self.carried[2] + min(dt, max(busy, 0.0))]
             if self.carried[1] >= CARRIED_WINDOW_S:
                 self._lift(self.carried[0] / self.carried[1], self.carried[2] / self.carried[1])
-                self.carried = [0.0, 0.0, 0.0]
+                self.carried, self.window = [0.0, 0.0, 0.0], [0.0, 0.0]
             self._probe(s)
 
-    def _measure(self, rate: float) -> None:
+    def _measure(self, rate: float, limited: bool = True) -> None:
         """A rate read while backlogged: taken at once when lower (an estimate above the link's
-        rate is what lets a backlog grow), smoothed when higher."""
+        rate is what lets a backlog grow), smoothed when higher; only a lower bound unless the
+        link ``limited`` what was sent (a spiral otherwise: frames fit 70% of the estimate, so
+        an estimate equal to what was sent takes a rung off, and the next read is lower)."""
+        if not limited:
+            if self.measured:
+                self.rate = max(self.rate, rate)
+                self.ceiling = max(self.ceiling, self.rate * PROBE_CAP)
+                self.rate = min(FAST_B_PER_S, self.ceiling, self.rate * PROBE_STEP)
+            return
         if not self.measured or rate < self.rate:
             self.rate = max(rate, 1.0)
         else:
@@ -164,14 +188,17 @@ class LinkMeter:
         if not self.measured:
             # Before any rate is known, a few KiB in the kernel are enough: a slow link's
             # shaper holds about a second and drops the rest (a retransmission costs seconds).
-            queued = self.kernel_queued + self.written
+            queued = user_queued + self.kernel_queued + self.written
             return self.max_backlog_s * 2 if queued > UNMEASURED_QUEUE_B else 0.0
         rate = max(self.rate, 1.0)
         kernel = max(0.0, self.kernel_queued + self.written - rate * (now - self.last.at))
         return (user_queued + kernel) / rate
 
     def blocked(self, user_queued: int, now: float) -> bool:
-        return self.backlog_seconds(user_queued, now) > self.max_backlog_s
+        if self.backlog_seconds(user_queued, now) > self.max_backlog_s:
+            self.held_back = True
+            return True
+        return False
 
     def frame_hz(self) -> float:
         """The highest rung of the ladder whose frames fit the link's share."""

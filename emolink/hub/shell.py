@@ -71,7 +71,7 @@ TCPI_NOTSENT_BYTES = slice(144, 148)
 TCPI_DELIVERY_RATE = slice(160, 168)
 TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
 TCPI_MIN_RTT = slice(148, 152)
-TCPI_BUSY = (slice(168, 176), slice(176, 184), slice(184, 192))  # busy, rwnd-, sndbuf-limited
+TCPI_BUSY = slice(168, 176)               # microseconds busy, rwnd- and sndbuf-limited included
 
 log = logging.getLogger("emolink.hub")
 # websockets logs the request line at debug level, and a request line can carry a token: its
@@ -101,7 +101,7 @@ def link_sample(now: float, info: bytes, kernel: int, user: int) -> LinkSample:
     kernel's struct read as unknown)."""
     def field(at: slice) -> int:
         return int.from_bytes(info[at], sys.byteorder) if len(info) >= at.stop else 0
-    busy = sum(field(at) for at in TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY[2].stop else -1.0
+    busy = field(TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY.stop else -1.0
     return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
                       field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
                       field(TCPI_MIN_RTT) / 1e6)
@@ -418,7 +418,10 @@ class Conn(asyncio.Protocol):
         """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
         the link more than its backlog bound to drain."""
         queued = self.buffered()
-        return queued > limit or self.meter.blocked(queued, now)
+        if queued > limit:
+            self.meter.held_back = True
+            return True
+        return self.meter.blocked(queued, now)
 
     def abort(self) -> None:
         """Drop the transport now, and whatever is queued for it."""
