@@ -148,7 +148,10 @@ async def resume_across_hubs(url: str, room: str, caplog: pytest.LogCaptureFixtu
                     what="the point on both hubs")
         cut(ws)
         await until(lambda: pid in a.rooms[room].held, what="A holds the seat")
-        await until(lambda: held_in_redis(redis, room) != [], what="the held seat in Redis")
+        # The seat was in Redis from the WELCOME on; held, it expires after the grace.
+        await until(lambda: [t for _, _, t in held_in_redis(redis, room)] != []
+                    and held_in_redis(redis, room)[0][2] <= GRACE * 1000,
+                    what="the held seat in Redis")
         [(key, value, ttl)] = held_in_redis(redis, room)
         # Hashed, in the room's slot, expiring after the grace; the secret nowhere in clear.
         assert secret not in key and secret.hex().encode() not in key
@@ -157,7 +160,10 @@ async def resume_across_hubs(url: str, room: str, caplog: pytest.LogCaptureFixtu
         ws2, w2 = await join(b, room, "Aiko", secret)
         assert w2.participant_id == pid and secret_of(w2) != secret
         assert w2.options is not None and w2.options.resumed          # the client is told
-        assert held_in_redis(redis, room) == []          # taken once
+        await until(lambda: [k for k, _, _ in held_in_redis(redis, room)] not in ([], [key]),
+                    what="B's seat for the new secret")
+        [(key2, value2, _)] = held_in_redis(redis, room)  # taken once; B's new secret's seat
+        assert key2 != key and msgpack.unpackb(value2)[:3] == [pid, ROLE_SEND, "Aiko"]
         await ws2.send(Point(quantise([-0.5, 0.25])).serialize())
         await until(lambda: va.points.get(pid) == vb.points.get(pid) == quantise([-0.5, 0.25]),
                     what="B's point for the resumed id on both hubs")
@@ -227,8 +233,9 @@ def test_a_spent_foreign_or_misnamed_secret_gets_no_seat(redis_server: RedisServ
 
 def test_a_private_cluster_resumes_only_with_a_valid_token_and_the_old_hub_lets_go(
         redis_server: RedisServer) -> None:
-    """The held seat's hub shows no viewer of the room, so it never hears of the resume: its
-    grace ends, and still nobody sees a leave and Redis keeps the seat as the new hub's."""
+    """The held seat's hub shows no viewer of the room: it hears of the resume on its own
+    channel and lets the seat go at once; nobody sees a leave and Redis keeps the seat as the
+    new hub's."""
     key = "a-test-secret-that-is-long-enough-0123456789"
     aiko, ben = (mint_token(key, "c", n, "sender") for n in ("Aiko", "Ben"))
 
@@ -249,7 +256,9 @@ def test_a_private_cluster_resumes_only_with_a_valid_token_and_the_old_hub_lets_
             await other.close()
             ws2, w2 = await join(b, "c", "x", secret, token=aiko)
             assert w2.participant_id == pid
-            assert b.cluster is not None and pid in a.rooms["c"].held   # A never heard
+            assert b.cluster is not None
+            await until(lambda: pid not in a.rooms["c"].local, timeout=2.0,
+                        what="A let the seat go")
             await until(lambda: "c" not in a.rooms, timeout=GRACE + 3.0, what="A's grace over")
             await ws2.send(Point(quantise([0.75, -0.75])).serialize())
             await until(lambda: vb.points.get(pid) == quantise([0.75, -0.75]),
@@ -297,11 +306,17 @@ def test_on_its_own_hub_of_a_cluster_a_lingering_or_held_seat_comes_back(
             assert w2.participant_id == pid and w2.options is not None and w2.options.resumed
             await old.wait_closed()
             assert old.close_code == 1000 and old.close_reason == "resumed on a newer connection"
-            cut(ws)                                    # now held, and written to Redis
-            await until(lambda: held_in_redis(redis_server.client(), "r") != [],
+            redis = redis_server.client()
+            await until(lambda: len(held_in_redis(redis, "r")) == 1,
+                        what="only the newer secret's seat in Redis")   # the first one spent
+            cut(ws)                                    # now held, and written to Redis again
+            await until(lambda: pid in a.rooms["r"].held
+                        and held_in_redis(redis, "r")[0][2] <= GRACE * 1000,
                         what="the held seat in Redis")
+            [(key, _, _)] = held_in_redis(redis, "r")
             ws3, w3 = await join(a, "r", "Aiko", secret_of(w2))
-            assert w3.participant_id == pid and held_in_redis(redis_server.client(), "r") == []
+            assert w3.participant_id == pid and key not in [k for k, _, _ in
+                                                            held_in_redis(redis, "r")]
             await ws3.send(Point(quantise([0.5, 0.0])).serialize())
             await until(lambda: vb.points.get(pid) == quantise([0.5, 0.0]), what="the point")
             assert pid not in vb.leaves and vb.joins.count(pid) == 1

@@ -354,6 +354,37 @@ def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave
     assert not on_a.delta.leaves and 7 in on_a.participants
 
 
+def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go() -> None:
+    import hashlib
+
+    from emolink.hub.directory import Held
+    from emolink.hub.room import Delta
+    d = directory(resume_grace=30.0)
+    d.clustered = True
+    given: list[tuple[bytes, Held]] = []
+    spent: list[tuple[str, bytes]] = []
+    d.on_secret = lambda key, seat: given.append((key, dataclasses.replace(seat)))
+    d.on_spent = lambda room, key: spent.append((room, key))
+    s = session(d, 1)
+    s.receive(resuming(None), 0.0)
+    w = welcome_of(s.receive(Admitted(7), 0.0))
+    assert w.options is not None and w.options.resume
+    key = hashlib.sha256(w.options.resume).digest()
+    assert given == [(key, Held("r", 7, 1, "a"))]          # live: no grace yet
+    room = d.rooms["r"]
+    room.delta = Delta()
+    # Another hub took the seat off the lingering connection: it is that hub's, no leave.
+    assert not room.hand_over(7, "a", "B")                 # not without ``live``
+    assert room.hand_over(7, "a", "B", live=True)
+    assert room.remote[7].hub == "B" and 7 not in room.local and 1 not in room.by_conn
+    assert not (room.delta.leaves or room.delta.joins)
+    out = s.receive(Resumed(), 1.0)                        # the backplane's notice
+    assert any(isinstance(x, Close) and x.code == 1000
+               and x.reason == "resumed on a newer connection" for x in out)
+    assert not any(isinstance(x, Send) for x in out)       # no ERROR before it
+    assert not room.delta.leaves and spent == [("r", key)]  # the old secret is spent
+
+
 def test_a_held_seat_leaves_after_the_grace_and_a_close_is_a_leave() -> None:
     d = directory(resume_grace=10.0)
     s = session(d, 1)

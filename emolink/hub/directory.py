@@ -63,8 +63,12 @@ class HubDirectory:
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
         self.on_join: Callable[[int], None] | None = None   # admission: it joined
-        # A cluster: a held seat goes to Redis, so any hub of the room may give it back.
+        # A cluster: a seat goes to Redis when its secret is given (``on_secret``: so any hub of
+        # the room may give it back, even while its old connection lingers here), again when it
+        # is held (``on_hold``, for the grace), and out when its secret is spent (``on_spent``).
+        self.on_secret: Callable[[bytes, Held], None] | None = None
         self.on_hold: Callable[[bytes, Held, float], None] | None = None
+        self.on_spent: Callable[[str, bytes], None] | None = None
 
     # -- rooms -----------------------------------------------------------------------------------
 
@@ -135,9 +139,11 @@ class HubDirectory:
         joined = Joined(room, participant.pid if participant is not None else 0, greeting,
                         hello.name, snapshot=snapshot, resumed_from=old or None)
         if secret is not None and joined.pid:
-            self.resumes[key := secret_key(secret)] = Held(room.name, joined.pid, hello.roles,
-                                                           hello.name)
+            given = self.resumes[key := secret_key(secret)] = Held(room.name, joined.pid,
+                                                                   hello.roles, hello.name)
             self.secret_of[conn] = key
+            if self.on_secret is not None:
+                self.on_secret(key, given)
         if claims is not None:
             prev = self.by_token.get(claims.token)
             self.by_token[claims.token] = conn
@@ -202,7 +208,15 @@ class HubDirectory:
         up on this hub (the loss not noticed yet, so Redis holds no key for it); else 0. A held
         seat is taken through Redis instead, wherever the HELLO arrives."""
         held = self._take_secret(hello, lingering=True)
-        return held.pid if held is not None else 0
+        if held is None:
+            return 0
+        assert hello.options is not None and hello.options.resume is not None
+        self._spent(held.room, secret_key(hello.options.resume))   # once: not via Redis either
+        return held.pid
+
+    def _spent(self, room: str, key: bytes) -> None:
+        if self.on_spent is not None:
+            self.on_spent(room, key)
 
     def _forget_secret(self, hello: Hello) -> None:
         """A secret taken through the cluster: its entry here (if it was held here) is spent."""
@@ -226,6 +240,7 @@ class HubDirectory:
         else:
             if key is not None:
                 self.resumes.pop(key, None)
+                self._spent(room.name, key)
             what = "leave" if room.leave(conn) is not None or conn not in room.viewers else ""
         self.release_room(room)
         if token is not None and self.by_token.get(token) == conn:

@@ -519,14 +519,17 @@ class Room:
                 self.delta.joins.discard(pid)
                 self._remote_left.add(pid)
 
-    def hand_over(self, pid: int, name: str, hub: str) -> bool:
-        """Hub ``hub`` says ``pid`` is its own: the seat was resumed there. A seat held here,
-        or one known on another hub, becomes ``hub``'s as it is (viewers see no leave and no
-        join); False when there is no such seat."""
+    def hand_over(self, pid: int, name: str, hub: str, live: bool = False) -> bool:
+        """Hub ``hub`` says ``pid`` is its own: the seat was resumed there. A seat held here
+        (with ``live``, one still on its connection here, which is detached), or one known on
+        another hub, becomes ``hub``'s as it is (viewers see no leave and no join); False when
+        there is no such seat."""
         p = self.local.get(pid)
         if p is not None:
-            if pid not in self.held or p.conn or p.name != name:
+            if p.name != name or (p.conn and not live) or (not p.conn and pid not in self.held):
                 return False
+            if p.conn:
+                self.detach(p.conn)
             self.held.discard(pid)
             del self.local[pid]
         else:

@@ -402,6 +402,8 @@ class Hub:
             self.directory.clustered = True
             self.directory.on_release = self.cluster.released
             self.directory.on_hold = self.cluster.hold_seat
+            self.directory.on_secret = self.cluster.write_seat
+            self.directory.on_spent = self.cluster.forget_seat
             await self.cluster.start()
         loop = asyncio.get_running_loop()
         self.server = await loop.create_server(

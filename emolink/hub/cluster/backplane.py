@@ -65,6 +65,7 @@ class Backplane(Subscriptions, Faults, Resumes):
         # not wait (it raises when full), and a full pool is not an outage.
         self.gate = asyncio.Semaphore(K.CONCURRENT_COMMANDS)
         self._owning: dict[str, asyncio.Future[None]] = {}
+        self._subscribing = asyncio.Lock()
 
     # -- life ------------------------------------------------------------------------------------
 

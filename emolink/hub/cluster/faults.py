@@ -142,6 +142,8 @@ class Faults(BackplaneState):
         if hub_keys:                # the own set may be empty now: list every room again
             batch.own |= set(self.host.rooms) | self.owned
             self.owned = set()
+        for room, held in zip(rooms, names[:len(rooms)], strict=True):
+            self._let_moved_go(room, held)      # resumed elsewhere meanwhile: not ours now
         mine = [self._stale_ids(held, room.by_conn.values()) for room, held in
                 zip(rooms, names[:len(rooms)], strict=True)]
         for room, stale in zip(rooms, mine, strict=True):
@@ -159,6 +161,14 @@ class Faults(BackplaneState):
         self.queue.put_nowait(batch)
         self._say_health()
         await self._reload_links()
+
+    def _let_moved_go(self, room: Room, held: dict[bytes, bytes]) -> None:
+        """Seats of ours that the names hash gives to another hub: their secrets were taken
+        there (a notice we missed), so they are let go before our part is rewritten."""
+        for k, v in held.items():
+            name, hub = msgpack.unpackb(v)
+            if hub != self.id and int(k) in room.local:
+                self.let_go(room.name, int(k), name, hub)
 
     def _stale_ids(self, held: dict[bytes, bytes], local: Iterable[Participant]) -> list[int]:
         """Ids this hub holds in a room's names hash that are not connected here any more."""
@@ -185,8 +195,11 @@ class Faults(BackplaneState):
         return cmds
 
     async def _reload_links(self) -> None:
-        """A new PubSub (the old one closed), and every shown room loaded again, FULL."""
+        """A new PubSub (the old one closed), this hub's ``moved`` channel subscribed, and
+        every shown room loaded again, FULL."""
         await self.close_pubsub()
+        if self.hub_node not in self.down:
+            await self.subscribe_moved()
         for link in list(self.links.values()):
             if self.room_up(link.room.name):
                 link.buffer = []

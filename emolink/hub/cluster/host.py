@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Protocol
 
 from ..config import HubConfig
+from ..events import Event
 from ..room import Room
 
 
@@ -36,7 +37,8 @@ class ClusterHost(Protocol):
     ``rooms``: the live rooms by name (read only; the hub adds and removes them);
     ``config``: ``max_participants``, ``heartbeat_ttl`` and ``reap_interval`` are read;
     ``metrics``: the counters above; ``health_problem``: set while part of the cluster is lost
-    (/healthz answers 503 with it), None when all is well.
+    (/healthz answers 503 with it), None when all is well; ``notify``: hand an event to a
+    connection (a seat resumed on another hub closes its lingering one here).
     """
 
     @property
@@ -46,3 +48,5 @@ class ClusterHost(Protocol):
     @property
     def metrics(self) -> ClusterMetrics: ...
     health_problem: str | None
+
+    def notify(self, conn: int, event: Event) -> None: ...

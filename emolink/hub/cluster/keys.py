@@ -9,12 +9,15 @@ Per room R (the ``{R}`` hash tag keeps a room's keys on one Redis Cluster slot):
 | ``emolink:{R}:viewers`` | hash | hub id -> viewers of R on that hub |
 | ``emolink:{R}:next`` | string | the last participant id handed out |
 | ``emolink:{R}:ch`` | channel | one message per hub per tick: hub id (16 bytes) + a FRAME |
-| ``emolink:{R}:resume:<sha256 hex>`` | string | a held seat: msgpack ``[id, roles, name, hub
-  id]``, written when the seat is held, expiring after the grace, taken once by ``CLAIM_LUA`` |
+| ``emolink:{R}:resume:<sha256 hex>`` | string | a resumable seat: msgpack ``[id, roles, name,
+  hub id]``, written when the secret is given (expiring after ``LIVE_SEAT_TTL_S``), again when
+  the seat is held (expiring after the grace), deleted on a leave, taken once by ``CLAIM_LUA`` |
 
 Per hub H, in the hub's own slot (the ``{hub:H}`` tag; no room's script touches it):
-``emolink:{hub:H}:hb`` (heartbeat, expires after the heartbeat TTL) and ``emolink:{hub:H}:own``
-(the rooms where H may hold participants or a viewer count, for reaping H if it dies). The set
+``emolink:{hub:H}:hb`` (heartbeat, expires after the heartbeat TTL), ``emolink:{hub:H}:own``
+(the rooms where H may hold participants or a viewer count, for reaping H if it dies) and the
+channel ``emolink:{hub:H}:moved`` (another hub took one of H's seats with its secret: the
+taker's hub id + msgpack ``[room, id]``; H subscribes to it whenever it is up). The set
 ``emolink:hubs`` lists every registered hub. Only the room keys and the room's channel are ever
 in one script or one slot's pipeline; in a Redis Cluster the hub keys and each room may live on
 different shards, and the backplane treats each shard as its own fault domain.
@@ -54,6 +57,8 @@ CONCURRENT_COMMANDS = 8          # admissions and room loads in flight at once (
 REDIS_TIMEOUT_S = 2.0            # a Redis command or connect taking longer counts as an outage
 MAX_QUEUED_BATCHES = 40          # tick batches waiting for Redis (2 s at 20 Hz); beyond: resync
 LOAD_TIMEOUT_S = 5.0             # loading a room's state for a first viewer
+LIVE_SEAT_TTL_S = 24 * 3600     # a live seat's resume key outlives any connection (a safety net:
+                                 # a leave deletes it, a hold rewrites it with the grace)
 SHARDED_PUBSUB_VERSION = 7       # SPUBLISH / SSUBSCRIBE from Redis 7 on
 
 HUBS = "emolink:hubs"
@@ -100,6 +105,11 @@ def resume_key(room: str, digest: bytes) -> str:
     return f"emolink:{{{room}}}:resume:{digest.hex()}"
 
 
+def moved_channel(hub: str) -> str:
+    """Where other hubs tell ``hub`` that a seat of its was resumed on them."""
+    return f"emolink:{{hub:{hub}}}:moved"
+
+
 def heartbeat_key(hub: str) -> str:
     return f"emolink:{{hub:{hub}}}:hb"
 
@@ -133,10 +143,11 @@ return -1
 """
 
 # KEYS: resume key, names (one room's slot); ARGV: roles, name, packed [name, hub] of the hub
-# taking the seat. A held seat for these roles and this name is taken once: the key goes, and
-# the participant's names entry moves to the new hub if the holder still has it there (a reaped
-# or reused id is not taken). Returns the id, or 0 (unknown, expired, spent, another role or
-# name, or the seat is gone): the HELLO joins afresh. One GET, one DEL, one HGET, one HSET.
+# taking the seat. A seat (held, or still live on its old connection) for these roles and this
+# name is taken once: the key goes, and the participant's names entry moves to the new hub if
+# the holder still has it there (a reaped or reused id is not taken). Returns {id, holder hub},
+# or 0 (unknown, expired, spent, another role or name, or the seat is gone): the HELLO joins
+# afresh. One GET, one DEL, one HGET, one HSET.
 CLAIM_LUA = """
 local v = redis.call('GET', KEYS[1])
 if not v then return 0 end
@@ -148,7 +159,7 @@ if not n then return 0 end
 local seat = cmsgpack.unpack(n)
 if seat[1] ~= e[3] or seat[2] ~= e[4] then return 0 end
 redis.call('HSET', KEYS[2], e[1], ARGV[3])
-return e[1]
+return {e[1], e[4]}
 """
 
 # KEYS: names, pts; ARGV: a hub id, then ids. Each id leaves the room's hashes unless another

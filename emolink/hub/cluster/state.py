@@ -69,6 +69,7 @@ class BackplaneState:
     viewers_sent: dict[str, int]
     run_ids: dict[str, str]
     gate: asyncio.Semaphore           # bounds this hub's concurrent commands
+    _subscribing: asyncio.Lock        # one subscription request at a time
     _tasks: set[asyncio.Task[Any]]
     _reader: asyncio.Task[None] | None
     _recovering: set[str]
@@ -119,6 +120,18 @@ class BackplaneState:
         raise NotImplementedError
 
     async def close_pubsub(self) -> None:
+        raise NotImplementedError
+
+    def on_moved(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    async def check_owner(self, room: str, pid: int) -> None:
+        raise NotImplementedError
+
+    def let_go(self, room: str, pid: int, name: str, hub: str) -> None:
+        raise NotImplementedError
+
+    async def subscribe_moved(self) -> None:
         raise NotImplementedError
 
 

@@ -98,15 +98,29 @@ class Subscriptions(BackplaneState):
         room.remote_stale(tuple(stale))
 
     async def _subscribe(self, room: str) -> None:
-        ps = self.pubsub
-        if ps is None:
-            ps = self.pubsub = self.redis.pubsub()
-        if self.sharded:
-            await ps.ssubscribe(K.channel(room))
-        else:
-            await ps.subscribe(K.channel(room))
-        if self._reader is None or self._reader.done():
-            self._reader = self.spawn(self._read(ps))
+        await self._subscribe_to(K.channel(room))
+
+    async def subscribe_moved(self) -> None:
+        """This hub's own ``moved`` channel: another hub took a seat of ours with its secret.
+        Subscribed whenever the hub is up, whether or not it shows any room."""
+        try:
+            await self._subscribe_to(K.moved_channel(self.id))
+        except OUTAGE_ERRORS as exc:
+            self.mark_down(self.hub_node, exc)
+
+    async def _subscribe_to(self, chan: str) -> None:
+        # One at a time: a PubSub connects at its first command, and two first commands at
+        # once would each connect (the subscription on the one it forgets would be lost).
+        async with self._subscribing:
+            ps = self.pubsub
+            if ps is None:
+                ps = self.pubsub = self.redis.pubsub()
+            if self.sharded:
+                await ps.ssubscribe(chan)
+            else:
+                await ps.subscribe(chan)
+            if self._reader is None or self._reader.done():
+                self._reader = self.spawn(self._read(ps))
 
     async def _unsubscribe(self, room: str) -> None:
         ps = self.pubsub
@@ -151,7 +165,10 @@ class Subscriptions(BackplaneState):
                 if kind in ("message", "smessage"):
                     self._on_message(msg["channel"], msg["data"])
                 elif kind in ("sunsubscribe", "unsubscribe"):
-                    self._unsubscribed(K.room_of_channel(msg["channel"]))
+                    if K.text(msg["channel"]) == K.moved_channel(self.id):
+                        self.spawn(self.subscribe_moved())    # its slot moved: follow it
+                    else:
+                        self._unsubscribed(K.room_of_channel(msg["channel"]))
         except OUTAGE_ERRORS as exc:
             # Every node it reads from failed (a cluster's pubsub shields one node's loss).
             for node in {self.node_of_room(name) for name in self.links} or {self.hub_node}:
@@ -182,6 +199,9 @@ class Subscriptions(BackplaneState):
         self.host.metrics.redis_messages_in.inc()
         if data[:K.HUB_ID_BYTES] == self._idb:
             return
+        if K.text(chan) == K.moved_channel(self.id):
+            self.on_moved(data)
+            return
         link = self.links.get(K.room_of_channel(chan))
         if link is None:
             return
@@ -205,8 +225,8 @@ class Subscriptions(BackplaneState):
             room.remote_leave([pid for pid in room.remote_ids(hub) if pid not in keep])
         for pid, name in frame.joins:
             room.hand_over(pid, name, hub)      # a seat resumed there: no leave, no join
-            if not room.remote_join(pid, name, hub):
-                log.error("room=%r: id %d is local here and on hub %s", room.name, pid, hub)
+            if not room.remote_join(pid, name, hub):    # resumed there off a lingering seat?
+                self.spawn(self.check_owner(room.name, pid))
         room.remote_points(frame.points)
         room.remote_stale(frame.stale)
         room.remote_leave([pid for pid in frame.leaves if pid in room.remote_ids(hub)])
