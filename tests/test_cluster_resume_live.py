@@ -122,3 +122,77 @@ def test_a_lingering_seat_moves_to_another_hub_of_a_redis_cluster(
     with caplog.at_level(logging.DEBUG):
         run(live_resume(redis_cluster.url, "live-room", redis_cluster.client(), viewer_on_a,
                         caplog))
+
+
+class Freezer:
+    """A TCP proxy to a hub that the test can freeze: nothing goes either way, nothing closes
+    (a phone's link gone silent, the hub none the wiser), until it thaws."""
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.thawed = asyncio.Event()
+        self.thawed.set()
+        self.server: asyncio.Server | None = None
+        self.url = ""
+        self.tasks: list[asyncio.Task[Any]] = []
+
+    async def __aenter__(self) -> Freezer:
+        self.server = await asyncio.start_server(self._conn, "127.0.0.1", 0)
+        self.url = f"ws://127.0.0.1:{self.server.sockets[0].getsockname()[1]}/"
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        assert self.server is not None
+        self.thawed.set()
+        self.server.close()
+        for t in self.tasks:
+            t.cancel()
+        await asyncio.gather(*self.tasks, return_exceptions=True)
+
+    async def _conn(self, cr: asyncio.StreamReader, cw: asyncio.StreamWriter) -> None:
+        ur, uw = await asyncio.open_connection("127.0.0.1", self.port)
+        self.tasks += [asyncio.create_task(self._pipe(cr, uw)),
+                       asyncio.create_task(self._pipe(ur, cw))]
+
+    async def _pipe(self, r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+        with contextlib.suppress(ConnectionError):
+            while True:
+                await self.thawed.wait()
+                data = await r.read(65536)
+                await self.thawed.wait()
+                if not data:
+                    break
+                w.write(data)
+                await w.drain()
+        w.close()
+
+
+def test_the_python_sender_comes_back_through_hub_b_while_its_frozen_link_lingers_on_a(
+        redis_server: RedisServer) -> None:
+    """The real client: its link to A freezes (a proxy stops passing bytes, closes nothing);
+    it drops the link after ``reconnect_after`` (5 s) and comes back through B with its secret,
+    long before A's keepalive would give up on the old connection."""
+    from emolink.receiver import Receiver
+    from emolink.sender import Sender
+
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url) as a, cluster_hub(url) as b, Watcher(a, "r") as va, \
+                Receiver(b.url, "r") as rb, Freezer(a.port) as proxy, \
+                Sender([proxy.url, b.url], "r", "Aiko") as s:
+            await asyncio.gather(s.wait_connected(), rb.wait_connected())
+            pid = s.participant_id
+            s.set_point(0.5, -0.5)
+            await until(lambda: rb.table.point_of(pid) == va.points.get(pid)
+                        == quantise([0.5, -0.5]), what="the point on both hubs")
+            proxy.thawed.clear()
+            took = await until(lambda: s.resumes == 1 and s.url == b.url, timeout=10.0,
+                               what="the resume on hub B")
+            assert took < 8.0 and s.participant_id == pid and mine(b, "r", pid)
+            await until(lambda: not mine(a, "r", pid), timeout=3.0, what="A lets the seat go")
+            assert a.stats.closes[(1000, "resumed on a newer connection")] == 1
+            s.set_point(-0.5, 0.5)
+            await until(lambda: rb.table.point_of(pid) == va.points.get(pid)
+                        == quantise([-0.5, 0.5]), what="B's point on both hubs")
+            assert pid not in va.leaves and va.joins.count(pid) == 1
+    run(main())
