@@ -27,7 +27,7 @@ from ..directory import Held
 from ..events import Resumed
 from . import keys as K
 from .connect import OUTAGE_ERRORS, Command
-from .state import BackplaneState, Batch
+from .state import BackplaneState
 
 log = logging.getLogger("emolink.hub.cluster")
 
@@ -46,15 +46,16 @@ class Resumes(BackplaneState):
 
     def hold_seat(self, digest: bytes, seat: Held, grace: float) -> None:
         """``seat`` is held for ``grace`` s: any hub of its room may give it back to the secret
-        hashed ``digest``. Sent at once, through the writer (in order, after this hub's own
-        set lists the room)."""
+        hashed ``digest``. Sent with this tick's commands (one pipeline, after this hub's own
+        set lists the room): a class joining or lost at once is one write, not hundreds of
+        queued ones (a queue that long means Redis is not keeping up)."""
         entry = msgpack.packb([seat.pid, seat.roles, seat.name, self.id])
         cmd = ("SET", K.resume_key(seat.room, digest), entry, "PX", max(1, int(grace * 1000)))
-        self.queue.put_nowait(Batch(commands=[cmd]))
+        self.batch.commands.append(cmd)
 
     def forget_seat(self, room: str, digest: bytes) -> None:
         """The secret hashed ``digest`` is spent here: no hub gives its seat back any more."""
-        self.queue.put_nowait(Batch(commands=[("DEL", K.resume_key(room, digest))]))
+        self.batch.commands.append(("DEL", K.resume_key(room, digest)))
 
     async def claim(self, hello: Hello) -> int:
         """The id of the seat ``hello``'s secret holds in its room (same roles and name), now
