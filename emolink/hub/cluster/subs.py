@@ -24,7 +24,11 @@ from .state import BackplaneState, Link
 
 log = logging.getLogger("emolink.hub.cluster")
 
-READ_TIMEOUT_S = 1.0
+# A read waits at most this long. A cluster hub reads from two nodes or more (its rooms' and its
+# own moved channel's), and redis-py splits a read's wait between them: a long wait on an idle
+# node held the room's messages back in bursts (coalesced: 24% of the updates of a busy room
+# crossing hubs reached viewers, at 1 s).
+READ_TIMEOUT_S = 0.05
 
 
 class Subscriptions(BackplaneState):
