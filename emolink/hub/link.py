@@ -101,16 +101,16 @@ class LinkMeter:
             self.last_progress = s.at
         if dt <= 0.05:
             return
+        # The kernel's busy time leaves out a gap in which the queue emptied (and filled again).
+        busy = min(dt, max(s.busy - last.busy, 0.0)) if s.busy >= 0 and last.busy >= 0 else dt
         if last.kernel + last.user > 0 and s.kernel + s.user > 0 and last.queueing() \
                 and s.queueing():
             # Bytes queued from start to end (waiting in the kernel, or in flight through a
-            # shaper's queue, as on a mobile link): the link set the pace. The kernel's busy
-            # time leaves out a gap in which the queue emptied and filled again.
-            busy = s.busy - last.busy if s.busy >= 0 and last.busy >= 0 else dt
+            # shaper's queue, as on a mobile link): the link set the pace.
             if not self.window[1]:
                 self.window_queue = last.kernel + last.user
             self.window[0] += moved
-            self.window[1] += min(dt, max(busy, 0.0))
+            self.window[1] += busy
             if self.window[1] >= WINDOW_S and self.window[0] >= MIN_READ_B \
                     or self.window[1] >= 2 * WINDOW_S:
                 # Only a window in which the link held us back says what it carries: the
@@ -129,9 +129,7 @@ class LinkMeter:
             if s.kernel + s.user == 0 and moved >= UNMEASURED_QUEUE_B:
                 self.measured = True        # it took that much at once: fast until read slower
         else:
-            busy = s.busy - last.busy if s.busy >= 0 and last.busy >= 0 else dt
-            self.carried = [self.carried[0] + moved, self.carried[1] + dt,
-                            self.carried[2] + min(dt, max(busy, 0.0))]
+            self.carried = [self.carried[0] + moved, self.carried[1] + dt, self.carried[2] + busy]
             if self.carried[1] >= CARRIED_WINDOW_S:
                 self._lift(self.carried[0] / self.carried[1], self.carried[2] / self.carried[1])
                 self.carried, self.window = [0.0, 0.0, 0.0], [0.0, 0.0]
