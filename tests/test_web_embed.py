@@ -51,8 +51,10 @@ async def chat_host() -> AsyncIterator[str]:
 
 
 class PausingProxy:
-    """A TCP proxy to a port on 127.0.0.1: while ``paused`` it forwards nothing (and drops what
-    comes), with every socket left open: a link gone silent without a close."""
+    """A TCP proxy to a port on 127.0.0.1: while ``paused`` the connections it carries forward
+    nothing (and drop what comes), every socket left open: a link gone silent without a close.
+    A connection made while paused is a new link and is carried (a client that reconnects at
+    once does not race the test's unpausing)."""
 
     def __init__(self, port: int) -> None:
         self.port_to, self.paused, self.connections = port, False, 0
@@ -69,12 +71,13 @@ class PausingProxy:
 
     async def accept(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self.connections += 1
+        made_paused = self.paused
         up_reader, up_writer = await asyncio.open_connection("127.0.0.1", self.port_to)
 
         async def pipe(src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
             with contextlib.suppress(OSError):
                 while data := await src.read(65536):
-                    if not self.paused:
+                    if made_paused or not self.paused:
                         dst.write(data)
                         await dst.drain()
             dst.close()
