@@ -230,7 +230,12 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                 await js_until(page, f"window.emolinkView.layoutKey !== {key0!r}",
                                what="re-flow on resize")
                 await page.set_viewport_size({"width": 960, "height": 560})
-                await asyncio.sleep(0.5)
+                # Fresh points: on a loaded machine the first ones can be older than stale_after
+                # by now (senders refresh every 5 s), and dimmed faces are not the bright ones.
+                for s, (x, y) in zip(senders, spots, strict=True):
+                    s.set_point(0.95 * x, 0.95 * y)
+                await js_until(page, "window.emolinkView.dimmed === 0", what="bright faces")
+                await asyncio.sleep(0.5)                          # the faces settle
                 DOCS.mkdir(parents=True, exist_ok=True)
                 img = await screenshot(page, DOCS / "web-grid.png")
                 assert (img[..., 0] > 150).mean() > 0.1          # faces cover the canvas
