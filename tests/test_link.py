@@ -23,6 +23,20 @@ def feed(m: LinkMeter, s: LinkSample) -> None:
     m.blocked(0, s.at)
 
 
+def test_a_link_of_small_frames_is_read_with_its_headers() -> None:
+    """20 frames of 60 B a second fill a 2.2 KB/s link: as much again goes in TCP/IP headers.
+    Read as payload alone (1.2 KB/s) the link would seem to carry 5 frames a second; it carries
+    more than 10 of them."""
+    m = LinkMeter(max_backlog_s=0.5)
+    for k in range(7):
+        feed(m, LinkSample(0.5 * k, acked=600 * k, kernel=400, unsent=120, segments=10 * k,
+                           rtt=0.2, min_rtt=0.01))
+        for _ in range(10):
+            m.sent(60)
+    assert m.measured and abs(m.rate - 2240) < 1, m.rate    # (600 + 10 * 52) B each 0.5 s
+    assert m.frame_hz() == 10.0         # 10 * (60 + 52) <= 0.7 * 2240 < 20 * (60 + 52)
+
+
 def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     m = LinkMeter(max_backlog_s=0.5)
     feed(m, LinkSample(0.0, acked=0, kernel=7000, unsent=6000))
@@ -34,7 +48,7 @@ def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     assert not m.blocked(0, 4.0)        # drained by now at that rate
     for _ in range(30):
         m.sent(1200)                    # 1.2 KB frames: ~0.5 s of this link each
-    assert m.frame_hz() == 1.0          # (1200 + 67) * 2 > 0.7 * 2500
+    assert m.frame_hz() == 1.0          # (1200 + 52) * 2 > 0.7 * 2500
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, 0, 0))
     idle.sample(LinkSample(1.0, 60, 0))     # app-limited: 60 B/s says nothing of the link

@@ -1,8 +1,9 @@
 """What a connection's link carries, measured, and what follows from it. Pure: samples in.
 
 The shell samples each connection's socket (``TCP_INFO`` on Linux: bytes the peer has
-acknowledged, bytes the kernel has not sent yet) about once a second; ``LinkMeter`` turns the
-samples into a drain rate and answers three questions:
+acknowledged, data segments sent, bytes the kernel has not sent yet) about once a second;
+``LinkMeter`` turns the samples into a drain rate (bytes on the wire, TCP/IP headers counted,
+so that a frame's cost is its bytes plus one segment's headers) and answers three questions:
 
 * ``backlog_seconds`` — how long what is queued for the peer would take to drain at that rate.
   A viewer over ``max_backlog_s`` is *blocked*: it gets nothing new until it drains, and then
@@ -26,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 RATE_LADDER_HZ = (20.0, 10.0, 5.0, 2.0, 1.0)
-FRAME_OVERHEAD_B = 67        # TCP/IP (with timestamps), websocket and msgpack headers per frame
+SEGMENT_HEADER_B = 52        # TCP/IP headers (with timestamps) a data segment adds on the wire
 LINK_SHARE = 0.7             # frames may use this share of the measured rate
 EWMA = 0.3                   # weight of the newest rate sample
 FAST_B_PER_S = 1e7           # the rate assumed before any sample: no pacing
@@ -58,6 +59,14 @@ class LinkSample:
     busy: float = -1.0       # seconds with data unacknowledged or unsent (-1: not known)
     rtt: float = 0.0         # smoothed round trip, s (0: not known)
     min_rtt: float = 0.0     # the least round trip seen: the path without its queues
+    segments: int = 0        # data segments sent (tcpi_data_segs_out; 0: not known)
+
+    def wire_bytes(self, since: LinkSample) -> int:
+        """Bytes the link carried for the payload acknowledged since ``since``, TCP/IP headers
+        included where segments are known: a small frame costs as much again in headers, so a
+        rate of payload alone reads a saturated link at half its rate."""
+        moved = self.acked - since.acked
+        return moved + SEGMENT_HEADER_B * max(self.segments - since.segments, 0) if moved else 0
 
     def queueing(self) -> bool:
         """Whether the link, not the round trip, holds our bytes back: data waits in our
@@ -75,7 +84,7 @@ class LinkMeter:
     def __init__(self, max_backlog_s: float = 0.5, tick_hz: float = 20.0) -> None:
         self.max_backlog_s = max_backlog_s
         self.tick_hz = tick_hz
-        self.rate = FAST_B_PER_S          # bytes/s acknowledged, smoothed
+        self.rate = FAST_B_PER_S          # bytes/s the link carries, smoothed (headers in)
         self.measured = False
         self.last: LinkSample | None = None
         self.last_progress = float("-inf")   # when acked bytes last moved
@@ -96,7 +105,7 @@ class LinkMeter:
             self.last_progress = s.at
             return
         dt = s.at - last.at
-        moved = s.acked - last.acked
+        moved = s.wire_bytes(last)
         if moved > 0:
             self.last_progress = s.at
         if dt <= 0.05:
@@ -126,7 +135,7 @@ class LinkMeter:
                 self._measure(read, grew or standing or self.held_back)
                 self.window, self.held_back = [0.0, 0.0], False
         elif not self.measured:
-            if s.kernel + s.user == 0 and moved >= UNMEASURED_QUEUE_B:
+            if s.kernel + s.user == 0 and s.acked - last.acked >= UNMEASURED_QUEUE_B:
                 self.measured = True        # it took that much at once: fast until read slower
         else:
             self.carried = [self.carried[0] + moved, self.carried[1] + dt, self.carried[2] + busy]
@@ -204,7 +213,7 @@ class LinkMeter:
             return self.tick_hz
         budget = self.rate * LINK_SHARE
         for hz in RATE_LADDER_HZ:
-            if hz <= self.tick_hz and hz * (self.frame_bytes + FRAME_OVERHEAD_B) <= budget:
+            if hz <= self.tick_hz and hz * (self.frame_bytes + SEGMENT_HEADER_B) <= budget:
                 return hz
         return RATE_LADDER_HZ[-1]
 

@@ -71,6 +71,7 @@ TCPI_NOTSENT_BYTES = slice(144, 148)
 TCPI_DELIVERY_RATE = slice(160, 168)
 TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
 TCPI_MIN_RTT = slice(148, 152)
+TCPI_DATA_SEGS_OUT = slice(156, 160)
 TCPI_BUSY = slice(168, 176)               # microseconds busy, rwnd- and sndbuf-limited included
 
 log = logging.getLogger("emolink.hub")
@@ -104,7 +105,7 @@ def link_sample(now: float, info: bytes, kernel: int, user: int) -> LinkSample:
     busy = field(TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY.stop else -1.0
     return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
                       field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
-                      field(TCPI_MIN_RTT) / 1e6)
+                      field(TCPI_MIN_RTT) / 1e6, field(TCPI_DATA_SEGS_OUT))
 
 
 class ShellHost(Protocol):
