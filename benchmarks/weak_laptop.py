@@ -12,7 +12,7 @@ does not share this process's core), either idle (one point each, then nothing b
 refresh) or moving (a wander each, sent at the library's 10 points a second). For each page and
 rate the page settles, then for ``seconds`` we read the DevTools ``Performance`` metrics:
 main-thread busy share = TaskDuration / wall time, and draws a second from the page's own
-counters (grid frames; overview draws).
+counters (frames the grid's renderer drew, in its worker where it has one; overview draws).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ async def measure_page(ctx: Any, port: int, room: str, overview: bool, rates: tu
 
     async def sample() -> tuple[dict[str, float], dict[str, float]]:
         got = await cdp.send("Performance.getMetrics")
-        counts = await page.evaluate("({ f: window.emolinkView.frames, "
+        counts = await page.evaluate("({ f: window.emolinkView.drawn, "
                                      "m: window.emolinkView.mood.draws })")
         return {m["name"]: m["value"] for m in got["metrics"]}, counts
 
@@ -165,8 +165,11 @@ def table(results: dict[str, dict[int, dict[str, float]]], seconds: float) -> st
         f"real senders in another process; the CPU slowed with the DevTools protocol's "
         f"`Emulation.setCPUThrottlingRate`. Busy: the page's script, style and layout on the "
         f"main thread over {seconds:g} s of wall time; all tasks: everything the renderer's "
-        f"main thread did, software GL and compositing included (a GPU's work on a real "
-        f"laptop); draws a second of the grid / the overview. Targets at 4x from issue 20.", "",
+        f"main thread did. The grid's faces are drawn by WebGL in a worker (OffscreenCanvas), "
+        f"whose software GL, read back for the software compositor, is not the main thread's "
+        f"(the throttling slows the main thread only; a GPU's work on a real laptop). Draws a "
+        f"second: frames the grid's renderer drew / overview draws. Targets at 4x from issue "
+        f"20.", "",
         f"Machine: {machine()}.", "",
         "| page | " + " | ".join(f"{r}x busy (all tasks) | {r}x draws/s" for r in rates)
         + " | 4x target met |",

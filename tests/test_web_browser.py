@@ -189,6 +189,7 @@ def test_a_python_senders_point_changes_the_face_on_the_web_grid() -> None:
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=r", 480, 400)
             await js_until(page, "window.emolinkView.faces === 1", what="one face drawn")
             assert await page.evaluate("window.emolinkView.renderer") == "webgl"
+            assert await page.evaluate("window.emolinkView.offscreen")   # drawn in a worker
             await asyncio.sleep(0.6)                    # smoothing settles (tau 80 ms)
             centre, ends = mouth_rows(await screenshot(page))
             assert ends < centre - 5, (centre, ends)    # happy: corners up (rows grow down)
@@ -206,6 +207,26 @@ def test_a_python_senders_point_changes_the_face_on_the_web_grid() -> None:
             centre, ends = mouth_rows(await screenshot(page2))
             assert ends > centre + 5, (centre, ends)
             assert page.emolink_errors == [] and page2.emolink_errors == []
+    run(main())
+
+
+def test_the_grid_draws_on_the_main_thread_when_its_worker_cannot_start() -> None:
+    """The faces' worker script does not load (a proxy that drops it, a browser without module
+    workers): the page says why on the console and draws the same face itself."""
+    async def main() -> None:
+        async with running_hub() as hub, Sender(hub.url, "r", "Aiko") as s, \
+                chromium() as ctx:
+            await s.wait_connected()
+            s.set_point(1.0, 1.0)
+            await ctx.route("**/renderer-worker.js", lambda route: route.abort())
+            page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=r", 480, 400)
+            await js_until(page, "window.emolinkView.faces === 1 && !window.emolinkView.offscreen",
+                           what="a face, drawn on the main thread")
+            assert await page.evaluate("window.emolinkView.renderer") == "webgl"
+            await js_until(page, "window.emolinkView.drawn > 0", what="a frame drawn")
+            await asyncio.sleep(0.6)
+            centre, ends = mouth_rows(await screenshot(page))
+            assert ends < centre - 5, (centre, ends)    # the happy face, corners up
     run(main())
 
 

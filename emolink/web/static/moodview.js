@@ -9,8 +9,8 @@
 // labels are a few canvas calls. Nothing is drawn when nothing changed.
 import { faceRecords } from "./geometry.js";
 import { classify, DENSITY_BINS, pct } from "./mood.js";
-import { makeRenderer } from "./renderer.js";
-import { setText } from "./ui.js";
+import { makeOffscreenRenderer } from "./offscreen.js";
+import { cssSize, setText } from "./ui.js";
 
 export const MAP_BG = [38, 41, 52];
 export const PANEL = [24, 26, 33];
@@ -120,7 +120,7 @@ export class MoodView {
     this.els = els;
     this.ctx = els.map.getContext("2d");
     this.spark = els.spark.getContext("2d");
-    this.renderer = makeRenderer(els.face, force2d);
+    this.renderer = makeOffscreenRenderer(els.face, force2d);
     this.renderer.background = PANEL.map((v) => v / 255);
     this.density = document.createElement("canvas");
     this.density.width = this.density.height = DENSITY_BINS;
@@ -139,11 +139,15 @@ export class MoodView {
 
   reset() { this.pictureKey = this.mapKey = this.sparkKey = this.faceKey = ""; }
 
-  fit(canvas) {
+  // The canvas's size in device pixels, set on it unless a worker draws it (offscreen.js).
+  fit(canvas, offscreen = false) {
     const dpr = window.devicePixelRatio || 1;
-    const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
-    const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
-    if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+    const [cw, ch] = cssSize(canvas);
+    const w = Math.max(1, Math.round(cw * dpr));
+    const h = Math.max(1, Math.round(ch * dpr));
+    if (!offscreen && (canvas.width !== w || canvas.height !== h)) {
+      canvas.width = w; canvas.height = h;
+    }
     return [w, h, dpr];
   }
 
@@ -324,7 +328,7 @@ export class MoodView {
   }
 
   drawFace(mean, model) {
-    const [w, h] = this.fit(this.renderer.canvas);
+    const [w, h] = this.fit(this.renderer.canvas, this.renderer.offscreen);
     const key = `${w}x${h}:${model ? model.id : ""}:${mean.join(",")}`;
     if (key === this.faceKey) return false;
     this.faceKey = key;

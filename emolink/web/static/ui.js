@@ -36,6 +36,29 @@ export function setText(el, text) {
   return false;
 }
 
+// An element's CSS content size, kept up to date by a ResizeObserver: reading clientWidth in a
+// frame forces a style and layout pass whenever the page changed since the last one (a status
+// line rewritten, a list grown), which on a slow CPU costs a big grid its frame rate.
+const sizes = new WeakMap();
+let sizeObserver = null;
+export function cssSize(el) {
+  let size = sizes.get(el);
+  if (size) return size;
+  size = [el.clientWidth, el.clientHeight];
+  sizes.set(el, size);
+  if (typeof ResizeObserver !== "undefined") {
+    if (!sizeObserver) {
+      sizeObserver = new ResizeObserver((entries) => {
+        for (const e of entries) sizes.set(e.target, [e.contentRect.width, e.contentRect.height]);
+      });
+    }
+    sizeObserver.observe(el);
+  } else {
+    sizes.delete(el);                 // no observer: read it every time
+  }
+  return size;
+}
+
 // A polite live region that speaks at most every `minS` seconds, and only new words: the
 // latest text waits for its turn, earlier ones are dropped.
 export class Announcer {

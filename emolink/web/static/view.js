@@ -5,7 +5,7 @@
 // (moodview.js), key L the list of everyone with their region, key T larger names. Alerts show
 // in the status line whether the overview is shown or not. The grid draws only when something
 // changed (a frame with news, a face still gliding, a resize, the connection's state); the mood
-// statistics are computed when the table changes (at most 10 times a second) and once a second
+// statistics are computed when the table changes (at most 5 times a second) and once a second
 // so that alerts fire in a still room. All computed here from the table: nothing new travels.
 import { HubClient, hubUrl, RoomTable, tokenClaims } from "./emolink.js";
 import { faceRecords, gridLayout } from "./geometry.js";
@@ -13,18 +13,20 @@ import { EmotionModel } from "./model.js";
 import { ROLE_VIEW } from "./protocol.js";
 import { classify, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
 import { MoodView } from "./moodview.js";
-import { makeRenderer } from "./renderer.js";
+import { makeOffscreenRenderer } from "./offscreen.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
-import { advice, Announcer, fitText, plural, setText } from "./ui.js";
+import { advice, Announcer, cssSize, fitText, plural, setText } from "./ui.js";
 
 export const STALE_BRIGHTNESS = 0.4;
 export const MIN_LABEL_RADIUS_PX = 14;
 export const LABEL_PX = 18;
-export const MOOD_UPDATE_S = 0.1;    // recompute the mood statistics at most 10 times a second
+export const MOOD_UPDATE_S = 0.2;    // recompute the mood statistics at most 5 times a second
 export const MOOD_TICK_S = 1.0;      // and at least once a second (alerts hold in still rooms)
 export const SETTLED = 1e-3;         // a face this close to its point has stopped gliding
 export const MAX_DRAW_HZ = 30;       // gliding faces draw at most this often (as the viewer)
+export const BIG_ROOM = 150;         // past this many faces (small ones: a frame's work grows
+export const BIG_ROOM_DRAW_HZ = 20;  // with each face), at most this often
 export const TEXT_SIZES = [1, 1.5, 2];
 // The default alert: twice chance (one region of R holds 1/R of a random room) for 60 s.
 export const DEFAULT_CHANCE_FACTOR = 2;
@@ -39,18 +41,25 @@ const bannerEl = document.getElementById("banner");
 const summaryEl = document.getElementById("summary");
 const announcer = new Announcer(document.getElementById("announce"));
 const labelsCanvas = document.getElementById("labels");
-const renderer = makeRenderer(document.getElementById("faces"), params.get("render") === "2d");
-const facesCanvas = renderer.canvas;
+const renderer = makeOffscreenRenderer(document.getElementById("faces"),
+  params.get("render") === "2d");
 const labels = labelsCanvas.getContext("2d");
 const tip = document.getElementById("tip");
 
 const view = {
-  room, renderer: renderer.kind, modelId: null, faces: 0, frames: 0, hubFrames: 0,
+  room, modelId: null, faces: 0, frames: 0, hubFrames: 0,
   layoutKey: "", state: "connecting", reason: "", dimmed: 0, labels: [], cellWidth: 0,
   textSize: Number(params.get("text")) || 1, listShown: false, announced: 0, namesHidden: false,
   mood: { shown: false, summary: null, alert: "", rule: null, error: "", fired: 0, draws: 0,
     updates: 0 },
 };
+// Frames the renderer drew (a worker's may be fewer than the frames asked for: it draws the
+// latest of those that came while it was busy).
+Object.defineProperties(view, {
+  drawn: { get: () => renderer.drawCalls, enumerable: true },
+  renderer: { get: () => renderer.kind, enumerable: true },          // "webgl" or "2d"
+  offscreen: { get: () => Boolean(renderer.offscreen), enumerable: true },  // in a worker
+});
 window.emolinkView = view;
 
 let table = new RoomTable(2);
@@ -66,7 +75,7 @@ let moodView = null;
 let moodAt = -Infinity;
 let moodTimer = null;
 let drawPending = false;
-let drawnAt = -Infinity;
+let drawDue = -Infinity;          // the next draw's time (ms): MAX_DRAW_HZ on average
 let rows = { ids: [], names: [], stale: [], points: new Float32Array(0) };
 let rowsVersion = -1;
 
@@ -190,7 +199,7 @@ function onMessage(msg) {
       client.reason = `the hub's model is unusable (${e.message})`;
     }
   } else if (msg.type === "frame") {
-    const before = [table.version, table.staleVersion, table.updates];
+    const before = [table.version, table.staleVersion, table.updates, table.watchers];
     table.apply(msg);
     view.hubFrames += 1;
     if (before[0] !== table.version || before[1] !== table.staleVersion ||
@@ -198,6 +207,9 @@ function onMessage(msg) {
       requestDraw();
       scheduleMood();
     }
+    // The status line shows the counts, not the points: a frame of points alone (20 a second
+    // in a moving room) leaves it as it is.
+    if (before[0] === table.version && before[3] === table.watchers) return;
   }
   status();
 }
@@ -216,9 +228,10 @@ function currentRows() {
 
 function fit() {
   const dpr = window.devicePixelRatio || 1;
-  const w = Math.max(1, Math.round(facesCanvas.clientWidth * dpr));
-  const h = Math.max(1, Math.round(facesCanvas.clientHeight * dpr));
-  for (const c of [facesCanvas, labelsCanvas]) {
+  const [cw, ch] = cssSize(labelsCanvas);             // the faces' layer has the same box
+  const w = Math.max(1, Math.round(cw * dpr));
+  const h = Math.max(1, Math.round(ch * dpr));
+  for (const c of renderer.offscreen ? [labelsCanvas] : [renderer.canvas, labelsCanvas]) {
     if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
   }
   return [w, h, dpr];
@@ -260,14 +273,37 @@ function requestDraw() {
   requestAnimationFrame(frame);
 }
 
+// Wait for the worker to finish a frame (or a second), or until the display frame before
+// the next draw is due: a rAF callback every display frame only to wait costs a slow CPU a
+// main-thread frame each time.
+function waitToDraw(now) {
+  drawPending = true;
+  let woken = false;
+  const wake = () => {
+    if (woken) return;
+    woken = true;
+    renderer.onDone = null;
+    requestAnimationFrame(frame);
+  };
+  if (renderer.behind && renderer.behind()) {
+    renderer.onDone = wake;
+    setTimeout(wake, 1000);
+  } else {
+    setTimeout(wake, Math.max(0, drawDue - now - 12));
+  }
+}
+
 function frame(now) {
   drawPending = false;
-  if (now - drawnAt < 1000 / MAX_DRAW_HZ - 4) {       // too soon: wait for the next frame
-    drawPending = true;
-    requestAnimationFrame(frame);
+  if (now < drawDue - 4 || (renderer.behind && renderer.behind())) {
+    waitToDraw(now);
     return;
   }
-  drawnAt = now;
+  // Due one period after the last due time, not after now: a frame that came a display frame
+  // late is made up by the next (a 30 Hz cadence on a 60 Hz display otherwise drops to 20 Hz
+  // at the first late frame and stays there); at most one period of lateness is made up.
+  const period = 1000 / (table.people.size > BIG_ROOM ? BIG_ROOM_DRAW_HZ : MAX_DRAW_HZ);
+  drawDue = Math.max(drawDue, now - period) + period;
   const dt = Math.min((now - last) / 1000, 0.25);
   last = now;
   const [w, h, dpr] = fit();
@@ -374,7 +410,7 @@ function fillList() {
 
 // The full name of the face under the pointer (hover with a mouse, a tap on a touch screen).
 function showTip(ev) {
-  const r = facesCanvas.getBoundingClientRect();
+  const r = labelsCanvas.getBoundingClientRect();
   const dpr = window.devicePixelRatio || 1;
   const x = (ev.clientX - r.left) * dpr, y = (r.bottom - ev.clientY) * dpr;
   const { names } = currentRows();
@@ -398,7 +434,7 @@ stage.addEventListener("pointerdown", showTip);
 stage.addEventListener("pointerleave", () => { tip.hidden = true; });
 
 window.addEventListener("resize", requestDraw);
-new ResizeObserver(requestDraw).observe(facesCanvas);
+new ResizeObserver(requestDraw).observe(labelsCanvas);
 setTextSize(view.textSize);
 status();
 if (!room) statusEl.textContent = "no room: open /view?room=NAME";
