@@ -12,7 +12,7 @@ PING_RATE_HZ = 1.0        # pings per second a peer may send (websockets' keepal
 PING_BURST = 5.0          # pings it may send at once; one more over the rate closes it
 
 
-@dataclass
+@dataclass(slots=True)
 class TokenBucket:
     """``take(now)`` is False for a point over the rate; ``abusive`` once excess is sustained.
 

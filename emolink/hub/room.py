@@ -70,7 +70,7 @@ class Delta:
         return d
 
 
-@dataclass
+@dataclass(slots=True)
 class Participant:
     """A sender: its id, name and latest quantised point. ``conn`` is its connection on this hub;
     a remote participant (its connection is on hub ``hub`` of a cluster) has ``conn`` 0."""
@@ -88,7 +88,7 @@ class Participant:
         self.head = self.pid.to_bytes(2, "big")
 
 
-@dataclass
+@dataclass(slots=True)
 class Viewer:
     """A connection with the view role; ``pending`` is set while it is behind (blocked, or
     not due: a viewer on a slow link gets a frame every ``interval`` seconds, not every tick)."""

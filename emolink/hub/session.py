@@ -69,7 +69,7 @@ class State(enum.Enum):
     CLOSED = "closed"           # the transport is gone
 
 
-@dataclass
+@dataclass(slots=True)
 class Joined:
     """What ``Directory.join`` took: the room, the id, and the messages to send at once."""
 
