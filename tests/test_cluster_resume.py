@@ -23,6 +23,7 @@ from emolink.hub import Hub, HubConfig
 from emolink.hub.auth import mint_token
 from emolink.hub.cluster import keys as K
 from emolink.protocol import (
+    FLAG_FULL,
     ROLE_SEND,
     ROLE_VIEW,
     ErrorCode,
@@ -68,6 +69,8 @@ class Watcher:
         self.points: dict[int, bytes] = {}
         self.joins: list[int] = []
         self.leaves: list[int] = []
+        self.shown: set[int] = set()        # the participants of the viewer's table now
+        self.fulls = 0
         self.ws: ClientConnection | None = None
         self.task: asyncio.Task[None] | None = None
         self.frames = 0
@@ -94,6 +97,10 @@ class Watcher:
                     self.frames += 1
                     self.joins += [pid for pid, _ in msg.joins]
                     self.leaves += list(msg.leaves)
+                    if msg.flags & FLAG_FULL:
+                        self.fulls += 1
+                        self.shown = set()
+                    self.shown = (self.shown | {pid for pid, _ in msg.joins}) - set(msg.leaves)
                     for i in range(0, len(msg.points), 4):
                         rec = msg.points[i:i + 4]
                         self.points[int.from_bytes(rec[:2], "big")] = rec[2:]
@@ -321,4 +328,41 @@ def test_on_its_own_hub_of_a_cluster_a_lingering_or_held_seat_comes_back(
             await until(lambda: vb.points.get(pid) == quantise([0.5, 0.0]), what="the point")
             assert pid not in vb.leaves and vb.joins.count(pid) == 1
             await ws3.close()
+    run(main())
+
+
+def test_a_seat_held_through_a_redis_restart_stays_and_resumes_on_another_hub(
+        redis_server: RedisServer) -> None:
+    """Redis restarts empty while a lost sender's seat is held: the holding hub writes it back
+    (names, point, resume key) at its resync, so no viewer on another hub sees it go, and its
+    secret still gets it back there."""
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url, resume_grace=20.0) as a, cluster_hub(url) as b, \
+                Watcher(b, "r") as vb:
+            ws, w = await join(a, "r", "Aiko")
+            pid = w.participant_id
+            await ws.send(Point(quantise([0.5, 0.5])).serialize())
+            await until(lambda: vb.points.get(pid) == quantise([0.5, 0.5]), what="the point")
+            cut(ws)
+            await until(lambda: pid in a.rooms["r"].held, what="A holds the seat")
+            assert a.cluster is not None and b.cluster is not None
+            redis_server.stop()
+            await until(lambda: not a.cluster.up and not b.cluster.up, what="both see it go")
+            fulls = vb.fulls
+            redis_server.start()
+            await until(lambda: a.cluster.up and b.cluster.up, timeout=20.0,
+                        what="both resynchronised")
+            await until(lambda: vb.fulls > fulls, what="B's viewer reloaded, FULL")
+            await asyncio.sleep(1.0)                  # whatever else the resyncs publish
+            assert pid in vb.shown and pid not in vb.leaves
+            assert pid in a.rooms["r"].held and pid in b.rooms["r"].remote
+            joins = vb.joins.count(pid)               # the FULL frames list everyone again
+            ws2, w2 = await join(b, "r", "Aiko", secret_of(w))
+            assert w2.participant_id == pid and w2.options is not None and w2.options.resumed
+            await ws2.send(Point(quantise([-0.5, 0.0])).serialize())
+            await until(lambda: vb.points.get(pid) == quantise([-0.5, 0.0]), what="B's point")
+            assert pid not in vb.leaves and vb.joins.count(pid) == joins   # no join again
+            assert pid not in a.rooms["r"].local            # A let the seat go
+            await ws2.close()
     run(main())

@@ -11,7 +11,7 @@ import logging
 import secrets
 import ssl
 import time
-from collections.abc import AsyncIterator, Coroutine
+from collections.abc import AsyncIterator, Coroutine, Mapping
 from typing import TYPE_CHECKING, Any
 from urllib.parse import parse_qs
 
@@ -34,7 +34,7 @@ from .config import (
     HubStats,
     raise_open_file_limit,
 )
-from .directory import HubDirectory
+from .directory import Held, HubDirectory
 from .events import (
     Abandon,
     Admit,
@@ -122,6 +122,10 @@ class Hub:
     @property
     def rooms(self) -> dict[str, Room]:
         return self.directory.rooms
+
+    @property
+    def resume_seats(self) -> Mapping[bytes, Held]:
+        return self.directory.resumes
 
     @property
     def by_token(self) -> dict[str, int]:

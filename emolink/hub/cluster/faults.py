@@ -144,12 +144,14 @@ class Faults(BackplaneState):
             self.owned = set()
         for room, held in zip(rooms, names[:len(rooms)], strict=True):
             self._let_moved_go(room, held)      # resumed elsewhere meanwhile: not ours now
-        mine = [self._stale_ids(held, room.by_conn.values()) for room, held in
+        # Seats held here for a lost connection are still ours: they stay, written back.
+        mine = [self._stale_ids(held, room.local.values()) for room, held in
                 zip(rooms, names[:len(rooms)], strict=True)]
         for room, stale in zip(rooms, mine, strict=True):
             if stale:
                 batch.commands += self.leave_commands(room.name, stale)
             batch.commands += self._rewrite(room)
+        batch.commands += self._rewrite_seats({r.name for r in rooms})
         for name, held in zip(gone, names[len(rooms):], strict=True):
             stale = self._stale_ids(held, ())
             if stale:
@@ -176,10 +178,25 @@ class Faults(BackplaneState):
         return [int(k) for k, v in held.items()
                 if msgpack.unpackb(v)[1] == self.id and int(k) not in here]
 
-    def _rewrite(self, room: Room) -> list[Command]:
-        """This hub's whole part of ``room``: names, points, counter, viewers, a FULL frame."""
+    def _rewrite_seats(self, rooms: set[str]) -> list[Command]:
+        """The resume keys of this hub's seats in ``rooms`` (a node that restarted empty lost
+        them): a live seat's for its long expiry, a held one's for what is left of its grace."""
+        now = time.monotonic()
         cmds: list[Command] = []
-        ps = list(room.by_conn.values())
+        for digest, seat in self.host.resume_seats.items():
+            if seat.room not in rooms or (seat.until is not None and seat.until <= now):
+                continue
+            ttl = K.LIVE_SEAT_TTL_S if seat.until is None else seat.until - now
+            entry = msgpack.packb([seat.pid, seat.roles, seat.name, self.id])
+            cmds.append(("SET", K.resume_key(seat.room, digest), entry, "PX",
+                         max(1, int(ttl * 1000))))
+        return cmds
+
+    def _rewrite(self, room: Room) -> list[Command]:
+        """This hub's whole part of ``room``: names (held seats too), points, counter, viewers,
+        a FULL frame."""
+        cmds: list[Command] = []
+        ps = list(room.local.values())
         if ps:
             cmds.append(("HSET", K.names_key(room.name),
                          *(x for p in ps for x in (b"%d" % p.pid,

@@ -7,9 +7,11 @@ hub's connection core only has to keep these few names.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Protocol
 
 from ..config import HubConfig
+from ..directory import Held
 from ..events import Event
 from ..room import Room
 
@@ -37,8 +39,10 @@ class ClusterHost(Protocol):
     ``rooms``: the live rooms by name (read only; the hub adds and removes them);
     ``config``: ``max_participants``, ``heartbeat_ttl`` and ``reap_interval`` are read;
     ``metrics``: the counters above; ``health_problem``: set while part of the cluster is lost
-    (/healthz answers 503 with it), None when all is well; ``notify``: hand an event to a
-    connection (a seat resumed on another hub closes its lingering one here).
+    (/healthz answers 503 with it), None when all is well; ``resume_seats``: what each resume
+    secret given here gets back, by the secret's hash (read only: a Redis node that lost them
+    is given them again); ``notify``: hand an event to a connection (a seat resumed on another
+    hub closes its lingering one here).
     """
 
     @property
@@ -48,5 +52,7 @@ class ClusterHost(Protocol):
     @property
     def metrics(self) -> ClusterMetrics: ...
     health_problem: str | None
+    @property
+    def resume_seats(self) -> Mapping[bytes, Held]: ...
 
     def notify(self, conn: int, event: Event) -> None: ...
