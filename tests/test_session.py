@@ -385,6 +385,42 @@ def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go(
     assert not room.delta.leaves and spent == [("r", key)]  # the old secret is spent
 
 
+def test_a_failed_cluster_resume_gives_back_only_what_it_took() -> None:
+    """A join that fails after the cluster admitted a resume (here: the hub's snapshot budget
+    is spent, so a viewer's join is refused FULL). A seat taken off a connection still up here
+    stays that connection's: no Abandon (the cluster would free it on every hub). A seat
+    claimed from another hub leaves here too: no ghost of it stays in this hub's room."""
+    from emolink.hub.limits import SnapshotBudget
+    from emolink.hub.room import Delta
+    d = directory(resume_grace=30.0)
+    d.clustered = True
+    first = session(d, 1)
+    first.receive(resuming(None), 0.0)
+    w = welcome_of(first.receive(Admitted(7), 0.0))
+    assert w.options is not None and w.options.resume
+    d.snapshots = SnapshotBudget(1)
+    d.snapshots.take(99, 10)                       # a viewer that does not read holds it
+    again = session(d, 2)
+    again.receive(resuming(w.options.resume, roles=3), 0.1)
+    out = again.receive(Admitted(7, resumed=True, lingering=True), 0.1)
+    assert closes(out) == [CloseCode.TRY_AGAIN]
+    assert not [a for a in out if isinstance(a, Abandon) and a.pid]
+    room = d.rooms["r"]
+    assert room.local[7].conn == 1 and room.by_conn[1].pid == 7
+    gone = session(d, 3)                           # the same, its connection gone first
+    gone.receive(resuming(w.options.resume), 0.2)
+    gone.receive(Lost(), 0.2)
+    assert gone.receive(Admitted(7, resumed=True, lingering=True), 0.2) == [Abandon("r", 0)]
+    room.remote_join(8, "b", "B")                  # known here as hub B's
+    room.delta = Delta()
+    third = session(d, 4)
+    third.receive(resuming(b"s" * 16, name="b", roles=3), 0.3)
+    out = third.receive(Admitted(8, resumed=True), 0.3)
+    assert Abandon("r", 8) in out                  # the cluster frees it everywhere ...
+    assert 8 not in room.remote and 8 not in room.participants   # ... and here
+    assert 8 in room.delta.leaves                  # this hub's viewers see it leave
+
+
 def test_a_held_seat_leaves_after_the_grace_and_a_close_is_a_leave() -> None:
     d = directory(resume_grace=10.0)
     s = session(d, 1)

@@ -129,7 +129,8 @@ class HubDirectory:
             greeting = room.join(conn, hello, now, seat if seat is not None else pid, options,
                                  snapshot=False)
         except Exception:
-            if resumed and pid:
+            if resumed and pid:     # a seat claimed from another hub: it leaves, here too
+                room.adopt(pid)     # (known here as the other hub's until adopted)
                 room.drop(pid)
             self.release_room(room)
             raise

@@ -82,10 +82,12 @@ class Expired(Event):
 @dataclass(frozen=True, slots=True)
 class Admitted(Event):
     """The cluster admitted the HELLO room-wide with id ``pid`` (0: no send role); ``resumed``:
-    its resume secret took that participant's seat back."""
+    its resume secret took that participant's seat back; ``lingering``: from a connection still
+    up on this hub (if the join fails, the seat stays that connection's: nothing to give back)."""
 
     pid: int
     resumed: bool = False
+    lingering: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -252,7 +252,7 @@ class Session:
         try:
             self._join(self.hello, self.claims, event.pid or None, now, event.resumed)
         except WireError as exc:
-            self._out.append(Abandon(self.hello.room, event.pid))
+            self._give_back(event)
             self._refuse_first(exc)
             return
         held, self.held = self.held, []
@@ -267,7 +267,13 @@ class Session:
 
     def _abandon(self, event: Admitted, now: float) -> None:
         if self.hello is not None:          # admitted after the connection went: give it back
-            self._out.append(Abandon(self.hello.room, event.pid))
+            self._give_back(event)
+
+    def _give_back(self, event: Admitted) -> None:
+        """The admitted id is not joined here: the cluster frees it, unless it is a seat still
+        on its older connection here (freeing it would take it from that one, room-wide)."""
+        assert self.hello is not None
+        self._out.append(Abandon(self.hello.room, 0 if event.lingering else event.pid))
 
     def _message(self, event: Received, now: float) -> None:
         joined = self.joined

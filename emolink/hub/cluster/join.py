@@ -6,7 +6,8 @@ takes its seat back first: from this hub if its old connection is still up here,
 (``Resumes.claim``: a seat held on any hub of the room); a secret that gets nothing is a plain
 admission. The room is kept while the admission
 is under way (``room.joining``), and an admitted id whose connection went first is given back
-(the session answers ``Admitted`` with ``Abandon``).
+(the session answers ``Admitted`` with ``Abandon``), unless it was taken off a connection still
+up here (``lingering``): that seat stays where it was.
 """
 
 from __future__ import annotations
@@ -41,4 +42,4 @@ async def cluster_admit(cluster: Backplane, directory: HubDirectory, hello: Hell
         directory.release_room(room)
         raise
     room.joining -= 1           # the session joins at once, in the same step
-    return Admitted(pid, resumed)
+    return Admitted(pid, resumed, lingering=bool(lingering))
