@@ -29,7 +29,7 @@ def test_a_link_of_small_frames_is_read_with_its_headers() -> None:
     more than 10 of them."""
     m = LinkMeter(max_backlog_s=0.5)
     for k in range(7):
-        feed(m, LinkSample(0.5 * k, acked=600 * k, kernel=400, unsent=120, segments=10 * k,
+        feed(m, LinkSample(0.5 * k, acked=600 * k, kernel=400, unsent=120, delivered=10 * k,
                            rtt=0.2, min_rtt=0.01))
         for _ in range(10):
             m.sent(60)
@@ -37,17 +37,53 @@ def test_a_link_of_small_frames_is_read_with_its_headers() -> None:
     assert m.frame_hz() == 10.0         # 10 * (60 + 52) <= 0.7 * 2240 < 20 * (60 + 52)
 
 
+def test_tcp_info_is_read_at_the_kernels_offsets() -> None:
+    """``link_sample`` on a real loopback connection's ``struct tcp_info``: ten small writes,
+    read by the peer, are 10 segments and 600 bytes acknowledged, with IPv4 + TCP + timestamp
+    headers (52 B); a struct from an older kernel (192 bytes) has no segment count."""
+    import time
+
+    from emolink.hub.shell import TCP_INFO, TCP_INFO_BYTES, link_sample
+    assert TCP_INFO is not None
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    client = socket.create_connection(server.getsockname())
+    peer, _ = server.accept()
+    try:
+        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        got = 0
+        for _ in range(10):
+            client.send(b"x" * 60)
+            while got % 60 or got < 60 * (_ + 1):
+                got += len(peer.recv(4096))
+            time.sleep(0.01)                       # each its own segment, acknowledged
+        time.sleep(0.05)
+        info = client.getsockopt(socket.IPPROTO_TCP, TCP_INFO, TCP_INFO_BYTES)
+        s = link_sample(1.0, info, 0, 0)
+        assert s.acked >= 600 and s.delivered >= 10 and s.header == 52, s
+        assert link_sample(1.0, info, 0, 0, ipv6=True).header == 72
+        assert link_sample(1.0, info[:192], 0, 0).delivered == 0
+        stamps_off = bytearray(info)
+        stamps_off[5] &= ~1
+        assert link_sample(1.0, bytes(stamps_off), 0, 0).header == 40
+    finally:
+        for sock in (client, peer, server):
+            sock.close()
+
+
 def test_the_meter_reads_the_rate_only_while_the_link_is_backlogged() -> None:
     m = LinkMeter(max_backlog_s=0.5)
+    for _ in range(30):
+        m.sent(1200)                    # 1.2 KB frames: ~0.5 s of this link each
     feed(m, LinkSample(0.0, acked=0, kernel=7000, unsent=6000))
     feed(m, LinkSample(1.0, acked=2500, kernel=5000, unsent=4000))   # GPRS: 2.5 KB/s ...
     assert not m.measured               # ... but 2500 B is two segments: a read needs more
     m.sample(LinkSample(2.0, acked=5000, kernel=4000, unsent=3000))
     assert m.measured and abs(m.rate - 2500) < 1
-    assert m.blocked(0, 2.0) and round(m.backlog_seconds(1000, 2.0), 1) == 2.0
+    # 5000 B queued leave in full segments, 52 B of headers each 1448 B: 2.07 s at 2.5 KB/s.
+    assert m.blocked(0, 2.0) and round(m.backlog_seconds(1000, 2.0), 2) == 2.07
     assert not m.blocked(0, 4.0)        # drained by now at that rate
-    for _ in range(30):
-        m.sent(1200)                    # 1.2 KB frames: ~0.5 s of this link each
     assert m.frame_hz() == 1.0          # (1200 + 52) * 2 > 0.7 * 2500
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, 0, 0))

@@ -1,7 +1,7 @@
 """What a connection's link carries, measured, and what follows from it. Pure: samples in.
 
 The shell samples each connection's socket (``TCP_INFO`` on Linux: bytes the peer has
-acknowledged, data segments sent, bytes the kernel has not sent yet) about once a second;
+acknowledged and their segments, bytes the kernel has not sent yet) about once a second;
 ``LinkMeter`` turns the samples into a drain rate (bytes on the wire, TCP/IP headers counted,
 so that a frame's cost is its bytes plus one segment's headers) and answers three questions:
 
@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 RATE_LADDER_HZ = (20.0, 10.0, 5.0, 2.0, 1.0)
-SEGMENT_HEADER_B = 52        # TCP/IP headers (with timestamps) a data segment adds on the wire
+SEGMENT_HEADER_B = 52        # TCP/IP headers a data segment adds on the wire (IPv4, timestamps)
 LINK_SHARE = 0.7             # frames may use this share of the measured rate
 EWMA = 0.3                   # weight of the newest rate sample
 FAST_B_PER_S = 1e7           # the rate assumed before any sample: no pacing
@@ -44,6 +44,7 @@ WINDOW_S = 1.0               # a rate is read over at least this long of backlog
 MIN_READ_B = 3000            # ... and this many bytes acknowledged (or twice as long): on a slow
                              # link one segment takes ~0.5 s, so shorter reads see 0 or 2 of them
 UNMEASURED_QUEUE_B = 4096    # before any rate is read, this much queued means wait for one
+MSS_B = 1448                 # a full segment's payload (Ethernet MTU, timestamps)
 
 
 @dataclass
@@ -59,14 +60,16 @@ class LinkSample:
     busy: float = -1.0       # seconds with data unacknowledged or unsent (-1: not known)
     rtt: float = 0.0         # smoothed round trip, s (0: not known)
     min_rtt: float = 0.0     # the least round trip seen: the path without its queues
-    segments: int = 0        # data segments sent (tcpi_data_segs_out; 0: not known)
+    delivered: int = 0       # data segments acknowledged (tcpi_delivered; 0: not known)
+    header: int = SEGMENT_HEADER_B    # TCP/IP header bytes per segment on this connection
 
     def wire_bytes(self, since: LinkSample) -> int:
         """Bytes the link carried for the payload acknowledged since ``since``, TCP/IP headers
         included where segments are known: a small frame costs as much again in headers, so a
         rate of payload alone reads a saturated link at half its rate."""
         moved = self.acked - since.acked
-        return moved + SEGMENT_HEADER_B * max(self.segments - since.segments, 0) if moved else 0
+        segments = max(self.delivered - since.delivered, 0)
+        return moved + self.header * segments if moved else 0
 
     def queueing(self) -> bool:
         """Whether the link, not the round trip, holds our bytes back: data waits in our
@@ -91,6 +94,7 @@ class LinkMeter:
         self.kernel_queued = 0               # unsent + in flight at the last sample
         self.written = 0                     # bytes handed to the kernel since that sample
         self.frame_bytes = 64.0              # smoothed payload size of this peer's frames
+        self.header = SEGMENT_HEADER_B       # TCP/IP bytes per segment (from the samples)
         self.window = [0.0, 0.0]             # backlogged bytes acknowledged, over seconds
         self.ceiling = FAST_B_PER_S          # probing goes no higher than this
         self.window_queue = 0                # bytes queued when the window began
@@ -100,7 +104,7 @@ class LinkMeter:
 
     def sample(self, s: LinkSample) -> None:
         last, self.last = self.last, s
-        self.kernel_queued, self.written = s.kernel, 0
+        self.kernel_queued, self.written, self.header = s.kernel, 0, s.header
         if last is None:
             self.last_progress = s.at
             return
@@ -130,7 +134,7 @@ class LinkMeter:
                 read = self.window[0] / self.window[1]
                 queued = s.kernel + s.user
                 grew = queued - self.window_queue > GREW_B
-                standing = (queued / max(read, 1.0) - s.min_rtt > self.max_backlog_s
+                standing = (self.wire(queued) / max(read, 1.0) - s.min_rtt > self.max_backlog_s
                             or s.rtt - s.min_rtt > QUEUE_DELAY_S)
                 self._measure(read, grew or standing or self.held_back)
                 self.window, self.held_back = [0.0, 0.0], False
@@ -198,8 +202,16 @@ class LinkMeter:
             queued = user_queued + self.kernel_queued + self.written
             return self.max_backlog_s * 2 if queued > UNMEASURED_QUEUE_B else 0.0
         rate = max(self.rate, 1.0)
-        kernel = max(0.0, self.kernel_queued + self.written - rate * (now - self.last.at))
-        return (user_queued + kernel) / rate
+        kernel = max(0.0, self.wire(self.kernel_queued + self.written)
+                     - rate * (now - self.last.at))
+        return (self.wire(user_queued) + kernel) / rate
+
+    def wire(self, payload: float) -> float:
+        """The link's bytes for ``payload`` bytes queued for this peer (the rate is in the
+        link's bytes). Queued bytes leave as full segments (the kernel appends what waits to
+        the segment at its tail), so their headers are one segment's per MSS, not one per
+        frame: small frames pay a header each only while nothing waits."""
+        return payload * (1.0 + self.header / MSS_B)
 
     def blocked(self, user_queued: int, now: float) -> bool:
         if self.backlog_seconds(user_queued, now) > self.max_backlog_s:

@@ -71,8 +71,10 @@ TCPI_NOTSENT_BYTES = slice(144, 148)
 TCPI_DELIVERY_RATE = slice(160, 168)
 TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
 TCPI_MIN_RTT = slice(148, 152)
-TCPI_DATA_SEGS_OUT = slice(156, 160)
 TCPI_BUSY = slice(168, 176)               # microseconds busy, rwnd- and sndbuf-limited included
+TCPI_DELIVERED = slice(192, 196)          # data segments acknowledged (Linux >= 4.18)
+TCPI_OPTIONS = 5                          # a byte: bit 0, TCP timestamps are on
+TCP_INFO_BYTES = 232                      # as much of the struct as is read
 
 log = logging.getLogger("emolink.hub")
 # websockets logs the request line at debug level, and a request line can carry a token: its
@@ -97,15 +99,18 @@ def busy(why: str) -> bytes:
             b"Content-Length: %d\r\nConnection: close\r\n\r\n" % len(body)) + body
 
 
-def link_sample(now: float, info: bytes, kernel: int, user: int) -> LinkSample:
+def link_sample(now: float, info: bytes, kernel: int, user: int, ipv6: bool = False
+                ) -> LinkSample:
     """A ``LinkSample`` from Linux's ``struct tcp_info`` (fields past the end of an older
     kernel's struct read as unknown)."""
     def field(at: slice) -> int:
         return int.from_bytes(info[at], sys.byteorder) if len(info) >= at.stop else 0
     busy = field(TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY.stop else -1.0
+    stamps = len(info) > TCPI_OPTIONS and info[TCPI_OPTIONS] & 1
+    header = (40 if ipv6 else 20) + 20 + (12 if stamps else 0)
     return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
                       field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
-                      field(TCPI_MIN_RTT) / 1e6, field(TCPI_DATA_SEGS_OUT))
+                      field(TCPI_MIN_RTT) / 1e6, field(TCPI_DELIVERED), header)
 
 
 class ShellHost(Protocol):
@@ -404,7 +409,7 @@ class Conn(asyncio.Protocol):
         if sock is None or TCP_INFO is None or self._gone:
             return
         try:
-            info = sock.getsockopt(socket.IPPROTO_TCP, TCP_INFO, 192)
+            info = sock.getsockopt(socket.IPPROTO_TCP, TCP_INFO, TCP_INFO_BYTES)
             queued = fcntl.ioctl(sock.fileno(), termios.TIOCOUTQ, b"\0\0\0\0")
         except (OSError, ValueError, AttributeError):
             self._sock = None
@@ -413,7 +418,7 @@ class Conn(asyncio.Protocol):
             self._sock = None
             return
         self.meter.sample(link_sample(now, info, int.from_bytes(queued, sys.byteorder),
-                                      self.buffered()))
+                                      self.buffered(), sock.family == socket.AF_INET6))
 
     def blocked(self, now: float, limit: int) -> bool:
         """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
