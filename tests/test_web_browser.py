@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from numpy.typing import NDArray
 from PIL import Image
 
@@ -190,6 +191,7 @@ def test_a_python_senders_point_changes_the_face_on_the_web_grid() -> None:
             await js_until(page, "window.emolinkView.faces === 1", what="one face drawn")
             assert await page.evaluate("window.emolinkView.renderer") == "webgl"
             assert await page.evaluate("window.emolinkView.offscreen")   # drawn in a worker
+            await js_until(page, "window.emolinkView.drawn > 0", what="the worker's frame")
             await asyncio.sleep(0.6)                    # smoothing settles (tau 80 ms)
             centre, ends = mouth_rows(await screenshot(page))
             assert ends < centre - 5, (centre, ends)    # happy: corners up (rows grow down)
@@ -210,23 +212,33 @@ def test_a_python_senders_point_changes_the_face_on_the_web_grid() -> None:
     run(main())
 
 
-def test_the_grid_draws_on_the_main_thread_when_its_worker_cannot_start() -> None:
+@pytest.mark.parametrize("worker", ["missing", "silent"])
+def test_the_grid_draws_on_the_main_thread_when_its_worker_cannot(worker: str) -> None:
     """The faces' worker script does not load (a proxy that drops it, a browser without module
-    workers): the page says why on the console and draws the same face itself."""
+    workers), or loads and never answers: the page says why on the console and draws the same
+    face itself, in a still room too (the face was sent before the worker was given up)."""
     async def main() -> None:
         async with running_hub() as hub, Sender(hub.url, "r", "Aiko") as s, \
                 chromium() as ctx:
             await s.wait_connected()
             s.set_point(1.0, 1.0)
-            await ctx.route("**/renderer-worker.js", lambda route: route.abort())
+            if worker == "missing":
+                await ctx.route("**/renderer-worker.js", lambda route: route.abort())
+            else:
+                await ctx.route("**/renderer-worker.js", lambda route: route.fulfill(
+                    body="self.onmessage = () => {};", content_type="text/javascript"))
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view?room=r", 480, 400)
+            warnings: list[str] = []
+            page.on("console", lambda m: warnings.append(m.text) if m.type == "warning" else None)
             await js_until(page, "window.emolinkView.faces === 1 && !window.emolinkView.offscreen",
-                           what="a face, drawn on the main thread")
+                           what="a face, drawn on the main thread", timeout=15)
             assert await page.evaluate("window.emolinkView.renderer") == "webgl"
             await js_until(page, "window.emolinkView.drawn > 0", what="a frame drawn")
             await asyncio.sleep(0.6)
             centre, ends = mouth_rows(await screenshot(page))
             assert ends < centre - 5, (centre, ends)    # the happy face, corners up
+            if worker == "silent":
+                assert any("did not answer" in w for w in warnings), warnings
     run(main())
 
 
@@ -252,13 +264,17 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                                what="re-flow on resize")
                 await page.set_viewport_size({"width": 960, "height": 560})
                 # Fresh points: on a loaded machine the first ones can be older than stale_after
-                # by now (senders refresh every 5 s), and dimmed faces are not the bright ones.
-                for s, (x, y) in zip(senders, spots, strict=True):
-                    s.set_point(0.95 * x, 0.95 * y)
-                await js_until(page, "window.emolinkView.dimmed === 0", what="bright faces")
-                await asyncio.sleep(0.5)                          # the faces settle
+                # by now (senders refresh every 5 s), and dimmed faces are not the bright ones;
+                # taken again if they went stale while the screenshot was taken.
                 DOCS.mkdir(parents=True, exist_ok=True)
-                img = await screenshot(page, DOCS / "web-grid.png")
+                for attempt in range(3):
+                    for s, (x, y) in zip(senders, spots, strict=True):
+                        s.set_point((0.95 - 0.05 * attempt) * x, (0.95 - 0.05 * attempt) * y)
+                    await js_until(page, "window.emolinkView.dimmed === 0", what="bright faces")
+                    await asyncio.sleep(0.5)                      # the faces settle
+                    img = await screenshot(page, DOCS / "web-grid.png")
+                    if await page.evaluate("window.emolinkView.dimmed === 0"):
+                        break
                 assert (img[..., 0] > 150).mean() > 0.1          # faces cover the canvas
                 status = await page.text_content("#status")
                 assert "connected" in status and "8 participants" in status

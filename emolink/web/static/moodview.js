@@ -122,6 +122,7 @@ export class MoodView {
     this.spark = els.spark.getContext("2d");
     this.renderer = makeOffscreenRenderer(els.face, force2d);
     this.renderer.background = PANEL.map((v) => v / 255);
+    this.renderer.onFail = () => { this.faceKey = ""; };   // drawn again at the next update
     this.density = document.createElement("canvas");
     this.density.width = this.density.height = DENSITY_BINS;
     this.densityCtx = this.density.getContext("2d");

@@ -10,6 +10,9 @@
 // this module cannot start a worker from the hub's origin).
 import { makeRenderer } from "./renderer.js";
 
+const READY_MS = 3000;          // a worker that has not said it can draw by then is given up
+const STOPPED_MS = 3000;        // as is one silent this long with frames it has not drawn
+
 function offscreenWebGL() {
   try {
     const probe = new OffscreenCanvas(1, 1).getContext("webgl");
@@ -35,10 +38,19 @@ export class WorkerRenderer {
     this.done = 0;                 // ... and the last of them it has drawn or passed over
     this.doneAt = 0;               // when it last said so (ms)
     this.onDone = null;            // called when it does (a page waiting to draw)
+    this.onFail = null;            // called once the main thread draws instead (draw again)
+    this.ready = false;            // the worker said it has WebGL; until then ...
+    this.waiting = null;           // ... only the latest frame is kept, here
     this.error = "";
     worker.onmessage = (ev) => {
       if (ev.data.error) this.fail(ev.data.error);
-      else if (ev.data.done) {
+      else if (ev.data.ready) {
+        this.ready = true;
+        this.doneAt = performance.now();
+        const m = this.waiting;
+        this.waiting = null;
+        if (m) this.post(m);
+      } else if (ev.data.done) {
         this.done = ev.data.done;
         this.doneAt = performance.now();
         if (this.onDone) this.onDone();
@@ -51,6 +63,8 @@ export class WorkerRenderer {
     };
     const offscreen = canvas.transferControlToOffscreen();
     worker.postMessage({ canvas: offscreen }, [offscreen]);
+    setTimeout(() => { if (!this.ready) this.fail("the renderer's worker did not answer"); },
+      READY_MS);
   }
 
   // The worker cannot draw (no WebGL there, no module workers): draw on the main thread, on a
@@ -60,11 +74,13 @@ export class WorkerRenderer {
     console.warn(`drawing on the main thread: ${error}`);
     this.error = error;
     this.worker.terminate();
+    this.waiting = null;
     const fresh = this.canvas.cloneNode(false);
     this.canvas.replaceWith(fresh);
     this.main = makeRenderer(fresh);
     if (this.background) this.main.background = this.background;
     Object.assign(this, { kind: this.main.kind, canvas: this.main.canvas, offscreen: false });
+    if (this.onFail) this.onFail();
   }
 
   // Whether the worker still has two frames to draw: a page that computes more frames than
@@ -75,9 +91,19 @@ export class WorkerRenderer {
   }
 
   send(msg) {
+    if (this.background) msg.background = this.background;
+    if (!this.ready) { this.waiting = msg; return; }
+    if (this.sent - this.done >= 2 && performance.now() - this.doneAt > STOPPED_MS) {
+      this.fail("the renderer's worker stopped answering");
+      this.draw(msg.records || new Float32Array(0), msg.n, msg.width, msg.height);
+      return;
+    }
+    this.post(msg);
+  }
+
+  post(msg) {
     this.sent += 1;
     msg.seq = this.sent;
-    if (this.background) msg.background = this.background;
     this.worker.postMessage(msg, msg.records ? [msg.records.buffer] : []);
   }
 

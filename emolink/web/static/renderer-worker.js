@@ -1,8 +1,8 @@
 // The worker of offscreen.js: the WebGL renderer on an OffscreenCanvas. The page posts the
-// canvas first, then frames; the worker keeps only the latest frame and draws it at its next
-// animation frame, so frames that come faster than it draws replace each other (a slow worker
-// draws fewer frames, never late ones). Each drawn frame is reported back with its number,
-// which covers the frames it replaced.
+// canvas first (answered "ready", or an error), then frames; the worker keeps only the latest
+// frame and draws it once the messages waiting before it are read, so frames that come faster
+// than it draws replace each other (a slow worker draws fewer frames, never late ones). Each
+// drawn frame is reported back with its number, which covers the frames it replaced.
 import { WebGLRenderer } from "./renderer.js";
 
 let renderer = null;
@@ -33,6 +33,7 @@ self.onmessage = (ev) => {
     canvas = m.canvas;
     try {
       renderer = new WebGLRenderer(canvas);
+      self.postMessage({ ready: true });
     } catch (e) {
       self.postMessage({ error: `WebGL in the worker: ${e.message}` });
     }

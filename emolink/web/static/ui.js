@@ -43,7 +43,12 @@ const sizes = new WeakMap();
 let sizeObserver = null;
 export function cssSize(el) {
   let size = sizes.get(el);
-  if (size) return size;
+  if (size && size[0] && size[1]) return size;
+  if (size) {                         // hidden when last seen: its box may be back before the
+    size = [el.clientWidth, el.clientHeight];   // observer says so (shown in this frame)
+    sizes.set(el, size);
+    return size;
+  }
   size = [el.clientWidth, el.clientHeight];
   sizes.set(el, size);
   if (typeof ResizeObserver !== "undefined") {

@@ -61,6 +61,7 @@ Object.defineProperties(view, {
   offscreen: { get: () => Boolean(renderer.offscreen), enumerable: true },  // in a worker
 });
 window.emolinkView = view;
+renderer.onFail = () => requestDraw();        // the main thread's fresh canvas: draw it now
 
 let table = new RoomTable(2);
 let smoother = new Smoother(2);
