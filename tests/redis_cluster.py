@@ -22,32 +22,17 @@ import pytest
 import redis
 from redis.cluster import RedisCluster
 
+from .redis_server import free_port
+
 START_TIMEOUT_S = 20.0
 NODE_TIMEOUT_MS = 1000
 CLUSTER_SLOTS = 16384
 BUS_OFFSET = 10000              # a node's cluster bus listens on its port + 10000
 
 
-def _free(port: int) -> bool:
-    with socket.socket() as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def free_cluster_port() -> int:
-    """A free port whose cluster bus port (+10000) is free too."""
-    for _ in range(200):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        if port + BUS_OFFSET < 65536 and _free(port + BUS_OFFSET):
-            return port
-        if port - BUS_OFFSET > 1024 and _free(port - BUS_OFFSET) and _free(port):
-            return port - BUS_OFFSET
-    raise AssertionError("no free pair of ports for a cluster node")
+    """A free port whose cluster bus port (+10000) is free too, both below the ephemeral range."""
+    return free_port((0, BUS_OFFSET))
 
 
 def _ping(port: int) -> bool:
@@ -86,18 +71,21 @@ class RedisClusterServer:
             port = self.ports[n]
             node_dir = self.dir / str(port)
             node_dir.mkdir(exist_ok=True)
-            self.procs[n] = subprocess.Popen(
-                [self.exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "",
-                 "--appendonly", "no", "--protected-mode", "yes", "--cluster-enabled", "yes",
-                 "--cluster-config-file", "nodes.conf", "--dir", str(node_dir),
-                 "--cluster-node-timeout", str(NODE_TIMEOUT_MS),
-                 "--cluster-require-full-coverage", "no"],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            with (node_dir / "log").open("ab") as log:
+                self.procs[n] = subprocess.Popen(
+                    [self.exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "",
+                     "--appendonly", "no", "--protected-mode", "yes", "--cluster-enabled",
+                     "yes", "--cluster-config-file", "nodes.conf", "--dir", str(node_dir),
+                     "--cluster-node-timeout", str(NODE_TIMEOUT_MS),
+                     "--cluster-require-full-coverage", "no"],
+                    stdout=log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + START_TIMEOUT_S
         for n in range(len(self.ports)) if i is None else [i]:
             while not _ping(self.ports[n]):
                 if time.monotonic() > deadline:
-                    raise AssertionError(f"cluster node on port {self.ports[n]} did not start")
+                    said = (self.dir / str(self.ports[n]) / "log").read_text(errors="replace")
+                    raise AssertionError(f"cluster node on port {self.ports[n]} did not start; "
+                                         f"its last words: {said[-600:]}")
                 time.sleep(0.05)
 
     def create(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import shutil
 import socket
 import subprocess
@@ -14,10 +15,38 @@ import redis
 START_TIMEOUT_S = 10.0
 
 
-def free_port() -> int:
+LOWEST_PORT = 10000
+
+
+def _ephemeral_low() -> int:
+    """The first port of the kernel's range for outgoing connections' local ports."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+def _free(port: int) -> bool:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port(offsets: tuple[int, ...] = (0,)) -> int:
+    """A free loopback port (with ``port + offset`` free for each of ``offsets``) below the
+    kernel's ephemeral range. A port from bind(0), closed again, is in that range: the kernel
+    may give it at once to any outgoing connection as its local port (the tests open thousands,
+    three workers at a time), and the server meant to listen on it then fails to start."""
+    top = _ephemeral_low() - max(offsets)
+    for _ in range(1000):
+        port = random.randrange(LOWEST_PORT, top)
+        if all(_free(port + o) for o in offsets):
+            return port
+    raise AssertionError(f"no free port between {LOWEST_PORT} and {top}")
 
 
 class RedisServer:
