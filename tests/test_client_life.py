@@ -29,7 +29,7 @@ from emolink.record.recorder import Recorder
 from emolink.sender import Sender
 
 from .helpers import MODEL, run, running_hub, until
-from .test_reconnect import free_port
+from .redis_server import free_port
 
 
 class PausableProxy:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import socket
 import time
 
 import pytest
@@ -15,16 +14,11 @@ from emolink.reconnect import ClientState, RefusedError
 from emolink.sender import Sender
 
 from .helpers import run, running_hub, until
+from .redis_server import free_port
 
 SECRET = "a-test-secret-that-is-long-enough-0123456789"
 
 
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_backoff_starts_over_after_a_welcome() -> None:
