@@ -225,7 +225,7 @@ class LinkMeter:
             return self.tick_hz
         budget = self.rate * LINK_SHARE
         for hz in RATE_LADDER_HZ:
-            if hz <= self.tick_hz and hz * (self.frame_bytes + SEGMENT_HEADER_B) <= budget:
+            if hz <= self.tick_hz and hz * (self.frame_bytes + self.header) <= budget:
                 return hz
         return RATE_LADDER_HZ[-1]
 

@@ -28,6 +28,7 @@ from ..options import ConfigError
 from ..room import Participant, Room
 from . import keys as K
 from .connect import OUTAGE_ERRORS, SINGLE, Command
+from .resume import seat_command
 from .state import BackplaneState, Batch
 
 log = logging.getLogger("emolink.hub.cluster")
@@ -187,9 +188,7 @@ class Faults(BackplaneState):
             if seat.room not in rooms or (seat.until is not None and seat.until <= now):
                 continue
             ttl = K.LIVE_SEAT_TTL_S if seat.until is None else seat.until - now
-            entry = msgpack.packb([seat.pid, seat.roles, seat.name, self.id])
-            cmds.append(("SET", K.resume_key(seat.room, digest), entry, "PX",
-                         max(1, int(ttl * 1000))))
+            cmds.append(seat_command(self.id, digest, seat, ttl))
         return cmds
 
     def _rewrite(self, room: Room) -> list[Command]:

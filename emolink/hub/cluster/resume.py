@@ -34,6 +34,13 @@ log = logging.getLogger("emolink.hub.cluster")
 UNAVAILABLE = "the hub's cluster is unavailable for this room; try again"
 
 
+def seat_command(hub: str, digest: bytes, seat: Held, ttl: float) -> Command:
+    """The write of ``seat``'s resume key (the secret hashed ``digest``), held by hub ``hub``
+    for ``ttl`` seconds."""
+    entry = msgpack.packb([seat.pid, seat.roles, seat.name, hub])
+    return ("SET", K.resume_key(seat.room, digest), entry, "PX", max(1, int(ttl * 1000)))
+
+
 class Resumes(BackplaneState):
     """Held seats written to Redis, and secrets presented here taken from it."""
 
@@ -49,9 +56,7 @@ class Resumes(BackplaneState):
         hashed ``digest``. Sent with this tick's commands (one pipeline, after this hub's own
         set lists the room): a class joining or lost at once is one write, not hundreds of
         queued ones (a queue that long means Redis is not keeping up)."""
-        entry = msgpack.packb([seat.pid, seat.roles, seat.name, self.id])
-        cmd = ("SET", K.resume_key(seat.room, digest), entry, "PX", max(1, int(grace * 1000)))
-        self.batch.commands.append(cmd)
+        self.batch.commands.append(seat_command(self.id, digest, seat, grace))
 
     def forget_seat(self, room: str, digest: bytes) -> None:
         """The secret hashed ``digest`` is spent here: no hub gives its seat back any more."""

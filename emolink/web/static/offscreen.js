@@ -8,6 +8,7 @@
 // `makeOffscreenRenderer` falls back to `makeRenderer` (the main thread) where the browser has
 // no OffscreenCanvas WebGL or may not start the worker (a page of another origin importing
 // this module cannot start a worker from the hub's origin).
+import { RECORD_FLOATS } from "./geometry.js";
 import { makeRenderer } from "./renderer.js";
 
 const READY_MS = 3000;          // a worker that has not said it can draw by then is given up
@@ -112,14 +113,15 @@ export class WorkerRenderer {
     this.send({ width, height, n: 0, records: null });
   }
 
-  // records: n * 16 floats (geometry.faceRecords), copied: the caller keeps its array.
+  // records: n * RECORD_FLOATS floats (geometry.faceRecords), copied: the caller keeps its
+  // array.
   draw(records, n, width, height) {
     if (this.main) {
       this.main.draw(records, n, width, height);
       this.drawCalls += 1;
       return;
     }
-    this.send({ width, height, n, records: records.slice(0, n * 16) });
+    this.send({ width, height, n, records: records.slice(0, n * RECORD_FLOATS) });
   }
 
   finish() {}

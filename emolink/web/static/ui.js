@@ -40,27 +40,19 @@ export function setText(el, text) {
 // frame forces a style and layout pass whenever the page changed since the last one (a status
 // line rewritten, a list grown), which on a slow CPU costs a big grid its frame rate.
 const sizes = new WeakMap();
-let sizeObserver = null;
+const sizeObserver = typeof ResizeObserver === "undefined" ? null : new ResizeObserver(
+  (entries) => {
+    for (const e of entries) sizes.set(e.target, [e.contentRect.width, e.contentRect.height]);
+  });
 export function cssSize(el) {
-  let size = sizes.get(el);
-  if (size && size[0] && size[1]) return size;
-  if (size) {                         // hidden when last seen: its box may be back before the
-    size = [el.clientWidth, el.clientHeight];   // observer says so (shown in this frame)
-    sizes.set(el, size);
-    return size;
-  }
-  size = [el.clientWidth, el.clientHeight];
+  const known = sizes.get(el);
+  if (known && known[0] && known[1]) return known;
+  // The first look, or hidden when last seen (its box may be back before the observer says so,
+  // shown in this very frame): read it.
+  const size = [el.clientWidth, el.clientHeight];
+  if (!sizeObserver) return size;              // no observer: read every time
+  if (!known) sizeObserver.observe(el);
   sizes.set(el, size);
-  if (typeof ResizeObserver !== "undefined") {
-    if (!sizeObserver) {
-      sizeObserver = new ResizeObserver((entries) => {
-        for (const e of entries) sizes.set(e.target, [e.contentRect.width, e.contentRect.height]);
-      });
-    }
-    sizeObserver.observe(el);
-  } else {
-    sizes.delete(el);                 // no observer: read it every time
-  }
   return size;
 }
 
