@@ -24,7 +24,9 @@ export const LABEL_PX = 18;
 export const MOOD_UPDATE_S = 0.2;    // recompute the mood statistics at most 5 times a second
 export const MOOD_TICK_S = 1.0;      // and at least once a second (alerts hold in still rooms)
 export const SETTLED = 1e-3;         // a face this close to its point has stopped gliding
-export const MAX_DRAW_HZ = 30;       // gliding faces draw at most this often (as the viewer)
+// Gliding faces draw at most this often: a fifth above the 30 a second a class's grid should
+// keep, so that a display frame missed now and then (a busy page) does not take it below 30.
+export const MAX_DRAW_HZ = 36;
 export const BIG_ROOM = 150;         // past this many faces (small ones: a frame's work grows
 export const BIG_ROOM_DRAW_HZ = 20;  // with each face), at most this often
 export const TEXT_SIZES = [1, 1.5, 2];
