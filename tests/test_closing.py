@@ -13,9 +13,10 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from benchmarks.hostile import UPGRADE, errors_in, frame, hub_messages, read_all
+from benchmarks.rawclient import point_frame
 from emolink.protocol import CloseCode, ErrorCode, Hello, quantise
 
-from .helpers import run, running_hub
+from .helpers import run, running_hub, until
 
 TRIALS = 50
 FLOOD = 400                      # points sent without reading: over the 30 + 200 the hub allows
@@ -145,3 +146,25 @@ def test_the_package_uses_websockets_through_its_public_api_only() -> None:
                     and isinstance(node.value, ast.Name) and node.value.id in imported):
                 problems.append(f"{path.name}: {node.value.id}.{node.attr}")
     assert not problems, problems
+
+
+def test_a_whole_point_inside_an_open_fragmented_message_fails_the_connection() -> None:
+    """RFC 6455 5.4: a new data frame while a fragmented message is open is a protocol error.
+    The hub's hot path (a whole small frame in one read) must not take it for a POINT."""
+    async def main() -> None:
+        async with running_hub() as hub:
+            reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
+            writer.write(UPGRADE + frame(Hello("t", "x", 1).serialize()))
+            await writer.drain()
+            await until(lambda: bool(hub.rooms), what="the sender joined")
+            writer.write(b"\x02\x80\x00\x00\x00\x00")        # a binary frame without fin
+            await writer.drain()
+            await asyncio.sleep(0.2)                           # ... read on its own
+            writer.write(point_frame(bytes(quantise((0.5, 0.5)))))
+            data = await read_all(reader, 5.0)
+            writer.close()
+            messages, close = hub_messages(data)
+            assert close == 1002, (close, messages)
+            await asyncio.sleep(0.05)
+            assert not hub.rooms
+    run(main())

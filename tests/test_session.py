@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from emolink.errors import LimitError
 from emolink.hub.auth import mint_token
@@ -469,3 +471,35 @@ def test_a_private_hub_resumes_only_with_a_valid_token_for_that_name() -> None:
     back = session(d, 4)
     assert welcome_of(back.receive(resuming(w.options.resume if w.options else None, "c", "x",
                                             token=tok), 3.0)).participant_id == w.participant_id
+
+
+@given(st.lists(st.integers(0, 4096), min_size=1, max_size=200),
+       st.sampled_from([1, 2, 4, 8, 32]), st.integers(1, 40))
+def test_the_point_bucket_allows_what_a_token_bucket_allows(gaps: list[int], rate: int,
+                                                            burst: int) -> None:
+    """The bucket kept as one time (GCRA) against a plain token count; times in 1/1024 s and
+    rates in powers of two keep both exact."""
+    from emolink.hub.limits import TokenBucket
+
+    bucket = TokenBucket(float(rate), float(burst), limit=3)
+    tokens, last, now = float(burst), 0.0, 0.0
+    for gap in gaps:
+        now += gap / 1024
+        tokens, last = min(float(burst), tokens + (now - last) * rate), now
+        allowed = tokens >= 1.0
+        if allowed:
+            tokens -= 1.0
+        assert bucket.take(now) is allowed
+
+
+def test_the_point_bucket_is_abusive_past_its_limit_within_one_window() -> None:
+    from emolink.hub.limits import TokenBucket
+
+    bucket = TokenBucket(10.0, 2.0, window=10.0, limit=3)
+    results = [bucket.take(0.0) for _ in range(6)]          # 2 allowed, 4 refused
+    assert results == [True, True, False, False, False, False] and bucket.abusive
+    later = TokenBucket(10.0, 2.0, window=10.0, limit=3)
+    assert [later.take(t) for t in (0.0, 0.0, 0.0, 0.0, 0.0)][2:] == [False] * 3
+    assert not later.abusive                                 # 3 refusals: not over 3
+    assert later.take(10.0) and later.take(10.0) and not later.take(10.0)
+    assert not later.abusive                                 # a new window: 1 refusal

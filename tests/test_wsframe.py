@@ -116,3 +116,22 @@ def test_close_frames_both_ways() -> None:
     assert wf.encode(wf.OP_CLOSE, b"\x03\xe8") == b"\x88\x02\x03\xe8"
     assert wf.encode_binary(b"x" * 200)[:4] == b"\x82\x7e\x00\xc8"
     assert wf.encode_binary(b"x" * 70000)[:2] == b"\x82\x7f"
+
+
+@given(st.binary(min_size=0, max_size=9), st.binary(min_size=4, max_size=4))
+def test_the_hot_path_reads_a_small_point_as_the_parser_does(payload: bytes, key: bytes) -> None:
+    data = masked(payload, key=key)
+    if not 9 < len(data) < 12:
+        return
+    got = wf.small_point(data)
+    (parsed,) = frames(data)
+    is_point = (len(parsed.payload) in (4, 5) and parsed.payload[0] == 0xC4
+                and parsed.payload[1] == len(parsed.payload) - 2)
+    assert got == (parsed.payload[2:] if is_point else None)
+
+
+def test_a_small_point_of_two_and_of_three_coordinates() -> None:
+    assert wf.small_point(masked(b"\xc4\x02\x10\x20")) == b"\x10\x20"
+    assert wf.small_point(masked(b"\xc4\x03\x10\x20\x30")) == b"\x10\x20\x30"
+    assert wf.small_point(masked(b"\xc4\x03\x10\x20")) is None        # says 3, carries 2
+    assert wf.small_point(masked(b"\xc5\x02\x10\x20")) is None        # not a bin 8

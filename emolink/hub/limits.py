@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 POINT_RATE_HZ = 30.0      # sustained points per second a connection may send (3x the client's)
@@ -16,38 +17,46 @@ PING_BURST = 5.0          # pings it may send at once; one more over the rate cl
 class TokenBucket:
     """``take(now)`` is False for a point over the rate; ``abusive`` once excess is sustained.
 
+    A bucket of ``burst`` tokens refilled at ``rate`` a second, kept as the generic cell rate
+    algorithm keeps it (one time instead of a token count and a time): ``due`` is when the
+    bucket would be full again were nothing more taken, and a take is allowed while ``due`` is
+    at most ``burst - 1`` takes ahead of now. A take reads three fields and writes one: it runs
+    for every point the hub receives.
+
     A point over the rate is not lost: the room keeps only the latest point anyway, so excess
     points are coalesced into the next frame like any others. What the bucket bounds is how long
-    a peer may keep that up.
+    a peer may keep that up: more than ``limit`` refusals within one ``window`` of seconds.
     """
 
     rate: float = POINT_RATE_HZ
     burst: float = POINT_BURST
     window: float = ABUSE_WINDOW_S
     limit: int = ABUSE_LIMIT
-    tokens: float = field(default=-1.0)
-    last: float = 0.0
-    window_start: float = 0.0
+    due: float = -math.inf
+    window_start: float = -math.inf
     excess: int = 0
+    step: float = field(init=False)     # seconds one take adds to ``due``
+    ahead: float = field(init=False)    # how far ``due`` may be ahead of now for a take
+
+    def __post_init__(self) -> None:
+        self.step = 1.0 / self.rate if self.rate > 0 else math.inf
+        self.ahead = (self.burst - 1.0) * self.step if self.burst >= 1.0 else -math.inf
 
     def take(self, now: float) -> bool:
-        if self.tokens >= self.burst >= 1.0 and now - self.window_start < self.window:
-            self.tokens, self.last = self.burst - 1.0, now     # full: the common case
+        due = self.due
+        if due < now:
+            due = now
+        if due - now <= self.ahead:
+            self.due = due + self.step
             return True
-        if self.tokens < 0:
-            self.tokens, self.last, self.window_start = self.burst, now, now
-        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
-        self.last = now
         if now - self.window_start >= self.window:
             self.window_start, self.excess = now, 0
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-            return True
         self.excess += 1
         return False
 
     @property
     def abusive(self) -> bool:
+        """Whether the refusals in the current window are over ``limit`` (read after a refusal)."""
         return self.excess > self.limit
 
 

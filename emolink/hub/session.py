@@ -117,6 +117,7 @@ class Session:
         self.url_token = url_token
         self.state = State.CONNECTED
         self.joined: Joined | None = None
+        self.sending: Room | None = None     # joined.room while joined with an id (a sender)
         self.hello: Hello | None = None
         self.claims: Claims | None = None
         self.bad = 0
@@ -164,14 +165,13 @@ class Session:
         """The fast path of (JOINED, Received) for a POINT (``c4 <dims> q...``): the same
         transition without an event object or a msgpack parse; anything unusual goes the table's
         way (``receive``)."""
-        joined = self.joined
-        if (self.state is not State.JOINED or joined is None or not joined.pid
-                or len(q) != joined.room.dims or max(q) > Q_MAX
-                or (not self.points.take(now) and self.points.abusive)):
+        room = self.sending
+        if (room is None or self.state is not State.JOINED or len(q) != room.dims
+                or max(q) > Q_MAX or (not self.points.take(now) and self.points.abusive)):
             return self.receive(Received(bytes((0xC4, len(q))) + q), now)
         self.directory.count_point()
-        if joined.room.point(self.conn, q, now) and self.limits.forward_each:
-            return [Forward(joined.room)]
+        if room.point(self.conn, q, now) and self.limits.forward_each:
+            return [Forward(room)]
         return []
 
     # -- ways out --------------------------------------------------------------------------------
@@ -198,7 +198,7 @@ class Session:
 
     def _leave(self, now: float = 0.0, hold: bool = False) -> None:
         """Out of the room; ``hold``: the connection was lost, so a resumable seat is held."""
-        joined, self.joined = self.joined, None
+        joined, self.joined, self.sending = self.joined, None, None
         if joined is not None:
             self.directory.leave(self.conn, joined, self.claims.token if self.claims else None,
                                  now, hold)
@@ -225,6 +225,7 @@ class Session:
               resumed: bool = False) -> None:
         joined = self.directory.join(self.conn, hello, claims, now, pid, resumed)
         self.joined, self.state = joined, State.JOINED
+        self.sending = joined.room if joined.pid else None
         self._out.extend(Send(m) for m in joined.greeting)
         if joined.snapshot is not None:
             self._out.append(SendShared(*joined.snapshot))

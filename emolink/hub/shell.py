@@ -159,6 +159,7 @@ class Conn(asyncio.Protocol):
         self._head = bytearray()
         self._reader = wf.FrameReader(MAX_CLIENT_MESSAGE_BYTES)
         self._messages = wf.Messages()
+        self._between = True                # no partial frame buffered, no fragmented message open
         self._timers: list[asyncio.TimerHandle] = []
         self._lingered = 0
         self._answered = False              # an HTTP answer is out: the rest is discarded
@@ -192,14 +193,15 @@ class Conn(asyncio.Protocol):
             self.ping_sent = self.ping_delivered = None
         session = self.session
         n = len(data)
-        # The hot path: one whole small binary frame (a POINT, most often) in one read.
-        if (session is not None and session.state is State.JOINED and 6 < n < 132
-                and data[0] == 0x82 and data[1] == 0x80 | (n - 6) and not self._reader.buffered):
-            payload = wf.unmask(data[6:], data[2:6])
-            if payload[0] == 0xC4 and payload[1] == n - 8:
-                actions = session.point(payload[2:], now)
+        # The hot path: one whole small binary frame (a POINT, most often) in one read, between
+        # frames (nothing of an earlier frame buffered, no fragmented message open).
+        if (session is not None and session.state is State.JOINED and self._between and 6 < n < 132
+                and data[0] == 0x82 and data[1] == 0x80 | (n - 6)):
+            q = wf.small_point(data) if 9 < n < 12 else None
+            if q is not None:
+                actions = session.point(q, now)
             else:
-                actions = session.receive(Received(payload), now)
+                actions = session.receive(Received(wf.unmask(data[6:], data[2:6])), now)
             if actions:
                 self._act(actions)
             return
@@ -304,6 +306,7 @@ class Conn(asyncio.Protocol):
                 event = Broken(exc.code, exc.reason)
             if event is not None:
                 self._act(session.receive(event, now))
+        self._between = not reader.buffered and not self._messages.open
         if session.state is State.CLOSING and reader.buffered:
             self._linger(b"")
 

@@ -123,6 +123,20 @@ def unmask(payload: bytes, mask: bytes) -> bytes:
     return (int.from_bytes(payload, "little") ^ int.from_bytes(key, "little")).to_bytes(n, "little")
 
 
+def small_point(frame: bytes) -> bytes | None:
+    """The coordinates of ``frame``, one whole masked client frame of 10 or 11 bytes, if its
+    payload is a POINT of 2 or 3 coordinates (``c4 <n> q...``); else None. The hub's hot path:
+    the header bytes are unmasked and checked on their own, no payload copy is made."""
+    n = len(frame)
+    if frame[6] ^ frame[2] != 0xC4:
+        return None
+    if n == 10 and frame[7] ^ frame[3] == 2:
+        return bytes((frame[8] ^ frame[4], frame[9] ^ frame[5]))
+    if n == 11 and frame[7] ^ frame[3] == 3:
+        return bytes((frame[8] ^ frame[4], frame[9] ^ frame[5], frame[10] ^ frame[2]))
+    return None
+
+
 def header(opcode: int, n: int) -> bytes:
     """The header of an unmasked, final server frame of ``n`` payload bytes."""
     if n < 126:
@@ -186,29 +200,29 @@ class Messages:
     message's UTF-8 is still checked to its end, as RFC 6455 requires."""
 
     def __init__(self) -> None:
-        self._open = False              # inside a fragmented message
+        self.open = False               # inside a fragmented message
         self._text: TextCheck | None = None
 
     def take(self, frame: WsFrame) -> tuple[str, bytes | str]:
         """(MESSAGE, payload), (REFUSED, why) or (NOTHING, b"")."""
         op = frame.opcode
-        if op == OP_BINARY and frame.fin and not self._open:
+        if op == OP_BINARY and frame.fin and not self.open:
             return MESSAGE, frame.payload
         if op == OP_CONT:
-            if not self._open:
+            if not self.open:
                 raise FrameError(CLOSE_PROTOCOL_ERROR, "a continuation frame with no message")
             if self._text is not None:
                 self._text.feed(frame.payload, frame.fin)
             if frame.fin:
-                self._open, self._text = False, None
+                self.open, self._text = False, None
             return NOTHING, b""
-        if self._open:
+        if self.open:
             raise FrameError(CLOSE_PROTOCOL_ERROR, "a new message inside a fragmented one")
         if op == OP_TEXT:
             check = TextCheck()
             check.feed(frame.payload, frame.fin)
             if not frame.fin:
-                self._open, self._text = True, check
+                self.open, self._text = True, check
             return REFUSED, "messages must be binary frames"
-        self._open = True                # a binary frame without fin
+        self.open = True                # a binary frame without fin
         return REFUSED, "a message must be one unfragmented frame"
