@@ -25,6 +25,12 @@ WHERE = "import emolink; print(emolink.__file__)"
 CONFIGS = ((2000, 10.0, 10), (4000, 10.0, 100))
 
 
+def per_cpu_second(r: LoadResult) -> float:
+    """Points in per hub CPU-second. Below saturation points in/s is what was sent and the cost
+    shows as CPU, so capacity is what one core would ingest."""
+    return r.hub_points_per_s / max(r.hub_cpu_percent / 100, 1e-9)
+
+
 def rev(src: str) -> str:
     return subprocess.run(["git", "-C", src, "rev-parse", "--short", "HEAD"], capture_output=True,
                           text=True).stdout.strip() or "?"
@@ -70,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [f"## {args.title} (`benchmarks/capacity_compare.py`)",
              "", f"The same load against a hub from commit {rev(args.base_src)} and from "
              f"{rev(here)}, alternating, {args.repeats} runs each, {args.seconds:g} s measured; "
-             f"the median of each. Machine: {machine()}.", "",
+             "the median run of each by points in per hub CPU-second (every run's figure in "
+             f"brackets, low-high). Machine: {machine()}.", "",
              "| senders x Hz | receivers | hub | points in/s | updates delivered/s | hub CPU % | "
              "p99 ms |", "|---|---:|---|---:|---:|---:|---:|"]
     verdicts = []
@@ -79,24 +86,26 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeats):
             runs["before"].append(run_with(args.base_src, cfg, args.seconds))
             runs["after"].append(run_with(None, cfg, args.seconds))
-        med = {k: sorted(v, key=lambda r: r.hub_points_per_s)[len(v) // 2]
-               for k, v in runs.items()}
+        # The median run of each side by the figure compared (not by points in/s, which is
+        # what was sent and nearly the same in every run).
+        med = {k: sorted(v, key=per_cpu_second)[len(v) // 2] for k, v in runs.items()}
         for k in ("before", "after"):
             r = med[k]
             lines.append(f"| {cfg[0]} x {cfg[1]:g} | {cfg[2]} | {k} | {r.hub_points_per_s:,.0f} "
                          f"| {r.delivered_per_s:,.0f} | {r.hub_cpu_percent:.0f} | {r.p99_ms:.1f} |")
-        # Below saturation points in/s is what was sent and the cost shows as CPU, so capacity
-        # is points in per CPU-second: what one core would ingest.
-        per_cpu = {k: r.hub_points_per_s / max(r.hub_cpu_percent / 100, 1e-9)
-                   for k, r in med.items()}
-        verdicts.append((cfg, per_cpu["before"], per_cpu["after"]))
+        spread = {k: (min(map(per_cpu_second, v)), max(map(per_cpu_second, v)))
+                  for k, v in runs.items()}
+        verdicts.append((cfg, per_cpu_second(med["before"]), per_cpu_second(med["after"]),
+                         spread))
         print(lines[-2], lines[-1], sep="\n", file=sys.stderr, flush=True)
-    lines += ["", "| load | points in per hub CPU-second, before | after | after / before | "
-              f">= {args.min_ratio:g} |", "|---|---:|---:|---:|:---|"]
-    for cfg, before, after in verdicts:
+    lines += ["", "| load | points in per hub CPU-second, before (runs) | after (runs) | "
+              f"after / before | >= {args.min_ratio:g} |", "|---|---:|---:|---:|:---|"]
+    for cfg, before, after, spread in verdicts:
         ratio = after / before
         ok = "yes" if ratio >= args.min_ratio else "**no**"
-        lines.append(f"| {cfg[0]} x {cfg[1]:g} Hz x {cfg[2]} | {before:,.0f} | {after:,.0f} | "
+        runs_of = {k: f"{lo:,.0f}-{hi:,.0f}" for k, (lo, hi) in spread.items()}
+        lines.append(f"| {cfg[0]} x {cfg[1]:g} Hz x {cfg[2]} | {before:,.0f} "
+                     f"({runs_of['before']}) | {after:,.0f} ({runs_of['after']}) | "
                      f"{ratio:.2f}x | {ok} |")
     lines.append(f"\n({(time.monotonic() - t0) / 60:.1f} minutes.)")
     text = "\n".join(lines)
