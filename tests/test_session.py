@@ -503,3 +503,24 @@ def test_the_point_bucket_is_abusive_past_its_limit_within_one_window() -> None:
     assert not later.abusive                                 # 3 refusals: not over 3
     assert later.take(10.0) and later.take(10.0) and not later.take(10.0)
     assert not later.abusive                                 # a new window: 1 refusal
+
+
+@given(st.floats(0.0, 1e7), st.sampled_from([1.5, 3.0, 30.0, 100.0, 7.0]),
+       st.sampled_from([1, 5, 30, 1000]))
+def test_a_full_bucket_gives_its_whole_burst_at_any_clock_value(now: float, rate: float,
+                                                                 burst: int) -> None:
+    """At a monotonic clock's large values the sum of steps rounds: the burst's last take must
+    not be refused for it (30 of 30 at 70000.0, 1000 of 1000 at 40000.0 were one short)."""
+    from emolink.hub.limits import TokenBucket
+
+    bucket = TokenBucket(rate, float(burst), limit=0)
+    assert [bucket.take(now) for _ in range(burst + 1)] == [True] * burst + [False]
+    assert bucket.take(now + 1.0 / rate)               # one more a step later
+    assert TokenBucket(30.0, 30.0).take(70000.0)
+
+
+def test_a_bucket_without_a_positive_rate_is_refused() -> None:
+    from emolink.hub.limits import TokenBucket
+
+    with pytest.raises(ValueError, match="positive"):
+        TokenBucket(0.0, 5.0)

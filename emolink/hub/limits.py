@@ -13,6 +13,9 @@ PING_RATE_HZ = 1.0        # pings per second a peer may send (websockets' keepal
 PING_BURST = 5.0          # pings it may send at once; one more over the rate closes it
 
 
+SLACK = 1e-3              # of a step: the bucket's allowance for rounding (TokenBucket.ahead)
+
+
 @dataclass(slots=True)
 class TokenBucket:
     """``take(now)`` is False for a point over the rate; ``abusive`` once excess is sustained.
@@ -39,8 +42,15 @@ class TokenBucket:
     ahead: float = field(init=False)    # how far ``due`` may be ahead of now for a take
 
     def __post_init__(self) -> None:
-        self.step = 1.0 / self.rate if self.rate > 0 else math.inf
-        self.ahead = (self.burst - 1.0) * self.step if self.burst >= 1.0 else -math.inf
+        if not self.rate > 0:
+            raise ValueError(f"a bucket's rate must be positive, not {self.rate}")
+        self.step = 1.0 / self.rate
+        # ``due`` is a sum of steps on a clock of large values: rounded, the last take of a
+        # full burst can find it a hair past ``(burst - 1) * step``. A thousandth of a step
+        # of slack keeps every token of the burst (and allows nothing a token bucket would not
+        # but within that thousandth).
+        self.ahead = ((self.burst - 1.0) * self.step + SLACK * self.step if self.burst >= 1.0
+                      else -math.inf)
 
     def take(self, now: float) -> bool:
         due = self.due

@@ -296,6 +296,7 @@ class Conn(asyncio.Protocol):
         reader = self._reader
         reader.feed(data)
         now = time.monotonic()
+        self._between = False               # until this read is parsed, whatever happens in it
         while session.state in _LIVE:
             try:
                 frame = reader.next()
