@@ -378,3 +378,23 @@ def test_a_killed_hub_that_held_a_rooms_only_viewers_leaves_no_key(
                 await r.aclose()
                 await killed.stop()
     run(main())
+
+
+def test_the_shutdown_waits_for_a_task_that_lost_its_cancellation(
+        redis_server: RedisServer) -> None:
+    """A cluster task whose cancellation is swallowed once (as one was inside the Redis client)
+    is cancelled again: the hub's shutdown ends, and the task with it."""
+    async def stubborn() -> None:
+        try:
+            await asyncio.sleep(3600)
+        except asyncio.CancelledError:
+            pass                                  # lost: the loop goes on to its next sleep
+        await asyncio.sleep(3600)
+
+    async def main() -> None:
+        async with cluster_hub(redis_server.url) as hub:
+            assert hub.cluster is not None
+            task = hub.cluster.spawn(stubborn())
+            await asyncio.sleep(0)
+        assert task.done()
+    run(asyncio.wait_for(main(), 20))

@@ -36,6 +36,9 @@ from .subs import Subscriptions
 
 log = logging.getLogger("emolink.hub.cluster")
 
+STOP_ROUNDS = 5         # times a task still running at shutdown is cancelled ...
+STOP_WAIT_S = 1.0       # ... this long apart
+
 
 class Backplane(Subscriptions, Faults, Resumes):
     """One hub's membership in a cluster (``emolink hub --redis URL``)."""
@@ -83,14 +86,29 @@ class Backplane(Subscriptions, Faults, Resumes):
                 await asyncio.wait_for(self.remove_hub(self.id), K.REDIS_TIMEOUT_S)
         except LEAVE_ERRORS as exc:
             log.warning("could not leave the cluster cleanly: %s", exc)
-        for t in list(self._tasks):
-            t.cancel()
-        await asyncio.gather(*self._tasks, return_exceptions=True)
+        await self._stop_tasks()
         await self.close_pubsub()
         await self.redis.aclose()
 
+    async def _stop_tasks(self) -> None:
+        """Cancel every task of ours and wait for each. A cancellation can be lost inside a
+        client library (seen once in a few dozen runs: the reaper, cancelled at shutdown, was
+        found sleeping in its next round, and the shutdown waited for it forever), so what is
+        still running a moment later is cancelled again, a bounded number of times."""
+        pending = set(self._tasks)
+        for _ in range(STOP_ROUNDS):
+            if not pending:
+                return
+            for t in pending:
+                t.cancel()
+            _, pending = await asyncio.wait(pending, timeout=STOP_WAIT_S)
+        if pending:
+            log.error("%d cluster tasks did not stop: %s", len(pending),
+                      ", ".join(sorted(t.get_name() for t in pending)))
+
     def spawn(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
-        task = asyncio.get_running_loop().create_task(coro)
+        task = asyncio.get_running_loop().create_task(
+            coro, name=getattr(coro, "__qualname__", None))
         self._tasks.add(task)
         task.add_done_callback(self._done)
         return task
