@@ -363,6 +363,10 @@ def test_a_seat_held_through_a_redis_restart_stays_and_resumes_on_another_hub(
             await ws2.send(Point(quantise([-0.5, 0.0])).serialize())
             await until(lambda: vb.points.get(pid) == quantise([-0.5, 0.0]), what="B's point")
             assert pid not in vb.leaves and vb.joins.count(pid) == joins   # no join again
-            assert pid not in a.rooms["r"].local            # A let the seat go
+            # A hears of it through Redis (its moved channel, or the room's join), B's viewer
+            # on B: A lets the seat go a little later.
+            await until(lambda: pid not in a.rooms["r"].local, what="A let the seat go")
+            await asyncio.sleep(0.5)
+            assert pid not in vb.leaves and pid in vb.shown
             await ws2.close()
     run(main())
