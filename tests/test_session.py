@@ -524,3 +524,14 @@ def test_a_bucket_without_a_positive_rate_is_refused() -> None:
 
     with pytest.raises(ValueError, match="positive"):
         TokenBucket(0.0, 5.0)
+
+
+def test_a_point_the_room_refuses_on_the_fast_path_is_answered_not_raised() -> None:
+    """Were the room ever to lack a sender's connection (our bug), its POINT gets the general
+    path's answer (ERROR NOT_SENDER), not an exception out of the shell's read."""
+    d = directory()
+    s = session(d)
+    s.receive(hello(), 0.0)
+    del d.rooms["r"].by_conn[1]
+    out = s.point(quantise([0.5, 0.5]), 1.0)
+    assert [m.code for m in sent(out) if isinstance(m, ErrorMsg)] == [ErrorCode.NOT_SENDER]

@@ -169,8 +169,12 @@ class Session:
         if (room is None or self.state is not State.JOINED or len(q) != room.dims
                 or max(q) > Q_MAX or (not self.points.take(now) and self.points.abusive)):
             return self.receive(Received(bytes((0xC4, len(q))) + q), now)
+        try:
+            changed = room.point(self.conn, q, now)
+        except WireError:                   # the table's way answers it (an ERROR, counted)
+            return self.receive(Received(bytes((0xC4, len(q))) + q), now)
         self.directory.count_point()
-        if room.point(self.conn, q, now) and self.limits.forward_each:
+        if changed and self.limits.forward_each:
             return [Forward(room)]
         return []
 
