@@ -121,7 +121,7 @@ def test_close_frames_both_ways() -> None:
 @given(st.binary(min_size=0, max_size=9), st.binary(min_size=4, max_size=4))
 def test_the_hot_path_reads_a_small_point_as_the_parser_does(payload: bytes, key: bytes) -> None:
     data = masked(payload, key=key)
-    if not 9 < len(data) < 12:
+    if len(data) < 7:                     # the hot path has at least a byte of payload
         return
     got = wf.small_point(data)
     (parsed,) = frames(data)

@@ -49,8 +49,7 @@ class TokenBucket:
         # full burst can find it a hair past ``(burst - 1) * step``. A thousandth of a step
         # of slack keeps every token of the burst (and allows nothing a token bucket would not
         # but within that thousandth).
-        self.ahead = ((self.burst - 1.0) * self.step + SLACK * self.step if self.burst >= 1.0
-                      else -math.inf)
+        self.ahead = (self.burst - 1.0 + SLACK) * self.step if self.burst >= 1.0 else -math.inf
 
     def take(self, now: float) -> bool:
         due = self.due

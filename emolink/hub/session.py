@@ -168,15 +168,19 @@ class Session:
         room = self.sending
         if (room is None or self.state is not State.JOINED or len(q) != room.dims
                 or max(q) > Q_MAX or (not self.points.take(now) and self.points.abusive)):
-            return self.receive(Received(bytes((0xC4, len(q))) + q), now)
+            return self._by_table(q, now)
         try:
             changed = room.point(self.conn, q, now)
         except WireError:                   # the table's way answers it (an ERROR, counted)
-            return self.receive(Received(bytes((0xC4, len(q))) + q), now)
+            return self._by_table(q, now)
         self.directory.count_point()
         if changed and self.limits.forward_each:
             return [Forward(room)]
         return []
+
+    def _by_table(self, q: bytes, now: float) -> list[Action]:
+        """The POINT of coordinates ``q`` as the message it came in, the table's way."""
+        return self.receive(Received(bytes((0xC4, len(q))) + q), now)
 
     # -- ways out --------------------------------------------------------------------------------
 

@@ -197,7 +197,7 @@ class Conn(asyncio.Protocol):
         # frames (nothing of an earlier frame buffered, no fragmented message open).
         if (session is not None and session.state is State.JOINED and self._between and 6 < n < 132
                 and data[0] == 0x82 and data[1] == 0x80 | (n - 6)):
-            q = wf.small_point(data) if 9 < n < 12 else None
+            q = wf.small_point(data)
             if q is not None:
                 actions = session.point(q, now)
             else:

@@ -124,9 +124,10 @@ def unmask(payload: bytes, mask: bytes) -> bytes:
 
 
 def small_point(frame: bytes) -> bytes | None:
-    """The coordinates of ``frame``, one whole masked client frame of 10 or 11 bytes, if its
-    payload is a POINT of 2 or 3 coordinates (``c4 <n> q...``); else None. The hub's hot path:
-    the header bytes are unmasked and checked on their own, no payload copy is made."""
+    """The coordinates of ``frame``, one whole masked client frame with a 7-bit length (7
+    bytes or more), if its payload is a POINT of 2 or 3 coordinates (``c4 <n> q...``: a frame
+    of 10 or 11 bytes); else None. The hub's hot path: the header bytes are unmasked and
+    checked on their own, no payload copy is made."""
     n = len(frame)
     if frame[6] ^ frame[2] != 0xC4:
         return None
