@@ -10,8 +10,9 @@ so that a frame's cost is its bytes plus one segment's headers) and answers thre
   one coalesced frame with the latest state (a backlog bounded in time, not bytes).
 * ``frame_hz`` — how many frames a second its link carries: 20, 10, 5, 2 or 1, so that the
   per-frame headers shrink with the link instead of filling it.
-* ``progressing`` — whether the link moves at all: bytes acknowledged or bytes received
-  recently. Slow is not dead; only a link with no progress for the dead timeout is cut.
+* ``acking`` — whether the link moves at all: bytes acknowledged recently. Slow is not dead;
+  only a blocked viewer whose link acknowledged nothing for the dead timeout is cut, whatever
+  it sends meanwhile (``progressing``, the keepalive's question, counts hearing from it too).
 
 A rate is read only while bytes wait on the link itself (queued at both readings, with a queue
 in front of a slow hop or in our own kernel: bytes merely in flight on a long path say nothing),
@@ -231,7 +232,14 @@ class LinkMeter:
 
     def progressing(self, now: float, heard: float, dead_after: float) -> bool:
         """Whether the peer was heard from or acknowledged bytes within ``dead_after`` s (or
-        nothing was waiting for it to acknowledge)."""
-        if now - heard <= dead_after or now - self.last_progress <= dead_after:
+        nothing was waiting for it to acknowledge): the keepalive's question, is anyone
+        there."""
+        return now - heard <= dead_after or self.acking(now, dead_after)
+
+    def acking(self, now: float, dead_after: float) -> bool:
+        """Whether the peer acknowledged bytes within ``dead_after`` s (or nothing was waiting
+        for it to acknowledge): a blocked viewer's question, does its link move. What the peer
+        sends says nothing of that: a viewer whose window is shut may pong for ever."""
+        if now - self.last_progress <= dead_after:
             return True
         return self.last is not None and self.kernel_queued == 0

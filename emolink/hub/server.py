@@ -254,10 +254,16 @@ class Hub:
         return c is None or c.blocked(time.monotonic(), self.config.write_buffer_limit)
 
     def moving(self, conn: int) -> bool:
-        """Whether connection ``conn``'s link made progress within ``slow_close`` seconds."""
+        """Whether blocked viewer ``conn``'s link acknowledged bytes within ``slow_close``
+        seconds. What the viewer sends does not count (a viewer that never reads may pong for
+        ever); only where the link is not measured (no ``TCP_INFO``) does hearing from it."""
         c = self.connections.get(conn)
-        return c is not None and c.meter.progressing(time.monotonic(), c.last_heard,
-                                                     self.config.slow_close)
+        if c is None:
+            return False
+        now, patience = time.monotonic(), self.config.slow_close
+        if c.meter.last is None:
+            return c.meter.progressing(now, c.last_heard, patience)
+        return c.meter.acking(now, patience)
 
     def tick_once(self, now: float) -> None:
         """Send every room's frames for this tick; close viewers stuck too long.
