@@ -5,8 +5,9 @@ Every websocket message is one unfragmented binary frame holding one msgpack val
 * a client's POINT is a bare msgpack ``bin`` of ``dims`` bytes (quantised coordinates);
 * every other message is a msgpack array whose first element is the message type.
 
-``constants`` holds the limits and codes, ``fields`` the field rules, ``messages`` the frozen
-message classes (which validate themselves), ``codec`` the two parsers and the state table.
+``constants`` holds the limits and codes, ``fields`` the field rules, ``names`` the rules of a
+participant's name (``check_name``, ``name_key``), ``messages`` the frozen message classes
+(which validate themselves), ``codec`` the two parsers and the state table.
 """
 
 from .codec import TRANSITIONS, ConnState, next_state, parse_client, parse_hub
@@ -50,6 +51,7 @@ from .messages import (
     Welcome,
     WelcomeOptions,
 )
+from .names import NAME_EMPTY, NAME_INVISIBLE, check_name, name_key
 
 __all__ = [
     "FLAG_FULL", "MAX_CLIENT_MESSAGE_BYTES", "MAX_HUB_MESSAGE_BYTES", "MAX_ID",
@@ -57,7 +59,7 @@ __all__ = [
     "MAX_TOKEN_BYTES", "PROTOCOL_VERSION", "Q_MAX", "RESUME_SECRET_BYTES", "ROLES_ALL",
     "ROLE_SEND", "ROLE_VIEW", "TRANSITIONS", "ClientMessage", "CloseCode", "ConnState",
     "ErrorCode", "ErrorMsg", "Frame", "Hello", "HelloOptions", "HubMessage", "Kick", "ModelMsg",
-    "MsgType", "Point", "RateMsg", "Status", "Welcome", "WelcomeOptions", "check_text",
-    "dequantise",
+    "MsgType", "NAME_EMPTY", "NAME_INVISIBLE", "Point", "RateMsg", "Status", "Welcome",
+    "WelcomeOptions", "check_name", "check_text", "dequantise", "name_key",
     "next_state", "parse_client", "parse_hub", "quantise", "record_dtype", "ws_frame_overhead",
 ]

@@ -19,13 +19,12 @@ from .constants import (
     MAX_CLIENT_MESSAGE_BYTES,
     MAX_HUB_MESSAGE_BYTES,
     MAX_ID,
-    MAX_NAME_BYTES,
     Q_MAX,
     ErrorCode,
     MsgType,
     record_dtype,
 )
-from .fields import check_bin, check_ids, check_int, check_q, check_text
+from .fields import check_bin, check_ids, check_int, check_q
 from .messages import (
     ClientMessage,
     ErrorMsg,
@@ -41,6 +40,7 @@ from .messages import (
     Welcome,
     WelcomeOptions,
 )
+from .names import check_name
 
 
 def _unpack(data: bytes, limit: int) -> Any:
@@ -133,7 +133,7 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
         if not isinstance(joins, list) or len(joins) % 2:
             raise ProtocolError("FRAME joins must be id, name pairs", ErrorCode.BAD_FIELD)
         pairs = tuple((check_int(joins[i], "join id", 1, MAX_ID),
-                       check_text(joins[i + 1], "name", MAX_NAME_BYTES))
+                       check_name(joins[i + 1]))
                       for i in range(0, len(joins), 2))
         return Frame(tick=tick, flags=flags, points=points, joins=pairs,
                      leaves=check_ids(leaves, "leave"), stale=check_ids(stale, "stale"),

@@ -20,7 +20,6 @@ from .constants import (
     FLAG_FULL,
     MAX_ID,
     MAX_MODEL_ID_BYTES,
-    MAX_NAME_BYTES,
     MAX_ROOM_BYTES,
     MAX_TEXT_BYTES,
     MAX_TOKEN_BYTES,
@@ -41,6 +40,7 @@ from .fields import (
     check_q,
     check_text,
 )
+from .names import check_name
 
 MAX_ERROR_TEXT_BYTES = 1000         # what a client accepts in an ERROR
 
@@ -154,7 +154,8 @@ class Hello:
     def __post_init__(self) -> None:
         check_version(self.version)
         check_text(self.room, "room", MAX_ROOM_BYTES)
-        check_text(self.name, "name", MAX_NAME_BYTES)
+        # The name as the hub relays it (NFC; see names.py), so a peer's NFD never travels on.
+        object.__setattr__(self, "name", check_name(self.name))
         check_int(self.roles, "roles", 1, ROLES_ALL)
         check_opt_text(self.model_id, "model_id", MAX_MODEL_ID_BYTES)
         check_opt_text(self.token, "token", MAX_TOKEN_BYTES)
@@ -251,9 +252,10 @@ class Frame:
         check_int(self.tick, "tick", 0, 2**63 - 1)
         check_int(self.flags, "flags", 0, 255)
         check_bin(self.points, "FRAME points")
-        for pid, name in self.joins:
-            check_int(pid, "join id", 1, MAX_ID)
-            check_text(name, "name", MAX_NAME_BYTES)
+        joins = tuple((check_int(pid, "join id", 1, MAX_ID), check_name(name))
+                      for pid, name in self.joins)
+        if joins != self.joins:         # a name is relayed in NFC only (names.py)
+            object.__setattr__(self, "joins", joins)
         check_ids(self.leaves, "leave")
         check_ids(self.stale, "stale")
         check_int(self.watchers, "watchers", 0, 2**31 - 1)

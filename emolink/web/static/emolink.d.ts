@@ -22,7 +22,8 @@ export interface LinkOptions {
 }
 
 export interface SenderOptions extends LinkOptions {
-  /** The participant's name, 1-64 bytes of UTF-8. */
+  /** The participant's name: 1-64 bytes of UTF-8, no invisible or direction-changing
+   * characters (protocol.md, HELLO); the constructor throws a RangeError otherwise. */
   name: string;
 }
 

@@ -5,6 +5,7 @@
 import { HubClient, RoomTable } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel, OUTPUTS } from "./model.js";
+import { checkName } from "./names.js";
 import { dequantise, ROLE_SEND, ROLE_VIEW } from "./protocol.js";
 import { makeRenderer } from "./renderer.js";
 import { PAPER_ID, PAPER_WEIGHTS_B64 } from "./weights.js";
@@ -59,7 +60,7 @@ class Link extends EventTarget {
     const { hub, room, name, token = null, WebSocket, stallAfter, reconnectAfter, liveness } =
       opts;
     checkText(room, "room");
-    checkText(name, "name");
+    checkName(name);             // the hub's rules for a name, in its words (names.js)
     const hubs = [].concat(hub);
     if (hubs.length === 0) throw new TypeError("hub: a URL or a list of URLs");
     this.hubs = hubs;

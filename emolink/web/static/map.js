@@ -7,6 +7,7 @@
 import { HubClient, hubUrl, tokenClaims } from "./emolink.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
+import { nameProblem } from "./names.js";
 import { ROLE_SEND } from "./protocol.js";
 import { fitCanvas, MapPicture } from "./mapdraw.js";
 import { makeRenderer } from "./renderer.js";
@@ -36,12 +37,19 @@ const state = { room, name, point: [0, 0], dims: 2, sent: 0, modelId: null, stat
   showing: "neutral", enabled: true };
 window.emolinkMap = state;
 
-// The name field counts bytes as the hub does, so a name the hub would refuse never leaves.
+// The hub's words for a name it would refuse (names.js), as a sentence; "" for a good name.
+function nameRefusal(value) {
+  const problem = nameProblem(value);
+  return problem && `${problem[0].toUpperCase()}${problem.slice(1)}.`;
+}
+
+// The name field applies the hub's rules (bytes counted as the hub counts them, no invisible or
+// direction-changing characters), so a name the hub would refuse never leaves.
 function checkName(input) {
-  const bytes = utf8Bytes(input.value);
+  const bytes = utf8Bytes(input.value.normalize("NFC"));
   input.setCustomValidity(bytes > MAX_NAME_BYTES ? `This name is ${bytes} bytes; the limit is ` +
     `${MAX_NAME_BYTES} (about ${MAX_NAME_BYTES} letters, ${Math.floor(MAX_NAME_BYTES / 3)} in ` +
-    "Japanese or Chinese): please shorten it." : "");
+    "Japanese or Chinese): please shorten it." : nameRefusal(input.value));
 }
 
 if (!room || !name) {
@@ -67,11 +75,15 @@ if (!room || !name) {
   } else {
     statusEl.textContent = "not joined: type the room code your teacher gave and your name";
   }
-} else if (utf8Bytes(name) > MAX_NAME_BYTES) {
+} else if (utf8Bytes(name.normalize("NFC")) > MAX_NAME_BYTES) {
   bannerEl.hidden = false;
-  bannerEl.textContent = `Your name is ${utf8Bytes(name)} bytes; the limit is ` +
+  bannerEl.textContent = `Your name is ${utf8Bytes(name.normalize("NFC"))} bytes; the limit is ` +
     `${MAX_NAME_BYTES}. Go back and shorten it.`;
   statusEl.textContent = `${room}  |  not joined: the name is too long`;
+} else if (nameProblem(name)) {
+  bannerEl.hidden = false;
+  bannerEl.textContent = `${nameRefusal(name)} Go back and change your name.`;
+  statusEl.textContent = `${room}  |  not joined: ${nameProblem(name)}`;
 } else {
   startMap();
 }
