@@ -31,6 +31,7 @@ from websockets.http11 import Request, Response
 from websockets.server import ServerProtocol
 
 from ..protocol import MAX_CLIENT_MESSAGE_BYTES
+from . import httphead as hh
 from . import wsframe as wf
 from .events import (
     Abandon,
@@ -82,14 +83,13 @@ log = logging.getLogger("emolink.hub")
 HANDSHAKE_LOG = logging.getLogger("emolink.hub.handshake")
 HANDSHAKE_LOG.setLevel(logging.WARNING)
 
-MAX_REQUEST_BYTES = 8192        # an HTTP request head; a longer one is refused with 431
+MAX_REQUEST_BYTES = hh.MAX_HEAD_BYTES  # an HTTP request head: httphead checks it, and its rules
 LINGER_PARSE_BYTES = 4096       # parsed for the peer's close frame after ours; the rest unparsed
 LINGER_MAX_BYTES = 1 << 20      # discarded while lingering before the socket is dropped
 _LIVE = (State.CONNECTED, State.ADMITTING, State.JOINED)
-_BAD_REQUEST = (b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\n"
-                b"Content-Length: 12\r\nConnection: close\r\n\r\nbad request\n")
-_TOO_LARGE = (b"HTTP/1.1 431 Request Header Fields Too Large\r\nContent-Type: text/plain\r\n"
-              b"Content-Length: 19\r\nConnection: close\r\n\r\nrequest too large.\n")
+# A head httphead passed and websockets did not turn into a request (only if websockets is
+# configured stricter than its defaults, WEBSOCKETS_MAX_NUM_HEADERS for one).
+_UNPARSED = hh.Refusal(400, "bad request: the handshake parser refused the head").response()
 
 
 def busy(why: str) -> bytes:
@@ -156,7 +156,7 @@ class Conn(asyncio.Protocol):
         self.written_total = 0                    # every byte handed to the transport
         self.meter = LinkMeter(limits.max_backlog, limits.tick_hz)
         self._sock: socket.socket | None = None
-        self._head = bytearray()
+        self._head = hh.HeadReader()
         self._reader = wf.FrameReader(MAX_CLIENT_MESSAGE_BYTES)
         self._messages = wf.Messages()
         self._between = True                # no partial frame buffered, no fragmented message open
@@ -235,19 +235,19 @@ class Conn(asyncio.Protocol):
     # -- HTTP ------------------------------------------------------------------------------------
 
     def _http(self, data: bytes) -> None:
-        self._head += data
-        end = self._head.find(b"\r\n\r\n")
-        if end < 0:
-            if len(self._head) > MAX_REQUEST_BYTES:
-                self._respond_raw(_TOO_LARGE)
+        verdict = self._head.feed(data)     # only a head that broke no rule goes to websockets
+        if verdict is None:
             return
-        head, rest = bytes(self._head[:end + 4]), bytes(self._head[end + 4:])
-        self._head = bytearray()
+        if isinstance(verdict, hh.Refusal):
+            self._respond_raw(verdict.response())
+            return
+        head, rest = verdict.head, verdict.rest
+        self._head = hh.HeadReader()
         proto = self.host.handshake()
         proto.receive_data(head)
         events = proto.events_received()
         if not events or not isinstance(events[0], Request):
-            self._respond_raw(_BAD_REQUEST)
+            self._respond_raw(_UNPARSED)
             return
         request = events[0]
         try:
@@ -277,7 +277,7 @@ class Conn(asyncio.Protocol):
     def _finish_http(self) -> None:
         """An HTTP answer is out: half-close and discard until the peer's FIN (or the timeout),
         so a pipelined request does not turn our answer into a reset."""
-        self._head = bytearray()
+        self._head = hh.HeadReader()
         self._answered = True
         self._half_close()
 
