@@ -16,7 +16,6 @@ import pytest
 from benchmarks.browser import chromium
 from emolink.errors import AuthError
 from emolink.hub.auth import (
-    check_class_seats,
     mint_class_token,
     mint_token,
     verify_token,
@@ -35,21 +34,18 @@ def token_cmd(*args: str, env: dict[str, str] | None = None) -> subprocess.Compl
                           env={**os.environ, "EMOLINK_SECRET": SECRET, **(env or {})})
 
 
-def test_a_class_token_gives_each_chosen_name_its_own_seat_up_to_its_limit() -> None:
+def test_a_class_token_lets_each_student_choose_a_name() -> None:
     claims = verify_token(SECRET, mint_class_token(SECRET, "7b", 2))
     assert claims.chooses_name and claims.name == "" and claims.max_seats == 2
     aiko, ben = claims.for_name("Aiko"), claims.for_name("Ben")
     assert (aiko.name, ben.name) == ("Aiko", "Ben") and aiko.token != ben.token
-    check_class_seats(ben, [aiko.token])                       # one other: room for Ben
-    check_class_seats(aiko, [aiko.token, ben.token])           # Aiko again: her own seat
-    with pytest.raises(AuthError, match="full"):
-        check_class_seats(claims.for_name("Chloé"), [aiko.token, ben.token])
     for bad in ("", "   ", "x" * 65, "a\x00b"):
         with pytest.raises(AuthError):
             claims.for_name(bad)
     named = verify_token(SECRET, mint_token(SECRET, "7b", "Dana", "sender"))
     assert named.for_name("Someone else").name == "Dana"         # a named token keeps its name
-    check_class_seats(named, [aiko.token, ben.token])
+    # The seats themselves (at most N, held ones too; a name once) are the directory's:
+    # test_attacks4_seats.py.
 
 
 def test_one_class_link_lets_students_type_their_names_and_stops_at_its_limit() -> None:

@@ -401,7 +401,7 @@ def test_a_failed_cluster_resume_gives_back_only_what_it_took() -> None:
     w = welcome_of(first.receive(Admitted(7), 0.0))
     assert w.options is not None and w.options.resume
     d.snapshots = SnapshotBudget(1)
-    d.snapshots.take(99, 10)                       # a viewer that does not read holds it
+    d.snapshots.take(99, b"x" * 10)                # a viewer that does not read holds it
     again = session(d, 2)
     again.receive(resuming(w.options.resume, roles=3), 0.1)
     out = again.receive(Admitted(7, resumed=True, lingering=True), 0.1)

@@ -12,11 +12,11 @@ import csv
 import html
 import os
 import sys
+from collections import Counter
 from pathlib import Path
 
 from ..errors import AuthError, EmolinkError
 from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, mint_class_token, mint_token
-from ..protocol import MAX_NAME_BYTES
 from .args import SubParsers, add_command, positive_float, positive_int
 
 MAX_ROSTER = 5000
@@ -68,7 +68,7 @@ def read_roster(path: str) -> list[str]:
     """Names, one a line (blank lines and # comments skipped); each within the HELLO rules,
     none twice."""
     from ..errors import ProtocolError
-    from ..protocol import check_text
+    from ..protocol import check_name, name_key
 
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
@@ -79,10 +79,11 @@ def read_roster(path: str) -> list[str]:
         raise EmolinkError(f"--roster {path}: give 1 to {MAX_ROSTER} names, one a line")
     for i, n in enumerate(names):
         try:
-            check_text(n, "name", MAX_NAME_BYTES)
+            names[i] = check_name(n)
         except ProtocolError as exc:
             raise EmolinkError(f"--roster {path}: name {i + 1} ({n[:20]!r}): {exc}") from None
-    dup = sorted({n for n in names if names.count(n) > 1})
+    keys = Counter(name_key(n) for n in names)     # "Aiko" and "aiko" are one name (the hub's)
+    dup = [n for n in dict.fromkeys(names) if keys[name_key(n)] > 1]
     if dup:
         raise EmolinkError(f"--roster {path}: names given twice: {', '.join(dup[:5])}")
     return names

@@ -14,11 +14,18 @@ and are what a flood is made of, so:
   yet; at that budget a newcomer takes the place of the oldest of them, so connections without a
   token cannot take the seats of those with one (an honest client's HELLO comes at once).
 
+An address is what the limits count by: an IPv4 address, or an IPv6 address's first
+``ipv6_prefix`` bits (a /64 by default: one host is handed a whole /64, so counting each IPv6
+address alone would give it an unlimited supply). A seat held for its resume secret counts as
+one of its address's connections until it is resumed or expires (``hold``), so lost seats cannot
+pile up past the budget.
+
 Defaults suit a class joining at once from behind one school's NAT address.
 """
 
 from __future__ import annotations
 
+import ipaddress
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -30,6 +37,24 @@ NEW_PER_S = 100.0
 NEW_BURST = 1000.0
 MAX_HANDSHAKES = 512
 MAX_BUCKETS = 100_000           # addresses whose new-connection rate is remembered
+ROOMS_PER_ADDRESS = 50          # rooms an address may be in and still open another
+IPV6_PREFIX = 64                # IPv6 addresses count by their /64
+
+
+def address_key(address: str, ipv6_prefix: int = IPV6_PREFIX) -> str:
+    """What the per-address limits count by: the address itself (IPv4, or a name that is no
+    address), or for IPv6 its network of ``ipv6_prefix`` bits ("2001:db8:1:2::/64"). An
+    IPv4-mapped IPv6 address counts as its IPv4 address."""
+    try:
+        ip = ipaddress.ip_address(address.split("%", 1)[0])
+    except ValueError:
+        return address
+    if isinstance(ip, ipaddress.IPv6Address):
+        if ip.ipv4_mapped is not None:
+            return str(ip.ipv4_mapped)
+        if ipv6_prefix < 128:
+            return str(ipaddress.IPv6Network((ip, ipv6_prefix), strict=False))
+    return str(ip)
 
 
 @dataclass
@@ -48,8 +73,10 @@ class Admission:
     def __init__(self, per_address: int = PER_ADDRESS,
                  unjoined_per_address: int = UNJOINED_PER_ADDRESS,
                  new_per_s: float = NEW_PER_S, new_burst: float = NEW_BURST,
-                 max_handshakes: int = MAX_HANDSHAKES, max_unauthenticated: int = 0) -> None:
+                 max_handshakes: int = MAX_HANDSHAKES, max_unauthenticated: int = 0,
+                 ipv6_prefix: int = IPV6_PREFIX) -> None:
         self.per_address, self.unjoined_per_address = per_address, unjoined_per_address
+        self.ipv6_prefix = ipv6_prefix
         self.new_per_s, self.new_burst = new_per_s, new_burst
         self.max_handshakes, self.max_unauthenticated = max_handshakes, max_unauthenticated
         self.address_of: dict[int, str] = {}
@@ -58,12 +85,14 @@ class Admission:
         self.handshaking: dict[int, str] = {}          # insertion order: oldest first
         self.handshakes_of: Counter[str] = Counter()
         self.unauthenticated: dict[int, None] = {}      # insertion order: oldest first
+        self.held: Counter[str] = Counter()             # seats held for a resume, by address
         self._joined: set[int] = set()
         self._rates: dict[str, TokenBucket] = {}
 
     def admit(self, conn: int, address: str, now: float, proxy: bool = False) -> Verdict:
         """A new TCP connection from ``address``; ``proxy``: a trusted proxy's, whose clients
         are told apart by their request (``rekey``), so only the handshake cap applies now."""
+        address = address_key(address, self.ipv6_prefix)
         if proxy:
             return self._enter(conn, address, Verdict(True), address)
         bucket = self._rates.get(address)
@@ -104,6 +133,7 @@ class Admission:
     def rekey(self, conn: int, address: str) -> str:
         """A trusted proxy's connection is from client ``address`` (its header says): counted
         as that address's from now on; why it is refused, or "" if it may go on."""
+        address = address_key(address, self.ipv6_prefix)
         old = self.address_of.get(conn)
         if old is None or old == address:
             return ""
@@ -155,6 +185,25 @@ class Admission:
             self._joined.discard(conn)
         else:
             self._drop(self.unjoined, address)
+
+    # -- what the directory asks (directory.Addresses) --------------------------------------------
+
+    def address(self, conn: int) -> str | None:
+        """The address (``address_key``) connection ``conn`` counts against."""
+        return self.address_of.get(conn)
+
+    def hold(self, address: str) -> None:
+        """A seat of ``address`` is held for its resume secret: one more of its connections."""
+        self.open[address] += 1
+        self.held[address] += 1
+
+    def unhold(self, address: str) -> None:
+        """A held seat of ``address`` was resumed or expired."""
+        if self.held[address] > 0:
+            self._drop(self.held, address)
+            self._drop(self.open, address)
+        else:
+            del self.held[address]
 
     @staticmethod
     def _drop(counts: Counter[str], address: str) -> None:

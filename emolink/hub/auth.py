@@ -7,27 +7,27 @@ no more roles than the token grants.
 
 A *class* token (``role: "class"``, ``max: N``) is one link for a whole class: it grants sending
 in its room, each student chooses a name within the HELLO rules (``Claims.for_name``), each
-name is its own seat (a second tab with the same name replaces the first), and at most ``N``
-names hold a seat at once (``check_class_seats``).
+name is its own seat, and at most ``N`` names hold a seat at once, live or held for a resume
+(the directory counts them: ``directory.HubDirectory``). A name another seat of the room holds
+is refused, and a seated name is taken back only with its seat's resume secret.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import jwt
 
 from ..errors import AuthError, ProtocolError
 from ..protocol import (
-    MAX_NAME_BYTES,
     MAX_ROOM_BYTES,
     ROLE_SEND,
     ROLE_VIEW,
     ErrorCode,
     check_text,
 )
+from ..protocol.names import check_name
 
 ALGORITHM = "HS256"
 DEFAULT_TTL_S = 3600
@@ -62,12 +62,9 @@ class Claims:
         if not self.chooses_name:
             return self
         try:
-            name = check_text(name, "name", MAX_NAME_BYTES)
-        except ProtocolError:
-            raise AuthError("choose a name of at most 64 bytes, without control characters",
-                            ErrorCode.AUTH) from None
-        if not name.strip():
-            raise AuthError("type your name to join", ErrorCode.AUTH)
+            name = check_name(name)
+        except ProtocolError as exc:    # the rule's own words: the join page shows them
+            raise AuthError(str(exc), ErrorCode.AUTH) from None
         return replace(self, name=name, token=self.token + SEAT_SEPARATOR + name)
 
 
@@ -84,7 +81,7 @@ def mint_token(secret: str, room: str, name: str, role: str, ttl: float = DEFAUL
         raise AuthError(f"role must be one of {', '.join(ROLES)}", ErrorCode.AUTH)
     try:
         check_text(room, "room", MAX_ROOM_BYTES)
-        check_text(name, "name", MAX_NAME_BYTES)
+        name = check_name(name)
     except ProtocolError as exc:
         raise AuthError(str(exc), ErrorCode.AUTH) from None
     issued = time.time() if now is None else now
@@ -109,18 +106,6 @@ def mint_class_token(secret: str, room: str, max_seats: int, ttl: float = DEFAUL
     return jwt.encode(claims, check_secret(secret), algorithm=ALGORITHM)
 
 
-def check_class_seats(claims: Claims, held: Iterable[str]) -> None:
-    """Refuse a class token's student when ``max_seats`` other names hold a seat (``held``:
-    the seats, i.e. ``Claims.token``, of the connections now on the hub)."""
-    if not claims.chooses_name:
-        return
-    prefix = claims.token.rsplit(SEAT_SEPARATOR, 1)[0] + SEAT_SEPARATOR
-    others = sum(1 for seat in held if seat.startswith(prefix) and seat != claims.token)
-    if others >= claims.max_seats:
-        raise AuthError(f"this class link is full ({claims.max_seats} have joined)",
-                        ErrorCode.AUTH)
-
-
 def verify_token(secret: str, token: str | None) -> Claims:
     """Claims of a valid, unexpired token; AuthError with a fixed, safe text otherwise."""
     if not token:
@@ -137,10 +122,11 @@ def verify_token(secret: str, token: str | None) -> Claims:
     if role == CLASS_ROLE:
         return _class_claims(data, token)
     try:
-        # Exactly the HELLO rules (UTF-8 bytes, no controls): a name the hub could not send in
+        # Exactly the HELLO rules (names.py: NFC, bytes, no controls, nothing invisible): a
+        # name the hub could not send in
         # a FRAME is never admitted, however validly it was signed.
         room = check_text(room, "room", MAX_ROOM_BYTES)
-        name = check_text(name, "name", MAX_NAME_BYTES)
+        name = check_name(name)
     except ProtocolError:
         raise AuthError("invalid token: its room or name breaks the protocol's rules",
                         ErrorCode.AUTH) from None

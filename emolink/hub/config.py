@@ -6,7 +6,14 @@ import contextlib
 from collections import Counter
 from dataclasses import dataclass, field
 
-from .admission import MAX_HANDSHAKES, NEW_PER_S, PER_ADDRESS, UNJOINED_PER_ADDRESS
+from .admission import (
+    IPV6_PREFIX,
+    MAX_HANDSHAKES,
+    NEW_PER_S,
+    PER_ADDRESS,
+    ROOMS_PER_ADDRESS,
+    UNJOINED_PER_ADDRESS,
+)
 from .limits import (
     ABUSE_LIMIT,
     MAX_BAD_MESSAGES,
@@ -101,7 +108,13 @@ class HubConfig:
                                   check="positive")
     max_handshakes: int = option(MAX_HANDSHAKES, "connections in their HTTP handshake; at the "
                                  "cap the address holding most gives one up", check="positive")
-    per_address: int = option(PER_ADDRESS, "connections from one address", check="positive")
+    per_address: int = option(PER_ADDRESS, "connections from one address (a seat held for "
+                              "its resume secret counts as one)", check="positive")
+    rooms_per_address: int = option(ROOMS_PER_ADDRESS, "rooms one address may be in (live or "
+                                    "held seats) and still open another", check="positive")
+    ipv6_prefix: int = option(IPV6_PREFIX, "IPv6 addresses count as one per prefix of this "
+                              "many bits for the per-address limits (128: each its own)",
+                              check="positive")
     unjoined_per_address: int = option(UNJOINED_PER_ADDRESS, "connections from one address "
                                        "that have not joined yet", check="positive")
     new_per_address: float = option(NEW_PER_S, "new connections a second from one address "

@@ -2,6 +2,12 @@
 
 No I/O but the join and leave log lines. Rooms are made on first join and forgotten when empty;
 a token holds one seat on a hub, and a newer connection with it replaces the older one.
+
+A class link's seats are its names, live or held for a resume (``ClassSeats``): at most its
+``max`` of them, each name once in the room, and a seated name is taken again only with that
+seat's resume secret (which moves the seat), never by typing it. Per address (``Addresses``,
+the hub's admission): a held seat counts as a connection, and an address in
+``rooms_per_address`` rooms opens no other.
 """
 
 from __future__ import annotations
@@ -10,13 +16,15 @@ import hashlib
 import logging
 import secrets
 import time
+from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
-from ..errors import LimitError
+from ..errors import AuthError, LimitError
 from ..model import EmotionModel
 from ..protocol import ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, WelcomeOptions
-from .auth import Claims, admit, check_class_seats, verify_token
+from .auth import SEAT_SEPARATOR, Claims, admit, verify_token
 from .config import HubConfig, HubStats
 from .limits import SnapshotBudget, TokenBucket
 from .logs import fields
@@ -33,13 +41,70 @@ MAX_TAKEOVER_BUCKETS = 10_000
 @dataclass
 class Held:
     """What a resume secret gets back: participant ``pid`` of ``room``, for the same roles and
-    name, while ``until`` (None: its connection is up) has not passed."""
+    name, while ``until`` (None: its connection is up) has not passed. While held, the seat
+    counts against ``address``; ``seat`` is its class-link seat, if it has one."""
 
     room: str
     pid: int
     roles: int
     name: str
     until: float | None = None
+    address: str | None = None
+    seat: str | None = None
+
+
+class Addresses(Protocol):
+    """What the directory needs of the hub's per-address accounting (``admission.Admission``)."""
+
+    def address(self, conn: int) -> str | None: ...
+    def hold(self, address: str) -> None: ...
+    def unhold(self, address: str) -> None: ...
+
+
+@dataclass
+class Presence:
+    """Where each address is: rooms with its live connections or held seats, counted."""
+
+    rooms: dict[str, Counter[str]] = field(default_factory=dict)   # address -> room -> n
+
+    def enter(self, address: str, room: str) -> None:
+        self.rooms.setdefault(address, Counter())[room] += 1
+
+    def exit(self, address: str, room: str) -> None:
+        rooms = self.rooms.get(address)
+        if rooms is None:
+            return
+        rooms[room] -= 1
+        if rooms[room] <= 0:
+            del rooms[room]
+            if not rooms:
+                del self.rooms[address]
+
+    def count(self, address: str) -> int:
+        return len(self.rooms.get(address, ()))
+
+
+def class_of(seat: str) -> str:
+    """The class token a class seat (``token\nname``) belongs to."""
+    return seat.rsplit(SEAT_SEPARATOR, 1)[0]
+
+
+# Close reasons the hub gives in its own fixed words, kept as the /metrics ``reason`` label; any
+# other text (a frame error's, which may carry numbers a peer chose) is counted under its close
+# code's name, so what a peer sends cannot grow the label set (numbers stay in the close frame).
+CLOSE_REASONS = frozenset({
+    "peer", "refused", "internal error", "too many invalid messages", "too many points",
+    "too many pings", "too many messages before WELCOME", "write buffer over its limit",
+    "dropped", "resumed on a newer connection", "no HELLO before the join deadline",
+    "token expired", "replaced", "removed by the host", "service restart", "hub shutting down",
+})
+CODE_LABELS = {1002: "protocol error", 1007: "invalid utf-8", 1008: "policy",
+               1009: "message too big", 1011: "internal error"}
+
+
+def close_label(code: int, reason: str) -> str:
+    """The ``reason`` label of a close: one of a fixed set, whatever the peer sent."""
+    return reason if reason in CLOSE_REASONS else CODE_LABELS.get(code, "other")
 
 
 def secret_key(secret: bytes) -> bytes:
@@ -59,6 +124,11 @@ class HubDirectory:
         self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
         self._takeovers: dict[str, TokenBucket] = {}   # token -> its replacements' allowance
         self.snapshots = SnapshotBudget(config.snapshot_budget)
+        self.addresses: Addresses | None = None      # the hub's admission (None: no limits)
+        self.presence = Presence()
+        self.address_of: dict[int, str] = {}         # joined connection -> its address
+        self.class_seats: dict[str, set[str]] = {}   # class token -> its seats, live or held
+        self.seat_of: dict[int, str] = {}            # joined connection -> its class seat
         self._takeover_logged = float("-inf")
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
@@ -72,13 +142,17 @@ class HubDirectory:
 
     # -- rooms -----------------------------------------------------------------------------------
 
-    def room_for(self, name: str) -> Room:
-        """The room called ``name``, made if new (LimitError FULL over ``max_rooms``)."""
+    def room_for(self, name: str, address: str | None = None) -> Room:
+        """The room called ``name``, made if new (LimitError FULL over ``max_rooms``, or when
+        ``address`` is in ``rooms_per_address`` rooms already)."""
         room = self.rooms.get(name)
         if room is None:
             cfg = self.config
             if len(self.rooms) >= cfg.max_rooms:
                 raise LimitError(f"hub holds at most {cfg.max_rooms} rooms", ErrorCode.FULL)
+            if address is not None and self.presence.count(address) >= cfg.rooms_per_address:
+                raise LimitError(f"your address is in {cfg.rooms_per_address} rooms already: "
+                                 "leave one to open another", ErrorCode.FULL)
             room = self.rooms[name] = Room(
                 name, model_id=self.model.id, model_data=self.model.data, dims=self.model.dims,
                 epoch=self.epoch, tick_hz=cfg.tick_hz, stale_after=cfg.stale_after,
@@ -101,7 +175,6 @@ class HubDirectory:
         claims = verify_token(self.config.secret, hello.token or url_token)
         admit(claims, hello.room, hello.roles)
         claims = claims.for_name(hello.name)        # a class token: the student's own seat
-        check_class_seats(claims, self.by_token)
         return replace(hello, name=claims.name, token=None), claims
 
     def join(self, conn: int, hello: Hello, claims: Claims | None, now: float,
@@ -110,17 +183,20 @@ class HubDirectory:
         its secret took back (held here, on an older connection here, or on another hub)."""
         if claims is not None:
             self._check_takeover(claims.token, conn, now)
-        room = self.room_for(hello.room)
-        held = self._take_secret(hello) if pid is None and not self.clustered else None
+        address = self.addresses.address(conn) if self.addresses is not None else None
+        room = self.room_for(hello.room, address)
+        held = self._peek_secret(hello) if pid is None and not self.clustered else None
         seat = held.pid if held is not None else pid if resumed else None
+        if claims is not None and claims.chooses_name:
+            self._check_class_seat(room, claims, seat)
         secret, options = self._options(hello)
         if seat is not None and options is not None:
             options = replace(options, resumed=True)    # the client: its seat is back
         old = room.local[seat].conn if seat in room.local else 0
         snapshot = room.snapshot_parts(room.watchers + 1) if hello.roles & ROLE_VIEW else None
-        size = len(snapshot[0]) if snapshot is not None else 0
+        body = snapshot[0] if snapshot is not None else b""
         try:
-            if not self.snapshots.fits(size):
+            if not self.snapshots.fits(len(body), body, address):
                 raise LimitError("the hub is busy sending rooms to viewers; try again",
                                  ErrorCode.FULL)
             if resumed and pid:
@@ -134,8 +210,9 @@ class HubDirectory:
                 room.drop(pid)
             self.release_room(room)
             raise
-        if snapshot is not None:
-            self.snapshots.take(conn, size)
+        if held is not None:
+            self._take_held(hello)
+        self._account(conn, room, claims, address, snapshot)
         participant = room.by_conn.get(conn)
         joined = Joined(room, participant.pid if participant is not None else 0, greeting,
                         hello.name, snapshot=snapshot, resumed_from=old or None)
@@ -157,10 +234,25 @@ class HubDirectory:
             joined.expires_in = max(0.0, claims.expires - time.time())
         if self.on_join is not None:
             self.on_join(conn)
-        what = "resume" if seat is not None else "join"
-        log.info("%s %s roles=%d", what, self._who(joined), hello.roles,
-                 extra=fields(what, room.name, joined.pid, name=self._name(joined)))
+        self._log_join("resume" if seat is not None else "join", joined, hello.roles)
         return joined
+
+    def _log_join(self, what: str, joined: Joined, roles: int) -> None:
+        log.info("%s %s roles=%d", what, self._who(joined), roles,
+                 extra=fields(what, joined.room.name, joined.pid, name=self._name(joined)))
+
+    def _account(self, conn: int, room: Room, claims: Claims | None, address: str | None,
+                 snapshot: tuple[bytes, bytes] | None) -> None:
+        """What a joined connection holds: its snapshot, its address's place in the room, and
+        a class link's seat."""
+        if snapshot is not None:
+            self.snapshots.take(conn, snapshot[0], address)
+        if address is not None:
+            self.presence.enter(address, room.name)
+            self.address_of[conn] = address
+        if claims is not None and claims.chooses_name:
+            self.class_seats.setdefault(class_of(claims.token), set()).add(claims.token)
+            self.seat_of[conn] = claims.token
 
     def _check_takeover(self, token: str, conn: int, now: float) -> None:
         """A token may replace its own connection (a reconnection) a few times, then once a
@@ -187,30 +279,69 @@ class HubDirectory:
         secret = secrets.token_bytes(16)
         return secret, WelcomeOptions(resume=secret, grace=self.config.resume_grace)
 
-    def _take_secret(self, hello: Hello, lingering: bool = False) -> Held | None:
+    def _peek_secret(self, hello: Hello, lingering: bool = False) -> Held | None:
         """The seat a presented secret gets back: same room, roles and name, still in the
-        room (with ``lingering``, only one whose connection is still up). A secret works once;
-        a wrong one is no error (the client joins afresh)."""
+        room (with ``lingering``, only one whose connection is still up). A secret works once
+        (``_take_held`` spends it); a wrong one is no error (the client joins afresh)."""
         opts = hello.options
         if opts is None or opts.resume is None:
             return None
-        key = secret_key(opts.resume)
-        held = self.resumes.get(key)
+        held = self.resumes.get(secret_key(opts.resume))
         room = self.rooms.get(hello.room)
         if (held is None or room is None or held.room != hello.room or held.pid not in room.local
                 or (held.roles, held.name) != (hello.roles, hello.name)
                 or (lingering and held.until is not None)):
             return None
-        del self.resumes[key]
         return held
+
+    def _take_held(self, hello: Hello) -> Held | None:
+        """Spend the secret ``_peek_secret`` found: the seat goes to the new connection."""
+        assert hello.options is not None and hello.options.resume is not None
+        held = self.resumes.pop(secret_key(hello.options.resume), None)
+        if held is not None:
+            self._unhold(held, seat_too=False)
+        return held
+
+    def _unhold(self, held: Held, seat_too: bool = True) -> None:
+        """A held seat is no longer held here: its address's count goes back, and (unless
+        the seat goes on, ``seat_too`` False) its class seat is free."""
+        if held.address is not None:
+            if self.addresses is not None:
+                self.addresses.unhold(held.address)
+            self.presence.exit(held.address, held.room)
+            held.address = None
+        if seat_too and held.seat is not None:
+            self._free_seat(held.seat)
+            held.seat = None
+
+    def _free_seat(self, seat: str) -> None:
+        seats = self.class_seats.get(cls := class_of(seat))
+        if seats is not None:
+            seats.discard(seat)
+            if not seats:
+                del self.class_seats[cls]
+
+    def _check_class_seat(self, room: Room, claims: Claims, seat: int | None) -> None:
+        """A class link's student: the name is no other seat's in the room (its own seat, by
+        its resume secret, aside), and the link has a seat free (held seats count)."""
+        others = room.holders(claims.name)
+        others.discard(seat if seat is not None else 0)
+        seats = self.class_seats.get(class_of(claims.token), set())
+        why = ("that name is taken: choose another" if others else
+               f"this class link is full ({claims.max_seats} have joined)"
+               if claims.token not in seats and len(seats) >= claims.max_seats else "")
+        if why:
+            self.release_room(room)         # (made for this HELLO, if it was new)
+            raise AuthError(why, ErrorCode.AUTH)
 
     def take_lingering(self, hello: Hello) -> int:
         """In a cluster: the id of the seat ``hello``'s secret names if its connection is still
         up on this hub (the loss not noticed yet, so Redis holds no key for it); else 0. A held
         seat is taken through Redis instead, wherever the HELLO arrives."""
-        held = self._take_secret(hello, lingering=True)
+        held = self._peek_secret(hello, lingering=True)
         if held is None:
             return 0
+        self._take_held(hello)
         assert hello.options is not None and hello.options.resume is not None
         self._spent(held.room, secret_key(hello.options.resume))   # once: not via Redis either
         return held.pid
@@ -222,7 +353,7 @@ class HubDirectory:
     def _forget_secret(self, hello: Hello) -> None:
         """A secret taken through the cluster: its entry here (if it was held here) is spent."""
         if hello.options is not None and hello.options.resume is not None:
-            self.resumes.pop(secret_key(hello.options.resume), None)
+            self._take_held(hello)
 
     def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
               hold: bool = False) -> None:
@@ -232,9 +363,16 @@ class HubDirectory:
         self.snapshots.release(conn)
         key = self.secret_of.pop(conn, None)
         held = self.resumes.get(key) if key is not None else None
+        address = self.address_of.pop(conn, None)
+        seat = self.seat_of.pop(conn, None)
         if hold and held is not None and conn in room.by_conn:
             room.hold(conn)
             held.until = now + self.config.resume_grace
+            held.seat = seat
+            if address is not None:          # still there, as a connection of its address
+                held.address = address
+                if self.addresses is not None:
+                    self.addresses.hold(address)
             if self.on_hold is not None and key is not None:
                 self.on_hold(key, held, self.config.resume_grace)
             what = "held"
@@ -242,6 +380,10 @@ class HubDirectory:
             if key is not None:
                 self.resumes.pop(key, None)
                 self._spent(room.name, key)
+            if address is not None:
+                self.presence.exit(address, room.name)
+            if seat is not None and self.by_token.get(seat, conn) == conn:
+                self._free_seat(seat)        # (not when a newer connection took the seat)
             what = "leave" if room.leave(conn) is not None or conn not in room.viewers else ""
         self.release_room(room)
         if token is not None and self.by_token.get(token) == conn:
@@ -255,6 +397,7 @@ class HubDirectory:
         for key, held in list(self.resumes.items()):
             if held.until is not None and held.until < now:
                 del self.resumes[key]
+                self._unhold(held)
                 room = self.rooms.get(held.room)
                 if room is not None:
                     room.drop(held.pid)
@@ -269,7 +412,7 @@ class HubDirectory:
         self.stats.errors[code] += 1
 
     def count_close(self, code: int, reason: str) -> None:
-        self.stats.closes[(code, reason)] += 1
+        self.stats.closes[(code, close_label(code, reason))] += 1
 
     def count_point(self) -> None:
         self.stats.points_in += 1

@@ -11,6 +11,11 @@ ABUSE_WINDOW_S = 10.0     # excess points are counted over windows this long ...
 ABUSE_LIMIT = 200         # ... and more than this many in one window closes the connection
 PING_RATE_HZ = 1.0        # pings per second a peer may send (websockets' keepalive: 1 per 20 s)
 PING_BURST = 5.0          # pings it may send at once; one more over the rate closes it
+PONG_RATE_HZ = 2.0        # pongs per second a peer may send (answers to our keepalive ping,
+PONG_BURST = 10.0         # or unsolicited heartbeats); one more over the rate closes it
+FRAGMENT_RATE_HZ = 20.0   # continuation frames per second (a fragmented message is refused
+FRAGMENT_BURST = 40.0     # anyway); one more over the rate closes the connection
+MAX_FRAMES_PER_READ = 64  # frames handled before the shell lets other connections run
 
 
 SLACK = 1e-3              # of a step: the bucket's allowance for rounding (TokenBucket.ahead)
@@ -82,6 +87,10 @@ class SessionLimits:
     abuse_limit: int = ABUSE_LIMIT
     ping_rate: float = PING_RATE_HZ
     ping_burst: float = PING_BURST
+    pong_rate: float = PONG_RATE_HZ
+    pong_burst: float = PONG_BURST
+    fragment_rate: float = FRAGMENT_RATE_HZ
+    fragment_burst: float = FRAGMENT_BURST
     max_bad: int = MAX_BAD_MESSAGES
     forward_each: bool = False
 
@@ -89,23 +98,69 @@ class SessionLimits:
 SNAPSHOT_BUDGET = 64 * 1024 * 1024   # bytes of snapshots on their way to viewers, hub-wide
 
 
+SNAPSHOT_SHARE_PER_ADDRESS = 4      # one address may hold at most 1/4 of the budget
+
+
 class SnapshotBudget:
     """Snapshots on their way to viewers, bounded hub-wide: a viewer that never reads holds its
     snapshot's bytes until it is dropped, so joins past the budget are refused (FULL) instead
-    of growing the hub's memory. Released when the snapshot is out or the viewer gone."""
+    of growing the hub's memory. Released when the snapshot is out or the viewer gone.
+
+    A snapshot is one buffer shared by every viewer that joins in its tick (the shell queues
+    it without a copy), so a buffer is charged once, however many hold it, and freed with its
+    last holder. One address may hold at most a ``SNAPSHOT_SHARE_PER_ADDRESS``th of the budget:
+    viewers that never read, from one address, cannot keep another address's viewer out."""
 
     def __init__(self, limit: int = SNAPSHOT_BUDGET) -> None:
         self.limit = limit
         self.pending: dict[int, int] = {}     # connection -> its snapshot's size
-        self.total = 0
+        self.total = 0                        # bytes of distinct buffers held
+        self._held: dict[int, tuple[int, str | None]] = {}   # connection -> (buffer, address)
+        self._buffers: dict[int, tuple[bytes, int]] = {}  # id(buffer) -> (buffer, holders)
+        self._of_address: dict[tuple[str, int], int] = {}    # (address, buffer) -> holders
+        self._address_bytes: dict[str, int] = {}        # address -> bytes of its buffers
 
-    def fits(self, size: int) -> bool:
-        return self.total + size <= self.limit or not self.pending
+    def fits(self, size: int, body: bytes = b"", address: str | None = None) -> bool:
+        """Whether a viewer of ``address`` may take ``body`` (``size`` bytes) now."""
+        key = id(body)
+        new = 0 if key in self._buffers else size
+        if self.total + new > self.limit and self.pending:
+            return False
+        if address is None or (address, key) in self._of_address:
+            return True
+        mine = self._address_bytes.get(address, 0)
+        return mine == 0 or mine + size <= self.limit // SNAPSHOT_SHARE_PER_ADDRESS
 
-    def take(self, conn: int, size: int) -> None:
+    def take(self, conn: int, body: bytes, address: str | None = None) -> None:
         self.release(conn)
+        key, size = id(body), len(body)
+        _, holders = self._buffers.get(key, (body, 0))
+        if holders == 0:
+            self.total += size
+        self._buffers[key] = (body, holders + 1)      # (kept: its id stays its own)
+        if address is not None:
+            n = self._of_address.get((address, key), 0)
+            if n == 0:
+                self._address_bytes[address] = self._address_bytes.get(address, 0) + size
+            self._of_address[(address, key)] = n + 1
+        self._held[conn] = (key, address)
         self.pending[conn] = size
-        self.total += size
 
     def release(self, conn: int) -> None:
-        self.total -= self.pending.pop(conn, 0)
+        size = self.pending.pop(conn, None)
+        if size is None:
+            return
+        key, address = self._held.pop(conn)
+        body, holders = self._buffers.pop(key)
+        if holders > 1:
+            self._buffers[key] = (body, holders - 1)
+        else:
+            self.total -= size
+        if address is not None:
+            n = self._of_address.pop((address, key)) - 1
+            if n:
+                self._of_address[(address, key)] = n
+            else:
+                left = self._address_bytes.pop(address) - size
+                if left:
+                    self._address_bytes[address] = left

@@ -27,6 +27,7 @@ from ..protocol import (
     Welcome,
     WelcomeOptions,
 )
+from ..protocol.names import name_key
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
@@ -56,6 +57,11 @@ class Delta:
         return len(self.joins) + len(self.leaves) + len(self.stale)
 
     def merge(self, other: Delta) -> None:
+        """``other`` (later) into this one. An id that left here and joins in ``other`` is a
+        new participant on a reused id: a join of a known id only renames it on the wire, so
+        the merged delta becomes a snapshot (only a viewer that was behind pays for it)."""
+        if other.joins and self.leaves and not other.joins.isdisjoint(self.leaves):
+            self.full = True
         self.all_points = self.all_points or other.all_points
         if not self.all_points:
             self.points |= other.points
@@ -137,6 +143,10 @@ class Room:
         self.delta = Delta()
         self.tick_count = 0
         self._next_id = 1
+        # Ids given back, oldest first, with the tick they were freed in: one is reused (after
+        # the 65535th join) only once a tick has sent its leave, so no frame names two people.
+        self._freed: dict[int, int] = {}
+        self._names: dict[str, set[int]] = {}          # name_key -> ids holding that name
         self._last_stale_check = float("-inf")
         self._counts_sent: tuple[int, int] = (-1, -1)
         self._snapshot: tuple[int, bytes] | None = None   # (tick, bytes)
@@ -201,6 +211,7 @@ class Room:
                 self._take_id(pid)
             p = Participant(pid, hello.name, conn, last_seen=now)
             self.local[pid] = self.by_conn[conn] = self.participants[pid] = p
+            self._named(p)
             self.delta.joins.add(pid)
         return self._attach(conn, hello, now, snapshot, out)
 
@@ -264,9 +275,7 @@ class Room:
             return
         self.held.discard(pid)
         del self.local[pid], self.participants[pid]
-        self.delta.leaves.add(pid)
-        self.delta.points.discard(pid)
-        self.delta.joins.discard(pid)
+        self._gone(p)
 
     def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""
@@ -275,10 +284,36 @@ class Room:
         p = self.by_conn.pop(conn, None)
         if p is not None:
             del self.local[p.pid], self.participants[p.pid]
-            self.delta.leaves.add(p.pid)
-            self.delta.points.discard(p.pid)
-            self.delta.joins.discard(p.pid)
+            self._gone(p)
         return p
+
+    def _gone(self, p: Participant) -> None:
+        """Local participant ``p`` left: viewers hear it, its name and its id are free."""
+        pid = p.pid
+        self.delta.leaves.add(pid)
+        self.delta.points.discard(pid)
+        self.delta.joins.discard(pid)
+        self._unnamed(p)
+        self._freed.pop(pid, None)
+        self._freed[pid] = self.tick_count
+
+    # -- names -----------------------------------------------------------------------------------
+
+    def _named(self, p: Participant) -> None:
+        self._names.setdefault(name_key(p.name), set()).add(p.pid)
+
+    def _unnamed(self, p: Participant) -> None:
+        key = name_key(p.name)
+        pids = self._names.get(key)
+        if pids is not None:
+            pids.discard(p.pid)
+            if not pids:
+                del self._names[key]
+
+    def holders(self, name: str) -> set[int]:
+        """Ids of the participants (local, held or remote) whose name reads as ``name``
+        (``protocol.name_key``: case, width and normal form aside)."""
+        return set(self._names.get(name_key(name), ()))
 
     def kick(self, pid: int) -> int:
         """The connection of participant ``pid``, for a host to remove (the shell closes it)."""
@@ -289,21 +324,24 @@ class Room:
         return p.conn
 
     def _free_id(self) -> int:
-        # Ids grow monotonically so one id never names two people within a frame; after 65535
-        # joins they wrap to the lowest free id and every viewer gets a full snapshot.
+        """The id a new sender gets: the next unused one, and after 65535 joins the id freed
+        longest ago whose leave a tick has sent (O(1): no scan of the id space)."""
         if self._next_id <= MAX_ID:
             return self._next_id
-        pid = next((i for i in range(1, MAX_ID + 1)
-                    if i not in self.local and i not in self.remote), None)
-        if pid is None:
-            raise LimitError("room has no free participant id", ErrorCode.FULL)
-        return pid
+        freed = self._freed
+        while freed:
+            pid, tick = next(iter(freed.items()))
+            if pid not in self.participants:
+                if tick >= self.tick_count:     # its leave has not gone out yet: nor the rest
+                    break
+                return pid
+            del freed[pid]                   # taken meanwhile (a cluster's id): not free
+        raise LimitError("room has no free participant id; try again", ErrorCode.FULL)
 
     def _take_id(self, pid: int) -> None:
         if pid == self._next_id:
             self._next_id += 1
-        else:
-            self.delta.full = True          # a reused id: every viewer starts afresh
+        self._freed.pop(pid, None)
 
     # -- points ----------------------------------------------------------------------------------
 
@@ -480,10 +518,13 @@ class Room:
             return False
         p = self.remote.get(pid)
         if p is None or p.name != name or p.hub != hub:
+            if p is not None:
+                self._unnamed(p)
             # last_seen = inf: only the owning hub decides that its participant is stale.
-            self.remote[pid] = self.participants[pid] = Participant(
+            self.remote[pid] = self.participants[pid] = q = Participant(
                 pid, name, 0, float("inf"), p.record if p is not None else None,
                 p.stale if p is not None else False, hub=hub)
+            self._named(q)
             self.delta.joins.add(pid)
             self._remote_left.discard(pid)
         return True
@@ -512,8 +553,9 @@ class Room:
 
     def remote_leave(self, pids: tuple[int, ...] | list[int]) -> None:
         for pid in pids:
-            if self.remote.pop(pid, None) is not None:
+            if (p := self.remote.pop(pid, None)) is not None:
                 del self.participants[pid]
+                self._unnamed(p)
                 self.delta.leaves.add(pid)
                 self.delta.points.discard(pid)
                 self.delta.joins.discard(pid)
@@ -557,8 +599,9 @@ class Room:
     def drop_remote(self) -> None:
         """Forget every remote participant without telling viewers (none are left here)."""
         self._snapshot = None           # a change no delta records
-        for pid in self.remote:
+        for pid, p in self.remote.items():
             del self.participants[pid]
+            self._unnamed(p)
         self.remote.clear()
         self._remote_left.clear()
 

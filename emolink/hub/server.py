@@ -110,7 +110,9 @@ class Hub:
         self.admission = Admission(
             config.per_address, config.unjoined_per_address, config.new_per_address,
             config.new_per_address * 10, config.max_handshakes,
-            config.max_unauthenticated or max(1, config.max_connections // 4))
+            config.max_unauthenticated or max(1, config.max_connections // 4),
+            config.ipv6_prefix)
+        self.directory.addresses = self.admission
         self.trusted_proxies = frozenset(config.trusted_proxies or ())
         self.directory.on_join = self.admission.joined
         self.shell_limits = Limits(config.handshake_timeout, CLOSE_TIMEOUT_S, MAX_WRITE_BUFFER,
