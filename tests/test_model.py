@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import importlib
+import os
+import platform
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -15,8 +21,8 @@ from emolink.model import (
     weights_from_bytes,
     weights_to_bytes,
 )
-from emolink.model.mlp import Weights, backward, forward, init_weights, loss
-from emolink.model.train import BLEND_MARGIN, TEACH_TOLERANCE, training_data
+from emolink.model.mlp import Weights, backward, exp, fold_sum, forward, init_weights, loss
+from emolink.model.train import BLEND_MARGIN, TEACH_TOLERANCE, cos_pi, training_data
 
 
 def test_backprop_matches_finite_differences() -> None:
@@ -52,11 +58,68 @@ def test_training_is_deterministic_by_seed() -> None:
 
 @pytest.mark.parametrize("name", ["paper", "ekman3d"])
 def test_retraining_reproduces_shipped_weights(name: str) -> None:
-    shipped = EmotionModel.builtin(name).weights()
-    fresh = train(load_teaching(name))
-    for s, f in zip(shipped.arrays(), fresh.arrays(), strict=True):
-        # float32 storage rounds to ~6e-8 relative; training itself is exact per seed.
-        assert np.max(np.abs(s - f)) <= 1e-5
+    # Byte for byte on every CPU: training uses only correctly rounded operations in a fixed
+    # order (mlp.py). scripts/test runs this under each OpenBLAS kernel the CPU can execute and
+    # at numpy's baseline SIMD level.
+    assert weights_to_bytes(train(load_teaching(name))) == EmotionModel.builtin(name).data
+
+
+def numpy_dispatched_features() -> list[str]:
+    """The SIMD features numpy dispatches to on this CPU: the names NPY_DISABLE_CPU_FEATURES
+    takes (numpy 2.4 groups them, e.g. X86_V3 for AVX2 and FMA3; scripts/test reads the same)."""
+    try:
+        umath = importlib.import_module("numpy._core._multiarray_umath")
+    except ImportError:                                 # numpy 1.x
+        umath = importlib.import_module("numpy.core._multiarray_umath")
+    found = getattr(umath, "__cpu_features__", {})
+    return [f for f in getattr(umath, "__cpu_dispatch__", []) if found.get(f)]
+
+
+TRAIN_BOTH = """
+import hashlib
+from emolink.model import EmotionModel, load_teaching, train
+for name in ("paper", "ekman3d"):
+    w = train(load_teaching(name))
+    print(name, hashlib.sha256(w.flat().tobytes()).hexdigest(), EmotionModel.from_weights(w).id)
+"""
+
+
+def test_training_is_bit_identical_under_another_blas_kernel_and_simd_level() -> None:
+    # The oldest OpenBLAS kernel and numpy's baseline loops stand in for another CPU, against
+    # what this one picks by itself; the float64 weights must agree to the last bit.
+    oldest = "Prescott" if platform.machine().lower() in ("x86_64", "amd64") else "ARMV8"
+    plain = {k: v for k, v in os.environ.items()
+             if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+    other = plain | {"OPENBLAS_CORETYPE": oldest,
+                     "NPY_DISABLE_CPU_FEATURES": " ".join(numpy_dispatched_features())}
+    runs = [subprocess.Popen([sys.executable, "-c", TRAIN_BOTH], env=env, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            for env in (plain, other)]
+    outs = [r.communicate(timeout=120) for r in runs]
+    for r, (_, err) in zip(runs, outs, strict=True):
+        assert r.returncode == 0, err
+    assert outs[0][0] == outs[1][0]
+    ids = {line.split()[0]: line.split()[2] for line in outs[0][0].splitlines()}
+    assert ids == {n: EmotionModel.builtin(n).id for n in ("paper", "ekman3d")}
+
+
+def test_exp_and_cos_pi_are_accurate() -> None:
+    z = np.linspace(-60.0, 60.0, 200001)
+    np.testing.assert_allclose(exp(z), np.exp(z), rtol=4.5e-16, atol=0)      # within 2 ulp
+    assert exp(np.array([0.0]))[0] == 1.0
+    f = np.linspace(0.0, 1.0, 2001)
+    np.testing.assert_allclose([cos_pi(float(v)) for v in f], np.cos(np.pi * f), rtol=0,
+                               atol=1e-15)
+
+
+def test_fold_sum_adds_in_a_fixed_pairwise_order() -> None:
+    a = np.arange(1.0, 174.0)
+    assert fold_sum(a) == 173 * 174 / 2
+    np.testing.assert_array_equal(fold_sum(np.ones((3, 5))), [5.0, 5.0, 5.0])
+    assert fold_sum(np.array([2.5])) == 2.5
+    assert fold_sum(np.zeros(0)) == 0.0
+    # ((1 + 1e16) + (-1e16 + 1)) pairwise, not ((1 + 1e16) - 1e16) + 1 left to right.
+    assert fold_sum(np.array([1.0, 1e16, -1e16, 1.0])) == 0.0
 
 
 @pytest.mark.parametrize("name", ["paper", "ekman3d"])
@@ -93,13 +156,18 @@ def test_blend_samples_are_linear_blends_inside_each_group() -> None:
     assert (s[:len(ts.labels)] > s[len(ts.labels):].max()).all()
 
 
-def test_batch_equals_single_calls_and_is_float32() -> None:
-    model = EmotionModel.builtin()
-    pts = np.random.default_rng(1).uniform(-1, 1, (257, 2))
+@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+def test_batch_equals_single_calls_and_is_float32(name: str) -> None:
+    # Exactly: a point's result is made by the same float32 operations whatever the batch, and
+    # numpy's float32 tanh gives the same bits for a value alone as inside a long array.
+    model = EmotionModel.builtin(name)
+    pts = np.random.default_rng(1).uniform(-1, 1, (257, model.dims))
     batch = model(pts)
     assert batch.shape == (257, 6) and batch.dtype == np.float32
     singles = np.concatenate([model(p[None, :]) for p in pts])
-    np.testing.assert_allclose(batch, singles, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(batch, singles)
+    for n in (2, 3, 7, 8, 9, 16, 17, 31, 64, 100):
+        np.testing.assert_array_equal(model(pts[:n]), batch[:n])
 
 
 def test_inputs_are_clamped_and_non_finite_rejected() -> None:

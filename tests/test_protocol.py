@@ -65,7 +65,7 @@ def test_hello_round_trip(msg: Hello) -> None:
 
 
 def test_hub_messages_round_trip() -> None:
-    for msg in (Welcome(7, 3, "eacbe0519070", 2, 20.0, 12.0), ModelMsg("x", b"EMOW"),
+    for msg in (Welcome(7, 3, "8a8c7e4ed973", 2, 20.0, 12.0), ModelMsg("x", b"EMOW"),
                 Status(3, 9), ErrorMsg(4, "nope")):
         assert parse_hub(msg.serialize()) == msg
     f = Frame(9, 1, bytes.fromhex("0005fe7f0009007f"), ((5, "a"), (9, "b")), (3,), (9,), 4)

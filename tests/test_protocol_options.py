@@ -21,7 +21,7 @@ from emolink.protocol import (
 
 SECRET = bytes.fromhex("00112233445566778899aabbccddeeff")
 HELLO7 = [1, 1, "room", "Aiko", 1, None, None]
-WELCOME8 = [16, 1, 7, 5, "eacbe0519070", 2, 20.0, 12.0]
+WELCOME8 = [16, 1, 7, 5, "8a8c7e4ed973", 2, 20.0, 12.0]
 
 
 def pack(value: object) -> bytes:
@@ -48,7 +48,7 @@ def test_hello_options_round_trip(options: HelloOptions) -> None:
                                      WelcomeOptions(grace=5.0),
                                      WelcomeOptions(SECRET, 30.0, resumed=True)])
 def test_welcome_options_round_trip(options: WelcomeOptions) -> None:
-    welcome = Welcome(7, 5, "eacbe0519070", 2, 20.0, 12.0, options=options)
+    welcome = Welcome(7, 5, "8a8c7e4ed973", 2, 20.0, 12.0, options=options)
     assert parse_hub(welcome.serialize()) == welcome
 
 
@@ -119,7 +119,7 @@ def test_what_cannot_be_sent_cannot_be_built() -> None:
 
 def test_secrets_and_tokens_never_show_in_a_repr() -> None:
     hello = Hello("room", "Aiko", 1, token="tok-" + "x" * 20, options=HelloOptions(SECRET))
-    welcome = Welcome(7, 5, "eacbe0519070", 2, 20.0, 12.0, options=WelcomeOptions(SECRET, 30.0))
+    welcome = Welcome(7, 5, "8a8c7e4ed973", 2, 20.0, 12.0, options=WelcomeOptions(SECRET, 30.0))
     for text in (repr(hello), str(hello), repr(welcome), repr(hello.options)):
         assert SECRET.hex() not in text and repr(SECRET) not in text
         assert "x" * 20 not in text

@@ -168,12 +168,12 @@ def test_js_face_ranges_equal_the_python_ones() -> None:
 DECODED = {
     "point_2d": {"bin": "fe7f"},
     "point_3d": {"bin": "00be7f"},
-    "hello": [1, 1, "class-7b", "Aiko", 3, "eacbe0519070", None],
+    "hello": [1, 1, "class-7b", "Aiko", 3, "8a8c7e4ed973", None],
     "kick": [2, 5],
-    "welcome": [16, 1, 0x1234ABCD, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0}],
+    "welcome": [16, 1, 0x1234ABCD, 5, "8a8c7e4ed973", 2, {"f64": 20.0}, {"f64": 12.0}],
     "frame": [17, 42, 0, {"bin": "0005fe7f0009007f"}, [9, "Ben"], [3], [], 2],
     "snapshot": [17, 1, 1, {"bin": "0005fe7f"}, [5, "Aiko"], [], [5], 1],
-    "model": [18, "eacbe0519070", {"bin": b"EMOW...".hex()}],
+    "model": [18, "8a8c7e4ed973", {"bin": b"EMOW...".hex()}],
     "status": [19, 2, 31],
     "error": [20, 10, "this connection has no send role"],
     "rate": [21, {"f64": 5.0}],
@@ -181,16 +181,16 @@ DECODED = {
 }
 SECRET_HEX = "00112233445566778899aabbccddeeff"
 DECODED |= {    # the options maps: a JS Map both ways
-    "hello_resume": [1, 1, "class-7b", "Aiko", 3, "eacbe0519070", None,
+    "hello_resume": [1, 1, "class-7b", "Aiko", 3, "8a8c7e4ed973", None,
                      {"map": {"resume": None}}],
     "hello_presenting": [1, 1, "class-7b", "Aiko", 1, None, None,
                          {"map": {"resume": {"bin": SECRET_HEX}}}],
-    "welcome_resume": [16, 1, 0x1234ABCD, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0},
+    "welcome_resume": [16, 1, 0x1234ABCD, 5, "8a8c7e4ed973", 2, {"f64": 20.0}, {"f64": 12.0},
                        {"map": {"resume": {"bin": SECRET_HEX}, "grace": {"f64": 30.0}}}],
-    "welcome_resumed": [16, 1, 0x5678EF01, 5, "eacbe0519070", 2, {"f64": 20.0}, {"f64": 12.0},
+    "welcome_resumed": [16, 1, 0x5678EF01, 5, "8a8c7e4ed973", 2, {"f64": 20.0}, {"f64": 12.0},
                         {"map": {"resume": {"bin": "ffeeddccbbaa99887766554433221100"},
                                  "grace": {"f64": 30.0}, "resumed": True}}],
-    "hello_rate": [1, 1, "class-7b", "Ben", 2, "eacbe0519070", None, {"map": {"rate": True}}],
+    "hello_rate": [1, 1, "class-7b", "Ben", 2, "8a8c7e4ed973", None, {"map": {"rate": True}}],
 }
 
 NODE_CODEC = """
@@ -218,7 +218,7 @@ for (const [name, [h, want]] of Object.entries(vectors)) {
   if (Array.isArray(want) && want[0] >= 16) out[name].parsed = parseHub(bytes, 2).type;
 }
 out.builders = {
-  hello: hex(hello({ room: 'class-7b', name: 'Aiko', roles: 3, modelId: 'eacbe0519070' })),
+  hello: hex(hello({ room: 'class-7b', name: 'Aiko', roles: 3, modelId: '8a8c7e4ed973' })),
   point_2d: hex(point([1.0, 0.0])), point_3d: hex(point([-1.0, 0.5, 0.0])), kick: hex(kick(5)),
 };
 const bad = {};

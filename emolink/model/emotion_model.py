@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .mlp import HIDDEN, Weights, check_points
+from .mlp import HIDDEN, OUTPUTS, Weights, check_points, fold_sum
 from .params import denormalise
 from .weights import model_id, read_weights_file, weights_from_bytes, weights_to_bytes
 
@@ -21,11 +21,16 @@ class EmotionModel:
 
     Inference runs the same network as ``mlp.forward`` rewritten for speed, exactly equal in
     real arithmetic: ``sigmoid(z) = (1 + tanh(z / 2)) / 2`` lets the halves fold into the weights,
-    so a batch costs two matmuls and two tanh passes; biases ride along as a row of ones; arrays
-    are laid out (features, N), the orientation BLAS is fast at for such skinny matrices; and the
+    so a batch costs two layers of multiply-adds and two tanh passes. Arrays are laid out
+    (features, N), and each layer is summed over its few inputs in a fixed order, one
+    elementwise multiply and add per input over the whole batch: a point's result is made by the
+    same float32 operations whatever the batch around it, so a batch gives exactly what single
+    calls give (a matmul would let BLAS choose kernels and summation order by size and CPU). The
     work arrays are kept per thread between calls of the same size, because fresh arrays of a few
-    hundred KiB cost more in page faults than the arithmetic (measured: 10000 points 0.09 ms this
-    way, 0.52 ms written plainly).
+    hundred KiB cost more in page faults than the arithmetic. Results may still differ between
+    CPUs in the last bits of float32 ``tanh`` (numpy's SIMD loops differ with and without FMA:
+    up to 2e-7 in the normalised result, far below a pixel); training, which makes the bytes
+    peers share, uses no such function.
     """
 
     def __init__(self, data: bytes) -> None:
@@ -34,16 +39,19 @@ class EmotionModel:
         self.id = model_id(data)
         self.dims = w.dims
         w1, b1, w2, b2 = w.arrays()
-        # t = tanh(A @ [x; 1]);  y = (1 + tanh(B @ [t; 1])) / 2   (see the class docstring)
-        self._a = np.hstack([0.5 * w1.T, 0.5 * b1[:, None]]).astype(np.float32)
-        self._b = np.hstack([0.25 * w2.T, (0.25 * w2.sum(axis=0) + 0.5 * b2)[:, None]]
-                            ).astype(np.float32)
+        # t = tanh(a0 + a x);  y = (1 + tanh(b0 + b t)) / 2   (see the class docstring)
+        self._a = (0.5 * w1.T).astype(np.float32)                        # (7, d)
+        self._a0 = (0.5 * b1[:, None]).astype(np.float32)                # (7, 1)
+        self._b = (0.25 * w2.T).astype(np.float32)                       # (6, 7)
+        self._b0 = (0.25 * fold_sum(w2.T) + 0.5 * b2)[:, None].astype(np.float32)   # (6, 1)
         self._work = threading.local()
 
-    def _workspace(self, n: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    def _workspace(self, n: int) -> tuple[NDArray[np.float32], NDArray[np.float32],
+                                          NDArray[np.float32]]:
         ws = getattr(self._work, "arrays", None)
         if ws is None or ws[0].shape[1] != n:
-            ws = (np.ones((self.dims + 1, n), np.float32), np.ones((HIDDEN + 1, n), np.float32))
+            ws = (np.empty((self.dims, n), np.float32), np.empty((HIDDEN, n), np.float32),
+                  np.empty((HIDDEN, n), np.float32))
             self._work.arrays = ws
         return ws
 
@@ -67,12 +75,23 @@ class EmotionModel:
         The result is a fresh array, laid out (6, N) underneath (``.T`` of it is contiguous).
         """
         x = check_points(points, self.dims)
-        xa, ta = self._workspace(len(x))
-        d = self.dims
-        np.copyto(xa[:d], x.T)
-        np.matmul(self._a, xa, out=ta[:HIDDEN])
-        np.tanh(ta[:HIDDEN], out=ta[:HIDDEN])
-        y = self._b @ ta
+        xa, ta, term = self._workspace(len(x))
+        np.copyto(xa, x.T)
+        a, b = self._a, self._b
+        # Hidden layer, (7, N): ((a0 + a[:, 0] x0) + a[:, 1] x1) + ..., then tanh.
+        np.multiply(a[:, :1], xa[:1], out=ta)
+        ta += self._a0
+        for k in range(1, self.dims):
+            np.multiply(a[:, k:k + 1], xa[k:k + 1], out=term)
+            ta += term
+        np.tanh(ta, out=ta)
+        # Output layer, (6, N), the same way over the 7 hidden units.
+        y = b[:, :1] * ta[:1]
+        y += self._b0
+        t6 = term[:OUTPUTS]
+        for k in range(1, HIDDEN):
+            np.multiply(b[:, k:k + 1], ta[k:k + 1], out=t6)
+            y += t6
         np.tanh(y, out=y)
         y *= np.float32(0.5)
         y += np.float32(0.5)

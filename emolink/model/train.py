@@ -1,21 +1,35 @@
 """Training: a teaching set plus blended samples, full-batch backpropagation, and the fit report.
 
 Reproducibility: the data are a fixed grid (no sampling), the initial weights come from
-``numpy.random.default_rng(seed)``, every step is a full-batch float64 Adam step with a fixed
-schedule, and the matrices are tiny (well under BLAS's threading thresholds), so the same seed gives
-the same weights to far better than 1e-5 on any machine; the shipped weights are float32.
+``numpy.random.default_rng(seed)``, and every step is a full-batch float64 Adam step with a fixed
+schedule, made only of correctly rounded operations in a fixed order (see mlp.py: no BLAS, no libm),
+so the same seed gives the same float64 weights bit for bit on every CPU, and the same shipped
+float32 bytes (rounded once, when saved) and so the same model id. ``scripts/test`` runs the model
+tests under each OpenBLAS kernel the machine can execute and at numpy's baseline SIMD level.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .mlp import Weights, adam_init, adam_step, backward, forward, init_weights, loss
+from .mlp import (
+    Weights,
+    adam_init,
+    adam_step,
+    dot,
+    fold_sum,
+    forward,
+    forward_t,
+    gradient_t,
+    init_weights,
+    loss,
+)
 from .teaching import TeachingSet
 
 DEFAULT_SEED = 7
@@ -52,30 +66,51 @@ def training_data(ts: TeachingSet) -> tuple[F64, F64, F64]:
         inner = bary.max(axis=1) < 1.0          # vertices are already teaching points
         bary = bary[inner]
         idx = list(group)
-        xs.append(bary @ ts.points[idx])
-        ys.append(bary @ ts.faces[idx])
+        xs.append(dot(bary, ts.points[idx]))
+        ys.append(dot(bary, ts.faces[idx]))
         ws.append(np.ones(len(bary)))
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(ws)
 
 
 ProgressFn = Callable[[int, int, float], None]
 
+# sin(u) = u - u**3/3! + u**5/5! - ...: the terms up to u**21 (the rest is below 2e-18 for
+# |u| <= pi/2), highest first for Horner's rule in u**2.
+_SIN_TERMS = tuple((-1) ** k / math.factorial(2 * k + 1) for k in range(10, -1, -1))
+
+
+def cos_pi(f: float) -> float:
+    """``cos(pi * f)`` for ``f`` in [0, 1], the same bits on every CPU (libm's cos is not).
+
+    It is ``sin(u)`` for ``u = pi * (1/2 - f)`` in [-pi/2, pi/2], by its Taylor series.
+    """
+    u = math.pi * (0.5 - f)
+    u2 = u * u
+    s = 0.0
+    for c in _SIN_TERMS:
+        s = s * u2 + c
+    return s * u
+
+
+def learning_rate(epoch: int, epochs: int) -> float:
+    """Cosine decay from LEARNING_RATE (epoch 1) towards FINAL_LEARNING_RATE (after the last)."""
+    return FINAL_LEARNING_RATE + 0.5 * (LEARNING_RATE - FINAL_LEARNING_RATE) * (
+        1.0 + cos_pi((epoch - 1) / epochs))
+
 
 def train(ts: TeachingSet, seed: int = DEFAULT_SEED, epochs: int = DEFAULT_EPOCHS,
           progress: ProgressFn | None = None, every: int = 500) -> Weights:
     """Train a d-7-6 network on ``ts``; calls ``progress(epoch, epochs, loss)`` every ``every``."""
     x, t, s = training_data(ts)
-    w = init_weights(ts.dims, np.random.default_rng(seed))
-    state = adam_init(w)
+    xt, tt, share = np.ascontiguousarray(x.T), np.ascontiguousarray(t.T), s / fold_sum(s)
+    params = init_weights(ts.dims, np.random.default_rng(seed)).flat()
+    w = Weights.from_flat(params, ts.dims)         # views: Adam's updates of params show in w
+    state = adam_init(params)
     for epoch in range(1, epochs + 1):
-        # Cosine decay from LEARNING_RATE to FINAL_LEARNING_RATE: fast early, precise at the end.
-        lr = FINAL_LEARNING_RATE + 0.5 * (LEARNING_RATE - FINAL_LEARNING_RATE) * (
-            1.0 + np.cos(np.pi * (epoch - 1) / epochs))
-        h, y = forward(w, x)
-        grad = backward(w, x, h, y, t, s)
-        adam_step(w, grad, state, lr)
+        ht, yt = forward_t(w, xt)
+        adam_step(params, gradient_t(w, xt, ht, yt, tt, share), state, learning_rate(epoch, epochs))
         if progress is not None and (epoch % every == 0 or epoch == epochs):
-            progress(epoch, epochs, loss(y, t, s))
+            progress(epoch, epochs, loss(yt.T, t, s))
     return w
 
 

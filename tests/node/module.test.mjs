@@ -23,7 +23,7 @@ const q = (point) => point.map(quantise);
 test("the built-in model is the Python package's paper.emow", () => {
   const file = readFileSync(path.join(ROOT, "emolink/model/data/paper.emow"));
   const m = defaultModel();
-  assert.equal(m.id, "eacbe0519070");
+  assert.equal(m.id, "8a8c7e4ed973");
   assert.equal(m.dims, 2);
   const again = new (m.constructor)(new Uint8Array(file), m.id);    // same bytes, same id
   assert.deepEqual(Array.from(again.w1), Array.from(m.w1));

@@ -1,9 +1,9 @@
-// The built-in model (emolink/model/data/paper.emow, id eacbe0519070) as base64, so a face can be
+// The built-in model (emolink/model/data/paper.emow, id 8a8c7e4ed973) as base64, so a face can be
 // drawn with no hub at all; tests check it equals the Python package's file byte for byte.
-export const PAPER_ID = "eacbe0519070";
+export const PAPER_ID = "8a8c7e4ed973";
 export const PAPER_WEIGHTS_B64 =
-  "RU1PVwECBwYb3aq/B2UaP+H1K8DMF8+/5xYfQMU8UkDoUKW/bYjAP1U/uTwN1SFAmCfLv+uBLcDtuFLAu6Onv2VeMkCI" +
-  "PG6/QPenvcHiBsAqgJpA9R+MPz9CF0BZGoo+2gBqP6vaVUDiV2ZAoWpMPs8xvz9jCIc/51Dqvz2M4z+3eAHAWCquvJmg" +
-  "7j7huJS+bq+oPNpLwL2ecPI+y6muPzqjrT9GlEC/e5jLv+Rrmr4uQBdAOdrXv7gvGsDYKyO/Q0ohwDKwNcD3I56+z9mg" +
-  "P6iFbD6yqR2/Rshzvxmdh79h3TY+sfrcP8OlmD+98di9tT0fQH1JDb9iFR2/DKFmvw+3UsDbNxE/LzcdPvWziT7E3iLA" +
-  "0McZwFvORr0=";
+  "RU1PVwECBwYdzaq/vpkaP53mK8CxE8+/NvseQAlMUkA2TqW/bYDAP0IOtDwVySFABx7Lv01nLcBFz1LAWrOnvw9jMkCz" +
+  "Wm+/qtqovTrhBsD1b5pArECMP21AF0AYXIo+BuppPz0CVkCrY2ZAyUdMPvFIvz/HEIc/alrqv3zI4z/jigHAsheyvMsM" +
+  "7z7WaJS+Xq6yPPKkvL2EkfI++IyuPwagrT8CrkC/TYfLvxiSmr5ITxdAh+XXvxM2GsBfTSO/M20hwK7TNcBEOJ6+VQah" +
+  "P7oRbT4qfh2/DHFzv0Vhh78SMzc+ctHcP6GXmD/2Htm9NDwfQHktDb/n/xy/Q5pmv/2kUsDZSxE/u7UcPlHpiD4dDSPA" +
+  "+cYZwF/TTb0=";
