@@ -17,7 +17,7 @@ what it answers:
 The rules, in one place (protocol.md, *Clients*): a jittered exponential backoff (0.25 s
 doubling to 10 s, each delay uniform in [d/2, d]) that starts over after each WELCOME; a 1012
 close, or a joined link dropped for silence, is followed by a delay uniform in [0, 1 s] instead;
-ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404 and a bad URL are final. The hub sends
+ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404/405/414/431/505 and a bad URL are final. The hub sends
 every joined connection something at least once a second, so silence is a symptom: past
 ``probe_after`` the client pings (a hub without that heartbeat still answers pings), past
 ``stall_after`` the link is STALLED, past ``reconnect_after`` the socket is dropped and a new one
@@ -42,7 +42,7 @@ OPEN_TIMEOUT_S = 5.0        # an attempt whose handshake takes longer fails
 
 # Refusals that the same HELLO would get again: the client stops and says why.
 PERMANENT_CODES = frozenset({ErrorCode.AUTH, ErrorCode.VERSION, ErrorCode.BAD_FIELD})
-PERMANENT_HTTP = frozenset({400, 401, 403, 404})
+PERMANENT_HTTP = frozenset({400, 401, 403, 404, 405, 414, 431, 505})  # (httphead.py's)
 
 
 class ClientState(enum.Enum):

@@ -73,7 +73,7 @@ REFUSED = {
 SERVED = {
     "a GET /": (get(), 200),
     "a head of exactly 8192 bytes": (padded(HEAD_LIMIT), 200),
-    "100 headers": (get(headers=fields(100)), 200),
+    "100 headers": (get(headers=HOST + fields(99)), 200),
     "a target of exactly 4096 bytes": (get(b"/?q=" + b"a" * 4092), 200),
     "a path of 4096 bytes": (get(b"/" + b"a" * 4095), 404),
 }
@@ -99,8 +99,9 @@ def test_the_limits_are_where_protocol_md_says() -> None:
     assert verdict(padded(8193)) is hh.HEAD_TOO_LONG
     assert isinstance(verdict(get(b"/" + b"a" * 4095)), hh.Head)
     assert verdict(get(b"/" + b"a" * 4096)) is hh.TARGET_TOO_LONG
-    assert isinstance(verdict(get(headers=fields(100))), hh.Head)
-    assert verdict(get(headers=fields(101))) is hh.TOO_MANY_FIELDS
+    assert isinstance(verdict(get(headers=HOST + fields(99))), hh.Head)
+    assert verdict(get(headers=HOST + fields(100))) is hh.TOO_MANY_FIELDS
+    assert verdict(get(headers=fields(3))) is hh.NO_HOST
 
 
 @pytest.mark.parametrize(("data", "refusal"), [

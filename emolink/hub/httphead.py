@@ -96,6 +96,7 @@ BAD_FIELD_VALUE = Refusal(400, "bad request: a control character in a header fie
                                "(RFC 9110 5.5)")
 BODY = Refusal(400, "bad request: the hub takes no request body (Transfer-Encoding, or "
                     "Content-Length other than 0)")
+NO_HOST = Refusal(400, "bad request: no Host header (RFC 9112 3.2)")
 NOT_GET = Refusal(405, "only GET is served")
 TARGET_TOO_LONG = Refusal(414, f"the request target is over {MAX_TARGET_BYTES} bytes")
 TOO_MANY_FIELDS = Refusal(431, f"more than {MAX_FIELDS} header fields")
@@ -190,6 +191,7 @@ class HeadReader:
         self._searched = 0      # no LF between _line and here
         self._lines = 0         # lines checked: the request line, then header lines
         self._fields = 0
+        self._host = False      # a Host field was seen (RFC 9112 3.2: a MUST)
 
     def feed(self, data: bytes) -> Head | Refusal | None:
         buf = self._buf
@@ -200,6 +202,8 @@ class HeadReader:
                 return self._check(bytes(buf[start:lf]), False) or BARE_LF
             line = bytes(buf[start:lf - 1])
             if not line and self._lines:
+                if not self._host:
+                    return NO_HOST
                 return Head(bytes(buf[:lf + 1]), bytes(buf[lf + 1:]))
             if refusal := self._check(line, True):
                 return refusal
@@ -221,4 +225,7 @@ class HeadReader:
         self._fields += 1
         if self._fields > MAX_FIELDS:
             return TOO_MANY_FIELDS
-        return field_line(line, complete)
+        refusal = field_line(line, complete)
+        if refusal is None and complete and line[:5].lower() == b"host:":
+            self._host = True
+        return refusal
