@@ -17,8 +17,9 @@ what it answers:
 The rules, in one place (protocol.md, *Clients*): a jittered exponential backoff (0.25 s
 doubling to 10 s, each delay uniform in [d/2, d]) that starts over after each WELCOME; a 1012
 close, or a joined link dropped for silence, is followed by a delay uniform in [0, 1 s] instead;
-ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404/405/414/431/505 and a bad URL are final. The hub sends
-every joined connection something at least once a second, so silence is a symptom: past
+ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404/405/414/431/505 and a bad URL are final.
+The hub sends every joined connection something at least once a second, so silence is a
+symptom: past
 ``probe_after`` the client pings (a hub without that heartbeat still answers pings), past
 ``stall_after`` the link is STALLED, past ``reconnect_after`` the socket is dropped and a new one
 opened, instead of waiting on TCP's back-off and a keepalive of tens of seconds.
