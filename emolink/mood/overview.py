@@ -2,7 +2,8 @@
 
 The map (``raster.map_image``: density shading, a dot per participant, stale ones hollow,
 alerting regions tinted), a label per region with its count, the room's mean point drawn as a
-face by the shared face renderer, a sparkline of the mean, and a status line for alerts. All
+face by the shared face renderer (none while nobody is active), a sparkline of the mean, and a
+status line for alerts; the title says "no one has joined yet" for an empty room. All
 numbers come from a ``MoodTracker`` fed table copies; GL objects are made once and re-filled.
 Call from the window's thread only.
 """
@@ -27,6 +28,20 @@ STATUS_PX = 22
 PAD_PX = 10
 UPDATE_S = 0.1               # recompute the statistics at most 10 times a second
 LABEL_PULL = 0.62            # region labels sit this far from the centre toward their face
+
+
+EMPTY_TEXT = "no one has joined yet"    # the room before the class arrives
+
+
+def title_words(s: MoodSummary) -> str:
+    """The overview's title: who is counted and the mean point, or why there is no mean (an
+    empty room's mean is not neutral, and an all-quiet one's is old news)."""
+    if not s.n:
+        return f"mood  |  {EMPTY_TEXT}"
+    counts = f"mood  |  {s.n_active} active, {s.n_stale} stale"
+    if not s.n_active:
+        return f"{counts}  |  no one active"
+    return f"{counts}  |  mean " + ", ".join(f"{v:+.2f}" for v in s.mean)
 
 
 class MoodOverview:
@@ -127,8 +142,7 @@ class MoodOverview:
         self._map_tex.blit(mx, my)
         self._spark_tex.blit(x + 2 * PAD_PX + SPARK_PX, y + STATUS_PX + PAD_PX)
         if fresh:
-            self.title.text = (f"mood  |  {s.n_active} active, {s.n_stale} stale  |  mean "
-                               + ", ".join(f"{v:+.2f}" for v in s.mean))
+            self.title.text = title_words(s)
             self.status.text = self.tracker.status_line() or "no alerts"
             self.status.color = (255, 120, 120, 255) if s.alerts else (150, 200, 150, 255)
             for label, name, count, share in zip(self.region_labels, s.labels, s.counts,
@@ -140,7 +154,7 @@ class MoodOverview:
         self.title.x, self.title.y = x + PAD_PX, y + h - 4
         self.status.x, self.status.y = x + PAD_PX, y + 4
         self.batch.draw()
-        if model is not None:                   # the room's mean point, as a face
+        if model is not None and s.n_active:    # the room's mean point, as a face
             params = model(s.mean[None, : model.dims].astype(np.float32))
             r = SPARK_PX / 2
             layout = np.array([[x + PAD_PX + r, y + STATUS_PX + PAD_PX + r, r]], np.float32)

@@ -83,8 +83,9 @@ def map_image(size: int, points: NDArray[np.floating], stale: NDArray[np.bool_],
               ) -> NDArray[np.uint8]:
     """The emotion map: background, highlighted (alert) regions, density shading, axes, dots.
 
-    ``density`` ``(B, B)`` with row 0 at y = -1 (as ``stats.density_grid``); ``regions_px`` from
-    ``region_map`` (needed for region borders and highlights).
+    ``points`` ``(N, >=2)`` (or flat) and ``stale`` ``(N,)``, N >= 0; ``density`` ``(B, B)``
+    with row 0 at y = -1 (as ``stats.density_grid``); ``regions_px`` from ``region_map``
+    (needed for region borders and highlights).
     """
     img = np.empty((size, size, 4), dtype=np.uint8)
     img[...] = (*MAP_BG, 255)
@@ -109,9 +110,11 @@ def map_image(size: int, points: NDArray[np.floating], stale: NDArray[np.bool_],
     img[:, mid, :3] = GRID
     img[[0, -1], :, :3] = GRID
     img[:, [0, -1], :3] = GRID
-    p = np.asarray(points, dtype=np.float64).reshape(len(stale), -1)
-    centres = map_pixel(p, size) if len(p) else np.zeros((0, 2), np.intp)
-    st = np.asarray(stale, dtype=bool)
+    st = np.asarray(stale, dtype=bool).reshape(-1)
+    # ``points`` (N, d) or flat (N * d,); an empty room has no axis length to infer.
+    p = np.asarray(points, dtype=np.float64).reshape(len(st), -1) if len(st) \
+        else np.zeros((0, 2))
+    centres = map_pixel(p, size)
     stamp(img, centres[st], _stencil(dot_radius, dot_radius - 1.5), STALE)
     stamp(img, centres[~st], _stencil(dot_radius, 0.0), DOT)
     return img

@@ -73,7 +73,10 @@ class Regions:
 
     def classify(self, points: NDArray[np.floating]) -> NDArray[np.intp]:
         """Region index ``(N,)`` of each point ``(N, d)``; extra or missing axes are ignored."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, points.shape[-1])
+        p = np.asarray(points, dtype=np.float64)
+        if p.size == 0:                        # nobody: no axis length to reshape by
+            return np.zeros(0, dtype=np.intp)
+        p = p.reshape(-1, p.shape[-1])
         d = min(self.dims, p.shape[1])
         if self.mode == "nearest":
             diff = p[:, None, :d] - self.centres[None, :, :d]

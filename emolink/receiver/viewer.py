@@ -33,6 +33,7 @@ MIN_LABEL_RADIUS_PX = 14        # below this head radius, names are not drawn
 # cost 27% (scripts/bench, "Viewer CPU").
 FRAME_HZ = 20.0                 # most frames a second, while something moves
 SETTLE_EPS = 0.02               # a glide this close to its point has arrived (a quantum is 0.008)
+EMPTY_TEXT = "no one has joined yet"   # in the middle of a connected, empty room's grid
 
 
 class NetworkThread:
@@ -66,7 +67,8 @@ class GridView:
     ``update(dt, w, h, connected)`` reads the room, advances the smoothing and prepares the
     per-face records; it returns whether anything visible changed (a frame arrived, a face is
     still gliding, a stale mark or the connection flipped, the status text or the size changed).
-    ``draw()`` only draws what ``update`` prepared. A window calls ``draw`` only when ``update``
+    ``draw()`` only draws what ``update`` prepared. A connected room with nobody in it shows
+    ``EMPTY_TEXT`` in the middle (``empty_label``). A window calls ``draw`` only when ``update``
     says so, so a still room costs almost nothing; ``frame()`` does both, for offscreen use.
     """
 
@@ -86,6 +88,10 @@ class GridView:
         self.status_label = pyglet.text.Label("", font_name=self.font, font_size=11, x=8, y=0,
                                               anchor_y="top", color=(220, 220, 230, 255),
                                               batch=self.batch)
+        self.empty_label = pyglet.text.Label("", font_name=self.font, font_size=16,
+                                             anchor_x="center", anchor_y="center",
+                                             color=(200, 202, 212, 255), batch=self.batch)
+        self._empty_key: tuple[str, int, int] | None = None
         self._seating: tuple[list[int], list[str], int, int] | None = None
         self._order = np.zeros(0, dtype=np.intp)
         self.layout = np.zeros((0, 3), dtype=np.float32)
@@ -169,6 +175,13 @@ class GridView:
             self._status_text, self.size = text, (width, height)
             fit_status(self.status_label, text, width - 16.0)
             self.status_label.y = height - 6
+            self.dirty = True
+        # An empty room says so (only while connected: otherwise the status line says why).
+        empty = (EMPTY_TEXT if not len(seated_ids) and connected else "", width, height)
+        if empty != self._empty_key:
+            self._empty_key = empty
+            fit_text(self.empty_label, empty[0], width - 16.0)
+            self.empty_label.x, self.empty_label.y = width / 2, (height - STATUS_PX) / 2
             self.dirty = True
         if self.dirty and len(seated_ids):
             params = self.model()(shown)

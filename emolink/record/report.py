@@ -24,7 +24,8 @@ TABLE_ROWS_PNG = 24          # the PNG's table shows the first rows; the HTML an
 
 @dataclass
 class ReportData:
-    """``t`` (T,) s since the start; ``mean`` (T, d); ``shares`` (T, R) in [0, 1];
+    """``t`` (T,) s since the start; ``mean`` (T, d), NaN while nobody is active (a mean of
+    no one is not the neutral point); ``shares`` (T, R) in [0, 1] (all 0 while nobody is);
     ``active`` (T,) participants counted; ``alerts`` fired; ``time_in_region`` (K, R) seconds
     per participant key; ``names`` (K,), pseudonyms with ``anonymise``; ``labels`` (R,)."""
 
@@ -55,7 +56,10 @@ def report_data(tl: Timeline, regions: Regions | None = None,
     ts = np.array([s.t - start for s in tl.samples])
     for i, s in enumerate(tl.samples):
         summary = tracker.update(s.points, s.stale, float(ts[i]))
-        mean[i, : len(summary.mean)] = summary.mean[: regions.dims]
+        if summary.n_active:
+            mean[i, : len(summary.mean)] = summary.mean[: regions.dims]
+        else:
+            mean[i] = np.nan
         shares[i], active[i] = summary.shares, summary.n_active
         # Each sample stands for the time until the next one.
         dt = float(ts[i + 1] - ts[i]) if i + 1 < n_t else 0.0
@@ -133,6 +137,14 @@ def write_csv(data: ReportData, out: str | Path) -> None:
                         *(f"{100 * v:.0f}" for v in shares[i])])
 
 
+def people(n: int) -> str:
+    """A count of people in words: "0 participants", "1 participant", "2 participants"."""
+    return f"{n} participant{'' if n == 1 else 's'}"
+
+
+EMPTY_TABLE = "no one joined during the recording"
+
+
 def clock(data: ReportData, t: float) -> str:
     """Local clock time of ``t`` s into the recording, HH:MM:SS."""
     import datetime
@@ -163,11 +175,13 @@ def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -
                      f"{html.escape(e.rule.describe())} ({e.share:.0%})</li>"
                      for e in data.alerts) or "<li>none</li>"
     order = f", most time in {html.escape(region)} first" if region else ""
+    table = (f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
+             f"{head}</tr>{rows}</table>" if names else f"<p>{EMPTY_TABLE}.</p>")
     Path(out).write_text(
         f"<!doctype html><meta charset=utf-8><title>{html.escape(title)}</title>"
-        f"<h1>{html.escape(title)}</h1><p>{html.escape(span_words(data))}</p>"
+        f"<h1>{html.escape(title)}</h1><p>{html.escape(span_words(data))}: "
+        f"{people(len(names))}</p>"
         f"<img src='data:image/png;base64,{img}' alt='the room over time' "
         f"style='max-width:100%'><h2>Alerts</h2><ul>{alerts}</ul>"
-        f"<h2>Share of each participant's time per region{order}</h2>"
-        f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
-        f"{head}</tr>{rows}</table>", encoding="utf-8")
+        f"<h2>Share of each participant's time per region{order}</h2>{table}",
+        encoding="utf-8")

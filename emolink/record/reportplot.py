@@ -4,14 +4,16 @@ Clock time along the bottom and elapsed time along the top (seconds for a short 
 minutes for a lesson); the mean point smoothed over about a hundredth of the recording, the raw
 values as a faint band; the shares per region stacked, in percent; alert moments as dashed lines
 with short captions under the legend's corner, never over it; the table sorted by time in the
-alert's region. Every string a person chose (names, the room, region labels) is drawn as plain
-text: matplotlib would otherwise read ``$...$`` as mathematics. Fonts that have CJK glyphs are
-used when installed.
+alert's region. A stretch with nobody in the room is a gap in the mean, and a recording with
+nobody at all says so on its plots. Every string a person chose (names, the room, region
+labels) is drawn as plain text: matplotlib would otherwise read ``$...$`` as mathematics. Fonts
+that have CJK glyphs are used when installed.
 """
 
 from __future__ import annotations
 
 import datetime
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +21,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .mcapio import RecordingError
-from .report import TABLE_ROWS_PNG, ReportData, participant_rows, shares_of, span_words
+from .report import (
+    EMPTY_TABLE,
+    TABLE_ROWS_PNG,
+    ReportData,
+    participant_rows,
+    people,
+    shares_of,
+    span_words,
+)
 
 SMOOTH_FRACTION = 0.01       # the smoothing window: this share of the recording's samples
 MAX_CAPTIONS = 6             # alert captions drawn; later alerts are dashed lines only
@@ -28,6 +38,9 @@ NAME_COLUMN = 0.3            # the table's name column, a share of its width
 NAME_CHARS = 34              # names longer than this are cut in the picture
 CJK_FONTS = ("Noto Sans CJK JP", "Noto Sans CJK SC", "Source Han Sans", "Hiragino Sans",
              "Yu Gothic UI", "Meiryo", "Microsoft YaHei", "Malgun Gothic")
+EMPTY_ROOM = "no one was in the room"   # across the plots of a recording nobody was active in
+QUIET_ROOM = "no one was active"        # ... and one whose participants were all quiet
+EMPTY_COLOUR = "#666"
 REGION_COLOURS = {"happy": "#f2c14e", "surprise": "#5fb3d9", "anger": "#d1495b",
                   "sadness": "#5b6fc7", "neutral": "#9aa0a6"}
 
@@ -50,24 +63,39 @@ def colours(labels: tuple[str, ...]) -> list[str]:
 
 
 def smooth(values: NDArray[np.float64], window: int) -> NDArray[np.float64]:
-    """Centred moving average of each column over ``window`` samples (shorter at the ends)."""
-    if window <= 1 or len(values) < 2:
-        return values.astype(np.float64)
+    """Centred moving average of each column over ``window`` samples (shorter at the ends),
+    over the samples that have a value: NaN (nobody in the room) counts for nothing, and
+    stays NaN, so an empty stretch is a gap, not a pull toward 0."""
+    v = np.asarray(values, dtype=np.float64)
+    if window <= 1 or len(v) < 2:
+        return v.copy()
     kernel = np.ones(window)
-    ones = np.convolve(np.ones(len(values)), kernel, mode="same")
-    cols = [np.convolve(values[:, j], kernel, mode="same") / ones for j in range(values.shape[1])]
+    have = ~np.isnan(v)
+    filled = np.where(have, v, 0.0)
+    cols = []
+    for j in range(v.shape[1]):
+        total = np.convolve(filled[:, j], kernel, mode="same")
+        count = np.convolve(have[:, j].astype(np.float64), kernel, mode="same")
+        cols.append(np.where(have[:, j], total / np.maximum(count, 1.0), np.nan))
     return np.stack(cols, axis=1)
 
 
 def band(values: NDArray[np.float64], window: int) -> tuple[NDArray[np.float64],
                                                              NDArray[np.float64]]:
-    """Moving minimum and maximum of each column over ``window`` samples: the raw's spread."""
+    """Moving minimum and maximum of each column over ``window`` samples: the raw's spread
+    (NaN samples are skipped, and stay NaN)."""
     from numpy.lib.stride_tricks import sliding_window_view
 
+    v = np.asarray(values, dtype=np.float64)
+    gap = np.isnan(v)
     half = window // 2
-    padded = np.pad(values, ((half, window - 1 - half), (0, 0)), mode="edge")
-    view = sliding_window_view(padded, window, axis=0)
-    return view.min(axis=-1), view.max(axis=-1)
+    pad = ((half, window - 1 - half), (0, 0))
+    lo = sliding_window_view(np.pad(np.where(gap, np.inf, v), pad, mode="edge"), window,
+                             axis=0).min(axis=-1)
+    hi = sliding_window_view(np.pad(np.where(gap, -np.inf, v), pad, mode="edge"), window,
+                             axis=0).max(axis=-1)
+    lo[gap], hi[gap] = np.nan, np.nan
+    return lo, hi
 
 
 def clock_at(data: ReportData, t: float) -> datetime.datetime:
@@ -122,8 +150,10 @@ def _table(data: ReportData, ax: Any) -> None:
     order = f", most time in {region} first" if region else ", most time recorded first"
     shown = f"; the first {rows} (all in the HTML and CSV)" if rows < len(names) else ""
     plain(ax.set_title(f"share of each participant's time per region{order}: "
-                       f"{len(names)} participants{shown}", loc="left", fontsize=10))
+                       f"{people(len(names))}{shown}", loc="left", fontsize=10))
     if not rows:
+        ax.text(0.0, 0.9, EMPTY_TABLE, transform=ax.transAxes, ha="left", va="top",
+                fontsize=10, color=EMPTY_COLOUR)
         return
     shares = shares_of(tir[:rows])
     cells = [[cut(names[i]), f"{tir[i].sum() / 60:.1f}",
@@ -149,6 +179,10 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
         raise RecordingError("reports need matplotlib: pip install 'emolink[report]'") from None
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
+
+    if not len(data.t):                 # no sample at all: one empty one, so the axes draw
+        data = replace(data, t=np.zeros(1), mean=np.full((1, data.mean.shape[1]), np.nan),
+                       shares=np.zeros((1, len(data.labels))), active=np.zeros(1, np.int64))
 
     with matplotlib.rc_context({"font.family": font_families()}):
         fig = Figure(figsize=(11, 10), dpi=100, layout="constrained")
@@ -189,6 +223,12 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
             _time_axes(data, ax, x, top=ax is ax_mean)
         ax_share.set_xlabel("clock time")
         _alerts(data, [ax_mean, ax_share], x_of)
+        if not data.active.any():       # an empty room: say so, over lines that are not there
+            words = EMPTY_ROOM if not data.names else QUIET_ROOM
+            for ax in (ax_mean, ax_share):
+                ax.text(0.5, 0.5, words, transform=ax.transAxes, ha="center", va="center",
+                        fontsize=12, color=EMPTY_COLOUR,
+                        bbox={"facecolor": "white", "edgecolor": "none", "pad": 4})
         _table(data, ax_tab)
         fig.savefig(out)
     return fig

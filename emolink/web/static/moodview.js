@@ -1,8 +1,9 @@
 // The mood overview of the class grid, as emolink/mood/overview.py draws it: the emotion map
 // (alerting regions tinted, density shading, region borders, a dot per participant, stale ones
 // hollow, a label per region with its count and share), the room's mean point as a face with
-// the spread beside it, a sparkline of the mean, the alerts with since when and who, and who
-// needs attention. A click on a region lists who is in it.
+// the spread beside it (neither while nobody is active: an empty room says "no one has joined
+// yet"), a sparkline of the mean, the alerts with since when and who, and who needs attention.
+// A click on a region lists who is in it.
 //
 // Cost: the region picture (background, tint, borders) is made once per size and alert set;
 // the density is a DENSITY_BINS x DENSITY_BINS image the browser scales (bilinear); dots and
@@ -106,6 +107,20 @@ export function axisWords(regions) {
   }).join("; ");
 }
 
+export const EMPTY_TEXT = "no one has joined yet";   // the room before the class arrives
+
+// The overview's title: who is counted, the mean and its spread (sp), or why there is no mean
+// (an empty room's mean is not neutral, and an all-quiet one's is old news).
+export function titleWords(s, sp) {
+  if (!s.n) return `mood  |  ${EMPTY_TEXT}`;
+  const counts = `mood  |  ${s.nActive} active, ${s.nStale} stale`;
+  if (!s.nActive) return `${counts}  |  no one active`;
+  const split = sp > SPLIT_SPREAD ? " (split: the mean hides two groups)" : "";
+  return `${counts}  |  mean ` +
+    s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
+    `  |  spread ${sp.toFixed(2)}${split}`;
+}
+
 export function listNames(names) {
   if (names.length <= MAX_NAMES) return names.join(", ");
   return `${names.slice(0, MAX_NAMES).join(", ")} and ${names.length - MAX_NAMES} more`;
@@ -158,11 +173,7 @@ export class MoodView {
     this.tracker = tracker; this.summary = s; this.rows = rows; this.pd = pd;
     const { points, stale, names } = rows;
     const n = names.length;
-    const sp = spread(points, stale, n, pd, s.mean);
-    const split = sp > SPLIT_SPREAD ? " (split: the mean hides two groups)" : "";
-    setText(this.els.title, `mood  |  ${s.nActive} active, ${s.nStale} stale  |  mean ` +
-      s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
-      `  |  spread ${sp.toFixed(2)}${split}`);
+    setText(this.els.title, titleWords(s, spread(points, stale, n, pd, s.mean)));
     const reg = classify(tracker.regions, points, n, pd);
     setText(this.els.status, this.alertWords(tracker, reg, names, stale) || "no alerts");
     this.els.status.classList.toggle("bad", s.alerts.length > 0);
@@ -175,7 +186,7 @@ export class MoodView {
     this.showRegion(reg, names, stale);
     let drew = this.drawMap(tracker, s, points, stale, pd);
     drew = this.drawSpark(tracker.history) || drew;
-    return this.drawFace(s.mean, model) || drew;
+    return this.drawFace(s.nActive ? s.mean : null, model) || drew;
   }
 
   // "ALERT sadness 60% since 10:42:05: Aiko, Ben, ..." for each active alert.
@@ -328,12 +339,13 @@ export class MoodView {
     return true;
   }
 
+  // The mean point as a face; none (mean null) while nobody is active.
   drawFace(mean, model) {
     const [w, h] = this.fit(this.renderer.canvas, this.renderer.offscreen);
-    const key = `${w}x${h}:${model ? model.id : ""}:${mean.join(",")}`;
+    const key = `${w}x${h}:${model ? model.id : ""}:${mean ? mean.join(",") : "none"}`;
     if (key === this.faceKey) return false;
     this.faceKey = key;
-    if (!model || model.dims > mean.length) { this.renderer.clear(w, h); return true; }
+    if (!model || !mean || model.dims > mean.length) { this.renderer.clear(w, h); return true; }
     const at = Float32Array.from(mean.slice(0, model.dims));
     const rec = faceRecords(model.physical(at, 1), [w / 2, h / 2, 0.45 * Math.min(w, h)], [1], 1);
     this.renderer.draw(rec, 1, w, h);
