@@ -6,6 +6,7 @@ a temporary folder). Run by ``scripts/docs_shots``; look at each picture before 
 - docs/web-grid.png: the class grid of 30, long names among them, at 1280x720
 - docs/web-mood.png: the grid with the overview, the sadness region opened (clicked)
 - docs/report.png: the report of a 45-minute lesson (a synthetic class of 30)
+- docs/mood-overview.png: the desktop mood overview of a room of 24 wandering participants
 """
 
 from __future__ import annotations
@@ -111,11 +112,55 @@ def report() -> None:
         render(report_data(tl, rules=(rule,)), DOCS / "report.png", "room 7b")
 
 
+async def room_of_24() -> tuple[object, object]:
+    """The points and stale marks of 24 wandering senders, as a Receiver holds them."""
+    from emolink.receiver import Receiver
+
+    hub = Hub(HubConfig(host="127.0.0.1", port=0))
+    async with hub.running(), Receiver(hub.url, "c") as r:
+        senders = [Sender(hub.url, "c", f"s{i}") for i in range(24)]
+        for s in senders:
+            s.start()
+        await asyncio.gather(*(s.wait_connected() for s in senders))
+        walks = [Wander(seed=40 + i) for i in range(24)]
+        for step in range(50):
+            for s, wk in zip(senders, walks, strict=True):
+                s.set_point(*wk.at(step * 0.1 + 3.0))
+            await asyncio.sleep(0.02)
+        await asyncio.sleep(1.0)
+        _, _, points, stale, _ = r.copy_state()
+        await asyncio.gather(*(s.close() for s in senders))
+    return points, stale
+
+
+def desktop_overview() -> None:
+    from emolink.face.capture import offscreen_window, save_png
+    from emolink.model import EmotionModel
+    from emolink.mood import AlertRule, MoodTracker
+
+    points, stale = asyncio.run(asyncio.wait_for(room_of_24(), 60))
+    w, h = 460, 600
+    window = offscreen_window(w, h)
+    try:
+        from emolink.face.renderer import clear, read_pixels
+        from emolink.mood.overview import MoodOverview
+
+        ov = MoodOverview(MoodTracker(rules=[AlertRule("sadness", 0.2, 0.0)]))
+        clear()
+        for k in range(3):
+            ov.draw(points, stale, (0, 0, w, h), (w, h), EmotionModel.builtin(),  # type: ignore[arg-type]
+                    now=k * 1.0)
+        save_png(read_pixels(w, h), DOCS / "mood-overview.png")
+    finally:
+        window.close()
+
+
 def main() -> int:
     t0 = time.monotonic()
     asyncio.run(asyncio.wait_for(pages(), 180))
     report()
-    for name in ("web-join-phone", "web-map", "web-grid", "web-mood", "report"):
+    desktop_overview()
+    for name in ("web-join-phone", "web-map", "web-grid", "web-mood", "report", "mood-overview"):
         print(f"wrote docs/{name}.png")
     print(f"in {time.monotonic() - t0:.0f} s: look at each before committing it")
     return 0

@@ -19,7 +19,6 @@ from emolink.sender.motion import Wander
 
 from .helpers import running_hub, until
 
-ROOT = Path(__file__).resolve().parent.parent
 PTS = np.array([[-0.6, -0.7], [0.5, 0.5], [0.8, -0.3], [-0.4, 0.6], [0.0, 0.0]], np.float32)
 STALE_MASK = np.array([False, False, False, True, False])
 
@@ -118,8 +117,7 @@ def test_overview_of_a_real_room_from_a_receiver(tmp_path: Path) -> None:
     cells = map_pixel(points, side)
     hits = sum(near(img[(h - (my + side)) + r, mx + c], DOT, 20) for c, r in cells)
     assert hits >= n - 2          # a neighbour's ring may cover a dot's centre pixel
-    (ROOT / "docs").mkdir(exist_ok=True)
-    save_png(img, ROOT / "docs" / "mood-overview.png")
+    save_png(img, tmp_path / "mood-overview.png")     # docs/'s copy: scripts/docs_shots
 
 
 def test_view_command_headless_draws_the_overview_beside_the_grid(tmp_path: Path) -> None:
