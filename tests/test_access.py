@@ -278,3 +278,24 @@ def test_a_second_connection_with_the_same_token_replaces_the_first() -> None:
                     await asyncio.sleep(0.2)
                     assert view.table.point_of(b.participant_id) == quantise([-1, -1])
     run(main())
+
+
+def test_token_times_are_read_on_the_clock_the_hub_gives() -> None:
+    tok = mint_token(SECRET, "class", "Aiko", "sender", ttl=60, now=1000.0)
+    assert verify_token(SECRET, tok, now=1059.0).expires == 1060.0
+    for now in (1060.0, 5000.0):                     # expired at exp itself, as PyJWT has it
+        with pytest.raises(AuthError, match="expired"):
+            verify_token(SECRET, tok, now=now)
+    from emolink.hub.config import HubConfig, HubStats
+    from emolink.hub.directory import HubDirectory
+    from emolink.hub.events import Expired, Received, StartTimer
+    from emolink.hub.limits import SessionLimits
+    from emolink.hub.session import Session
+    from emolink.model import EmotionModel
+    from emolink.protocol import Hello
+
+    d = HubDirectory(HubConfig(secret=SECRET), EmotionModel.builtin(), 7, HubStats(),
+                     wall=lambda: 1030.0)
+    out = Session(1, d, SessionLimits()).receive(
+        Received(Hello("class", "x", 1, token=tok).serialize()), 0.0)
+    assert StartTimer(Expired(), 30.0) in out          # 1060 - 1030, on the directory's clock

@@ -106,18 +106,26 @@ def mint_class_token(secret: str, room: str, max_seats: int, ttl: float = DEFAUL
     return jwt.encode(claims, check_secret(secret), algorithm=ALGORITHM)
 
 
-def verify_token(secret: str, token: str | None) -> Claims:
-    """Claims of a valid, unexpired token; AuthError with a fixed, safe text otherwise."""
+def verify_token(secret: str, token: str | None, now: float | None = None) -> Claims:
+    """Claims of a valid token unexpired at ``now`` (unix seconds; None: the wall clock);
+    AuthError with a fixed, safe text otherwise. The time is ours to give: PyJWT checks the
+    signature and the claims' presence, and this function checks the times against ``now``."""
     if not token:
         raise AuthError("this hub needs a token", ErrorCode.AUTH)
     try:
-        options = {"require": ["exp", "room", "name", "role"]}
+        options = {"require": ["exp", "room", "name", "role"], "verify_exp": False,
+                   "verify_nbf": False, "verify_iat": False}
         data = jwt.decode(token, secret, algorithms=[ALGORITHM], options=options)  # type: ignore[arg-type]
-    except jwt.ExpiredSignatureError:
-        raise AuthError("token expired", ErrorCode.AUTH) from None
     except jwt.PyJWTError:
         # Never echo why: the detail could help forge one.
         raise AuthError("invalid token", ErrorCode.AUTH) from None
+    now = time.time() if now is None else now
+    exp, nbf = data.get("exp"), data.get("nbf", float("-inf"))
+    if not isinstance(exp, int | float) or not isinstance(nbf, int | float) \
+            or isinstance(exp, bool) or now < nbf:
+        raise AuthError("invalid token", ErrorCode.AUTH)
+    if now >= exp:                          # (PyJWT's rule: expired at exp itself)
+        raise AuthError("token expired", ErrorCode.AUTH)
     room, name, role = data.get("room"), data.get("name"), data.get("role")
     if role == CLASS_ROLE:
         return _class_claims(data, token)

@@ -1,6 +1,10 @@
 """The hub's rooms and token seats: what sessions join and leave (``session.Directory``).
 
-No I/O but the join and leave log lines. Rooms are made on first join and forgotten when empty;
+No I/O: the join and leave log lines, and in a cluster the seat hooks (``on_secret``,
+``on_hold``, ``on_spent``, ``on_release``), which queue commands for the backplane's next batch
+and return. Time comes in: ``now`` (monotonic) with each call, and the wall clock a token's
+expiry is read on is given at construction (``wall``). Rooms are made on first join and
+forgotten when empty;
 a token holds one seat on a hub, and a newer connection with it replaces the older one.
 
 A class link's seats are its names, live or held for a resume (``ClassSeats``): at most its
@@ -116,11 +120,14 @@ class HubDirectory:
     """Rooms by name and token seats, for every session of one hub."""
 
     def __init__(self, config: HubConfig, model: EmotionModel, epoch: int, stats: HubStats,
-                 on_release: Callable[[Room], None] | None = None) -> None:
+                 on_release: Callable[[Room], None] | None = None,
+                 wall: Callable[[], float] = time.time) -> None:
         self.config, self.model, self.epoch, self.stats = config, model, epoch, stats
+        self.wall = wall                         # unix seconds: what token expiries are read on
         self.rooms: dict[str, Room] = {}
         self.by_token: dict[str, int] = {}       # token -> the connection holding its seat
         self.resumes: dict[bytes, Held] = {}     # hashed resume secret -> what it gets back
+        self.holding: dict[bytes, None] = {}     # the held ones among them, oldest first
         self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
         self._takeovers: dict[str, TokenBucket] = {}   # token -> its replacements' allowance
         self.snapshots = SnapshotBudget(config.snapshot_budget)
@@ -172,7 +179,7 @@ class HubDirectory:
         """On a private hub, the token decides the room, the name and the roles."""
         if not self.config.secret:
             return hello, None
-        claims = verify_token(self.config.secret, hello.token or url_token)
+        claims = verify_token(self.config.secret, hello.token or url_token, self.wall())
         admit(claims, hello.room, hello.roles)
         claims = claims.for_name(hello.name)        # a class token: the student's own seat
         return replace(hello, name=claims.name, token=None), claims
@@ -231,7 +238,7 @@ class HubDirectory:
                     self._takeover_logged = now
                     log.info("token reused: replacing connection %d in room=%r", prev,
                              room.name, extra=fields("replaced", room.name))
-            joined.expires_in = max(0.0, claims.expires - time.time())
+            joined.expires_in = max(0.0, claims.expires - self.wall())
         if self.on_join is not None:
             self.on_join(conn)
         self._log_join("resume" if seat is not None else "join", joined, hello.roles)
@@ -365,15 +372,17 @@ class HubDirectory:
         held = self.resumes.get(key) if key is not None else None
         address = self.address_of.pop(conn, None)
         seat = self.seat_of.pop(conn, None)
-        if hold and held is not None and conn in room.by_conn:
+        if hold and held is not None and key is not None and conn in room.by_conn:
             room.hold(conn)
             held.until = now + self.config.resume_grace
+            self.holding.pop(key, None)          # (to the end: it expires last)
+            self.holding[key] = None
             held.seat = seat
             if address is not None:          # still there, as a connection of its address
                 held.address = address
                 if self.addresses is not None:
                     self.addresses.hold(address)
-            if self.on_hold is not None and key is not None:
+            if self.on_hold is not None:
                 self.on_hold(key, held, self.config.resume_grace)
             what = "held"
         else:
@@ -384,24 +393,32 @@ class HubDirectory:
                 self.presence.exit(address, room.name)
             if seat is not None and self.by_token.get(seat, conn) == conn:
                 self._free_seat(seat)        # (not when a newer connection took the seat)
-            what = "leave" if room.leave(conn) is not None or conn not in room.viewers else ""
+            room.leave(conn)
+            what = "leave"
         self.release_room(room)
         if token is not None and self.by_token.get(token) == conn:
             del self.by_token[token]
-        if what:
-            log.info("%s %s", what, self._who(joined),
-                     extra=fields(what, room.name, joined.pid, name=self._name(joined)))
+        log.info("%s %s", what, self._who(joined),
+                 extra=fields(what, room.name, joined.pid, name=self._name(joined)))
 
     def expire(self, now: float) -> None:
-        """Held seats whose grace is over leave their rooms."""
-        for key, held in list(self.resumes.items()):
-            if held.until is not None and held.until < now:
-                del self.resumes[key]
-                self._unhold(held)
-                room = self.rooms.get(held.room)
-                if room is not None:
-                    room.drop(held.pid)
-                    self.release_room(room)
+        """Held seats whose grace is over leave their rooms. The seats are looked at in the
+        order they were held (one grace for all: the order they expire in), up to the first
+        still in its grace, so a sweep costs the seats that expire, not every secret given."""
+        while self.holding:
+            key = next(iter(self.holding))
+            held = self.resumes.get(key)
+            if held is not None and held.until is not None and held.until >= now:
+                return
+            del self.holding[key]
+            if held is None or held.until is None:
+                continue                     # resumed or spent meanwhile
+            del self.resumes[key]
+            self._unhold(held)
+            room = self.rooms.get(held.room)
+            if room is not None:
+                room.drop(held.pid)
+                self.release_room(room)
 
     def target(self, room: Room, pid: int) -> int:
         conn = room.kick(pid)
