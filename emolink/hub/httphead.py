@@ -34,7 +34,9 @@ that on random heads.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
+from http import HTTPStatus
 
 MAX_HEAD_BYTES = 8192     # the request line, the header lines and the blank line, CRLFs included
 MAX_TARGET_BYTES = 4096   # the request target (path and query); a token is at most 1024 bytes
@@ -48,6 +50,25 @@ _VALUE = re.compile(rb"[\t\x20-\x7e\x80-\xff]*")               # RFC 9110 5.5 fi
 _VERSION = b"HTTP/1.1"
 _PHRASES = {400: "Bad Request", 405: "Method Not Allowed", 414: "URI Too Long",
             431: "Request Header Fields Too Large", 505: "HTTP Version Not Supported"}
+
+
+TEXT = "text/plain; charset=utf-8"
+
+
+def response_fields(body: bytes, content_type: str = TEXT,
+                    extra: Sequence[tuple[str, str]] = ()) -> list[tuple[str, str]]:
+    """The header fields of every response the hub makes itself (a refusal here, a 503 from
+    the shell, the ops endpoints' answers): it closes the connection and is never cached."""
+    return [("Content-Type", content_type), ("Content-Length", str(len(body))),
+            ("Cache-Control", "no-store"), ("Connection", "close"), *extra]
+
+
+def raw_response(status: int, text: str, extra: Sequence[tuple[str, str]] = ()) -> bytes:
+    """A whole plain-text response with ``response_fields``, ready to write (before the
+    websockets handshake has a request to answer)."""
+    body = text.encode() + b"\n"
+    fields = "".join(f"{k}: {v}\r\n" for k, v in response_fields(body, extra=extra))
+    return f"HTTP/1.1 {status} {HTTPStatus(status).phrase}\r\n{fields}\r\n".encode() + body
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,11 +92,8 @@ class Refusal:
 
     def response(self) -> bytes:
         """The whole HTTP response, ready to write; the connection closes after it."""
-        body = self.reason.encode() + b"\n"
-        allow = b"Allow: GET\r\n" if self.status == 405 else b""
-        return (b"HTTP/1.1 %d %s\r\nContent-Type: text/plain; charset=utf-8\r\n%s"
-                b"Content-Length: %d\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n"
-                % (self.status, _PHRASES[self.status].encode(), allow, len(body))) + body
+        return raw_response(self.status, self.reason,
+                            [("Allow", "GET")] if self.status == 405 else [])
 
 
 # Every refusal there is: a fixed set, so a reason can label a metric.

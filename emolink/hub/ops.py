@@ -27,6 +27,7 @@ from websockets.http11 import Request, Response
 
 from ..web.hook import is_upgrade
 from .config import HubConfig
+from .httphead import TEXT, response_fields
 
 log = logging.getLogger("emolink.hub")
 
@@ -39,12 +40,12 @@ RESTART_REASON = "service restart"
 DRAIN_POLL_S = 0.05              # after the last close, how often to look for connections left
 
 
-def http_response(status: int, body: bytes | str, content_type: str = "text/plain",
+def http_response(status: int, body: bytes | str, content_type: str = TEXT,
                   extra: list[tuple[str, str]] | None = None) -> Response:
-    """A complete HTTP response that closes the connection and is never cached."""
+    """A complete HTTP response that closes the connection and is never cached (the fields of
+    ``httphead.response_fields``, as websockets' ``Response``)."""
     data = (body + "\n").encode() if isinstance(body, str) else body
-    headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(data))),
-                       ("Cache-Control", "no-store"), ("Connection", "close"), *(extra or [])])
+    headers = Headers(response_fields(data, content_type, extra or ()))
     return Response(status, HTTPStatus(status).phrase, headers, data)
 
 

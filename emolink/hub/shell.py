@@ -94,9 +94,7 @@ _UNPARSED = hh.Refusal(400, "bad request: the handshake parser refused the head"
 
 def busy(why: str) -> bytes:
     """An HTTP 503 that says why, ready to write."""
-    body = why.encode() + b"\n"
-    return (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
-            b"Content-Length: %d\r\nConnection: close\r\n\r\n" % len(body)) + body
+    return hh.raw_response(503, why)
 
 
 def link_sample(now: float, info: bytes, kernel: int, user: int, ipv6: bool = False
