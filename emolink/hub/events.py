@@ -52,6 +52,16 @@ class PingIn(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class PongIn(Event):
+    """A pong from the peer (an answer to our keepalive ping, or unsolicited)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Fragment(Event):
+    """A continuation frame of a fragmented message (the message itself is refused once)."""
+
+
+@dataclass(frozen=True, slots=True)
 class PeerClose(Event):
     """The peer's close frame."""
 

@@ -36,6 +36,7 @@ from .events import (
     Expired,
     Failure,
     Forward,
+    Fragment,
     Kicked,
     Lost,
     Notify,
@@ -43,6 +44,7 @@ from .events import (
     PeerClose,
     PingIn,
     Pong,
+    PongIn,
     Received,
     Refused,
     Replaced,
@@ -124,6 +126,8 @@ class Session:
         self.close_code: int | None = None
         self.points = TokenBucket(limits.point_rate, limits.point_burst, limit=limits.abuse_limit)
         self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
+        self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
+        self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
         self.held: list[Event] = []
         self._out: list[Action] = []
 
@@ -331,6 +335,14 @@ class Session:
         else:
             self._flooded("too many pings")
 
+    def _pong(self, event: PongIn, now: float) -> None:
+        if not self.pongs.take(now):
+            self._flooded("too many pongs")
+
+    def _fragment(self, event: Fragment, now: float) -> None:
+        if not self.fragments.take(now):
+            self._flooded("too many continuation frames")
+
     def _broken(self, event: Broken, now: float) -> None:
         self._close(event.code, event.reason)
 
@@ -417,6 +429,8 @@ def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
     }
     for state in (C, A, J):
         table[(state, PingIn)] = (S._ping, frozenset((state, L)))
+        table[(state, PongIn)] = (S._pong, frozenset((state, L)))
+        table[(state, Fragment)] = (S._fragment, frozenset((state, L)))
         table[(state, Broken)] = (S._broken, _OUT)
         table[(state, PeerClose)] = (S._peer_close, _OUT)
         table[(state, Lost)] = (S._lost, _GONE)

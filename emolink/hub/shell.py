@@ -13,7 +13,9 @@ peer's close frame or FIN. Closing with unread input would make the kernel answe
 peer would lose its unread ERROR and close frame.
 
 Buffers are bounded whatever fills them: the HTTP head (``MAX_REQUEST_BYTES``), the frame reader
-(one frame past what was handled), and the bytes queued for the peer, checked on every write.
+(one read and one frame past it: reading pauses while a read's frames wait their turn, at most
+``MAX_FRAMES_PER_READ`` a turn of the loop), and the bytes queued for the peer, checked on every
+write.
 """
 
 from __future__ import annotations
@@ -43,12 +45,14 @@ from .events import (
     Event,
     Failure,
     Forward,
+    Fragment,
     Lost,
     Notify,
     Overflow,
     PeerClose,
     PingIn,
     Pong,
+    PongIn,
     Received,
     Refused,
     Restart,
@@ -56,6 +60,7 @@ from .events import (
     SendShared,
     StartTimer,
 )
+from .limits import MAX_FRAMES_PER_READ
 from .link import LinkMeter, LinkSample
 from .session import Session, State
 
@@ -87,6 +92,7 @@ MAX_REQUEST_BYTES = hh.MAX_HEAD_BYTES  # an HTTP request head: httphead checks i
 LINGER_PARSE_BYTES = 4096       # parsed for the peer's close frame after ours; the rest unparsed
 LINGER_MAX_BYTES = 1 << 20      # discarded while lingering before the socket is dropped
 _LIVE = (State.CONNECTED, State.ADMITTING, State.JOINED)
+_PONG, _FRAGMENT = PongIn(), Fragment()     # no fields: one of each serves every frame
 # A head httphead passed and websockets did not turn into a request (only if websockets is
 # configured stricter than its defaults, WEBSOCKETS_MAX_NUM_HEADERS for one).
 _UNPARSED = hh.Refusal(400, "bad request: the handshake parser refused the head").response()
@@ -156,8 +162,9 @@ class Conn(asyncio.Protocol):
         self._sock: socket.socket | None = None
         self._head = hh.HeadReader()
         self._reader = wf.FrameReader(MAX_CLIENT_MESSAGE_BYTES)
-        self._messages = wf.Messages()
+        self._messages = wf.Messages(MAX_CLIENT_MESSAGE_BYTES)
         self._between = True                # no partial frame buffered, no fragmented message open
+        self._paused = False                # reading paused: frames of a read wait their turn
         self._timers: list[asyncio.TimerHandle] = []
         self._lingered = 0
         self._answered = False              # an HTTP answer is out: the rest is discarded
@@ -291,23 +298,63 @@ class Conn(asyncio.Protocol):
     # -- frames ----------------------------------------------------------------------------------
 
     def _frames(self, data: bytes, session: Session) -> None:
+        """Handle the frames of a read, at most ``MAX_FRAMES_PER_READ`` at a time: past that,
+        reading pauses and the rest waits for the loop's next turn (other connections first),
+        so a read of thousands of small frames cannot hold the loop."""
         reader = self._reader
-        reader.feed(data)
+        if data:
+            reader.feed(data)
         now = time.monotonic()
         self._between = False               # until this read is parsed, whatever happens in it
+        budget = MAX_FRAMES_PER_READ
         while session.state in _LIVE:
+            if not budget:
+                self._pause()
+                return
             try:
                 frame = reader.next()
                 if frame is None:
                     break
+                budget -= 1
                 event = self._event_of(frame)
             except wf.FrameError as exc:
                 event = Broken(exc.code, exc.reason)
             if event is not None:
                 self._act(session.receive(event, now))
         self._between = not reader.buffered and not self._messages.open
+        self._resume()
         if session.state is State.CLOSING and reader.buffered:
             self._linger(b"")
+
+    def _pause(self) -> None:
+        """Stop reading until the loop's next turn, which takes on the frames buffered."""
+        t = self.transport
+        if t is None or self._gone:
+            return
+        if not self._paused:
+            self._paused = True
+            with contextlib.suppress(RuntimeError):
+                t.pause_reading()
+        asyncio.get_running_loop().call_soon(self._more)
+
+    def _more(self) -> None:
+        session = self.session
+        if self._gone or session is None:
+            return
+        if session.state in _LIVE:
+            self._frames(b"", session)          # pauses again, or reads on
+        else:
+            self._resume()
+            if session.state is State.CLOSING:
+                self._linger(b"")
+
+    def _resume(self) -> None:
+        if self._paused:
+            self._paused = False
+            t = self.transport
+            if t is not None and not self._gone:
+                with contextlib.suppress(RuntimeError):
+                    t.resume_reading()
 
     def _event_of(self, frame: wf.WsFrame) -> Event | None:
         op = frame.opcode
@@ -318,12 +365,14 @@ class Conn(asyncio.Protocol):
             return PingIn(frame.payload)
         if op == wf.OP_PONG:
             self.ping_sent = None
-            return None
+            return _PONG
         if op == wf.OP_CLOSE:
             code, reason = wf.parse_close(frame.payload)
             return PeerClose(code, reason)
         kind, payload = self._messages.take(frame)
-        return Refused(str(payload)) if kind == wf.REFUSED else None
+        if kind == wf.REFUSED:
+            return Refused(str(payload))
+        return _FRAGMENT if op == wf.OP_CONT else None
 
     def _linger(self, data: bytes) -> None:
         """After our close frame: look for the peer's in the first few KiB, drop the rest

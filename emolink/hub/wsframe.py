@@ -198,10 +198,14 @@ MESSAGE, REFUSED, NOTHING = "message", "refused", "nothing"
 class Messages:
     """Data frames -> messages. One message is one binary frame (protocol.md); a text message
     or a fragmented one is refused once (its continuation frames come to nothing), and a text
-    message's UTF-8 is still checked to its end, as RFC 6455 requires."""
+    message's UTF-8 is still checked to its end, as RFC 6455 requires. A fragmented message
+    is held to the size limit of a whole one: the fragment that takes it past ``max_size``
+    bytes fails the connection with 1009 (its bytes are not kept, but each costs a parse)."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_size: int = 1 << 62) -> None:
+        self.max_size = max_size
         self.open = False               # inside a fragmented message
+        self.size = 0                   # its bytes so far
         self._text: TextCheck | None = None
 
     def take(self, frame: WsFrame) -> tuple[str, bytes | str]:
@@ -212,6 +216,9 @@ class Messages:
         if op == OP_CONT:
             if not self.open:
                 raise FrameError(CLOSE_PROTOCOL_ERROR, "a continuation frame with no message")
+            self.size += len(frame.payload)
+            if self.size > self.max_size:
+                raise FrameError(CLOSE_TOO_BIG, "a fragmented message over the size limit")
             if self._text is not None:
                 self._text.feed(frame.payload, frame.fin)
             if frame.fin:
@@ -223,7 +230,7 @@ class Messages:
             check = TextCheck()
             check.feed(frame.payload, frame.fin)
             if not frame.fin:
-                self.open, self._text = True, check
+                self.open, self._text, self.size = True, check, len(frame.payload)
             return REFUSED, "messages must be binary frames"
-        self.open = True                # a binary frame without fin
+        self.open, self.size = True, len(frame.payload)     # a binary frame without fin
         return REFUSED, "a message must be one unfragmented frame"
