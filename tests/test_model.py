@@ -203,7 +203,7 @@ def test_weights_round_trip_and_model_id() -> None:
 
 @pytest.mark.parametrize("data, match", [
     (b"XXXX" + bytes(280), "magic"),
-    (b"EMOW\x02\x02\x07\x06" + bytes(276), "version"),
+    (b"EMOW\x03\x02\x07\x06" + bytes(276), "version"),
     (b"EMOW\x01\x04\x07\x06" + bytes(276), "topology"),
     (b"EMOW\x01\x02\x07\x06" + bytes(100), "284 bytes"),
     (b"EM", "bytes"),

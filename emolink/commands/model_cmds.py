@@ -9,8 +9,9 @@ import numpy as np
 
 from ..errors import EmolinkError
 from ..model import (
-    FACE_PARAMS,
-    PARAM_NAMES,
+    BUILTIN_SETS,
+    DEFAULT_SET,
+    FACES,
     EmotionModel,
     fit_report,
     load_teaching,
@@ -24,8 +25,9 @@ from .args import SubParsers, add_command, check_writable, point_arg, positive_i
 def register(sub: SubParsers) -> None:
     p = add_command(sub, "train", "train a model on a teaching set and print its fit",
                     run_train)
-    p.add_argument("--teach", default="paper",
-                   help="teaching set: 'paper', 'ekman3d' or a TOML file (default: paper)")
+    p.add_argument("--teach", default=DEFAULT_SET,
+                   help=f"teaching set: {', '.join(repr(n) for n in BUILTIN_SETS)} or a TOML "
+                        f"file (default: {DEFAULT_SET})")
     p.add_argument("--out", default=None,
                    help="write the weights here, only if the fit meets its bounds "
                         "(default: don't write)")
@@ -35,7 +37,7 @@ def register(sub: SubParsers) -> None:
 
     p = add_command(sub, "model", "print a model's id, topology and face at a point", run_model)
     p.add_argument("--weights", default=None,
-                   help="weights file, or a built-in name (default: the paper's model)")
+                   help=f"weights file, or a built-in name (default: {DEFAULT_SET})")
     p.add_argument("--at", type=point_arg, default=None, metavar="X,Y[,Z]",
                    help="emotion point, e.g. -1,1 (default: the origin)")
 
@@ -44,7 +46,7 @@ def load_model(spec: str | None) -> EmotionModel:
     """A model from a weights path or a built-in name; ``None`` is the default model."""
     if spec is None:
         return EmotionModel.builtin()
-    if spec in ("paper", "ekman3d"):
+    if spec in BUILTIN_SETS:
         return EmotionModel.builtin(spec)
     return EmotionModel.load(spec)
 
@@ -52,8 +54,8 @@ def load_model(spec: str | None) -> EmotionModel:
 def run_train(args: argparse.Namespace) -> int:
     check_writable(args.out, "--out")       # before minutes of training, not after
     ts = load_teaching(args.teach)
-    print(f"training {ts.dims}-7-6 on '{ts.name}' ({len(ts.labels)} faces, "
-          f"{len(ts.blends)} blend groups), seed {args.seed}")
+    print(f"training {ts.dims}-7-{len(ts.table)} (face v{ts.table.face}) on '{ts.name}' "
+          f"({len(ts.labels)} faces, {len(ts.blends)} blend groups), seed {args.seed}")
     tty = sys.stdout.isatty()
 
     def progress(epoch: int, epochs: int, loss: float) -> None:
@@ -62,11 +64,11 @@ def run_train(args: argparse.Namespace) -> int:
               flush=True)
 
     w = train(ts, seed=args.seed, epochs=args.epochs, progress=progress)
-    model = EmotionModel.from_weights(w)
+    model = EmotionModel.from_weights(w, ts.table)
     # Report on the float32 model peers will actually run.
     report = fit_report(model.weights(), ts)
     print(f"\nfit at teaching points (|error|, normalised; tolerance {TEACH_TOLERANCE}):")
-    print("  " + f"{'face':<10}" + "".join(f"{n:>13}" for n in PARAM_NAMES))
+    print("  " + f"{'face':<10}" + "".join(f"{n:>13}" for n in ts.table.names))
     for label, row in zip(ts.labels, report.teach_error, strict=True):
         print("  " + f"{label:<10}" + "".join(f"{v:13.4f}" for v in row))
     a, b, param = report.worst_edge
@@ -81,7 +83,7 @@ def run_train(args: argparse.Namespace) -> int:
         return 1
     if args.out:
         try:
-            save_weights(model.weights(), args.out)
+            save_weights(model.weights(), args.out, model.table)
         except OSError as exc:
             raise EmolinkError(f"--out {args.out}: cannot write ({exc.strerror})") from None
         print(f"weights written to {args.out} ({len(model.data)} bytes)")
@@ -95,10 +97,14 @@ def run_model(args: argparse.Namespace) -> int:
         print(f"emolink model: error: --at needs {model.dims} numbers for this model",
               file=sys.stderr)
         return 2
-    face = model(np.array([at]))[0]
+    values = model.physical(np.array([at]))[0]
+    vocab = {p.name: p for p in FACES[model.face]}
     print(f"model id: {model.id}")
-    print(f"topology: {model.dims}-7-6 (sigmoid), {len(model.data)} bytes of weights")
+    print(f"topology: {model.dims}-7-{model.outputs} (sigmoid), face v{model.face}, "
+          f"{len(model.data)} bytes of weights")
     print(f"at {', '.join(f'{v:g}' for v in at)}:")
-    for p, v in zip(FACE_PARAMS, face, strict=True):
-        print(f"  {p.name:<13} {v:8.3f} {p.unit:<11} [{p.lo:g} .. {p.hi:g}]  {p.meaning}")
+    for name, lo, hi, v in zip(model.table.names, model.table.lo, model.table.hi, values,
+                               strict=True):
+        p = vocab[name]
+        print(f"  {name:<13} {v:8.3f} {p.unit:<13} [{lo:g} .. {hi:g}]  {p.meaning}")
     return 0

@@ -1,4 +1,5 @@
-"""The seed paper's network: d inputs -> 7 sigmoid hidden units -> 6 sigmoid outputs.
+"""The seed paper's network: d inputs -> 7 sigmoid hidden units -> N sigmoid outputs (the paper's
+N is 6; a v2 face's table sets it).
 
 Forward, backward and the update step are separate functions over a plain ``Weights`` record (the
 update over its arrays as one flat vector), in the spirit of micrograd: small enough to read at
@@ -28,14 +29,14 @@ from numpy.typing import NDArray
 from ..errors import ModelError
 
 HIDDEN = 7
-OUTPUTS = 6
+OUTPUTS = 6                 # the seed's face (v1); a model's own count is ``Weights.outputs``
 
 F64 = NDArray[np.float64]
 
 
 @dataclass
 class Weights:
-    """Layer weights: ``w1`` (d, 7), ``b1`` (7,), ``w2`` (7, 6), ``b2`` (6,)."""
+    """Layer weights: ``w1`` (d, 7), ``b1`` (7,), ``w2`` (7, N), ``b2`` (N,)."""
 
     w1: F64
     b1: F64
@@ -46,6 +47,10 @@ class Weights:
     def dims(self) -> int:
         return int(self.w1.shape[0])
 
+    @property
+    def outputs(self) -> int:
+        return int(self.b2.shape[0])
+
     def arrays(self) -> tuple[F64, F64, F64, F64]:
         return self.w1, self.b1, self.w2, self.b2
 
@@ -54,14 +59,14 @@ class Weights:
         return np.concatenate([a.ravel() for a in self.arrays()])
 
     @classmethod
-    def from_flat(cls, flat: F64, dims: int) -> Weights:
+    def from_flat(cls, flat: F64, dims: int, outputs: int = OUTPUTS) -> Weights:
         """The arrays of a ``flat()`` vector, as views of it: changing ``flat`` changes them."""
-        at = (dims * HIDDEN, (dims + 1) * HIDDEN, (dims + 1 + OUTPUTS) * HIDDEN)
+        at = (dims * HIDDEN, (dims + 1) * HIDDEN, (dims + 1 + outputs) * HIDDEN)
         return cls(w1=flat[:at[0]].reshape(dims, HIDDEN), b1=flat[at[0]:at[1]],
-                   w2=flat[at[1]:at[2]].reshape(HIDDEN, OUTPUTS), b2=flat[at[2]:])
+                   w2=flat[at[1]:at[2]].reshape(HIDDEN, outputs), b2=flat[at[2]:])
 
 
-def init_weights(dims: int, rng: np.random.Generator) -> Weights:
+def init_weights(dims: int, rng: np.random.Generator, outputs: int = OUTPUTS) -> Weights:
     """Small random weights (Xavier-uniform scale), biases zero.
 
     ``lo + (hi - lo) * rng.random()`` is what ``rng.uniform(lo, hi)`` computes (the same bits
@@ -72,9 +77,9 @@ def init_weights(dims: int, rng: np.random.Generator) -> Weights:
         return -s + 2.0 * s * rng.random(shape)
 
     s1 = float(np.sqrt(6.0 / (dims + HIDDEN)))
-    s2 = float(np.sqrt(6.0 / (HIDDEN + OUTPUTS)))
+    s2 = float(np.sqrt(6.0 / (HIDDEN + outputs)))
     return Weights(w1=uniform(s1, (dims, HIDDEN)), b1=np.zeros(HIDDEN),
-                   w2=uniform(s2, (HIDDEN, OUTPUTS)), b2=np.zeros(OUTPUTS))
+                   w2=uniform(s2, (HIDDEN, outputs)), b2=np.zeros(outputs))
 
 
 def dot(a: F64, b: F64) -> F64:
@@ -135,14 +140,14 @@ def sigmoid(z: F64) -> F64:
 # samples; forward, loss and backward take and give the usual (N, features).
 
 def forward_t(w: Weights, xt: F64) -> tuple[F64, F64]:
-    """Inputs ``(d, N)`` -> hidden activations ``(7, N)`` and outputs ``(6, N)``."""
+    """Inputs ``(d, N)`` -> hidden activations ``(7, N)`` and outputs ``(outputs, N)``."""
     ht = sigmoid(dot(w.w1.T, xt) + w.b1[:, None])
     yt = sigmoid(dot(w.w2.T, ht) + w.b2[:, None])
     return ht, yt
 
 
 def forward(w: Weights, x: F64) -> tuple[F64, F64]:
-    """Inputs ``(N, d)`` -> hidden activations ``(N, 7)`` and outputs ``(N, 6)``."""
+    """Inputs ``(N, d)`` -> hidden activations ``(N, 7)`` and outputs ``(N, outputs)``."""
     ht, yt = forward_t(w, np.ascontiguousarray(np.asarray(x, dtype=np.float64).T))
     return ht.T, yt.T
 
@@ -157,9 +162,9 @@ def gradient_t(w: Weights, xt: F64, ht: F64, yt: F64, target_t: F64, share: F64)
     """``flat()`` gradient of ``loss``, by backpropagation, from arrays laid out (features, N);
     ``share`` is each sample's weight over their sum, ``s / fold_sum(s)``."""
     n = xt.shape[1]
-    d_out = (yt - target_t) * share * yt * (1.0 - yt)     # (6, N): dL/dz2
+    d_out = (yt - target_t) * share * yt * (1.0 - yt)     # (outputs, N): dL/dz2
     d_hid = dot(w.w2, d_out) * ht * (1.0 - ht)            # (7, N): dL/dz1
-    # Each sample's share of every gradient, (7d + 7 + 42 + 6, N) in flat() order, in one fold.
+    # Each sample's share of every gradient, (7d + 7 + 7N + N, N) in flat() order, in one fold.
     shares = np.concatenate([(xt[:, None] * d_hid).reshape(-1, n), d_hid,
                              (ht[:, None] * d_out).reshape(-1, n), d_out])
     return fold_sum(shares)
@@ -172,7 +177,7 @@ def backward(w: Weights, x: F64, h: F64, y: F64, target: F64,
         return np.ascontiguousarray(a.T)
 
     g = gradient_t(w, t(x), t(h), t(y), t(target), sample_weight / fold_sum(sample_weight))
-    return Weights.from_flat(g, w.dims)
+    return Weights.from_flat(g, w.dims, w.outputs)
 
 
 @dataclass

@@ -4,14 +4,15 @@ A teaching file holds::
 
     name = "paper"
     dims = 2                              # 2 or 3 emotion axes
+    params = "v1"                         # optional: the face, "v1" (the seed's six) or "v2"
     axes = ["x", "y"]                     # optional axis labels
     blends = [["neutral", "happy", "surprise"], ...]   # optional simplices to blend across
 
     [[face]]
     label = "happy"
     at = [1.0, 1.0]                       # emotion coordinates, each in [-1, 1]
-    eye_width = 0.13                      # the six parameters, in physical units (params.py)
-    ...
+    eye_width = 0.13                      # every parameter of the face, in physical units
+    ...                                   # (params.py: V1_PARAMS or V2_PARAMS)
 
 ``blends`` lists groups of 2 or more face labels whose faces should blend linearly: training adds
 samples inside each group's simplex, and the fit report checks every edge of it.
@@ -30,16 +31,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import TeachingSetError
-from .params import FACE_PARAMS, PARAM_NAMES, normalise
+from .params import FACES, V1_TABLE, V2_TABLE, ParamTable
 
-BUILTIN_SETS = ("paper", "ekman3d")
-TOP_LEVEL_KEYS = ("name", "dims", "axes", "blends", "face")
+BUILTIN_SETS = ("paper-v2", "paper", "ekman3d")
+DEFAULT_SET = "paper"            # "paper-v2" once its weights are shipped
+TOP_LEVEL_KEYS = ("name", "dims", "params", "axes", "blends", "face")
+TABLES = {"v1": V1_TABLE, "v2": V2_TABLE}
 MAX_FACES = 64
 
 
 @dataclass(frozen=True)
 class TeachingSet:
-    """Faces at points: ``points`` ``(F, dims)`` in [-1, 1]; ``faces`` ``(F, 6)`` normalised."""
+    """Faces at points: ``points`` ``(F, dims)`` in [-1, 1]; ``faces`` ``(F, len(table))``
+    normalised over ``table``, the model's outputs."""
 
     name: str
     dims: int
@@ -48,6 +52,7 @@ class TeachingSet:
     faces: NDArray[np.float64]
     blends: tuple[tuple[int, ...], ...]
     axes: tuple[str, ...]
+    table: ParamTable = V1_TABLE
 
     def edges(self) -> list[tuple[int, int]]:
         """Every pair of faces that share a blend group, each once, as index pairs."""
@@ -84,6 +89,12 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
     dims = _field(source, data, "dims")
     if dims not in (2, 3) or isinstance(dims, bool):
         raise TeachingSetError(f"{source}: field 'dims' must be 2 or 3, got {dims!r}")
+    kind = data.get("params", "v1")
+    if kind not in TABLES:
+        raise TeachingSetError(f"{source}: field 'params' must be \"v1\" or \"v2\", got {kind!r}")
+    table = TABLES[kind]
+    face_params = FACES[table.face]
+    param_names = [p.name for p in face_params]
     faces_raw = _field(source, data, "face")
     if not isinstance(faces_raw, list) or not 2 <= len(faces_raw) <= MAX_FACES:
         raise TeachingSetError(f"{source}: field 'face' must list 2 to {MAX_FACES} faces")
@@ -95,10 +106,10 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
         if not isinstance(face, dict):
             raise TeachingSetError(f"{where}: must be a table")
         # Before "missing": a misspelt field is both, and its spelling is the useful news.
-        unknown = set(face) - {"label", "at", *PARAM_NAMES}
+        unknown = set(face) - {"label", "at", *param_names}
         if unknown:
             raise TeachingSetError(f"{where}: unknown field '{sorted(unknown)[0]}' "
-                                   f"(known: label, at, {', '.join(PARAM_NAMES)})")
+                                   f"(known: label, at, {', '.join(param_names)})")
         label = _field(where, face, "label")
         if not isinstance(label, str) or not label:
             raise TeachingSetError(f"{where}: field 'label' must be a non-empty string")
@@ -111,7 +122,7 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
         if any(abs(v) > 1.0 for v in point):
             raise TeachingSetError(f"{where}: field 'at' must lie in [-1, 1], got {point}")
         row = []
-        for p in FACE_PARAMS:
+        for p in face_params:
             v = _number(where, _field(where, face, p.name), p.name)
             if not p.lo <= v <= p.hi:
                 raise TeachingSetError(
@@ -138,12 +149,13 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
     return TeachingSet(
         name=name, dims=dims, labels=tuple(labels),
         points=np.array(points, dtype=np.float64),
-        faces=normalise(np.array(faces, dtype=np.float64)),
-        blends=tuple(blends), axes=tuple(axes))
+        faces=table.normalise(np.array(faces, dtype=np.float64)),
+        blends=tuple(blends), axes=tuple(axes), table=table)
 
 
 def load_teaching(source: str | Path) -> TeachingSet:
-    """Load a built-in set by name (``"paper"``, ``"ekman3d"``) or a TOML file by path."""
+    """Load a built-in set by name (``"paper-v2"``, the default: the paper's map with v2
+    faces; ``"paper"``, the seed's; ``"ekman3d"``) or a TOML file by path."""
     if isinstance(source, str) and source in BUILTIN_SETS:
         text = resources.files("emolink.model").joinpath(f"data/{source}.toml").read_text()
         where = f"{source}.toml"

@@ -53,7 +53,7 @@ def _barycentric_grid(k: int, steps: int) -> F64:
 
 
 def training_data(ts: TeachingSet) -> tuple[F64, F64, F64]:
-    """Inputs ``(M, d)``, targets ``(M, 6)`` and sample weights ``(M,)`` for a teaching set.
+    """Inputs ``(M, d)``, targets ``(M, N)`` and sample weights ``(M,)`` for a teaching set.
 
     Besides the teaching faces, each blend group adds a grid of linear blends inside its simplex,
     which is what keeps the network from overshooting between faces.
@@ -100,11 +100,13 @@ def learning_rate(epoch: int, epochs: int) -> float:
 
 def train(ts: TeachingSet, seed: int = DEFAULT_SEED, epochs: int = DEFAULT_EPOCHS,
           progress: ProgressFn | None = None, every: int = 500) -> Weights:
-    """Train a d-7-6 network on ``ts``; calls ``progress(epoch, epochs, loss)`` every ``every``."""
+    """Train a d-7-N network on ``ts`` (N from its table); calls ``progress(epoch, epochs,
+    loss)`` every ``every``."""
     x, t, s = training_data(ts)
     xt, tt, share = np.ascontiguousarray(x.T), np.ascontiguousarray(t.T), s / fold_sum(s)
-    params = init_weights(ts.dims, np.random.default_rng(seed)).flat()
-    w = Weights.from_flat(params, ts.dims)         # views: Adam's updates of params show in w
+    n_out = len(ts.table)
+    params = init_weights(ts.dims, np.random.default_rng(seed), n_out).flat()
+    w = Weights.from_flat(params, ts.dims, n_out)   # views: Adam's updates of params show in w
     state = adam_init(params)
     for epoch in range(1, epochs + 1):
         ht, yt = forward_t(w, xt)
@@ -118,7 +120,7 @@ def train(ts: TeachingSet, seed: int = DEFAULT_SEED, epochs: int = DEFAULT_EPOCH
 class FitReport:
     """How well weights fit a teaching set, in normalised units."""
 
-    teach_error: F64          # (F, 6) |prediction - target| at each teaching point
+    teach_error: F64          # (F, N) |prediction - target| at each teaching point
     worst_overshoot: float    # max over edges, samples, params of excursion beyond endpoints
     worst_edge: tuple[str, str, str]   # (label a, label b, parameter) where it happens
 
@@ -133,8 +135,6 @@ class FitReport:
 
 def fit_report(w: Weights, ts: TeachingSet) -> FitReport:
     """Teaching-point errors and the worst overshoot along every blend edge."""
-    from .params import PARAM_NAMES
-
     _, y = forward(w, ts.points)
     err = np.abs(y - ts.faces)
     worst, where = 0.0, ("", "", "")
@@ -143,8 +143,8 @@ def fit_report(w: Weights, ts: TeachingSet) -> FitReport:
         _, yb = forward(w, (1 - u) * ts.points[a] + u * ts.points[b])
         lo = np.minimum(ts.faces[a], ts.faces[b])
         hi = np.maximum(ts.faces[a], ts.faces[b])
-        excess = np.maximum(lo - yb, yb - hi).max(axis=0)     # (6,)
+        excess = np.maximum(lo - yb, yb - hi).max(axis=0)     # (N,)
         j = int(excess.argmax())
         if excess[j] > worst:
-            worst, where = float(excess[j]), (ts.labels[a], ts.labels[b], PARAM_NAMES[j])
+            worst, where = float(excess[j]), (ts.labels[a], ts.labels[b], ts.table.names[j])
     return FitReport(teach_error=err, worst_overshoot=max(worst, 0.0), worst_edge=where)
