@@ -32,14 +32,14 @@ def tiny(table: ParamTable, dims: int = 2, seed: int = 0) -> bytes:
 
 def test_v2_file_layout_round_trips_and_carries_its_table() -> None:
     data = tiny(V2_TABLE)
-    assert data[:8] == b"EMOW\x02\x02\x07\x0d"
+    assert data[:8] == b"EMOW\x02\x02\x07\x0c"
     # The table follows the header: a length byte, the name, lo and hi as float32.
     assert data[8] == len("eye_width") and data[9:18] == b"eye_width"
     assert struct.unpack_from("<ff", data, 18) == (f32(0.06), f32(0.20))
     table_len = sum(1 + len(p.name) + 8 for p in V2_PARAMS)
-    assert len(data) == 8 + table_len + 4 * (2 * 7 + 7 + 7 * 13 + 13) == 756
+    assert len(data) == 8 + table_len + 4 * (2 * 7 + 7 + 7 * 12 + 12) == 703
     w, table = parse_weights(data)
-    assert table == V2_TABLE and table.face == 2 and w.outputs == 13
+    assert table == V2_TABLE and table.face == 2 and w.outputs == 12
     assert weights_to_bytes(w, table) == data
 
 
@@ -82,7 +82,7 @@ def test_one_parameter_table_is_a_model() -> None:
     m = EmotionModel(data)
     assert m.table.names == ("mouth_curve",) and m.outputs == 1
     rows = m(np.zeros((3, 2)))
-    assert rows.shape == (3, 13)
+    assert rows.shape == (3, 12)
     # Zero weights: every output is sigmoid(0) = 0.5, the middle of the range; the rest of the
     # face is at rest.
     j = V2_TABLE.names.index("mouth_curve")
@@ -122,15 +122,15 @@ def test_bad_v2_topology_and_size() -> None:
 V2_FACE = {p.name: p.rest for p in V2_PARAMS}
 
 
-def test_a_v2_teaching_set_trains_a_d_7_13_network() -> None:
+def test_a_v2_teaching_set_trains_a_d_7_12_network() -> None:
     ts = parse_teaching({"name": "t", "dims": 2, "params": "v2", "blends": [["a", "b"]],
                          "face": [{"label": "a", "at": [0.0, 0.0], **V2_FACE},
                                   {"label": "b", "at": [1.0, 1.0], **V2_FACE,
                                    "mouth_open": 0.2, "mouth_curve": 0.15}]})
-    assert ts.table == V2_TABLE and ts.faces.shape == (2, 13)
+    assert ts.table == V2_TABLE and ts.faces.shape == (2, 12)
     w = train(ts, epochs=400)
     m = EmotionModel.from_weights(w, ts.table)
-    assert m.outputs == 13 and m.face == 2 and m.data[4] == 2
+    assert m.outputs == 12 and m.face == 2 and m.data[4] == 2
     rows = m([[1.0, 1.0], [0.0, 0.0]])
     j = V2_TABLE.names.index("mouth_open")
     assert rows[0, j] > 0.12 and rows[1, j] < 0.08

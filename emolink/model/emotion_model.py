@@ -22,7 +22,7 @@ class EmotionModel:
 
     The network's N outputs are the parameters of its ``table`` (normalised: ``normalised``);
     calling the model gives the rows of its face (``table.face``) that renderers draw: the six
-    v1 parameters ``(N, 6)``, or all thirteen of the v2 face ``(N, 13)`` (``params.V2_PARAMS``,
+    v1 parameters ``(N, 6)``, or all twelve of the v2 face ``(N, 12)`` (``params.V2_PARAMS``,
     each one the table leaves out at its rest value).
 
     Inference runs the same network as ``mlp.forward`` rewritten for speed, exactly equal in
@@ -113,7 +113,7 @@ class EmotionModel:
         return self.table.denormalise(self.normalised(points))
 
     def __call__(self, points: NDArray[np.floating] | list[float]) -> NDArray[np.float32]:
-        """Points ``(N, d)`` -> the face's rows, ``(N, 6)`` for v1 and ``(N, 13)`` for v2, in
+        """Points ``(N, d)`` -> the face's rows, ``(N, 6)`` for v1 and ``(N, 12)`` for v2, in
         physical units (params.py)."""
         return self.table.face_rows(self.physical(points))
 

@@ -77,8 +77,6 @@ V2_PARAMS: tuple[FaceParam, ...] = (
               "AU 1 (up), AU 4 (down)"),
     FaceParam("brow_outer", "head radii", -0.14, 0.20,
               "vertical shift of each brow's outer end; up is positive", 0.0, "AU 2 (up)"),
-    FaceParam("mouth_offset", "head radii", -0.12, 0.12,
-              "vertical shift of the mouth's centre from its rest line; up is positive", 0.0, "-"),
     FaceParam("mouth_width", "head radii", 0.08, 0.40,
               "half the mouth's width, centre to corner", 0.24,
               "AU 20 (wider), AU 12 (wider), AU 18, 23 (narrower)"),
@@ -189,7 +187,7 @@ class ParamTable:
     def face_rows(self, physical: NDArray[np.floating]) -> F32:
         """Physical values ``(N, len)`` in table order -> the face's rows, every parameter of
         ``FACES[face]`` in its order, ``rest`` where the table leaves one out: ``(N, 6)`` for
-        face v1, ``(N, 13)`` for v2. What renderers draw."""
+        face v1, ``(N, 12)`` for v2. What renderers draw."""
         vocab = FACES[self.face]
         phys = np.asarray(physical, dtype=np.float32)
         if tuple(p.name for p in vocab) == self.names:

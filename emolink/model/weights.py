@@ -27,7 +27,7 @@ output is::
 
 Every name is one face's (v1 or v2: ``params.FACES``), each at most once, and its range lies
 within that parameter's drawable range; a table that is exactly the v1 six is written as
-version 1 (one model, one encoding). The default v2 model (2-7-13) is 8 + 248 + 4*125 = 756
+version 1 (one model, one encoding). The default v2 model (2-7-12) is 8 + 227 + 4*117 = 703
 bytes.
 
 These bytes are canonical: the model id is the first 12 hex digits of their SHA-256, so two peers
