@@ -268,8 +268,11 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                 # taken again if they went stale while the screenshot was taken.
                 DOCS.mkdir(parents=True, exist_ok=True)
                 for attempt in range(3):
+                    # Every point moves (the one at (0, 0) too: a point equal to the last one
+                    # sent is not sent again, and it would go stale while the rest are fresh).
+                    f, d = 0.95 - 0.05 * attempt, 0.03 * (attempt + 1)
                     for s, (x, y) in zip(senders, spots, strict=True):
-                        s.set_point((0.95 - 0.05 * attempt) * x, (0.95 - 0.05 * attempt) * y)
+                        s.set_point(f * x + d, f * y + d)
                     await js_until(page, "window.emolinkView.dimmed === 0", what="bright faces")
                     await asyncio.sleep(0.5)                      # the faces settle
                     img = await screenshot(page, DOCS / "web-grid.png")
