@@ -106,6 +106,52 @@ def _positive(kind: type[int] | type[float]) -> Callable[[str], float]:
 positive_int = _positive(int)
 positive_float = _positive(float)
 
+CLASS_LENGTH_ENV = "EMOLINK_CLASS_LENGTH"
+_UNITS = {"s": 1.0, "m": 60.0, "min": 60.0, "h": 3600.0}
+
+
+def duration_arg(text: str) -> float:
+    """A length of time: ``5400``, ``90m``, ``1.5h`` or ``1:30:00`` -> positive seconds."""
+    t = text.strip().lower()
+    try:
+        if ":" in t:
+            parts = [float(p) for p in t.split(":")]
+            if len(parts) > 3 or any(not 0 <= v < float("inf") for v in parts):
+                raise ValueError
+            seconds = 0.0
+            for v in parts:
+                seconds = seconds * 60 + v
+        else:
+            unit = next((u for u in sorted(_UNITS, key=len, reverse=True) if t.endswith(u)), "")
+            seconds = float(t[:len(t) - len(unit)]) * _UNITS.get(unit, 1.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a length of time looks like 5400, 90m, 1.5h or "
+                                         f"1:30:00, not {text!r}") from None
+    if not 0 < seconds < float("inf"):
+        raise argparse.ArgumentTypeError(f"a length of time must be more than 0, not {text!r}")
+    return seconds
+
+
+def add_class_length(p: argparse.ArgumentParser, what: str) -> None:
+    """``--class-length``; ``class_length(args)`` falls back to ``$EMOLINK_CLASS_LENGTH``."""
+    p.add_argument("--class-length", type=duration_arg, metavar="LENGTH", default=None,
+                   help=f"how long the class lasts: 5400, 90m, 1.5h or 1:30:00 (default "
+                        f"${CLASS_LENGTH_ENV}); {what}")
+
+
+def class_length(args: argparse.Namespace) -> float | None:
+    """The class's length in seconds: ``--class-length``, else ``$EMOLINK_CLASS_LENGTH``, else
+    None; a bad variable fails with one line naming it."""
+    if args.class_length is not None:
+        return float(args.class_length)
+    text = os.environ.get(CLASS_LENGTH_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        return duration_arg(text)
+    except argparse.ArgumentTypeError as exc:
+        raise EmolinkError(f"{CLASS_LENGTH_ENV}: {exc}") from None
+
 
 def check_readable(path: str | None, what: str) -> None:
     """Fail with one line unless ``path`` (if given) is a readable file."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import logging
+import os
 import signal
 import sys
 import time
@@ -13,25 +15,46 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import AuthError, EmolinkError
-from .args import SubParsers, add_command, positive_float
-from .wire_cmds import add_client_options, add_where, client_ssl
+from ..hub.auth import SECRET_ENV
+from .args import (
+    SubParsers,
+    add_class_length,
+    add_command,
+    check_writable,
+    class_length,
+    positive_float,
+)
+from .wire_cmds import ROOM_HELP, add_client_options, add_where, check_url, client_ssl
 
 if TYPE_CHECKING:
     from ..record.timeline import Timeline
 
-PROGRESS_S = 10.0
+PROGRESS_S = 10.0                   # -v: a progress line this often
+POLL_S = 0.5                        # how often the recorder looks at its state
+RECORD_TTL_S = 12 * 3600.0          # the recorder's own token when it has no length
 REPLAY_TOKEN_MARGIN_S = 600.0       # replay tokens outlive the replay by this much
 
 
 def register(sub: SubParsers) -> None:
     p = add_command(sub, "record", "record a room's frames to an MCAP file", run_record)
-    add_where(p, name=False)
+    p.add_argument("--url", default=None,
+                   help="the hub's address (default: the address and port emolink hub takes "
+                        "from the same configuration, EMOLINK_HOST, EMOLINK_PORT, "
+                        "EMOLINK_CONFIG, as emolink token --link does)")
+    p.add_argument("--room", required=True, help=ROOM_HELP)
     p.add_argument("--out", required=True, help="MCAP file to write (e.g. class.mcap)")
     p.add_argument("--seconds", type=positive_float, default=None,
-                   help="stop after this long (default: until Ctrl-C or SIGTERM)")
+                   help="stop after this long (default: the class's length, else until "
+                        "SIGINT or SIGTERM)")
+    add_class_length(p, "the recording stops after it")
     p.add_argument("--anonymise", action="store_true",
                    help="write pseudonyms (P001, P002, ...) instead of names")
     add_client_options(p)
+    p.epilog = (f"On a private hub, set {SECRET_ENV} (the hub's secret) and record mints its "
+                "own viewer token for as long as it records; or give --token. It says where "
+                "it writes, then nothing until it stops (-v: a progress line every "
+                f"{PROGRESS_S:g} s). SIGINT (Ctrl-C) or SIGTERM (kill PID; kill %N for a "
+                "background job, which Ctrl-C does not reach) stops it with the file finished.")
 
     p = add_command(sub, "replay", "play a recording into a room as its participants",
                     run_replay)
@@ -61,29 +84,92 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
 
 
-async def _record(args: argparse.Namespace) -> int:
+def record_url(args: argparse.Namespace) -> str:
+    """``--url``, else the websocket address of the hub this machine's configuration
+    describes (the one ``emolink token --link`` names)."""
+    if args.url:
+        check_url(args.url)
+        return str(args.url)
+    from .token_cmds import default_hub_url
+
+    base = default_hub_url()
+    return "wss://" + base[len("https://"):] if base.startswith("https://") \
+        else "ws://" + base[len("http://"):]
+
+
+def record_token(args: argparse.Namespace, seconds: float | None) -> str | None:
+    """``--token``, else a viewer token minted with ``EMOLINK_SECRET`` for the recording's
+    length and the teacher's slack (RECORD_TTL_S without one), else None (an open hub)."""
+    from ..hub.auth import mint_token
+    from .token_cmds import TEACHER_SLACK_S
+
+    if args.token:
+        return str(args.token)
+    secret = os.environ.get(SECRET_ENV)
+    if not secret:
+        return None
+    try:
+        return mint_token(secret, args.room, "recorder", "viewer",
+                          (seconds or RECORD_TTL_S) + TEACHER_SLACK_S)
+    except AuthError as exc:
+        raise EmolinkError(f"cannot mint the recorder's token: {exc}") from None
+
+
+def _clock(seconds: float) -> str:
+    return time.strftime("%H:%M", time.localtime(time.time() + seconds))
+
+
+def _length(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:g} s"
+    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
+
+
+async def _record(args: argparse.Namespace, url: str, seconds: float | None,
+                  token: str | None) -> int:
     from ..record.recorder import Recorder
 
-    rec = Recorder(args.url, args.room, args.out, token=args.token, anonymise=args.anonymise,
+    rec = Recorder(url, args.room, args.out, token=token, anonymise=args.anonymise,
                    ssl=client_ssl(args))
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
+    until = f"until {_clock(seconds)} (in {_length(seconds)})" if seconds else "until stopped"
+    print(f"recording room {args.room} from {url} to {Path(args.out).resolve()} {until}; "
+          f"stops on Ctrl-C or kill {os.getpid()}", file=sys.stderr, flush=True)
     rec.start()
     t0 = time.monotonic()
+    verbose = logging.getLogger().getEffectiveLevel() <= logging.INFO
+    next_line = t0 + PROGRESS_S        # -v: progress; quiet: one line if not connected by then
+    refused = None
     try:
         while not stop.is_set():
-            left = None if args.seconds is None else args.seconds - (time.monotonic() - t0)
-            if left is not None and left <= 0:
+            now = time.monotonic()
+            if rec.refused:
+                refused = rec.reason or "refused"
                 break
+            if seconds is not None and now - t0 >= seconds:
+                break
+            if now >= next_line:
+                connected = rec.connected.is_set()
+                if verbose:
+                    state = "connected" if connected else f"connecting ({rec.reason or '...'})"
+                    print(f"recording {args.room}: {rec.frames} frames, {len(rec.table)} "
+                          f"participants, {state}", file=sys.stderr, flush=True)
+                    next_line += PROGRESS_S
+                else:
+                    if not connected:      # once, so a hub that is not up yet is no mystery
+                        print(f"not connected to {url} yet ({rec.reason or 'no answer'}): "
+                              "still trying", file=sys.stderr, flush=True)
+                    next_line = float("inf")
+            wake = min(next_line, t0 + seconds if seconds is not None else next_line)
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), min(PROGRESS_S, left or PROGRESS_S))
-            state = "connected" if rec.connected.is_set() else "connecting..."
-            print(f"recording {args.room}: {rec.frames} frames, {len(rec.table)} participants, "
-                  f"{state}", file=sys.stderr, flush=True)
+                await asyncio.wait_for(stop.wait(), max(0.0, min(POLL_S, wake - now)))
     finally:
         await rec.close()
+    if refused is not None:
+        raise EmolinkError(f"{url} refused the recorder: {refused}")
     size = Path(args.out).stat().st_size
     print(f"wrote {args.out}: {rec.frames} frames, {len(rec.epochs)} connection(s), "
           f"{size / 1e6:.2f} MB")
@@ -93,7 +179,10 @@ async def _record(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     from ..aio import run
 
-    return run(_record(args))
+    url = record_url(args)
+    check_writable(args.out, "--out")
+    seconds = args.seconds if args.seconds is not None else class_length(args)
+    return run(_record(args, url, seconds, record_token(args, seconds)))
 
 
 def run_replay(args: argparse.Namespace) -> int:

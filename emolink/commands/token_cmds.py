@@ -17,9 +17,18 @@ from pathlib import Path
 
 from ..errors import AuthError, EmolinkError
 from ..hub.auth import DEFAULT_TTL_S, ROLES, SECRET_ENV, mint_class_token, mint_token
-from .args import SubParsers, add_command, positive_float, positive_int
+from .args import (
+    SubParsers,
+    add_class_length,
+    add_command,
+    class_length,
+    positive_float,
+    positive_int,
+)
 
 MAX_ROSTER = 5000
+CLASS_SLACK_S = 900.0       # a class's links are made before it starts
+TEACHER_SLACK_S = 1800.0    # the teacher's grid and the recording outlast the students' links
 
 
 def register(sub: SubParsers) -> None:
@@ -36,8 +45,12 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--role", choices=sorted(ROLES), default=None,
                    help="with --name: sender sends a point; viewer watches; host: both, and "
                         "may kick (default sender)")
-    p.add_argument("--ttl", type=positive_float, default=DEFAULT_TTL_S,
-                   help=f"seconds it stays valid, default {DEFAULT_TTL_S}")
+    p.add_argument("--ttl", type=positive_float, default=None,
+                   help=f"seconds it stays valid (default: from --class-length, else "
+                        f"{DEFAULT_TTL_S})")
+    add_class_length(p, f"the students' links last it and {CLASS_SLACK_S // 60:.0f} min "
+                        f"(made before the class starts), the teacher's (host, viewer) and "
+                        f"{TEACHER_SLACK_S // 60:.0f} min, so it outlasts theirs")
     p.add_argument("--secret", default=None,
                    help=f"the hub's secret; prefer setting {SECRET_ENV}, since a command line "
                         "shows in ps")
@@ -126,6 +139,17 @@ def write_roster(names: list[str], links: list[str], room: str, out: Path) -> li
     return wrote
 
 
+def token_ttl(args: argparse.Namespace, role: str) -> float:
+    """``--ttl``, else the class's length and its slack (more for the teacher's roles), else
+    the default."""
+    if args.ttl is not None:
+        return float(args.ttl)
+    length = class_length(args)
+    if length is None:
+        return float(DEFAULT_TTL_S)
+    return length + (CLASS_SLACK_S if role in ("sender", "class") else TEACHER_SLACK_S)
+
+
 def run_token(args: argparse.Namespace) -> int:
     from ..web.links import class_url, join_url
 
@@ -138,19 +162,21 @@ def run_token(args: argparse.Namespace) -> int:
     try:
         hub_url = args.hub_url or (default_hub_url() if args.link or args.roster else "")
         if args.class_seats:
-            token = mint_class_token(secret, args.room, args.class_seats, args.ttl)
+            token = mint_class_token(secret, args.room, args.class_seats,
+                                     token_ttl(args, "class"))
             print(class_url(hub_url, args.room, token) if args.link else token)
         elif args.roster:
             names = read_roster(args.roster)
+            ttl = token_ttl(args, "sender")
             links = [join_url(hub_url, args.room, n, "sender",
-                              mint_token(secret, args.room, n, "sender", args.ttl))
+                              mint_token(secret, args.room, n, "sender", ttl))
                      for n in names]
             out = Path(args.out) if args.out else Path(args.roster).with_suffix("")
             print(f"{len(names)} links: wrote " + ", ".join(write_roster(names, links,
                                                                             args.room, out)))
         else:
             role = args.role or "sender"
-            token = mint_token(secret, args.room, args.name, role, args.ttl)
+            token = mint_token(secret, args.room, args.name, role, token_ttl(args, role))
             print(join_url(hub_url, args.room, args.name, role, token) if args.link else token)
     except (AuthError, ValueError) as exc:
         raise EmolinkError(str(exc)) from None

@@ -80,14 +80,15 @@ def hub_base(host: str, port: int, tls: bool = False) -> str:
 def start_lines(host: str, port: int, private: bool, tls: bool = False,
                 room: str = "CODE") -> list[str]:
     """What ``emolink hub`` prints at start: where students join and where the teacher
-    watches, on the hub's own address and port."""
+    watches, on the hub's own address and port; each command as it runs (a test runs them)."""
     base = hub_base(host, port, tls)
     if private:
-        return [f"students: {base}/ with a class link: emolink token --class --room {room} "
+        return [f"students: {base}/ with a class link: emolink token --room {room} --class 30 "
                 f"--link --hub-url {base}",
-                f"  (or one link each: emolink token --roster names.txt --room {room} "
+                f"  (or one link each: emolink token --room {room} --roster names.txt "
                 f"--hub-url {base})",
                 f"teacher:  emolink token --room {room} --name teacher --role host --link "
-                f"--hub-url {base}"]
+                f"--hub-url {base}",
+                "  (first: export EMOLINK_CLASS_LENGTH=2h, so every link lasts the class)"]
     return [f"students: {base}/  (type the room code {room} and a name)",
             f"teacher:  {teacher_url(base, room)}"]
