@@ -12,7 +12,7 @@ import time
 from benchmarks.hostile import UPGRADE, frame, hub_messages
 from benchmarks.rawclient import RawPeer, open_peers, point_frame
 from emolink.hub.link import LinkMeter, LinkSample
-from emolink.protocol import ROLE_SEND, ROLE_VIEW, CloseCode, Hello
+from emolink.protocol import ROLE_SEND, ROLE_VIEW, CloseCode, Hello, HelloOptions
 
 from .helpers import run, running_hub, until
 
@@ -134,3 +134,87 @@ def test_a_blocked_links_progress_is_what_it_acknowledges_not_what_it_says() -> 
     idle = LinkMeter()
     idle.sample(LinkSample(0.0, acked=1000, kernel=0))
     assert idle.acking(60.0, dead_after=10.0)           # nothing waits for it: not stuck
+
+
+def fin_wait1(port: int) -> list[str]:
+    """The hub's sockets on ``port`` in FIN-WAIT-1 (``ss``): what the kernel keeps sending
+    after the hub let the socket go."""
+    import subprocess
+
+    out = subprocess.run(["ss", "-tanH", "state", "fin-wait-1", f"( sport = :{port} )"],
+                         capture_output=True, text=True, timeout=10).stdout
+    return [line for line in out.splitlines() if line.strip()]
+
+
+def sockets_to(port: int, peer_port: int) -> list[str]:
+    """Every socket of the hub's ``port`` to the client's ``peer_port``, in any state."""
+    import subprocess
+
+    out = subprocess.run(["ss", "-tanH", f"( sport = :{port} and dport = :{peer_port} )"],
+                         capture_output=True, text=True, timeout=10).stdout
+    return [line for line in out.splitlines() if line.strip()]
+
+
+async def read_to_end(s: socket.socket, seconds: float) -> bytes:
+    """Everything ``s`` gets until the hub's FIN or reset (or ``seconds``)."""
+    loop = asyncio.get_running_loop()
+    data = b""
+    with contextlib.suppress(OSError, TimeoutError):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            chunk = await asyncio.wait_for(loop.sock_recv(s, 65536), end - time.monotonic())
+            if not chunk:
+                break
+            data += chunk
+    return data
+
+
+def test_a_dropped_stuck_viewer_is_told_and_the_kernel_keeps_nothing_for_it() -> None:
+    """Attack 13, in part: a stuck viewer was aborted with its backlog still in the kernel,
+    which went on offering it to a shut window in FIN-WAIT-1 (minutes of probes), and a viewer
+    that read again found no close frame, only the end of the stream. Now its close frame
+    (4000, the link stalled) goes behind the backlog: one that reads within the close timeout
+    gets it, and one that does not is reset, so no socket is left in FIN-WAIT-1."""
+    async def main() -> None:
+        async with running_hub(slow_close=1.0, socket_send_buffer=4096) as hub:
+            senders, mover = await busy_room(hub.port, "r")
+            try:
+                told = await raw_viewer(hub.port, "r", "told", 4096)
+                silent = await raw_viewer(hub.port, "r", "silent", 4096)
+                silent_port = silent.getsockname()[1]
+                await until(lambda: hub.stats.closed_slow >= 2, timeout=20,
+                            what="both stuck viewers dropped")
+                data = await read_to_end(told, 5.0)       # it reads again, at once
+                _, close = hub_messages(data[data.find(b"\r\n\r\n") + 4:])
+                assert close == CloseCode.STALLED, close
+                await asyncio.sleep(2.0 + 1.5)            # the close timeout, and then some
+                assert not fin_wait1(hub.port), fin_wait1(hub.port)
+                assert not sockets_to(hub.port, silent_port), sockets_to(hub.port, silent_port)
+                for s in (told, silent):
+                    s.close()
+            finally:
+                mover.cancel()
+                for p in senders:
+                    if p.transport is not None:
+                        p.transport.abort()
+    run(main(), 60)
+
+
+def test_a_connection_dropped_by_the_keepalive_is_told_why() -> None:
+    """A sender that neither answers the keepalive ping nor says anything was aborted without
+    a word; now it gets close 4000 (its seat is held for its resume secret, as before)."""
+    async def main() -> None:
+        async with running_hub(ping_interval=0.5, ping_timeout=0.5) as hub:
+            loop = asyncio.get_running_loop()
+            s = socket.socket()
+            s.setblocking(False)
+            await loop.sock_connect(s, ("127.0.0.1", hub.port))
+            hello = Hello("k", "quiet", ROLE_SEND, options=HelloOptions(resume_asked=True))
+            await loop.sock_sendall(s, UPGRADE + frame(hello.serialize()))
+            data = await read_to_end(s, 10.0)            # it reads, and never answers a ping
+            s.close()
+            _, close = hub_messages(data[data.find(b"\r\n\r\n") + 4:])
+            assert close == CloseCode.STALLED, close
+            await until(lambda: bool(hub.rooms.get("k") and hub.rooms["k"].held),
+                        what="the seat held")
+    run(main(), 30)

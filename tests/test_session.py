@@ -19,7 +19,6 @@ from emolink.hub.config import HubConfig, HubStats
 from emolink.hub.directory import HubDirectory
 from emolink.hub.events import (
     Abandon,
-    Abort,
     Action,
     Admit,
     AdmitFailed,
@@ -284,7 +283,9 @@ def test_a_frame_for_the_join_counts_the_new_viewer() -> None:
     a.receive(hello(name="a"), 0.0)
     frames = [m for m in sent(b.receive(hello(name="b"), 0.0)) if isinstance(m, Frame)]
     assert frames[0].full and frames[0].watchers == 2
-    assert any(isinstance(a, Abort) for a in a.receive(Stuck(), 1.0))
+    # A stuck viewer is told (4000, the link stalled): the shell resets it if that is not taken.
+    assert any(isinstance(x, Close) and x.code == CloseCode.STALLED
+               for x in a.receive(Stuck(), 1.0))
 
 
 def welcome_of(out: list[Action]) -> Welcome:

@@ -126,6 +126,11 @@ class Stuck(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Silent(Event):
+    """The keepalive ping went unanswered (the hub's sweep decided)."""
+
+
+@dataclass(frozen=True, slots=True)
 class Restart(Event):
     """The hub drains: close with 1012."""
 

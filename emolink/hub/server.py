@@ -42,8 +42,8 @@ from .events import (
     Deadline,
     Event,
     Forward,
-    Lost,
     Shutdown,
+    Silent,
     Stuck,
 )
 from .limits import SessionLimits
@@ -362,8 +362,7 @@ class Hub:
                 conn.send(RateMsg(hz).serialize())     # it asked to be told its rate
         if conn.unanswered(now, cfg.ping_timeout, cfg.ping_interval + cfg.ping_timeout):
             log.info("dropping connection %d: silent for %.0f s", conn.id, silent)
-            conn.feed(Lost())
-            conn.abort()
+            conn.feed(Silent())         # close 4000, a seat held; reset if it is not taken
         elif silent > cfg.ping_interval and conn.ping_sent is None:
             conn.ping()
 

@@ -53,6 +53,7 @@ from .events import (
     Send,
     SendShared,
     Shutdown,
+    Silent,
     StartTimer,
     Stuck,
 )
@@ -188,11 +189,13 @@ class Session:
 
     # -- ways out --------------------------------------------------------------------------------
 
-    def _close(self, code: int, reason: str, last: ErrorMsg | None = None) -> None:
-        """Leave the room now; ``last`` and the close frame are the connection's last words."""
+    def _close(self, code: int, reason: str, last: ErrorMsg | None = None, *,
+               now: float = 0.0, hold: bool = False) -> None:
+        """Leave the room now; ``last`` and the close frame are the connection's last words.
+        ``hold``: the link failed, not the peer's will, so a resumable seat is held."""
         if self.state in (State.CLOSING, State.CLOSED):
             return
-        self._leave()
+        self._leave(now, hold)
         self.directory.count_close(code, reason)
         self.close_code = code
         if last is not None:
@@ -366,7 +369,14 @@ class Session:
         self._abort("write buffer over its limit", now)
 
     def _stuck(self, event: Stuck, now: float) -> None:
-        self._abort("dropped", now)
+        """Its close frame goes behind what is queued for it (the shell resets the socket if
+        that is not taken within the close timeout)."""
+        self._close(CloseCode.STALLED, "stalled: the link acknowledged nothing", now=now,
+                    hold=True)
+
+    def _silent(self, event: Silent, now: float) -> None:
+        self._close(CloseCode.STALLED, "stalled: no answer to the keepalive ping", now=now,
+                    hold=True)
 
     def _resumed(self, event: Resumed, now: float) -> None:
         self._close(CloseCode.NORMAL, "resumed on a newer connection")
@@ -421,7 +431,7 @@ def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
         (J, Replaced): (S._replaced, _OUT),
         (J, Kicked): (S._kicked, _OUT),
         (J, Resumed): (S._resumed, _OUT),
-        (J, Stuck): (S._stuck, _GONE),
+        (J, Stuck): (S._stuck, _OUT),
         (L, Admitted): (S._abandon, frozenset((L,))),
         (X, Admitted): (S._abandon, _GONE),
         (J, Deadline): (S._ignore, frozenset((J,))),   # joined in time
@@ -431,6 +441,7 @@ def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
         table[(state, PingIn)] = (S._ping, frozenset((state, L)))
         table[(state, PongIn)] = (S._pong, frozenset((state, L)))
         table[(state, Fragment)] = (S._fragment, frozenset((state, L)))
+        table[(state, Silent)] = (S._silent, _OUT)
         table[(state, Broken)] = (S._broken, _OUT)
         table[(state, PeerClose)] = (S._peer_close, _OUT)
         table[(state, Lost)] = (S._lost, _GONE)

@@ -10,7 +10,10 @@ Closing well (websockets' sans-I/O guide, and nginx's lingering close): the clos
 written, the write side is half-closed, and the shell keeps reading and discarding — a few KiB
 parsed for the peer's close frame, the rest unparsed, bounded in bytes and time — until the
 peer's close frame or FIN. Closing with unread input would make the kernel answer RST, and the
-peer would lose its unread ERROR and close frame.
+peer would lose its unread ERROR and close frame. The socket is closed once the peer has
+acknowledged everything queued for it; a peer that has not by the close timeout (it stopped
+reading) is reset, as every abort is (SO_LINGER 0): a socket closed with bytes queued for a
+shut window would sit in the kernel's FIN-WAIT-1 for minutes, offering them.
 
 Buffers are bounded whatever fills them: the HTTP head (``MAX_REQUEST_BYTES``), the frame reader
 (one read and one frame past it: reading pauses while a read's frames wait their turn, at most
@@ -24,6 +27,7 @@ import asyncio
 import contextlib
 import logging
 import socket
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -91,6 +95,8 @@ HANDSHAKE_LOG.setLevel(logging.WARNING)
 MAX_REQUEST_BYTES = hh.MAX_HEAD_BYTES  # an HTTP request head: httphead checks it, and its rules
 LINGER_PARSE_BYTES = 4096       # parsed for the peer's close frame after ours; the rest unparsed
 LINGER_MAX_BYTES = 1 << 20      # discarded while lingering before the socket is dropped
+FLUSH_POLL_S = 0.1              # a close waiting for its queue to drain looks this often
+_LINGER_RESET = struct.pack("ii", 1, 0)     # SO_LINGER on, 0 s: close() resets
 _LIVE = (State.CONNECTED, State.ADMITTING, State.JOINED)
 _PONG, _FRAGMENT = PongIn(), Fragment()     # no fields: one of each serves every frame
 # A head httphead passed and websockets did not turn into a request (only if websockets is
@@ -169,6 +175,7 @@ class Conn(asyncio.Protocol):
         self._lingered = 0
         self._answered = False              # an HTTP answer is out: the rest is discarded
         self._write_closed = False          # our close frame (or HTTP answer) is the last write
+        self._deadline_set = False          # the close's timeout is running
         self._gone = False
 
     # -- the transport's callbacks ---------------------------------------------------------------
@@ -225,7 +232,7 @@ class Conn(asyncio.Protocol):
         if session is not None and session.state in _LIVE:
             self._act(session.receive(Lost(), time.monotonic()))
         self._drop(abort=False)
-        return None
+        return True                         # the shell closes it, once what is queued is out
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._gone = True
@@ -549,7 +556,62 @@ class Conn(asyncio.Protocol):
         if t.can_write_eof():
             with contextlib.suppress(OSError, RuntimeError):
                 t.write_eof()
-        self._later(self.limits.close_timeout, self._drop, True)
+        self._close_by_deadline()
+
+    def _close_by_deadline(self) -> None:
+        """Bound the close: ``close_timeout`` from now (once), the socket goes whatever the
+        peer does."""
+        if not self._deadline_set:
+            self._deadline_set = True
+            self._later(self.limits.close_timeout, self._expire)
+
+    def _expire(self) -> None:
+        """The close timed out. What the peer has not taken is not handed to the kernel to
+        keep offering (a closed socket with bytes queued for a shut window sits in FIN-WAIT-1
+        for minutes): with bytes still queued it is reset; with none, closed."""
+        if self._queued():
+            self._reset()
+        else:
+            t = self.transport
+            if t is not None and not self._gone:
+                t.close()
+
+    def _flush_then_close(self) -> None:
+        """Close once everything queued (ours and the kernel's) is acknowledged, within the
+        close's deadline (then ``_expire`` decides)."""
+        t = self.transport
+        if t is None or self._gone or t.is_closing():
+            return
+        self._close_by_deadline()
+        if not self._queued():
+            t.close()
+        else:
+            self._later(FLUSH_POLL_S, self._flush_then_close)
+
+    def _queued(self) -> int:
+        """Bytes queued for the peer and not acknowledged: our buffer and the kernel's send
+        queue (where the platform tells it; else ours alone)."""
+        queued = self.buffered()
+        sock = self._sock
+        if sock is not None and fcntl is not None and not self._gone:
+            try:
+                kernel = fcntl.ioctl(sock.fileno(), termios.TIOCOUTQ, b"\0\0\0\0")
+                queued += int.from_bytes(kernel, sys.byteorder)
+            except (OSError, ValueError, AttributeError):
+                pass
+        return queued
+
+    def _reset(self) -> None:
+        """Drop the connection with a TCP reset (SO_LINGER 0): our buffer and the kernel's
+        queue are discarded, nothing lingers in FIN-WAIT-1."""
+        t = self.transport
+        if t is None or self._gone:
+            return
+        sock = t.get_extra_info("socket")
+        if sock is not None:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, _LINGER_RESET)
+        t.abort()
 
     # -- plumbing --------------------------------------------------------------------------------
 
@@ -560,13 +622,11 @@ class Conn(asyncio.Protocol):
             self.written_total += len(data)
 
     def _drop(self, abort: bool) -> None:
-        t = self.transport
-        if t is None or self._gone:
-            return
+        """``abort``: reset now; else close once what is queued is out (bounded in time)."""
         if abort:
-            t.abort()
+            self._reset()
         else:
-            t.close()
+            self._flush_then_close()
 
     def _later(self, delay: float, callback: object, *args: object) -> None:
         if self._gone:
