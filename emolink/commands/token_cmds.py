@@ -12,7 +12,7 @@ import csv
 import html
 import os
 import sys
-from collections import Counter
+import unicodedata
 from pathlib import Path
 
 from ..errors import AuthError, EmolinkError
@@ -79,37 +79,77 @@ def default_hub_url(config_path: str | None = None) -> str:
 
 def read_roster(path: str) -> list[str]:
     """Names, one a line (blank lines and # comments skipped); each within the HELLO rules,
-    none twice."""
+    none twice. A roster with any bad line makes nothing: the error lists every bad line at
+    once, with its line number (and its bytes when too long), so one run shows all there is to
+    fix; a partial set of cards would leave a student without one and nobody would notice."""
     from ..errors import ProtocolError
-    from ..protocol import check_name, name_key
+    from ..protocol import MAX_NAME_BYTES, check_name, name_key
 
     try:
-        lines = Path(path).read_text(encoding="utf-8").splitlines()
+        lines = Path(path).read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
         raise EmolinkError(f"--roster {path}: {exc}") from None
-    names = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    names: list[str] = []
+    problems: list[str] = []
+    first: dict[str, int] = {}          # name_key -> the line that gave it first
+    for number, line in enumerate(lines, 1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        shown = repr(text if len(text) <= 20 else text[:19] + "…")
+        size = len(unicodedata.normalize("NFC", text).encode("utf-8", "surrogatepass"))
+        try:
+            name = check_name(text)
+        except ProtocolError as exc:
+            why = f"{size} bytes (at most {MAX_NAME_BYTES})" if size > MAX_NAME_BYTES \
+                else str(exc)
+            problems.append(f"line {number} {shown}: {why}")
+            continue
+        key = name_key(name)         # "Aiko" and "aiko" are one name (the hub's)
+        if key in first:
+            problems.append(f"line {number} {shown}: the name of line {first[key]} again")
+            continue
+        first[key] = number
+        names.append(name)
+    if problems:
+        raise EmolinkError(f"--roster {path}: {len(problems)} line(s) to fix, nothing written: "
+                           + "; ".join(problems))
     if not names or len(names) > MAX_ROSTER:
         raise EmolinkError(f"--roster {path}: give 1 to {MAX_ROSTER} names, one a line")
-    for i, n in enumerate(names):
-        try:
-            names[i] = check_name(n)
-        except ProtocolError as exc:
-            raise EmolinkError(f"--roster {path}: name {i + 1} ({n[:20]!r}): {exc}") from None
-    keys = Counter(name_key(n) for n in names)     # "Aiko" and "aiko" are one name (the hub's)
-    dup = [n for n in dict.fromkeys(names) if keys[name_key(n)] > 1]
-    if dup:
-        raise EmolinkError(f"--roster {path}: names given twice: {', '.join(dup[:5])}")
     return names
 
 
 def qr_svg(link: str) -> str | None:
-    """The link as an inline SVG QR code (segno, the ``roster`` extra); None without it."""
+    """The link as an inline SVG QR code (segno, the ``roster`` extra) that scales to its box
+    (a viewBox, no fixed size); None without segno."""
     try:
         import segno
     except ImportError:
         return None
     qr = segno.make(link, error="m")
-    return str(qr.svg_inline(scale=3, dark="#000", light="#fff"))
+    return str(qr.svg_inline(scale=1, omitsize=True, dark="#000", light="#fff"))
+
+
+# Cards to cut out: 3 a row and 4 rows on an A4 page (12 a page, 10 mm margins), each with the
+# room, the name, its QR code (the space left) and its link; on screen the same grid.
+ROSTER_CSS = """
+@page { size: A4; margin: 10mm }
+* { box-sizing: border-box }
+body { font: 14px sans-serif; margin: 0 auto; max-width: 190mm; color: #000; background: #fff }
+h1 { font-size: 18px; margin: 8px 0 }
+.cards { display: grid; grid-template-columns: repeat(3, 1fr); grid-auto-rows: 66mm;
+         gap: 4mm }
+.card { display: flex; flex-direction: column; align-items: center; min-width: 0;
+        overflow: hidden; padding: 3mm; border: 1px dashed #777; break-inside: avoid }
+.card .room { font-size: 8pt; color: #444; align-self: stretch; margin: 0 }
+.card h2 { font-size: 13pt; line-height: 1.15; margin: 1mm 0; text-align: center;
+           overflow-wrap: anywhere }
+.card svg { flex: 1 1 0; min-height: 0; width: 100%; margin: 1mm 0 }
+.card .link { font-size: 5.5pt; line-height: 1.2; margin: 0; overflow-wrap: anywhere;
+              align-self: stretch }
+.card .link a { color: #000; text-decoration: none }
+@media print { h1 { display: none } }
+"""
 
 
 def write_roster(names: list[str], links: list[str], room: str, out: Path) -> list[str]:
@@ -121,18 +161,19 @@ def write_roster(names: list[str], links: list[str], room: str, out: Path) -> li
         w.writerow(["name", "link"])
         w.writerows(zip(names, links, strict=True))
     cards, missing = [], False
+    esc_room = html.escape(room)
     for n, link in zip(names, links, strict=True):
         svg = qr_svg(link)
         missing = missing or svg is None
-        cards.append(f"<div class=card><h2>{html.escape(n)}</h2>{svg or ''}"
-                     f"<p><a href='{html.escape(link)}'>{html.escape(link)}</a></p></div>")
+        cards.append(f"<div class=card><p class=room>Room {esc_room}: scan or open your link</p>"
+                     f"<h2 dir=auto>{html.escape(n)}</h2>{svg or ''}"
+                     f"<p class=link><a href='{html.escape(link)}'>{html.escape(link)}</a>"
+                     "</p></div>")
     html_path.write_text(
-        "<!doctype html><meta charset=utf-8><title>emolink: " + html.escape(room) + "</title>"
-        "<style>body{font:14px sans-serif}.card{display:inline-block;width:30%;margin:1%;"
-        "padding:8px;border:1px dashed #888;vertical-align:top;break-inside:avoid}"
-        ".card p{word-break:break-all;font-size:9px}h2{font-size:16px;margin:0}</style>"
-        f"<h1>Room {html.escape(room)}: scan your code or open your link</h1>"
-        + "".join(cards), encoding="utf-8")
+        f"<!doctype html><html lang=en><meta charset=utf-8><title>emolink: {esc_room}</title>"
+        f"<style>{ROSTER_CSS}</style>"
+        f"<h1>Room {esc_room}: scan your code or open your link</h1>"
+        "<div class=cards>" + "".join(cards) + "</div>", encoding="utf-8")
     wrote = [str(csv_path), str(html_path)]
     if missing:
         wrote.append("(no QR codes: pip install 'emolink[roster]' adds them)")
