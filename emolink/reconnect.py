@@ -21,6 +21,7 @@ import logging
 import random
 import time
 from collections.abc import AsyncIterator, Iterator, Sequence
+from dataclasses import replace
 from ssl import SSLContext
 
 from websockets.asyncio.client import ClientConnection, connect
@@ -33,6 +34,7 @@ from .clientcore import (
     PERMANENT_CODES,
     PERMANENT_HTTP,
     RESTART_JITTER_S,
+    TAKEN_OVER_REASON,
     Action,
     ClientCore,
     ClientState,
@@ -40,7 +42,7 @@ from .clientcore import (
     Timing,
 )
 from .errors import EmolinkError, WireError
-from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode
+from .protocol import MAX_HUB_MESSAGE_BYTES, CloseCode, ErrorCode, Welcome
 
 log = logging.getLogger("emolink.client")
 # websockets logs every frame's bytes at DEBUG: a HELLO's token and resume secret among them.
@@ -51,12 +53,15 @@ wire_log.setLevel(logging.INFO)
 CONNECT_TIMEOUT_S = 5.0     # how long wait_connected() waits by default
 CLOSE_TIMEOUT_S = 2.0       # a close frame the hub does not answer: the socket is cut after this
 STALLED_CLOSE = CloseCode.STALLED   # the close of a silent link: the hub holds the seat
+TAKEN_OVER_WORDS = ("another connection took this participant's seat with its resume secret "
+                    "(the same client started twice?): stopped")
 
 __all__ = [
     "BACKOFF_FIRST_S", "BACKOFF_MAX_S", "CONNECT_TIMEOUT_S", "PERMANENT_CODES", "PERMANENT_HTTP",
-    "RESTART_JITTER_S", "ClientFailedError", "ClientState", "ReconnectingClient", "RefusedError",
-    "StalledError", "Timing", "backoff_delays", "closed_for_restart", "describe", "ending_of",
-    "is_permanent",
+    "RESTART_JITTER_S", "TAKEN_OVER_REASON", "TAKEN_OVER_WORDS", "ClientFailedError",
+    "ClientState", "ReconnectingClient", "RefusedError", "StalledError", "Timing",
+    "backoff_delays", "closed_for_restart", "describe", "ending_of", "is_permanent",
+    "taken_over_words",
 ]
 
 
@@ -108,16 +113,25 @@ def describe(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
-def ending_of(exc: BaseException, close_code: int | None = None) -> Ending:
-    """The data the core decides on, read off a failure (``close_code``: the socket's own)."""
+def ending_of(exc: BaseException, close_code: int | None = None,
+              close_reason: str | None = None) -> Ending:
+    """The data the core decides on, read off a failure (``close_code`` and ``close_reason``:
+    the socket's own)."""
     rcvd = exc.rcvd if isinstance(exc, ConnectionClosed) else None
-    return Ending(describe(exc),
-                  error_code=exc.code if isinstance(exc, WireError) else None,
-                  http_status=(exc.response.status_code if isinstance(exc, InvalidStatus)
-                               else None),
-                  close_code=rcvd.code if rcvd is not None else close_code,
-                  bad_url=isinstance(exc, InvalidURI),
-                  stalled=isinstance(exc, StalledError))
+    ending = Ending(describe(exc),
+                    error_code=exc.code if isinstance(exc, WireError) else None,
+                    http_status=(exc.response.status_code if isinstance(exc, InvalidStatus)
+                                 else None),
+                    close_code=rcvd.code if rcvd is not None else close_code,
+                    close_reason=rcvd.reason if rcvd is not None else close_reason,
+                    bad_url=isinstance(exc, InvalidURI),
+                    stalled=isinstance(exc, StalledError))
+    return taken_over_words(ending)
+
+
+def taken_over_words(ending: Ending) -> Ending:
+    """A seat taken over (the hub's 1000 "resumed on a newer connection") says so in words."""
+    return replace(ending, reason=TAKEN_OVER_WORDS) if ending.taken_over else ending
 
 
 def closed_for_restart(exc: BaseException) -> bool:
@@ -137,14 +151,14 @@ class ReconnectingClient:
     """Use as ``async with Client(...) as c:`` or ``c.start()`` ... ``await c.close()``."""
 
     def __init__(self, url: str | Sequence[str], ssl: SSLContext | None = None,
-                 timing: Timing | None = None) -> None:
+                 timing: Timing | None = None, *, resume: bool = False) -> None:
         # Several URLs (hubs behind no balancer): the next one after a failure or a 1012.
         self.urls = [url] if isinstance(url, str) else list(url)
         if not self.urls:
             raise ValueError("no hub URL")
         self.url = self.urls[0]
         self.ssl = ssl                      # None: the default context for wss://
-        self.core = ClientCore(timing)
+        self.core = ClientCore(timing, resume=resume)   # resume: a sender's secret
         self.connected = asyncio.Event()    # set while joined (stalled included)
         self.failure: BaseException | None = None   # what ended the client, when FAILED
         self._ended = asyncio.Event()       # refused, failed or closed
@@ -249,9 +263,14 @@ class ReconnectingClient:
                 raise EmolinkError("the hub sent a text frame")
             yield data
 
-    def _joined(self) -> None:
-        """The hub welcomed us: the backoff starts over after the next failure."""
-        self.core.joined(time.monotonic())
+    def _joined(self, welcome: Welcome | None = None) -> None:
+        """The hub welcomed us: the backoff starts over after the next failure. A sender passes
+        its WELCOME: the core keeps its resume secret and counts a seat given back."""
+        if welcome is None:
+            self.core.joined(time.monotonic())
+        else:
+            self.core.welcomed(time.monotonic(), welcome.participant_id, welcome.epoch,
+                               welcome.options)
         self.connected.set()
         self._rearm.set()
 
@@ -281,10 +300,13 @@ class ReconnectingClient:
             self._ws = ws
             self.core.connecting(time.monotonic())
             await self._watch(ws)
-            ending = Ending("the hub closed the connection", close_code=ws.close_code)
+            ending = taken_over_words(Ending("the hub closed the connection",
+                                             close_code=ws.close_code,
+                                             close_reason=ws.close_reason))
         except EXPECTED as exc:
             stalled = isinstance(exc, StalledError)
-            ending = ending_of(exc, ws.close_code if ws is not None else None)
+            ending = ending_of(exc, ws.close_code if ws is not None else None,
+                               ws.close_reason if ws is not None else None)
         finally:
             self._ws = None
             self.connected.clear()

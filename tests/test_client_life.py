@@ -369,3 +369,28 @@ def test_a_sender_keeps_its_id_across_a_stall() -> None:
                 assert pid not in left
     run(main())
 
+
+
+def test_a_seat_taken_with_our_secret_stops_the_client_instead_of_fighting() -> None:
+    """Two clients with one secret (a duplicated browser tab; here a copied secret): the newer
+    takes the seat, the hub closes the older "resumed on a newer connection", and the older
+    stops (REFUSED) instead of coming back with its spent secret as a second participant."""
+    async def main() -> None:
+        async with running_hub() as hub, Receiver(hub.url, "r") as rx:
+            await rx.wait_connected()
+            async with Sender(hub.url, "r", "Aiko") as first:
+                await first.wait_connected()
+                pid = first.participant_id
+                await until(lambda: rx.table.names == ["Aiko"], what="Aiko joins")
+                second = Sender(hub.url, "r", "Aiko")
+                second.core.secret = first.core.secret
+                async with second:
+                    await second.wait_connected()
+                    assert second.participant_id == pid and second.resumes == 1
+                    await until(lambda: first.state is ClientState.REFUSED, 5.0,
+                                "the first stops")
+                    assert "took this participant's seat" in (first.reason or "")
+                    await asyncio.sleep(1.5)           # it came back within 0.25 s before
+                    assert first.state is ClientState.REFUSED and first.reconnects == 0
+                    assert rx.table.names == ["Aiko"] and int(rx.table.ids[0]) == pid
+    run(main())

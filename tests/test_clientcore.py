@@ -1,11 +1,17 @@
-"""The client core fed events by hand: states, delays, permanent refusals, stall deadlines."""
+"""The client core fed events by hand: states, delays, permanent refusals, stall deadlines; and
+the cases of tests/client_cases.json, which the JavaScript core runs too (tests/node)."""
 
 from __future__ import annotations
 
+import copy
+import json
 import random
+from pathlib import Path
+from typing import Any
 
 import pytest
 
+from emolink import clientcore
 from emolink.clientcore import (
     RESTART_JITTER_S,
     Action,
@@ -14,9 +20,10 @@ from emolink.clientcore import (
     Ending,
     Timing,
 )
-from emolink.protocol import CloseCode, ErrorCode
+from emolink.protocol import CloseCode, ErrorCode, HelloOptions, WelcomeOptions
 
 LOST = Ending("connection lost")
+CASES = json.loads((Path(__file__).parent / "client_cases.json").read_text(encoding="utf-8"))
 
 
 def joined_core(now: float = 0.0, seed: int = 1) -> ClientCore:
@@ -173,3 +180,110 @@ def test_status_words_for_every_state_that_is_not_plainly_joined() -> None:
     assert words(ClientState.STALLED, "link stalled: nothing heard for 3.0 s") == "link stalled"
     assert words(ClientState.BACKOFF, "connection lost") == "reconnecting (connection lost)"
     assert words(ClientState.CONNECTING, None) == "connecting..."
+
+
+# -- the shared cases (tests/client_cases.json) -------------------------------------------------
+
+class FixedRandom(random.Random):
+    """A random source that returns what the case says (``uniform(a, b)`` is a + (b - a) * r)."""
+
+    def __init__(self, r: float) -> None:
+        super().__init__(0)
+        self.r = r
+
+    def random(self) -> float:
+        return self.r
+
+
+def expanded(cases: list[dict[str, Any]]) -> list[tuple[str, dict[str, Any]]]:
+    """Each case, and again with each of its ``also`` endings in place of its first ending."""
+    out = []
+    for case in cases:
+        out.append((case["case"], case))
+        for ending in case.get("also", []):
+            again = copy.deepcopy(case)
+            first = next(s for s in again["steps"] if s["do"] == "ended")
+            first["ending"] = ending
+            out.append((f"{case['case']} [{json.dumps(ending)}]", again))
+    return out
+
+
+def hello_words(options: HelloOptions | None) -> str:
+    if options is None:
+        return "plain"
+    if not options.resume_asked:
+        return "options"
+    return "ask" if options.resume is None else f"present {options.resume.hex()}"
+
+
+def welcome_options(spec: Any) -> WelcomeOptions | None:
+    if spec is False:
+        return None
+    secret = spec.get("resume")
+    return WelcomeOptions(resume=bytes.fromhex(secret) if secret is not None else None,
+                          grace=spec.get("grace"), resumed=spec.get("resumed", False))
+
+
+def run_case(case: dict[str, Any]) -> None:
+    rng = FixedRandom(case.get("random", 0.5))
+    core = ClientCore(Timing(**case.get("timing", {})), rng, resume=case.get("resume", False))
+    if "secret" in case:
+        core.secret = bytes.fromhex(case["secret"])
+    for i, step in enumerate(case["steps"]):
+        rng.r = step.get("random", case.get("random", 0.5))
+        at, do, got = step.get("at"), step["do"], {}
+        if do in ("connecting", "heard", "joined"):
+            getattr(core, do)(at)
+        elif do == "poll":
+            got["action"] = core.poll(at).value
+        elif do == "next_poll":
+            got["next_poll"] = core.next_poll()
+        elif do == "hello":
+            got["hello"] = hello_words(core.hello_options())
+        elif do == "welcome":
+            w = step["welcome"]
+            got["resumed"] = core.welcomed(at, w["id"], w["epoch"], welcome_options(w["options"]))
+        elif do == "ended":
+            e = dict(step.get("ending", {}))
+            got["delay"] = core.ended(at, Ending(e.pop("reason", "ended"), **e))
+        elif do == "failed":
+            core.failed(step["reason"])
+        elif do == "close":
+            core.close()
+        else:
+            raise AssertionError(f"unknown event {do!r}")
+        for key, want in step.get("want", {}).items():
+            value = got[key] if key in got else (core.state.value if key == "state"
+                                                 else getattr(core, key))
+            where = f"step {i} ({do}): {key}"
+            if isinstance(want, float) and value is not None:
+                assert value == pytest.approx(want, abs=1e-12), where
+            else:
+                assert value == want, f"{where} is {value!r}, want {want!r}"
+
+
+@pytest.mark.parametrize(("name", "case"), expanded(CASES["cases"]),
+                         ids=[n for n, _ in expanded(CASES["cases"])])
+def test_the_shared_client_cases(name: str, case: dict[str, Any]) -> None:
+    run_case(case)
+
+
+def test_the_cases_name_this_cores_states_and_constants() -> None:
+    assert CASES["states"] == [s.value for s in ClientState]
+    c = CASES["constants"]
+    t = Timing()
+    assert (c["backoff_first_s"], c["backoff_max_s"], c["restart_jitter_s"]) == (
+        t.backoff_first, t.backoff_max, t.restart_jitter)
+    assert (c["probe_after_s"], c["stall_after_s"], c["reconnect_after_s"]) == (
+        t.probe_after, t.stall_after, t.reconnect_after)
+    assert sorted(c["permanent_error_codes"]) == sorted(clientcore.PERMANENT_CODES)
+    assert sorted(c["permanent_http"]) == sorted(clientcore.PERMANENT_HTTP)
+    assert c["taken_over_close"] == [CloseCode.NORMAL, clientcore.TAKEN_OVER_REASON]
+    assert c["service_restart_close"] == CloseCode.SERVICE_RESTART
+    assert c["stalled_close"] == CloseCode.STALLED
+
+
+@pytest.mark.parametrize("timing", CASES["bad_timings"], ids=json.dumps)
+def test_the_cases_bad_timings_are_refused(timing: dict[str, float]) -> None:
+    with pytest.raises(ValueError):
+        Timing(**timing)

@@ -22,7 +22,6 @@ from ..protocol import (
     ErrorCode,
     ErrorMsg,
     Hello,
-    HelloOptions,
     Point,
     Status,
     Welcome,
@@ -46,7 +45,7 @@ class Sender(ReconnectingClient):
                  token: str | None = None, roles: int = ROLE_SEND,
                  on_sent: Callable[[bytes, float], None] | None = None,
                  ssl: SSLContext | None = None, timing: Timing | None = None) -> None:
-        super().__init__(url, ssl, timing)
+        super().__init__(url, ssl, timing, resume=True)
         self.room, self.name = room, name
         self.rate = rate
         self.token = token
@@ -59,16 +58,22 @@ class Sender(ReconnectingClient):
         self.bytes_sent = 0           # msgpack payload bytes of points
         self.wire_bytes_sent = 0      # the same as websocket frames (client frames are masked)
         self.last_error: ErrorMsg | None = None
-        self.resumes = 0              # reconnections that kept our participant id
-        self.resume_grace: float | None = None      # seconds the hub keeps our seat
-        self._resume: bytes | None = None           # the latest secret (never logged)
-        self._plain_hello = False     # the hub refused HELLO's options: send the 7 elements
         self._latest: tuple[float, ...] | None = None
         self._sent_q: bytes | None = None
 
     @property
     def participant_id(self) -> int:
         return self.welcome.participant_id if self.welcome else 0
+
+    @property
+    def resumes(self) -> int:
+        """Reconnections that kept our participant id (viewers saw no leave)."""
+        return self.core.resumes
+
+    @property
+    def resume_grace(self) -> float | None:
+        """Seconds the hub keeps our seat after a lost connection (its WELCOME's grace)."""
+        return self.core.grace
 
     def set_point(self, x: float, y: float, z: float | None = None) -> None:
         """The latest point, in [-1, 1] per axis (clamped when quantised)."""
@@ -108,22 +113,15 @@ class Sender(ReconnectingClient):
             self.on_sent(q, now)
 
     def _hello(self) -> Hello:
-        """Our HELLO: it asks for a resume secret, or presents the latest one we were given."""
-        options = None if self._plain_hello else HelloOptions(resume=self._resume)
-        return Hello(self.room, self.name, self.roles, token=self.token, options=options)
+        """Our HELLO: it asks for a resume secret, or presents the latest one we were given
+        (the core keeps it: ``hello_options``)."""
+        return Hello(self.room, self.name, self.roles, token=self.token,
+                     options=self.core.hello_options())
 
     def _welcomed(self, msg: Welcome) -> None:
-        old = self.welcome
-        back = msg.options is not None and msg.options.resumed   # any hub of a cluster
-        if (old is not None and self._resume is not None
-                and msg.participant_id == old.participant_id
-                and (back or msg.epoch == old.epoch)):
-            self.resumes += 1          # the hub gave our id back: viewers saw no leave
         self.welcome = msg
-        self._resume = msg.options.resume if msg.options is not None else None
-        self.resume_grace = msg.options.grace if msg.options is not None else None
         self._sent_q = None            # a new connection: re-send the latest point
-        self._joined()
+        self._joined(msg)
 
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(self._hello().serialize())
@@ -152,9 +150,7 @@ class Sender(ReconnectingClient):
             if isinstance(msg, ErrorMsg):
                 self.last_error = msg
                 log.warning("hub error %d: %s", msg.code, msg.text)
-                if not welcomed:
-                    if msg.code == ErrorCode.MALFORMED and not self._plain_hello:
-                        self._plain_hello = True    # a hub older than HELLO's options
+                if not welcomed:     # (MALFORMED here: the core sends no options again)
                     raise ProtocolError(f"hub refused: {msg.text}", msg.code)
                 if msg.code == ErrorCode.AUTH:     # token expired or replaced: for good
                     raise AuthError(f"hub refused: {msg.text}", msg.code)
