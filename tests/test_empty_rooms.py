@@ -307,9 +307,9 @@ def test_report_of_a_recording_of_0_1_2(n: int, tmp_path: Path) -> None:
     png, page, table = (tmp_path / f"class.{ext}" for ext in ("png", "html", "csv"))
     assert png.exists() and page.exists() and table.exists()
     img = np.asarray(Image.open(png).convert("RGB"))
-    assert img.shape == (1000, 1100, 3) and img.std() > 20
+    assert img.shape[1:] == (1100, 3) and 600 < img.shape[0] < 1000 and img.std() > 20
     # The CSV: a header and one row per participant.
-    rows = list(csv.reader(table.open(encoding="utf-8")))
+    rows = list(csv.reader(table.open(encoding="utf-8-sig")))
     assert rows[0][0] == "participant" and sorted(r[0] for r in rows[1:]) == NAMES[:n]
     sad = rows[0].index("% sadness")
     if n:
@@ -359,7 +359,7 @@ def test_web_overview_and_list_of_a_room_of_0_1_2(n: int, tmp_path: Path) -> Non
             page.emolink_errors = errors
             await page.set_viewport_size({"width": 1100, "height": 640})
             await page.goto(f"http://127.0.0.1:{port}/view?room=r&mood=1")
-            await js_until(page, "window.emolinkView.state === 'connected' && "
+            await js_until(page, "window.emolinkView.state === 'joined' && "
                            f"window.emolinkView.mood.summary && "
                            f"window.emolinkView.mood.summary.n === {n} && "
                            f"window.emolinkView.faces === {n} && "
@@ -419,7 +419,7 @@ def test_report_of_a_room_where_no_one_was_active_and_of_no_sample(tmp_path: Pat
     fig = render(data, tmp_path / "quiet.png", "quiet")
     assert "no one was active" in [t.get_text() for ax in fig.axes for t in ax.texts]
     write_csv(data, tmp_path / "quiet.csv")
-    rows = list(csv.reader((tmp_path / "quiet.csv").open(encoding="utf-8")))
+    rows = list(csv.reader((tmp_path / "quiet.csv").open(encoding="utf-8-sig")))
     assert [r[:2] for r in rows[1:]] == [["Aiko", "0"]]
     write_html(data, tmp_path / "quiet.png", tmp_path / "quiet.html", "quiet")
     assert "1 participant</p>" in (tmp_path / "quiet.html").read_text(encoding="utf-8")
@@ -434,4 +434,5 @@ def test_report_of_a_room_where_no_one_was_active_and_of_no_sample(tmp_path: Pat
                        np.zeros(0, np.int64), [], np.zeros((0, 5)), [], data.labels)
     fig = render(empty, tmp_path / "none.png", "none")
     assert "no one was in the room" in [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert Image.open(tmp_path / "none.png").size == (1100, 1000)
+    width, height = Image.open(tmp_path / "none.png").size      # as tall as its table
+    assert width == 1100 and 600 < height < 800

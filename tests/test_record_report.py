@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import csv
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ from emolink.model import EmotionModel
 from emolink.mood import AlertRule
 from emolink.protocol import Frame, ModelMsg, Welcome, dequantise, quantise
 from emolink.record.mcapio import RecordingWriter, read_recording
-from emolink.record.report import report_data, write_html
+from emolink.record.report import head_count, report_data, write_html
 from emolink.record.reportplot import render
 from emolink.record.synth import MoodTurn, synth_recording
 from emolink.record.timeline import build_timeline
@@ -73,7 +75,7 @@ def test_report_data_shows_the_known_shares_alerts_and_times(tmp_path: Path) -> 
     alert_x = [(float(date2num(ln.get_xdata()[0])) - x0) * 86400 for ln in ax_share.lines]
     assert any(abs(v - 10.0) < 1e-3 for v in alert_x), alert_x      # the alert at 10 s
     img = np.asarray(Image.open(tmp_path / "r.png").convert("RGB"))
-    assert img.shape == (1000, 1100, 3) and img.std() > 20
+    assert img.shape[1:] == (1100, 3) and 600 < img.shape[0] < 1000 and img.std() > 20
     write_html(data, tmp_path / "r.png", tmp_path / "r.html", "made")
     page = (tmp_path / "r.html").read_text()
     assert "kid 9" in page and "data:image/png;base64," in page
@@ -145,7 +147,7 @@ def test_a_short_report_counts_seconds_and_the_command_writes_a_csv(tmp_path: Pa
                           "--out", str(tmp_path / "s.html"), "--anonymise"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    rows = (tmp_path / "s.csv").read_text(encoding="utf-8").splitlines()
+    rows = (tmp_path / "s.csv").read_text(encoding="utf-8-sig").splitlines()
     assert rows[0].startswith("participant,seconds recorded,seconds happy")
     assert len(rows) == 4 and rows[1].startswith("P003,")       # 40 s in sadness: first
     page = (tmp_path / "s.html").read_text(encoding="utf-8")
@@ -155,3 +157,119 @@ def test_a_short_report_counts_seconds_and_the_command_writes_a_csv(tmp_path: Pa
     top = [a for a in fig.axes[0].child_axes]
     labels = [a.get_xlabel() for a in top]
     assert labels == ["elapsed seconds"], labels           # 60 s: not 0.02-minute steps
+
+
+def comings_and_goings_recording(path: Path, names: list[str]) -> None:
+    """A class of 70 s: names[0] reloads at 20 s (left, then back under a new id), names[1]
+    leaves at 40 s for good, the hub restarts at 50 s (everyone new ids); names[2:] and
+    everyone but names[1] sad."""
+    w = RecordingWriter(path, {"room": "7b"})
+
+    def welcome(epoch: int, t_s: float) -> None:
+        w.add(Welcome(epoch, 0, MODEL.id, 2, 20.0, 12.0).serialize(), T0 + int(t_s * 1e9))
+        w.add(ModelMsg(MODEL.id, MODEL.data).serialize(), T0 + int(t_s * 1e9))
+    welcome(7, 0)
+    ids = {n: i + 1 for i, n in enumerate(names)}
+    w.add(Frame(0, 1, b"", tuple((i, n) for n, i in ids.items()), (), (), 1).serialize(), T0)
+    tick = 1
+    for s in range(71):
+        t = T0 + s * 10**9
+        joins: tuple[tuple[int, str], ...] = ()
+        leaves: tuple[int, ...] = ()
+        flags = 0
+        if s == 20:                                  # a reload: the same name, a new id
+            leaves, ids[names[0]] = (ids[names[0]],), 90
+            w.add(Frame(tick, 0, b"", (), leaves, (), 1).serialize(), t)
+            tick += 1
+            joins, leaves = ((90, names[0]),), ()
+        if s == 40:
+            leaves = (ids.pop(names[1]),)
+        if s == 50:                                  # a restarted hub: all new ids
+            welcome(8, s)
+            ids = {n: i + 200 for i, n in enumerate(ids)}
+            joins, flags = tuple((i, n) for n, i in ids.items()), 1
+        pts = b"".join(i.to_bytes(2, "big") + (HAPPY if n == names[1] else SAD)
+                       for n, i in ids.items())
+        w.add(Frame(tick, flags, pts, joins, leaves, (), 1).serialize(), t)
+        tick += 1
+    w.close()
+
+
+def test_the_report_counts_people_and_shows_joins_leaves_and_who_alerted(
+        tmp_path: Path) -> None:
+    names = ["Aiko", "Ben", "山田 花子", "سارا أحمد", "दीपा", "สมชาย"]
+    comings_and_goings_recording(tmp_path / "7b.mcap", names)
+    out = subprocess.run([sys.executable, "-m", "emolink", "report", str(tmp_path / "7b.mcap"),
+                          "--out", str(tmp_path / "7b.html"), "--alert", "sadness:0.5:5"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    # People, not connections: 6 people over 6 + 1 (reload) + 5 (restart) = 12 joins.
+    assert out.stdout.startswith("6 participants (12 joins: a reload or reconnect is the same "
+                                 "person), 1.2 min, 1 alert; wrote "), out.stdout
+    assert out.stderr == ""                   # no missing-glyph warning on the terminal
+    page = (tmp_path / "7b.html").read_text(encoding="utf-8")
+    assert "6 participants (12 joins" in page
+    moves = page[page.index("<h2>Joins and leaves</h2>"):]
+    for said in ("Aiko</span> left", "Aiko</span> joined again", "Ben</span> left",
+                 "山田 花子</span> joined again"):
+        assert said in moves, said
+    assert moves.count("Ben</span> joined again") == 0          # Ben was gone by the restart
+    alerts = page[page.index("<h2>Alerts</h2>"):page.index("<h2>Share")]
+    assert alerts.count("<li>") == 1
+    assert "Aiko, " in alerts and "山田 花子" in alerts and "سارا أحمد" in alerts, alerts
+    assert "Ben" not in alerts                                  # Ben was happy
+    raw = (tmp_path / "7b.csv").read_bytes()
+    assert raw.startswith(b"\xef\xbb\xbf")                     # the BOM a spreadsheet reads
+    rows = list(csv.reader(raw.decode("utf-8-sig").splitlines()))
+    assert rows[0][-3:] == ["joins", "first joined", "last left"]
+    by_name = {r[0]: r for r in rows[1:]}
+    assert set(by_name) == set(names)
+    assert by_name["Aiko"][-3] == "3" and by_name["Aiko"][-1] == ""   # there at the end
+    assert by_name["Ben"][-3] == "1" and by_name["Ben"][-1] != ""
+
+
+def test_the_report_picture_is_as_tall_as_its_table_and_names_the_alerted(
+        tmp_path: Path) -> None:
+    import warnings
+
+    names = ["Aiko", "Ben", "山田 花子", "سارا أحمد", "दीपा"]
+    comings_and_goings_recording(tmp_path / "p.mcap", names)
+    tl = build_timeline(read_recording(tmp_path / "p.mcap"))
+    data = report_data(tl, rules=(AlertRule("sadness", 0.5, 5.0),))
+    assert data.alert_names == [("Aiko", "سارا أحمد", "दीपा", "山田 花子")]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fig = render(data, tmp_path / "p.png", "room 7b")
+    assert [str(w.message) for w in caught] == []
+    img = np.asarray(Image.open(tmp_path / "p.png").convert("L"))
+    inked = np.flatnonzero((img < 200).any(axis=1))
+    assert img.shape[0] - inked[-1] < 30, (img.shape, inked[-1])    # ~180 px blank before
+    caption = [t.get_text() for t in fig.axes[1].texts if t.get_text().startswith("alert")]
+    assert caption == ["alert: sadness 80%\nAiko, سارا أحمد and 2 more"], caption
+    table = fig.axes[2].tables[0]
+    head = [table[0, c].get_text().get_text() for c in range(5)]
+    assert head == ["participant", "minutes", "joined", "left", "joins"]
+    title = fig.axes[2].get_title(loc="left")
+    assert title.endswith("5 participants (10 joins: a reload or reconnect is the same person)")
+
+
+def test_one_participant_is_one_participant(tmp_path: Path) -> None:
+    w = RecordingWriter(tmp_path / "one.mcap", {"room": "solo"})
+    w.add(Welcome(7, 0, MODEL.id, 2, 20.0, 12.0).serialize(), T0)
+    w.add(ModelMsg(MODEL.id, MODEL.data).serialize(), T0)
+    w.add(Frame(0, 1, b"", ((1, "Aiko"),), (), (), 1).serialize(), T0)
+    for s in range(13):
+        w.add(Frame(s + 1, 0, (1).to_bytes(2, "big") + HAPPY, (), (), (), 1).serialize(),
+              T0 + s * 10**9)
+    w.close()
+    out = subprocess.run([sys.executable, "-m", "emolink", "report", str(tmp_path / "one.mcap"),
+                          "--out", str(tmp_path / "one.png")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("1 participant, 0.2 min, 0 alerts; wrote "), out.stdout
+    # Names the hub holds as one seat ("Aiko", later "AIKO") are one person, shown as first seen.
+    named(tmp_path / "two.mcap", ["Aiko", "Ben"])
+    tl = build_timeline(read_recording(tmp_path / "two.mcap"))
+    data = report_data(replace(tl, names=["Aiko", "AIKO"]))
+    assert data.names == ["Aiko", "Aiko"]
+    assert head_count(data) == "1 participant (2 joins: a reload or reconnect is the same person)"

@@ -128,6 +128,7 @@ def _length(seconds: float) -> str:
 async def _record(args: argparse.Namespace, url: str, seconds: float | None,
                   token: str | None) -> int:
     from ..record.recorder import Recorder
+    from ..record.report import people
 
     rec = Recorder(url, args.room, args.out, token=token, anonymise=args.anonymise,
                    ssl=client_ssl(args))
@@ -155,8 +156,8 @@ async def _record(args: argparse.Namespace, url: str, seconds: float | None,
                 connected = rec.connected.is_set()
                 if verbose:
                     state = "connected" if connected else f"connecting ({rec.reason or '...'})"
-                    print(f"recording {args.room}: {rec.frames} frames, {len(rec.table)} "
-                          f"participants, {state}", file=sys.stderr, flush=True)
+                    print(f"recording {args.room}: {rec.frames} frames, "
+                          f"{people(len(rec.table))}, {state}", file=sys.stderr, flush=True)
                     next_line += PROGRESS_S
                 else:
                     if not connected:      # once, so a hub that is not up yet is no mystery
@@ -189,6 +190,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from ..aio import run
     from ..record.mcapio import read_recording
     from ..record.replay import replay
+    from ..record.report import people
     from ..record.timeline import build_timeline, parse_offset, window
 
     tl = build_timeline(read_recording(args.recording))
@@ -200,12 +202,12 @@ def run_replay(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise EmolinkError(str(exc)) from None
     token_for = replay_tokens(tl, args)
-    print(f"replaying {len(tl.names)} participants, {len(tl.t)} points at {args.speed:g}x ...",
+    print(f"replaying {people(len(set(tl.names)))}, {len(tl.t)} points at {args.speed:g}x ...",
           file=sys.stderr, flush=True)
     rep = run(replay(tl, args.url, args.room, args.speed, token=args.token,
                      ssl=client_ssl(args), linger_s=max(0.0, args.linger),
                      token_for=token_for))
-    print(f"replayed {rep.participants} participants, {rep.points} points in "
+    print(f"replayed {people(rep.participants)}, {rep.points} points in "
           f"{rep.seconds:.1f} s")
     return 0
 
@@ -242,7 +244,7 @@ def run_report(args: argparse.Namespace) -> int:
     from ..mood import Regions, parse_rule
     from ..mood.alerts import default_rule
     from ..record.mcapio import read_recording
-    from ..record.report import report_data, write_csv, write_html
+    from ..record.report import head_count, plural, report_data, write_csv, write_html
     from ..record.reportplot import render
     from ..record.timeline import build_timeline
 
@@ -274,6 +276,6 @@ def run_report(args: argparse.Namespace) -> int:
     write_csv(data, csv)
     wrote.append(str(csv))
     cut = "" if rec.complete else " (the file was cut short; read up to its last chunk)"
-    print(f"{len(tl.names)} participants, {data.t[-1] / 60:.1f} min, {len(data.alerts)} "
-          f"alert(s){cut}; wrote {', '.join(wrote)}")
+    print(f"{head_count(data)}, {data.t[-1] / 60:.1f} min, {plural(len(data.alerts), 'alert')}"
+          f"{cut}; wrote {', '.join(wrote)}")
     return 0

@@ -1,21 +1,28 @@
 """The report of a recording: the room's mood over time, drawn with matplotlib (Agg).
 
 ``report_data`` is pure numpy over a ``Timeline``: per sample the mean point and the share per
-region, the moments alerts fired, and each participant's seconds in each region. ``render``
-draws it to a PNG (and ``write_html`` an HTML page with the full table).
+region, the moments alerts fired and who was in the region then, and each participant's
+seconds in each region. ``render`` draws it to a PNG (and ``write_html`` an HTML page with the
+full table and every join and leave).
+
+A participant is a person, not a connection: the recording has a key per (epoch, id) that
+joined, and a reload, a reconnect, a taken-over seat or a restarted hub is a new key under the
+same name. The hub lets one seat hold a name at a time (compared by ``name_key``), so the keys
+of one name are one person: their rows are merged, and their joins counted.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..mood import AlertEvent, AlertRule, MoodTracker, Regions
+from ..protocol import name_key
 from .mcapio import Pseudonyms
 from .timeline import Timeline
 
@@ -26,8 +33,11 @@ TABLE_ROWS_PNG = 24          # the PNG's table shows the first rows; the HTML an
 class ReportData:
     """``t`` (T,) s since the start; ``mean`` (T, d), NaN while nobody is active (a mean of
     no one is not the neutral point); ``shares`` (T, R) in [0, 1] (all 0 while nobody is);
-    ``active`` (T,) participants counted; ``alerts`` fired; ``time_in_region`` (K, R) seconds
-    per participant key; ``names`` (K,), pseudonyms with ``anonymise``; ``labels`` (R,)."""
+    ``active`` (T,) participants counted; ``alerts`` fired, and ``alert_names`` who was in
+    each alert's region when it fired; ``time_in_region`` (K, R) seconds per participant key;
+    ``names`` (K,), one spelling per person (the first seen), pseudonyms with ``anonymise``;
+    ``joined``/``left`` (K,) s since the start (``left`` NaN: there at the end); ``labels``
+    (R,)."""
 
     start: float
     t: NDArray[np.float64]
@@ -40,6 +50,9 @@ class ReportData:
     labels: tuple[str, ...]
     axes: tuple[str, ...] = ()      # each axis in words, from the teaching set's faces
     sort_by: str | None = None      # the table's sorting region when no alert fired
+    alert_names: list[tuple[str, ...]] = field(default_factory=list)
+    joined: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    left: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def report_data(tl: Timeline, regions: Regions | None = None,
@@ -54,8 +67,18 @@ def report_data(tl: Timeline, regions: Regions | None = None,
     active = np.zeros(n_t, dtype=np.int64)
     tir = np.zeros((n_k, n_r))
     ts = np.array([s.t - start for s in tl.samples])
+    names = person_names(tl.names)
+    if anonymise:
+        pseud = Pseudonyms()
+        names = [pseud(n) for n in names]
+    alert_names: list[tuple[str, ...]] = []
     for i, s in enumerate(tl.samples):
         summary = tracker.update(s.points, s.stale, float(ts[i]))
+        for e in tracker.monitor.events[len(alert_names):]:      # fired at this sample: who
+            live = ~s.stale
+            inside = regions.classify(s.points[live]) == regions.index(e.rule.region) \
+                if live.any() else np.zeros(0, bool)
+            alert_names.append(tuple(sorted({names[k] for k in s.keys[live][inside]})))
         if summary.n_active:
             mean[i, : len(summary.mean)] = summary.mean[: regions.dims]
         else:
@@ -66,13 +89,18 @@ def report_data(tl: Timeline, regions: Regions | None = None,
         live = ~s.stale
         if dt > 0 and live.any():
             np.add.at(tir, (s.keys[live], regions.classify(s.points[live])), dt)
-    names = list(tl.names)
-    if anonymise:
-        pseud = Pseudonyms()
-        names = [pseud(n) for n in names]
     return ReportData(start, ts, mean, shares, active, list(tracker.monitor.events), tir, names,
                       regions.labels, axis_words(regions),
-                      rules[0].region if rules else None)
+                      rules[0].region if rules else None, alert_names,
+                      np.asarray(tl.joined, np.float64) - start,
+                      np.asarray(tl.left, np.float64) - start)
+
+
+def person_names(names: list[str]) -> list[str]:
+    """Each key's name as the person's one spelling: the first seen of its ``name_key`` (a
+    seat's "Aiko" that came back as "aiko" is one person, as the hub holds it)."""
+    first: dict[str, str] = {}
+    return [first.setdefault(name_key(n), n) for n in names]
 
 
 def axis_words(regions: Regions) -> tuple[str, ...]:
@@ -88,7 +116,8 @@ def axis_words(regions: Regions) -> tuple[str, ...]:
 
 
 def _merge_by_name(data: ReportData) -> tuple[list[str], NDArray[np.float64]]:
-    """Time in region per *name*: one person across hub restarts is one row."""
+    """Time in region per *name*: one person across reloads, reconnects and hub restarts is
+    one row."""
     uniq = sorted(set(data.names), key=data.names.index)
     idx = np.array([uniq.index(n) for n in data.names], dtype=np.intp)
     out = np.zeros((len(uniq), len(data.labels)))
@@ -112,6 +141,70 @@ def participant_rows(data: ReportData) -> tuple[list[str], NDArray[np.float64], 
     return [names[i] for i in order], tir[order], region
 
 
+@dataclass
+class Presence:
+    """One person's comings and goings: ``joins`` (connections), ``first`` join and ``last``
+    leave in s since the start (None: there at the end)."""
+
+    joins: int
+    first: float
+    last: float | None
+
+
+def presence(data: ReportData) -> dict[str, Presence]:
+    """{name: Presence} for every person."""
+    out: dict[str, Presence] = {}
+    for k, n in enumerate(data.names):
+        j = float(data.joined[k]) if k < len(data.joined) else 0.0
+        lf = float(data.left[k]) if k < len(data.left) else float("nan")
+        left = None if np.isnan(lf) else lf
+        p = out.get(n)
+        if p is None:
+            out[n] = Presence(1, j, left)
+            continue
+        p.joins += 1
+        p.first = min(p.first, j)
+        # Still there at the end if any of their connections is; else the last one's leave.
+        p.last = None if p.last is None or left is None else max(p.last, left)
+    return out
+
+
+def comings_and_goings(data: ReportData) -> list[tuple[float, str, str]]:
+    """(t, name, "joined" / "joined again" / "left") for every join and leave, in time order
+    (a leave before a join at the same moment: a reload reads "left", then "joined again")."""
+    events: list[tuple[float, int, str, str]] = []
+    for k, n in enumerate(data.names):
+        if k < len(data.joined):
+            events.append((float(data.joined[k]), 1, n, "joined"))
+        if k < len(data.left) and not np.isnan(data.left[k]):
+            events.append((float(data.left[k]), 0, n, "left"))
+    events.sort(key=lambda e: (e[0], e[1], e[2]))
+    seen: set[str] = set()
+    out = []
+    for t, _, n, what in events:
+        if what == "joined":
+            what = "joined again" if n in seen else what
+            seen.add(n)
+        out.append((t, n, what))
+    return out
+
+
+def alert_words(data: ReportData, i: int, limit: int | None = None) -> str:
+    """Who was in alert ``i``'s region when it fired: "Aiko, Ben and 3 more" (all without
+    ``limit``)."""
+    who = data.alert_names[i] if i < len(data.alert_names) else ()
+    if not who:
+        return "no one named"
+    if limit is not None and len(who) > limit:
+        return ", ".join(who[:limit]) + f" and {len(who) - limit} more"
+    return ", ".join(who)
+
+
+def plural(n: int, word: str) -> str:
+    """ "1 alert", "2 alerts"."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def shares_of(seconds: NDArray[np.float64]) -> NDArray[np.float64]:
     """Each row's seconds per region as a share of its recorded time (0 for an empty row)."""
     total = seconds.sum(axis=1, keepdims=True)
@@ -121,20 +214,25 @@ def shares_of(seconds: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def write_csv(data: ReportData, out: str | Path) -> None:
-    """The participants' table as CSV (a spreadsheet opens it): name, seconds recorded, then
-    seconds and share (%) per region, in the table's order."""
+    """The participants' table as CSV: name, seconds recorded, then seconds and share (%) per
+    region, then joins, first joined and last left (clock time; empty: there at the end), in
+    the table's order. UTF-8 with a BOM, which is how a spreadsheet knows it is UTF-8 (without
+    it, 山田 花子 and Arabic names open garbled)."""
     import csv
 
     names, tir, _ = participant_rows(data)
     shares = shares_of(tir)
-    with open(out, "w", newline="", encoding="utf-8") as f:
+    where = presence(data)
+    with open(out, "w", newline="", encoding="utf-8-sig") as f:
         w = csv.writer(f)
         w.writerow(["participant", "seconds recorded",
                     *(f"seconds {lb}" for lb in data.labels),
-                    *(f"% {lb}" for lb in data.labels)])
+                    *(f"% {lb}" for lb in data.labels), "joins", "first joined", "last left"])
         for i, n in enumerate(names):
+            p = where[n]
             w.writerow([n, f"{tir[i].sum():.0f}", *(f"{v:.0f}" for v in tir[i]),
-                        *(f"{100 * v:.0f}" for v in shares[i])])
+                        *(f"{100 * v:.0f}" for v in shares[i]), p.joins, clock(data, p.first),
+                        "" if p.last is None else clock(data, p.last)])
 
 
 def people(n: int) -> str:
@@ -166,22 +264,44 @@ def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -
     full table, sorted as the PNG's, in minutes and shares."""
     names, tir, region = participant_rows(data)
     shares = shares_of(tir)
+    where = presence(data)
     img = base64.b64encode(Path(png).read_bytes()).decode()
     head = "".join(f"<th>{html.escape(lb)}</th>" for lb in data.labels)
-    rows = "".join("<tr><td>" + html.escape(n) + f"</td><td>{tir[i].sum() / 60:.1f}</td>" +
+
+    def left(n: str) -> str:
+        last = where[n].last
+        return "the end" if last is None else clock(data, last)
+    rows = "".join("<tr><td dir=auto>" + html.escape(n) + f"</td><td>{tir[i].sum() / 60:.1f}"
+                   f"</td><td>{clock(data, where[n].first)}</td><td>{left(n)}</td>"
+                   f"<td>{where[n].joins}</td>" +
                    "".join(f"<td>{100 * v:.0f}%</td>" for v in shares[i]) + "</tr>"
                    for i, n in enumerate(names))
     alerts = "".join(f"<li>{clock(data, e.t)} (since {clock(data, e.since)}): "
-                     f"{html.escape(e.rule.describe())} ({e.share:.0%})</li>"
-                     for e in data.alerts) or "<li>none</li>"
+                     f"{html.escape(e.rule.describe())} ({e.share:.0%}): "
+                     f"{html.escape(alert_words(data, i))}</li>"
+                     for i, e in enumerate(data.alerts)) or "<li>none</li>"
+    moves = "".join(f"<li>{clock(data, t)} <span dir=auto>{html.escape(n)}</span> {what}</li>"
+                    for t, n, what in comings_and_goings(data)) or "<li>none</li>"
     order = f", most time in {html.escape(region)} first" if region else ""
     table = (f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
-             f"{head}</tr>{rows}</table>" if names else f"<p>{EMPTY_TABLE}.</p>")
+             f"<th>joined</th><th>left</th><th>joins</th>{head}</tr>{rows}</table>"
+             if names else f"<p>{EMPTY_TABLE}.</p>")
     Path(out).write_text(
         f"<!doctype html><meta charset=utf-8><title>{html.escape(title)}</title>"
         f"<h1>{html.escape(title)}</h1><p>{html.escape(span_words(data))}: "
-        f"{people(len(names))}</p>"
+        f"{html.escape(head_count(data))}</p>"
         f"<img src='data:image/png;base64,{img}' alt='the room over time' "
         f"style='max-width:100%'><h2>Alerts</h2><ul>{alerts}</ul>"
-        f"<h2>Share of each participant's time per region{order}</h2>{table}",
+        f"<h2>Share of each participant's time per region{order}</h2>{table}"
+        f"<h2>Joins and leaves</h2><ul>{moves}</ul>",
         encoding="utf-8")
+
+
+def head_count(data: ReportData) -> str:
+    """ "7 participants (11 joins: a reload or reconnect is the same person)", or
+    "1 participant"."""
+    where = presence(data)
+    joins = sum(p.joins for p in where.values())
+    more = f" ({joins} joins: a reload or reconnect is the same person)" \
+        if joins > len(where) else ""
+    return people(len(where)) + more

@@ -7,12 +7,20 @@ with short captions under the legend's corner, never over it; the table sorted b
 alert's region. A stretch with nobody in the room is a gap in the mean, and a recording with
 nobody at all says so on its plots. Every string a person chose (names, the room, region
 labels) is drawn as plain text: matplotlib would otherwise read ``$...$`` as mathematics. Fonts
-that have CJK glyphs are used when installed.
+are picked per script, as browsers do: a CJK font first when installed (it has Latin too), then
+for the characters it lacks the first installed font that has them (Noto Sans Arabic for
+Arabic, Noto Sans Devanagari for Hindi, ...), and DejaVu Sans last; matplotlib falls back from
+one to the next glyph by glyph, and shapes each run (libraqm). A character no installed font
+has is drawn as a box without a warning on the terminal (the HTML and CSV have it).
+The figure is as tall as its table: no blank band under a short class.
 """
 
 from __future__ import annotations
 
 import datetime
+import functools
+import warnings
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,8 +33,10 @@ from .report import (
     EMPTY_TABLE,
     TABLE_ROWS_PNG,
     ReportData,
+    clock,
+    head_count,
     participant_rows,
-    people,
+    presence,
     shares_of,
     span_words,
 )
@@ -34,10 +44,22 @@ from .report import (
 SMOOTH_FRACTION = 0.01       # the smoothing window: this share of the recording's samples
 MAX_CAPTIONS = 6             # alert captions drawn; later alerts are dashed lines only
 ELAPSED_MINUTES_FROM_S = 180.0   # shorter recordings count elapsed time in seconds
-NAME_COLUMN = 0.3            # the table's name column, a share of its width
-NAME_CHARS = 34              # names longer than this are cut in the picture
+NAME_COLUMN = 0.25           # the table's name column, a share of its width
+NAME_CHARS = 30              # names longer than this are cut in the picture
+CAPTION_NAMES = 2            # an alert's caption names this many, then "and N more"
+CAPTION_NAME_CHARS = 14      # ... each cut to this many characters
 CJK_FONTS = ("Noto Sans CJK JP", "Noto Sans CJK SC", "Source Han Sans", "Hiragino Sans",
              "Yu Gothic UI", "Meiryo", "Microsoft YaHei", "Malgun Gothic")
+# Preferred for the characters the first font lacks, before any other installed font.
+SCRIPT_FONTS = ("Noto Sans Arabic", "Noto Naskh Arabic", "Noto Sans Hebrew",
+                "Noto Sans Devanagari", "Noto Sans Bengali", "Noto Sans Tamil",
+                "Noto Sans Thai", "Noto Sans Georgian", "Noto Sans Armenian",
+                "Noto Sans Ethiopic", "Noto Sans Khmer", "Noto Sans", "Arial Unicode MS",
+                "Segoe UI", "Tahoma")
+PLOTS_IN = (2.7, 3.3)        # the mean's and the shares' plots, inches
+TABLE_ROW_IN = (0.17, 0.155)  # a row of the table, inches, at 8 pt (up to 12 rows) and 7 pt
+TABLE_HEAD_IN = 0.6          # the table's title and margins
+MISSING_GLYPH = r"Glyph .* missing from font"
 EMPTY_ROOM = "no one was in the room"   # across the plots of a recording nobody was active in
 QUIET_ROOM = "no one was active"        # ... and one whose participants were all quiet
 EMPTY_COLOUR = "#666"
@@ -45,13 +67,65 @@ REGION_COLOURS = {"happy": "#f2c14e", "surprise": "#5fb3d9", "anger": "#d1495b",
                   "sadness": "#5b6fc7", "neutral": "#9aa0a6"}
 
 
-def font_families() -> list[str]:
-    """The installed CJK-capable families first, then DejaVu Sans (matplotlib falls back from
-    one family to the next glyph by glyph)."""
+@functools.lru_cache(maxsize=512)
+def _charmap(path: str) -> frozenset[int]:
+    from matplotlib.ft2font import FT2Font
+
+    try:
+        return frozenset(FT2Font(path).get_charmap())
+    except (OSError, RuntimeError, ValueError):
+        return frozenset()
+
+
+def _families() -> dict[str, str]:
+    """{family: a font file} matplotlib knows (a regular face where there is one)."""
     from matplotlib import font_manager
 
-    have = {f.name for f in font_manager.fontManager.ttflist}
-    return [f for f in CJK_FONTS if f in have] + ["DejaVu Sans"]
+    out: dict[str, str] = {}
+    for f in font_manager.fontManager.ttflist:
+        if f.name not in out or (f.style == "normal" and f.weight in (400, "normal")):
+            out[f.name] = f.fname
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _add_system_fonts() -> None:
+    """Tell matplotlib of the system's fonts installed after its font cache was made (once)."""
+    from matplotlib import font_manager
+
+    known = {f.fname for f in font_manager.fontManager.ttflist}
+    for path in font_manager.findSystemFonts():
+        if path not in known and path.lower().endswith((".ttf", ".otf", ".ttc")):
+            try:
+                font_manager.fontManager.addfont(path)
+            except (OSError, RuntimeError, ValueError):
+                continue
+
+
+def font_families(texts: Iterable[str] = ()) -> list[str]:
+    """The families to draw ``texts`` with, per script: the first installed CJK family (or
+    DejaVu Sans), then for each character it lacks the first font that has it (SCRIPT_FONTS,
+    then any installed family), DejaVu Sans last. Matplotlib falls back from one family to the
+    next glyph by glyph."""
+    have = _families()
+    first = next((f for f in CJK_FONTS if f in have), "DejaVu Sans")
+    chain = [first]
+    need = {ord(c) for t in texts for c in t if not c.isspace() and c.isprintable()}
+    need -= _charmap(have.get(first, ""))
+    if need:
+        _add_system_fonts()            # fonts installed since matplotlib's cache was made
+        have = _families()
+    order = [f for f in SCRIPT_FONTS if f in have] + ["DejaVu Sans"] + sorted(
+        f for f in have if f not in SCRIPT_FONTS and f != "DejaVu Sans"
+        and not f.startswith("Last Resort"))        # its glyphs are boxes for everything
+    for family in order:
+        if not need:
+            break
+        got = need & _charmap(have.get(family, ""))
+        if got and family not in chain:
+            chain.append(family)
+        need -= got
+    return chain + (["DejaVu Sans"] if "DejaVu Sans" not in chain else [])
 
 
 def colours(labels: tuple[str, ...]) -> list[str]:
@@ -132,10 +206,19 @@ def _alerts(data: ReportData, axes: list[Any], x_of: Any) -> None:
     for e in data.alerts:
         for ax in axes:
             ax.axvline(x_of(e.t), color="#c00", lw=1.1, ls="--")
-    for e in data.alerts[:MAX_CAPTIONS]:
-        axes[-1].annotate(f"alert: {e.rule.region} {e.share:.0%}", (x_of(e.t), 2),
-                          color="#c00", fontsize=8, ha="left", va="bottom", rotation=90,
-                          annotation_clip=True)
+    for i, e in enumerate(data.alerts[:MAX_CAPTIONS]):
+        who = data.alert_names[i] if i < len(data.alert_names) else ()
+        shown = [cut(n, CAPTION_NAME_CHARS) for n in who[:CAPTION_NAMES]]
+        more = f" and {len(who) - CAPTION_NAMES} more" if len(who) > CAPTION_NAMES else ""
+        # Two short lines up the dashed line, inside the axes (never pushing the layout).
+        note = axes[-1].annotate(f"alert: {e.rule.region} {e.share:.0%}\n"
+                                 f"{', '.join(shown) or 'no one named'}{more}",
+                                 (x_of(e.t), 2), color="#c00", fontsize=7, ha="left",
+                                 va="bottom", rotation=90, annotation_clip=True,
+                                 linespacing=1.1, bbox={"facecolor": "white", "alpha": 0.8,
+                                                        "edgecolor": "none", "pad": 1})
+        note.set_in_layout(False)
+        plain(note)
 
 
 def cut(name: str, limit: int = NAME_CHARS) -> str:
@@ -143,25 +226,39 @@ def cut(name: str, limit: int = NAME_CHARS) -> str:
     return name if len(name) <= limit else name[: limit - 1].rstrip() + "\u2026"
 
 
+def table_rows(data: ReportData) -> int:
+    """The rows the picture's table shows."""
+    return min(len(set(data.names)), TABLE_ROWS_PNG)
+
+
 def _table(data: ReportData, ax: Any) -> None:
     names, tir, region = participant_rows(data)
-    rows = min(len(names), TABLE_ROWS_PNG)
+    rows = table_rows(data)
     ax.axis("off")
     order = f", most time in {region} first" if region else ", most time recorded first"
     shown = f"; the first {rows} (all in the HTML and CSV)" if rows < len(names) else ""
     plain(ax.set_title(f"share of each participant's time per region{order}: "
-                       f"{people(len(names))}{shown}", loc="left", fontsize=10))
+                       f"{head_count(data)}{shown}", loc="left", fontsize=10))
     if not rows:
         ax.text(0.0, 0.9, EMPTY_TABLE, transform=ax.transAxes, ha="left", va="top",
                 fontsize=10, color=EMPTY_COLOUR)
         return
     shares = shares_of(tir[:rows])
-    cells = [[cut(names[i]), f"{tir[i].sum() / 60:.1f}",
+    where = presence(data)
+
+    def left(n: str) -> str:
+        last = where[n].last
+        return "end" if last is None else clock(data, last)
+    cells = [[cut(names[i]), f"{tir[i].sum() / 60:.1f}", clock(data, where[names[i]].first),
+              left(names[i]), f"{where[names[i]].joins}",
               *(f"{100 * v:.0f}%" for v in shares[i])] for i in range(rows)]
-    rest = (1.0 - NAME_COLUMN - 0.08) / max(len(data.labels), 1)
-    table = ax.table(cellText=cells, colLabels=["participant", "minutes", *data.labels],
+    fixed = [NAME_COLUMN, 0.07, 0.08, 0.08, 0.05]
+    rest = (1.0 - sum(fixed)) / max(len(data.labels), 1)
+    table = ax.table(cellText=cells,
+                     colLabels=["participant", "minutes", "joined", "left", "joins",
+                                *data.labels],
                      loc="upper center", cellLoc="right",
-                     colWidths=[NAME_COLUMN, 0.08, *([rest] * len(data.labels))])
+                     colWidths=[*fixed, *([rest] * len(data.labels))])
     table.auto_set_font_size(False)
     table.set_fontsize(7 if rows > 12 else 8)
     table.scale(1, 0.9)
@@ -184,9 +281,16 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
         data = replace(data, t=np.zeros(1), mean=np.full((1, data.mean.shape[1]), np.nan),
                        shares=np.zeros((1, len(data.labels))), active=np.zeros(1, np.int64))
 
-    with matplotlib.rc_context({"font.family": font_families()}):
-        fig = Figure(figsize=(11, 10), dpi=100, layout="constrained")
-        gs = fig.add_gridspec(3, 1, height_ratios=[1.0, 1.2, 1.5])
+    texts = [title, *data.names, *data.labels, *data.axes]
+    rows = table_rows(data)
+    table_in = TABLE_HEAD_IN + (rows + 1) * TABLE_ROW_IN[rows > 12] if rows else TABLE_HEAD_IN
+    with matplotlib.rc_context({"font.family": font_families(texts)}), \
+            warnings.catch_warnings():
+        # A character no installed font has is a box in the picture, not a line on the
+        # teacher's terminal (the HTML and CSV have it as typed).
+        warnings.filterwarnings("ignore", MISSING_GLYPH)
+        fig = Figure(figsize=(11, sum(PLOTS_IN) + table_in), dpi=100, layout="constrained")
+        gs = fig.add_gridspec(3, 1, height_ratios=[*PLOTS_IN, table_in])
         ax_mean, ax_share, ax_tab = (fig.add_subplot(gs[i]) for i in range(3))
         x = np.array([clock_at(data, t) for t in (data.t if len(data.t) else [0.0])],
                      dtype="datetime64[us]")
