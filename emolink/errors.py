@@ -1,6 +1,7 @@
 """The one exception hierarchy of emolink.
 
     EmolinkError                 base of everything emolink raises on purpose
+    ├── LocalError               our own code built something the protocol refuses: a bug
     ├── ModelError               a teaching set or weights file is unusable
     │   ├── TeachingSetError     a teaching file is malformed (names the field)
     │   └── WeightsError         a weights file is malformed or of the wrong shape
@@ -11,7 +12,9 @@
 
 Only a ``WireError`` (``ProtocolError``, ``AuthError``, ``LimitError``) ever reaches a peer, and
 then only as its numeric ``code`` and a fixed short text: never the text of an unexpected
-exception, which is ours (INTERNAL, logged with its traceback).
+exception, which is ours (INTERNAL, logged with its traceback). ``LocalError`` is how our code
+says "ours" where a message it built was refused by the codec's checks (h11's
+LocalProtocolError): it is never a ``WireError``, so no peer is blamed for it.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ from __future__ import annotations
 
 class EmolinkError(Exception):
     """Base class of all deliberate emolink errors."""
+
+
+class LocalError(EmolinkError):
+    """Our own code built a message the protocol refuses (a bug): INTERNAL to the peer."""
 
 
 class ModelError(EmolinkError):

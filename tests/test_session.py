@@ -28,12 +28,15 @@ from emolink.hub.events import (
     Deadline,
     Expired,
     Failure,
+    Fragment,
     Kicked,
     Lost,
     Notify,
+    Overflow,
     PeerClose,
     PingIn,
     Pong,
+    PongIn,
     Received,
     Refused,
     Replaced,
@@ -41,6 +44,8 @@ from emolink.hub.events import (
     Resumed,
     Send,
     SendShared,
+    Shutdown,
+    Silent,
     StartTimer,
     Stuck,
 )
@@ -266,8 +271,41 @@ def test_the_table_names_every_live_transition_and_closing_costs_nothing() -> No
     assert s.state is State.CLOSING
     for event in (point(0, 0), Refused("x"), PingIn(b""), Kicked(), Stuck(), Deadline()):
         assert s.receive(event, 0.1) == []
-    assert all(isinstance(k[0], State) and next_states for k, (h, next_states) in TABLE.items())
-    assert {state for state, _ in TABLE} == set(State) - {State.CLOSED} | {State.CLOSED}
+    states = [state for state, _ in TABLE]
+    assert states == sorted(states, key=list(State).index), "rows grouped by state, in order"
+    assert set(states) == set(State)
+
+
+EXAMPLES: dict[type, object] = {
+    Received: point(0, 0), Refused: Refused("x"), Broken: Broken(1002, "bad"),
+    PingIn: PingIn(b""), PongIn: PongIn(), Fragment: Fragment(), PeerClose: PeerClose(1000, ""),
+    Lost: Lost(), Overflow: Overflow(), Deadline: Deadline(), Expired: Expired(),
+    Admitted: Admitted(0), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
+    Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
+    Silent: Silent(), Restart: Restart(), Shutdown: Shutdown()}
+
+
+def in_state(state: State) -> Session:
+    d = directory()
+    d.clustered = state is State.ADMITTING
+    s = session(d)
+    if state is not State.CONNECTED:
+        s.receive(hello(), 0.0)
+    if state in (State.CLOSING, State.CLOSED):
+        s.receive(Restart() if state is State.CLOSING else Lost(), 0.0)
+    assert s.state is state
+    return s
+
+
+@pytest.mark.parametrize("key", list(TABLE), ids=lambda k: f"{k[0].name}-{k[1].__name__}")
+def test_every_row_of_the_table_leads_where_it_says(key: tuple[State, type]) -> None:
+    state, kind = key
+    s = in_state(state)
+    out = s.receive(EXAMPLES[kind], 0.5)  # type: ignore[arg-type]
+    assert not [a for a in out if isinstance(a, Failure)], out
+    assert s.state in (TABLE[key].next, State.CLOSING, State.CLOSED)
+    if TABLE[key].next is state:
+        assert s.state is state or closes(out), "a row that stays put closed without a word"
 
 
 def test_the_hub_refuses_at_start_what_welcome_could_not_carry() -> None:
@@ -536,3 +574,52 @@ def test_a_point_the_room_refuses_on_the_fast_path_is_answered_not_raised() -> N
     del d.rooms["r"].by_conn[1]
     out = s.point(quantise([0.5, 0.5]), 1.0)
     assert [m.code for m in sent(out) if isinstance(m, ErrorMsg)] == [ErrorCode.NOT_SENDER]
+
+
+def _observed(d: HubDirectory, s: Session, outs: list[list[Action]]) -> object:
+    room = d.rooms.get("r")
+    b = s.points
+    return ([[repr(a) for a in out] for out in outs], s.state, s.bad,
+            d.stats.points_in, dict(d.stats.errors), dict(d.stats.closes),
+            (b.due, b.window_start, b.excess),
+            None if room is None else sorted((p.pid, p.record, p.stale)
+                                             for p in room.participants.values()))
+
+
+POINT_PAYLOADS = st.one_of(
+    st.binary(min_size=2, max_size=2).filter(lambda q: max(q) <= 254),   # a room's points
+    st.binary(min_size=1, max_size=4))                                    # anything else
+PACES = st.one_of(st.sampled_from([0.0, 0.001, 0.05, 0.3, 11.0]),
+                  st.floats(min_value=0.0, max_value=0.5))
+
+
+@given(st.lists(st.tuples(POINT_PAYLOADS, PACES), max_size=80), st.booleans())
+def test_the_point_fast_path_is_the_tables_way_on_any_stream(
+        stream: list[tuple[bytes, float]], sender: bool) -> None:
+    """``Session.point`` (what the shell calls for a small frame) against (JOINED, Received)
+    for the same POINT payloads, any length, any byte, at any pace (floods included): the same
+    actions, state, counters, bucket and room, point for point. The fast path took from the
+    bucket twice for a point it handed to the table (the bucket ran out twice as fast)."""
+    seen = []
+    for fast in (True, False):
+        d = directory()
+        s = session(d, abuse_limit=3, point_burst=2.0, point_rate=5.0)   # floods come soon
+        s.receive(hello(roles=3 if sender else 2), 0.0)
+        now, outs = 0.0, []
+        for q, dt in stream:
+            now += dt
+            outs.append(s.point(q, now) if fast else
+                        s.receive(Received(bytes((0xC4, len(q))) + q), now))
+        seen.append(_observed(d, s, outs))
+    assert seen[0] == seen[1]
+
+
+def test_a_welcome_the_hub_cannot_build_is_its_own_error_not_the_peers() -> None:
+    """A WELCOME our configuration cannot carry (check_config refuses it at start; here the
+    directory is made without it) is INTERNAL and logged: never BAD_FIELD, a permanent refusal
+    the client would give up on, for a HELLO that broke no rule."""
+    s = session(directory(tick_hz=2000.0))
+    out = s.receive(hello(), 0.0)
+    errors = [m for m in sent(out) if isinstance(m, ErrorMsg)]
+    assert [e.code for e in errors] == [ErrorCode.INTERNAL]
+    assert [a for a in out if isinstance(a, Failure)] and closes(out) == [CloseCode.INTERNAL]

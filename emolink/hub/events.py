@@ -26,9 +26,11 @@ class Event:
 
 @dataclass(frozen=True, slots=True)
 class Received(Event):
-    """A whole binary message from the peer."""
+    """A whole binary message from the peer; ``allowed``: the point bucket's answer when the
+    POINT fast path asked it already (``Session.point``), so a point takes once."""
 
     data: bytes
+    allowed: bool | None = None
 
 
 @dataclass(frozen=True, slots=True)

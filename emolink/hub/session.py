@@ -1,15 +1,24 @@
 """One connection's life on the hub, as a pure state machine (h11's ``_state.py``, websockets'
 sans-I/O protocol): ``receive(event, now) -> actions``. No asyncio, no sockets, no clock.
 
-Every state, every event it accepts, the handler and the states it may lead to are in ``TABLE``
-below; an event the table lacks in a live state is our bug (logged, INTERNAL), and in CLOSING or
-CLOSED it costs nothing. The shell (``shell.py``) turns bytes into events and carries out the
-actions: write a message, close (with a lingering close), abort, start a timer, ask the cluster
-to admit a HELLO, or hand an event to another connection (a token's older holder, a kicked one).
+``TABLE`` below is the whole life, one row per (state, event), grouped by state: the handler
+and the state the connection is in after it. A handler that closes the connection leaves it in
+CLOSING (``_close``: the close frame is out, the shell lingers) or CLOSED (``_abort``, ``_lost``:
+the transport is gone) instead; no handler sets any other state. An event the table lacks in a
+live state is our bug (logged, INTERNAL); in CLOSING or CLOSED it costs nothing. A handler may
+hand back events of its own (the messages held while a cluster admitted the HELLO, or a single
+hub's own admission), and they go through the table in turn.
+
+The shell (``shell.py``) turns bytes into events and carries out the actions: write a message,
+close (with a lingering close), abort, start a timer, ask the cluster to admit a HELLO, or hand an
+event to another connection (a token's older holder, a kicked one). ``point`` is the one way in
+besides ``receive``: the POINT fast path, which does what (JOINED, Received) does for a POINT,
+without the event and the msgpack parse (``tests/test_session.py`` feeds both the same streams).
 
 The room slot is taken in one step (``Directory.join`` builds every message first and changes
 nothing when it fails), and every way out of JOINED goes through ``_leave``: no path leaves a
-ghost participant behind.
+ghost participant behind. Errors split as h11's do: a ``WireError`` is the peer's (answered with
+its code), a ``LocalError`` or any other exception is ours (INTERNAL, logged with the traceback).
 """
 
 from __future__ import annotations
@@ -19,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from ..errors import AuthError, ProtocolError, WireError
+from ..errors import AuthError, LocalError, ProtocolError, WireError
 from ..protocol import Q_MAX, CloseCode, ErrorCode, ErrorMsg, Hello, Kick, Point, parse_client
 from .auth import ROLE_HOST, Claims
 from .events import (
@@ -61,14 +70,14 @@ from .limits import SessionLimits, TokenBucket
 from .room import Room
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
-MAX_HELD = 8            # messages a client may send while the cluster admits its HELLO
+MAX_WAITING = 8         # messages a client may send while the cluster admits its HELLO
 
 
 class State(enum.Enum):
     CONNECTED = "connected"     # handshake done, no HELLO yet
     ADMITTING = "admitting"     # HELLO accepted here, the cluster is admitting it room-wide
     JOINED = "joined"           # WELCOME sent
-    CLOSING = "closing"         # our close frame is out; the shell lingers, nothing is handled
+    CLOSING = "closing"         # our close frame is out; the shell lingers (TABLE: what counts)
     CLOSED = "closed"           # the transport is gone
 
 
@@ -112,7 +121,8 @@ def refusal_close_code(exc: WireError) -> int:
 
 
 class Session:
-    """One connection's state; ``receive`` is its only entry point."""
+    """One connection's state: ``start``, then ``receive`` for each event (and ``point``, the
+    POINT fast path)."""
 
     def __init__(self, conn: int, directory: Directory, limits: SessionLimits,
                  url_token: str | None = None) -> None:
@@ -129,7 +139,7 @@ class Session:
         self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
         self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
         self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
-        self.held: list[Event] = []
+        self.waiting: list[Event] = []        # messages that came while ADMITTING
         self._out: list[Action] = []
 
     @property
@@ -145,25 +155,33 @@ class Session:
         return [StartTimer(Deadline(), self.limits.join_deadline)]
 
     def receive(self, event: Event, now: float) -> list[Action]:
-        """Handle ``event``; return what the shell must do, in order."""
-        entry = TABLE.get((self.state, type(event)))
-        if entry is None:
-            if self.state in (State.CLOSING, State.CLOSED):
-                return []
-            entry = (Session._unexpected, _LIVE)
-        handler, allowed = entry
+        """Handle ``event`` (and the events its handler hands back); return what the shell
+        must do, in order."""
         out: list[Action] = []
         self._out = out
-        before = self.state
-        try:
-            handler(self, event, now)
-            if self.state not in allowed:
-                raise AssertionError(f"{before.name} --{type(event).__name__}--> "
-                                     f"{self.state.name} is not in the table")
-        except Exception as exc:         # our bug, never the peer's: INTERNAL, with traceback
-            out.append(Failure(exc, f"internal error in state {before.value}"))
-            self._close(CloseCode.INTERNAL, "internal error",
-                        ErrorMsg(ErrorCode.INTERNAL, "internal error"))
+        pending = [event]
+        while pending:
+            e = pending.pop(0)
+            row = TABLE.get((self.state, type(e)))
+            if row is None:
+                if self.state in (State.CLOSING, State.CLOSED):
+                    continue                   # a condemned connection costs nothing
+                row = Row(Session._unexpected, self.state)
+            before = self.state
+            try:
+                more = row.handler(self, e, now)
+                if self.state is before:
+                    self.state = row.next
+                elif self.state not in (State.CLOSING, State.CLOSED):
+                    raise AssertionError(f"{before.name} --{type(e).__name__}--> "
+                                         f"{self.state.name} is not in the table")
+                if more:
+                    pending.extend(more)
+            except Exception as exc:     # our bug, never the peer's: INTERNAL, with traceback
+                out.append(Failure(exc, f"internal error in state {before.value}"))
+                self._close(CloseCode.INTERNAL, "internal error",
+                            ErrorMsg(ErrorCode.INTERNAL, "internal error"))
+                break
         return out
 
     def point(self, q: bytes, now: float) -> list[Action]:
@@ -171,21 +189,26 @@ class Session:
         transition without an event object or a msgpack parse; anything unusual goes the table's
         way (``receive``)."""
         room = self.sending
-        if (room is None or self.state is not State.JOINED or len(q) != room.dims
-                or max(q) > Q_MAX or (not self.points.take(now) and self.points.abusive)):
+        if room is None or self.state is not State.JOINED or len(q) != room.dims \
+                or max(q) > Q_MAX:
             return self._by_table(q, now)
+        allowed = self.points.take(now)
+        if not allowed and self.points.abusive:
+            return self._by_table(q, now, allowed)
         try:
             changed = room.point(self.conn, q, now)
         except WireError:                   # the table's way answers it (an ERROR, counted)
-            return self._by_table(q, now)
+            return self._by_table(q, now, allowed)
         self.directory.count_point()
         if changed and self.limits.forward_each:
             return [Forward(room)]
         return []
 
-    def _by_table(self, q: bytes, now: float) -> list[Action]:
-        """The POINT of coordinates ``q`` as the message it came in, the table's way."""
-        return self.receive(Received(bytes((0xC4, len(q))) + q), now)
+    def _by_table(self, q: bytes, now: float, allowed: bool | None = None) -> list[Action]:
+        """The POINT of coordinates ``q`` as the message it came in, the table's way;
+        ``allowed``: the point bucket's answer, if the fast path asked it already (a point
+        takes from the bucket once, whichever way it goes)."""
+        return self.receive(Received(bytes((0xC4, len(q))) + q, allowed), now)
 
     # -- ways out --------------------------------------------------------------------------------
 
@@ -220,26 +243,31 @@ class Session:
 
     # -- handlers (named in TABLE) ---------------------------------------------------------------
 
-    def _hello(self, event: Received, now: float) -> None:
+    def _hello(self, event: Received, now: float) -> list[Event] | None:
         try:
             msg = parse_client(event.data)
             if not isinstance(msg, Hello):
                 raise ProtocolError(f"can't handle {type(msg).__name__.upper()} before HELLO",
                                     ErrorCode.BAD_STATE)
             hello, claims = self.directory.authorise(msg, self.url_token)
-            self.hello, self.claims = hello, claims
-            if self.directory.clustered:
-                self.state = State.ADMITTING
-                self._out.append(Admit(hello, claims))
-            else:
-                self._join(hello, claims, None, now)
         except WireError as exc:
             self._refuse_first(exc)
+            return None
+        self.hello, self.claims = hello, claims
+        if self.directory.clustered:        # the cluster admits it room-wide (Admitted)
+            self._out.append(Admit(hello, claims))
+            return None
+        return [Admitted(0)]                # a single hub admits it at once
 
     def _join(self, hello: Hello, claims: Claims | None, pid: int | None, now: float,
               resumed: bool = False) -> None:
-        joined = self.directory.join(self.conn, hello, claims, now, pid, resumed)
-        self.joined, self.state = joined, State.JOINED
+        try:
+            joined = self.directory.join(self.conn, hello, claims, now, pid, resumed)
+        except ProtocolError as exc:
+            # The HELLO was parsed and checked already: a message the hub built for this
+            # join broke the protocol (a WELCOME its configuration cannot carry): ours.
+            raise LocalError(f"the hub built a join the protocol refuses: {exc}") from exc
+        self.joined = joined
         self.sending = joined.room if joined.pid else None
         self._out.extend(Send(m) for m in joined.greeting)
         if joined.snapshot is not None:
@@ -258,25 +286,25 @@ class Session:
     def _refused_first(self, event: Refused, now: float) -> None:
         self._refuse_first(ProtocolError(event.why, ErrorCode.MALFORMED))
 
-    def _hold(self, event: Event, now: float) -> None:
-        self.held.append(event)
-        if len(self.held) > MAX_HELD:
+    def _wait(self, event: Event, now: float) -> None:
+        """A message before WELCOME, while the cluster admits the HELLO: kept for after it."""
+        self.waiting.append(event)
+        if len(self.waiting) > MAX_WAITING:
             self._flooded("too many messages before WELCOME")
 
-    def _admitted(self, event: Admitted, now: float) -> None:
+    def _admitted(self, event: Admitted, now: float) -> list[Event] | None:
+        """Join with the id admitted (0: the room picks one); then the messages that waited,
+        which go through the table as JOINED's."""
         assert self.hello is not None
         try:
             self._join(self.hello, self.claims, event.pid or None, now, event.resumed)
         except WireError as exc:
-            self._give_back(event)
+            if self.directory.clustered:
+                self._give_back(event)
             self._refuse_first(exc)
-            return
-        held, self.held = self.held, []
-        for e in held:
-            if self.state is not State.JOINED:
-                break
-            entry = TABLE[(State.JOINED, type(e))]
-            entry[0](self, e, now)
+            return None
+        waiting, self.waiting = self.waiting, []
+        return waiting
 
     def _admit_failed(self, event: AdmitFailed, now: float) -> None:
         self._refuse_first(event.error)
@@ -298,7 +326,8 @@ class Session:
         try:
             m = parse_client(event.data, room.dims)
             if isinstance(m, Point):
-                if not self.points.take(now) and self.points.abusive:
+                allowed = self.points.take(now) if event.allowed is None else event.allowed
+                if not allowed and self.points.abusive:
                     self._flooded("too many points")
                     return
                 changed = room.point(self.conn, m.q, now)
@@ -407,49 +436,75 @@ class Session:
         raise AssertionError(f"{type(event).__name__} in state {self.state.name}")
 
 
-Handler = Callable[[Session, Any, float], None]
+Handler = Callable[[Session, Any, float], "list[Event] | None"]
 C, A, J, L, X = (State.CONNECTED, State.ADMITTING, State.JOINED, State.CLOSING, State.CLOSED)
-_LIVE = frozenset((C, A, J, L, X))
-_OUT = frozenset((L,))
-_GONE = frozenset((X,))
 
 
-def _rows() -> dict[tuple[State, type], tuple[Handler, frozenset[State]]]:
-    S = Session
-    table: dict[tuple[State, type], tuple[Handler, frozenset[State]]] = {
-        (C, Received): (S._hello, frozenset((A, J, L))),
-        (C, Refused): (S._refused_first, _OUT),
-        (C, Deadline): (S._deadline, _OUT),
-        (A, Received): (S._hold, frozenset((A, L))),
-        (A, Refused): (S._hold, frozenset((A, L))),
-        (A, Admitted): (S._admitted, frozenset((J, L))),
-        (A, AdmitFailed): (S._admit_failed, _OUT),
-        (A, Deadline): (S._ignore, frozenset((A,))),   # its HELLO came in time
-        (J, Received): (S._message, frozenset((J, L))),
-        (J, Refused): (S._refused, frozenset((J, L))),
-        (J, Expired): (S._expired, _OUT),
-        (J, Replaced): (S._replaced, _OUT),
-        (J, Kicked): (S._kicked, _OUT),
-        (J, Resumed): (S._resumed, _OUT),
-        (J, Stuck): (S._stuck, _OUT),
-        (L, Admitted): (S._abandon, frozenset((L,))),
-        (X, Admitted): (S._abandon, _GONE),
-        (J, Deadline): (S._ignore, frozenset((J,))),   # joined in time
-        (L, Lost): (S._lost, _GONE),
-    }
-    for state in (C, A, J):
-        table[(state, PingIn)] = (S._ping, frozenset((state, L)))
-        table[(state, PongIn)] = (S._pong, frozenset((state, L)))
-        table[(state, Fragment)] = (S._fragment, frozenset((state, L)))
-        table[(state, Silent)] = (S._silent, _OUT)
-        table[(state, Broken)] = (S._broken, _OUT)
-        table[(state, PeerClose)] = (S._peer_close, _OUT)
-        table[(state, Lost)] = (S._lost, _GONE)
-        table[(state, Overflow)] = (S._overflow, _GONE)
-        table[(state, Restart)] = (S._restart, _OUT)
-        table[(state, Shutdown)] = (S._shutdown, _OUT)
-    table[(L, Overflow)] = (S._overflow, _GONE)
-    return table
+@dataclass(frozen=True, slots=True)
+class Row:
+    """What an event does in a state: its ``handler``, and ``next``, the state after it, unless
+    the handler closes the connection (CLOSING) or drops it (CLOSED)."""
+
+    handler: Handler
+    next: State
 
 
-TABLE = _rows()
+S = Session
+TABLE: dict[tuple[State, type[Event]], Row] = {
+    # CONNECTED: the handshake is done; a HELLO is awaited until the join deadline.
+    (C, Received): Row(S._hello, A),            # a HELLO; a single hub admits it at once
+    (C, Refused): Row(S._refused_first, L),     # not a binary message: refused, closed
+    (C, Deadline): Row(S._deadline, L),         # no HELLO in time
+    (C, PingIn): Row(S._ping, C),
+    (C, PongIn): Row(S._pong, C),
+    (C, Fragment): Row(S._fragment, C),
+    (C, Silent): Row(S._silent, L),             # the keepalive ping went unanswered
+    (C, Broken): Row(S._broken, L),             # a frame broke RFC 6455
+    (C, PeerClose): Row(S._peer_close, L),
+    (C, Lost): Row(S._lost, X),
+    (C, Overflow): Row(S._overflow, X),
+    (C, Restart): Row(S._restart, L),           # the hub drains
+    (C, Shutdown): Row(S._shutdown, L),
+    # ADMITTING: the HELLO is accepted here; the hub (in a cluster, Redis) admits it room-wide.
+    (A, Admitted): Row(S._admitted, J),         # joined; the messages that waited follow
+    (A, AdmitFailed): Row(S._admit_failed, L),
+    (A, Received): Row(S._wait, A),             # a message before WELCOME waits (a few)
+    (A, Refused): Row(S._wait, A),
+    (A, Deadline): Row(S._ignore, A),           # its HELLO came in time
+    (A, PingIn): Row(S._ping, A),
+    (A, PongIn): Row(S._pong, A),
+    (A, Fragment): Row(S._fragment, A),
+    (A, Silent): Row(S._silent, L),
+    (A, Broken): Row(S._broken, L),
+    (A, PeerClose): Row(S._peer_close, L),
+    (A, Lost): Row(S._lost, X),
+    (A, Overflow): Row(S._overflow, X),
+    (A, Restart): Row(S._restart, L),
+    (A, Shutdown): Row(S._shutdown, L),
+    # JOINED: WELCOME is out; points, KICK, and the hub's own reasons to close.
+    (J, Received): Row(S._message, J),          # POINT or KICK (``point``: the fast path)
+    (J, Refused): Row(S._refused, J),
+    (J, Deadline): Row(S._ignore, J),           # joined in time
+    (J, Expired): Row(S._expired, L),           # the token expired
+    (J, Replaced): Row(S._replaced, L),         # a newer connection took the token
+    (J, Kicked): Row(S._kicked, L),
+    (J, Resumed): Row(S._resumed, L),           # its seat went on on a newer connection
+    (J, Stuck): Row(S._stuck, L),               # a viewer whose link acknowledged nothing
+    (J, PingIn): Row(S._ping, J),
+    (J, PongIn): Row(S._pong, J),
+    (J, Fragment): Row(S._fragment, J),
+    (J, Silent): Row(S._silent, L),
+    (J, Broken): Row(S._broken, L),
+    (J, PeerClose): Row(S._peer_close, L),
+    (J, Lost): Row(S._lost, X),
+    (J, Overflow): Row(S._overflow, X),
+    (J, Restart): Row(S._restart, L),
+    (J, Shutdown): Row(S._shutdown, L),
+    # CLOSING: our close frame is out; the shell lingers for the peer's. Nothing else counts.
+    (L, Admitted): Row(S._abandon, L),          # admitted too late: the id goes back
+    (L, Lost): Row(S._lost, X),
+    (L, Overflow): Row(S._overflow, X),
+    # CLOSED: the transport is gone.
+    (X, Admitted): Row(S._abandon, X),
+}
+del S
