@@ -359,7 +359,14 @@ def test_a_killed_hub_that_held_a_rooms_only_viewers_leaves_no_key(
                 v = Receiver(killed.url, "lonely")
                 v.start()
                 await v.wait_connected()
-                keys = [k async for k in r.scan_iter(match="emolink:{lonely}*")]
+                # The viewer's keys go out with the hub's next batch: waited for, not read at
+                # once (a race the test lost now and then on a loaded machine).
+                keys: list[bytes] = []
+                for _ in range(50):
+                    keys = [k async for k in r.scan_iter(match="emolink:{lonely}*")]
+                    if keys:
+                        break
+                    await asyncio.sleep(0.1)
                 assert keys, "the room should have keys while its viewer is there"
                 killed.proc.kill()
                 await killed.proc.wait()
