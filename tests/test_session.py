@@ -365,10 +365,10 @@ def test_a_lost_sender_keeps_its_seat_stale_and_its_secret_works_once() -> None:
 def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave() -> None:
     import hashlib
 
-    from emolink.hub.directory import Held
+    from emolink.hub.directory import Resumable
     from emolink.hub.room import Delta
     a, b = directory(resume_grace=30.0), directory(resume_grace=30.0)
-    written: list[tuple[bytes, Held, float]] = []
+    written: list[tuple[bytes, Resumable, float]] = []
     a.clustered = b.clustered = True
     a.on_hold = lambda key, seat, grace: written.append((key, dataclasses.replace(seat), grace))
     s = session(a, 1)
@@ -376,7 +376,7 @@ def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave
     w = welcome_of(s.receive(Admitted(7), 0.0))            # the cluster's id, and a secret
     assert w.participant_id == 7 and w.options is not None and w.options.resume
     s.receive(Lost(), 1.0)
-    assert written == [(hashlib.sha256(w.options.resume).digest(), Held("r", 7, 1, "a", 31.0),
+    assert written == [(hashlib.sha256(w.options.resume).digest(), Resumable("r", 7, 1, "a", 31.0),
                         30.0)]
     on_b = b.room_for("r")                                 # hub B knew 7 as A's
     on_b.remote_join(7, "a", "A")
@@ -398,11 +398,11 @@ def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave
 def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go() -> None:
     import hashlib
 
-    from emolink.hub.directory import Held
+    from emolink.hub.directory import Resumable
     from emolink.hub.room import Delta
     d = directory(resume_grace=30.0)
     d.clustered = True
-    given: list[tuple[bytes, Held]] = []
+    given: list[tuple[bytes, Resumable]] = []
     spent: list[tuple[str, bytes]] = []
     d.on_secret = lambda key, seat: given.append((key, dataclasses.replace(seat)))
     d.on_spent = lambda room, key: spent.append((room, key))
@@ -411,7 +411,7 @@ def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go(
     w = welcome_of(s.receive(Admitted(7), 0.0))
     assert w.options is not None and w.options.resume
     key = hashlib.sha256(w.options.resume).digest()
-    assert given == [(key, Held("r", 7, 1, "a"))]          # live: no grace yet
+    assert given == [(key, Resumable("r", 7, 1, "a"))]          # live: no grace yet
     room = d.rooms["r"]
     room.delta = Delta()
     # Another hub took the seat off the lingering connection: it is that hub's, no leave.

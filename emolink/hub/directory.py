@@ -43,7 +43,7 @@ MAX_TAKEOVER_BUCKETS = 10_000
 
 
 @dataclass
-class Held:
+class Resumable:
     """What a resume secret gets back: participant ``pid`` of ``room``, for the same roles and
     name, while ``until`` (None: its connection is up) has not passed. While held, the seat
     counts against ``address``; ``seat`` is its class-link seat, if it has one."""
@@ -126,7 +126,7 @@ class HubDirectory:
         self.wall = wall                         # unix seconds: what token expiries are read on
         self.rooms: dict[str, Room] = {}
         self.by_token: dict[str, int] = {}       # token -> the connection holding its seat
-        self.resumes: dict[bytes, Held] = {}     # hashed resume secret -> what it gets back
+        self.resumes: dict[bytes, Resumable] = {}     # hashed resume secret -> what it gets back
         self.holding: dict[bytes, None] = {}     # the held ones among them, oldest first
         self.secret_of: dict[int, bytes] = {}    # connection -> its current secret's hash
         self._takeovers: dict[str, TokenBucket] = {}   # token -> its replacements' allowance
@@ -143,8 +143,8 @@ class HubDirectory:
         # A cluster: a seat goes to Redis when its secret is given (``on_secret``: so any hub of
         # the room may give it back, even while its old connection lingers here), again when it
         # is held (``on_hold``, for the grace), and out when its secret is spent (``on_spent``).
-        self.on_secret: Callable[[bytes, Held], None] | None = None
-        self.on_hold: Callable[[bytes, Held, float], None] | None = None
+        self.on_secret: Callable[[bytes, Resumable], None] | None = None
+        self.on_hold: Callable[[bytes, Resumable, float], None] | None = None
         self.on_spent: Callable[[str, bytes], None] | None = None
 
     # -- rooms -----------------------------------------------------------------------------------
@@ -224,7 +224,7 @@ class HubDirectory:
         joined = Joined(room, participant.pid if participant is not None else 0, greeting,
                         hello.name, snapshot=snapshot, resumed_from=old or None)
         if secret is not None and joined.pid:
-            given = self.resumes[key := secret_key(secret)] = Held(room.name, joined.pid,
+            given = self.resumes[key := secret_key(secret)] = Resumable(room.name, joined.pid,
                                                                    hello.roles, hello.name)
             self.secret_of[conn] = key
             if self.on_secret is not None:
@@ -286,7 +286,7 @@ class HubDirectory:
         secret = secrets.token_bytes(16)
         return secret, WelcomeOptions(resume=secret, grace=self.config.resume_grace)
 
-    def _peek_secret(self, hello: Hello, lingering: bool = False) -> Held | None:
+    def _peek_secret(self, hello: Hello, lingering: bool = False) -> Resumable | None:
         """The seat a presented secret gets back: same room, roles and name, still in the
         room (with ``lingering``, only one whose connection is still up). A secret works once
         (``_take_held`` spends it); a wrong one is no error (the client joins afresh)."""
@@ -301,7 +301,7 @@ class HubDirectory:
             return None
         return held
 
-    def _take_held(self, hello: Hello) -> Held | None:
+    def _take_held(self, hello: Hello) -> Resumable | None:
         """Spend the secret ``_peek_secret`` found: the seat goes to the new connection."""
         assert hello.options is not None and hello.options.resume is not None
         held = self.resumes.pop(secret_key(hello.options.resume), None)
@@ -309,7 +309,7 @@ class HubDirectory:
             self._unhold(held, seat_too=False)
         return held
 
-    def _unhold(self, held: Held, seat_too: bool = True) -> None:
+    def _unhold(self, held: Resumable, seat_too: bool = True) -> None:
         """A held seat is no longer held here: its address's count goes back, and (unless
         the seat goes on, ``seat_too`` False) its class seat is free."""
         if held.address is not None:
@@ -402,7 +402,7 @@ class HubDirectory:
                  extra=fields(what, room.name, joined.pid, name=self._name(joined)))
 
     def expire(self, now: float) -> None:
-        """Held seats whose grace is over leave their rooms. The seats are looked at in the
+        """Resumable seats whose grace is over leave their rooms. The seats are looked at in the
         order they were held (one grace for all: the order they expire in), up to the first
         still in its grace, so a sweep costs the seats that expire, not every secret given."""
         while self.holding:

@@ -1,7 +1,7 @@
 """What a connection's link carries, measured, and what follows from it. Pure: samples in.
 
 The shell samples each connection's socket (``TCP_INFO`` on Linux: bytes the peer has
-acknowledged and their segments, bytes the kernel has not sent yet) about once a second;
+acknowledged and their segments, bytes the kernel has not sent yet) at most twice a second;
 ``LinkMeter`` turns the samples into a drain rate (bytes on the wire, TCP/IP headers counted,
 so that a frame's cost is its bytes plus one segment's headers) and answers three questions:
 

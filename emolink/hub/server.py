@@ -34,7 +34,7 @@ from .config import (
     HubStats,
     raise_open_file_limit,
 )
-from .directory import Held, HubDirectory
+from .directory import HubDirectory, Resumable
 from .events import (
     Abandon,
     Admit,
@@ -126,7 +126,7 @@ class Hub:
         return self.directory.rooms
 
     @property
-    def resume_seats(self) -> Mapping[bytes, Held]:
+    def resume_seats(self) -> Mapping[bytes, Resumable]:
         return self.directory.resumes
 
     @property

@@ -2,9 +2,12 @@
 
 It owns the transport. The HTTP request is parsed by websockets' public sans-I/O
 ``ServerProtocol`` (``receive_data``, ``events_received``, ``accept``, ``send_response``,
-``data_to_send``), which also builds the 101; after it, frames are read by ``wsframe`` (the only
-frame parser), one at a time, each turned into an event for the connection's ``Session``, whose
-actions the shell carries out. Reading stops at the frame that condemns the connection.
+``data_to_send``), which also builds the 101 (``httphead`` checks the head first); after it,
+frames are read by ``wsframe``, one at a time, each turned into an event for the connection's
+``Session``, whose actions the shell carries out. One shortcut: a read that is exactly one whole
+small binary frame (a POINT, most often) has its two header bytes checked here and its payload
+read by ``wsframe.small_point`` (``Session.point``, proven equal to the table's way by
+test_session.py). Reading stops at the frame that condemns the connection.
 
 Closing well (websockets' sans-I/O guide, and nginx's lingering close): the close frame is
 written, the write side is half-closed, and the shell keeps reading and discarding — a few KiB
@@ -18,7 +21,7 @@ shut window would sit in the kernel's FIN-WAIT-1 for minutes, offering them.
 Buffers are bounded whatever fills them: the HTTP head (``MAX_REQUEST_BYTES``), the frame reader
 (one read and one frame past it: reading pauses while a read's frames wait their turn, at most
 ``MAX_FRAMES_PER_READ`` a turn of the loop), and the bytes queued for the peer, checked on every
-write.
+message written (a keepalive ping and the close frame are not checked: each is a few bytes, once).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Protocol
 
 from ..config import HubConfig
-from ..directory import Held
+from ..directory import Resumable
 from ..events import Event
 from ..room import Room
 
@@ -53,6 +53,6 @@ class ClusterHost(Protocol):
     def metrics(self) -> ClusterMetrics: ...
     health_problem: str | None
     @property
-    def resume_seats(self) -> Mapping[bytes, Held]: ...
+    def resume_seats(self) -> Mapping[bytes, Resumable]: ...
 
     def notify(self, conn: int, event: Event) -> None: ...

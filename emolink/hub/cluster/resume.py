@@ -23,7 +23,7 @@ import msgpack
 
 from ...errors import LimitError
 from ...protocol import ROLE_SEND, ErrorCode, Frame, Hello
-from ..directory import Held
+from ..directory import Resumable
 from ..events import Resumed
 from . import keys as K
 from .connect import OUTAGE_ERRORS, Command
@@ -34,7 +34,7 @@ log = logging.getLogger("emolink.hub.cluster")
 UNAVAILABLE = "the hub's cluster is unavailable for this room; try again"
 
 
-def seat_command(hub: str, digest: bytes, seat: Held, ttl: float) -> Command:
+def seat_command(hub: str, digest: bytes, seat: Resumable, ttl: float) -> Command:
     """The write of ``seat``'s resume key (the secret hashed ``digest``), held by hub ``hub``
     for ``ttl`` seconds."""
     entry = msgpack.packb([seat.pid, seat.roles, seat.name, hub])
@@ -42,16 +42,16 @@ def seat_command(hub: str, digest: bytes, seat: Held, ttl: float) -> Command:
 
 
 class Resumes(BackplaneState):
-    """Held seats written to Redis, and secrets presented here taken from it."""
+    """Resumable seats written to Redis, and secrets presented here taken from it."""
 
     _claim: Any = None              # the registered CLAIM_LUA script, made at first use
 
-    def write_seat(self, digest: bytes, seat: Held) -> None:
+    def write_seat(self, digest: bytes, seat: Resumable) -> None:
         """A secret hashed ``digest`` was given for ``seat``: any hub of its room may give the
         seat back to it from now on, while its connection is still up here too."""
         self.hold_seat(digest, seat, K.LIVE_SEAT_TTL_S)
 
-    def hold_seat(self, digest: bytes, seat: Held, grace: float) -> None:
+    def hold_seat(self, digest: bytes, seat: Resumable, grace: float) -> None:
         """``seat`` is held for ``grace`` s: any hub of its room may give it back to the secret
         hashed ``digest``. Sent with this tick's commands (one pipeline, after this hub's own
         set lists the room): a class joining or lost at once is one write, not hundreds of
