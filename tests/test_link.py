@@ -43,7 +43,8 @@ def test_tcp_info_is_read_at_the_kernels_offsets() -> None:
     headers (52 B); a struct from an older kernel (192 bytes) has no segment count."""
     import time
 
-    from emolink.hub.shell import TCP_INFO, TCP_INFO_BYTES, link_sample
+    from emolink.hub.link import TCP_INFO_BYTES, link_sample
+    from emolink.hub.shell import TCP_INFO
     assert TCP_INFO is not None
     server = socket.socket()
     server.bind(("127.0.0.1", 0))

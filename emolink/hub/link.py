@@ -25,6 +25,7 @@ write-buffer limit still holds).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 RATE_LADDER_HZ = (20.0, 10.0, 5.0, 2.0, 1.0)
@@ -46,6 +47,7 @@ MIN_READ_B = 3000            # ... and this many bytes acknowledged (or twice as
                              # link one segment takes ~0.5 s, so shorter reads see 0 or 2 of them
 UNMEASURED_QUEUE_B = 4096    # before any rate is read, this much queued means wait for one
 MSS_B = 1448                 # a full segment's payload (Ethernet MTU, timestamps)
+SAMPLE_AFTER_B = 256         # written since the last reading: the link is worth reading again
 
 
 @dataclass
@@ -186,6 +188,12 @@ class LinkMeter:
             up = min(up, max(self.rate, float(s.delivery)))
         self.rate = min(FAST_B_PER_S, max(self.rate, up))
 
+    def due(self) -> bool:
+        """Whether a new reading could tell anything: never read yet, bytes in flight at the
+        last reading, or more than a heartbeat's worth written since. An idle link (a second's
+        empty FRAME, acknowledged at once) is read again only every few minutes."""
+        return self.last is None or self.kernel_queued > 0 or self.written >= SAMPLE_AFTER_B
+
     def sent(self, payload_bytes: int, frame: bool = True) -> None:
         """``payload_bytes`` more went to the peer (a frame of the room's, if ``frame``)."""
         self.written += payload_bytes
@@ -243,3 +251,30 @@ class LinkMeter:
         if now - self.last_progress <= dead_after:
             return True
         return self.last is not None and self.kernel_queued == 0
+
+
+# struct tcp_info (linux/tcp.h): __u64 tcpi_bytes_acked (Linux >= 4.1), __u32
+# tcpi_notsent_bytes (>= 4.6), __u64 tcpi_delivery_rate (>= 4.9).
+TCPI_BYTES_ACKED = slice(120, 128)
+TCPI_NOTSENT_BYTES = slice(144, 148)
+TCPI_DELIVERY_RATE = slice(160, 168)
+TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
+TCPI_MIN_RTT = slice(148, 152)
+TCPI_BUSY = slice(168, 176)               # microseconds busy, rwnd- and sndbuf-limited included
+TCPI_DELIVERED = slice(192, 196)          # data segments acknowledged (Linux >= 4.18)
+TCPI_OPTIONS = 5                          # a byte: bit 0, TCP timestamps are on
+TCP_INFO_BYTES = 232                      # as much of the struct as is read
+
+
+def link_sample(now: float, info: bytes, kernel: int, user: int, ipv6: bool = False
+                ) -> LinkSample:
+    """A ``LinkSample`` from Linux's ``struct tcp_info`` (fields past the end of an older
+    kernel's struct read as unknown)."""
+    def field(at: slice) -> int:
+        return int.from_bytes(info[at], sys.byteorder) if len(info) >= at.stop else 0
+    busy = field(TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY.stop else -1.0
+    stamps = len(info) > TCPI_OPTIONS and info[TCPI_OPTIONS] & 1
+    header = (40 if ipv6 else 20) + 20 + (12 if stamps else 0)
+    return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
+                      field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
+                      field(TCPI_MIN_RTT) / 1e6, field(TCPI_DELIVERED), header)

@@ -68,7 +68,7 @@ from .events import (
     StartTimer,
 )
 from .limits import MAX_FRAMES_PER_READ
-from .link import LinkMeter, LinkSample
+from .link import TCP_INFO_BYTES, TCPI_BYTES_ACKED, LinkMeter, link_sample
 from .session import Session, State
 
 try:                                    # the kernel's send queue, where the platform tells it
@@ -77,17 +77,6 @@ try:                                    # the kernel's send queue, where the pla
 except ImportError:                     # pragma: no cover - not POSIX
     fcntl = termios = None              # type: ignore[assignment]
 TCP_INFO: int | None = getattr(socket, "TCP_INFO", None) if fcntl is not None else None
-# struct tcp_info (linux/tcp.h): __u64 tcpi_bytes_acked (Linux >= 4.1), __u32
-# tcpi_notsent_bytes (>= 4.6), __u64 tcpi_delivery_rate (>= 4.9).
-TCPI_BYTES_ACKED = slice(120, 128)
-TCPI_NOTSENT_BYTES = slice(144, 148)
-TCPI_DELIVERY_RATE = slice(160, 168)
-TCPI_RTT = slice(68, 72)                  # microseconds, smoothed
-TCPI_MIN_RTT = slice(148, 152)
-TCPI_BUSY = slice(168, 176)               # microseconds busy, rwnd- and sndbuf-limited included
-TCPI_DELIVERED = slice(192, 196)          # data segments acknowledged (Linux >= 4.18)
-TCPI_OPTIONS = 5                          # a byte: bit 0, TCP timestamps are on
-TCP_INFO_BYTES = 232                      # as much of the struct as is read
 
 log = logging.getLogger("emolink.hub")
 # websockets logs the request line at debug level, and a request line can carry a token: its
@@ -111,19 +100,6 @@ def busy(why: str) -> bytes:
     """An HTTP 503 that says why, ready to write."""
     return hh.raw_response(503, why)
 
-
-def link_sample(now: float, info: bytes, kernel: int, user: int, ipv6: bool = False
-                ) -> LinkSample:
-    """A ``LinkSample`` from Linux's ``struct tcp_info`` (fields past the end of an older
-    kernel's struct read as unknown)."""
-    def field(at: slice) -> int:
-        return int.from_bytes(info[at], sys.byteorder) if len(info) >= at.stop else 0
-    busy = field(TCPI_BUSY) / 1e6 if len(info) >= TCPI_BUSY.stop else -1.0
-    stamps = len(info) > TCPI_OPTIONS and info[TCPI_OPTIONS] & 1
-    header = (40 if ipv6 else 20) + 20 + (12 if stamps else 0)
-    return LinkSample(now, field(TCPI_BYTES_ACKED), kernel, user, field(TCPI_NOTSENT_BYTES),
-                      field(TCPI_DELIVERY_RATE), busy, field(TCPI_RTT) / 1e6,
-                      field(TCPI_MIN_RTT) / 1e6, field(TCPI_DELIVERED), header)
 
 
 class ShellHost(Protocol):
@@ -480,6 +456,13 @@ class Conn(asyncio.Protocol):
             return
         self.meter.sample(link_sample(now, info, int.from_bytes(queued, sys.byteorder),
                                       self.buffered(), sock.family == socket.AF_INET6))
+
+    def link_due(self) -> bool:
+        """Whether the link is worth reading (``sample_link``) now: bytes in flight or queued
+        in our buffer, or enough written since its last reading (``LinkMeter.due``)."""
+        if self._sock is None or TCP_INFO is None or self._gone:
+            return False
+        return self.meter.due() or self.buffered() > 0
 
     def blocked(self, now: float, limit: int) -> bool:
         """Whether what is queued for the peer is over ``limit`` bytes of ours, or would take
