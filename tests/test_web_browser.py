@@ -124,7 +124,7 @@ def test_a_click_and_keys_on_the_web_map_reach_a_python_receiver() -> None:
         async with running_hub() as hub, Receiver(hub.url, "r") as rx, chromium() as ctx:
             await rx.wait_connected()
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Webby")
-            await js_until(page, "window.emolinkMap.state === 'connected'", what="map joins")
+            await js_until(page, "window.emolinkMap.state === 'joined'", what="map joins")
             await js_until(page, "window.emolinkMap.modelId", what="preview model")
             await until(lambda: "Webby" in rx.table.names, what="web participant joins")
             pid = int(rx.table.ids[rx.table.names.index("Webby")])
@@ -328,7 +328,7 @@ def test_a_private_hub_refuses_the_page_without_a_token_and_admits_a_link() -> N
                 assert len(rx.table) == 0
                 link = _token_link("sender", hub.port, "Aiko")
                 page = await open_page(ctx, link)
-                await js_until(page, "window.emolinkMap.state === 'connected'", what="admitted")
+                await js_until(page, "window.emolinkMap.state === 'joined'", what="admitted")
                 await until(lambda: rx.table.names == ["Aiko"], what="Aiko in the room")
                 await page.keyboard.press("1")
                 await until(lambda: list(rx.table.snapshot().values()) == [bytes([254, 254])],
@@ -351,11 +351,11 @@ def test_the_page_reconnects_to_a_restarted_hub_and_resends_its_point() -> None:
             async with hub.running():
                 port = hub.port
                 page = await open_page(ctx, f"http://127.0.0.1:{port}/?room=r&name=Back")
-                await js_until(page, "window.emolinkMap.state === 'connected'", what="join")
+                await js_until(page, "window.emolinkMap.state === 'joined'", what="join")
                 await page.keyboard.press("2")                        # surprise (-1, 1)
                 await js_until(page, "window.emolinkMap.pointsSent >= 1", what="sent")
             # Read the state and the words together: the next attempt follows within 0.25 s.
-            await js_until(page, "window.emolinkMap.state === 'waiting' && document"
+            await js_until(page, "window.emolinkMap.state === 'backoff' && document"
                                  ".querySelector('#status').textContent.includes('reconnecting')",
                            what="noticed, and said so")
 
@@ -619,7 +619,7 @@ def test_a_draining_hub_sends_the_page_to_the_restarted_hub_at_once_with_its_poi
             async with old.running():
                 port = old.port
                 page = await open_page(ctx, f"http://127.0.0.1:{port}/?room=r&name=Back")
-                await js_until(page, "window.emolinkMap.state === 'connected'", what="join")
+                await js_until(page, "window.emolinkMap.state === 'joined'", what="join")
                 await page.keyboard.press("2")                        # surprise (-1, 1)
                 await js_until(page, "window.emolinkMap.pointsSent >= 1", what="sent")
                 async with Receiver(old.url, "r") as rx:
@@ -641,7 +641,7 @@ def test_a_draining_hub_sends_the_page_to_the_restarted_hub_at_once_with_its_poi
                             timeout=10, what="the point again on the restarted hub")
                 took = asyncio.get_running_loop().time() - t0
                 assert rx.table.names == ["Back"]
-                await js_until(page, "window.emolinkMap.state === 'connected'", what="back")
+                await js_until(page, "window.emolinkMap.state === 'joined'", what="back")
                 restarts = await page.evaluate("window.emolinkMap.restarts")
                 tries = await page.evaluate("window.emolinkMap.connects") - connects
                 seen = await page.evaluate("window.seen")

@@ -160,7 +160,7 @@ def test_the_join_form_counts_the_name_in_bytes() -> None:
             await page.fill("#name", "山" * 21)                 # 63 bytes: accepted
             await page.click("button[type=submit]")
             await page.wait_for_url("**/?room=*")
-            await js_until(page, "window.emolinkMap && window.emolinkMap.state === 'connected'",
+            await js_until(page, "window.emolinkMap && window.emolinkMap.state === 'joined'",
                            what="joined")
     run(main())
 
@@ -199,7 +199,7 @@ def test_map_hints_count_the_rooms_faces_and_phones_get_no_keyboard_hint() -> No
         async with running_hub() as hub, chromium(has_touch=True, is_mobile=True) as ctx:
             url = f"http://127.0.0.1:{hub.port}/?room=r&name=Aiko"
             page = await open_page(ctx, url, 390, 844)
-            await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+            await js_until(page, "window.emolinkMap.state === 'joined'", what="joined")
             text = await page.evaluate("document.body.innerText")
             assert "1-9" not in text, text
             assert await page.is_hidden("#keys")                # no keyboard on a phone
@@ -212,7 +212,7 @@ def test_map_hints_count_the_rooms_faces_and_phones_get_no_keyboard_hint() -> No
             assert min(s[1] for s in sizes) >= 44, sizes
         async with running_hub() as hub, chromium() as ctx:
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=r&name=Ben")
-            await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+            await js_until(page, "window.emolinkMap.state === 'joined'", what="joined")
             assert "1-5" in await page.text_content("#keys")
             # Still, the map and the preview draw nothing; a key draws both again.
             await asyncio.sleep(1.0)
@@ -319,7 +319,7 @@ def test_the_map_and_the_grid_in_the_accessibility_tree_with_aa_contrast() -> No
             s.set_point(-0.8, -0.8)
             try:
                 page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/?room=class&name=Ben")
-                await js_until(page, "window.emolinkMap.state === 'connected'", what="joined")
+                await js_until(page, "window.emolinkMap.state === 'joined'", what="joined")
                 await page.focus("#map")
                 await page.keyboard.press("1")
                 nodes = await _ax_nodes(page)
@@ -410,7 +410,7 @@ def test_axe_core_finds_nothing_on_the_join_page_the_map_and_the_grid() -> None:
                 base = f"http://127.0.0.1:{hub.port}"
                 for url, ready in ((f"{base}/", "true"),
                                    (f"{base}/?room=c&name=Ben",
-                                    "window.emolinkMap.state === 'connected'"),
+                                    "window.emolinkMap.state === 'joined'"),
                                    (f"{base}/view?room=c&mood=1",
                                     "window.emolinkView.mood.draws >= 1"),
                                    (f"{base}/view?room=c&list=1",

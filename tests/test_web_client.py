@@ -23,17 +23,17 @@ def test_the_same_link_in_two_tabs_stops_the_first_instead_of_fighting() -> None
                 token = mint_token(SECRET, "two", "Aiko", "sender")
                 link = f"http://127.0.0.1:{hub.port}/?{urlencode({'token': token})}"
                 tab1 = await open_page(ctx, link)
-                await js_until(tab1, "window.emolinkMap.state === 'connected'", what="tab 1")
+                await js_until(tab1, "window.emolinkMap.state === 'joined'", what="tab 1")
                 await until(lambda: rx.table.names == ["Aiko"], what="Aiko joins")
                 first = int(rx.table.ids[0])
                 tab2 = await open_page(ctx, link)
-                await js_until(tab2, "window.emolinkMap.state === 'connected'", what="tab 2")
+                await js_until(tab2, "window.emolinkMap.state === 'joined'", what="tab 2")
                 await js_until(tab1, "window.emolinkMap.state === 'refused'", what="tab 1 stops")
                 connects = await tab1.evaluate("window.emolinkMap.connects")
                 await asyncio.sleep(3.0)        # the old page came back in 0.25 s, forever
                 assert await tab1.evaluate("window.emolinkMap.connects") == connects
                 assert await tab1.evaluate("window.emolinkMap.state") == "refused"
-                assert await tab2.evaluate("window.emolinkMap.state") == "connected"
+                assert await tab2.evaluate("window.emolinkMap.state") == "joined"
                 assert await tab2.evaluate("window.emolinkMap.connects") == 1
                 status = await tab1.text_content("#status")
                 assert "refused" in status and "opened somewhere else" in status, status

@@ -94,7 +94,7 @@ async def open_chat(ctx: Any, host: str, hub: Hub, room: str, name: str,
     page = await open_page(ctx, f"{host}/?hub={hub_http(hub)}&room={room}&name={name}",
                            width, height)
     await js_until(page, "window.chat && window.chat.map.sender && "
-                         "window.chat.map.sender.state === 'connected'", what="chat joins")
+                         "window.chat.map.sender.state === 'joined'", what="chat joins")
     return page
 
 
@@ -280,7 +280,8 @@ def test_an_embed_works_framed_by_an_allowed_origin_and_is_refused_elsewhere() -
                 msgs = await embed_messages(page)
                 assert msgs[0] == {"emolink": 1, "type": "ready", "kind": "map"}
                 joined = [m for m in msgs if m["type"] == "joined"]
-                assert joined == [{"emolink": 1, "type": "joined", "participantId": pid}]
+                assert joined == [{"emolink": 1, "type": "joined", "participantId": pid,
+                                   "resumed": False}]
                 # The host sets the point; the embed says which point it chose.
                 await page.evaluate("document.getElementById('embed').contentWindow"
                                     ".postMessage({emolink: 1, type: 'set-point', "
@@ -411,7 +412,7 @@ def test_a_silent_link_is_stalled_then_made_again_and_the_embed_tells_its_host()
                 ".textContent")
             assert status.startswith("link stalled"), status
             await js_until(page, "window.embedMessages.filter((m) => m.type === 'state' && "
-                                 "m.state === 'waiting').length === 1", timeout=3.0,
+                                 "m.state === 'backoff').length === 1", timeout=3.0,
                            what="dropped after 2 s of silence")
             proxy.paused = False
             await js_until(page, "window.embedMessages.filter((m) => m.type === 'joined')"
@@ -419,7 +420,7 @@ def test_a_silent_link_is_stalled_then_made_again_and_the_embed_tells_its_host()
             assert proxy.connections >= 3           # the page, its module, the new socket ...
             states = [m["state"] for m in await embed_messages(page) if m["type"] == "state"]
             i = states.index("stalled")
-            assert states[i - 1:i + 4] == ["connected", "stalled", "waiting", "connecting",
-                                           "connected"], states
+            assert states[i - 1:i + 4] == ["joined", "stalled", "backoff", "connecting",
+                                           "joined"], states
             assert page.emolink_errors == []
     run(main())

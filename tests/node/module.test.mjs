@@ -76,17 +76,17 @@ test("after the hub restarts on its port, the sender is back with its point", as
   const states = [];
   me.addEventListener("state", (e) => states.push(e.detail.state));
   me.setPoint([0.25, 0.75]);
-  await until(() => me.state === "connected", 5000, "joined");
+  await until(() => me.state === "joined", 5000, "joined");
   await py.stop();
   await hub.stop();
-  await until(() => me.state === "waiting", 5000, "the sender to notice");
+  await until(() => me.state === "backoff", 5000, "the sender to notice");
   hub = await startHub({ port });
   const py2 = pythonPeer("receive", hub.url, "r2");
   try {
     await until(() => py2.last && py2.last.people.some(([, n, p]) => n === "Cleo" &&
       p[0] === quantise(0.25) && p[1] === quantise(0.75)), 15000, "Cleo's point again");
     assert.ok(me.client.connects >= 2);
-    assert.ok(states.includes("waiting") && states.at(-1) === "connected");
+    assert.ok(states.includes("backoff") && states.at(-1) === "joined");
   } finally {
     await py2.stop();
     await hub.stop();
@@ -100,15 +100,15 @@ test("a link taken over by a second tab stops: refused once, never retried", asy
     const tab1 = link(Sender, { hub: hub.url, room: "r3", name: "Dara", token });
     const refused = [];
     tab1.addEventListener("refused", (e) => refused.push(e.detail.reason));
-    await until(() => tab1.state === "connected", 5000, "tab 1 joined");
+    await until(() => tab1.state === "joined", 5000, "tab 1 joined");
     const tab2 = link(Sender, { hub: hub.url, room: "r3", name: "Dara", token });
-    await until(() => tab2.state === "connected", 5000, "tab 2 joined");
+    await until(() => tab2.state === "joined", 5000, "tab 2 joined");
     await until(() => tab1.state === "refused", 5000, "tab 1 refused");
     const connects1 = tab1.client.connects;
     await sleep(3000);                     // the old client came back within 0.25 s, forever
     assert.equal(tab1.state, "refused");
     assert.equal(tab1.client.connects, connects1);
-    assert.equal(tab2.state, "connected");
+    assert.equal(tab2.state, "joined");
     assert.equal(tab2.client.connects, 1);
     assert.deepEqual(refused, [tab1.reason]);
     assert.match(tab1.reason, /opened somewhere else/);
@@ -148,7 +148,7 @@ test("a silent link is stalled after stallAfter and made again after reconnectAf
       room.addEventListener("joined", () => seen.push("joined"));
       room.addEventListener("stalled", () => {
         seen.push("stalled");
-        stalledAfter = (performance.now() - room.client.lastHeard) / 1000;
+        stalledAfter = performance.now() / 1000 - room.client.core.lastHeard;
       });
       await until(() => room.participants().some((p) => p.name === "Ben"), 8000, "Ben");
       const moving = pythonPeer("send", hub.url, "r5", "Mover", "0", "0");
@@ -157,12 +157,12 @@ test("a silent link is stalled after stallAfter and made again after reconnectAf
       // more, so the silence is the proxy's, and with the hub's keepalive it starts at the
       // pause.
       proxy.pause();
-      const silentFrom = room.client.lastHeard;
+      const silentFrom = room.client.core.lastHeard;
       await until(() => room.state === "stalled", 3000, "stalled");
-      await until(() => room.client.drops === 1, 4000, "the drop");
-      const droppedAfter = (performance.now() - silentFrom) / 1000;
+      await until(() => room.client.stallCuts === 1, 4000, "the drop");
+      const droppedAfter = performance.now() / 1000 - silentFrom;
       proxy.resume();
-      await until(() => room.state === "connected" && proxy.connections >= 2, 4000,
+      await until(() => room.state === "joined" && proxy.connections >= 2, 4000,
         "joined again");
       assert.ok(stalledAfter >= 1 && stalledAfter < 1.5, `stalled after ${stalledAfter} s`);
       assert.ok(droppedAfter >= 2 && droppedAfter < 2.5, `dropped after ${droppedAfter} s`);
@@ -183,12 +183,12 @@ test("a still room on the hub is no stall: its 1 s heartbeat keeps both clients 
     const viewer = link(Receiver, opts);
     const sender = link(Sender, { ...opts, name: "Still" });
     sender.setPoint([0.1, 0.1]);
-    await until(() => viewer.state === "connected" && sender.state === "connected", 5000,
+    await until(() => viewer.state === "joined" && sender.state === "joined", 5000,
       "both joined");
     await until(() => viewer.participants().length === 1, 5000, "Still seen");
     await sleep(3500);                     // still past reconnectAfter: only heartbeats arrive
-    assert.equal(viewer.state, "connected");
-    assert.equal(sender.state, "connected");
+    assert.equal(viewer.state, "joined");
+    assert.equal(sender.state, "joined");
     assert.equal(viewer.client.connects + sender.client.connects, 2);
     assert.equal(viewer.client.keepsAlive && sender.client.keepsAlive, true);
   } finally {
@@ -198,10 +198,12 @@ test("a still room on the hub is no stall: its 1 s heartbeat keeps both clients 
 
 test("liveness auto: armed by a hub's keepalives, then its silence is a stall", async () => {
   // A hub that keeps quiet links alive, as the hub's liveness design has it: WELCOME, the
-  // snapshot, then an empty FRAME every 200 ms, until `quiet` (then nothing, socket open).
+  // snapshot, then an empty FRAME every 200 ms, until `quiet` (then nothing, socket open, and
+  // no pong to the client's probe either: a link gone silent, not a hub that only stopped
+  // talking, which the probe's pong keeps joined as it does the Python clients).
   const { WebSocketServer } = await import("ws");
   const { encode } = await import("../../emolink/web/static/msgpack.js");
-  const server = new WebSocketServer({ host: "127.0.0.1", port: 0 });
+  const server = new WebSocketServer({ host: "127.0.0.1", port: 0, autoPong: false });
   await new Promise((r) => server.on("listening", r));
   let quiet = false;
   let hellos = 0;
@@ -221,12 +223,12 @@ test("liveness auto: armed by a hub's keepalives, then its silence is a stall", 
     const viewer = link(Receiver, { hub: url, room: "r7", stallAfter: 1, reconnectAfter: 2,
       liveness: "auto" });
     await until(() => viewer.client.keepsAlive, 3000, "armed");
-    assert.equal(viewer.state, "connected");
+    assert.equal(viewer.state, "joined");
     quiet = true;
     await until(() => viewer.state === "stalled", 2500, "stalled");
     await until(() => hellos === 2, 2500, "a new connection");
     quiet = false;
-    await until(() => viewer.state === "connected", 2000, "joined again");
+    await until(() => viewer.state === "joined", 2000, "joined again");
   } finally {
     for (const c of server.clients) c.terminate();
     await new Promise((r) => server.close(r));
@@ -264,7 +266,7 @@ test("a sender sends at most 10 points a second, and the final one", async () =>
   const py = pythonPeer("receive", hub.url, "r9");
   try {
     const me = link(Sender, { hub: hub.url, room: "r9", name: "Fast" });
-    await until(() => me.state === "connected", 5000, "joined");
+    await until(() => me.state === "joined", 5000, "joined");
     const t0 = performance.now();
     let i = 0;
     while (performance.now() - t0 < 1500) {   // a drag: 300 points in 1.5 s

@@ -1,22 +1,38 @@
-// One connection to the hub: HELLO, the hub's messages, reconnecting with jittered exponential
-// backoff (as emolink/reconnect.py; after a 1012 "service restart" close: at once, with up to
-// RESTART_JITTER_S of jitter), and for a sender the point loop: at most `rate` points a second,
-// the latest point always, a refresh every 5 s, re-sent on reconnect. A permanent refusal
-// (ERROR AUTH, VERSION or BAD_FIELD, before or after WELCOME: a token taken over by another tab
-// is one) ends the retries. Liveness: a joined connection that hears nothing for `stallAfter`
-// seconds is "stalled"; after `reconnectAfter` it is dropped and made again.
+// One connection to the hub, kept: HELLO, the hub's messages, and reconnecting, as the shell
+// around clientcore.js's ClientCore, whose rules the Python clients share (tests/
+// client_cases.json): jittered exponential backoff, at once (within RESTART_JITTER_S) after a
+// 1012 "service restart" close or a joined link dropped for silence; a permanent refusal
+// (ERROR AUTH, VERSION or BAD_FIELD before WELCOME, ERROR AUTH after it: a token taken over by
+// another tab; a close "resumed on a newer connection": our seat taken with our secret) ends
+// the retries. Liveness: a joined connection that hears nothing for `stallAfter` seconds is
+// "stalled"; after `reconnectAfter` it is dropped (close 4000: the hub holds the seat) and made
+// again; a join that hears nothing for `reconnectAfter` is dropped and retried with the backoff.
+// A sender asks for a resume secret and presents it on reconnect (see TabSeat for where it is
+// kept). For a sender, the point loop: at most `rate` points a second, the latest point always,
+// a refresh every 5 s, re-sent on reconnect.
 import * as proto from "./protocol.js";
+import {
+  BACKOFF_FIRST_S, BACKOFF_MAX_S, ClientCore, NORMAL_CLOSE, PROBE_AFTER_S, RECONNECT_AFTER_S,
+  RESTART_JITTER_S, SERVICE_RESTART, STALL_AFTER_S, STALLED_CLOSE, STATES, takenOver,
+} from "./clientcore.js";
 
-export const BACKOFF_FIRST_S = 0.25;
-export const BACKOFF_MAX_S = 10.0;
-export const RESTART_JITTER_S = 1.0;
-export const SERVICE_RESTART = 1012;
+export {
+  BACKOFF_FIRST_S, BACKOFF_MAX_S, PROBE_AFTER_S, RECONNECT_AFTER_S, RESTART_JITTER_S,
+  SERVICE_RESTART, STALL_AFTER_S, STATES,
+};
 export const RATE_HZ = 10;
 export const REFRESH_S = 5.0;
-export const STALL_AFTER_S = 3.0;
-export const RECONNECT_AFTER_S = 5.0;
-export const WATCHDOG_S = 0.25;
 export const KEEPALIVES_TO_ARM = 3;
+// Node's ws probes a silent link with a ping only if the probe comes after this much silence:
+// the hub takes pings at 1 a second, and a quiet link hears the hub every second anyway.
+export const PING_AFTER_MIN_S = 1.0;
+
+// Each state in words, for a status line (the map page's; the components show "" when joined).
+export const STATE_WORDS = Object.freeze({ connecting: "connecting...", joined: "connected",
+  stalled: "link stalled", backoff: "reconnecting", refused: "refused", failed: "failed",
+  closed: "closed" });
+
+const now = () => performance.now() / 1000;
 
 // The hub's websocket URL: the page's own origin (the hub serves this page).
 export function hubUrl(loc = window.location) {
@@ -41,16 +57,72 @@ export function tokenClaims(token) {
 // "off" never; "auto" starts watching once the hub has shown that it keeps a quiet
 // connection alive (KEEPALIVES_TO_ARM empty FRAMEs, or STATUSes that repeat the counts, in a
 // row; the watch then lasts for the client's life): a hub that sends nothing while nothing
-// changes is not taken for a stalled one.
+// changes is not taken for a stalled one. A join that hangs is cut whatever the liveness.
 export const LIVENESS = ["auto", "on", "off"];
 
+// Where a sender's resume secret is kept (the `resume` option): "tab" (the default in a
+// browser), "memory" (the default in Node, and where the page has no sessionStorage), "off"
+// (no secret asked: every reconnection is a new participant).
+export const RESUME = ["tab", "memory", "off"];
+
+const hex = (b) => Array.from(b, (v) => v.toString(16).padStart(2, "0")).join("");
+const unhex = (s) => (/^[0-9a-f]{32}$/.test(s)
+  ? Uint8Array.from(s.match(/../g), (h) => parseInt(h, 16)) : null);
+
+function tabStorage() {
+  try {
+    return globalThis.sessionStorage || null;    // a sandboxed or storage-blocked frame throws
+  } catch (e) {
+    return null;
+  }
+}
+
+// A resume secret is as sensitive as a token (protocol.md, Resume (client side)): never in a
+// URL, a log, or storage that outlives the tab. It lives in the client's memory. While the page
+// is hidden or going away (a reload, a phone discarding a background tab) it is also in this
+// tab's sessionStorage, keyed by hub, room and name, so the page that comes back takes the
+// seat back within the grace; it is taken out again as soon as the page is shown, or read by
+// the page that comes back. So a tab duplicated from a page on screen (the browser copies
+// sessionStorage into the duplicate) starts without it: it is a new participant, or on a class
+// link "that name is taken", never a second holder of the seat. (A hidden tab duplicated from
+// the tab strip does carry it: the duplicate takes the seat over, and the old tab, closed
+// "resumed on a newer connection", stops and says so: one tab holds a seat, never two.)
+export class TabSeat {
+  constructor(key, storage = tabStorage()) {
+    this.key = key;
+    this.storage = storage;
+  }
+
+  // The secret the page before this one left (once: it is removed).
+  take() {
+    try {
+      const v = this.storage ? this.storage.getItem(this.key) : null;
+      if (v !== null) this.storage.removeItem(this.key);
+      return v === null ? null : unhex(v);
+    } catch (e) {
+      return null;
+    }
+  }
+
+  put(secret) {
+    try {
+      if (!this.storage) return;
+      if (secret) this.storage.setItem(this.key, hex(secret));
+      else this.storage.removeItem(this.key);
+    } catch (e) {
+      // storage full or blocked: the secret stays in memory only
+    }
+  }
+}
+
 export class HubClient {
-  // opts: url, room, name, roles, token, rate, stallAfter, reconnectAfter, liveness, WebSocket
-  // (a constructor; the global one by default); handlers: onMessage(msg), onState(client).
+  // opts: url, room, name, roles, token, rate, stallAfter, reconnectAfter, liveness, resume,
+  // WebSocket (a constructor; the global one by default); handlers: onMessage(msg),
+  // onState(client).
   constructor(opts) {
     Object.assign(this, { rate: RATE_HZ, token: null, onMessage: () => {}, onState: () => {},
       stallAfter: STALL_AFTER_S, reconnectAfter: RECONNECT_AFTER_S, liveness: "on",
-      WebSocket: globalThis.WebSocket }, opts);
+      resume: null, WebSocket: globalThis.WebSocket }, opts);
     this.WebSocket = this.WebSocket || globalThis.WebSocket;
     if (typeof this.WebSocket !== "function") {
       throw new Error("no WebSocket here: pass one (in Node 20: the ws package's WebSocket)");
@@ -59,45 +131,63 @@ export class HubClient {
     if (this.urls.length === 0) throw new Error("no hub URL");
     this.urlIndex = 0;
     if (!LIVENESS.includes(this.liveness)) throw new Error(`liveness: one of ${LIVENESS}`);
-    if (!(this.stallAfter > 0 && this.reconnectAfter >= this.stallAfter)) {
-      throw new Error("stallAfter must be > 0 and reconnectAfter >= stallAfter");
+    const sender = (this.roles & proto.ROLE_SEND) !== 0;
+    if (this.resume === null) this.resume = !sender ? "off" : tabStorage() ? "tab" : "memory";
+    if (!RESUME.includes(this.resume)) throw new Error(`resume: one of ${RESUME}`);
+    if (!(this.stallAfter > 0 && this.reconnectAfter > this.stallAfter)) {
+      throw new Error("stallAfter must be > 0 and reconnectAfter > stallAfter");
     }
-    this.state = "connecting";    // connecting | connected | stalled | waiting | refused | closed
+    this.core = new ClientCore({ resume: sender && this.resume !== "off", timing: {
+      probeAfter: Math.min(PROBE_AFTER_S, this.stallAfter / 2), stallAfter: this.stallAfter,
+      reconnectAfter: this.reconnectAfter } });
+    this.seat = this.core.resume && this.resume === "tab"
+      ? new TabSeat(`emolink.seat ${JSON.stringify([this.urls, this.room, this.name])}`) : null;
+    if (this.seat) this.core.secret = this.seat.take();    // a reload inside the grace
+    this.state = this.core.state;   // one of STATES (the Python client's, lowercased)
     this.reason = "";             // the last refusal or close, in words
-    this.welcome = null;
+    this.welcome = null;          // this connection's WELCOME (without its secret)
+    this.keptSeat = false;        // the last WELCOME gave our old participant id back
     this.ws = null;
-    this.delay = BACKOFF_FIRST_S;
-    this.retryAt = 0;
+    this.conn = null;             // what this connection heard that may end it
     this.latest = null;           // quantised point (array of bytes) to send
     this.sentQ = null;
     this.lastSend = -Infinity;
     this.pointsSent = 0;
     this.framesPerS = null;       // the hub's RATE for this viewer, while it paces our link
     this.connects = 0;
-    this.restarts = 0;            // 1012 closes: the hub drains, reconnect now
-    this.stalls = 0;              // times the link went silent past stallAfter
-    this.drops = 0;               // ... and past reconnectAfter (dropped and made again)
-    this.lastHeard = 0;           // performance.now() of the hub's last message
     this.keepsAlive = this.liveness === "on";   // watch for silence (see LIVENESS)
-    this.pending = null;          // a permanent refusal heard after WELCOME, final at the close
     this.lastCounts = null;       // the last FRAME watchers or STATUS counts (heartbeat check)
     this.beats = 0;               // keepalive-like messages in a row
-    this.timer = null;
-    this.watchdog = null;
+    this.timer = null;            // the point loop
+    this.watchTimer = null;       // the core's next deadline
+    this.retryTimer = null;
+    this.page = null;             // the page's lifecycle listeners (a tab-kept seat)
+    this.synced = null;           // the core's [state, reason] last passed on
   }
 
+  // The core's counters (the Python clients' names).
+  get reconnects() { return this.core.reconnects; }
+  get restarts() { return this.core.restarts; }
+  get stalls() { return this.core.stalls; }
+  get stallCuts() { return this.core.stallCuts; }
+  get resumes() { return this.core.resumes; }
+  get grace() { return this.core.grace; }
+
   start() {
+    this.watchPage();
     this.connect();
     if (this.roles & proto.ROLE_SEND) {
       this.timer = setInterval(() => this.pump(), 1000 / this.rate);
     }
-    if (this.liveness !== "off") {
-      this.watchdog = setInterval(() => this.watch(), WATCHDOG_S * 1000);
-    }
     return this;
   }
 
-  setState(state, reason = this.reason) {
+  // The core's state and reason, passed on when either changed (a page may say more in
+  // `reason` meanwhile: it stands until the core's next change).
+  sync() {
+    const { state, reason } = this.core;
+    if (this.synced && this.synced[0] === state && this.synced[1] === reason) return;
+    this.synced = [state, reason];
     this.state = state;
     this.reason = reason;
     this.onState(this);
@@ -105,59 +195,86 @@ export class HubClient {
 
   connect() {
     this.connects += 1;
-    this.pending = null;
-    this.setState("connecting");
+    this.conn = { errorCode: null, words: null };
+    this.core.connecting(now());
+    this.sync();
     let ws;
     try {
       ws = new this.WebSocket(this.urls[this.urlIndex % this.urls.length]);
     } catch (e) {
-      this.retry(proto.closeWords(1006));
+      // A URL the browser will never open (malformed, or ws: from an https page): final.
+      this.finish({ reason: `bad hub URL (${e.message})`, badUrl: true });
       return;
     }
     ws.binaryType = "arraybuffer";
     this.ws = ws;
     ws.onopen = () => {
-      // A viewer asks to be told when the hub paces its link (RATE): "slow link" in words.
-      const options = this.roles & proto.ROLE_VIEW ? new Map([["rate", true]]) : null;
+      if (this.ws !== ws) return;
+      this.core.connecting(now());          // the handshake is done: silence counts from here
+      this.rearm();
       ws.send(proto.hello({ room: this.room, name: this.name, roles: this.roles,
-        modelId: this.modelId || null, token: this.token, options }));
+        modelId: this.modelId || null, token: this.token, options: this.helloOptions() }));
     };
-    ws.onmessage = (ev) => this.receive(ev.data);
-    ws.onerror = () => {};      // the close event that follows says what happened
+    ws.onmessage = (ev) => { if (this.ws === ws) this.receive(ws, ev.data); };
+    ws.onerror = (ev) => {
+      // The close event that follows says what happened; Node's ws also names the HTTP status
+      // of a refused handshake (a browser never shows it).
+      const m = /Unexpected server response: (\d+)/.exec((ev && ev.message) || "");
+      if (m && this.ws === ws) this.conn.httpStatus = Number(m[1]);
+    };
     ws.onclose = (ev) => {
       if (this.ws !== ws) return;
-      if (!this.welcome) this.urlIndex += 1;    // never joined there: try the next hub
       this.ws = null;
-      this.welcome = null;
-      if (this.state === "refused" || this.state === "closed") return;
-      if (this.pending !== null) {
-        this.setState("refused", this.pending);
-        this.stop();
-      } else if (ev.code === SERVICE_RESTART) {
-        this.restarts += 1;
-        this.retry(proto.closeWords(ev.code), RESTART_JITTER_S * Math.random());
-      } else {
-        this.retry(this.refusal || proto.closeWords(ev.code));
-      }
-      this.refusal = null;
+      const http = this.conn.httpStatus;
+      this.finish({ reason: this.conn.words ||
+          (http ? `the hub answered HTTP ${http}` : proto.closeWords(ev.code)),
+        errorCode: this.conn.errorCode, httpStatus: http, closeCode: ev.code,
+        closeReason: ev.reason });
     };
-  }
-
-  // Reconnect after `wait` seconds (default: the next jittered exponential backoff).
-  retry(reason, wait = null) {
-    if (wait === null) {
-      wait = this.delay * (0.5 + 0.5 * Math.random());
-      this.delay = Math.min(2 * this.delay, BACKOFF_MAX_S);
+    if (typeof ws.on === "function") {      // Node's ws: a pong to our probe is a sign of life
+      ws.on("pong", () => { if (this.ws === ws) this.core.heard(now()); });
     }
-    this.retryAt = performance.now() + wait * 1000;
-    this.setState("waiting", reason);
-    setTimeout(() => { if (this.state === "waiting") this.connect(); }, wait * 1000);
+    this.rearm();
   }
 
-  receive(data) {
+  // HELLO's options: the core's (a resume secret asked for or presented), and a viewer asks
+  // to be told when the hub paces its link (RATE: "slow link" in words).
+  helloOptions() {
+    const base = this.core.helloOptions();
+    if (base === null) return null;         // a hub that predates options
+    const options = new Map();
+    if ("resume" in base) options.set("resume", base.resume);
+    if (this.roles & proto.ROLE_VIEW) options.set("rate", true);
+    return options.size ? options : null;
+  }
+
+  // The connection is over (`ending`: clientcore.js's): wait the core's delay and connect
+  // again, or stop for good.
+  finish(ending) {
+    if (takenOver(ending)) {
+      ending.reason = proto.errorWords(proto.ERROR.AUTH, proto.REPLACED_TEXT);
+    }
+    this.welcome = null;
+    this.urlIndex += 1;                     // the next hub of a cluster, as the Python clients
+    clearTimeout(this.watchTimer);
+    this.watchTimer = null;
+    const delay = this.core.ended(now(), ending);
+    if (delay === null) {
+      this.stop();
+      if (this.seat) this.seat.put(null);   // refused: the secret is of no more use
+    } else {
+      this.retryTimer = setTimeout(() => {
+        this.retryTimer = null;
+        if (this.core.state === "backoff") this.connect();
+      }, delay * 1000);
+    }
+    this.sync();
+  }
+
+  receive(ws, data) {
     if (typeof data === "string") return;       // hubs send binary frames only
-    this.lastHeard = performance.now();
-    if (this.state === "stalled") this.setState("connected", "");
+    this.core.heard(now());
+    this.sync();                                // a stall ends
     let msg;
     try {
       msg = proto.parseHub(new Uint8Array(data), this.welcome ? this.welcome.dims : null);
@@ -168,35 +285,44 @@ export class HubClient {
     if (msg.type === "rate") {
       this.framesPerS = msg.framesPerS;         // what the hub sends us now (a slow link)
     } else if (msg.type === "welcome") {
+      const resume = msg.resume;
+      delete msg.resume;                        // the secret goes to the core, nowhere else
       this.welcome = msg;
       this.framesPerS = null;
-      this.delay = BACKOFF_FIRST_S;
       this.lastCounts = null;
       this.beats = 0;
       this.sentQ = null;                        // a new connection: re-send the latest point
-      this.setState("connected", "");
+      this.keptSeat = this.core.welcomed(now(), { participantId: msg.participantId,
+        epoch: msg.epoch, resume, grace: msg.grace, resumed: msg.resumed });
+      if (this.seat && typeof document !== "undefined" && document.visibilityState === "hidden") {
+        this.seat.put(this.core.secret);        // a hidden page may not be shown again
+      }
+      this.rearm();
+      this.sync();
     } else if (msg.type === "error") {
       const words = proto.errorWords(msg.code, msg.text);
-      if (!this.welcome && proto.isFinalRefusal(msg.code)) {
-        this.setState("refused", words);
-        this.stop();
+      if (!this.welcome) {
+        // A refused HELLO: the hub closes next, and the close ends the connection with it.
+        this.conn.errorCode = msg.code;
+        this.conn.words = words;
+      } else if (msg.code === proto.ERROR.AUTH) {
+        // After WELCOME, AUTH ends the connection for good: our token was used by a newer
+        // connection (another tab), or expired.
+        this.ws = null;
+        ws.close(NORMAL_CLOSE);
+        this.finish({ reason: words, errorCode: msg.code });
       } else {
-        // After WELCOME the hub closes right after a permanent refusal (a token taken over by
-        // a newer connection, or expired): final if the close follows before anything else.
-        this.pending = proto.isFinalRefusal(msg.code) ? words : null;
-        this.refusal = words;
-        this.reason = words;
+        this.reason = words;                    // said, and the connection goes on
         this.onState(this);
       }
     } else {
-      this.pending = null;
       this.heartbeat(msg);
     }
     this.onMessage(msg);
   }
 
   // "auto" liveness: an empty FRAME or a STATUS that repeats the last counts is a keepalive;
-  // KEEPALIVES_TO_ARM of them in a row arm the watchdog. (A hub without keepalives repeats
+  // KEEPALIVES_TO_ARM of them in a row arm the watch. (A hub without keepalives repeats
   // itself at most twice: the counts a joiner got, again at the next tick.)
   heartbeat(msg) {
     let counts;
@@ -215,30 +341,86 @@ export class HubClient {
     if (this.beats >= KEEPALIVES_TO_ARM) this.keepsAlive = true;
   }
 
-  // Every WATCHDOG_S: silence past stallAfter is a stall, past reconnectAfter a new connection.
+  // Wake at the core's next deadline (as the Python shell sleeps until next_poll).
+  rearm() {
+    clearTimeout(this.watchTimer);
+    this.watchTimer = null;
+    if (!this.ws) return;
+    const wait = Math.max(0, this.core.nextPoll() - now());
+    this.watchTimer = setTimeout(() => this.watch(), wait * 1000 + 1);
+  }
+
+  // What the silence calls for: a ping (Node's ws can, unless stallAfter is under 2 s; a
+  // browser cannot, and relies on the hub's heartbeat), a stall said, or the socket dropped. A joined link is watched only
+  // with liveness (see LIVENESS); a hung join always.
   watch() {
-    if (!this.keepsAlive || !this.welcome || !this.ws) return;
-    const silent = (performance.now() - this.lastHeard) / 1000;
-    if (silent > this.reconnectAfter) {
-      const ws = this.ws;
-      this.ws = null;                     // its close event, whenever it comes, is ignored
-      this.urlIndex += 1;
-      this.welcome = null;
-      this.drops += 1;
-      if (typeof ws.terminate === "function") ws.terminate();   // Node's ws: no handshake
-      else ws.close(1000);
-      this.retry(`the link stalled: nothing from the hub for ${this.reconnectAfter} s; ` +
-        "reconnecting");
-    } else if (silent > this.stallAfter && this.state === "connected") {
-      this.stalls += 1;
-      this.setState("stalled", `nothing from the hub for ${this.stallAfter} s`);
+    this.watchTimer = null;
+    const ws = this.ws;
+    if (!ws) return;
+    if (this.core.state === "connecting" || this.keepsAlive) {
+      const action = this.core.poll(now());
+      if (action === "probe" && typeof ws.ping === "function" &&
+          this.core.timing.probeAfter >= PING_AFTER_MIN_S) {
+        try { ws.ping(); } catch (e) { /* not open yet: the next deadline decides */ }
+      } else if (action === "stall") {
+        this.sync();
+      } else if (action === "reconnect") {
+        this.drop(ws);
+        return;
+      }
     }
+    this.rearm();
+  }
+
+  // Drop a silent socket: closed with 4000, which is no leave (the hub holds our seat), or in
+  // Node torn down at once; its close event, whenever it comes, is ignored.
+  drop(ws) {
+    const joined = this.welcome !== null;
+    this.ws = null;
+    if (typeof ws.terminate === "function") ws.terminate();
+    else ws.close(STALLED_CLOSE, "link stalled");
+    this.finish({ stalled: true, reason: joined
+      ? `the link stalled: nothing from the hub for ${this.reconnectAfter} s; reconnecting`
+      : `no answer from the hub in ${this.reconnectAfter} s` });
+  }
+
+  // A tab-kept seat follows the page (see TabSeat): the secret is stored while the page is
+  // hidden, taken out while it is shown; when the page goes away the socket is closed with
+  // 4000 before the browser closes it with 1001 (a leave), so the seat is held for the grace.
+  watchPage() {
+    if (!this.seat || this.page || typeof document === "undefined" ||
+        typeof globalThis.addEventListener !== "function") return;
+    this.page = {
+      visibilitychange: () => {
+        if (document.visibilityState === "hidden") this.seat.put(this.core.secret);
+        else this.seat.take();
+      },
+      pagehide: () => {
+        this.seat.put(this.core.secret);
+        const ws = this.ws;
+        if (!ws) return;
+        this.ws = null;
+        ws.close(STALLED_CLOSE, "page hidden");
+        this.finish({ reason: "the page was hidden", closeCode: STALLED_CLOSE });
+      },
+      pageshow: (ev) => { if (ev.persisted) this.seat.take(); },
+    };
+    document.addEventListener("visibilitychange", this.page.visibilitychange);
+    globalThis.addEventListener("pagehide", this.page.pagehide);
+    globalThis.addEventListener("pageshow", this.page.pageshow);
   }
 
   stop() {
     clearInterval(this.timer);
-    clearInterval(this.watchdog);
-    this.timer = this.watchdog = null;
+    clearTimeout(this.watchTimer);
+    clearTimeout(this.retryTimer);
+    this.timer = this.watchTimer = this.retryTimer = null;
+    if (this.page) {
+      document.removeEventListener("visibilitychange", this.page.visibilitychange);
+      globalThis.removeEventListener("pagehide", this.page.pagehide);
+      globalThis.removeEventListener("pageshow", this.page.pageshow);
+      this.page = null;
+    }
   }
 
   // The latest point, per axis in [-1, 1]; sent by the point loop.
@@ -261,13 +443,19 @@ export class HubClient {
     this.pointsSent += 1;
   }
 
-  // Leave: the latest point is sent first if it has not been (the final point always arrives).
+  // Leave: the latest point is sent first if it has not been (the final point always
+  // arrives), then a close 1000: the seat goes, and so does its secret.
   close() {
-    if (this.state === "closed") return;
+    if (this.core.state === "closed") return;
     this.flush();
     this.stop();
-    this.setState("closed", "");
-    if (this.ws) this.ws.close(1000);
+    this.core.close();
+    if (this.seat) this.seat.put(null);
+    const ws = this.ws;
+    this.ws = null;
+    this.welcome = null;
+    if (ws) ws.close(NORMAL_CLOSE);
+    this.sync();
   }
 
   // Send the latest point now if the hub has not had it.

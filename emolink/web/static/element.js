@@ -2,6 +2,8 @@
 // style sheet, their box's size in device pixels, one pending draw at a time, and the link
 // (Sender or Receiver) whose events they pass on as "emolink-*" events.
 
+import { STATE_WORDS as CLIENT_WORDS } from "./client.js";
+
 export const STALE_BRIGHTNESS = 0.4;
 export const FIRST_STEP_S = 1 / 60;  // the first step of a glide from rest: one frame
 export const LINK_ATTRIBUTES = ["hub", "room", "token", "liveness", "stall-after",
@@ -33,8 +35,7 @@ function style(root) {
 export const reducedMotion = () =>
   typeof matchMedia === "function" && matchMedia("(prefers-reduced-motion: reduce)").matches;
 
-const STATE_WORDS = { connecting: "connecting...", connected: "", stalled: "link stalled",
-  waiting: "reconnecting", refused: "refused", closed: "closed" };
+const STATE_WORDS = { ...CLIENT_WORDS, joined: "" };    // joined: the status line is empty
 
 // What the three elements share: a shadow root, the size of their box in device pixels, one
 // pending draw at a time, and a link (Sender or Receiver) whose events they pass on.
@@ -114,9 +115,9 @@ export class EmolinkElement extends HTMLElement {
     this.link = link;
     const show = () => {
       const words = STATE_WORDS[link.state] ?? link.state;
-      const why = link.reason && link.state !== "connected" ? `: ${link.reason}` : "";
+      const why = link.reason && link.state !== "joined" ? `: ${link.reason}` : "";
       statusEl.textContent = words ? words + why : "";
-      statusEl.classList.toggle("bad", ["refused", "waiting", "stalled"].includes(link.state));
+      statusEl.classList.toggle("bad", ["refused", "backoff", "stalled"].includes(link.state));
     };
     link.addEventListener("state", (e) => { show(); this.emit("state", e.detail); });
     link.addEventListener("joined", (e) => this.emit("joined", e.detail));

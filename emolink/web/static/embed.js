@@ -7,7 +7,7 @@
 // framing window, are read. Without `parent` the page posts nothing and reads nothing.
 //
 // To the host, each {emolink: 1, type, ...}:
-//   ready {kind: "map"|"grid"}      state {state, reason}      joined {participantId}
+//   ready {kind: "map"|"grid"}      state {state, reason}      joined {participantId, resumed}
 //   refused {reason}                stalled {reason}
 //   point {point}                   (map: the point chosen, as the hub gets it)
 //   room {participants, watchers}   (grid: counts only, when they change)
@@ -51,7 +51,7 @@ window.addEventListener("message", (ev) => {
 
 el.addEventListener("emolink-state", (e) => post("state", e.detail));
 el.addEventListener("emolink-joined", (e) => post("joined",
-  { participantId: e.detail.participantId }));
+  { participantId: e.detail.participantId, resumed: e.detail.resumed }));
 el.addEventListener("emolink-refused", (e) => post("refused", { reason: e.detail.reason }));
 el.addEventListener("emolink-stalled", (e) => post("stalled", { reason: e.detail.reason }));
 el.addEventListener("emolink-point", (e) => post("point", { point: e.detail.point }));

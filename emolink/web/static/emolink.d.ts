@@ -1,7 +1,8 @@
 // Type declarations for emolink.js, the emolink module (checked by tsc --noEmit in the tests).
 
-/** A connection's state: the states of the `state` event, in the order a life goes. */
-export type LinkState = "connecting" | "connected" | "stalled" | "waiting" | "refused" | "closed";
+/** A connection's state: the states of the `state` event, in the order a life goes; the
+ * Python clients' ClientState values (which add "failed": an exception inside the client). */
+export type LinkState = "connecting" | "joined" | "stalled" | "backoff" | "refused" | "closed";
 
 /** What a Sender and a Receiver are made with. */
 export interface LinkOptions {
@@ -15,10 +16,14 @@ export interface LinkOptions {
   WebSocket?: unknown;
   /** Seconds of silence before the link counts as stalled (default 3). */
   stallAfter?: number;
-  /** Seconds of silence before it is dropped and made again (default 5, >= stallAfter). */
+  /** Seconds of silence before it is dropped and made again (default 5, > stallAfter). */
   reconnectAfter?: number;
   /** "on" (default: the hub sends something every second); "auto": watch once the hub shows it keeps quiet links alive; "off". */
   liveness?: "auto" | "on" | "off";
+  /** A Sender's resume secret, which keeps its participant id across a lost connection:
+   * "tab" (default in a browser: in memory, and in this tab's sessionStorage only while the
+   * page is hidden or reloading), "memory" (default in Node), "off". */
+  resume?: "tab" | "memory" | "off";
 }
 
 export interface SenderOptions extends LinkOptions {
@@ -33,7 +38,11 @@ export interface ReceiverOptions extends LinkOptions {
 }
 
 export interface StateDetail { state: LinkState; reason: string }
-export interface JoinedDetail { participantId: number; dims: 2 | 3; modelId: string }
+export interface JoinedDetail {
+  participantId: number; dims: 2 | 3; modelId: string;
+  /** The hub gave this participant its old id back: viewers saw no leave. */
+  resumed: boolean;
+}
 export interface ReasonDetail { reason: string }
 export interface PersonDetail { id: number; name: string }
 export interface PointDetail { id: number; point: number[] }
@@ -156,6 +165,8 @@ export const ROLE_VIEW: 2;
 export const RATE_HZ: number;
 export const STALL_AFTER_S: number;
 export const RECONNECT_AFTER_S: number;
+/** Every LinkState, in the order a life goes (and "failed", the Python clients' seventh). */
+export const STATES: ReadonlyArray<LinkState | "failed">;
 export const FACE_PARAMS: ReadonlyArray<readonly [string, number, number]>;
 export const TEACHING: Record<2 | 3, { name: string; axes: string[];
   faces: Array<[string, number[]]> }>;

@@ -10,8 +10,8 @@ import { dequantise, ROLE_SEND, ROLE_VIEW } from "./protocol.js";
 import { makeRenderer } from "./renderer.js";
 import { PAPER_ID, PAPER_WEIGHTS_B64 } from "./weights.js";
 
-export { HubClient, RoomTable, hubUrl, tokenClaims, STALL_AFTER_S, RECONNECT_AFTER_S, RATE_HZ }
-  from "./client.js";
+export { HubClient, RoomTable, hubUrl, tokenClaims, STALL_AFTER_S, RECONNECT_AFTER_S, RATE_HZ,
+  STATES } from "./client.js";
 export { EmotionModel, WeightsError, FACE_PARAMS, modelId } from "./model.js";
 export { ProtocolError, quantise, dequantise, VERSION, ROLE_SEND, ROLE_VIEW } from "./protocol.js";
 export { TEACHING } from "./teach.js";
@@ -50,15 +50,16 @@ function checkText(value, what) {
 }
 
 // What Sender and Receiver share: one HubClient and its states as events.
-//   "state"   {state, reason}   every change (connecting, connected, stalled, waiting, refused,
-//                               closed)
-//   "joined"  {participantId, dims, modelId}   each WELCOME (again after a reconnect)
+//   "state"   {state, reason}   every change (STATES: connecting, joined, stalled, backoff,
+//                               refused, closed; the Python clients' names)
+//   "joined"  {participantId, dims, modelId, resumed}   each WELCOME (again after a reconnect;
+//             resumed: the hub gave this participant its old id back, viewers saw no leave)
 //   "stalled" {reason}   "refused" {reason}   "closed" {reason}
 class Link extends EventTarget {
   constructor(opts, roles) {
     super();
-    const { hub, room, name, token = null, WebSocket, stallAfter, reconnectAfter, liveness } =
-      opts;
+    const { hub, room, name, token = null, WebSocket, stallAfter, reconnectAfter, liveness,
+      resume } = opts;
     checkText(room, "room");
     checkName(name);             // the hub's rules for a name, in its words (names.js)
     const hubs = [].concat(hub);
@@ -69,7 +70,8 @@ class Link extends EventTarget {
     this.model = null;
     const options = { url: hubs.map(websocketUrl), room, name, roles, token,
       modelId: PAPER_ID, onMessage: (m) => this.message(m), onState: () => this.changed() };
-    for (const [k, v] of Object.entries({ WebSocket, stallAfter, reconnectAfter, liveness })) {
+    for (const [k, v] of Object.entries({ WebSocket, stallAfter, reconnectAfter, liveness,
+      resume })) {
       if (v !== undefined) options[k] = v;
     }
     this.client = new HubClient(options);
@@ -100,7 +102,7 @@ class Link extends EventTarget {
     if (msg.type === "welcome") {
       if (msg.modelId === PAPER_ID) this.setModel(defaultModel());
       this.emit("joined", { participantId: msg.participantId, dims: msg.dims,
-        modelId: msg.modelId });
+        modelId: msg.modelId, resumed: this.client.keptSeat });
     } else if (msg.type === "model") {
       try {
         this.setModel(new EmotionModel(msg.weights, msg.modelId));

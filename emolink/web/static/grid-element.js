@@ -69,7 +69,7 @@ export class EmolinkGrid extends EmolinkElement {
     const shown = this.smoother.update(rows.ids, rows.points, reducedMotion() ? 1e9 : dt);
     const model = r.model;
     if (model && n && model.dims === r.table.dims) {
-      const down = r.state !== "connected";
+      const down = r.state !== "joined";
       const dim = rows.stale.map((s) => (s || down ? STALE_BRIGHTNESS : 1));
       this.renderer.draw(faceRecords(model.physical(shown, n), layout, dim, n), n, w, h);
     } else {

@@ -5,6 +5,7 @@
 // starting point (neutral) as soon as the page joins. The map and the preview draw only when
 // something changed.
 import { HubClient, hubUrl, tokenClaims } from "./emolink.js";
+import { STATE_WORDS } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { nameProblem } from "./names.js";
@@ -164,15 +165,14 @@ function startMap() {
 
   function status() {
     const s = client ? client.state : "connecting";
-    const words = { connecting: "connecting...", connected: "connected", stalled: "link stalled",
-      waiting: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
+    const words = STATE_WORDS[s] || s;
     const w = client && client.welcome;
     const who = w ? ` as ${name}` : "";
-    const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
+    const why = client && client.reason && s !== "joined" ? `: ${client.reason}` : "";
     const counts = client && client.counts ? `  |  ${client.counts.watchers} watching  |  ` +
       `${plural(client.counts.participants, "participant")} in the room` : "";
     setText(statusEl, `${room}  |  ${words}${who}${why}${counts}`);
-    statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
+    statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
     // The cause and what to do, in full, where a phone shows it: a banner that wraps.
     const help = advice(s, client ? client.reason : "");
     bannerEl.hidden = !help;
@@ -226,6 +226,9 @@ function startMap() {
   Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });
   Object.defineProperty(state, "connects", { get: () => client.connects });
   Object.defineProperty(state, "restarts", { get: () => client.restarts });
+  Object.defineProperty(state, "resumes", { get: () => client.resumes });
+  Object.defineProperty(state, "participantId",
+    { get: () => (client.welcome ? client.welcome.participantId : null) });
 
   function drawMap() {
     picture.draw(teaching, model, state.point, state.enabled);

@@ -45,11 +45,15 @@ const CLOSE_WORDS = {
 };
 
 export const REPLACED_TEXT = "replaced by a newer connection with this token";
+// ERROR AUTH texts a class link gets, written for the person at the page: shown as they are
+// (not as a token problem).
+const CLASS_LINK_TEXTS = [/^that name is taken/, /^this class link is full/];
 
 export function errorWords(code, text) {
   if (code === ERROR.AUTH && text === REPLACED_TEXT) {
     return "this link was opened somewhere else (another tab or device), so this page stopped";
   }
+  if (code === ERROR.AUTH && CLASS_LINK_TEXTS.some((re) => re.test(text))) return text;
   const words = ERROR_WORDS[code] || `error ${code}`;
   return text ? `${words} (${text})` : words;
 }
@@ -134,13 +138,24 @@ export function parseHub(data, dims = null) {
   const len = (n, what) => check(v.length === n, `${what} length`);
   switch (type) {
     case MSG.WELCOME: {
-      if (v.length !== 9) len(8, "WELCOME");    // a 9th element: options (we ask only for rate)
-      const [, version, epoch, participantId, modelId, d, tickHz, staleAfter] = v;
+      if (v.length !== 9) len(8, "WELCOME");    // a 9th element: options
+      const [, version, epoch, participantId, modelId, d, tickHz, staleAfter, options] = v;
       check(version === VERSION, "WELCOME version");
       check(isInt(epoch, 0, 0xffffffff) && isInt(participantId, 0, 0xffff), "WELCOME ids");
       check(typeof modelId === "string" && (d === 2 || d === 3), "WELCOME model");
       check(isNum(tickHz) && isNum(staleAfter), "WELCOME timing");
-      return { type: "welcome", epoch, participantId, modelId, dims: d, tickHz, staleAfter };
+      // Options (keys we do not know are ignored): a new resume secret, its grace, whether
+      // the HELLO's secret gave this seat back.
+      const o = options === undefined ? new Map() : options;
+      check(o instanceof Map, "WELCOME options");
+      const resume = o.has("resume") ? o.get("resume") : null;
+      const grace = o.has("grace") ? o.get("grace") : null;
+      check(resume === null || (resume instanceof Uint8Array && resume.length === 16),
+        "WELCOME resume");
+      check(grace === null || (isNum(grace) && grace >= 0), "WELCOME grace");
+      check(!o.has("resumed") || typeof o.get("resumed") === "boolean", "WELCOME resumed");
+      return { type: "welcome", epoch, participantId, modelId, dims: d, tickHz, staleAfter,
+        resume, grace, resumed: o.get("resumed") === true };
     }
     case MSG.FRAME: {
       len(8, "FRAME");

@@ -90,6 +90,16 @@ export class Announcer {
 export function advice(state, reason) {
   const r = (reason || "").toLowerCase();
   if (state === "refused") {
+    if (r.includes("name is taken")) {
+      return "Someone in this room already has that name: go back and type another " +
+        "(add an initial, for example).";
+    }
+    if (r.includes("class link is full")) return "Every seat of this link is taken: ask your " +
+      "teacher.";
+    if (r.includes("opened somewhere else")) {
+      return "It is open in another tab or device: use that one, or reload this page to " +
+        "move here.";
+    }
     if (r.includes("expired")) return "Your link has expired: ask your teacher for a new one.";
     if (r.includes("token") || r.includes("private") || r.includes("not allowed")) {
       return "This room needs your own link: ask your teacher for it.";
@@ -97,7 +107,7 @@ export function advice(state, reason) {
     if (r.includes("version")) return "This page is older than the hub: reload it.";
     return "Check the room and your name, or ask your teacher for a link.";
   }
-  if (state === "waiting") return "Trying again by itself; check your network if this stays.";
+  if (state === "backoff") return "Trying again by itself; check your network if this stays.";
   return "";
 }
 

@@ -165,17 +165,17 @@ function slowWords(hz) {
 
 function status() {
   const s = client ? client.state : "no room";
-  const words = { connecting: "connecting...", connected: "connected", stalled: "link stalled",
-    waiting: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
-  const why = client && client.reason && s !== "connected" ? `: ${client.reason}` : "";
+  const words = { connecting: "connecting...", joined: "connected", stalled: "link stalled",
+    backoff: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
+  const why = client && client.reason && s !== "joined" ? `: ${client.reason}` : "";
   const alert = view.mood.alert || view.mood.error;
   const hidden = view.namesHidden && !view.listShown ? "  |  names too small: L lists them" : "";
-  const hz = client && s === "connected" && client.welcome ? client.framesPerS : null;
+  const hz = client && s === "joined" && client.welcome ? client.framesPerS : null;
   const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
   setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
     `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` + slow + hidden +
     (alert ? `  |  ${alert}` : ""));
-  statusEl.classList.toggle("bad", s === "refused" || s === "waiting");
+  statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
   const help = s === "refused" ? advice(s, client.reason) : "";
   bannerEl.hidden = !help;
@@ -326,7 +326,7 @@ function frame(now) {
       status();
     }
   }
-  const connected = client !== null && client.state === "connected";
+  const connected = client !== null && client.state === "joined";
   const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
   if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
   const shown = smoother.update(ids, points, dt);
