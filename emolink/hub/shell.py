@@ -130,7 +130,10 @@ class Limits:
 
 
 class Conn(asyncio.Protocol):
-    """One TCP connection: HTTP, then websocket frames for its session."""
+    """One TCP connection: HTTP, then websocket frames for its session. ``hot_path`` False
+    sends every read the general way (tests compare the two on the same streams)."""
+
+    hot_path = True
 
     def __init__(self, host: ShellHost, limits: Limits, conn_id: int) -> None:
         self.host, self.limits, self.id = host, limits, conn_id
@@ -186,8 +189,9 @@ class Conn(asyncio.Protocol):
         n = len(data)
         # The hot path: one whole small binary frame (a POINT, most often) in one read, between
         # frames (nothing of an earlier frame buffered, no fragmented message open).
-        if (session is not None and session.state is State.JOINED and self._between and 6 < n < 132
-                and data[0] == 0x82 and data[1] == 0x80 | (n - 6)):
+        if (self.hot_path and session is not None and session.state is State.JOINED
+                and self._between and 6 < n < 132 and data[0] == 0x82
+                and data[1] == 0x80 | (n - 6)):
             q = wf.small_point(data)
             if q is not None:
                 actions = session.point(q, now)
