@@ -101,14 +101,15 @@ def test_a_student_keeps_their_id_through_a_20_s_stall() -> None:
             await until(lambda: seen.rx.table.names == ["Aiko"], what="Aiko in the room")
             connects = await page.evaluate("window.emolinkMap.connects")
             joins = len(seen.joins)
+            await page.evaluate("""(() => {
+              const el = document.getElementById('status');
+              window.seen = [];
+              new MutationObserver(() => window.seen.push(el.textContent))
+                .observe(el, { childList: true, characterData: true, subtree: true });
+            })()""")
             proxy.pause()                      # a tunnel: nothing either way, sockets open
             t0 = time.monotonic()
-            states: list[str] = []
-            while time.monotonic() - t0 < STALL_S:
-                s = await page.evaluate("window.emolinkMap.state")
-                if not states or states[-1] != s:
-                    states.append(s)
-                await asyncio.sleep(0.1)
+            await asyncio.sleep(STALL_S)
             assert seen.rx.table.names == ["Aiko"]            # held, stale: never gone
             proxy.resume()
             await js_until(page, "window.emolinkMap.state === 'joined'", timeout=15,
@@ -121,9 +122,11 @@ def test_a_student_keeps_their_id_through_a_20_s_stall() -> None:
             await until(lambda: not table.stale[table.row_of[pid]], timeout=5,
                         what="Aiko's point again (no longer stale)")
             await asyncio.sleep(1.0)
-            print(f"\n20 s stall: states {states}, {tries} attempts, back {back:.1f} s after "
-                  "the link came back, the same id")
-            assert states[:3] == ["joined", "stalled", "backoff"], states
+            said = [w for w in ("connected", "link stalled", "reconnecting", "connecting...")
+                    if any(w in t for t in await page.evaluate("window.seen"))]
+            print(f"\n20 s stall: the page said {said}, {tries} attempts, back {back:.1f} s "
+                  "after the link came back, the same id")
+            assert said == ["connected", "link stalled", "reconnecting", "connecting..."], said
             assert pid not in seen.leaves and seen.joins[joins:] == []   # no leave, no join
             assert table.names == ["Aiko"] and table.ids[:table.n].tolist() == [pid]
             assert page.emolink_errors == []
