@@ -100,7 +100,10 @@ export function advice(state, reason) {
       return "It is open in another tab or device: use that one, or reload this page to " +
         "move here.";
     }
-    if (r.includes("expired")) return "Your link has expired: ask your teacher for a new one.";
+    // ("expired" alone is in the words of every AUTH refusal: the hub's text says which.)
+    if (r.includes("token expired")) {
+      return "Your link has expired: ask your teacher for a new one.";
+    }
     if (r.includes("token") || r.includes("private") || r.includes("not allowed")) {
       return "This room needs your own link: ask your teacher for it.";
     }
