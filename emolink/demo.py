@@ -236,7 +236,7 @@ def run_window_demo(n: int) -> None:
     import pyglet
 
     from .model import EmotionModel, load_teaching
-    from .receiver.viewer import open_grid_window
+    from .receiver.viewer import exit_on_signals, open_grid_window
     from .sender.map_window import HEIGHT, WIDTH, MapState, MapWindow, sender_status
 
     room = DemoRoom(n)
@@ -249,7 +249,13 @@ def run_window_demo(n: int) -> None:
     MapWindow(map_win, MapState(load_teaching("paper")), EmotionModel.builtin(), me,
               sender_status(me))
     try:
-        pyglet.app.run(None)            # each window draws itself when it changed
+        with exit_on_signals():         # SIGINT and SIGTERM close both, in the background too
+            pyglet.app.run(None)        # each window draws itself when it changed
+        for w in (grid, map_win):       # (a signal before the windows show: the default)
+            if w.context is not None:
+                w.dispatch_event("on_close")
+                if w.context is not None:
+                    w.close()
     finally:
         net.stop()
         with contextlib.suppress(Exception):

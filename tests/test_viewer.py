@@ -294,3 +294,143 @@ def test_the_desktop_mood_alert_fires_in_a_still_room(loop: LoopThread, tmp_path
         for s in senders:
             loop.submit(s.close())
         hub.stop()
+
+
+# -- issue 32, item 13: the overview beside the grid, names in every script, signals ----------
+
+def test_the_overview_reflows_the_grid_beside_it_instead_of_over_it(loop: LoopThread,
+                                                                      tmp_path: Path) -> None:
+    from emolink.face.capture import save_png
+    from emolink.face.renderer import read_pixels
+    from emolink.mood.overview import draw_panel, make_overview, panel_rect
+
+    w, h = 1280, 720
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(w, h)
+    net = NetworkThread(url, "r").start()
+    senders = [join(loop, url, n, 0.8, 0.6) for n in ("Aiko", "Ben", "Chloé", "Dev", "Eli")]
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "r")
+        run_until(view, lambda: view.faces_drawn == 5, net, size=(w, h))
+        right = panel_rect(w, h)[2]
+        view.update(1.0, w, h, connected=True, right=right)
+        view.draw()
+        grid_only = read_pixels(w, h)[..., :3].astype(int)
+        # Every face and name sits left of the panel: nothing of the grid is under it.
+        assert (view.layout[:, 0] + view.layout[:, 2] <= w - right).all(), view.layout
+        assert all(lab.x + lab.content_width / 2 <= w - right for lab in view.labels)
+        assert grid_only[:, w - right:].max() < 60          # the panel's side is empty
+        faces = (grid_only[:, : w - right].max(axis=2) > 150).mean(axis=0)
+        assert faces.sum() > 0
+        draw_panel(make_overview(), net.receiver, w, h)
+        frame = read_pixels(w, h)
+        save_png(frame, str(tmp_path / "grid-with-overview.png"))
+        # The five faces are as they were, the panel drawn beside them.
+        np.testing.assert_array_equal(frame[:, : w - right, :3], grid_only[:, : w - right])
+        # Without the panel the grid takes the whole width again.
+        view.update(1.0, w, h, connected=True)
+        assert view.layout[:, 0].max() + view.layout[:, 2].max() > w - right
+    finally:
+        for s in senders:
+            loop.submit(s.close())
+        net.stop()
+        window.close()
+        hub.stop()
+
+
+def test_names_in_arabic_hebrew_and_thai_are_drawn_not_boxes(loop: LoopThread,
+                                                            tmp_path: Path) -> None:
+    import pyglet
+
+    from emolink.face.capture import save_png
+    from emolink.face.renderer import read_pixels
+    from emolink.receiver.labels import text_of
+    from emolink.receiver.scripts import font_for
+
+    assert font_for("arabic", None) == "Noto Sans Arabic", "scripts/test installs fonts-noto-core"
+    w, h = 900, 360
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(w, h)
+    net = NetworkThread(url, "r").start()
+    names = ("سارا أحمد", "שרה", "สมชาย", "山田 花子", "Aiko")
+    senders = [join(loop, url, n, 0, 0) for n in names]
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "r")
+        run_until(view, lambda: view.faces_drawn == len(names), net, size=(w, h))
+        view.frame(1.0, w, h)
+        save_png(read_pixels(w, h), str(tmp_path / "scripts.png"))
+        img = read_pixels(w, h)[..., :3].astype(int)
+        by_name = {text_of(lab): lab for lab in view.labels}
+        assert set(by_name) == set(names)
+        for name, font in (("سارا أحمد", "Noto Sans Arabic"), ("שרה", "Noto Sans Hebrew"),
+                           ("สมชาย", "Noto Sans Thai"), ("山田 花子", "Noto Sans CJK JP")):
+            doc = by_name[name].document
+            assert doc.get_style("font_name", 0) == font, (name, doc.get_style("font_name", 0))
+
+        def ink(lab: object) -> np.ndarray:
+            x0 = int(lab.x - lab.content_width / 2)           # type: ignore[attr-defined]
+            y1 = int(lab.y)                                   # type: ignore[attr-defined]
+            box = img[h - y1:h - y1 + int(lab.content_height),  # type: ignore[attr-defined]
+                      x0:x0 + int(lab.content_width)]           # type: ignore[attr-defined]
+            return box.max(axis=2) > 150
+        # In the one UI font every Arabic letter is the missing glyph (index 0, a box); in the
+        # run's font each one has its own.
+        shown = by_name["سارا أحمد"].document.text.replace(" ", "")
+        cjk = pyglet.font.load("Noto Sans CJK JP", 14)
+        arabic_font = pyglet.font.load("Noto Sans Arabic", 14)
+        assert all(cjk.face.get_character_index(c) == 0 for c in shown)
+        assert all(arabic_font.face.get_character_index(c) != 0 for c in shown)
+        assert ink(by_name["سارا أحمد"]).sum() > 40 and ink(by_name["שרה"]).sum() > 20
+        # Joined and right to left: the display order is the shaped word, reversed.
+        assert shown == "\ufeaa\ufee4\ufea3\ufe83\ufe8d\ufead\ufe8e\ufeb3"
+    finally:
+        for s in senders:
+            loop.submit(s.close())
+        net.stop()
+        window.close()
+        hub.stop()
+
+
+def test_the_desktop_map_says_who_it_is_connected_as_and_the_face_in_words(
+        loop: LoopThread) -> None:
+    from pyglet.window import key
+
+    from emolink.model import EmotionModel, load_teaching
+    from emolink.receiver.labels import text_of
+    from emolink.sender.map_window import HEIGHT, WIDTH, MapState, MapWindow, sender_status
+
+    hub = HubOnLoop(loop)
+    url = hub.start()
+    window = offscreen_window(WIDTH, HEIGHT)
+    sender = join(loop, url, "سارا", 0, 0)
+    try:
+        mw = MapWindow(window, MapState(load_teaching("paper")), EmotionModel.builtin(), sender,
+                       sender_status(sender))
+        mw.update(0.0)
+        text = text_of(mw.status_label)
+        assert text.startswith("you are showing: neutral  |  connected as سارا  |  "), text
+        assert "#" not in text
+        first = mw.state.teaching.labels[0]
+        window.dispatch_event("on_key_press", key._1, 0)
+        window.dispatch_events()
+        mw.update(0.0)
+        assert text_of(mw.status_label).startswith(f"you are showing: {first}  |"), \
+            text_of(mw.status_label)
+    finally:
+        window.close()
+        loop.submit(sender.close())
+        hub.stop()
+
+
+def test_visual_order_and_joined_forms() -> None:
+    from emolink.receiver.scripts import runs, shape_arabic, visual
+
+    assert shape_arabic("سلام") == "\ufeb3\ufefc\ufee1"          # initial, lam-alef, isolated
+    assert visual("سارا أحمد") == "\ufeaa\ufee4\ufea3\ufe83 \ufe8d\ufead\ufe8e\ufeb3"
+    assert visual("Aiko") == "Aiko" and visual("山田 花子") == "山田 花子"
+    assert visual("שרה") == "הרש"                                  # Hebrew: reversed, no forms
+    assert visual("Aiko (שרה)") == "Aiko (הרש)"                   # brackets kept in LTR
+    assert visual("שרה 12") == "12 הרש"                            # digits stay left to right
+    assert [s for _, s in runs("Aiko שרה")] == [None, "hebrew"]

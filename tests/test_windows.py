@@ -184,3 +184,46 @@ def test_grid_window_draws_a_still_room_only_when_it_changes(display: str) -> No
         app.kill()
         hub.terminate()
         hub.wait(10)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_both_windows_stop_on_a_signal_when_started_in_the_background(display: str,
+                                                                      sig: str) -> None:
+    """As a shell starts ``emolink view &``: SIGINT ignored. Either signal closes the window,
+    the program leaving the room and exiting 0 (SIGINT did nothing, SIGTERM killed it: -15)."""
+    import signal
+
+    hub, url = start_hub()
+    env = {**os.environ, "DISPLAY": display}
+
+    def background(*args: str) -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "emolink", *args,
+                                 "--url", url,
+                                 "--room", "r"], env=env, stderr=subprocess.PIPE, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    apps = {"emolink - r": background("view"),
+            "emolink map": background("map", "--name", "Aiko")}
+    try:
+        for name, app in apps.items():
+            find_window(display, name, app)
+        async def joined() -> None:
+            async with Receiver(url, "r") as rx:
+                await rx.wait_connected()
+                await until(lambda: rx.table.names == ["Aiko"], timeout=20, what="the map")
+        asyncio.run(joined())
+        for app in apps.values():
+            app.send_signal(getattr(signal, sig))
+        for name, app in apps.items():
+            try:
+                code = app.wait(15)
+            except subprocess.TimeoutExpired:
+                app.send_signal(signal.SIGABRT)       # faulthandler: where it was
+                raise AssertionError(f"{name} did not stop on {sig}: "
+                                     f"{app.communicate(timeout=10)[1]}") from None
+            assert code == 0, (name, code, app.stderr.read() if app.stderr else "")
+            assert not xdotool(display, "search", "--onlyvisible", "--name", name)
+    finally:
+        for app in apps.values():
+            app.kill()
+        hub.terminate()
+        hub.wait(10)

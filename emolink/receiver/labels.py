@@ -4,7 +4,9 @@ line that fits.
 Names in a room are often Japanese, Chinese or Korean; pyglet's default font draws those as
 boxes. ``ui_font()`` picks the first installed font of ``CJK_FONTS`` (on Debian and Ubuntu:
 ``fonts-noto-cjk`` gives "Noto Sans CJK JP"), which also covers Latin, Greek and Cyrillic; with
-none installed it falls back to pyglet's default font.
+none installed it falls back to pyglet's default font. Names in other scripts (Arabic, Hebrew,
+Devanagari, Thai, ...) go in a ``script_label``: each run of the name in a font that has its
+script, Arabic joined and right to left in display order (``scripts.py``), as browsers draw it.
 """
 
 from __future__ import annotations
@@ -29,22 +31,66 @@ def ui_font() -> str | None:
     return next((name for name in CJK_FONTS if pyglet.font.have_font(name)), None)
 
 
+def script_label(font: str | None, font_size: float, color: tuple[int, int, int, int],
+                 **kw: Any) -> Any:
+    """A label for text in any script (a pyglet ``DocumentLabel`` over a formatted document):
+    set its text with ``set_text`` (or ``fit_text``), which picks a font per run."""
+    import pyglet
+
+    label: Any = pyglet.text.DocumentLabel(pyglet.text.document.FormattedDocument(""), **kw)
+    label.emolink_style = (font, font_size, color)
+    return label
+
+
+def set_text(label: Any, text: str) -> None:
+    """``label``'s text: a plain label's as it is; a ``script_label``'s shaped, in display
+    order, each script's run in a font that has it (one document, laid out once)."""
+    style = getattr(label, "emolink_style", None)
+    if style is None:
+        label.text = text
+        return
+    import pyglet
+
+    from .scripts import font_for, runs
+
+    font, size, color = style
+    pieces = runs(text)
+    shown = "".join(piece for piece, _ in pieces)
+    doc = pyglet.text.document.FormattedDocument(shown)
+    if shown:
+        doc.set_style(0, len(shown), {"font_name": font, "font_size": size, "color": color})
+        pos = 0
+        for piece, script in pieces:
+            f = font_for(script, font)
+            if f != font:
+                doc.set_style(pos, pos + len(piece), {"font_name": f})
+            pos += len(piece)
+    label.emolink_text = text
+    label.document = doc
+
+
+def text_of(label: Any) -> str:
+    """What was set on ``label`` (a ``script_label`` shows it in display order)."""
+    return str(getattr(label, "emolink_text", label.text))
+
+
 def fit_text(label: Any, text: str, max_width: float) -> str:
-    """Set ``label.text`` to ``text``, cut with an ellipsis to at most ``max_width`` pixels;
+    """Set ``label``'s text to ``text``, cut with an ellipsis to at most ``max_width`` pixels;
     return what was set. Binary search on the length: a few layouts per name, once per re-flow."""
-    label.text = text
+    set_text(label, text)
     if label.content_width <= max_width or not text:
         return text
     lo, hi = 0, len(text)            # the longest prefix that fits, with its ellipsis
     while lo < hi:
         mid = (lo + hi + 1) // 2
-        label.text = text[:mid].rstrip() + ELLIPSIS
+        set_text(label, text[:mid].rstrip() + ELLIPSIS)
         if label.content_width <= max_width:
             lo = mid
         else:
             hi = mid - 1
-    label.text = text[:lo].rstrip() + ELLIPSIS
-    return str(label.text)
+    cut = text[:lo].rstrip() + ELLIPSIS
+    set_text(label, cut)
+    return cut
 
 
 def fit_status(label: Any, text: str, max_width: float) -> str:
@@ -53,9 +99,9 @@ def fit_status(label: Any, text: str, max_width: float) -> str:
     too wide. A narrow window shows less, never a line cut off at its edge."""
     parts = text.split(STATUS_SEPARATOR)
     while len(parts) > 1:
-        label.text = STATUS_SEPARATOR.join(parts)
+        set_text(label, STATUS_SEPARATOR.join(parts))
         if label.content_width <= max_width:
-            return text if len(parts) == len(text.split(STATUS_SEPARATOR)) else str(label.text)
+            return text if len(parts) == len(text.split(STATUS_SEPARATOR)) else text_of(label)
         parts.pop()
     return fit_text(label, parts[0], max_width)
 

@@ -6,9 +6,12 @@ thread takes a locked copy of the participant table each frame and does all pygl
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -18,7 +21,7 @@ from ..aio import LoopThread
 from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
-from .labels import connection_words, fit_status, fit_text, ui_font
+from .labels import connection_words, fit_status, fit_text, script_label, ui_font
 from .smoothing import Smoother
 
 log = logging.getLogger("emolink.viewer")
@@ -85,9 +88,8 @@ class GridView:
         self.batch = pyglet.graphics.Batch()
         self.font = ui_font()
         self.labels: list[Any] = []
-        self.status_label = pyglet.text.Label("", font_name=self.font, font_size=11, x=8, y=0,
-                                              anchor_y="top", color=(220, 220, 230, 255),
-                                              batch=self.batch)
+        self.status_label = script_label(self.font, 11, (220, 220, 230, 255), x=8, y=0,
+                                         anchor_y="top", batch=self.batch)
         self.empty_label = pyglet.text.Label("", font_name=self.font, font_size=16,
                                              anchor_x="center", anchor_y="center",
                                              color=(200, 202, 212, 255), batch=self.batch)
@@ -97,6 +99,7 @@ class GridView:
         self.layout = np.zeros((0, 3), dtype=np.float32)
         self.records = np.zeros((0, 16), dtype=np.float32)
         self.size = (0, 0)
+        self._grid_w = 0                  # the grid's width: the window's less ``right``
         self.faces_drawn = 0
         self.draws = 0                    # frames drawn: the measure of what a still room costs
         self.dirty = True
@@ -140,17 +143,21 @@ class GridView:
         cell_w = width / max(cols, 1) - 6.0
         size = float(np.clip(self.layout[0, 2] * 0.22, 8, 14))
         for name, (x, y, r) in zip(seated, self.layout, strict=True):
-            label = self.pyglet.text.Label(
-                "", font_name=self.font, font_size=size, x=float(x), y=float(y - r - 4),
-                anchor_x="center", anchor_y="top", color=(230, 230, 235, 255), batch=self.batch)
+            label = script_label(self.font, size, (230, 230, 235, 255), x=float(x),
+                                 y=float(y - r - 4), anchor_x="center", anchor_y="top",
+                                 batch=self.batch)
             fit_text(label, name, cell_w)
             self.labels.append(label)
 
-    def update(self, dt: float, width: int, height: int, connected: bool = True) -> bool:
-        """Advance by ``dt`` seconds; return whether the window needs drawing."""
+    def update(self, dt: float, width: int, height: int, connected: bool = True,
+               right: int = 0) -> bool:
+        """Advance by ``dt`` seconds; return whether the window needs drawing. ``right``
+        pixels at the window's right are kept free (the mood overview's panel): the grid, its
+        status line and the empty room's words re-flow into the rest."""
         ids, names, points, stale, _ = self.source()
-        if self._seating is None or (ids, names, width, height) != self._seating:
-            self._seat(ids, names, width, height)
+        grid_w = max(1, width - right)
+        if self._seating is None or (ids, names, grid_w, height) != self._seating:
+            self._seat(ids, names, grid_w, height)
             self.dirty = True
         order = self._order
         seated_ids = np.asarray(ids, dtype=np.int32)[order]
@@ -171,17 +178,17 @@ class GridView:
         else:
             self.dirty = True                  # still gliding toward a new point
         text = self.status()
-        if text != self._status_text or (width, height) != self.size:
-            self._status_text, self.size = text, (width, height)
-            fit_status(self.status_label, text, width - 16.0)
+        if text != self._status_text or (width, height, grid_w) != (*self.size, self._grid_w):
+            self._status_text, self.size, self._grid_w = text, (width, height), grid_w
+            fit_status(self.status_label, text, grid_w - 16.0)
             self.status_label.y = height - 6
             self.dirty = True
         # An empty room says so (only while connected: otherwise the status line says why).
-        empty = (EMPTY_TEXT if not len(seated_ids) and connected else "", width, height)
+        empty = (EMPTY_TEXT if not len(seated_ids) and connected else "", grid_w, height)
         if empty != self._empty_key:
             self._empty_key = empty
-            fit_text(self.empty_label, empty[0], width - 16.0)
-            self.empty_label.x, self.empty_label.y = width / 2, (height - STATUS_PX) / 2
+            fit_text(self.empty_label, empty[0], grid_w - 16.0)
+            self.empty_label.x, self.empty_label.y = grid_w / 2, (height - STATUS_PX) / 2
             self.dirty = True
         if self.dirty and len(seated_ids):
             params = self.model()(shown)
@@ -300,7 +307,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
     """
     from ..face.capture import save_png, use_pyglet
-    from ..mood.overview import draw_panel, make_overview
+    from ..mood.overview import draw_panel, make_overview, panel_rect
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key
@@ -319,7 +326,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         # (the demo has a second window).
         window.switch_to()
         w, h = window.get_framebuffer_size()
-        changed = view.update(dt, w, h, connected=net.connected)
+        right = panel_rect(w, h)[2] if overview[0] is not None else 0
+        changed = view.update(dt, w, h, connected=net.connected, right=right)
         if overview[0] is not None:
             # The tracker runs on the clock, not on draws: a still room draws nothing, yet
             # its alert's hold must still run out and show.
@@ -378,13 +386,86 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     return window, net
 
 
-def run_window(url: str, room: str, token: str | None = None, ssl: Any = None,
-               mood: bool = False) -> None:
-    """Show the grid window until it is closed."""
+class _Wakeup:
+    """A pipe the C signal handler writes to (``signal.set_wakeup_fd``), as a device of
+    pyglet's X event loop: a signal that lands on another thread (the network's) still wakes
+    the main thread's select, which then runs the Python handler."""
+
+    def __init__(self) -> None:
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.r, False)
+        os.set_blocking(self.w, False)
+
+    def fileno(self) -> int:
+        return self.r
+
+    def poll(self) -> bool:
+        return False
+
+    def select(self) -> None:
+        with contextlib.suppress(BlockingIOError):
+            os.read(self.r, 512)
+
+    def close(self) -> None:
+        os.close(self.r)
+        os.close(self.w)
+
+
+@contextlib.contextmanager
+def exit_on_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM end pyglet's loop (``pyglet.app.exit``; the caller closes its windows
+    after ``pyglet.app.run`` returns), for the block; the handlers before are restored after.
+    A program started in the background by a shell has SIGINT ignored, and Python leaves it
+    so: set here, it is not. The loop may be asleep in select with no timeout while the signal
+    lands on the network's thread: a wakeup pipe in its devices wakes it (elsewhere than X, a
+    quarter-second tick on the clock)."""
     import pyglet
 
-    window, net = open_grid_window(url, room, token, ssl, mood)
+    stopped: list[int] = []
+
+    def stop(signum: int, frame: Any) -> None:
+        log.info("%s: closing", signal.Signals(signum).name)
+        stopped.append(signum)
+        pyglet.app.exit()
+
+    def tick(dt: float) -> None:
+        pass
+
+    def early(dt: float) -> None:       # a signal before pyglet.app.run (which clears has_exit)
+        if stopped:
+            pyglet.app.exit()
+    pyglet.clock.schedule_once(early, 0)
+    wake = _Wakeup()
+    devices = getattr(pyglet.app.platform_event_loop, "select_devices", None)
+    if isinstance(devices, set):
+        devices.add(wake)
+    else:
+        pyglet.clock.schedule_interval(tick, 0.25)
+    before_fd = signal.set_wakeup_fd(wake.w)
+    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        pyglet.app.run(None)            # no redraw timer: the window draws when it changed
+        yield
     finally:
-        net.stop()
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+        signal.set_wakeup_fd(before_fd)
+        if isinstance(devices, set):
+            devices.discard(wake)
+        pyglet.clock.unschedule(tick)
+        pyglet.clock.unschedule(early)
+        wake.close()
+
+
+def run_window(url: str, room: str, token: str | None = None, ssl: Any = None,
+               mood: bool = False) -> None:
+    """Show the grid window until it is closed, or SIGINT or SIGTERM."""
+    import pyglet
+
+    with exit_on_signals():             # from before the window shows: no signal is lost
+        window, net = open_grid_window(url, room, token, ssl, mood)
+        try:
+            pyglet.app.run(None)        # no redraw timer: the window draws when it changed
+            if window.context is not None:   # stopped by a signal: close as its X button does
+                window.dispatch_event("on_close")
+        finally:
+            net.stop()

@@ -14,7 +14,13 @@ import numpy as np
 
 from ..face.geometry import face_geometry, instance_data
 from ..model import EmotionModel, TeachingSet
-from ..receiver.labels import STATUS_SEPARATOR, connection_words, fit_status, ui_font
+from ..receiver.labels import (
+    STATUS_SEPARATOR,
+    connection_words,
+    fit_status,
+    script_label,
+    ui_font,
+)
 
 NUDGE = 0.05                     # arrow keys move the point this far
 WHEEL_STEP = 0.1                 # one wheel click moves the third axis this far
@@ -166,8 +172,8 @@ class MapWindow:
         self._build_static()
         self.pointer = pyglet.shapes.Circle(0, 0, 9, color=(255, 255, 255), batch=self.batch)
         self.pointer_core = pyglet.shapes.Circle(0, 0, 5, color=(235, 80, 60), batch=self.batch)
-        self.status_label = pyglet.text.Label("", font_name=self.font, font_size=11, x=MAP_X,
-                                              y=14, color=(210, 210, 220, 255), batch=self.batch)
+        self.status_label = script_label(self.font, 11, (210, 210, 220, 255), x=MAP_X, y=14,
+                                         batch=self.batch)
         self.z_marker = None
         if self.z_bar is not None:
             x = MAP_X + MAP_SIZE + 14
@@ -259,6 +265,13 @@ class MapWindow:
         self._status_text = None            # the coordinates in it changed
         self.dirty = True
 
+    def showing(self) -> str:
+        """The teaching face nearest the point, in words ("happy"), as the web map says it."""
+        ts = self.state.teaching
+        at = np.asarray(ts.points, dtype=np.float64)
+        p = np.asarray(self.state.point, dtype=np.float64)[: at.shape[1]]
+        return str(ts.labels[int(np.argmin(((at[:, : len(p)] - p) ** 2).sum(axis=1)))])
+
     def preview_params(self) -> Any:
         return self.model(np.array([self.state.point], dtype=np.float32))
 
@@ -269,7 +282,11 @@ class MapWindow:
             return False
         self.window.switch_to()         # the status label's GL objects belong to our context
         coords = ", ".join(f"{v:+.2f}" for v in self.state.point)
-        text = f"({coords})" + STATUS_SEPARATOR + (self.status() if self.status else "")
+        # What matters first (a narrow window drops parts from the end): the face in words,
+        # the connection (as whom), then the coordinates.
+        parts = [f"you are showing: {self.showing()}",
+                 *([self.status()] if self.status else []), f"({coords})"]
+        text = STATUS_SEPARATOR.join(parts)
         if text != self._status_text:
             self._status_text = text
             fit_status(self.status_label, text, WIDTH - MAP_X - 12.0)
@@ -341,7 +358,7 @@ def sender_status(sender: Any) -> Any:
     def status() -> str:
         if not sender.connected.is_set() or sender.stalled:
             return connection_words(sender)
-        return f"connected as #{sender.participant_id}  |  {sender.watchers} watching"
+        return f"connected as {sender.name}  |  {sender.watchers} watching"
     return status
 
 
@@ -350,16 +367,21 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
     """Open the map window and send through a Sender until the window closes."""
     from ..aio import LoopThread
     from ..face.capture import use_pyglet
+    from ..receiver.viewer import exit_on_signals
     from .client import Sender
 
     pyglet = use_pyglet(headless=False)
-    loop = LoopThread()
-    sender = Sender(url, room, name, token=token)
-    loop.call(sender.start)
-    window = pyglet.window.Window(WIDTH, HEIGHT, caption=f"emolink map - {name} in {room}")
-    MapWindow(window, MapState(teaching), model, sender, sender_status(sender))
-    try:
-        pyglet.app.run(None)            # the window draws itself when something changed
-    finally:
-        loop.submit(sender.close(), 5.0)
-        loop.stop()
+    with exit_on_signals():             # SIGINT and SIGTERM close it, in the background too
+        loop = LoopThread()
+        sender = Sender(url, room, name, token=token)
+        loop.call(sender.start)
+        window = pyglet.window.Window(WIDTH, HEIGHT, caption=f"emolink map - {name} in {room}")
+        MapWindow(window, MapState(teaching), model, sender, sender_status(sender))
+        try:
+            pyglet.app.run(None)        # the window draws itself when something changed
+            if window.context is not None:
+                window.dispatch_event("on_close")
+                window.close()
+        finally:
+            loop.submit(sender.close(), 5.0)
+            loop.stop()
