@@ -373,7 +373,10 @@ def test_web_overview_and_list_of_a_room_of_0_1_2(n: int, tmp_path: Path) -> Non
                 assert f"{n} active, 0 stale" in title, title
             await page.keyboard.press("l")                      # and the list of everyone
             await js_until(page, "window.emolinkView.listShown", "the list")
-            assert await page.locator("#list-body tr").count() == n
+            rows = page.locator("#list-body tr")
+            assert await rows.count() == max(n, 1)
+            if n == 0:                                          # the list says so too
+                assert await rows.first.text_content() == "no one has joined yet"
             png = await page.screenshot(path=str(tmp_path / f"web-{n}.png"))
             img = np.asarray(Image.open(BytesIO(png)).convert("RGB"))
             box = await page.evaluate(

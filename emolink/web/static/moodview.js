@@ -109,16 +109,66 @@ export function axisWords(regions) {
 
 export const EMPTY_TEXT = "no one has joined yet";   // the room before the class arrives
 
-// The overview's title: who is counted, the mean and its spread (sp), or why there is no mean
-// (an empty room's mean is not neutral, and an all-quiet one's is old news).
+// A region's label as a word about people: "sadness" -> "sad".
+const ADJECTIVES = { happy: "happy", surprise: "surprised", anger: "angry", sadness: "sad",
+  neutral: "neutral", fear: "afraid", disgust: "disgusted", contempt: "contemptuous" };
+export const feeling = (label) => ADJECTIVES[label] || label;
+const NUMBERS = ["no", "one", "two", "three", "four", "five", "six"];
+export const GROUP_SHARE = 0.25;    // a region holding this share of the active is a group
+
+// The room in words, for a teacher: where most are, and whether the room is split into groups
+// (the mean of a split room is no one's mood). The numbers are in numberWords (a tooltip).
+export function moodWords(s, sp) {
+  const order = s.labels.map((_, k) => k).sort((a, b) => s.shares[b] - s.shares[a]);
+  const top = order[0];
+  const share = s.shares[top];
+  const most = share >= 0.8 ? `almost all of the class is ${feeling(s.labels[top])}`
+    : share >= 0.5 ? `most of the class is ${feeling(s.labels[top])}`
+      : `the largest group is ${feeling(s.labels[top])} (${pct(share)})`;
+  const groups = order.filter((k) => s.shares[k] >= GROUP_SHARE);
+  if (sp > SPLIT_SPREAD && groups.length >= 2) {
+    const words = groups.map((k) => feeling(s.labels[k]));
+    const last = words.pop();
+    return `${most}; split into ${NUMBERS[groups.length] || groups.length} groups: ` +
+      `${words.join(", ")} and ${last}`;
+  }
+  return sp < 0.25 && share >= 0.5 ? `${most}, close together` : most;
+}
+
+// The statistics behind moodWords, as numbers: the overview's tooltip.
+export function numberWords(s, sp) {
+  if (!s.nActive) return "";
+  return "mean " + s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
+    `  |  spread ${sp.toFixed(2)} (a spread over ${SPLIT_SPREAD} is split)`;
+}
+
+// The overview's title: who is counted and the room in words, or why there are no words (an
+// empty room's mean is not neutral, and an all-quiet one's is old news).
 export function titleWords(s, sp) {
   if (!s.n) return `mood  |  ${EMPTY_TEXT}`;
   const counts = `mood  |  ${s.nActive} active, ${s.nStale} stale`;
   if (!s.nActive) return `${counts}  |  no one active`;
-  const split = sp > SPLIT_SPREAD ? " (split: the mean hides two groups)" : "";
-  return `${counts}  |  mean ` +
-    s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
-    `  |  spread ${sp.toFixed(2)}${split}`;
+  return `${counts}  |  ${moodWords(s, sp)}`;
+}
+
+// Dots at one point (within `near` pixels of a group's first) are one dot with a count: three
+// students at one point are "3", not one dot. Returns [{cx, cy, n, stale}] (stale only if
+// every one there is).
+export function dotGroups(points, stale, n, pd, size, m, near = 0) {
+  const groups = [];
+  const at = new Map();
+  for (let i = 0; i < n; i++) {
+    const [cx, cy] = mapPixel(points[i * pd], points[i * pd + 1], size, m);
+    let g = at.get(`${cx},${cy}`);
+    if (!g && near > 0) {
+      g = groups.find((o) => (o.cx - cx) ** 2 + (o.cy - cy) ** 2 <= near * near);
+    }
+    if (g) { g.n += 1; g.stale = g.stale && !!stale[i]; continue; }
+    g = { cx, cy, n: 1, stale: !!stale[i] };
+    groups.push(g);
+    at.set(`${cx},${cy}`, g);
+  }
+  return groups;
 }
 
 export function listNames(names) {
@@ -173,7 +223,9 @@ export class MoodView {
     this.tracker = tracker; this.summary = s; this.rows = rows; this.pd = pd;
     const { points, stale, names } = rows;
     const n = names.length;
-    setText(this.els.title, titleWords(s, spread(points, stale, n, pd, s.mean)));
+    const sp = spread(points, stale, n, pd, s.mean);
+    setText(this.els.title, titleWords(s, sp));
+    this.els.title.title = numberWords(s, sp);
     const reg = classify(tracker.regions, points, n, pd);
     setText(this.els.status, this.alertWords(tracker, reg, names, stale) || "no alerts");
     this.els.status.classList.toggle("bad", s.alerts.length > 0);
@@ -253,15 +305,31 @@ export class MoodView {
     ctx.fillRect(0, 0, w, h);
     ctx.drawImage(this.picture, m, m);
     this.drawDensity(s.density, m, size - 2 * m);
-    // Labels first: a dot is never hidden under one.
+    const r = DOT_RADIUS_PX * dpr;
+    const groups = dotGroups(points, stale, stale.length, pd, size, m, r);
+    // Labels first, each moved off the dots (up or down a line at a time) when one is under
+    // it: the neutral label sits where neutral students' dots are.
     ctx.font = `${12 * dpr}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
+    this.labelRects = [];
     tracker.regions.centres.forEach((c, k) => {
-      const x = (1 + LABEL_PULL * c[0]) * size / 2, y = (1 - LABEL_PULL * c[1]) * size / 2;
+      const x = (1 + LABEL_PULL * c[0]) * size / 2;
       const text = `${s.labels[k]} ${s.counts[k]} (${pct(s.shares[k])})`;
-      ctx.fillStyle = "rgba(24,26,33,0.75)";          // a backing so the label stays readable
       const tw = ctx.measureText(text).width;
+      const lh = 16 * dpr;
+      const hits = (y) => groups.some((g) => g.cx + r + 2 * dpr > x - tw / 2 - 3 * dpr &&
+        g.cx - r - 2 * dpr < x + tw / 2 + 3 * dpr && g.cy + r + 2 * dpr > y - lh / 2 &&
+        g.cy - r - 2 * dpr < y + lh / 2);
+      const y0 = (1 - LABEL_PULL * c[1]) * size / 2;
+      let y = y0;
+      for (const step of [0, 1, -1, 2, -2, 3, -3]) {
+        const yy = y0 + step * lh;
+        if (yy - lh / 2 < m || yy + lh / 2 > size - m) continue;
+        if (!hits(yy)) { y = yy; break; }
+      }
+      this.labelRects.push([x - tw / 2 - 3 * dpr, y - lh / 2, tw + 6 * dpr, lh]);
+      ctx.fillStyle = "rgba(24,26,33,0.75)";          // a backing so the label stays readable
       ctx.fillRect(x - tw / 2 - 3 * dpr, y - 8 * dpr, tw + 6 * dpr, 16 * dpr);
       ctx.fillStyle = LABEL;
       ctx.fillText(text, x, y);
@@ -271,21 +339,32 @@ export class MoodView {
         ctx.strokeRect(x - tw / 2 - 3 * dpr, y - 8 * dpr, tw + 6 * dpr, 16 * dpr);
       }
     });
-    const r = DOT_RADIUS_PX * dpr;
-    for (let i = 0; i < stale.length; i++) {
-      const [cx, cy] = mapPixel(points[i * pd], points[i * pd + 1], size, m);
+    this.dots = [];
+    ctx.font = `bold ${10 * dpr}px system-ui, sans-serif`;
+    for (const g of groups) {
+      // More than one at a point: a larger dot with the count on it, kept inside the map.
+      const rad = g.n > 1 ? Math.min(r * (1.6 + 0.2 * Math.min(g.n, 5)), m + r) : r;
+      // Clamped inside the map: a group at a corner shows whole, on the map, not half off it.
+      const lo = g.n > 1 ? m + rad : rad, hi = size - 1 - lo;
+      const cx = Math.min(Math.max(g.cx, lo), hi), cy = Math.min(Math.max(g.cy, lo), hi);
       ctx.beginPath();
-      if (stale[i]) {
+      if (g.stale) {
         ctx.strokeStyle = rgb(STALE);
         ctx.lineWidth = 1.5 * dpr;
-        ctx.arc(cx + 0.5, cy + 0.5, r - 0.75 * dpr, 0, 2 * Math.PI);
+        ctx.arc(cx + 0.5, cy + 0.5, rad - 0.75 * dpr, 0, 2 * Math.PI);
         ctx.stroke();
       } else {
         ctx.fillStyle = rgb(DOT);
-        ctx.arc(cx + 0.5, cy + 0.5, r, 0, 2 * Math.PI);
+        ctx.arc(cx + 0.5, cy + 0.5, rad, 0, 2 * Math.PI);
         ctx.fill();
       }
+      if (g.n > 1) {
+        ctx.fillStyle = g.stale ? rgb(STALE) : rgb(PANEL);
+        ctx.fillText(String(g.n), cx + 0.5, cy + 0.5 + 0.5 * dpr);
+      }
+      this.dots.push({ cx, cy, r: rad, n: g.n, stale: g.stale });
     }
+    this.mapSize = size;
     return true;
   }
 
@@ -309,7 +388,8 @@ export class MoodView {
     this.ctx.drawImage(this.density, at, at, side, side);
   }
 
-  // The mean's x (blue) and y (orange) over the history's span, newest at the right.
+  // The mean's x (blue) and y (orange) over the history's span, newest at the right, over a
+  // time axis: a tick a minute, "5 min ago" at the left and "now" at the right.
   drawSpark(history) {
     const [w, h, dpr] = this.fit(this.els.spark);
     const t = history.times;
@@ -317,12 +397,33 @@ export class MoodView {
     if (key === this.sparkKey) return false;
     this.sparkKey = key;
     const c = this.spark;
+    const span = history.capacity * history.sampleS;
+    const axisH = Math.round(12 * dpr);               // the time axis under the lines
+    const ph = Math.max(1, h - axisH);
     c.fillStyle = rgb(MAP_BG);
-    c.fillRect(0, 0, w, h);
+    c.fillRect(0, 0, w, ph);
+    c.fillStyle = rgb(PANEL);
+    c.fillRect(0, ph, w, h - ph);
     c.fillStyle = rgb(GRID);
-    c.fillRect(0, h >> 1, w, Math.max(1, Math.round(dpr)));
+    c.fillRect(0, ph >> 1, w, Math.max(1, Math.round(dpr)));
+    const minutes = Math.round(span / 60);
+    const ticks = [];
+    for (let k = 0; k <= minutes; k++) {
+      const x = Math.round((1 - k * 60 / span) * (w - 1));
+      c.fillRect(Math.min(x, w - Math.max(1, Math.round(dpr))), ph, Math.max(1, Math.round(dpr)),
+        Math.round(3 * dpr));
+      ticks.push(k);
+    }
+    c.font = `${9 * dpr}px system-ui, sans-serif`;
+    c.fillStyle = "#b4b6c0";
+    c.textBaseline = "bottom";
+    c.textAlign = "left";
+    const ago = minutes >= 1 ? `${minutes} min ago` : `${Math.round(span)} s ago`;
+    c.fillText(ago, 0, h);
+    c.textAlign = "right";
+    c.fillText("now", w, h);
+    this.sparkAxis = [ago, "now", ticks.length];
     if (t.length >= 2) {
-      const span = history.capacity * history.sampleS;
       const t1 = t[t.length - 1];
       for (const [axis, colour] of [[0, LINE_X], [1, LINE_Y]]) {
         c.strokeStyle = rgb(colour);
@@ -330,7 +431,7 @@ export class MoodView {
         c.beginPath();
         t.forEach((ti, j) => {
           const x = (1 - (t1 - ti) / span) * (w - 1);
-          const y = (1 - (history.means[j][axis] + 1) * 0.5) * (h - 1);
+          const y = (1 - (history.means[j][axis] + 1) * 0.5) * (ph - 1);
           if (j === 0) c.moveTo(x, y); else c.lineTo(x, y);
         });
         c.stroke();

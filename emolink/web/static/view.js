@@ -12,7 +12,7 @@ import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ROLE_VIEW } from "./protocol.js";
 import { classify, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
-import { MoodView } from "./moodview.js";
+import { EMPTY_TEXT, MoodView } from "./moodview.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
@@ -47,6 +47,7 @@ const renderer = makeOffscreenRenderer(document.getElementById("faces"),
   params.get("render") === "2d");
 const labels = labelsCanvas.getContext("2d");
 const tip = document.getElementById("tip");
+const emptyEl = document.getElementById("empty");
 
 const view = {
   room, modelId: null, faces: 0, frames: 0, hubFrames: 0,
@@ -63,6 +64,8 @@ Object.defineProperties(view, {
   offscreen: { get: () => Boolean(renderer.offscreen), enumerable: true },  // in a worker
 });
 window.emolinkView = view;
+// The overview's drawing state (its dots, label boxes, time axis), for checks and tests.
+Object.defineProperty(view, "moodPanel", { get: () => moodView });
 renderer.onFail = () => requestDraw();        // the main thread's fresh canvas: draw it now
 
 let table = new RoomTable(2);
@@ -327,6 +330,9 @@ function frame(now) {
     }
   }
   const connected = client !== null && client.state === "joined";
+  // A connected room with nobody in it says so where the faces would be (disconnected: the
+  // status line says why).
+  emptyEl.hidden = !(connected && n === 0);
   const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
   if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
   const shown = smoother.update(ids, points, dt);
@@ -395,8 +401,8 @@ function fillList() {
   const reg = classify(tracker.regions, points, n, table.dims);
   const order = [...names.keys()].sort((a, b) => names[a].localeCompare(names[b]));
   const body = document.getElementById("list-body");
-  const html = order.map((i) => [names[i], tracker.regions.labels[reg[i]],
-    stale[i] ? "quiet" : "active"]);
+  const html = n ? order.map((i) => [names[i], tracker.regions.labels[reg[i]],
+    stale[i] ? "quiet" : "active"]) : [[EMPTY_TEXT]];
   const key = JSON.stringify(html);
   if (body.dataset.key === key) return;
   body.dataset.key = key;
@@ -405,6 +411,7 @@ function fillList() {
     for (const c of cells) {
       const td = document.createElement("td");
       td.textContent = c;
+      if (cells.length === 1) td.colSpan = 3;        // an empty room: one line across
       tr.append(td);
     }
     return tr;
