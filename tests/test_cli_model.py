@@ -36,7 +36,11 @@ def test_train_writes_weights_that_model_reads(tmp_path: Path) -> None:
     assert f"model id: {model_id}" in out.stdout
     assert model_id == EmotionModel.builtin().id
     shown = emolink("model", "--weights", str(out_file), "--at", "1,1")
-    assert shown.returncode == 0 and model_id in shown.stdout and "mouth_angle" in shown.stdout
+    assert shown.returncode == 0 and model_id in shown.stdout and "mouth_curve" in shown.stdout
+    assert "2-7-12 (sigmoid), face v2" in shown.stdout
+    paper = emolink("model", "--weights", "paper")      # the seed's, as it always was
+    assert "8a8c7e4ed973" in paper.stdout and "2-7-6 (sigmoid), face v1" in paper.stdout
+    assert "mouth_angle" in paper.stdout
 
 
 def test_model_errors_exit_non_zero(tmp_path: Path) -> None:

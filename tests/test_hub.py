@@ -305,13 +305,13 @@ def test_custom_three_axis_model_reaches_receivers_and_carries_3d_points() -> No
         async with hub.running():
             async with Receiver(hub.url, "r") as r, Sender(hub.url, "r", "z") as s:
                 await asyncio.gather(r.wait_connected(), s.wait_connected())
-                # The receiver started with the paper's 2-D model and was sent the room's.
+                # The receiver started with the default 2-D model and was sent the room's.
                 assert r.model.id == hub.model.id and r.model.dims == 3
                 assert r.table.dims == 3 and s.welcome is not None and s.welcome.dims == 3
                 s.set_point(0.5, -0.5, 1.0)
                 await until(lambda: r.table.point_of(s.participant_id) == quantise([.5, -.5, 1]))
                 faces = r.model(r.table.points[:1])
-                assert faces.shape == (1, 6)
+                assert faces.shape == (1, 12)          # ekman3d draws the v2 face
                 s.set_point(0.25, 0.25)                # a 2-D point in a 3-D room: z = 0
                 await until(lambda: r.table.point_of(s.participant_id) == quantise([.25, .25, 0]))
     run(main())

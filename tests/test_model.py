@@ -56,12 +56,13 @@ def test_training_is_deterministic_by_seed() -> None:
     assert weights_to_bytes(a) != weights_to_bytes(c)
 
 
-@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+@pytest.mark.parametrize("name", ["paper-v2", "paper", "ekman3d"])
 def test_retraining_reproduces_shipped_weights(name: str) -> None:
     # Byte for byte on every CPU: training uses only correctly rounded operations in a fixed
     # order (mlp.py). scripts/test runs this under each OpenBLAS kernel the CPU can execute and
     # at numpy's baseline SIMD level.
-    assert weights_to_bytes(train(load_teaching(name))) == EmotionModel.builtin(name).data
+    ts = load_teaching(name)
+    assert weights_to_bytes(train(ts), ts.table) == EmotionModel.builtin(name).data
 
 
 def numpy_dispatched_features() -> list[str]:
@@ -78,9 +79,11 @@ def numpy_dispatched_features() -> list[str]:
 TRAIN_BOTH = """
 import hashlib
 from emolink.model import EmotionModel, load_teaching, train
-for name in ("paper", "ekman3d"):
-    w = train(load_teaching(name))
-    print(name, hashlib.sha256(w.flat().tobytes()).hexdigest(), EmotionModel.from_weights(w).id)
+for name in ("paper-v2", "paper", "ekman3d"):
+    ts = load_teaching(name)
+    w = train(ts)
+    print(name, hashlib.sha256(w.flat().tobytes()).hexdigest(),
+          EmotionModel.from_weights(w, ts.table).id)
 """
 
 
@@ -100,7 +103,7 @@ def test_training_is_bit_identical_under_another_blas_kernel_and_simd_level() ->
         assert r.returncode == 0, err
     assert outs[0][0] == outs[1][0]
     ids = {line.split()[0]: line.split()[2] for line in outs[0][0].splitlines()}
-    assert ids == {n: EmotionModel.builtin(n).id for n in ("paper", "ekman3d")}
+    assert ids == {n: EmotionModel.builtin(n).id for n in ("paper-v2", "paper", "ekman3d")}
 
 
 def test_exp_and_cos_pi_are_accurate() -> None:
@@ -122,7 +125,7 @@ def test_fold_sum_adds_in_a_fixed_pairwise_order() -> None:
     assert fold_sum(np.array([1.0, 1e16, -1e16, 1.0])) == 0.0
 
 
-@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+@pytest.mark.parametrize("name", ["paper-v2", "paper", "ekman3d"])
 def test_shipped_model_meets_fit_bounds(name: str) -> None:
     ts = load_teaching(name)
     model = EmotionModel.builtin(name)
@@ -131,12 +134,13 @@ def test_shipped_model_meets_fit_bounds(name: str) -> None:
     assert report.worst_overshoot <= BLEND_MARGIN
     # Cross-check the report independently along each edge with the float32 inference path.
     u = np.linspace(0, 1, 41)[:, None]
+    drawn, faces = ts.table.as_drawn, ts.table.as_drawn(ts.faces)   # what renderers draw
     for a, b in ts.edges():
-        got = model.normalised((1 - u) * ts.points[a] + u * ts.points[b])
-        lo = np.minimum(ts.faces[a], ts.faces[b]) - BLEND_MARGIN
-        hi = np.maximum(ts.faces[a], ts.faces[b]) + BLEND_MARGIN
+        got = drawn(model.normalised((1 - u) * ts.points[a] + u * ts.points[b]))
+        lo = np.minimum(faces[a], faces[b]) - BLEND_MARGIN
+        hi = np.maximum(faces[a], faces[b]) + BLEND_MARGIN
         assert (got >= lo).all() and (got <= hi).all()
-    assert np.abs(model.normalised(ts.points) - ts.faces).max() <= TEACH_TOLERANCE
+    assert np.abs(drawn(model.normalised(ts.points)) - faces).max() <= TEACH_TOLERANCE
 
 
 def test_blend_samples_are_linear_blends_inside_each_group() -> None:
@@ -156,14 +160,14 @@ def test_blend_samples_are_linear_blends_inside_each_group() -> None:
     assert (s[:len(ts.labels)] > s[len(ts.labels):].max()).all()
 
 
-@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+@pytest.mark.parametrize("name", ["paper-v2", "paper", "ekman3d"])
 def test_batch_equals_single_calls_and_is_float32(name: str) -> None:
     # Exactly: a point's result is made by the same float32 operations whatever the batch, and
     # numpy's float32 tanh gives the same bits for a value alone as inside a long array.
     model = EmotionModel.builtin(name)
     pts = np.random.default_rng(1).uniform(-1, 1, (257, model.dims))
     batch = model(pts)
-    assert batch.shape == (257, 6) and batch.dtype == np.float32
+    assert batch.shape == (257, 6 if model.face == 1 else 12) and batch.dtype == np.float32
     singles = np.concatenate([model(p[None, :]) for p in pts])
     np.testing.assert_array_equal(batch, singles)
     for n in (2, 3, 7, 8, 9, 16, 17, 31, 64, 100):
@@ -185,11 +189,11 @@ def test_three_axis_set_runs_on_three_inputs() -> None:
     assert model.dims == 3
     ts = load_teaching("ekman3d")
     assert len(ts.labels) == 7 and "fear" in ts.labels and "disgust" in ts.labels
-    assert model(ts.points).shape == (7, 6)
+    assert model(ts.points).shape == (7, 12) and model.face == 2
 
 
 def test_weights_round_trip_and_model_id() -> None:
-    model = EmotionModel.builtin()
+    model = EmotionModel.builtin("paper")
     data = model.data
     assert len(data) == 284 < 1024
     again = EmotionModel(weights_to_bytes(weights_from_bytes(data)))
@@ -214,7 +218,7 @@ def test_bad_weights_files(data: bytes, match: str) -> None:
 
 
 def test_nan_weights_rejected() -> None:
-    w = EmotionModel.builtin().weights()
+    w = EmotionModel.builtin("paper").weights()
     w.w1[0, 0] = np.nan
     with pytest.raises(WeightsError, match="NaN"):
         weights_from_bytes(weights_to_bytes(Weights(*w.arrays())))
@@ -259,7 +263,7 @@ def test_user_teaching_file_loads_and_bad_toml_is_clear(tmp_path) -> None:  # ty
         load_teaching(tmp_path / "missing.toml")
 
 
-@pytest.mark.parametrize("name", ["paper", "ekman3d"])
+@pytest.mark.parametrize("name", ["paper-v2", "paper", "ekman3d"])
 def test_fast_inference_equals_the_reference_forward(name: str) -> None:
     model = EmotionModel.builtin(name)
     pts = np.random.default_rng(2).uniform(-1, 1, (500, model.dims))

@@ -15,7 +15,7 @@ from emolink.face.geometry import face_geometry, grid_layout, instance_data
 from emolink.model import EmotionModel
 from emolink.receiver.smoothing import Smoother
 
-MODEL = EmotionModel.builtin()
+MODEL = EmotionModel.builtin("paper")      # the seed's face (v1): tests/test_render_v2.py
 POINTS = {"happy": (1, 1), "surprise": (-1, 1), "anger": (1, -1), "sadness": (-1, -1),
           "neutral": (0, 0)}
 SIZE = 200

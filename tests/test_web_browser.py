@@ -65,14 +65,19 @@ async def screenshot(page: Any, path: Path | None = None) -> NDArray[np.uint8]:
 
 
 def mouth_rows(img: NDArray[np.uint8]) -> tuple[float, float]:
-    """Mean row of the (single) face's mouth at its centre column and at its two ends."""
+    """Mean row of the (single) face's mouth at its centre column and at its two ends: the
+    seed's red mouth (v1), or the v2 face's dark lip line and opening in the lower face."""
     rgb = img.astype(np.float32)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     skin = (r > 150) & (g > 0.65 * r) & (b < 0.6 * g)
     ys, xs = np.nonzero(skin)
     assert len(xs) > 500, "no face on screen"
-    cx = (xs.min() + xs.max()) / 2
-    mouth = (r > 60) & (g < 0.35 * r) & (b < 0.45 * r)
+    cx, cy = (xs.min() + xs.max()) / 2, (ys.min() + ys.max()) / 2
+    rad = (xs.max() - xs.min()) / 2
+    rows, cols = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    lower = (np.hypot(cols - cx, rows - cy) < 0.85 * rad) & (rows > cy + 0.1 * rad)
+    ink = (r < 140) & (r > 1.3 * g) & (g > 1.2 * b) & (r + g + b < 300)      # v2: dark brown
+    mouth = ((r > 60) & (g < 0.35 * r) & (b < 0.45 * r) | ink) & lower
     mouth[:, : int(xs.min())] = False
     mouth[:, int(xs.max()):] = False
     my, mx = np.nonzero(mouth)
@@ -87,7 +92,8 @@ def test_js_model_equals_python_model_in_chromium() -> None:
         async with running_hub() as hub, chromium() as ctx:
             page = await open_page(ctx, f"http://127.0.0.1:{hub.port}/view")
             g = np.linspace(-1.0, 1.0, 21)
-            for name, pts in (("paper", np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)),
+            grid2 = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+            for name, pts in (("paper", grid2), ("paper-v2", grid2),
                               ("ekman3d", np.stack(np.meshgrid(g[::4], g[::4], g[::4]), -1)
                                .reshape(-1, 3))):
                 model = EmotionModel.builtin(name)
@@ -97,16 +103,21 @@ def test_js_model_equals_python_model_in_chromium() -> None:
                       const { EmotionModel } = await import('/app/model.js');
                       const bytes = Uint8Array.from(hex.match(/../g), (h) => parseInt(h, 16));
                       const m = new EmotionModel(bytes);
-                      return { id: m.id, dims: m.dims,
-                               out: Array.from(m.normalised(Float32Array.from(pts.flat()),
-                                                            pts.length)) };
+                      const f = Float32Array.from(pts.flat());
+                      return { id: m.id, dims: m.dims, face: m.face,
+                               out: Array.from(m.normalised(f, pts.length)),
+                               rows: Array.from(m.physical(f, pts.length)) };
                     }""", [model.data.hex(), pts.tolist(), model.dims])
                 assert got["id"] == model.id and got["dims"] == model.dims
+                assert got["face"] == model.face
                 want = model.normalised(pts.astype(np.float32))
-                js = np.array(got["out"]).reshape(-1, 6)
+                js = np.array(got["out"]).reshape(-1, model.outputs)
                 assert js.shape == want.shape
                 assert np.abs(js - want).max() < 1e-4, name
-                assert np.ptp(want, axis=0).min() > 0.05         # the grid really varies
+                assert (np.ptp(want, axis=0) > 0.05).sum() >= 5   # the grid really varies
+                rows = model(pts.astype(np.float32))               # the face's rows, 6 or 12
+                np.testing.assert_allclose(np.array(got["rows"]).reshape(rows.shape), rows,
+                                           atol=1e-4)
             refused = await page.evaluate(
                 """async (hex) => {
                   const { EmotionModel } = await import('/app/model.js');

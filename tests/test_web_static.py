@@ -352,11 +352,14 @@ def test_the_npm_package_lists_every_file_the_module_imports() -> None:
     assert package["types"] == "./emolink.d.ts" and "private" not in package
 
 
-def test_the_modules_built_in_weights_are_the_packages_paper_model() -> None:
+def test_the_modules_built_in_weights_are_the_packages_default_model() -> None:
     import base64
 
     text = SITE["weights.js"].decode()
-    b64 = "".join(re.findall(r'"([A-Za-z0-9+/=]+)"', text.split("PAPER_WEIGHTS_B64 =")[1]))
+    b64 = "".join(re.findall(r'"([A-Za-z0-9+/=]+)"',
+                             text.split("DEFAULT_WEIGHTS_B64 =")[1].split(";")[0]))
     model = EmotionModel.builtin()
-    assert base64.b64decode(b64) == model.data
-    assert f'PAPER_ID = "{model.id}"' in text
+    assert base64.b64decode(b64) == model.data and model.face == 2
+    assert f'DEFAULT_ID = "{model.id}"' in text
+    # emolink.js imports the built-in model by its old names: they are the default's.
+    assert "PAPER_ID = DEFAULT_ID;" in text and "PAPER_WEIGHTS_B64 = DEFAULT_WEIGHTS_B64;" in text

@@ -57,7 +57,8 @@ def save_png(rgba: NDArray[np.uint8], path: str | Path) -> None:
 
 def render_faces(params: NDArray[np.floating], layout: NDArray[np.floating], width: int,
                  height: int, dim: NDArray[np.floating] | float = 1.0) -> NDArray[np.uint8]:
-    """Render faces (physical params ``(N, 6)``, layout ``(N, 3)`` px) offscreen; RGBA image."""
+    """Render faces (physical params ``(N, 6)`` for face v1 or ``(N, 12)`` for v2, layout
+    ``(N, 3)`` px) offscreen; RGBA image."""
     window = offscreen_window(width, height)
     try:
         from .geometry import face_geometry, instance_data
@@ -75,6 +76,7 @@ def render_faces(params: NDArray[np.floating], layout: NDArray[np.floating], wid
 
 
 def render_face(params: NDArray[np.floating], size: int = 256) -> NDArray[np.uint8]:
-    """One face (physical params ``(6,)``) centred in a ``size`` x ``size`` image."""
+    """One face (physical params ``(6,)`` or ``(12,)``) centred in a ``size`` x ``size``
+    image."""
     layout = np.array([[size / 2, size / 2, size * 0.46]], dtype=np.float32)
-    return render_faces(np.asarray(params, np.float32).reshape(1, 6), layout, size, size)
+    return render_faces(np.asarray(params, np.float32).reshape(1, -1), layout, size, size)

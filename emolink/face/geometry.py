@@ -3,6 +3,18 @@
 Units: face-local coordinates are in head radii with the head centre at (0, 0) and y up; layouts
 are in pixels with the origin at the bottom left (OpenGL's convention). Faces are symmetric, so
 only the right half's features are stored; the shader mirrors them.
+
+Two faces (emolink/model/params.py): rows of 6 parameters are the seed's face (v1), drawn as the
+paper draws it; rows of 12 are the v2 face. A face's record is 16 floats either way::
+
+    0-3    centre x, centre y, head radius (px), brightness (v1) or -brightness (v2)
+    v1     4 eye w, 5 eye h, 6 brow inner x, 7 inner y, 8 brow outer x, 9 outer y,
+           10 mouth centre y, 11 corner x, 12 corner y, 13-15 zero
+    v2     4 eye w, 5 eye h, 6 upper lid, 7 lid slope (tan of lid_angle), 8 lower lid,
+           9 brow inner y, 10 brow outer y, 11 mouth half-width, 12 mouth curve,
+           13 mouth open, 14 upper lip, 15 nose wrinkle
+
+A brightness is positive (a dimmed face is darker, never hidden), so its sign says the face.
 """
 
 from __future__ import annotations
@@ -11,6 +23,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..model.params import V2_PARAMS
 
 # The face's fixed anatomy, in head radii.
 EYE_X, EYE_Y = 0.36, 0.16           # right eye centre
@@ -22,17 +36,39 @@ MOUTH_HALF = 0.30                   # length of each mouth half
 MOUTH_RADIUS = 0.055                # mouth cylinder radius
 QUAD_MARGIN = 1.06                  # the quad reaches a bit past the head for anti-aliasing
 
+# The v2 face's fixed anatomy and strokes, in head radii (the eyes sit where v1's do). Every
+# stroke is at least MIN_STROKE_PX wide, whatever the size: at 24 px a head radius is 11 px.
+V2_BROW_X, V2_BROW_Y, V2_BROW_HALF = 0.34, 0.50, 0.17   # brow centre at rest, half its length
+V2_BROW_HW = 0.055                  # half the brow's width
+V2_MOUTH_Y = -0.44                  # the lip line's centre
+V2_LID_HW = 0.03                    # half the width of the lid lines round each eye
+V2_LIP_HW = 0.045                   # half the width of the lip line and the opening's outline
+V2_WRINKLE_HW = 0.03                # half the width of each nose wrinkle
+V2_RIM = 0.035                      # the head's darker rim
+MIN_STROKE_PX = 2.0                 # the narrowest stroke of a v2 face, in pixels
+
 # Columns of ``face_geometry``'s result.
 GEOMETRY_COLUMNS = ("eye_w", "eye_h", "brow_inner_x", "brow_inner_y", "brow_outer_x",
                     "brow_outer_y", "mouth_y", "corner_x", "corner_y")
+V2_COLUMNS = ("eye_w", "eye_h", "upper_lid", "lid_slope", "lower_lid", "brow_inner_y",
+              "brow_outer_y", "mouth_w", "mouth_curve", "mouth_open", "upper_lip", "nose_wrinkle")
 INSTANCE_FLOATS = 16                # 4 vec4 per face (see renderer.VERTEX_SHADER)
+V1_WIDTH, V2_WIDTH = 6, 12          # parameters per row of each face
 
 F32 = NDArray[np.float32]
+_SHOWN_LO = np.array([p.drawn[0] for p in V2_PARAMS], dtype=np.float32)
+_SHOWN_HI = np.array([p.drawn[1] for p in V2_PARAMS], dtype=np.float32)
 
 
 def face_geometry(params: NDArray[np.floating]) -> F32:
-    """Physical parameters ``(N, 6)`` -> right-half features ``(N, 9)`` in head radii."""
+    """Physical parameters -> right-half features in head radii: rows of 6 (face v1) give
+    ``(N, 9)`` (``GEOMETRY_COLUMNS``), rows of 12 (face v2) ``(N, 12)`` (``V2_COLUMNS``)."""
     p = np.asarray(params, dtype=np.float32)
+    if p.ndim != 2 or p.shape[1] not in (V1_WIDTH, V2_WIDTH):
+        raise ValueError(f"face parameters are rows of {V1_WIDTH} (v1) or {V2_WIDTH} (v2), "
+                         f"got shape {p.shape}")
+    if p.shape[1] == V2_WIDTH:
+        return _v2_geometry(p)
     ew, eh, brow_off, brow_deg, mouth_off, mouth_deg = p.T
     out = np.empty((len(p), 9), dtype=np.float32)
     out[:, 0] = ew
@@ -51,19 +87,33 @@ def face_geometry(params: NDArray[np.floating]) -> F32:
     return out
 
 
+def _v2_geometry(p: F32) -> F32:
+    out = np.clip(p, _SHOWN_LO, _SHOWN_HI)     # a value past what it shows is drawn as the end
+    out[:, 3] = np.tan(np.radians(out[:, 3]))           # lid_angle -> slope
+    out[:, 5] += V2_BROW_Y                              # brow ends: offsets -> heights
+    out[:, 6] += V2_BROW_Y
+    return out
+
+
 def instance_data(geometry: F32, layout: F32, dim: NDArray[np.floating] | float = 1.0,
                   out: F32 | None = None) -> F32:
-    """Per-face draw records ``(N, 16)`` float32 from geometry ``(N, 9)`` and a layout.
+    """Per-face draw records ``(N, 16)`` float32 from geometry ``(N, 9)`` (v1) or ``(N, 12)``
+    (v2) and a layout (the module's docstring has the record).
 
     ``layout`` is ``(N, 3)``: centre x, centre y, head radius, in pixels. ``dim`` (scalar or
-    ``(N,)``) scales brightness: 1 is normal, lower is dimmed. ``out`` may be a reused buffer.
+    ``(N,)``, positive) scales brightness: 1 is normal, lower is dimmed. ``out`` may be a reused
+    buffer.
     """
     n = len(geometry)
     rec = out[:n] if out is not None else np.empty((n, INSTANCE_FLOATS), dtype=np.float32)
     rec[:, 0:3] = layout
-    rec[:, 3] = dim
-    rec[:, 4:13] = geometry
-    rec[:, 13:16] = 0.0
+    if geometry.shape[1] == len(V2_COLUMNS):
+        rec[:, 3] = -np.maximum(dim, 1e-3)          # a brightness of 0 would lose its sign
+        rec[:, 4:16] = geometry
+    else:
+        rec[:, 3] = dim
+        rec[:, 4:13] = geometry
+        rec[:, 13:16] = 0.0
     return rec
 
 

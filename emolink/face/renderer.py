@@ -16,6 +16,7 @@ from pyglet import gl
 from pyglet.graphics.shader import Shader, ShaderProgram
 
 from .geometry import BROW_RADIUS, EYE_X, EYE_Y, INSTANCE_FLOATS, MOUTH_RADIUS
+from .shader_v2 import V2_GLSL
 
 BACKGROUND = (0.11, 0.12, 0.15, 1.0)
 
@@ -24,9 +25,9 @@ EDGE_PX = 1.5              # the sprite reaches this far past the head, for its 
 
 _VERTEX_COMMON = """#version 330 core
 layout(location = 0) in vec4 a0;   // centre x, centre y (px), head radius (px), brightness
-layout(location = 1) in vec4 a1;   // eye w, eye h, brow inner x, brow inner y (head radii)
-layout(location = 2) in vec4 a2;   // brow outer x, brow outer y, mouth centre y, corner x
-layout(location = 3) in vec4 a3;   // corner y, unused
+layout(location = 1) in vec4 a1;   // v1: eye w, eye h, brow inner x, brow inner y (head radii)
+layout(location = 2) in vec4 a2;   // v1: brow outer x, brow outer y, mouth centre y, corner x
+layout(location = 3) in vec4 a3;   // v1: corner y, unused (v2: geometry.py's docstring)
 uniform vec2 u_viewport;
 flat out vec4 v_a0;
 flat out vec4 v_a1;
@@ -65,11 +66,11 @@ void main() {{
 }}
 """
 
-# The face in head radii: a lit sphere, lit ellipsoid eyes, cylinder brows and a mouth of two
-# cylinders meeting at the centre. Each feature is shaded only inside its bounds (llvmpipe skips a
-# branch that a whole block of pixels skips), and the soft edge mixes with the background colour
-# instead of blending, which saves a framebuffer read per pixel.
-FRAGMENT_SHADER = f"""
+# The face in head radii. v1: a lit sphere, lit ellipsoid eyes, cylinder brows and a mouth of two
+# cylinders meeting at the centre; v2: V2_GLSL. Each feature is shaded only inside its bounds
+# (llvmpipe skips a branch that a whole block of pixels skips), and the soft edge mixes with the
+# background colour instead of blending, which saves a framebuffer read per pixel.
+FRAGMENT_SHADER = """
 flat in vec4 v_a0;
 flat in vec4 v_a1;
 flat in vec4 v_a2;
@@ -85,7 +86,7 @@ const vec3 BROW = vec3(0.36, 0.20, 0.08);
 const vec3 MOUTH = vec3(0.62, 0.10, 0.12);
 
 // A lit cylinder of radius r along a-b painted over col.
-vec3 cylinder(vec3 col, vec2 q, vec2 a, vec2 b, float r, vec3 base, float aa) {{
+vec3 cylinder(vec3 col, vec2 q, vec2 a, vec2 b, float r, vec3 base, float aa) {
     vec2 pa = q - a, ba = b - a;
     float h = clamp(dot(pa, ba) / dot(ba, ba), 0.0, 1.0);
     vec2 d = pa - ba * h;
@@ -97,8 +98,9 @@ vec3 cylinder(vec3 col, vec2 q, vec2 a, vec2 b, float r, vec3 base, float aa) {{
     float spec = max(dot(vec3(n2, nz), vec3(-0.2, 0.27, 0.94)), 0.0);
     spec *= spec; spec *= spec; spec *= spec; spec *= spec;
     return mix(col, base * (0.35 + 0.9 * diff) + vec3(0.45 * spec), cover);
-}}
+}
 
+""" + V2_GLSL + f"""
 void main() {{
 #ifdef POINTS
     vec2 p = (gl_PointCoord * 2.0 - 1.0) * vec2(v_scale, -v_scale);
@@ -108,7 +110,16 @@ void main() {{
     float aa = v_aa;
     float r2 = dot(p, p);
     vec3 col = u_background;
-    if (r2 < (1.0 + aa) * (1.0 + aa)) {{
+    if (r2 < (1.0 + aa) * (1.0 + aa) && v_a0.w < 0.0) {{
+        float r = sqrt(r2);
+        float z = sqrt(max(1.0 - r2, 0.0));
+        float diff = max(dot(vec3(p, z), L), 0.0);
+        vec3 face = faceV2(SKIN2 * (0.90 + 0.12 * diff), p, r, 1.25 * aa, v_a1, v_a2, v_a3);
+        float bright = -v_a0.w;
+        float luma = dot(face, vec3(0.299, 0.587, 0.114));
+        face = mix(vec3(luma), face, bright) * bright;   // dimmed: darker and greyer
+        col = mix(col, face, clamp((1.0 + aa - r) / (2.0 * aa), 0.0, 1.0));
+    }} else if (r2 < (1.0 + aa) * (1.0 + aa)) {{
         float r = sqrt(r2);
         float z = sqrt(max(1.0 - r2, 0.0));
         float diff = max(dot(vec3(p, z), L), 0.0);

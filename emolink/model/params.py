@@ -12,7 +12,11 @@ the table leaves out is drawn at its ``rest`` value.
 
 Lengths are in head radii (the head sphere has radius 1); angles are in degrees; lids in eye
 semi-axes. The network works on values normalised to [0, 1] over each parameter's range:
-``n = (v - lo) / (hi - lo)``.
+``n = (v - lo) / (hi - lo)``. Some v2 ranges reach past the values that change the face
+(``FaceParam.shown``: a mouth opening of 0 or less is a closed mouth): a sigmoid never reaches 0
+or 1, and with room past "closed" a teaching face can be closed at a value that keeps every
+parameter close to a plane over the map, which 7 hidden units fit. Renderers draw a value past
+``shown`` as its end, and the fit report measures what they draw.
 """
 
 from __future__ import annotations
@@ -29,7 +33,9 @@ from ..errors import WeightsError
 @dataclass(frozen=True)
 class FaceParam:
     """One face parameter: ``name`` as used in teaching and weights files, its unit, range,
-    the value it is drawn at when a model does not set it, and the action units it stands for."""
+    the value it is drawn at when a model does not set it, the action units it stands for, and
+    the part of its range that changes the face (``shown``; all of it unless said): a renderer
+    draws a value past ``shown`` as its end."""
 
     name: str
     unit: str
@@ -38,6 +44,12 @@ class FaceParam:
     meaning: str
     rest: float = 0.0
     au: str = ""
+    shown: tuple[float, float] | None = None
+
+    @property
+    def drawn(self) -> tuple[float, float]:
+        """The values that change the face: ``shown``, or the whole range."""
+        return self.shown if self.shown is not None else (self.lo, self.hi)
 
 
 V1_PARAMS: tuple[FaceParam, ...] = (
@@ -63,19 +75,21 @@ V2_PARAMS: tuple[FaceParam, ...] = (
     FaceParam("eye_height", "head radii", 0.04, 0.24,
               "vertical semi-axis of each eye oval, the eye as open as its lids let it be",
               0.12, "AU 5 (larger)"),
-    FaceParam("upper_lid", "eye semi-axes", -1.0, 1.0,
-              "the upper lid's edge over the eye centre: 1 at the oval's top (no lid shows), "
-              "0 half closed, -1 closed (a line)", 0.8, "AU 5 up; AU 7, 43 down"),
+    FaceParam("upper_lid", "eye semi-axes", -1.5, 1.5,
+              "the upper lid's edge over the eye centre: 1 (or more) at the oval's top, no lid "
+              "showing; 0 half closed; -1 (or less) closed, a line", 0.9,
+              "AU 5 up; AU 7, 43 down", (-1.0, 1.0)),
     FaceParam("lid_angle", "degrees", -30.0, 30.0,
               "tilt of the upper lid's edge: positive lowers its outer end (sad), negative its "
               "inner end (a glare)", 0.0, "AU 1+4 (+), AU 4+7 (-)"),
-    FaceParam("lower_lid", "eye semi-axes", -1.0, 0.6,
-              "the lower lid's edge at the eye centre: -1 at the oval's bottom, higher pushes "
-              "it up as a curve (smiling eyes, a squint)", -1.0, "AU 6, 7"),
-    FaceParam("brow_inner", "head radii", -0.14, 0.20,
+    FaceParam("lower_lid", "eye semi-axes", -2.4, 0.8,
+              "the lower lid's edge at the eye centre: -1 (or less) at the oval's bottom; "
+              "higher pushes it up as a curve (smiling eyes, a squint)", -1.0, "AU 6, 7",
+              (-1.0, 0.8)),
+    FaceParam("brow_inner", "head radii", -0.18, 0.20,
               "vertical shift of each brow's inner end; up is positive", 0.0,
               "AU 1 (up), AU 4 (down)"),
-    FaceParam("brow_outer", "head radii", -0.14, 0.20,
+    FaceParam("brow_outer", "head radii", -0.18, 0.20,
               "vertical shift of each brow's outer end; up is positive", 0.0, "AU 2 (up)"),
     FaceParam("mouth_width", "head radii", 0.08, 0.40,
               "half the mouth's width, centre to corner", 0.24,
@@ -83,14 +97,15 @@ V2_PARAMS: tuple[FaceParam, ...] = (
     FaceParam("mouth_curve", "head radii", -0.20, 0.20,
               "height of the corners over the mouth's centre: the lip line is a parabola "
               "through them (positive = smile)", 0.0, "AU 12 (+), AU 15 (-)"),
-    FaceParam("mouth_open", "head radii", 0.0, 0.30,
-              "depth of the dark opening below the lip line (the jaw dropped); 0 = closed",
-              0.0, "AU 25, 26, 27"),
-    FaceParam("upper_lip", "head radii", 0.0, 0.16,
-              "height of the opening above the lip line (the upper lip raised, squarish)", 0.0,
-              "AU 10 (and 25)"),
-    FaceParam("nose_wrinkle", "fraction", 0.0, 1.0,
-              "wrinkles across the nose root: 0 none, 1 deep", 0.0, "AU 9"),
+    FaceParam("mouth_open", "head radii", -0.2, 0.30,
+              "depth of the dark opening below the lip line (the jaw dropped); 0 or less: "
+              "closed", 0.0, "AU 25, 26, 27", (0.0, 0.30)),
+    FaceParam("upper_lip", "head radii", -0.15, 0.16,
+              "height of the opening above the lip line (the upper lip raised); 0 or less: "
+              "none", 0.0, "AU 10 (and 25)", (0.0, 0.16)),
+    FaceParam("nose_wrinkle", "fraction", -0.8, 1.2,
+              "wrinkles across the nose root: 0 (or less) none, 1 deep", 0.0, "AU 9",
+              (0.0, 1.0)),
 )
 
 FACE_PARAMS = V1_PARAMS              # the seed's six, as every version-1 file has them
@@ -182,6 +197,18 @@ class ParamTable:
         span = np.array(self.hi, dtype=np.float32) - lo
         out = np.asarray(normalised, dtype=np.float32) * span
         out += lo
+        return out
+
+    def as_drawn(self, normalised: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Normalised values ``(..., len)`` clipped to what each parameter's ``shown`` range
+        draws (unchanged for a parameter that has none): the values a renderer tells apart."""
+        vocab = {p.name: p for p in FACES[self.face]}
+        out = np.array(normalised, dtype=np.float64)
+        for j, (name, lo, hi) in enumerate(zip(self.names, self.lo, self.hi, strict=True)):
+            shown = vocab[name].shown
+            if shown is not None:
+                out[..., j] = np.clip(out[..., j], (shown[0] - lo) / (hi - lo),
+                                      (shown[1] - lo) / (hi - lo))
         return out
 
     def face_rows(self, physical: NDArray[np.floating]) -> F32:

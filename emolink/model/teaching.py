@@ -34,7 +34,7 @@ from ..errors import TeachingSetError
 from .params import FACES, V1_TABLE, V2_TABLE, ParamTable
 
 BUILTIN_SETS = ("paper-v2", "paper", "ekman3d")
-DEFAULT_SET = "paper"            # "paper-v2" once its weights are shipped
+DEFAULT_SET = "paper-v2"
 TOP_LEVEL_KEYS = ("name", "dims", "params", "axes", "blends", "face")
 TABLES = {"v1": V1_TABLE, "v2": V2_TABLE}
 MAX_FACES = 64

@@ -134,15 +134,19 @@ class FitReport:
 
 
 def fit_report(w: Weights, ts: TeachingSet) -> FitReport:
-    """Teaching-point errors and the worst overshoot along every blend edge."""
+    """Teaching-point errors and the worst overshoot along every blend edge, measured on the
+    values renderers draw (``ParamTable.as_drawn``)."""
+    drawn = ts.table.as_drawn      # a value past a parameter's shown range is drawn as its end
+    faces = drawn(ts.faces)
     _, y = forward(w, ts.points)
-    err = np.abs(y - ts.faces)
+    err = np.abs(drawn(y) - faces)
     worst, where = 0.0, ("", "", "")
     u = np.linspace(0.0, 1.0, CHECK_STEPS + 1)[:, None]
     for a, b in ts.edges():
         _, yb = forward(w, (1 - u) * ts.points[a] + u * ts.points[b])
-        lo = np.minimum(ts.faces[a], ts.faces[b])
-        hi = np.maximum(ts.faces[a], ts.faces[b])
+        yb = drawn(yb)
+        lo = np.minimum(faces[a], faces[b])
+        hi = np.maximum(faces[a], faces[b])
         excess = np.maximum(lo - yb, yb - hi).max(axis=0)     # (N,)
         j = int(excess.argmax())
         if excess[j] > worst:

@@ -2,6 +2,7 @@
 // both ways with the Python Sender and Receiver, reconnect after the hub restarts, a permanent
 // refusal surfaced once and not retried (the two-tab case), and a stall after silence.
 import assert from "node:assert/strict";
+import { createHash } from "node:crypto";
 import { readFileSync } from "node:fs";
 import path from "node:path";
 import { after, test } from "node:test";
@@ -20,11 +21,12 @@ after(() => { for (const l of open) l.close(); });
 
 const q = (point) => point.map(quantise);
 
-test("the built-in model is the Python package's paper.emow", () => {
-  const file = readFileSync(path.join(ROOT, "emolink/model/data/paper.emow"));
+test("the built-in model is the Python package's default, paper-v2.emow", () => {
+  const file = readFileSync(path.join(ROOT, "emolink/model/data/paper-v2.emow"));
   const m = defaultModel();
-  assert.equal(m.id, "8a8c7e4ed973");
+  assert.equal(m.id, createHash("sha256").update(file).digest("hex").slice(0, 12));
   assert.equal(m.dims, 2);
+  assert.equal(m.face, 2);
   const again = new (m.constructor)(new Uint8Array(file), m.id);    // same bytes, same id
   assert.deepEqual(Array.from(again.w1), Array.from(m.w1));
 });
@@ -254,7 +256,8 @@ test("a room on another model: MODEL checked by id, three axes both ways", async
     const preview = await me.loadModel();             // the sender's, from /model, by id
     assert.equal(preview.id, models[0].id);
     const face = preview.physical(Float32Array.from([0.5, 0.25, -0.75]), 1);
-    assert.equal(face.length, 6);
+    assert.equal(face.length, 12);                    // ekman3d draws the v2 face
+    assert.equal(preview.face, 2);
     assert.ok(face.every(Number.isFinite));
   } finally {
     await hub.stop();

@@ -1,9 +1,10 @@
 // Faces on a canvas, drawn like emolink/face/renderer.py draws them: each face is one point
 // sprite (an instanced quad when it is bigger than the GPU's largest point) and the fragment
-// shader draws the whole face (lit sphere head, ellipsoid eyes, cylinder brows, a mouth of two
-// cylinders). All faces go up in one buffer upload and one draw call. `Canvas2DRenderer` draws
-// the same faces with canvas 2D calls when WebGL is missing.
-import { BROW_RADIUS, EYE_X, EYE_Y, MOUTH_RADIUS, RECORD_FLOATS } from "./geometry.js";
+// shader draws the whole face: the seed's (v1: lit sphere head, ellipsoid eyes, cylinder brows, a
+// mouth of two cylinders) or the v2 face (flat dark features, no stroke under 2 px: V2_GLSL, the
+// same text as emolink/face/shader_v2.py's). All faces go up in one buffer upload and one draw
+// call. `Canvas2DRenderer` draws the same faces with canvas 2D calls when WebGL is missing.
+import { BROW_RADIUS, EYE_X, EYE_Y, MOUTH_RADIUS, RECORD_FLOATS, V2 } from "./geometry.js";
 
 export const BACKGROUND = [0.11, 0.12, 0.15];
 export const EDGE_PX = 1.5;            // the sprite reaches this far past the head (soft edge)
@@ -46,6 +47,130 @@ void main() {
   gl_Position = vec4((a0.xy + c * r) / u_viewport * 2.0 - 1.0, 0.0, 1.0);
 }`;
 
+// emolink/face/shader_v2.py's V2_GLSL, character for character (tests/test_render_v2.py).
+export const V2_GLSL = `// -- face v2 --
+const vec3 SKIN2 = vec3(1.00, 0.80, 0.30);
+const vec3 RIM2 = vec3(0.80, 0.52, 0.12);
+const vec3 INK2 = vec3(0.24, 0.13, 0.05);
+const vec3 INSIDE2 = vec3(0.45, 0.10, 0.08);
+const float MIN_HALF = 1.0000;
+const float RIM_W = 0.0350;
+const float EYE_CX = 0.3600;
+const float EYE_CY = 0.1600;
+const float LID_HW = 0.0300;
+const float BROW_IN_X = 0.1700;
+const float BROW_OUT_X = 0.5100;
+const float BROW_HW = 0.0550;
+const float WRINKLE_HW = 0.0300;
+const float LIP_HW = 0.0450;
+const float MOUTH_CY = -0.4400;
+
+float cover2(float d, float px) {
+    return clamp(0.5 - d / px, 0.0, 1.0);
+}
+
+float segment2(vec2 q, vec2 a, vec2 b) {
+    vec2 pa = q - a;
+    vec2 ba = b - a;
+    float h = clamp(dot(pa, ba) / max(dot(ba, ba), 1e-8), 0.0, 1.0);
+    return length(pa - ba * h);
+}
+
+// The two lid curves of an eye (e relative to its centre, outer end +x), each a polyline of
+// 10 pieces, denser towards the corners: the distances from e to them, and whether e lies
+// between them. upper = ul * E(x) - slope * x and lower = ll * E(x), both clamped to the oval
+// (E is its half height at x), so they meet at its corners.
+vec3 eye2(vec2 e, float ew, float eh, float ul, float slope, float ll) {
+    vec2 best = vec2(1e9);
+    vec2 pu0 = vec2(0.0);
+    vec2 pl0 = vec2(0.0);
+    for (int k = 0; k <= 10; k++) {
+        float t = float(k) / 5.0 - 1.0;
+        float x = ew * t * (1.5 - 0.5 * t * t);
+        float E = eh * sqrt(max(1.0 - x * x / (ew * ew), 0.0));
+        vec2 pu = vec2(x, clamp(ul * E - slope * x, -E, E));
+        vec2 pl = vec2(x, clamp(ll * E, -E, E));
+        if (k > 0) {
+            best = min(best, vec2(segment2(e, pu0, pu), segment2(e, pl0, pl)));
+        }
+        pu0 = pu;
+        pl0 = pl;
+    }
+    float E = eh * sqrt(max(1.0 - e.x * e.x / (ew * ew), 0.0));
+    float inside = abs(e.x) < ew && e.y < clamp(ul * E - slope * e.x, -E, E)
+        && e.y > clamp(ll * E, -E, E) ? 1.0 : 0.0;
+    return vec3(best, inside);
+}
+
+// The mouth's two curves round its lip line mid = c * (x / w)^2 (m relative to the line's
+// centre, x >= 0: the mouth is symmetric): upper = mid + up * S(x), lower = mid - open * S(x),
+// S(x) = sqrt(1 - (x / w)^2); as eye2.
+vec3 mouth2(vec2 m, float w, float c, float open, float up) {
+    vec2 best = vec2(1e9);
+    vec2 pu0 = vec2(0.0);
+    vec2 pl0 = vec2(0.0);
+    for (int k = 0; k <= 6; k++) {
+        float t = float(k) / 6.0;
+        float u = t * (1.5 - 0.5 * t * t);
+        float S = sqrt(max(1.0 - u * u, 0.0));
+        vec2 pu = vec2(u * w, c * u * u + up * S);
+        vec2 pl = vec2(u * w, c * u * u - open * S);
+        if (k > 0) {
+            best = min(best, vec2(segment2(m, pu0, pu), segment2(m, pl0, pl)));
+        }
+        pu0 = pu;
+        pl0 = pl;
+    }
+    float u = m.x / w;
+    float S = sqrt(max(1.0 - u * u, 0.0));
+    float inside = u < 1.0 && m.y < c * u * u + up * S && m.y > c * u * u - open * S
+        ? 1.0 : 0.0;
+    return vec3(best, inside);
+}
+
+vec3 faceV2(vec3 face, vec2 p, float r, float px, vec4 a1, vec4 a2, vec4 a3) {
+    vec2 q = vec2(abs(p.x), p.y);
+    float hmin = MIN_HALF * px;
+    face = mix(face, RIM2, cover2(1.0 - max(RIM_W, px) - r, px));
+    // Eyes: the part of each oval between its lids, and a line along each lid.
+    float ew = max(a1.x, 0.01);
+    float eh = max(a1.y, 0.01);
+    float hl = max(LID_HW, hmin);
+    vec2 e = q - vec2(EYE_CX, EYE_CY);
+    if (abs(e.x) < ew + hl + px && abs(e.y) < eh + hl + px) {
+        vec3 c = eye2(e, ew, eh, a1.z, a1.w, a2.x);
+        float d = min(c.x, c.y);
+        face = mix(face, INK2, cover2(min(c.z > 0.5 ? -d : d, d - hl), px));
+    }
+    // Brows: inner end (x smaller) at a2.y, outer at a2.z; lifted by what the minimum stroke
+    // adds to them and to the lids, so that skin still shows between brow and eye when small.
+    float lift = max(hmin - BROW_HW, 0.0) + max(hmin - LID_HW, 0.0);
+    float d = segment2(q, vec2(BROW_IN_X, a2.y + lift), vec2(BROW_OUT_X, a2.z + lift))
+        - max(BROW_HW, hmin);
+    face = mix(face, INK2, cover2(d, px));
+    // Nose wrinkles, fading in with their depth a3.w.
+    if (a3.w > 0.01) {
+        float len = 0.04 + 0.06 * a3.w;
+        d = min(segment2(q, vec2(0.0, 0.07), vec2(len, 0.09)),
+                segment2(q, vec2(0.0, -0.01), vec2(len, 0.01)));
+        face = mix(face, INK2, cover2(d - max(WRINKLE_HW, hmin) * min(1.0, 4.0 * a3.w), px));
+    }
+    // Mouth: the opening filled, its curves outlined (one line when it is closed).
+    float mw = max(a2.w, 0.02);
+    float hm = max(LIP_HW, hmin);
+    vec2 m = vec2(q.x, p.y - MOUTH_CY);
+    if (m.x < mw + hm + px && m.y < max(a3.x, 0.0) + a3.z + hm + px
+            && m.y > min(a3.x, 0.0) - a3.y - hm - px) {
+        vec3 c = mouth2(m, mw, a3.x, a3.y, a3.z);
+        float dm = min(c.x, c.y);
+        face = mix(face, INSIDE2, cover2(c.z > 0.5 ? -dm : dm, px));
+        face = mix(face, INK2, cover2(dm - hm, px));
+    }
+    return face;
+}
+// -- end of face v2 --
+`;
+
 // The port of renderer.py's FRAGMENT_SHADER to GLSL ES 1.00.
 const FRAGMENT = `
 precision highp float;
@@ -78,7 +203,7 @@ vec3 cylinder(vec3 col, vec2 q, vec2 a, vec2 b, float r, vec3 base, float aa) {
   spec *= spec; spec *= spec; spec *= spec; spec *= spec;
   return mix(col, base * (0.35 + 0.9 * diff) + vec3(0.45 * spec), cover);
 }
-
+${V2_GLSL}
 void main() {
 #ifdef POINTS
   vec2 p = (gl_PointCoord * 2.0 - 1.0) * vec2(v_scale, -v_scale);
@@ -88,7 +213,16 @@ void main() {
   float aa = v_aa;
   float r2 = dot(p, p);
   vec3 col = u_background;
-  if (r2 < (1.0 + aa) * (1.0 + aa)) {
+  if (r2 < (1.0 + aa) * (1.0 + aa) && v_a0.w < 0.0) {
+    float r = sqrt(r2);
+    float z = sqrt(max(1.0 - r2, 0.0));
+    float diff = max(dot(vec3(p, z), L), 0.0);
+    vec3 face = faceV2(SKIN2 * (0.90 + 0.12 * diff), p, r, 1.25 * aa, v_a1, v_a2, v_a3);
+    float bright = -v_a0.w;
+    float luma = dot(face, vec3(0.299, 0.587, 0.114));
+    face = mix(vec3(luma), face, bright) * bright;
+    col = mix(col, face, clamp((1.0 + aa - r) / (2.0 * aa), 0.0, 1.0));
+  } else if (r2 < (1.0 + aa) * (1.0 + aa)) {
     float r = sqrt(r2);
     float z = sqrt(max(1.0 - r2, 0.0));
     float diff = max(dot(vec3(p, z), L), 0.0);
@@ -225,9 +359,99 @@ export class WebGLRenderer {
 const css = (c, k = 1) => `rgb(${c.map((v) => Math.round(Math.min(1, v * k) * 255)).join(",")})`;
 const SKIN = [1.0, 0.80, 0.33], EYE = [0.10, 0.09, 0.13], BROW = [0.36, 0.20, 0.08];
 const MOUTH = [0.62, 0.10, 0.12];
+// The v2 face's flat colours (shader_v2.py), and a colour dimmed as the shader dims it.
+const SKIN2 = [1.0, 0.80, 0.30], RIM2 = [0.80, 0.52, 0.12], INK2 = [0.24, 0.13, 0.05];
+const INSIDE2 = [0.45, 0.10, 0.08];
+const dimmed = (col, b) => {
+  const luma = 0.299 * col[0] + 0.587 * col[1] + 0.114 * col[2];
+  return css(col.map((v) => (luma + (v - luma) * b) * b));
+};
+const CURVE_STEPS = 16;        // points along each curve of an eye or the mouth
+
+// One v2 face with canvas 2D: the shader's shapes as paths. Each eye and the mouth is the
+// region between its two curves, filled, and its outline stroked as wide as the shader's lines
+// (the shader's ink is the region and a band round each curve: the same set); the brows and
+// wrinkles are round-capped lines.
+function drawV2(c, r, height) {
+  const [x, yUp, rad] = r;
+  const bright = -r[3];
+  const y = height - yUp;
+  const at = (fx, fy) => [x + fx * rad, y - fy * rad];
+  const px = 1 / rad, hmin = (V2.MIN_STROKE_PX / 2) * px;
+  const g = c.createRadialGradient(x - 0.44 * rad, y - 0.54 * rad, 0.05 * rad, x, y, rad);
+  g.addColorStop(0, dimmed(SKIN2.map((v) => v * 1.02), bright));
+  g.addColorStop(1, dimmed(SKIN2.map((v) => v * 0.92), bright));
+  c.fillStyle = g;
+  c.beginPath();
+  c.arc(x, y, rad, 0, 2 * Math.PI);
+  c.fill();
+  const rim = Math.max(V2.RIM, px);
+  c.strokeStyle = dimmed(RIM2, bright);
+  c.lineWidth = rim * rad;
+  c.beginPath();
+  c.arc(x, y, rad * (1 - rim / 2), 0, 2 * Math.PI);
+  c.stroke();
+  c.lineCap = "round";
+  c.lineJoin = "round";
+  const ink = dimmed(INK2, bright);
+  // A closed path along `upper` (u from -1 to 1) and back along `lower`, at (cx, cy) mirrored
+  // by `side`; `fill` inside, the outline `hw` either side of both curves.
+  const lens = (side, cx, cy, w, upper, lower, fill, hw) => {
+    c.beginPath();
+    const node = (k) => {            // denser towards the corners, as the shader's nodes
+      const t = -1 + (2 * k) / CURVE_STEPS;
+      return t * (1.5 - 0.5 * t * t);
+    };
+    for (let k = 0; k <= CURVE_STEPS; k++) {
+      const u = node(k);
+      c.lineTo(...at(side * (cx + u * w), cy + upper(u)));
+    }
+    for (let k = CURVE_STEPS; k >= 0; k--) {
+      const u = node(k);
+      c.lineTo(...at(side * (cx + u * w), cy + lower(u)));
+    }
+    c.closePath();
+    c.fillStyle = fill;
+    c.fill();
+    c.strokeStyle = ink;
+    c.lineWidth = 2 * hw * rad;
+    c.stroke();
+  };
+  const ew = Math.max(r[4], 0.01), eh = Math.max(r[5], 0.01);
+  const E = (u) => eh * Math.sqrt(Math.max(1 - u * u, 0));
+  const clampE = (v, u) => Math.min(E(u), Math.max(-E(u), v));
+  const hl = Math.max(V2.LID_HW, hmin);
+  const lift = Math.max(hmin - V2.BROW_HW, 0) + Math.max(hmin - V2.LID_HW, 0);
+  for (const side of [-1, 1]) {
+    lens(side, EYE_X, EYE_Y, ew, (u) => clampE(r[6] * E(u) - r[7] * u * ew, u),
+      (u) => clampE(r[8] * E(u), u), ink, hl);
+    c.strokeStyle = ink;
+    c.lineWidth = 2 * Math.max(V2.BROW_HW, hmin) * rad;
+    c.beginPath();
+    c.moveTo(...at(side * (V2.BROW_X - V2.BROW_HALF), r[9] + lift));
+    c.lineTo(...at(side * (V2.BROW_X + V2.BROW_HALF), r[10] + lift));
+    c.stroke();
+    if (r[15] > 0.01) {
+      const len = 0.04 + 0.06 * r[15];
+      c.lineWidth = 2 * Math.max(V2.WRINKLE_HW, hmin) * Math.min(1, 4 * r[15]) * rad;
+      c.beginPath();
+      c.moveTo(...at(0, 0.07));
+      c.lineTo(...at(side * len, 0.09));
+      c.moveTo(...at(0, -0.01));
+      c.lineTo(...at(side * len, 0.01));
+      c.stroke();
+    }
+  }
+  const mw = Math.max(r[11], 0.02), curve = r[12];
+  const S = (u) => Math.sqrt(Math.max(1 - u * u, 0));
+  lens(1, 0, V2.MOUTH_Y, mw, (u) => curve * u * u + r[14] * S(u),
+    (u) => curve * u * u - r[13] * S(u), dimmed(INSIDE2, bright),
+    Math.max(V2.LIP_HW, hmin));
+}
 
 // The same faces with canvas 2D: a shaded disc, ellipse eyes, round-capped strokes for the
-// brows and the two mouth halves. Slower (a few calls per face), but needs no GPU.
+// brows and the two mouth halves (v1), or drawV2. Slower (a few calls per face), but needs no
+// GPU.
 export class Canvas2DRenderer {
   constructor(canvas) {
     this.kind = "2d";
@@ -246,6 +470,7 @@ export class Canvas2DRenderer {
     this.clear(width, height);
     for (let i = 0; i < n; i++) {
       const r = records.subarray(i * RECORD_FLOATS, (i + 1) * RECORD_FLOATS);
+      if (r[3] < 0) { drawV2(c, r, height); continue; }
       const [x, yUp, rad, bright] = r;
       const y = height - yUp;
       const at = (fx, fy) => [x + fx * rad, y - fy * rad];
