@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import re
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,3 +158,48 @@ def test_v2_teaching_errors_name_the_field(change: dict[str, object], match: str
 def test_paper_set_is_still_the_seed() -> None:
     ts = load_teaching("paper")
     assert ts.table == V1_TABLE and ts.faces.shape == (5, 6)
+
+
+SPEC = Path(__file__).resolve().parent.parent / "protocol.md"
+
+
+def spec_models() -> str:
+    text = SPEC.read_text(encoding="utf-8")
+    return text.split("\n## Models\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_protocol_md_weights_example_is_what_the_code_writes_and_reads() -> None:
+    models = spec_models()
+    m = re.search(r"Weights file example `tiny_v2`(?:[^\n]|\n(?!\n))*\n\n((?:    [0-9a-f ]+\n)+)",
+                  models)
+    assert m, "no tiny_v2 example in protocol.md's Models"
+    data = bytes.fromhex(m.group(1).replace("\n", " "))
+    w1 = np.zeros((2, 7))
+    w1[0, 0] = 2.0
+    w2 = np.zeros((7, 1))
+    w2[0, 0] = 4.0
+    from emolink.model import Weights
+    table = ParamTable(("mouth_curve",), (f32(-0.2),), (f32(0.2),))
+    assert data == weights_to_bytes(Weights(w1, np.zeros(7), w2, np.array([-2.0])), table)
+    model = EmotionModel(data)
+    assert len(data) == 144 and f"model id `{model.id}`" in models
+    pts = [[1.0, 0.0], [0.0, 0.0], [-1.0, 0.3]]
+    out = model.normalised(pts)[:, 0]
+    curve = model.physical(pts)[:, 0]
+    assert f"= {out[0]:.5f}`" in models and f"curve of {curve[0]:.5f}" in models
+    assert abs(curve[1]) < 1e-6 and f"(-1, y) {curve[2]:.5f}" in models
+    rows = model(pts)                          # the face: the rest, and the curve from the file
+    assert rows.shape == (3, 12) and (rows[:, 8] == curve).all()
+    for model_name, size in (("paper", 284), ("paper-v2", 703), ("ekman3d", 731)):
+        assert len(EmotionModel.builtin(model_name).data) == size
+        assert re.search(rf"{size}( bytes)? \(`{model_name}`", models), model_name
+
+
+def test_protocol_md_v2_table_is_the_code_s() -> None:
+    rows = re.findall(r"^\| (\d+) \| (\w+) \| [^|]+ \| (-?[\d.]+) \.\. (-?[\d.]+) \| ([^|]+) \| "
+                      r"(-?[\d.]+) \|", spec_models(), re.M)
+    assert [r[1] for r in rows] == [p.name for p in V2_PARAMS]
+    for (_, _, lo, hi, shown, rest), p in zip(rows, V2_PARAMS, strict=True):
+        assert (float(lo), float(hi), float(rest)) == (p.lo, p.hi, p.rest), p.name
+        want = "all" if p.shown is None else " .. ".join(f"{v:g}" for v in p.shown)
+        assert shown.strip() == want, p.name
