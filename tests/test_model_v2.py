@@ -203,3 +203,16 @@ def test_protocol_md_v2_table_is_the_code_s() -> None:
         assert (float(lo), float(hi), float(rest)) == (p.lo, p.hi, p.rest), p.name
         want = "all" if p.shown is None else " .. ".join(f"{v:g}" for v in p.shown)
         assert shown.strip() == want, p.name
+
+
+def test_the_map_picks_the_model_its_teaching_set_names_and_the_other_way() -> None:
+    from emolink.commands.demo_cmds import map_model
+
+    ts, m = map_model(None, None)
+    assert ts.name == "paper-v2" and m.id == EmotionModel.builtin().id and m.face == 2
+    ts, m = map_model("paper", None)                  # --teach paper: the seed's faces
+    assert ts.name == "paper" and m.id == "8a8c7e4ed973" and m.face == 1
+    ts, m = map_model(None, "ekman3d")
+    assert ts.name == "ekman3d" and m.dims == 3
+    with pytest.raises(Exception, match="axes"):
+        map_model("ekman3d", "paper")

@@ -5,11 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import EmolinkError
 from .args import SubParsers, add_command, has_display, positive_float, positive_int
 from .model_cmds import load_model
 from .wire_cmds import add_where, check_url
+
+if TYPE_CHECKING:
+    from ..model import EmotionModel, TeachingSet
 
 MAX_DEMO_PARTICIPANTS = 1000
 
@@ -18,9 +22,11 @@ def register(sub: SubParsers) -> None:
     p = add_command(sub, "map", "the emotion map window: point, preview, send", run_map)
     add_where(p, name=True)
     p.add_argument("--teach", default=None,
-                   help="teaching set for the labels: paper, ekman3d or a TOML file "
-                        "(default: the one matching --weights, else paper)")
-    p.add_argument("--weights", default=None, help="model for the preview (default: paper)")
+                   help="teaching set for the labels: paper-v2, paper, ekman3d or a TOML file "
+                        "(default: the one matching --weights, else paper-v2)")
+    p.add_argument("--weights", default=None,
+                   help="model for the preview (default: the one matching a built-in --teach, "
+                        "else paper-v2; --teach paper draws the seed's faces)")
     p.add_argument("--token", default=None, help="token for a private room (emolink token)")
 
     p = add_command(sub, "demo", "everything at once: hub, participants, grid, map", run_demo)
@@ -33,20 +39,28 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--out", default="emolink-demo", help="headless output folder")
 
 
+def map_model(teach: str | None, weights: str | None) -> tuple[TeachingSet, EmotionModel]:
+    """The map's teaching set and preview model: each the built-in one the other names, else
+    the default (``--teach paper`` alone draws the seed's faces, ``--weights ekman3d`` alone
+    labels Ekman's)."""
+    from ..model import BUILTIN_SETS, DEFAULT_SET, load_teaching
+
+    model = load_model(weights or (teach if teach in BUILTIN_SETS else None))
+    teaching = load_teaching(teach or (weights if weights in BUILTIN_SETS else DEFAULT_SET))
+    if teaching.dims != model.dims:
+        raise EmolinkError(f"teaching set '{teaching.name}' has {teaching.dims} axes but the "
+                           f"model takes {model.dims}")
+    return teaching, model
+
+
 def run_map(args: argparse.Namespace) -> int:
-    from ..model import load_teaching
     from ..sender.map_window import run_map as open_map
 
     check_url(args.url)
     if not has_display():
         print("emolink map: no display to open a window on", file=sys.stderr)
         return 2
-    model = load_model(args.weights)
-    teach = args.teach or (args.weights if args.weights in ("paper", "ekman3d") else "paper")
-    teaching = load_teaching(teach)
-    if teaching.dims != model.dims:
-        raise EmolinkError(f"teaching set '{teaching.name}' has {teaching.dims} axes but the "
-                           f"model takes {model.dims}")
+    teaching, model = map_model(args.teach, args.weights)
     open_map(args.url, args.room, args.name, teaching, model, token=args.token)
     return 0
 

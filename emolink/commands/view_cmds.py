@@ -35,7 +35,8 @@ def register(sub: SubParsers) -> None:
     p = add_command(sub, "face", "render one face from an emotion point to a PNG", run_face)
     p.add_argument("coords", type=float, nargs="+", metavar="X Y [Z]",
                    help="the emotion point, each in [-1, 1], e.g. -1 1 for surprise")
-    p.add_argument("--weights", default=None, help="weights file (default: the paper's model)")
+    p.add_argument("--weights", default=None,
+                   help="weights file or built-in name (default: paper-v2; paper: the seed's)")
     p.add_argument("--out", required=True, help="PNG file to write")
     p.add_argument("--size", type=positive_int, default=256, help="pixels (default 256)")
 
