@@ -74,8 +74,11 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 await asyncio.sleep(0.3)
                 received = names()
                 epoch = r.epoch
+                # The recording ends with the room as the receiver saw it: closed before the
+                # senders leave (their leaves reached it first now and then, once the hub's
+                # closes waited for their peers' acknowledgements: a race, not a rule).
+                await rec.close()
                 await asyncio.gather(*(s.close() for s in senders))
-            await rec.close()
         return {"path": path, "final": final, "received": received, "epoch": epoch,
                 "seen": list(seen)}
     return asyncio.run(main())
@@ -183,8 +186,8 @@ def test_recording_survives_a_hub_restart(tmp_path: Path) -> None:
             await until(lambda: len(rec.epochs) == 2 and rec.table.n == 1 and
                         rec.table.point_of(int(rec.table.ids[0])) == quantise((-0.5, 0.25)),
                         timeout=20, what="second hub recorded")
+            await rec.close()                   # (before the sender leaves: its last point)
             await sender.close()
-            await rec.close()
     asyncio.run(main())
     rec = read_recording(path)
     assert rec.complete and len(rec.epochs) == 2 and rec.epochs[0] != rec.epochs[1]
