@@ -445,3 +445,39 @@ def test_the_js_module_knows_the_v2_parameters_as_python_does() -> None:
     shown = geometry.split("export const V2_SHOWN = [", 1)[1].split("];", 1)[0]
     pairs = [(float(a), float(b)) for a, b in re.findall(r"\[(-?[\d.]+), (-?[\d.]+)\]", shown)]
     assert pairs == [p.drawn for p in V2_PARAMS]
+
+
+def test_the_reports_legend_shows_each_regions_face_drawn_as_the_shader_draws_it(
+        tmp_path: Path) -> None:
+    from matplotlib.image import BboxImage
+
+    from emolink.record.report import ReportData
+    from emolink.record.reportplot import render
+    from emolink.record.thumbs import WHITE, region_faces
+
+    labels, rows = teaching_rows("paper-v2")
+    thumbs = region_faces(labels, 2, 48)
+    assert thumbs is not None and len(thumbs) == 5
+    # The numpy rasteriser's picture of the model's faces: what the desktop shader draws.
+    lay, w, h = strip(rows, 48)
+    want, _ = gl(rows, 48)
+    got = raster_faces(instance_data(face_geometry(rows), lay, 1.0), w, h)
+    agree(got, want, 1.5, 32, 0.995)
+    for i, thumb in enumerate(thumbs):
+        one = raster_faces(instance_data(face_geometry(rows[i:i + 1]),
+                                         np.array([[24, 24, 48 * 0.46]], np.float32), 1.0),
+                           48, 48, WHITE)
+        np.testing.assert_array_equal(thumb, one)
+    assert region_faces(("calm", "alert"), 2) is None          # a teacher's own set: none
+    t = np.arange(5.0)
+    data = ReportData(start=0.0, t=t, mean=np.zeros((5, 2)), shares=np.full((5, 5), 0.2),
+                      active=np.full(5, 3), alerts=[], time_in_region=np.zeros((0, 5)),
+                      names=[], labels=labels)
+    fig = render(data, tmp_path / "r.png")
+    legend = fig.axes[1].get_legend()
+    images = [a for a in legend.findobj(BboxImage)]
+    assert len(images) == 5
+    small = region_faces(labels, 2)
+    assert small is not None
+    for image, thumb in zip(images, small, strict=True):
+        np.testing.assert_array_equal(image.get_array(), thumb)

@@ -40,6 +40,7 @@ from .report import (
     shares_of,
     span_words,
 )
+from .thumbs import face_legend
 
 SMOOTH_FRACTION = 0.01       # the smoothing window: this share of the recording's samples
 MAX_CAPTIONS = 6             # alert captions drawn; later alerts are dashed lines only
@@ -321,8 +322,9 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
         ax_share.set_ylim(0, 100)
         ax_share.set_ylabel("% of active participants")
         ax_share.set_title("share of the room per region", loc="left", fontsize=10)
-        plain(*ax_share.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-              .get_texts())
+        faces = face_legend(ax_share, data.labels, data.mean.shape[1], colours(data.labels))
+        plain(*ax_share.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                               **faces).get_texts())
         for ax in (ax_mean, ax_share):
             _time_axes(data, ax, x, top=ax is ax_mean)
         ax_share.set_xlabel("clock time")
