@@ -7,9 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.timeout(400)      # ~2 minutes alone (idle viewers too now); more on a loaded CI
 def test_soak_quick_meets_every_check_but_size() -> None:
     r = subprocess.run([sys.executable, "-m", "benchmarks.soak", "--quick", "--no-write"],
                        capture_output=True, text=True, timeout=400, cwd=ROOT)
