@@ -36,7 +36,7 @@ from emolink.face.geometry import (
 )
 from emolink.face.raster import raster_faces
 from emolink.face.shader_v2 import V2_GLSL
-from emolink.model import V2_PARAMS, EmotionModel, load_teaching
+from emolink.model import V1_PARAMS, V2_PARAMS, EmotionModel, load_teaching
 
 from .legibility import measure, v1_features, v2_features
 
@@ -481,3 +481,61 @@ def test_the_reports_legend_shows_each_regions_face_drawn_as_the_shader_draws_it
     assert small is not None
     for image, thumb in zip(images, small, strict=True):
         np.testing.assert_array_equal(image.get_array(), thumb)
+
+
+def test_the_page_reads_and_refuses_weights_files_as_python_does() -> None:
+    from benchmarks.browser import chromium
+    from emolink.errors import WeightsError
+    from emolink.model import parse_weights
+
+    from .helpers import running_hub
+    from .test_model_v2 import entry, one_output
+
+    files = {
+        "tiny": one_output(entry(b"mouth_curve", -0.2, 0.2)),
+        "unknown": one_output(entry(b"tail_wag", 0, 1)),
+        "mixed": one_output(entry(b"brow_angle", -35, 35) + entry(b"mouth_curve", -0.2, 0.2), 2),
+        "twice": one_output(entry(b"mouth_curve", -0.2, 0.2) * 2, 2),
+        "outside": one_output(entry(b"mouth_curve", -0.5, 0.2)),
+        "reversed": one_output(entry(b"mouth_curve", 0.2, -0.2)),
+        "short": one_output(entry(b"mouth_curve", -0.2, 0.2))[:-4],
+        "v1 table as v2": b"EMOW\x02\x02\x07\x06" + b"".join(
+            entry(p.name.encode(), p.lo, p.hi) for p in V1_PARAMS)
+        + EmotionModel.builtin("paper").data[8:],
+        "paper": EmotionModel.builtin("paper").data,
+        "default": EmotionModel.builtin().data,
+        "version 3": b"EMOW\x03" + EmotionModel.builtin().data[5:],
+    }
+    js = """async (files) => {
+      const { EmotionModel } = await import('/app/model.js');
+      const out = {};
+      for (const [name, hex] of Object.entries(files)) {
+        const bytes = Uint8Array.from(hex.match(/../g), (h) => parseInt(h, 16));
+        try {
+          const m = new EmotionModel(bytes);
+          out[name] = { id: m.id, face: m.face,
+                        rows: Array.from(m.physical(Float32Array.from([1, 0]), 1)) };
+        } catch (e) { out[name] = { error: e.constructor.name, message: e.message }; }
+      }
+      return out;
+    }"""
+    got: dict[str, Any] = {}
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            page = await ctx.new_page()
+            await page.goto(f"http://127.0.0.1:{hub.port}/view")
+            got.update(await page.evaluate(js, {k: v.hex() for k, v in files.items()}))
+
+    asyncio.run(asyncio.wait_for(main(), 60))
+    for name, data in files.items():
+        try:
+            parse_weights(data)
+        except WeightsError:
+            assert got[name].get("error") == "WeightsError", (name, got[name])
+            continue
+        m = EmotionModel(data)
+        assert got[name]["id"] == m.id and got[name]["face"] == m.face, name
+        np.testing.assert_allclose(got[name]["rows"], m([[1.0, 0.0]])[0], atol=1e-5)
+    assert "not one this client draws" in got["unknown"]["message"]
+    assert "version 3" in got["version 3"]["message"]
