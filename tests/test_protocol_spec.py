@@ -11,10 +11,14 @@ from emolink.protocol import (
     Hello,
     HelloOptions,
     Kick,
+    Members,
+    MembersAsk,
     ModelMsg,
     Point,
     RateMsg,
     Status,
+    Subscribe,
+    Summary,
     Welcome,
     WelcomeOptions,
     parse_client,
@@ -47,6 +51,13 @@ EXAMPLES = {
     "hello_rate": Hello("class-7b", "Ben", 2, "8a8c7e4ed973", None,
                         options=HelloOptions(resume_asked=False, rate=True)),
     "heartbeat": Frame(43, 0, b"", (), (), (), 2),
+    "subscribe": Subscribe(0, 30),
+    "subscribe_ids": Subscribe(0, 0, (5, 9)),
+    "subscribe_none": Subscribe(),
+    "members_ask": MembersAsk(1, 0, 50),
+    "members": Members(1, 0, 2, ((5, "Aiko"), (9, "Ben"))),
+    "summary": Summary(40, 31, 1, ("happy", "sad"), (20, 10), bytes((150, 120)),
+                       bytes((60, 40)), bytes(36) + b"\xff" + bytes(27)),
 }
 
 
@@ -68,10 +79,10 @@ def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
 def test_spec_examples_parse_back() -> None:
     found = spec_examples()
     for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
-                 "hello_rate"):
+                 "hello_rate", "subscribe", "subscribe_ids", "subscribe_none", "members_ask"):
         assert parse_client(found[name]) == EXAMPLES[name]
     for name in ("welcome", "welcome_resume", "welcome_resumed", "model", "status", "error",
-                 "rate"):
+                 "rate", "summary", "members"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

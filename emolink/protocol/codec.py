@@ -19,6 +19,7 @@ from .constants import (
     MAX_CLIENT_MESSAGE_BYTES,
     MAX_HUB_MESSAGE_BYTES,
     MAX_ID,
+    MAX_SUBSCRIBE_IDS,
     Q_MAX,
     ErrorCode,
     MsgType,
@@ -33,10 +34,14 @@ from .messages import (
     HelloOptions,
     HubMessage,
     Kick,
+    Members,
+    MembersAsk,
     ModelMsg,
     Point,
     RateMsg,
     Status,
+    Subscribe,
+    Summary,
     Welcome,
     WelcomeOptions,
 )
@@ -101,8 +106,18 @@ def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
     if kind == MsgType.KICK:
         _, pid = _array(v, 2, "KICK")
         return Kick(pid)
+    if kind == MsgType.SUBSCRIBE:
+        _, offset, count, ids = _array(v, 4, "SUBSCRIBE")
+        if isinstance(ids, list) and len(ids) > MAX_SUBSCRIBE_IDS:    # before reading them
+            raise ProtocolError(f"SUBSCRIBE names at most {MAX_SUBSCRIBE_IDS} ids",
+                                ErrorCode.TOO_LARGE)
+        return Subscribe(offset, count, check_ids(ids, "subscribe"))
+    if kind == MsgType.MEMBERS_ASK:
+        _, region, offset, count = _array(v, 4, "MEMBERS")
+        return MembersAsk(region, offset, count)
     if kind != MsgType.HELLO:
-        raise ProtocolError("clients send only HELLO, POINT and KICK", ErrorCode.UNKNOWN_TYPE)
+        raise ProtocolError("clients send only HELLO, POINT, KICK, SUBSCRIBE and MEMBERS",
+                            ErrorCode.UNKNOWN_TYPE)
     _, version, room, name, roles, model_id, token = _array_of(v, (7, 8), "HELLO")[:7]
     options = _options(v, 7, "HELLO")
     return Hello(room=room, name=name, roles=roles, model_id=model_id, token=token,
@@ -150,7 +165,22 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     if kind == MsgType.RATE:
         _, hz = _array(v, 2, "RATE")
         return RateMsg(hz)
-    raise ProtocolError("hubs do not send HELLO or KICK", ErrorCode.UNKNOWN_TYPE)
+    if kind == MsgType.SUMMARY:
+        return _summary(v)
+    if kind == MsgType.MEMBERS:
+        _, region, offset, total, flat = _array(v, 5, "MEMBERS")
+        if not isinstance(flat, list) or len(flat) % 2:
+            raise ProtocolError("MEMBERS members must be id, name pairs", ErrorCode.BAD_FIELD)
+        return Members(region, offset, total,
+                       tuple((flat[i], flat[i + 1]) for i in range(0, len(flat), 2)))
+    raise ProtocolError("hubs do not send HELLO, KICK or SUBSCRIBE", ErrorCode.UNKNOWN_TYPE)
+
+
+def _summary(v: list[Any]) -> Summary:
+    _, tick, participants, quiet, labels, counts, mean, spread, grid = _array(v, 9, "SUMMARY")
+    if not isinstance(labels, list) or not isinstance(counts, list):
+        raise ProtocolError("SUMMARY labels and counts must be arrays", ErrorCode.BAD_FIELD)
+    return Summary(tick, participants, quiet, tuple(labels), tuple(counts), mean, spread, grid)
 
 
 class ConnState(enum.Enum):
@@ -163,6 +193,8 @@ TRANSITIONS: dict[tuple[ConnState, type], ConnState] = {
     (ConnState.CONNECTED, Hello): ConnState.JOINED,
     (ConnState.JOINED, Point): ConnState.JOINED,
     (ConnState.JOINED, Kick): ConnState.JOINED,
+    (ConnState.JOINED, Subscribe): ConnState.JOINED,
+    (ConnState.JOINED, MembersAsk): ConnState.JOINED,
 }
 
 

@@ -26,17 +26,26 @@ ROLE_SEND = 1
 ROLE_VIEW = 2
 ROLES_ALL = ROLE_SEND | ROLE_VIEW
 FLAG_FULL = 1                       # FRAME flag: a full snapshot, replace your table
+MAX_WINDOW = 1000                   # SUBSCRIBE: participants in a window of the seat order
+MAX_SUBSCRIBE_IDS = 300             # SUBSCRIBE: ids in its list
+MAX_MEMBERS_PAGE = 200              # MEMBERS: members in one page of the answer
+MAX_REGIONS = 16                    # SUMMARY: regions it counts
+SUMMARY_GRID = 8                    # SUMMARY: density grid cells per axis over [-1, 1]
 
 
 class MsgType(enum.IntEnum):
     HELLO = 1
     KICK = 2
+    SUBSCRIBE = 3
+    MEMBERS_ASK = 4
     WELCOME = 16
     FRAME = 17
     MODEL = 18
     STATUS = 19
     ERROR = 20
     RATE = 21
+    SUMMARY = 22
+    MEMBERS = 23
 
 
 class ErrorCode(enum.IntEnum):

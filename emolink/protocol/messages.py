@@ -19,13 +19,19 @@ from ..errors import ProtocolError
 from .constants import (
     FLAG_FULL,
     MAX_ID,
+    MAX_MEMBERS_PAGE,
     MAX_MODEL_ID_BYTES,
+    MAX_NAME_BYTES,
+    MAX_REGIONS,
     MAX_ROOM_BYTES,
+    MAX_SUBSCRIBE_IDS,
     MAX_TEXT_BYTES,
     MAX_TOKEN_BYTES,
+    MAX_WINDOW,
     PROTOCOL_VERSION,
     RESUME_SECRET_BYTES,
     ROLES_ALL,
+    SUMMARY_GRID,
     ErrorCode,
     MsgType,
     quantise,
@@ -335,5 +341,130 @@ class ErrorMsg:
         return _pack([MsgType.ERROR, self.code, text])
 
 
-ClientMessage = Hello | Point | Kick
-HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg
+@dataclass(frozen=True)
+class Subscribe:
+    """Viewer -> hub: the participants it shows, and so the points it gets: a ``window`` of
+    ``count`` seats from ``offset`` in the room's seat order (name order, as the grids seat
+    people) and a list of ``ids``; both empty: none (the room's SUMMARY only)."""
+
+    offset: int = 0
+    count: int = 0
+    ids: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_int(self.offset, "offset", 0, MAX_ID)
+        check_int(self.count, "count", 0, MAX_WINDOW)
+        ids = check_ids(self.ids, "subscribe")
+        if len(ids) > MAX_SUBSCRIBE_IDS:
+            raise ProtocolError(f"SUBSCRIBE names at most {MAX_SUBSCRIBE_IDS} ids",
+                                ErrorCode.TOO_LARGE)
+        if ids != self.ids:
+            object.__setattr__(self, "ids", ids)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.SUBSCRIBE, self.offset, self.count, list(self.ids)])
+
+
+@dataclass(frozen=True)
+class MembersAsk:
+    """Viewer -> hub: a page of the members of region ``region`` (an index into SUMMARY's
+    labels), ``count`` of them from ``offset`` in seat order."""
+
+    region: int
+    offset: int = 0
+    count: int = MAX_MEMBERS_PAGE
+
+    def __post_init__(self) -> None:
+        check_int(self.region, "region", 0, MAX_REGIONS - 1)
+        check_int(self.offset, "offset", 0, MAX_ID)
+        check_int(self.count, "count", 1, MAX_MEMBERS_PAGE)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.MEMBERS_ASK, self.region, self.offset, self.count])
+
+
+@dataclass(frozen=True)
+class Members:
+    """Hub -> viewer, the answer to a MEMBERS request: of the ``total`` active participants
+    in region ``region``, the page from ``offset`` in seat order as (id, name) pairs."""
+
+    region: int
+    offset: int
+    total: int
+    members: tuple[tuple[int, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        check_int(self.region, "region", 0, MAX_REGIONS - 1)
+        check_int(self.offset, "offset", 0, MAX_ID)
+        check_int(self.total, "total", 0, MAX_ID)
+        if len(self.members) > MAX_MEMBERS_PAGE:
+            raise ProtocolError(f"MEMBERS holds at most {MAX_MEMBERS_PAGE}", ErrorCode.BAD_FIELD)
+        members = tuple((check_int(pid, "member id", 1, MAX_ID), check_name(name))
+                        for pid, name in self.members)
+        if members != self.members:
+            object.__setattr__(self, "members", members)
+
+    def serialize(self) -> bytes:
+        flat: list[Any] = []
+        for pid, name in self.members:
+            flat += (pid, name)
+        return _pack([MsgType.MEMBERS, self.region, self.offset, self.total, flat])
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Hub -> viewer, at most once a second when it changed: the whole room at a glance.
+
+    ``participants`` senders room-wide, ``quiet`` of them stale; ``counts`` the active ones per
+    region (``labels``); ``mean`` and ``spread`` (the standard deviation) per axis of the active
+    points, quantised as coordinates (``spread``: ``round(sd * 254)``); ``grid`` a
+    ``SUMMARY_GRID`` x ``SUMMARY_GRID`` density of the first two axes, row 0 at y = -1, each
+    byte the cell's count scaled to the fullest cell's 255 (a cell with anyone is at least 1).
+    """
+
+    tick: int
+    participants: int
+    quiet: int
+    labels: tuple[str, ...]
+    counts: tuple[int, ...]
+    mean: bytes
+    spread: bytes
+    grid: bytes
+
+    def __post_init__(self) -> None:
+        check_int(self.tick, "tick", 0, 2**63 - 1)
+        check_int(self.participants, "participants", 0, 2**31 - 1)
+        check_int(self.quiet, "quiet", 0, self.participants)
+        if not isinstance(self.labels, tuple) or not 1 <= len(self.labels) <= MAX_REGIONS:
+            raise ProtocolError(f"SUMMARY has 1 to {MAX_REGIONS} labels", ErrorCode.BAD_FIELD)
+        for label in self.labels:
+            check_text(label, "label", MAX_NAME_BYTES)
+        if not isinstance(self.counts, tuple) or len(self.counts) != len(self.labels):
+            raise ProtocolError("SUMMARY has one count per label", ErrorCode.BAD_FIELD)
+        for c in self.counts:
+            check_int(c, "count", 0, self.participants)
+        if sum(self.counts) > self.participants - self.quiet:
+            raise ProtocolError("SUMMARY counts more than its active participants",
+                                ErrorCode.BAD_FIELD)
+        check_q(self.mean)
+        check_q(self.spread, len(self.mean))
+        check_bin(self.grid, "SUMMARY grid")
+        if len(self.grid) != SUMMARY_GRID * SUMMARY_GRID:
+            raise ProtocolError(f"SUMMARY grid must be {SUMMARY_GRID * SUMMARY_GRID} bytes",
+                                ErrorCode.BAD_FIELD)
+
+    @property
+    def active(self) -> int:
+        return self.participants - self.quiet
+
+    def density(self) -> NDArray[np.uint8]:
+        """The grid as ``(SUMMARY_GRID, SUMMARY_GRID)`` bytes, rows y from -1."""
+        return np.frombuffer(self.grid, dtype=np.uint8).reshape(SUMMARY_GRID, SUMMARY_GRID)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.SUMMARY, self.tick, self.participants, self.quiet,
+                      list(self.labels), list(self.counts), self.mean, self.spread, self.grid])
+
+
+ClientMessage = Hello | Point | Kick | Subscribe | MembersAsk
+HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg | Summary | Members
