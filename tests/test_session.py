@@ -365,19 +365,20 @@ def test_a_lost_sender_keeps_its_seat_stale_and_its_secret_works_once() -> None:
 def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave() -> None:
     import hashlib
 
-    from emolink.hub.directory import Resumable
+    from emolink.hub.directory import Resumable, SeatKept
     from emolink.hub.room import Delta
     a, b = directory(resume_grace=30.0), directory(resume_grace=30.0)
-    written: list[tuple[bytes, Resumable, float]] = []
     a.clustered = b.clustered = True
-    a.on_hold = lambda key, seat, grace: written.append((key, dataclasses.replace(seat), grace))
     s = session(a, 1)
     assert any(isinstance(x, Admit) for x in s.receive(resuming(None), 0.0))
     w = welcome_of(s.receive(Admitted(7), 0.0))            # the cluster's id, and a secret
     assert w.participant_id == 7 and w.options is not None and w.options.resume
+    key = hashlib.sha256(w.options.resume).digest()
+    assert a.take_effects() == [SeatKept(key, Resumable("r", 7, 1, "a"))]   # live: its TTL
     s.receive(Lost(), 1.0)
-    assert written == [(hashlib.sha256(w.options.resume).digest(), Resumable("r", 7, 1, "a", 31.0),
-                        30.0)]
+    [held] = a.take_effects()                              # held: for the grace
+    assert isinstance(held, SeatKept) and (held.key, held.ttl) == (key, 30.0)
+    assert (held.seat.room, held.seat.pid, held.seat.until) == ("r", 7, 31.0)
     on_b = b.room_for("r")                                 # hub B knew 7 as A's
     on_b.remote_join(7, "a", "A")
     on_b.delta = Delta()
@@ -398,20 +399,16 @@ def test_a_cluster_hub_writes_a_held_seat_out_and_takes_one_back_without_a_leave
 def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go() -> None:
     import hashlib
 
-    from emolink.hub.directory import Resumable
+    from emolink.hub.directory import Resumable, SeatKept, SeatSpent
     from emolink.hub.room import Delta
     d = directory(resume_grace=30.0)
     d.clustered = True
-    given: list[tuple[bytes, Resumable]] = []
-    spent: list[tuple[str, bytes]] = []
-    d.on_secret = lambda key, seat: given.append((key, dataclasses.replace(seat)))
-    d.on_spent = lambda room, key: spent.append((room, key))
     s = session(d, 1)
     s.receive(resuming(None), 0.0)
     w = welcome_of(s.receive(Admitted(7), 0.0))
     assert w.options is not None and w.options.resume
     key = hashlib.sha256(w.options.resume).digest()
-    assert given == [(key, Resumable("r", 7, 1, "a"))]          # live: no grace yet
+    assert d.take_effects() == [SeatKept(key, Resumable("r", 7, 1, "a"))]   # live: no grace yet
     room = d.rooms["r"]
     room.delta = Delta()
     # Another hub took the seat off the lingering connection: it is that hub's, no leave.
@@ -423,7 +420,7 @@ def test_a_cluster_hub_writes_a_seat_at_its_welcome_and_lets_a_lingering_one_go(
     assert any(isinstance(x, Close) and x.code == 1000
                and x.reason == "resumed on a newer connection" for x in out)
     assert not any(isinstance(x, Send) for x in out)       # no ERROR before it
-    assert not room.delta.leaves and spent == [("r", key)]  # the old secret is spent
+    assert not room.delta.leaves and d.take_effects() == [SeatSpent("r", key)]   # spent
 
 
 def test_a_failed_cluster_resume_gives_back_only_what_it_took() -> None:
@@ -623,3 +620,15 @@ def test_a_welcome_the_hub_cannot_build_is_its_own_error_not_the_peers() -> None
     errors = [m for m in sent(out) if isinstance(m, ErrorMsg)]
     assert [e.code for e in errors] == [ErrorCode.INTERNAL]
     assert [a for a in out if isinstance(a, Failure)] and closes(out) == [CloseCode.INTERNAL]
+
+
+def test_a_single_hub_keeps_no_seat_effects() -> None:
+    """Seat effects are for a cluster's Redis; a single hub must not collect them (nothing would
+    take them: a list that grows with every join)."""
+    d = directory(resume_grace=30.0)
+    for conn in range(1, 30):
+        s = session(d, conn)
+        welcome_of(s.receive(resuming(None, name=f"n{conn}"), 0.0))
+        s.receive(Lost(), 1.0)
+    d.expire(40.0)
+    assert d.effects == [] and not d.resumes

@@ -1,13 +1,14 @@
 """The hub's rooms and token seats: what sessions join and leave (``session.Directory``).
 
-No I/O: the join and leave log lines, and in a cluster the seat hooks (``on_secret``,
-``on_hold``, ``on_spent``, ``on_release``), which queue commands for the backplane's next batch
-and return. Time comes in: ``now`` (monotonic) with each call, and the wall clock a token's
-expiry is read on is given at construction (``wall``). Rooms are made on first join and
-forgotten when empty;
-a token holds one seat on a hub, and a newer connection with it replaces the older one.
+No I/O but the join and leave log lines. In a cluster, what Redis must learn of resume seats is
+returned as effects (``SeatKept``, ``SeatSpent``, collected in ``effects``), which the backplane
+takes with each tick's commands (``take_effects``); a released room is handed to ``on_release``,
+which queues the room's last changes for the same batch. Time comes in: ``now`` (monotonic)
+with each call, and the wall clock a token's expiry is read on is given at construction
+(``wall``). Rooms are made on first join and forgotten when empty; a token holds one seat
+on a hub, and a newer connection with it replaces the older one.
 
-A class link's seats are its names, live or held for a resume (``ClassSeats``): at most its
+A class link's seats are its names, live or held for a resume (``class_seats``): at most its
 ``max`` of them, each name once in the room, and a seated name is taken again only with that
 seat's resume secret (which moves the seat), never by typing it. Per address (``Addresses``,
 the hub's admission): a held seat counts as a connection, and an address in
@@ -55,6 +56,27 @@ class Resumable:
     until: float | None = None
     address: str | None = None
     seat: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SeatKept:
+    """Redis is to give ``seat`` back to the secret hashed ``key``, any hub of its room, for
+    ``ttl`` seconds (None: a live seat's, whose connection is still up here)."""
+
+    key: bytes
+    seat: Resumable
+    ttl: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SeatSpent:
+    """The secret hashed ``key`` gets nothing back any more, on any hub of ``room``."""
+
+    room: str
+    key: bytes
+
+
+SeatEffect = SeatKept | SeatSpent
 
 
 class Addresses(Protocol):
@@ -140,12 +162,10 @@ class HubDirectory:
         self.clustered = False
         self.on_release = on_release             # a cluster forgets the room's keys
         self.on_join: Callable[[int], None] | None = None   # admission: it joined
-        # A cluster: a seat goes to Redis when its secret is given (``on_secret``: so any hub of
-        # the room may give it back, even while its old connection lingers here), again when it
-        # is held (``on_hold``, for the grace), and out when its secret is spent (``on_spent``).
-        self.on_secret: Callable[[bytes, Resumable], None] | None = None
-        self.on_hold: Callable[[bytes, Resumable, float], None] | None = None
-        self.on_spent: Callable[[str, bytes], None] | None = None
+        # A cluster: a seat goes to Redis when its secret is given (so any hub of the room may
+        # give it back, even while its old connection lingers here), again when it is held (for
+        # the grace), and out when its secret is spent: effects, for the backplane to take.
+        self.effects: list[SeatEffect] = []
 
     # -- rooms -----------------------------------------------------------------------------------
 
@@ -227,8 +247,8 @@ class HubDirectory:
             given = self.resumes[key := secret_key(secret)] = Resumable(room.name, joined.pid,
                                                                    hello.roles, hello.name)
             self.secret_of[conn] = key
-            if self.on_secret is not None:
-                self.on_secret(key, given)
+            if self.clustered:
+                self.effects.append(SeatKept(key, given))
         if claims is not None:
             prev = self.by_token.get(claims.token)
             self.by_token[claims.token] = conn
@@ -260,6 +280,11 @@ class HubDirectory:
         if claims is not None and claims.chooses_name:
             self.class_seats.setdefault(class_of(claims.token), set()).add(claims.token)
             self.seat_of[conn] = claims.token
+
+    def take_effects(self) -> list[SeatEffect]:
+        """The seat effects since the last call, in order (the backplane's, each tick)."""
+        effects, self.effects = self.effects, []
+        return effects
 
     def _check_takeover(self, token: str, conn: int, now: float) -> None:
         """A token may replace its own connection (a reconnection) a few times, then once a
@@ -354,8 +379,8 @@ class HubDirectory:
         return held.pid
 
     def _spent(self, room: str, key: bytes) -> None:
-        if self.on_spent is not None:
-            self.on_spent(room, key)
+        if self.clustered:
+            self.effects.append(SeatSpent(room, key))
 
     def _forget_secret(self, hello: Hello) -> None:
         """A secret taken through the cluster: its entry here (if it was held here) is spent."""
@@ -382,8 +407,8 @@ class HubDirectory:
                 held.address = address
                 if self.addresses is not None:
                     self.addresses.hold(address)
-            if self.on_hold is not None:
-                self.on_hold(key, held, self.config.resume_grace)
+            if self.clustered:
+                self.effects.append(SeatKept(key, held, self.config.resume_grace))
             what = "held"
         else:
             if key is not None:

@@ -34,7 +34,7 @@ from .config import (
     HubStats,
     raise_open_file_limit,
 )
-from .directory import HubDirectory, Resumable
+from .directory import HubDirectory, Resumable, SeatEffect
 from .events import (
     Abandon,
     Admit,
@@ -128,6 +128,9 @@ class Hub:
     @property
     def resume_seats(self) -> Mapping[bytes, Resumable]:
         return self.directory.resumes
+
+    def seat_effects(self) -> list[SeatEffect]:
+        return self.directory.take_effects()
 
     @property
     def by_token(self) -> dict[str, int]:
@@ -412,9 +415,6 @@ class Hub:
             self.cluster = Backplane(self, cfg.redis)
             self.directory.clustered = True
             self.directory.on_release = self.cluster.released
-            self.directory.on_hold = self.cluster.hold_seat
-            self.directory.on_secret = self.cluster.write_seat
-            self.directory.on_spent = self.cluster.forget_seat
             await self.cluster.start()
         loop = asyncio.get_running_loop()
         self.server = await loop.create_server(

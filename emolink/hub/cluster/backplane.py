@@ -186,7 +186,9 @@ class Backplane(Subscriptions, Faults, Resumes):
         self.batch.disown.add(room.name)
 
     def after_ticks(self) -> None:
-        """Send this tick's commands; drop links of rooms with no viewers."""
+        """Send this tick's commands (the seats' among them); drop links of rooms with no
+        viewers."""
+        self.take_seat_effects(self.host.seat_effects())
         self.drop_idle_links()
         if not self.batch:
             return

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Protocol
 
 from ..config import HubConfig
-from ..directory import Resumable
+from ..directory import Resumable, SeatEffect
 from ..events import Event
 from ..room import Room
 
@@ -41,8 +41,9 @@ class ClusterHost(Protocol):
     ``metrics``: the counters above; ``health_problem``: set while part of the cluster is lost
     (/healthz answers 503 with it), None when all is well; ``resume_seats``: what each resume
     secret given here gets back, by the secret's hash (read only: a Redis node that lost them
-    is given them again); ``notify``: hand an event to a connection (a seat resumed on another
-    hub closes its lingering one here).
+    is given them again); ``seat_effects``: what Redis must learn of resume seats since the
+    last call (taken once a tick); ``notify``: hand an event to a connection (a seat resumed on
+    another hub closes its lingering one here).
     """
 
     @property
@@ -55,4 +56,5 @@ class ClusterHost(Protocol):
     @property
     def resume_seats(self) -> Mapping[bytes, Resumable]: ...
 
+    def seat_effects(self) -> list[SeatEffect]: ...
     def notify(self, conn: int, event: Event) -> None: ...

@@ -23,7 +23,7 @@ import msgpack
 
 from ...errors import LimitError
 from ...protocol import ROLE_SEND, ErrorCode, Frame, Hello
-from ..directory import Resumable
+from ..directory import Resumable, SeatEffect, SeatKept
 from ..events import Resumed
 from . import keys as K
 from .connect import OUTAGE_ERRORS, Command
@@ -45,6 +45,17 @@ class Resumes(BackplaneState):
     """Resumable seats written to Redis, and secrets presented here taken from it."""
 
     _claim: Any = None              # the registered CLAIM_LUA script, made at first use
+
+    def take_seat_effects(self, effects: list[SeatEffect]) -> None:
+        """The directory's seat effects, as this tick's commands, in order."""
+        for e in effects:
+            if isinstance(e, SeatKept):
+                if e.ttl is None:
+                    self.write_seat(e.key, e.seat)
+                else:
+                    self.hold_seat(e.key, e.seat, e.ttl)
+            else:
+                self.forget_seat(e.room, e.key)
 
     def write_seat(self, digest: bytes, seat: Resumable) -> None:
         """A secret hashed ``digest`` was given for ``seat``: any hub of its room may give the
