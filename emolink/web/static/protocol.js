@@ -8,8 +8,13 @@ export const ROLE_VIEW = 2;
 export const FLAG_FULL = 1;
 export const Q_MAX = 254;
 export const MSG = {
-  HELLO: 1, KICK: 2, WELCOME: 16, FRAME: 17, MODEL: 18, STATUS: 19, ERROR: 20, RATE: 21,
+  HELLO: 1, KICK: 2, SUBSCRIBE: 3, MEMBERS_ASK: 4, WELCOME: 16, FRAME: 17, MODEL: 18,
+  STATUS: 19, ERROR: 20, RATE: 21, SUMMARY: 22, MEMBERS: 23,
 };
+export const MAX_WINDOW = 1000;       // SUBSCRIBE: seats in a window
+export const MAX_SUBSCRIBE_IDS = 300; // SUBSCRIBE: ids in its list
+export const MAX_MEMBERS_PAGE = 200;  // MEMBERS: members in a page
+export const SUMMARY_GRID = 8;        // SUMMARY: density cells per axis
 export const ERROR = {
   MALFORMED: 1, UNKNOWN_TYPE: 2, BAD_FIELD: 3, BAD_STATE: 4, VERSION: 5, TOO_LARGE: 6,
   RATE: 7, AUTH: 8, FULL: 9, NOT_SENDER: 10, INTERNAL: 11,
@@ -103,6 +108,21 @@ export function pointQ(q) {
 
 export function kick(participantId) {
   return encode([MSG.KICK, participantId]);
+}
+
+// What a viewer shows (protocol.md, Subscriptions): a window of the seat order and ids.
+export function subscribe({ offset = 0, count = 0, ids = [] } = {}) {
+  check(isInt(offset, 0, 0xffff) && isInt(count, 0, MAX_WINDOW), "SUBSCRIBE window");
+  check(Array.isArray(ids) && ids.length <= MAX_SUBSCRIBE_IDS &&
+    ids.every((i) => isInt(i, 1, 0xffff)), "SUBSCRIBE ids");
+  return encode([MSG.SUBSCRIBE, offset, count, ids]);
+}
+
+// A page of region `region`'s members (the answer: a "members" message).
+export function membersAsk(region, offset = 0, count = MAX_MEMBERS_PAGE) {
+  check(isInt(region, 0, 15) && isInt(offset, 0, 0xffff) && isInt(count, 1, MAX_MEMBERS_PAGE),
+    "MEMBERS request");
+  return encode([MSG.MEMBERS_ASK, region, offset, count]);
 }
 
 const isInt = (v, lo, hi) => Number.isInteger(v) && v >= lo && v <= hi;
@@ -200,6 +220,36 @@ export function parseHub(data, dims = null) {
       len(2, "RATE");
       check(isNum(v[1]), "RATE frames_per_s");
       return { type: "rate", framesPerS: v[1] };
+    }
+    case MSG.SUMMARY: {
+      len(9, "SUMMARY");
+      const [, tick, participants, quiet, labels, counts, mean, spread, grid] = v;
+      check(isInt(tick, 0, Number.MAX_SAFE_INTEGER) && isInt(participants, 0, 2 ** 31 - 1) &&
+        isInt(quiet, 0, participants), "SUMMARY counts");
+      check(Array.isArray(labels) && labels.length >= 1 && labels.length <= 16 &&
+        labels.every((l) => typeof l === "string"), "SUMMARY labels");
+      check(Array.isArray(counts) && counts.length === labels.length &&
+        counts.every((c) => isInt(c, 0, participants)), "SUMMARY region counts");
+      check(mean instanceof Uint8Array && (mean.length === 2 || mean.length === 3) &&
+        spread instanceof Uint8Array && spread.length === mean.length &&
+        [...mean, ...spread].every((q) => q <= Q_MAX), "SUMMARY mean");
+      check(grid instanceof Uint8Array && grid.length === SUMMARY_GRID * SUMMARY_GRID,
+        "SUMMARY grid");
+      return { type: "summary", tick, participants, quiet, active: participants - quiet, labels,
+        counts, mean: [...mean].map(dequantise), spread: [...spread].map((q) => q / 254), grid };
+    }
+    case MSG.MEMBERS: {
+      len(5, "MEMBERS");
+      const [, region, offset, total, flat] = v;
+      check(isInt(region, 0, 15) && isInt(offset, 0, 0xffff) && isInt(total, 0, 0xffff),
+        "MEMBERS header");
+      check(Array.isArray(flat) && flat.length % 2 === 0, "MEMBERS members");
+      const members = [];
+      for (let i = 0; i < flat.length; i += 2) {
+        check(isInt(flat[i], 1, 0xffff) && typeof flat[i + 1] === "string", "MEMBERS member");
+        members.push([flat[i], flat[i + 1]]);
+      }
+      return { type: "members", region, offset, total, members };
     }
     default:
       throw new ProtocolError(`unknown message type ${type}`);
