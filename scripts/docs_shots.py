@@ -134,25 +134,14 @@ async def room_of_24() -> tuple[object, object]:
 
 
 def desktop_overview() -> None:
-    from emolink.face.capture import offscreen_window, save_png
-    from emolink.model import EmotionModel
-    from emolink.mood import AlertRule, MoodTracker
+    from emolink.face.capture import save_png
+    from emolink.mood import AlertRule
+    from emolink.mood.overview import overview_picture
 
     points, stale = asyncio.run(asyncio.wait_for(room_of_24(), 60))
-    w, h = 460, 600
-    window = offscreen_window(w, h)
-    try:
-        from emolink.face.renderer import clear, read_pixels
-        from emolink.mood.overview import MoodOverview
-
-        ov = MoodOverview(MoodTracker(rules=[AlertRule("sadness", 0.2, 0.0)]))
-        clear()
-        for k in range(3):
-            ov.draw(points, stale, (0, 0, w, h), (w, h), EmotionModel.builtin(),  # type: ignore[arg-type]
-                    now=k * 1.0)
-        save_png(read_pixels(w, h), DOCS / "mood-overview.png")
-    finally:
-        window.close()
+    img, _ = overview_picture(points, stale, 460, 600,  # type: ignore[arg-type]
+                              [AlertRule("sadness", 0.2, 0.0)])
+    save_png(img, DOCS / "mood-overview.png")
 
 
 def main() -> int:

@@ -100,20 +100,10 @@ def test_overview_of_a_real_room_from_a_receiver(tmp_path: Path) -> None:
             await asyncio.gather(*(s.close() for s in senders))
             return names, points, stale  # type: ignore[return-value]
     names, points, stale = asyncio.run(main())
-    w, h = 460, 600
-    window = offscreen_window(w, h)
-    try:
-        from emolink.face.renderer import clear, read_pixels
-        from emolink.mood.overview import MoodOverview
+    from emolink.mood.overview import overview_picture
 
-        ov = MoodOverview(MoodTracker(rules=[AlertRule("sadness", 0.2, 0.0)]))
-        clear()
-        for k in range(3):
-            ov.draw(points, stale, (0, 0, w, h), (w, h), EmotionModel.builtin(), now=k * 1.0)
-        img = read_pixels(w, h)
-    finally:
-        window.close()
-    mx, my, side = ov.map_rect
+    w, h = 460, 600
+    img, (mx, my, side) = overview_picture(points, stale, w, h, [AlertRule("sadness", 0.2, 0.0)])
     cells = map_pixel(points, side)
     hits = sum(near(img[(h - (my + side)) + r, mx + c], DOT, 20) for c, r in cells)
     assert hits >= n - 2          # a neighbour's ring may cover a dot's centre pixel

@@ -210,3 +210,24 @@ def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint
     clear()
     overview.draw(points, stale, (0, 0, pw, h), (w, h), receiver.model)
     return np.concatenate([grid, read_pixels(w, h)[:, :pw]], axis=1)
+
+
+def overview_picture(points: NDArray[np.float32], stale: NDArray[np.bool_], width: int,
+                     height: int, rules: list[Any] | None = None, frames: int = 3
+                     ) -> tuple[NDArray[np.uint8], tuple[int, int, int]]:
+    """The overview of ``points`` alone, ``(height, width, 4)``, drawn ``frames`` times a
+    second apart (its sparkline and alert rules see time pass) in a hidden window of its own;
+    and where its map was drawn (``MoodOverview.map_rect``)."""
+    from ..face.capture import offscreen_window
+    from ..face.renderer import clear, read_pixels
+
+    window = offscreen_window(width, height)
+    try:
+        overview = MoodOverview(MoodTracker(rules=rules or []))
+        clear()
+        for k in range(frames):
+            overview.draw(points, stale, (0, 0, width, height), (width, height),
+                          EmotionModel.builtin(), now=k * 1.0)
+        return read_pixels(width, height), overview.map_rect
+    finally:
+        window.close()
