@@ -219,10 +219,11 @@ def overview_picture(points: NDArray[np.float32], stale: NDArray[np.bool_], widt
     second apart (its sparkline and alert rules see time pass) in a hidden window of its own;
     and where its map was drawn (``MoodOverview.map_rect``)."""
     from ..face.capture import offscreen_window
-    from ..face.renderer import clear, read_pixels
 
-    window = offscreen_window(width, height)
+    window = offscreen_window(width, height)    # first: it sets pyglet up headless
     try:
+        from ..face.renderer import clear, read_pixels
+
         overview = MoodOverview(MoodTracker(rules=rules or []))
         clear()
         for k in range(frames):
