@@ -115,21 +115,31 @@ export class Receiver extends Link<ReceiverEvents> {
   get(id: number): Participant | null;
 }
 
-/** The MLP from a weights file: points (n x dims) to face parameters (n x 6). */
+/** One output of a model: a face parameter's name and the range the output spans. */
+export interface TableEntry { readonly name: string; readonly lo: number; readonly hi: number }
+
+/** The MLP from a weights file (protocol.md, Models): points (n x dims) to face parameters. */
 export class EmotionModel {
   constructor(weights: Uint8Array, expectId?: string | null);
   readonly id: string;
   readonly dims: 2 | 3;
-  /** Points (n * dims, row-major) to parameters in [0, 1] (n * 6). */
+  /** The face it draws: 1, the seed's six parameters, or 2, the v2 face's twelve. */
+  readonly face: 1 | 2;
+  /** The network's outputs, in order (a version-1 file's is the v1 six). */
+  readonly table: ReadonlyArray<TableEntry>;
+  readonly outputs: number;
+  /** Parameters per face row: 6 (face 1) or 12 (face 2). */
+  readonly width: 6 | 12;
+  /** Points (n * dims, row-major) to the outputs in [0, 1] (n * outputs). */
   normalised(points: ArrayLike<number>, n: number, out?: Float32Array): Float32Array;
-  /** Points to physical parameters (head radii and degrees) (n * 6). */
+  /** Points to the face's rows in physical units (n * width), what drawFace draws. */
   physical(points: ArrayLike<number>, n: number, out?: Float32Array): Float32Array;
 }
 
 export class WeightsError extends Error {}
 export class ProtocolError extends Error {}
 
-/** The model every hub runs unless told otherwise (the paper's map, 2 axes). */
+/** The model every hub runs unless told otherwise (paper-v2: the paper's map, v2 faces). */
 export function defaultModel(): EmotionModel;
 /** The id of a weights file (12 hex digits of its SHA-256). */
 export function modelId(weights: Uint8Array): string;

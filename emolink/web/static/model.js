@@ -168,10 +168,9 @@ export class EmotionModel {
 
   // Points -> the face's rows in physical units (head radii, degrees, eye semi-axes): n * 6
   // for a v1 model, n * 12 for a v2 one (what geometry.faceRecords takes).
-  physical(points, n) {
+  physical(points, n, out = new Float32Array(n * this.width)) {
     const N = this.outputs, W = this.width;
     const y = this.normalised(points, n);
-    const out = new Float32Array(n * W);
     for (let i = 0; i < n; i++) {
       for (let c = 0; c < W; c++) {
         const s = this.source[c];
