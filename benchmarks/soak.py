@@ -7,7 +7,8 @@
 3. A receiver that stops reading in a busy room: when the hub drops it, what it queued in the
    kernel for it, and the hub's memory growth.
 4. A peer that vanishes without a close, and one that never joins: when each is removed.
-5. 5000 idle connections: memory per connection, and the cap answered with 503.
+5. 5000 idle connections: memory per connection, and the cap answered with 503; and 5000 idle
+   viewers (``benchmarks/idle.py``): the hub's CPU and its tick rate with them.
 6. Hostile peers (``benchmarks/hostile.py``): HELLO and close in one write, a ping flood from a
    peer that never reads (before and after HELLO), a burst of invalid frames and of points in
    one read, validly signed tokens with forbidden names: what the hub held in each.
@@ -36,6 +37,7 @@ from benchmarks.hostile import (
     hello_answer,
     raw_token,
 )
+from benchmarks.idle import measure as idle_measure
 from benchmarks.rawclient import RawPeer, open_peers
 from benchmarks.report import write_section
 from benchmarks.soak_attacks import rows as attack_rows
@@ -237,6 +239,13 @@ async def soak_idle(n: int) -> dict[str, Any]:
             "next_connection_status": status}
 
 
+async def soak_idle_viewers(quick: bool) -> dict[str, Any]:
+    """Idle viewers (they read their heartbeats and answer the keepalive, no more): what they
+    cost the hub's CPU and its tick (the quick run's figure is not held to the rate)."""
+    out = await idle_measure(500 if quick else 5000, 0, 1, 5.0 if quick else 10.0)
+    return {**out, "quick": quick}
+
+
 SOAK_SECRET = "a-soak-secret-that-is-long-enough-0123456789"
 
 
@@ -311,6 +320,7 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
 
     f, r, s, d, i, h = (results[k] for k in ("fuzz", "restart", "slow", "dead", "idle",
                                              "hostile"))
+    iv = results["idle_viewers"]
     ok = lambda c: "yes" if c else "**no**"  # noqa: E731
     rows = [
         ("fuzz: frames thrown (>= 100k)", f"{f['frames_thrown']:,} frames, "
@@ -345,6 +355,11 @@ def section(results: dict[str, dict[str, Any]], took: float) -> str:
          f"KiB each ({i['hub_rss_mb_before']} -> {i['hub_rss_mb_with_idle']} MB)", True),
         ("the connection over the cap", f"HTTP {i['next_connection_status']}",
          i["next_connection_status"] == 503),
+        (f"{iv['viewers']} idle viewers: the tick keeps its rate (>= 19 of 20 a second)",
+         f"{iv['ticks_per_s']} ticks/s, {iv['ticks_over_25ms']} of {iv['ticks']} over 25 ms, "
+         f"hub {iv['hub_cpu_percent']} % CPU, each viewer hearing "
+         f"{iv['messages_per_connection_per_s']} messages/s",
+         iv["ticks_per_s"] >= 19 or iv["quick"]),
         (f"{h['ghost_joins']} ghost joins (HELLO + close/FIN/RST in one write) into as many "
          "rooms as --max-rooms: a real join after them", f"joined: {h['real_join_after_ghosts']}"
          f" ({h['ghosts_s']} s)", h["real_join_after_ghosts"]),
@@ -383,6 +398,7 @@ async def run_all(quick: bool) -> dict[str, dict[str, Any]]:
              ("slow", soak_slow_receiver(50 if quick else 400)),
              ("dead", soak_dead_peers()),
              ("idle", soak_idle(200 if quick else 5000)),
+             ("idle_viewers", soak_idle_viewers(quick)),
              ("hostile", soak_hostile(60 if quick else 1000)),
              ("attacks", run_attacks(quick))]
     for name, coro in steps:

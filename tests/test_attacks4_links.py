@@ -12,9 +12,10 @@ import time
 from benchmarks.hostile import UPGRADE, frame, hub_messages
 from benchmarks.rawclient import RawPeer, open_peers, point_frame
 from emolink.hub.link import LinkMeter, LinkSample
+from emolink.hub.room import Room
 from emolink.protocol import ROLE_SEND, ROLE_VIEW, CloseCode, Hello, HelloOptions
 
-from .helpers import run, running_hub, until
+from .helpers import make_room, run, running_hub, until
 
 PONG = frame(b"hi", opcode=10)          # an unsolicited 2-byte pong (RFC 6455 5.5.3)
 
@@ -217,4 +218,101 @@ def test_a_connection_dropped_by_the_keepalive_is_told_why() -> None:
             assert close == CloseCode.STALLED, close
             await until(lambda: bool(hub.rooms.get("k") and hub.rooms["k"].held),
                         what="the seat held")
+    run(main(), 30)
+
+
+# -- attack 12: what idle connections cost a tick ------------------------------------------------
+
+
+def idle_room(viewers: int, senders: int = 0) -> Room:
+    """A room whose viewers and send-only clients all joined at t=0, and then nothing."""
+    room = make_room()
+    for c in range(viewers):
+        room.join(c, Hello("r", f"v{c}", ROLE_VIEW), 0.0)
+    for c in range(viewers, viewers + senders):
+        room.join(c, Hello("r", f"s{c}", ROLE_SEND), 0.0)
+    return room
+
+
+def test_an_idle_tick_looks_only_at_viewers_with_something_due() -> None:
+    """1000 idle viewers: a tick asked every viewer's backlog (``blocked``) every tick, 20,000
+    questions a second for nothing; a viewer is asked only when it has something to send (here,
+    its heartbeat: about once a second), and still hears something every second."""
+    room = idle_room(1000)
+    asked: list[int] = []
+    heard: dict[int, list[float]] = {c: [] for c in range(1000)}
+    for k in range(1, 101):                       # 5 s at 20 Hz
+        now = k * 0.05
+        out = room.tick(now, lambda c: asked.append(c) is not None)
+        for _, conns in out.sends:
+            for c in conns:
+                heard[c].append(now)
+    assert len(asked) <= 1000 * 5 * 1.2, len(asked)         # ~one look a second each
+    for c, times in heard.items():
+        gaps = [b - a for a, b in zip([0.0, *times], times, strict=False)]
+        assert len(times) >= 4 and max(gaps) <= 1.0 + 1e-9, (c, times)
+
+
+def test_heartbeats_and_status_are_spread_over_the_ticks_of_a_second() -> None:
+    """2000 viewers and 2000 send-only clients that joined in one tick heard their heartbeats
+    in one tick, every second: 4000 writes in one tick. They are spread over the second, each
+    still once a second."""
+    room = idle_room(2000, senders=2000)
+    per_tick: list[int] = []
+    got: dict[int, int] = {}
+    for k in range(1, 81):                        # 4 s
+        out = room.tick(k * 0.05, lambda c: False)
+        n = 0
+        for _, conns in out.sends:
+            n += len(conns)
+            for c in conns:
+                got[c] = got.get(c, 0) + 1
+        if k > 20:
+            per_tick.append(n)
+    assert max(per_tick) <= 4000 // 10 + 50, max(per_tick)
+    assert len(got) == 4000 and all(3 <= n <= 5 for n in got.values()), sorted(got.values())[:5]
+
+
+def test_a_blocked_idle_viewer_is_still_found_and_dropped_when_its_link_is_dead() -> None:
+    """Looking at idle viewers less often must not lose a stuck one: blocked when its heartbeat
+    is due, then looked at every tick, and dropped after its patience."""
+    room = make_room(slow_close=2.0)
+    for c in range(100):
+        room.join(c, Hello("r", f"v{c}", ROLE_VIEW), 0.0)
+    closed: dict[int, float] = {}
+    for k in range(1, 141):                      # 7 s; viewer 7's link dies at 1 s
+        now = k * 0.05
+        out = room.tick(now, lambda c, now=now: c == 7 and now > 1.0, lambda c: False)
+        for c in out.close:
+            closed.setdefault(c, now)
+    assert list(closed) == [7] and closed[7] <= 1.0 + 1.0 + 2.0 + 0.1, closed
+
+
+def test_idle_viewers_links_are_not_read_twice_a_second() -> None:
+    """The sweep read every viewer's link (TCP_INFO) twice a second, idle or not; a link with
+    nothing in flight and little written since its last reading is left alone."""
+    from emolink.hub.shell import Conn
+
+    reads: list[int] = []
+    real = Conn.sample_link
+
+    def counting(self: Conn, now: float) -> None:
+        reads.append(self.id)
+        real(self, now)
+
+    async def main() -> None:
+        Conn.sample_link = counting               # type: ignore[method-assign]
+        try:
+            async with running_hub() as hub:
+                socks = [await raw_viewer(hub.port, "idle", f"v{i}", 65536) for i in range(30)]
+                await until(lambda: len(hub.rooms.get("idle", make_room()).viewers) == 30,
+                            what="the viewers joined")
+                await asyncio.sleep(1.0)
+                before = len(reads)
+                await asyncio.sleep(3.0)          # 6 sweeps
+                assert len(reads) - before <= 30, len(reads) - before   # was 180
+                for s in socks:
+                    s.close()
+        finally:
+            Conn.sample_link = real               # type: ignore[method-assign]
     run(main(), 30)

@@ -141,17 +141,17 @@ def test_viewer_blocked_too_long_is_closed() -> None:
 def test_send_only_connections_get_status_once_a_second_with_the_counts_as_they_are() -> None:
     room = make_room()
     join_sender(room, "a")
-    out = room.tick(0.0, lambda k: False)
-    assert out.sends == [(Status(0, 1).serialize(), ["a"])]
     statuses = []
-    for k in range(1, 41):               # viewers churning in and out, every tick for 2 s
+    for k in range(0, 41):               # viewers churning in and out, every tick for 2 s
         if k % 2:
             MemoryViewer(room, f"v{k}", k * 0.05)
-        else:
+        elif k:
             room.leave(f"v{k - 1}")
         out = room.tick(k * 0.05, lambda c: False)
         statuses += [(k, parse_hub(d)) for d, keys in out.sends if keys == ["a"]]
-    assert [k for k, _ in statuses] == [20, 40]          # once a second, not once a change
+    ticks = [k for k, _ in statuses]     # once a second (in its own slot), not once a change
+    assert len(ticks) == 2 and ticks[1] - ticks[0] == 20, ticks
+    assert all(st == Status(k % 2, 1) for k, st in statuses)     # the counts as they are
     MemoryViewer(room, "last", 2.1)
     out = room.tick(3.0, lambda c: False)
     assert [parse_hub(d) for d, keys in out.sends if keys == ["a"]] == [Status(1, 1)]

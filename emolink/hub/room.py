@@ -97,7 +97,9 @@ class Participant:
 @dataclass(slots=True)
 class Viewer:
     """A connection with the view role; ``pending`` is set while it is behind (blocked, or
-    not due: a viewer on a slow link gets a frame every ``interval`` seconds, not every tick)."""
+    not due: a viewer on a slow link gets a frame every ``interval`` seconds, not every tick).
+    A tick with nothing new looks only at viewers behind and at the share whose heartbeat may
+    come due (``Room._beats``), not at every viewer."""
 
     conn: int
     pending: Delta | None = None
@@ -139,7 +141,18 @@ class Room:
         self.participants: dict[int, Participant] = {}  # pid -> either: the two maps' union
         self.viewers: dict[int, Viewer] = {}
         self.send_only: set[int] = set()
-        self._status_at = float("-inf")        # when send-only connections last got STATUS
+        # What an idle tick looks at (not every connection): viewers behind (``pending`` set),
+        # and heartbeats by slots of time one tick long, each connection in one slot, so that
+        # heartbeats are spread over the second: a viewer's slot comes every half a second (it
+        # gets its empty FRAME if it would hear nothing for a second otherwise), a send-only
+        # client's every second (its STATUS). Entries of connections gone are dropped lazily.
+        ticks = max(1, round(tick_hz * HEARTBEAT_S))
+        self._behind: dict[int, Viewer] = {}
+        self._beats: list[dict[int, Viewer]] = [{} for _ in range(max(1, ticks // 2))]
+        self._statuses: list[set[int]] = [set() for _ in range(ticks)]
+        self._status_of: dict[int, int] = {}        # send-only connection -> its slot
+        self._enrolled = 0
+        self._slot_at: int | None = None            # the slot of time of the last tick
         self.delta = Delta()
         self.tick_count = 0
         self._next_id = 1
@@ -233,7 +246,18 @@ class Room:
         else:
             self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
+        self._enrol(conn)
         return out
+
+    def _enrol(self, conn: int) -> None:
+        """Give connection ``conn`` its heartbeat slot (in turn: spread evenly)."""
+        self._enrolled += 1
+        v = self.viewers.get(conn)
+        if v is not None:
+            self._beats[self._enrolled % len(self._beats)][conn] = v
+        elif conn not in self._status_of:
+            slot = self._status_of[conn] = self._enrolled % len(self._statuses)
+            self._statuses[slot].add(conn)
 
     def _resume(self, conn: int, hello: Hello, now: float, pid: int,
                 options: WelcomeOptions | None, snapshot: bool) -> list[bytes]:
@@ -435,8 +459,10 @@ class Room:
         ``blocked(conn)`` says whether a viewer's connection is backed up; such a viewer, and one
         whose next frame is not due yet, is skipped and its changes are coalesced. A viewer
         blocked for ``slow_close`` seconds is closed unless ``moving(conn)`` (its link still
-        makes progress: slow is not dead). Anyone who has heard nothing for ``HEARTBEAT_S``
-        gets a frame anyway (an empty FRAME, or STATUS).
+        makes progress: slow is not dead). Anyone who would hear nothing for ``HEARTBEAT_S``
+        otherwise gets a frame anyway (an empty FRAME, or STATUS), in its own slot of the
+        second. A tick with nothing new looks only at viewers behind and at those of its slot:
+        an idle viewer costs a tick nothing.
         """
         self.tick_count += 1
         self.check_stale(now)
@@ -445,42 +471,120 @@ class Room:
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts
         shared: bytes | None = self.encode(delta) if delta or counts_changed else None
-        in_sync: list[int] = []
-        beats: list[int] = []
+        slots = self._slots(now)
         sends: list[tuple[bytes, list[int]]] = []
         close: list[int] = []
+        if shared is not None:              # every viewer gets it, or is behind
+            in_sync = self._tick_all(now, delta, blocked, moving, sends, close)
+            if in_sync:
+                sends.append((shared, in_sync))
+        else:                               # only viewers behind, and heartbeats due
+            beats = self._tick_idle(now, slots, blocked, moving, sends, close)
+            if beats:
+                sends.append((self.build(Delta()).serialize(), beats))
+        # STATUS once a second with the counts as they are: at most that often (viewers churning
+        # through a big room must not make every sender hear each change) and at least that
+        # often (the heartbeat), each send-only client in its own slot of the second.
+        status = self._status_due(slots)
+        if status:
+            sends.append((Status(*counts).serialize(), status))
+        return TickOutput(sends, close)
+
+    def _tick_all(self, now: float, delta: Delta, blocked: Callable[[int], bool],
+                  moving: Callable[[int], bool], sends: list[tuple[bytes, list[int]]],
+                  close: list[int]) -> list[int]:
+        """A tick with a shared frame: every viewer is looked at; the viewers it goes to."""
+        in_sync: list[int] = []
         for v in self.viewers.values():
             if now < v.next_due or blocked(v.conn):
-                self._hold(v, delta, now, v.next_due <= now)
-                if (v.blocked_since is not None and now - v.blocked_since > self.slow_close
-                        and not moving(v.conn)):
-                    close.append(v.conn)
+                self._held_back(v, delta, now, moving, close)
                 continue
             v.blocked_since = None
             if v.pending is not None:
                 v.pending.merge(delta)
                 sends.append((self.encode(v.pending), [v.conn]))
                 v.pending = None
-            elif shared is not None:
-                in_sync.append(v.conn)
-            elif now - v.last_sent >= HEARTBEAT_S:
-                beats.append(v.conn)
+                self._behind.pop(v.conn, None)
             else:
-                continue
-            v.last_sent = now
-            if v.interval:
-                v.next_due = now + v.interval - 0.5 / self.tick_hz
-        if in_sync and shared is not None:
-            sends.append((shared, in_sync))
-        if beats:
-            sends.append((self.build(Delta()).serialize(), beats))
-        # STATUS once a second with the counts as they are: at most that often (viewers churning
-        # through a big room must not make every sender hear each change) and at least that
-        # often (the heartbeat).
-        if self.send_only and now - self._status_at >= HEARTBEAT_S - 0.5 / self.tick_hz:
-            sends.append((Status(*counts).serialize(), list(self.send_only)))
-            self._status_at = now
-        return TickOutput(sends, close)
+                in_sync.append(v.conn)
+            self._sent(v, now)
+        return in_sync
+
+    def _tick_idle(self, now: float, slots: range, blocked: Callable[[int], bool],
+                   moving: Callable[[int], bool], sends: list[tuple[bytes, list[int]]],
+                   close: list[int]) -> list[int]:
+        """A tick with nothing new: viewers behind get what they missed once they may, and the
+        viewers of this tick's heartbeat slots that would otherwise hear nothing for a second
+        are returned for an empty FRAME. No other viewer is looked at."""
+        empty = Delta()
+        viewers = self.viewers
+        for conn, v in list(self._behind.items()):
+            if viewers.get(conn) is not v:
+                del self._behind[conn]
+            elif now < v.next_due or blocked(conn):
+                self._held_back(v, empty, now, moving, close)
+            else:
+                v.blocked_since = None
+                assert v.pending is not None
+                sends.append((self.encode(v.pending), [conn]))
+                v.pending = None
+                del self._behind[conn]
+                self._sent(v, now)
+        beats: list[int] = []
+        period = len(self._beats)
+        for k in slots:
+            # Sent to since this, it hears something again within a second at the slot's next
+            # turn (half a second on, in the slots' own time: a late tick changes nothing).
+            quiet_since = (k + period) / self.tick_hz - HEARTBEAT_S
+            wheel = self._beats[k % period]
+            for conn, v in list(wheel.items()):
+                if viewers.get(conn) is not v:
+                    del wheel[conn]
+                elif v.pending is None and v.last_sent < quiet_since:
+                    if now < v.next_due or blocked(conn):
+                        self._held_back(v, empty, now, moving, close)
+                    else:
+                        v.blocked_since = None
+                        beats.append(conn)
+                        self._sent(v, now)
+        return beats
+
+    def _held_back(self, v: Viewer, delta: Delta, now: float, moving: Callable[[int], bool],
+                   close: list[int]) -> None:
+        """``v`` may not be sent to now (blocked, or not due): it is behind; closed once blocked
+        past its patience with its link not moving."""
+        self._hold(v, delta, now, v.next_due <= now)
+        self._behind[v.conn] = v
+        if (v.blocked_since is not None and now - v.blocked_since > self.slow_close
+                and not moving(v.conn)):
+            close.append(v.conn)
+
+    def _sent(self, v: Viewer, now: float) -> None:
+        v.last_sent = now
+        if v.interval:
+            v.next_due = now + v.interval - 0.5 / self.tick_hz
+
+    def _slots(self, now: float) -> range:
+        """The slots of time (one tick long) since the last tick's, this one's included: a
+        late tick visits the slots it skipped."""
+        at = int(now * self.tick_hz)
+        last, self._slot_at = self._slot_at, at
+        if last is None:
+            return range(at, at + 1)
+        return range(max(last + 1, at - len(self._statuses) + 1), at + 1)
+
+    def _status_due(self, slots: range) -> list[int]:
+        """The send-only clients whose STATUS slot is among ``slots``."""
+        due: list[int] = []
+        for k in slots:
+            slot = self._statuses[k % len(self._statuses)]
+            for conn in list(slot):
+                if conn in self.send_only:
+                    due.append(conn)
+                else:
+                    slot.discard(conn)
+                    self._status_of.pop(conn, None)
+        return due
 
     @staticmethod
     def _hold(v: Viewer, delta: Delta, now: float, blocked: bool) -> None:

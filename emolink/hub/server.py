@@ -314,20 +314,21 @@ class Hub:
                 log.exception("tick failed")
 
     async def _sweep(self) -> None:
-        """Every ``SWEEP_S``: read each viewer's link (its frame rate follows it), ping a
-        connection silent for ``ping_interval``, and drop one that leaves the ping unanswered
-        ``ping_timeout`` after its link delivered it (slow is not dead), or whose link made no
-        progress at all for ``ping_interval + ping_timeout``."""
+        """Every ``SWEEP_S``: read the links worth reading (bytes in flight or queued, or
+        written since: a viewer's frame rate follows its link), ping a connection silent for
+        ``ping_interval``, and drop one that leaves the ping unanswered ``ping_timeout`` after
+        its link delivered it (slow is not dead), or whose link made no progress at all for
+        ``ping_interval + ping_timeout``."""
         while True:
             await asyncio.sleep(SWEEP_S)
             now = time.monotonic()
-            # A sender heard from lately with no ping out has nothing to look at: skipped
-            # cheaply (thousands of them, twice a second).
+            # A connection heard from lately, with no ping out and an idle link (nothing in
+            # flight, a heartbeat's worth written), has nothing to look at: skipped cheaply
+            # (thousands of them, twice a second).
             heard_after = now - self.config.ping_interval
-            viewing = {c for room in self.rooms.values() for c in room.viewers}
             for conn in list(self.connections.values()):
                 if conn.last_heard >= heard_after and conn.ping_sent is None \
-                        and conn.id not in viewing:
+                        and not conn.link_due():
                     continue
                 try:
                     self._look_at(conn, now)
@@ -354,11 +355,11 @@ class Hub:
                                                     State.JOINED):
             return
         room = session.room
-        viewer = room is not None and conn.id in room.viewers
         silent = now - conn.last_heard
-        if viewer or silent > cfg.ping_interval:
-            conn.sample_link(now)
-        if viewer and room is not None:
+        if not (conn.link_due() or silent > cfg.ping_interval or conn.ping_sent is not None):
+            return
+        conn.sample_link(now)
+        if room is not None and conn.id in room.viewers:
             hz = conn.meter.frame_hz()
             if room.pace(conn.id, hz) and session.hello is not None and session.hello.options \
                     and session.hello.options.rate:
