@@ -137,23 +137,43 @@ def test_a_blocked_links_progress_is_what_it_acknowledges_not_what_it_says() -> 
     assert idle.acking(60.0, dead_after=10.0)           # nothing waits for it: not stuck
 
 
-def fin_wait1(port: int) -> list[str]:
-    """The hub's sockets on ``port`` in FIN-WAIT-1 (``ss``): what the kernel keeps sending
-    after the hub let the socket go."""
+def hub_sockets(port: int, peer_port: int | None = None, state: str | None = None
+                ) -> list[str]:
+    """The hub's sockets on ``port`` (to ``peer_port``, in ``state``), as ``ss -tan`` lists
+    them; from /proc/net/tcp where there is no ``ss``."""
+    import shutil
     import subprocess
 
-    out = subprocess.run(["ss", "-tanH", "state", "fin-wait-1", f"( sport = :{port} )"],
-                         capture_output=True, text=True, timeout=10).stdout
-    return [line for line in out.splitlines() if line.strip()]
+    if shutil.which("ss"):
+        query = f"( sport = :{port} )" if peer_port is None else \
+            f"( sport = :{port} and dport = :{peer_port} )"
+        out = subprocess.run(["ss", "-tanH", *(["state", state] if state else []), query],
+                             capture_output=True, text=True, timeout=10).stdout
+        return [line for line in out.splitlines() if line.strip()]
+    codes = {"fin-wait-1": "04"}
+    found = []
+    with open("/proc/net/tcp") as f:
+        for line in f.read().splitlines()[1:]:
+            fields = line.split()
+            local, remote, st = fields[1], fields[2], fields[3]
+            if int(local.rsplit(":", 1)[1], 16) != port:
+                continue
+            if peer_port is not None and int(remote.rsplit(":", 1)[1], 16) != peer_port:
+                continue
+            if state is None or codes.get(state) == st:
+                found.append(line)
+    return found
+
+
+def fin_wait1(port: int) -> list[str]:
+    """The hub's sockets on ``port`` in FIN-WAIT-1: what the kernel keeps sending after the
+    hub let the socket go."""
+    return hub_sockets(port, state="fin-wait-1")
 
 
 def sockets_to(port: int, peer_port: int) -> list[str]:
     """Every socket of the hub's ``port`` to the client's ``peer_port``, in any state."""
-    import subprocess
-
-    out = subprocess.run(["ss", "-tanH", f"( sport = :{port} and dport = :{peer_port} )"],
-                         capture_output=True, text=True, timeout=10).stdout
-    return [line for line in out.splitlines() if line.strip()]
+    return hub_sockets(port, peer_port)
 
 
 async def read_to_end(s: socket.socket, seconds: float) -> bytes:

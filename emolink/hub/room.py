@@ -519,13 +519,12 @@ class Room:
         empty = Delta()
         viewers = self.viewers
         for conn, v in list(self._behind.items()):
-            if viewers.get(conn) is not v:
+            if viewers.get(conn) is not v or v.pending is None:
                 del self._behind[conn]
             elif now < v.next_due or blocked(conn):
                 self._held_back(v, empty, now, moving, close)
             else:
                 v.blocked_since = None
-                assert v.pending is not None
                 sends.append((self.encode(v.pending), [conn]))
                 v.pending = None
                 del self._behind[conn]
