@@ -192,6 +192,15 @@ DECODED |= {    # the options maps: a JS Map both ways
                                  "grace": {"f64": 30.0}, "resumed": True}}],
     "hello_rate": [1, 1, "class-7b", "Ben", 2, "8a8c7e4ed973", None, {"map": {"rate": True}}],
 }
+DECODED |= {    # a lecture's subscriptions and the room's summary (protocol.md, *Subscriptions*)
+    "subscribe": [3, 0, 30, []],
+    "subscribe_ids": [3, 0, 0, [5, 9]],
+    "subscribe_none": [3, 0, 0, []],
+    "members_ask": [4, 1, 0, 50],
+    "summary": [22, 40, 31, 1, ["happy", "sad"], [20, 10], {"bin": "9678"}, {"bin": "3c28"},
+                {"bin": "00" * 36 + "ff" + "00" * 27}],
+    "members": [23, 1, 0, 2, [5, "Aiko", 9, "Ben"]],
+}
 
 NODE_CODEC = """
 import { decode, encode, Float64 } from './msgpack.js';
