@@ -77,7 +77,8 @@ class HubConfig:
     host: str = option(DEFAULT_HOST, "address to listen on")
     port: int = option(DEFAULT_PORT, "port to listen on; 0 picks a free port", check="port")
     tick_hz: float = option(DEFAULT_TICK_HZ, "frames per second to each viewer", check="positive")
-    model: str | None = option(None, "weights file the rooms run (default: the paper's model)",
+    model: str | None = option(None, "weights file or built-in name the rooms run (default: "
+                               "paper-v2; paper: the seed's)",
                                metavar="FILE")
     stale_after: float = option(STALE_AFTER_S, "seconds of silence before a participant is "
                                 "marked stale", check="positive")
