@@ -24,7 +24,8 @@ cases in ``tests/client_cases.json`` that this core and the JavaScript one
 doubling to 10 s, each delay uniform in [d/2, d]) that starts over after each WELCOME; a 1012
 close, or a joined link dropped for silence, is followed by a delay uniform in [0, 1 s] instead;
 ERROR AUTH, VERSION or BAD_FIELD, HTTP 400/401/403/404/405/414/431/505, a bad URL, and a 1000
-close "resumed on a newer connection" (our seat taken with our secret: another tab) are final.
+close "resumed on a newer connection" (our seat taken with our secret: another tab) are final;
+a 1000 close "the class has ended" (a host ended it) ends the client CLOSED, with those words.
 The hub sends every joined connection something at least once a second, so silence is a
 symptom: past ``probe_after`` the client pings (a hub without that heartbeat still answers
 pings), past ``stall_after`` the link is STALLED, past ``reconnect_after`` the socket is dropped
@@ -57,6 +58,8 @@ PERMANENT_HTTP = frozenset({400, 401, 403, 404, 405, 414, 431, 505})  # (httphea
 # The hub's words when a HELLO presenting this connection's secret took its seat (protocol.md,
 # Resume (hub side)): on the connection a client is using, someone else had the secret.
 TAKEN_OVER_REASON = "resumed on a newer connection"
+# The hub's words when a host ended the class (protocol.md, NOTICE): the client stops, CLOSED.
+CLASS_ENDED_REASON = "the class has ended"
 
 
 class ClientState(enum.Enum):
@@ -119,6 +122,11 @@ class Ending:
     def taken_over(self) -> bool:
         """The hub gave this connection's seat to a newer one that presented our secret."""
         return self.close_code == CloseCode.NORMAL and self.close_reason == TAKEN_OVER_REASON
+
+    @property
+    def class_ended(self) -> bool:
+        """A host ended the class: the room is closed, there is nothing to come back to."""
+        return self.close_code == CloseCode.NORMAL and self.close_reason == CLASS_ENDED_REASON
 
     @property
     def permanent(self) -> bool:
@@ -263,6 +271,10 @@ class ClientCore:
         if (ending.error_code == ErrorCode.MALFORMED and self.state is ClientState.CONNECTING
                 and self._options_sent):
             self.options_refused = True     # a hub older than HELLO's options
+        if ending.class_ended:
+            self.state = ClientState.CLOSED
+            self.reason = CLASS_ENDED_REASON
+            return None
         if ending.permanent:
             self.state = ClientState.REFUSED
             return None

@@ -189,6 +189,12 @@ class ReconnectingClient:
         return self.core.state is ClientState.REFUSED
 
     @property
+    def closed(self) -> bool:
+        """Over for good without a refusal: ``close()``, or a host ended the class (``reason``
+        then says "the class has ended")."""
+        return self.core.state is ClientState.CLOSED
+
+    @property
     def stalled(self) -> bool:
         """Joined, but nothing heard for ``stall_after`` seconds (a grid dims and says so)."""
         return self.core.state is ClientState.STALLED
@@ -316,6 +322,9 @@ class ReconnectingClient:
         log.debug("%s: %s", type(self).__name__, ending.reason)
         if self.core.state is ClientState.REFUSED:
             log.warning("%s refused: %s", type(self).__name__, ending.reason)
+            self._ended.set()
+        elif delay is None:                 # the class has ended: closed, for good
+            log.info("%s: %s", type(self).__name__, self.core.reason)
             self._ended.set()
         return delay
 

@@ -10,10 +10,12 @@ from emolink.protocol import (
     Frame,
     Hello,
     HelloOptions,
+    HubNotice,
     Kick,
     Members,
     MembersAsk,
     ModelMsg,
+    Notice,
     Point,
     RateMsg,
     Status,
@@ -47,6 +49,8 @@ EXAMPLES = {
     "status": Status(2, 31),
     "error": ErrorMsg(10, "this connection has no send role"),
     "kick": Kick(5),
+    "notice_end": Notice("end"),
+    "hub_notice_end": HubNotice("end", "the class has ended"),
     "rate": RateMsg(5.0),
     "hello_rate": Hello("class-7b", "Ben", 2, "8a8c7e4ed973", None,
                         options=HelloOptions(resume_asked=False, rate=True)),
@@ -79,10 +83,11 @@ def test_every_example_is_in_the_spec_and_matches_the_code() -> None:
 def test_spec_examples_parse_back() -> None:
     found = spec_examples()
     for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
-                 "hello_rate", "subscribe", "subscribe_ids", "subscribe_none", "members_ask"):
+                 "hello_rate", "subscribe", "subscribe_ids", "subscribe_none", "members_ask",
+                 "notice_end"):
         assert parse_client(found[name]) == EXAMPLES[name]
     for name in ("welcome", "welcome_resume", "welcome_resumed", "model", "status", "error",
-                 "rate", "summary", "members"):
+                 "rate", "summary", "members", "hub_notice_end"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

@@ -26,6 +26,7 @@ from emolink.hub.events import (
     Broken,
     Close,
     Deadline,
+    Ended,
     Expired,
     Failure,
     Fragment,
@@ -60,7 +61,9 @@ from emolink.protocol import (
     ErrorMsg,
     Frame,
     Hello,
+    HubNotice,
     Kick,
+    Notice,
     Welcome,
     parse_hub,
     quantise,
@@ -213,6 +216,37 @@ def test_kick_is_for_hosts_and_names_the_target_connection() -> None:
     assert [e.code for e in sent(out)] == [ErrorCode.BAD_FIELD]  # type: ignore[attr-defined]
 
 
+def test_the_end_of_class_is_for_hosts_closes_every_connection_and_drops_held_seats() -> None:
+    d = directory(secret=SECRET, resume_grace=30.0)
+    host, student, viewer, gone = (session(d, c) for c in (1, 2, 3, 4))
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "T", "host")), 0.0)
+    student.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 0.0)
+    viewer.receive(hello("c", "v", 2, token=mint_token(SECRET, "c", "V", "viewer")), 0.0)
+    from emolink.protocol import HelloOptions
+    gone.receive(hello("c", "g", 1, token=mint_token(SECRET, "c", "G", "sender"),
+                       options=HelloOptions(resume=None)), 0.0)
+    gone.receive(Lost(), 0.5)                       # its seat is held for a resume
+    assert d.rooms["c"].held and d.holding
+    end = Received(Notice("end").serialize())
+    assert sent(student.receive(end, 1.0)) == [
+        ErrorMsg(ErrorCode.AUTH, "only a host may end the class or send it a notice")]
+    out = host.receive(end, 1.0)
+    assert out == [Notify(c, Ended()) for c in (1, 2, 3)]
+    assert not d.holding and not d.rooms["c"].held     # the held seat went at once
+    for s in (host, student, viewer):
+        out = s.receive(Ended(), 1.0)
+        assert sent(out) == [HubNotice("end", "the class has ended")]
+        assert [(a.code, a.reason) for a in out if isinstance(a, Close)] == [
+            (1000, "the class has ended")]
+    assert not d.rooms and not d.resumes
+    late = session(d, 5)                            # the room is closed for a while
+    out = late.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 30.0)
+    assert sent(out) == [ErrorMsg(ErrorCode.AUTH, "the class has ended")]
+    again = session(d, 6)                           # ... then a class may begin in it again
+    again.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 62.0)
+    assert again.state is State.JOINED
+
+
 def test_a_failed_join_leaves_no_participant_and_no_room() -> None:
     d = directory(max_participants=1)
     a, b = session(d, 1), session(d, 2)
@@ -282,7 +316,7 @@ EXAMPLES: dict[type, object] = {
     Lost: Lost(), Overflow: Overflow(), Deadline: Deadline(), Expired: Expired(),
     Admitted: Admitted(0), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
     Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
-    Silent: Silent(), Restart: Restart(), Shutdown: Shutdown()}
+    Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended()}
 
 
 def in_state(state: State) -> Session:

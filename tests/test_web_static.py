@@ -170,6 +170,8 @@ DECODED = {
     "point_3d": {"bin": "00be7f"},
     "hello": [1, 1, "class-7b", "Aiko", 3, "8a8c7e4ed973", None],
     "kick": [2, 5],
+    "notice_end": [5, "end", ""],
+    "hub_notice_end": [24, "end", "the class has ended"],
     "welcome": [16, 1, 0x1234ABCD, 5, "8a8c7e4ed973", 2, {"f64": 20.0}, {"f64": 12.0}],
     "frame": [17, 42, 0, {"bin": "0005fe7f0009007f"}, [9, "Ben"], [3], [], 2],
     "snapshot": [17, 1, 1, {"bin": "0005fe7f"}, [5, "Aiko"], [], [5], 1],
@@ -204,7 +206,7 @@ DECODED |= {    # a lecture's subscriptions and the room's summary (protocol.md,
 
 NODE_CODEC = """
 import { decode, encode, Float64 } from './msgpack.js';
-import { parseHub, hello, point, kick } from './protocol.js';
+import { parseHub, hello, point, kick, notice } from './protocol.js';
 const vectors = JSON.parse(process.argv[1]);
 const hex = (b) => Buffer.from(b).toString('hex');
 const toJson = (v) => v instanceof Uint8Array ? { bin: hex(v) }
@@ -229,6 +231,7 @@ for (const [name, [h, want]] of Object.entries(vectors)) {
 out.builders = {
   hello: hex(hello({ room: 'class-7b', name: 'Aiko', roles: 3, modelId: '8a8c7e4ed973' })),
   point_2d: hex(point([1.0, 0.0])), point_3d: hex(point([-1.0, 0.5, 0.0])), kick: hex(kick(5)),
+  notice_end: hex(notice('end')),
 };
 const bad = {};
 for (const [name, h] of Object.entries(JSON.parse(process.argv[2]))) {
@@ -257,8 +260,9 @@ def test_js_codec_on_every_protocol_md_example() -> None:
         assert out[name]["decoded"] == DECODED[name], name
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
     for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat",
-                 "welcome_resume", "welcome_resumed"):
+                 "welcome_resume", "welcome_resumed", "hub_notice_end"):
         assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame",
+                                       "hub_notice_end": "notice",
                                        "welcome_resume": "welcome",
                                        "welcome_resumed": "welcome"}.get(name, name)
     for name, h in out["builders"].items():

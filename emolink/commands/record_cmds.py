@@ -150,6 +150,9 @@ async def _record(args: argparse.Namespace, url: str, seconds: float | None,
             if rec.refused:
                 refused = rec.reason or "refused"
                 break
+            if rec.closed:                 # a host ended the class: the file is finished
+                print(f"recording {args.room}: {rec.reason}", file=sys.stderr, flush=True)
+                break
             if seconds is not None and now - t0 >= seconds:
                 break
             if now >= next_line:

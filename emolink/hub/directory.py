@@ -28,7 +28,7 @@ from typing import Protocol
 
 from ..errors import AuthError, LimitError
 from ..model import EmotionModel
-from ..protocol import ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, WelcomeOptions
+from ..protocol import CLASS_ENDED, ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, WelcomeOptions
 from .auth import SEAT_SEPARATOR, Claims, admit, verify_token
 from .config import HubConfig, HubStats
 from .limits import SnapshotBudget, TokenBucket
@@ -41,6 +41,7 @@ log = logging.getLogger("emolink.hub")
 TAKEOVER_RATE_HZ = 1.0          # a token may replace its connection once a second ...
 TAKEOVER_BURST = 3.0            # ... after a few at once (reconnections, a second tab)
 MAX_TAKEOVER_BUCKETS = 10_000
+ENDED_FOR_S = 60.0              # after a host ends a class, HELLOs to its room are refused
 
 
 @dataclass
@@ -123,6 +124,7 @@ CLOSE_REASONS = frozenset({
     "too many pings", "too many messages before WELCOME", "write buffer over its limit",
     "dropped", "resumed on a newer connection", "no HELLO before the join deadline",
     "token expired", "replaced", "removed by the host", "service restart", "hub shutting down",
+    CLASS_ENDED,
 })
 CODE_LABELS = {1002: "protocol error", 1007: "invalid utf-8", 1008: "policy",
                1009: "message too big", 1011: "internal error"}
@@ -157,6 +159,7 @@ class HubDirectory:
         self.presence = Presence()
         self.address_of: dict[int, str] = {}         # joined connection -> its address
         self.class_seats: dict[str, set[str]] = {}   # class token -> its seats, live or held
+        self.ended: dict[str, float] = {}            # room a host ended -> refused until then
         self.seat_of: dict[int, str] = {}            # joined connection -> its class seat
         self._takeover_logged = float("-inf")
         self.clustered = False
@@ -210,6 +213,7 @@ class HubDirectory:
         its secret took back (held here, on an older connection here, or on another hub)."""
         if claims is not None:
             self._check_takeover(claims.token, conn, now)
+        self._check_ended(hello.room, now)
         address = self.addresses.address(conn) if self.addresses is not None else None
         room = self.room_for(hello.room, address)
         held = self._peek_secret(hello) if pid is None and not self.clustered else None
@@ -444,6 +448,28 @@ class HubDirectory:
             if room is not None:
                 room.drop(held.pid)
                 self.release_room(room)
+
+    def end(self, room: Room, now: float) -> list[int]:
+        """A host ended the class: its held seats go at once, HELLOs to the room are refused
+        for ``ENDED_FOR_S`` ("the class has ended"); the connections to close (``Ended``)."""
+        self.ended = {r: t for r, t in self.ended.items() if t > now}
+        self.ended[room.name] = now + ENDED_FOR_S
+        for key, held in list(self.resumes.items()):
+            if held.room == room.name and held.until is not None:
+                del self.resumes[key]
+                self.holding.pop(key, None)
+                self._unhold(held)
+                room.drop(held.pid)
+                self._spent(room.name, key)
+        log.info("end room=%r", room.name, extra=fields("end", room.name))
+        return sorted(set(room.by_conn) | set(room.viewers) | room.send_only)
+
+    def _check_ended(self, room: str, now: float) -> None:
+        until = self.ended.get(room)
+        if until is not None:
+            if now < until:
+                raise AuthError(CLASS_ENDED, ErrorCode.AUTH)
+            del self.ended[room]
 
     def target(self, room: Room, pid: int) -> int:
         conn = room.kick(pid)

@@ -123,6 +123,11 @@ class Kicked(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Ended(Event):
+    """A host ended the class: this connection gets NOTICE "end" and the close."""
+
+
+@dataclass(frozen=True, slots=True)
 class Stuck(Event):
     """A viewer blocked past its patience (the room's tick decided)."""
 

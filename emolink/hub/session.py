@@ -29,7 +29,19 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..errors import AuthError, LocalError, ProtocolError, WireError
-from ..protocol import Q_MAX, CloseCode, ErrorCode, ErrorMsg, Hello, Kick, Point, parse_client
+from ..protocol import (
+    CLASS_ENDED,
+    Q_MAX,
+    CloseCode,
+    ErrorCode,
+    ErrorMsg,
+    Hello,
+    HubNotice,
+    Kick,
+    Notice,
+    Point,
+    parse_client,
+)
 from .auth import ROLE_HOST, Claims
 from .events import (
     Abandon,
@@ -41,6 +53,7 @@ from .events import (
     Broken,
     Close,
     Deadline,
+    Ended,
     Event,
     Expired,
     Failure,
@@ -106,6 +119,7 @@ class Directory(Protocol):
     def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
               hold: bool = False) -> None: ...
     def target(self, room: Room, pid: int) -> int: ...
+    def end(self, room: Room, now: float) -> list[int]: ...
     def count_error(self, code: int) -> None: ...
     def count_close(self, code: int, reason: str) -> None: ...
     def count_point(self) -> None: ...
@@ -212,7 +226,7 @@ class Session:
 
     # -- ways out --------------------------------------------------------------------------------
 
-    def _close(self, code: int, reason: str, last: ErrorMsg | None = None, *,
+    def _close(self, code: int, reason: str, last: ErrorMsg | HubNotice | None = None, *,
                now: float = 0.0, hold: bool = False) -> None:
         """Leave the room now; ``last`` and the close frame are the connection's last words.
         ``hold``: the link failed, not the peer's will, so a resumable seat is held."""
@@ -338,10 +352,20 @@ class Session:
                 if not (self.claims is None or self.claims.roles & ROLE_HOST):  # open: trust
                     raise AuthError("only a host may remove participants", ErrorCode.AUTH)
                 self._out.append(Notify(self.directory.target(room, m.participant_id), Kicked()))
+            elif isinstance(m, Notice):
+                self._notice(m, room, now)
             else:
                 raise ProtocolError("can't handle HELLO in state joined", ErrorCode.BAD_STATE)
         except WireError as exc:
             self._refuse(exc)
+
+    def _notice(self, m: Notice, room: Room, now: float) -> None:
+        """A host's NOTICE (an open hub trusts everyone, as for KICK): "end" closes the room's
+        every connection, this one too (``Ended``)."""
+        if not (self.claims is None or self.claims.roles & ROLE_HOST):
+            raise AuthError("only a host may end the class or send it a notice", ErrorCode.AUTH)
+        if m.kind == "end":
+            self._out.extend(Notify(c, Ended()) for c in self.directory.end(room, now))
 
     def _refused(self, event: Refused, now: float) -> None:
         self._refuse(ProtocolError(event.why, ErrorCode.MALFORMED))
@@ -423,6 +447,9 @@ class Session:
     def _kicked(self, event: Kicked, now: float) -> None:
         self._close(CloseCode.POLICY, "removed by the host")
 
+    def _ended(self, event: Ended, now: float) -> None:
+        self._close(CloseCode.NORMAL, CLASS_ENDED, HubNotice("end", CLASS_ENDED), now=now)
+
     def _restart(self, event: Restart, now: float) -> None:
         self._close(CloseCode.SERVICE_RESTART, "service restart")
 
@@ -488,6 +515,7 @@ TABLE: dict[tuple[State, type[Event]], Row] = {
     (J, Expired): Row(S._expired, L),           # the token expired
     (J, Replaced): Row(S._replaced, L),         # a newer connection took the token
     (J, Kicked): Row(S._kicked, L),
+    (J, Ended): Row(S._ended, L),               # a host ended the class: NOTICE "end", 1000
     (J, Resumed): Row(S._resumed, L),           # its seat went on on a newer connection
     (J, Stuck): Row(S._stuck, L),               # a viewer whose link acknowledged nothing
     (J, PingIn): Row(S._ping, J),

@@ -33,10 +33,12 @@ from .messages import (
     Hello,
     HelloOptions,
     HubMessage,
+    HubNotice,
     Kick,
     Members,
     MembersAsk,
     ModelMsg,
+    Notice,
     Point,
     RateMsg,
     Status,
@@ -115,8 +117,11 @@ def parse_client(data: bytes, dims: int | None = None) -> ClientMessage:
     if kind == MsgType.MEMBERS_ASK:
         _, region, offset, count = _array(v, 4, "MEMBERS")
         return MembersAsk(region, offset, count)
+    if kind == MsgType.NOTICE:
+        _, notice_kind, text = _array(v, 3, "NOTICE")
+        return Notice(notice_kind, text)
     if kind != MsgType.HELLO:
-        raise ProtocolError("clients send only HELLO, POINT, KICK, SUBSCRIBE and MEMBERS",
+        raise ProtocolError("clients send only HELLO, POINT, KICK, SUBSCRIBE, MEMBERS and NOTICE",
                             ErrorCode.UNKNOWN_TYPE)
     _, version, room, name, roles, model_id, token = _array_of(v, (7, 8), "HELLO")[:7]
     options = _options(v, 7, "HELLO")
@@ -173,7 +178,11 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
             raise ProtocolError("MEMBERS members must be id, name pairs", ErrorCode.BAD_FIELD)
         return Members(region, offset, total,
                        tuple((flat[i], flat[i + 1]) for i in range(0, len(flat), 2)))
-    raise ProtocolError("hubs do not send HELLO, KICK or SUBSCRIBE", ErrorCode.UNKNOWN_TYPE)
+    if kind == MsgType.HUB_NOTICE:
+        _, notice_kind, text = _array(v, 3, "NOTICE")
+        return HubNotice(notice_kind, text)
+    raise ProtocolError("hubs do not send HELLO, KICK, SUBSCRIBE or a host's NOTICE",
+                        ErrorCode.UNKNOWN_TYPE)
 
 
 def _summary(v: list[Any]) -> Summary:
@@ -195,6 +204,7 @@ TRANSITIONS: dict[tuple[ConnState, type], ConnState] = {
     (ConnState.JOINED, Kick): ConnState.JOINED,
     (ConnState.JOINED, Subscribe): ConnState.JOINED,
     (ConnState.JOINED, MembersAsk): ConnState.JOINED,
+    (ConnState.JOINED, Notice): ConnState.JOINED,
 }
 
 

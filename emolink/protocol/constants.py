@@ -19,6 +19,7 @@ MAX_MODEL_ID_BYTES = 64
 MAX_TOKEN_BYTES = 1024
 RESUME_SECRET_BYTES = 16            # a resume secret (HELLO and WELCOME options)
 MAX_TEXT_BYTES = 200                # an ERROR's text, as the hub sends it
+MAX_NOTICE_BYTES = 200              # a NOTICE's text (a host's one line, a recorder's name)
 MAX_ID = 0xFFFF                     # participant ids are 1..65535
 Q_MAX = 254                         # quantised coordinates are 0..254; 127 is 0.0
 
@@ -38,6 +39,7 @@ class MsgType(enum.IntEnum):
     KICK = 2
     SUBSCRIBE = 3
     MEMBERS_ASK = 4
+    NOTICE = 5          # a host's: a one-line notice to the room, or the end of the class
     WELCOME = 16
     FRAME = 17
     MODEL = 18
@@ -46,6 +48,7 @@ class MsgType(enum.IntEnum):
     RATE = 21
     SUMMARY = 22
     MEMBERS = 23
+    HUB_NOTICE = 24     # to every connection of a room: a notice, the end, who records
 
 
 class ErrorCode(enum.IntEnum):

@@ -22,6 +22,7 @@ from .constants import (
     MAX_MEMBERS_PAGE,
     MAX_MODEL_ID_BYTES,
     MAX_NAME_BYTES,
+    MAX_NOTICE_BYTES,
     MAX_REGIONS,
     MAX_ROOM_BYTES,
     MAX_SUBSCRIBE_IDS,
@@ -187,6 +188,48 @@ class Kick:
 
     def serialize(self) -> bytes:
         return _pack([MsgType.KICK, self.participant_id])
+
+
+NOTICE_ASKS = ("notice", "end")     # what a host may send in a NOTICE
+NOTICE_KINDS = ("notice", "end", "recorded", "unrecorded")     # what the hub sends
+CLASS_ENDED = "the class has ended"  # the hub's NOTICE "end" text, and its close reason
+
+
+def _check_notice(kind: Any, text: Any, kinds: tuple[str, ...]) -> None:
+    if kind not in kinds:
+        raise ProtocolError(f"NOTICE kind must be one of {', '.join(kinds)}", ErrorCode.BAD_FIELD)
+    check_text(text, "NOTICE text", MAX_NOTICE_BYTES, empty=kind != "notice")
+
+
+@dataclass(frozen=True)
+class Notice:
+    """Client (host role) -> hub: ``kind`` "notice", a one-line ``text`` (1..200 bytes, no
+    control characters) for everyone in the room; "end" (text empty): the class is over."""
+
+    kind: str
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        _check_notice(self.kind, self.text, NOTICE_ASKS)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.NOTICE, self.kind, self.text])
+
+
+@dataclass(frozen=True)
+class HubNotice:
+    """Hub -> every connection of a room: ``kind`` "notice" (a host's ``text``), "end" (text
+    "the class has ended"; the close follows), "recorded" (text: the recorder's name) or
+    "unrecorded" (no recorder any more; text empty)."""
+
+    kind: str
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        _check_notice(self.kind, self.text, NOTICE_KINDS)
+
+    def serialize(self) -> bytes:
+        return _pack([MsgType.HUB_NOTICE, self.kind, self.text])
 
 
 @dataclass(frozen=True)
@@ -466,5 +509,6 @@ class Summary:
                       list(self.labels), list(self.counts), self.mean, self.spread, self.grid])
 
 
-ClientMessage = Hello | Point | Kick | Subscribe | MembersAsk
-HubMessage = Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg | Summary | Members
+ClientMessage = Hello | Point | Kick | Subscribe | MembersAsk | Notice
+HubMessage = (Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg | Summary | Members
+              | HubNotice)

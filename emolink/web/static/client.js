@@ -458,6 +458,16 @@ export class HubClient {
     this.sync();
   }
 
+  // A host's messages (protocol.md KICK, NOTICE): sent if joined; whether they went.
+  kick(participantId) { return this.sendIfJoined(proto.kick(participantId)); }
+  notice(kind, text = "") { return this.sendIfJoined(proto.notice(kind, text)); }
+
+  sendIfJoined(data) {
+    if (!this.ws || !this.welcome) return false;
+    this.ws.send(data);
+    return true;
+  }
+
   // Send the latest point now if the hub has not had it.
   flush() {
     if (!this.ws || !this.welcome || this.latest === null) return;

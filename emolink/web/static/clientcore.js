@@ -42,11 +42,17 @@ export const PERMANENT_CODES = Object.freeze([3, 5, 8]);     // BAD_FIELD, VERSI
 export const PERMANENT_HTTP = Object.freeze([400, 401, 403, 404, 405, 414, 431, 505]);
 // The hub's reason for closing a connection whose seat a newer one took with its secret.
 export const TAKEN_OVER_REASON = "resumed on a newer connection";
+// The hub's words when a host ended the class (protocol.md, NOTICE): the client stops, "closed".
+export const CLASS_ENDED_REASON = "the class has ended";
 
 // How a connection ended, as data: {reason, errorCode, httpStatus, closeCode, closeReason,
 // badUrl, stalled} (any may be missing).
 export function takenOver(e) {
   return e.closeCode === NORMAL_CLOSE && e.closeReason === TAKEN_OVER_REASON;
+}
+
+export function classEnded(e) {
+  return e.closeCode === NORMAL_CLOSE && e.closeReason === CLASS_ENDED_REASON;
 }
 
 export function isPermanent(e) {
@@ -186,6 +192,11 @@ export class ClientCore {
     this.reason = ending.reason || "";
     if (ending.errorCode === MALFORMED && this.state === "connecting" && this.optionsSent) {
       this.optionsRefused = true;         // a hub older than HELLO's options
+    }
+    if (classEnded(ending)) {
+      this.state = "closed";
+      this.reason = CLASS_ENDED_REASON;
+      return null;
     }
     if (isPermanent(ending)) {
       this.state = "refused";

@@ -178,6 +178,7 @@ function startMap() {
     bannerEl.hidden = !help;
     setText(bannerEl, help ? `${words}${why}. ${help}` : "");
     const enabled = s !== "refused" && s !== "closed";
+    document.getElementById("leave").disabled = !enabled;
     if (enabled !== state.enabled) {
       state.enabled = enabled;
       document.getElementById("mapper").classList.toggle("off", !enabled);
@@ -221,6 +222,9 @@ function startMap() {
 
   client = new HubClient({ url: hubUrl(), room, name, roles: ROLE_SEND, token, onMessage,
     onState: status });
+  // Leave: a clean leave (close 1000): the seat and its secret go, and the page stops.
+  const leaveButton = document.getElementById("leave");
+  leaveButton.addEventListener("click", () => client.close());
   client.setPoint(state.point);        // the starting point goes out on join: never stale
   client.start();
   Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });

@@ -8,9 +8,12 @@ export const ROLE_VIEW = 2;
 export const FLAG_FULL = 1;
 export const Q_MAX = 254;
 export const MSG = {
-  HELLO: 1, KICK: 2, SUBSCRIBE: 3, MEMBERS_ASK: 4, WELCOME: 16, FRAME: 17, MODEL: 18,
-  STATUS: 19, ERROR: 20, RATE: 21, SUMMARY: 22, MEMBERS: 23,
+  HELLO: 1, KICK: 2, SUBSCRIBE: 3, MEMBERS_ASK: 4, NOTICE: 5, WELCOME: 16, FRAME: 17,
+  MODEL: 18, STATUS: 19, ERROR: 20, RATE: 21, SUMMARY: 22, MEMBERS: 23, HUB_NOTICE: 24,
 };
+export const MAX_NOTICE_BYTES = 200;  // NOTICE: a host's one line, a recorder's name
+export const NOTICE_KINDS = Object.freeze(["notice", "end", "recorded", "unrecorded"]);
+export const CLASS_ENDED = "the class has ended";   // NOTICE "end", and the close's reason
 export const MAX_WINDOW = 1000;       // SUBSCRIBE: seats in a window
 export const MAX_SUBSCRIBE_IDS = 300; // SUBSCRIBE: ids in its list
 export const MAX_MEMBERS_PAGE = 200;  // MEMBERS: members in a page
@@ -108,6 +111,14 @@ export function pointQ(q) {
 
 export function kick(participantId) {
   return encode([MSG.KICK, participantId]);
+}
+
+// A host's NOTICE: kind "notice" (a one-line text for the whole class) or "end" (the class).
+export function notice(kind, text = "") {
+  const n = new TextEncoder().encode(text).length;
+  check((kind === "notice" && n >= 1 && n <= MAX_NOTICE_BYTES && !/[\u0000-\u001f\u007f-\u009f]/.test(text)) ||
+    (kind === "end" && n === 0), "NOTICE");
+  return encode([MSG.NOTICE, kind, text]);
 }
 
 // What a viewer shows (protocol.md, Subscriptions): a window of the seat order and ids.
@@ -250,6 +261,12 @@ export function parseHub(data, dims = null) {
         members.push([flat[i], flat[i + 1]]);
       }
       return { type: "members", region, offset, total, members };
+    }
+    case MSG.HUB_NOTICE: {
+      len(3, "NOTICE");
+      check(NOTICE_KINDS.includes(v[1]) && typeof v[2] === "string" &&
+        new TextEncoder().encode(v[2]).length <= MAX_NOTICE_BYTES, "NOTICE fields");
+      return { type: "notice", kind: v[1], text: v[2] };
     }
     default:
       throw new ProtocolError(`unknown message type ${type}`);

@@ -110,6 +110,10 @@ export function advice(state, reason) {
     if (r.includes("version")) return "This page is older than the hub: reload it.";
     return "Check the room and your name, or ask your teacher for a link.";
   }
+  if (state === "closed") {
+    if (r === "the class has ended") return "Your teacher has ended the class: you can close this page.";
+    return "You have left the class: open your link again to come back.";
+  }
   if (state === "backoff") return "Trying again by itself; check your network if this stays.";
   return "";
 }

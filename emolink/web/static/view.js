@@ -180,7 +180,8 @@ function status() {
     (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
-  const help = s === "refused" ? advice(s, client.reason) : "";
+  const help = s === "refused" || s === "closed" ? advice(s, client.reason) : "";
+  if (s === "closed") document.getElementById("end-class").disabled = true;
   bannerEl.hidden = !help;
   setText(bannerEl, help ? `${words}${why}. ${help}` : "");
   if (s !== view.state) requestDraw();          // connected or not: the faces dim
@@ -219,6 +220,20 @@ function onMessage(msg) {
   }
   status();
 }
+
+// A host's link (the token's role): the grid may end the class (protocol.md NOTICE "end").
+export const IS_HOST = Boolean(claims && claims.role === "host");
+const endButton = document.getElementById("end-class");
+endButton.hidden = !IS_HOST;
+endButton.addEventListener("click", () => {
+  if (!client || !window.confirm("End the class for everyone? Every student's page stops.")) {
+    return;
+  }
+  if (!client.notice("end")) {
+    client.reason = "not connected: the class was not ended";
+    status();
+  }
+});
 
 if (room) {
   client = new HubClient({ url: hubUrl(), room, name: "web viewer", roles: ROLE_VIEW, token,
