@@ -125,3 +125,30 @@ def test_the_leave_button_is_a_clean_leave() -> None:
             assert "left the class" in banner, banner
             assert not page.emolink_errors, page.emolink_errors
     run(main())
+
+
+def test_a_notice_from_the_grid_shows_on_every_students_map() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium() as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            student = await open_page(ctx, f"{base}/?token={_token('Aiko', 'sender')}")
+            viewer = await open_page(ctx, f"{base}/view?token={_token('V', 'viewer')}")
+            teacher = await open_page(ctx, f"{base}/view?token={_token('T', 'host')}")
+            await js_until(student, "window.emolinkMap.state === 'joined'", what="joined")
+            await js_until(teacher, "window.emolinkView.state === 'joined'", what="grid")
+            await js_until(viewer, "window.emolinkView.state === 'joined'", what="viewer")
+            assert await viewer.evaluate("document.getElementById('notice-form').hidden")
+            assert await student.evaluate("document.getElementById('notice').hidden")
+            await teacher.fill("#notice-text", "Look at slide 3, please")
+            await teacher.press("#notice-text", "Enter")
+            await js_until(student, "window.emolinkMap.notice", what="the notice arrives")
+            shown = await student.evaluate("""(() => {
+              const n = document.getElementById('notice');
+              return { hidden: n.hidden, text: n.textContent };
+            })()""")
+            assert not shown["hidden"] and shown["text"] == \
+                "From your teacher: Look at slide 3, please", shown
+            assert await teacher.evaluate("document.getElementById('notice-text').value") == ""
+            for page in (student, teacher, viewer):
+                assert not page.emolink_errors, page.emolink_errors
+    run(main())

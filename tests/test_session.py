@@ -32,6 +32,7 @@ from emolink.hub.events import (
     Fragment,
     Kicked,
     Lost,
+    Noticed,
     Notify,
     Overflow,
     PeerClose,
@@ -247,6 +248,24 @@ def test_the_end_of_class_is_for_hosts_closes_every_connection_and_drops_held_se
     assert again.state is State.JOINED
 
 
+def test_a_hosts_notice_goes_to_every_connection_and_is_rate_limited() -> None:
+    d = directory(secret=SECRET)
+    host, student = session(d, 1), session(d, 2)
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "T", "host")), 0.0)
+    student.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 0.0)
+    note = Received(Notice("notice", "look at slide 3").serialize())
+    assert [e.code for e in sent(student.receive(note, 0.0))] == [  # type: ignore[attr-defined]
+        ErrorCode.AUTH]
+    data = HubNotice("notice", "look at slide 3").serialize()
+    for _ in range(3):                              # a burst of three ...
+        assert host.receive(note, 1.0) == [Notify(1, Noticed(data)), Notify(2, Noticed(data))]
+    out = host.receive(note, 1.0)                   # ... then one every 10 s
+    assert sent(out) == [ErrorMsg(ErrorCode.RATE, "too many notices: one every 10 seconds")]
+    assert len(host.receive(note, 11.5)) == 2
+    assert sent(student.receive(Noticed(data), 1.0)) == [HubNotice("notice", "look at slide 3")]
+    assert student.state is State.JOINED
+
+
 def test_a_failed_join_leaves_no_participant_and_no_room() -> None:
     d = directory(max_participants=1)
     a, b = session(d, 1), session(d, 2)
@@ -316,7 +335,8 @@ EXAMPLES: dict[type, object] = {
     Lost: Lost(), Overflow: Overflow(), Deadline: Deadline(), Expired: Expired(),
     Admitted: Admitted(0), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
     Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
-    Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended()}
+    Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended(),
+    Noticed: Noticed(b"\x93\x18\xa6notice\xa2hi")}
 
 
 def in_state(state: State) -> Session:

@@ -128,6 +128,13 @@ class Ended(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Noticed(Event):
+    """A host's notice to the room: ``data``, the hub's NOTICE, goes to this connection."""
+
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
 class Stuck(Event):
     """A viewer blocked past its patience (the room's tick decided)."""
 

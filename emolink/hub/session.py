@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from ..errors import AuthError, LocalError, ProtocolError, WireError
+from ..errors import AuthError, LimitError, LocalError, ProtocolError, WireError
 from ..protocol import (
     CLASS_ENDED,
     Q_MAX,
@@ -61,6 +61,7 @@ from .events import (
     Fragment,
     Kicked,
     Lost,
+    Noticed,
     Notify,
     Overflow,
     PeerClose,
@@ -84,6 +85,8 @@ from .room import Room
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
 MAX_WAITING = 8         # messages a client may send while the cluster admits its HELLO
+NOTICE_RATE_HZ = 0.1    # a host connection's notices: one every 10 s ...
+NOTICE_BURST = 3.0      # ... after a few at once
 
 
 class State(enum.Enum):
@@ -153,6 +156,7 @@ class Session:
         self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
         self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
         self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
+        self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
         self.waiting: list[Event] = []        # messages that came while ADMITTING
         self._out: list[Action] = []
 
@@ -366,6 +370,15 @@ class Session:
             raise AuthError("only a host may end the class or send it a notice", ErrorCode.AUTH)
         if m.kind == "end":
             self._out.extend(Notify(c, Ended()) for c in self.directory.end(room, now))
+        elif not self.notices.take(now):
+            raise LimitError("too many notices: one every 10 seconds", ErrorCode.RATE)
+        else:
+            data = HubNotice("notice", m.text).serialize()
+            conns = set(room.by_conn) | set(room.viewers) | room.send_only
+            self._out.extend(Notify(c, Noticed(data)) for c in sorted(conns))
+
+    def _noticed(self, event: Noticed, now: float) -> None:
+        self._out.append(Send(event.data))
 
     def _refused(self, event: Refused, now: float) -> None:
         self._refuse(ProtocolError(event.why, ErrorCode.MALFORMED))
@@ -516,6 +529,7 @@ TABLE: dict[tuple[State, type[Event]], Row] = {
     (J, Replaced): Row(S._replaced, L),         # a newer connection took the token
     (J, Kicked): Row(S._kicked, L),
     (J, Ended): Row(S._ended, L),               # a host ended the class: NOTICE "end", 1000
+    (J, Noticed): Row(S._noticed, J),           # a host's notice to the room: sent on
     (J, Resumed): Row(S._resumed, L),           # its seat went on on a newer connection
     (J, Stuck): Row(S._stuck, L),               # a viewer whose link acknowledged nothing
     (J, PingIn): Row(S._ping, J),

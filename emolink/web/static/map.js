@@ -216,6 +216,11 @@ function startMap() {
       loadModel(msg.modelId);
     } else if (msg.type === "status") {
       client.counts = msg;
+    } else if (msg.type === "notice" && msg.kind === "notice") {
+      const el = document.getElementById("notice");     // the teacher's one line, until the next
+      el.hidden = false;
+      setText(el, `From your teacher: ${msg.text}`);
+      state.notice = msg.text;
     }
     status();
   }

@@ -10,13 +10,13 @@
 import { HubClient, hubUrl, RoomTable, tokenClaims } from "./emolink.js";
 import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
-import { ROLE_VIEW } from "./protocol.js";
+import { MAX_NOTICE_BYTES, ROLE_VIEW } from "./protocol.js";
 import { classify, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
 import { EMPTY_TEXT, MoodView } from "./moodview.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
-import { advice, Announcer, cssSize, fitText, plural, setText } from "./ui.js";
+import { advice, Announcer, cssSize, fitText, plural, setText, utf8Bytes } from "./ui.js";
 
 export const STALE_BRIGHTNESS = 0.4;
 export const MIN_LABEL_RADIUS_PX = 14;
@@ -225,6 +225,16 @@ function onMessage(msg) {
 export const IS_HOST = Boolean(claims && claims.role === "host");
 const endButton = document.getElementById("end-class");
 endButton.hidden = !IS_HOST;
+const noticeForm = document.getElementById("notice-form");
+noticeForm.hidden = !IS_HOST;
+document.body.classList.toggle("host", IS_HOST);
+noticeForm.addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  const input = document.getElementById("notice-text");
+  const text = input.value.trim();
+  if (!client || !text || utf8Bytes(text) > MAX_NOTICE_BYTES) return;
+  if (client.notice("notice", text)) input.value = "";
+});
 endButton.addEventListener("click", () => {
   if (!client || !window.confirm("End the class for everyone? Every student's page stops.")) {
     return;
