@@ -336,3 +336,34 @@ def test_idle_viewers_links_are_not_read_twice_a_second() -> None:
         finally:
             Conn.sample_link = real               # type: ignore[method-assign]
     run(main(), 30)
+
+
+def test_a_slow_reader_closed_by_a_drain_still_gets_its_close_frame() -> None:
+    """The reset at the close timeout is for a peer that takes nothing: a viewer that reads
+    3 KB/s has seconds of its snapshot (120 names of 64 bytes) and frames queued in front of
+    its 1012, and gets it (its close waits while it acknowledges bytes, up to a few timeouts;
+    it was cut at 2 s, the close frame with the rest of our buffer)."""
+    async def main() -> None:
+        async with running_hub(socket_send_buffer=4096) as hub:
+            senders = await open_peers("127.0.0.1", hub.port, 120, "r", ROLE_SEND, None,
+                                       "s" * 58)
+            for k, p in enumerate(senders):
+                p.send(point_frame(bytes((k, 7))))
+            try:
+                slow = await raw_viewer(hub.port, "r", "slow", 2048)
+                await until(lambda: "r" in hub.rooms and len(hub.rooms["r"].viewers) == 1,
+                            what="the viewer joined")
+                conn = hub.connections[next(iter(hub.rooms["r"].viewers))]
+                reader = asyncio.ensure_future(reading(slow, 3000, 20.0))
+                await asyncio.sleep(0.5)
+                assert conn._queued() > 6000, conn._queued()
+                assert conn.restart()                  # the drain's 1012
+                data = await reader
+                _, close = hub_messages(data[data.find(b"\r\n\r\n") + 4:])
+                assert close == CloseCode.SERVICE_RESTART, (close, len(data))
+                slow.close()
+            finally:
+                for p in senders:
+                    if p.transport is not None:
+                        p.transport.abort()
+    run(main(), 60)

@@ -88,6 +88,7 @@ MAX_REQUEST_BYTES = hh.MAX_HEAD_BYTES  # an HTTP request head: httphead checks i
 LINGER_PARSE_BYTES = 4096       # parsed for the peer's close frame after ours; the rest unparsed
 LINGER_MAX_BYTES = 1 << 20      # discarded while lingering before the socket is dropped
 FLUSH_POLL_S = 0.1              # a close waiting for its queue to drain looks this often
+CLOSE_EXTENSIONS = 4            # close timeouts more for a peer still acknowledging bytes
 _LINGER_RESET = struct.pack("ii", 1, 0)     # SO_LINGER on, 0 s: close() resets
 _LIVE = (State.CONNECTED, State.ADMITTING, State.JOINED)
 _PONG, _FRAGMENT = PongIn(), Fragment()     # no fields: one of each serves every frame
@@ -158,6 +159,8 @@ class Conn(asyncio.Protocol):
         self._answered = False              # an HTTP answer is out: the rest is discarded
         self._write_closed = False          # our close frame (or HTTP answer) is the last write
         self._deadline_set = False          # the close's timeout is running
+        self._close_acked: int | None = None    # bytes acknowledged at its last look
+        self._extensions = 0
         self._gone = False
 
     # -- the transport's callbacks ---------------------------------------------------------------
@@ -549,22 +552,44 @@ class Conn(asyncio.Protocol):
         self._close_by_deadline()
 
     def _close_by_deadline(self) -> None:
-        """Bound the close: ``close_timeout`` from now (once), the socket goes whatever the
-        peer does."""
+        """Bound the close: ``close_timeout`` from now (once; a few more for a peer still
+        taking its bytes), the socket goes whatever the peer does."""
         if not self._deadline_set:
             self._deadline_set = True
+            self._close_acked = self._acked()
             self._later(self.limits.close_timeout, self._expire)
 
     def _expire(self) -> None:
         """The close timed out. What the peer has not taken is not handed to the kernel to
         keep offering (a closed socket with bytes queued for a shut window sits in FIN-WAIT-1
-        for minutes): with bytes still queued it is reset; with none, closed."""
-        if self._queued():
-            self._reset()
-        else:
+        for minutes): with bytes still queued it is reset, unless the peer acknowledged some
+        since the last look (a slow link still taking its close frame: slow is not dead, up
+        to ``CLOSE_EXTENSIONS`` more timeouts); with none queued, closed."""
+        if not self._queued():
             t = self.transport
             if t is not None and not self._gone:
                 t.close()
+            return
+        acked, before = self._acked(), self._close_acked
+        if acked is not None and before is not None and acked > before \
+                and self._extensions < CLOSE_EXTENSIONS:
+            self._close_acked, self._extensions = acked, self._extensions + 1
+            self._later(self.limits.close_timeout, self._expire)
+            return
+        self._reset()
+
+    def _acked(self) -> int | None:
+        """Bytes the peer has acknowledged (``tcpi_bytes_acked``), where the platform says."""
+        sock = self._sock
+        if sock is None or TCP_INFO is None or self._gone:
+            return None
+        try:
+            info = sock.getsockopt(socket.IPPROTO_TCP, TCP_INFO, TCP_INFO_BYTES)
+        except (OSError, ValueError, AttributeError):
+            return None
+        if len(info) < TCPI_BYTES_ACKED.stop:
+            return None
+        return int.from_bytes(info[TCPI_BYTES_ACKED], sys.byteorder)
 
     def _flush_then_close(self) -> None:
         """Close once everything queued (ours and the kernel's) is acknowledged, within the
