@@ -214,7 +214,7 @@ def test_a_reused_id_a_behind_viewer_missed_the_leave_of_gets_it_a_snapshot() ->
     room.tick(0.1, lambda c: True)             # the viewer is behind: the leave waits
     room.join(3, Hello("r", "b", 1), 0.1)
     out = room.tick(0.2, lambda c: False)
-    [(data, to)] = out.sends
+    [data] = [data for data, to in out.sends if 2 in to]     # (the sender may get a STATUS)
     frame = parse_hub(data)
     assert isinstance(frame, Frame) and frame.flags == 1 and frame.joins == ((1, "b"),)
 
