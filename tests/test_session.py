@@ -32,6 +32,7 @@ from emolink.hub.events import (
     Fragment,
     Kicked,
     Lost,
+    MembersAsked,
     Noticed,
     Notify,
     Overflow,
@@ -50,6 +51,7 @@ from emolink.hub.events import (
     Silent,
     StartTimer,
     Stuck,
+    Subscribed,
 )
 from emolink.hub.limits import SessionLimits
 from emolink.hub.options import ConfigError
@@ -64,7 +66,9 @@ from emolink.protocol import (
     Hello,
     HubNotice,
     Kick,
+    MembersAsk,
     Notice,
+    Subscribe,
     Welcome,
     parse_hub,
     quantise,
@@ -336,7 +340,8 @@ EXAMPLES: dict[type, object] = {
     Admitted: Admitted(0), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
     Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
     Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended(),
-    Noticed: Noticed(b"\x93\x18\xa6notice\xa2hi")}
+    Noticed: Noticed(b"\x93\x18\xa6notice\xa2hi"),
+    Subscribed: Subscribed(Subscribe(0, 30, ())), MembersAsked: MembersAsked(MembersAsk(0, 0, 10))}
 
 
 def in_state(state: State) -> Session:

@@ -25,6 +25,7 @@ from .limits import (
 )
 from .options import option
 from .room import MAX_PARTICIPANTS, SLOW_CLOSE_S, STALE_AFTER_S
+from .subscriptions import FULL_VIEW_LIMIT
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -98,6 +99,9 @@ class HubConfig:
     max_rooms: int = option(MAX_ROOMS, "rooms per hub; then HELLO is refused FULL",
                             check="positive")
     max_participants: int = option(MAX_PARTICIPANTS, "senders per room", check="positive")
+    full_view_limit: int = option(FULL_VIEW_LIMIT, "participants a room may have for a viewer "
+                                  "that does not SUBSCRIBE to see it whole; past it such a "
+                                  "viewer gets the SUMMARY only", check="nonneg")
     max_connections: int = option(MAX_CONNECTIONS, "open websocket connections; the next gets "
                                   "HTTP 503", check="positive")
     max_unauthenticated: int = option(0, "private hub: websockets without a valid token yet "

@@ -186,7 +186,8 @@ class HubDirectory:
             room = self.rooms[name] = Room(
                 name, model_id=self.model.id, model_data=self.model.data, dims=self.model.dims,
                 epoch=self.epoch, tick_hz=cfg.tick_hz, stale_after=cfg.stale_after,
-                slow_close=cfg.slow_close, max_participants=cfg.max_participants)
+                slow_close=cfg.slow_close, max_participants=cfg.max_participants,
+                full_view_limit=cfg.full_view_limit)
         return room
 
     def release_room(self, room: Room) -> None:
@@ -224,7 +225,7 @@ class HubDirectory:
         if seat is not None and options is not None:
             options = replace(options, resumed=True)    # the client: its seat is back
         old = room.local[seat].conn if seat in room.local else 0
-        snapshot = room.snapshot_parts(room.watchers + 1) if hello.roles & ROLE_VIEW else None
+        snapshot = room.viewer_snapshot(room.watchers + 1) if hello.roles & ROLE_VIEW else None
         body = snapshot[0] if snapshot is not None else b""
         try:
             if not self.snapshots.fits(len(body), body, address):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ..errors import WireError
-from ..protocol import Hello
+from ..protocol import Hello, MembersAsk, Subscribe
 
 if TYPE_CHECKING:
     from .auth import Claims
@@ -31,6 +31,20 @@ class Received(Event):
 
     data: bytes
     allowed: bool | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Subscribed(Event):
+    """A viewer's SUBSCRIBE, parsed (``Session._message`` hands it back to the table)."""
+
+    msg: Subscribe
+
+
+@dataclass(frozen=True, slots=True)
+class MembersAsked(Event):
+    """A viewer's MEMBERS request, parsed (handed back to the table as ``Subscribed``)."""
+
+    msg: MembersAsk
 
 
 @dataclass(frozen=True, slots=True)

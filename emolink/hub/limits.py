@@ -15,6 +15,8 @@ PONG_RATE_HZ = 2.0        # pongs per second a peer may send (answers to our kee
 PONG_BURST = 10.0         # or unsolicited heartbeats); one more over the rate closes it
 FRAGMENT_RATE_HZ = 20.0   # continuation frames per second (a fragmented message is refused
 FRAGMENT_BURST = 40.0     # anyway); one more over the rate closes the connection
+REQUEST_RATE_HZ = 5.0     # SUBSCRIBE and MEMBERS requests per second a viewer may send ...
+REQUEST_BURST = 10.0      # ... and at once; one more: ERROR RATE, the request not applied
 MAX_FRAMES_PER_READ = 64  # frames handled before the shell lets other connections run
 
 
@@ -91,6 +93,8 @@ class SessionLimits:
     pong_burst: float = PONG_BURST
     fragment_rate: float = FRAGMENT_RATE_HZ
     fragment_burst: float = FRAGMENT_BURST
+    request_rate: float = REQUEST_RATE_HZ
+    request_burst: float = REQUEST_BURST
     max_bad: int = MAX_BAD_MESSAGES
     forward_each: bool = False
 

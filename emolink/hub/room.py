@@ -20,14 +20,17 @@ from ..protocol import (
     ROLE_SEND,
     ROLE_VIEW,
     ErrorCode,
+    ErrorMsg,
     Frame,
     Hello,
+    Members,
     ModelMsg,
     Status,
     Welcome,
     WelcomeOptions,
 )
 from ..protocol.names import name_key
+from .subscriptions import FULL_VIEW_LIMIT, NOTHING, Subscriptions, Want
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
 STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
@@ -124,7 +127,8 @@ class Room:
     def __init__(self, name: str, *, model_id: str, model_data: bytes, dims: int, epoch: int,
                  tick_hz: float, stale_after: float = STALE_AFTER_S,
                  slow_close: float = SLOW_CLOSE_S,
-                 max_participants: int = MAX_PARTICIPANTS) -> None:
+                 max_participants: int = MAX_PARTICIPANTS,
+                 full_view_limit: int = FULL_VIEW_LIMIT) -> None:
         self.name = name
         self.model_id = model_id
         self.model_data = model_data
@@ -134,6 +138,10 @@ class Room:
         self.stale_after = stale_after
         self.slow_close = slow_close
         self.max_participants = max_participants
+        # Viewers that show part of the room (SUBSCRIBE), and those the room is too big for.
+        self.full_view_limit = full_view_limit
+        self.subs = Subscriptions(dims)
+        self._summary_only: set[int] = set()   # never subscribed; the room is over the limit
         self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
         self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
         self.by_conn: dict[int, Participant] = {}      # connection id -> local sender
@@ -241,7 +249,7 @@ class Room:
         client (STATUS); ``out`` with what it gets."""
         if hello.roles & ROLE_VIEW:
             if snapshot:
-                out.append(self.snapshot(self.watchers + 1))
+                out.append(b"".join(self.viewer_snapshot(self.watchers + 1)))
             self.viewers[conn] = Viewer(conn, last_sent=now)
         else:
             self.send_only.add(conn)
@@ -274,6 +282,7 @@ class Room:
 
     def detach(self, conn: int) -> None:
         """Forget connection ``conn`` but not its participant (a resume moved it)."""
+        self._unsubscribe(conn)
         self.viewers.pop(conn, None)
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
@@ -303,6 +312,7 @@ class Room:
 
     def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""
+        self._unsubscribe(conn)
         self.viewers.pop(conn, None)
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
@@ -325,8 +335,10 @@ class Room:
 
     def _named(self, p: Participant) -> None:
         self._names.setdefault(name_key(p.name), set()).add(p.pid)
+        self.subs.order.add(p.pid, p.name)
 
     def _unnamed(self, p: Participant) -> None:
+        self.subs.order.remove(p.pid, p.name)
         key = name_key(p.name)
         pids = self._names.get(key)
         if pids is not None:
@@ -470,7 +482,9 @@ class Room:
         counts = self.counts()
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts
-        shared: bytes | None = self.encode(delta) if delta or counts_changed else None
+        whole = len(self.viewers) > len(self.subs)     # any viewer sees the whole room
+        shared: bytes | None = self.encode(delta) if (delta or counts_changed) and whole \
+            else None
         slots = self._slots(now)
         sends: list[tuple[bytes, list[int]]] = []
         close: list[int] = []
@@ -485,6 +499,7 @@ class Room:
         # STATUS once a second with the counts as they are: at most that often (viewers churning
         # through a big room must not make every sender hear each change) and at least that
         # often (the heartbeat), each send-only client in its own slot of the second.
+        self._tick_subscribed(now, delta, blocked, moving, sends, close)
         status = self._status_due(slots)
         if status:
             sends.append((Status(*counts).serialize(), status))
@@ -495,7 +510,10 @@ class Room:
                   close: list[int]) -> list[int]:
         """A tick with a shared frame: every viewer is looked at; the viewers it goes to."""
         in_sync: list[int] = []
+        subscribed = self.subs.of
         for v in self.viewers.values():
+            if v.conn in subscribed:        # its group's frame (``_tick_subscribed``)
+                continue
             if now < v.next_due or blocked(v.conn):
                 self._held_back(v, delta, now, moving, close)
                 continue
@@ -612,6 +630,79 @@ class Room:
         interval = 0.0 if hz >= self.tick_hz else 1.0 / hz
         changed, v.interval = interval != v.interval, interval
         return changed
+
+    # -- subscriptions (protocol.md, *Subscriptions*; the groups are ``subscriptions.py``'s) ------
+
+    def subscribe(self, conn: int, want: Want) -> None:
+        """Viewer ``conn`` shows ``want`` from the next tick (its group's FULL frame first)."""
+        v = self.viewers.get(conn)
+        if v is None:
+            raise ProtocolError("SUBSCRIBE and MEMBERS are for viewers", ErrorCode.BAD_STATE)
+        self._summary_only.discard(conn)
+        v.pending = None                # what it missed of the whole room matters no more
+        self._behind.pop(conn, None)
+        self.subs.subscribe(conn, want)
+
+    def members(self, region: int, offset: int, count: int) -> Members:
+        """A MEMBERS answer: a page of region ``region``'s active members in seat order."""
+        return self.subs.members(self.participants, region, offset, count)
+
+    def _unsubscribe(self, conn: int) -> None:
+        self.subs.drop(conn)
+        self._summary_only.discard(conn)
+
+    def viewer_snapshot(self, watchers: int | None = None) -> tuple[bytes, bytes]:
+        """A joining viewer's snapshot (``snapshot_parts``); past the full-view limit an empty
+        FULL frame: it sees participants once it subscribes."""
+        if len(self.participants) <= self.full_view_limit:
+            return self.snapshot_parts(watchers)
+        data = Frame(self.tick_count, FLAG_FULL, b"", (), (), (), 0).serialize()
+        count = self.watchers if watchers is None else watchers
+        return data[:-1], bytes(msgpack.packb(count))
+
+    def _tick_subscribed(self, now: float, delta: Delta, blocked: Callable[[int], bool],
+                         moving: Callable[[int], bool], sends: list[tuple[bytes, list[int]]],
+                         close: list[int]) -> None:
+        """The full-view limit; each subscription group's frame (encoded once, to its viewers
+        that may be sent to: the others get the group's FULL frame when they may); SUMMARY."""
+        self._full_view(sends)
+        if not self.subs:
+            return
+        viewers = self.viewers
+
+        def ready(conn: int) -> bool:
+            v = viewers[conn]
+            if now < v.next_due or blocked(conn):
+                if v.blocked_since is None and v.next_due <= now:
+                    v.blocked_since = now
+                if (v.blocked_since is not None and now - v.blocked_since > self.slow_close
+                        and not moving(conn)):
+                    close.append(conn)
+                return False
+            v.blocked_since = None
+            self._sent(v, now)
+            return True
+
+        sends += self.subs.tick(self.tick_count, self.participants, delta, self.watchers, ready)
+        sends += self.subs.summary(self.tick_count, self.participants, now, self.counts()[1])
+
+    def _full_view(self, sends: list[tuple[bytes, list[int]]]) -> None:
+        """Past ``full_view_limit`` participants a viewer that never subscribed gets an ERROR
+        saying why and the SUMMARY only; back under it, a snapshot and the whole room again."""
+        over = len(self.participants) > self.full_view_limit
+        if over and len(self.viewers) > len(self.subs):
+            newly = [conn for conn in self.viewers if conn not in self.subs]
+            for conn in newly:
+                self.subscribe(conn, NOTHING)
+                self._summary_only.add(conn)
+            sends.append((ErrorMsg(ErrorCode.FULL, (
+                f"this room has more than {self.full_view_limit} participants: SUBSCRIBE to "
+                "the ones you show; SUMMARY only until then")).serialize(), newly))
+        elif not over and self._summary_only:
+            back = list(self._summary_only)
+            for conn in back:
+                self._unsubscribe(conn)
+            sends.append((self.snapshot(), back))
 
     # -- remote participants (a cluster's backplane feeds these; pure like the rest) -------------
 

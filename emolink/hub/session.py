@@ -32,14 +32,17 @@ from ..errors import AuthError, LimitError, LocalError, ProtocolError, WireError
 from ..protocol import (
     CLASS_ENDED,
     Q_MAX,
+    ROLE_VIEW,
     CloseCode,
     ErrorCode,
     ErrorMsg,
     Hello,
     HubNotice,
     Kick,
+    MembersAsk,
     Notice,
     Point,
+    Subscribe,
     parse_client,
 )
 from .auth import ROLE_HOST, Claims
@@ -61,6 +64,7 @@ from .events import (
     Fragment,
     Kicked,
     Lost,
+    MembersAsked,
     Noticed,
     Notify,
     Overflow,
@@ -79,9 +83,11 @@ from .events import (
     Silent,
     StartTimer,
     Stuck,
+    Subscribed,
 )
 from .limits import SessionLimits, TokenBucket
 from .room import Room
+from .subscriptions import Want
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
 MAX_WAITING = 8         # messages a client may send while the cluster admits its HELLO
@@ -156,6 +162,7 @@ class Session:
         self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
         self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
         self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
+        self.requests = TokenBucket(limits.request_rate, limits.request_burst, limit=0)
         self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
         self.waiting: list[Event] = []        # messages that came while ADMITTING
         self._out: list[Action] = []
@@ -337,7 +344,7 @@ class Session:
         assert self.hello is not None
         self._out.append(Abandon(self.hello.room, 0 if event.lingering else event.pid))
 
-    def _message(self, event: Received, now: float) -> None:
+    def _message(self, event: Received, now: float) -> list[Event] | None:
         joined = self.joined
         assert joined is not None
         room = joined.room
@@ -347,7 +354,7 @@ class Session:
                 allowed = self.points.take(now) if event.allowed is None else event.allowed
                 if not allowed and self.points.abusive:
                     self._flooded("too many points")
-                    return
+                    return None
                 changed = room.point(self.conn, m.q, now)
                 self.directory.count_point()
                 if changed and self.limits.forward_each:
@@ -358,10 +365,30 @@ class Session:
                 self._out.append(Notify(self.directory.target(room, m.participant_id), Kicked()))
             elif isinstance(m, Notice):
                 self._notice(m, room, now)
+            elif isinstance(m, Subscribe | MembersAsk):     # a viewer's request: its own row
+                if self.hello is None or not self.hello.roles & ROLE_VIEW:
+                    raise ProtocolError(f"{type(m).__name__.upper()} is for viewers",
+                                        ErrorCode.BAD_STATE)
+                if not self.requests.take(now):
+                    raise LimitError("too many SUBSCRIBE and MEMBERS requests", ErrorCode.RATE)
+                return [Subscribed(m) if isinstance(m, Subscribe) else MembersAsked(m)]
             else:
                 raise ProtocolError("can't handle HELLO in state joined", ErrorCode.BAD_STATE)
         except WireError as exc:
             self._refuse(exc)
+        return None
+
+    def _subscribe(self, event: Subscribed, now: float) -> None:
+        assert self.joined is not None
+        try:
+            self.joined.room.subscribe(self.conn, Want.of(event.msg))
+        except WireError as exc:            # not a viewer here (checked before, kept safe)
+            self._refuse(exc)
+
+    def _members(self, event: MembersAsked, now: float) -> None:
+        assert self.joined is not None
+        m = event.msg
+        self._out.append(Send(self.joined.room.members(m.region, m.offset, m.count).serialize()))
 
     def _notice(self, m: Notice, room: Room, now: float) -> None:
         """A host's NOTICE (an open hub trusts everyone, as for KICK): "end" closes the room's
@@ -523,6 +550,8 @@ TABLE: dict[tuple[State, type[Event]], Row] = {
     (A, Shutdown): Row(S._shutdown, L),
     # JOINED: WELCOME is out; points, KICK, and the hub's own reasons to close.
     (J, Received): Row(S._message, J),          # POINT or KICK (``point``: the fast path)
+    (J, Subscribed): Row(S._subscribe, J),      # a viewer's SUBSCRIBE (from the next tick)
+    (J, MembersAsked): Row(S._members, J),      # a viewer's MEMBERS request: its answer
     (J, Refused): Row(S._refused, J),
     (J, Deadline): Row(S._ignore, J),           # joined in time
     (J, Expired): Row(S._expired, L),           # the token expired

@@ -56,6 +56,8 @@ class Want:
         return cls(msg.offset, msg.count, frozenset(msg.ids))
 
 
+FULL_VIEW_LIMIT = 1000      # participants a room may have for a viewer that never subscribes
+                            # to get it whole (``--full-view-limit``); past it, SUMMARY only
 NOTHING = Want()            # the summary only (and a viewer past the full-view limit)
 
 

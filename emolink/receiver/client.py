@@ -25,8 +25,12 @@ from ..protocol import (
     Frame,
     Hello,
     HelloOptions,
+    Members,
+    MembersAsk,
     ModelMsg,
     RateMsg,
+    Subscribe,
+    Summary,
     Welcome,
     parse_hub,
     ws_frame_overhead,
@@ -38,14 +42,28 @@ log = logging.getLogger("emolink.receiver")
 
 
 class Receiver(ReconnectingClient):
-    """A viewer of one room. ``async with Receiver(url, room) as r: ... r.table ...``."""
+    """A viewer of one room. ``async with Receiver(url, room) as r: ... r.table ...``.
+
+    ``subscription`` (or ``subscribe()`` later): show only those participants (protocol.md,
+    *Subscriptions*); the table then holds exactly them, and ``summary`` the room's SUMMARY.
+    It is sent again after every WELCOME, so a reconnection keeps it. ``ask_members`` asks a
+    page of a region's members; the answer lands in ``members`` (and ``on_members``).
+    """
 
     def __init__(self, url: str | Sequence[str], room: str, *, name: str = "viewer",
                  token: str | None = None,
                  model: EmotionModel | None = None,
                  on_frame: Callable[[Frame, float], None] | None = None,
-                 ssl: SSLContext | None = None, timing: Timing | None = None) -> None:
+                 ssl: SSLContext | None = None, timing: Timing | None = None,
+                 subscription: Subscribe | None = None,
+                 on_summary: Callable[[Summary], None] | None = None,
+                 on_members: Callable[[Members], None] | None = None) -> None:
         super().__init__(url, ssl, timing)
+        self.subscription = subscription
+        self.on_summary, self.on_members = on_summary, on_members
+        self.summary: Summary | None = None
+        self.members: Members | None = None
+        self.summaries = 0
         self.room, self.name, self.token = room, name, token
         self.model = model or EmotionModel.builtin()
         self.on_frame = on_frame
@@ -83,6 +101,20 @@ class Receiver(ReconnectingClient):
             yield tracker.update(points, stale)
             await asyncio.sleep(interval)
 
+    async def subscribe(self, subscription: Subscribe) -> None:
+        """Show ``subscription`` from now on (sent at once if joined, else after WELCOME)."""
+        self.subscription = subscription
+        ws = self._ws
+        if ws is not None and self.welcome is not None:
+            await ws.send(subscription.serialize())
+
+    async def ask_members(self, region: int, offset: int = 0, count: int = 200) -> None:
+        """Ask the hub for a page of region ``region``'s members (the answer: ``members``)."""
+        ws = self._ws
+        if ws is None or self.welcome is None:
+            raise ProtocolError("not joined", ErrorCode.BAD_STATE)
+        await ws.send(MembersAsk(region, offset, count).serialize())
+
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,
                             token=self.token,
@@ -91,7 +123,13 @@ class Receiver(ReconnectingClient):
             now = time.monotonic()
             self.bytes_received += len(data)
             self.wire_bytes_received += len(data) + ws_frame_overhead(len(data), masked=False)
-            msg = parse_hub(data, self.welcome.dims if self.welcome else None)
+            try:
+                msg = parse_hub(data, self.welcome.dims if self.welcome else None)
+            except ProtocolError as exc:        # a type this client does not know: ignored
+                if exc.code != ErrorCode.UNKNOWN_TYPE:
+                    raise
+                log.info("ignored a message of a type this client does not know")
+                continue
             if isinstance(msg, Frame):
                 with self.lock:
                     self.table.apply(msg, now)
@@ -108,6 +146,17 @@ class Receiver(ReconnectingClient):
                 self.welcome = msg
                 with self.lock:
                     self.table.clear(msg.dims)   # the snapshot that follows refills it
+                if self.subscription is not None:
+                    await ws.send(self.subscription.serialize())
+            elif isinstance(msg, Summary):
+                self.summary = msg
+                self.summaries += 1
+                if self.on_summary is not None:
+                    self.on_summary(msg)
+            elif isinstance(msg, Members):
+                self.members = msg
+                if self.on_members is not None:
+                    self.on_members(msg)
             elif isinstance(msg, ModelMsg):
                 self._adopt_model(msg)
             elif isinstance(msg, RateMsg):
