@@ -256,3 +256,18 @@ def test_close_reasons_on_metrics_come_from_a_fixed_set() -> None:
     series = [ln for ln in text.splitlines() if ln.startswith("emolink_hub_closes_total")]
     assert 0 < len(series) < 40, series
     assert ErrorCode.RATE  # (the errors metric is by ErrorCode name: a fixed set already)
+
+
+def test_every_close_reason_the_session_gives_is_a_label_of_its_own() -> None:
+    """The fixed set holds every reason the session writes itself (a reason missing from it
+    was counted as its code's name: a stall as 'other')."""
+    import re
+    from pathlib import Path
+
+    from emolink.hub.directory import CLOSE_REASONS
+
+    src = Path(__file__).resolve().parent.parent / "emolink" / "hub" / "session.py"
+    text = src.read_text(encoding="utf-8")
+    given = set(re.findall(r'_close\(CloseCode\.\w+, "([^"]+)"', text))
+    given |= set(re.findall(r'_flooded\("([^"]+)"\)', text))
+    assert given and given <= CLOSE_REASONS, given - CLOSE_REASONS

@@ -691,3 +691,38 @@ def test_a_single_hub_keeps_no_seat_effects() -> None:
         s.receive(Lost(), 1.0)
     d.expire(40.0)
     assert d.effects == [] and not d.resumes
+
+
+def test_an_open_hub_takes_no_notice_and_a_rooms_hosts_share_one_allowance() -> None:
+    """On an open hub anyone could end every class: NOTICE needs a host's token. And a notice
+    costs a send to everyone in the room, so its allowance is the room's, not a host's."""
+    d = directory()
+    anyone = session(d, 1)
+    anyone.receive(hello("c", "x", 3), 0.0)
+    for kind, text in (("end", ""), ("notice", "hi")):
+        out = anyone.receive(Received(Notice(kind, text).serialize()), 0.5)
+        assert [e.code for e in sent(out)] == [ErrorCode.AUTH]  # type: ignore[attr-defined]
+    assert anyone.state is State.JOINED and "c" in d.rooms
+    d = directory(secret=SECRET)
+    hosts = [session(d, n) for n in (1, 2)]
+    for n, h in enumerate(hosts):
+        h.receive(hello("c", f"t{n}", 3, token=mint_token(SECRET, "c", f"T{n}", "host")), 0.0)
+    note = Received(Notice("notice", "slide 3").serialize())
+    took = [bool([a for a in h.receive(note, 1.0) if isinstance(a, Notify)])
+            for h in (hosts[0], hosts[1], hosts[0], hosts[1])]
+    assert took == [True, True, True, False]         # three between them, not three each
+
+
+def test_a_kick_of_a_held_seat_removes_it_and_spends_its_secret() -> None:
+    d = directory(resume_grace=30.0)
+    host, gone = session(d, 1), session(d, 2)
+    host.receive(hello("r", "t", 3), 0.0)
+    w = welcome_of(gone.receive(resuming(None, name="g"), 0.0))
+    gone.receive(Lost(), 0.5)                        # held for its secret, no connection
+    pid = w.participant_id
+    assert pid in d.rooms["r"].held
+    host.receive(Received(Kick(pid).serialize()), 1.0)
+    assert pid not in d.rooms["r"].participants and not d.holding
+    assert w.options is not None
+    back = welcome_of(session(d, 3).receive(resuming(w.options.resume, name="g"), 2.0))
+    assert back.participant_id != pid and back.options is not None and not back.options.resumed

@@ -199,11 +199,9 @@ class Admission:
 
     def unhold(self, address: str) -> None:
         """A held seat of ``address`` was resumed or expired."""
-        if self.held[address] > 0:
+        if self.held.get(address, 0) > 0:      # (none held: nothing to give back)
             self._drop(self.held, address)
             self._drop(self.open, address)
-        else:
-            del self.held[address]
 
     @staticmethod
     def _drop(counts: Counter[str], address: str) -> None:

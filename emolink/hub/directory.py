@@ -124,10 +124,11 @@ CLOSE_REASONS = frozenset({
     "too many pings", "too many messages before WELCOME", "write buffer over its limit",
     "dropped", "resumed on a newer connection", "no HELLO before the join deadline",
     "token expired", "replaced", "removed by the host", "service restart", "hub shutting down",
-    CLASS_ENDED,
+    CLASS_ENDED, "too many pongs", "too many continuation frames",
+    "stalled: the link acknowledged nothing", "stalled: no answer to the keepalive ping",
 })
 CODE_LABELS = {1002: "protocol error", 1007: "invalid utf-8", 1008: "policy",
-               1009: "message too big", 1011: "internal error"}
+               1009: "message too big", 1011: "internal error", 4000: "stalled"}
 
 
 def close_label(code: int, reason: str) -> str:
@@ -457,11 +458,7 @@ class HubDirectory:
         self.ended[room.name] = now + ENDED_FOR_S
         for key, held in list(self.resumes.items()):
             if held.room == room.name and held.until is not None:
-                del self.resumes[key]
-                self.holding.pop(key, None)
-                self._unhold(held)
-                room.drop(held.pid)
-                self._spent(room.name, key)
+                self._drop_held(key, held, room)
         log.info("end room=%r", room.name, extra=fields("end", room.name))
         return sorted(set(room.by_conn) | set(room.viewers) | room.send_only)
 
@@ -472,9 +469,27 @@ class HubDirectory:
                 raise AuthError(CLASS_ENDED, ErrorCode.AUTH)
             del self.ended[room]
 
+    def _drop_held(self, key: bytes, held: Resumable, room: Room) -> None:
+        """A held seat goes now (the class ended, or the host removed it): its secret is
+        spent here and room-wide, its address's count given back, its participant gone."""
+        del self.resumes[key]
+        self.holding.pop(key, None)
+        self._unhold(held)
+        room.drop(held.pid)
+        self._spent(room.name, key)
+
     def target(self, room: Room, pid: int) -> int:
+        """The connection a host's KICK of ``pid`` closes; a seat held for its resume secret
+        (no connection: 0) goes at once, its secret spent, so it cannot come back with it."""
         conn = room.kick(pid)
         log.info("kick room=%r id=%d", room.name, pid, extra=fields("kick", room.name, pid))
+        if not conn:
+            for key in list(self.holding):
+                held = self.resumes.get(key)
+                if held is not None and held.room == room.name and held.pid == pid:
+                    self._drop_held(key, held, room)
+                    self.release_room(room)
+                    break
         return conn
 
     def count_error(self, code: int) -> None:

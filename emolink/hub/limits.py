@@ -76,6 +76,9 @@ class TokenBucket:
         return self.excess > self.limit
 
 
+NOTICE_RATE_HZ = 0.1      # a room's notices (NOTICE "notice"): one every 10 s ...
+NOTICE_BURST = 3.0        # ... after a few at once
+
 MAX_BAD_MESSAGES = 20     # a connection sending more invalid messages than this is closed
 
 

@@ -30,6 +30,7 @@ from ..protocol import (
     WelcomeOptions,
 )
 from ..protocol.names import name_key
+from .limits import NOTICE_BURST, NOTICE_RATE_HZ, TokenBucket
 from .subscriptions import FULL_VIEW_LIMIT, NOTHING, Subscriptions, Want
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
@@ -162,6 +163,8 @@ class Room:
         self._enrolled = 0
         self._slot_at: int | None = None            # the slot of time of the last tick
         self.delta = Delta()
+        # A notice goes to everyone in the room: the room's hosts share one allowance.
+        self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
         self.tick_count = 0
         self._next_id = 1
         # Ids given back, oldest first, with the tick they were freed in: one is reused (after

@@ -215,7 +215,8 @@ class Hub:
 
         assert self.cluster is not None
         try:
-            admitted = await cluster_admit(self.cluster, self.directory, action.hello)
+            admitted = await cluster_admit(self.cluster, self.directory, action.hello,
+                                           self.admission.address(conn.id))
         except WireError as exc:
             conn.feed(AdmitFailed(exc))
             return

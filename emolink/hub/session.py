@@ -91,8 +91,6 @@ from .subscriptions import Want
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
 MAX_WAITING = 8         # messages a client may send while the cluster admits its HELLO
-NOTICE_RATE_HZ = 0.1    # a host connection's notices: one every 10 s ...
-NOTICE_BURST = 3.0      # ... after a few at once
 
 
 class State(enum.Enum):
@@ -163,7 +161,6 @@ class Session:
         self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
         self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
         self.requests = TokenBucket(limits.request_rate, limits.request_burst, limit=0)
-        self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
         self.waiting: list[Event] = []        # messages that came while ADMITTING
         self._out: list[Action] = []
 
@@ -391,13 +388,17 @@ class Session:
         self._out.append(Send(self.joined.room.members(m.region, m.offset, m.count).serialize()))
 
     def _notice(self, m: Notice, room: Room, now: float) -> None:
-        """A host's NOTICE (an open hub trusts everyone, as for KICK): "end" closes the room's
-        every connection, this one too (``Ended``)."""
-        if not (self.claims is None or self.claims.roles & ROLE_HOST):
+        """A host's NOTICE: "end" closes the room's every connection, this one too
+        (``Ended``). Only a host token's: an open hub has no host (anyone could end every class
+        on it), and the rate is the room's (a notice costs a send to everyone in it)."""
+        if self.claims is None:
+            raise AuthError("the end of a class and notices need a host's link (a private hub)",
+                            ErrorCode.AUTH)
+        if not self.claims.roles & ROLE_HOST:
             raise AuthError("only a host may end the class or send it a notice", ErrorCode.AUTH)
         if m.kind == "end":
             self._out.extend(Notify(c, Ended()) for c in self.directory.end(room, now))
-        elif not self.notices.take(now):
+        elif not room.notices.take(now):
             raise LimitError("too many notices: one every 10 seconds", ErrorCode.RATE)
         else:
             data = HubNotice("notice", m.text).serialize()

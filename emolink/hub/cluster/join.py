@@ -22,11 +22,12 @@ if TYPE_CHECKING:
     from .backplane import Backplane
 
 
-async def cluster_admit(cluster: Backplane, directory: HubDirectory, hello: Hello) -> Admitted:
-    """Admit ``hello`` room-wide and load the room for a viewer: its id (0 for no send role),
-    resumed if its secret took a seat back (on this hub or another). WireError if refused,
-    with nothing left taken."""
-    room = directory.room_for(hello.room)
+async def cluster_admit(cluster: Backplane, directory: HubDirectory, hello: Hello,
+                        address: str | None = None) -> Admitted:
+    """Admit ``hello`` (from ``address``: a new room counts against it) room-wide and load the
+    room for a viewer: its id (0 for no send role), resumed if its secret took a seat back (on
+    this hub or another). WireError if refused, with nothing left taken."""
+    room = directory.room_for(hello.room, address)
     room.joining += 1           # the room is not released while this join is under way
     pid = lingering = directory.take_lingering(hello)   # still on its old connection here
     try:
