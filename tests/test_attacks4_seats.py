@@ -271,3 +271,31 @@ def test_every_close_reason_the_session_gives_is_a_label_of_its_own() -> None:
     given = set(re.findall(r'_close\(CloseCode\.\w+, "([^"]+)"', text))
     given |= set(re.findall(r'_flooded\("([^"]+)"\)', text))
     assert given and given <= CLOSE_REASONS, given - CLOSE_REASONS
+
+
+def test_the_teachers_grid_a_viewer_holds_its_name_too() -> None:
+    d = directory(secret=SECRET)
+    grid = session(d, 1)                       # the teacher's grid: a viewer, roles 2
+    welcome_of(grid.receive(Received(Hello("7b", "x", 2, MODEL.id, mint_token(
+        SECRET, "7b", "teacher", "host")).serialize()), 0.0))
+    link = mint_class_token(SECRET, "7b", 30)
+    out = session(d, 2).receive(student("Teacher", link), 0.5)
+    assert errors(out) == ["that name is taken: choose another"]
+    grid.receive(PeerClose(1000, "bye"), 1.0)
+    welcome_of(session(d, 3).receive(student("Teacher", link), 1.5))   # free once it left
+
+
+def test_where_the_transport_copies_every_holder_is_charged() -> None:
+    """asyncio's selector transport (Python 3.11) copies what the kernel did not take: k
+    viewers that never read hold k copies, and the budget must say so."""
+    budget = SnapshotBudget(1000, shared=False)
+    body = b"s" * 200
+    held = 0
+    for conn in range(10):
+        if budget.fits(200, body, f"10.0.0.{conn}"):
+            budget.take(conn, body, f"10.0.0.{conn}")
+            held += 1
+    assert held == 5 and budget.total == 1000
+    for conn in range(5):
+        budget.release(conn)
+    assert budget.total == 0 and budget.fits(200, body, "10.0.0.1")

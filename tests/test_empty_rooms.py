@@ -390,6 +390,12 @@ def test_web_overview_and_list_of_a_room_of_0_1_2(n: int, tmp_path: Path) -> Non
                 "(() => { const r = document.getElementById('mood-face')"
                 ".getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; })()")
             fl, ft, fw, fh = (int(v) for v in face)
+            # (its first draw can come after the map's on a loaded machine: looked at again)
+            for _ in range(20 if n else 1):
+                if (skin(img[ft:ft + fh, fl:fl + fw]).mean() > 0.2) == (n > 0):
+                    break
+                await asyncio.sleep(0.25)
+                img = np.asarray(Image.open(BytesIO(await page.screenshot())).convert("RGB"))
             assert (skin(img[ft:ft + fh, fl:fl + fw]).mean() > 0.2) == (n > 0)
             assert errors == [], errors
 

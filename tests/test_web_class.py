@@ -370,9 +370,11 @@ def test_the_overview_names_who_is_where_and_who_needs_attention() -> None:
                                        "&mood=1&alert=sadness:0.4:0", 1180, 640)
                 await js_until(page, "window.emolinkView.mood.fired === 1", what="the alert")
                 status = await page.text_content("#mood-status")
-                assert "ALERT sadness 50% since " in status and "Aiko, Ben" in status, status
+                fsi, pdi = "\u2068", "\u2069"              # each name isolated in the list
+                names = f"{fsi}Aiko{pdi}, {fsi}Ben{pdi}"
+                assert "ALERT sadness 50% since " in status and names in status, status
                 attention = await page.text_content("#mood-attention")
-                assert attention == "needs attention: in sadness: Aiko, Ben", attention
+                assert attention == f"needs attention: in sadness: {names}", attention
                 title = await page.text_content("#mood-title")
                 assert "split" in title, title                     # two groups, mean ~0
                 words = await page.text_content("#mood-region")
@@ -383,7 +385,8 @@ def test_the_overview_names_who_is_where_and_who_needs_attention() -> None:
                                        box["y"] + 0.2 * box["height"])      # happy's quadrant
                 await js_until(page, "document.getElementById('mood-region').textContent"
                                ".startsWith('happy')", what="the region list")
-                assert await page.text_content("#mood-region") == "happy: Chloé, Dmitri"
+                region = await page.text_content("#mood-region")
+                assert region == f"happy: {fsi}Chloé{pdi}, {fsi}Dmitri{pdi}", region
                 assert page.emolink_errors == []
             finally:
                 await asyncio.gather(*(s.close() for s in senders))

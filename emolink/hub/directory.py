@@ -365,7 +365,7 @@ class HubDirectory:
         others = room.holders(claims.name)
         others.discard(seat if seat is not None else 0)
         seats = self.class_seats.get(class_of(claims.token), set())
-        why = ("that name is taken: choose another" if others else
+        why = ("that name is taken: choose another" if others or room.watched_by(claims.name) else
                f"this class link is full ({claims.max_seats} have joined)"
                if claims.token not in seats and len(seats) >= claims.max_seats else "")
         if why:

@@ -118,8 +118,12 @@ class SnapshotBudget:
     last holder. One address may hold at most a ``SNAPSHOT_SHARE_PER_ADDRESS``th of the budget:
     viewers that never read, from one address, cannot keep another address's viewer out."""
 
-    def __init__(self, limit: int = SNAPSHOT_BUDGET) -> None:
+    def __init__(self, limit: int = SNAPSHOT_BUDGET, shared: bool = True) -> None:
         self.limit = limit
+        # Whether the transports keep the buffer they are given (uvloop does) or copy what the
+        # kernel did not take (asyncio's selector transports, bytearray.extend, on 3.11): then
+        # every holder is charged its own copy.
+        self.shared = shared
         self.pending: dict[int, int] = {}     # connection -> its snapshot's size
         self.total = 0                        # bytes of distinct buffers held
         self._held: dict[int, tuple[int, str | None]] = {}   # connection -> (buffer, address)
@@ -130,7 +134,7 @@ class SnapshotBudget:
     def fits(self, size: int, body: bytes = b"", address: str | None = None) -> bool:
         """Whether a viewer of ``address`` may take ``body`` (``size`` bytes) now."""
         key = id(body)
-        new = 0 if key in self._buffers else size
+        new = 0 if self.shared and key in self._buffers else size
         if self.total + new > self.limit and self.pending:
             return False
         if address is None or (address, key) in self._of_address:
@@ -140,7 +144,7 @@ class SnapshotBudget:
 
     def take(self, conn: int, body: bytes, address: str | None = None) -> None:
         self.release(conn)
-        key, size = id(body), len(body)
+        key, size = id(body) if self.shared else -conn, len(body)   # (-conn: its own copy)
         _, holders = self._buffers.get(key, (body, 0))
         if holders == 0:
             self.total += size

@@ -111,6 +111,7 @@ class Viewer:
     last_sent: float = float("-inf")
     interval: float = 0.0
     next_due: float = float("-inf")
+    name_key: str = ""                  # its HELLO's name: a teacher's grid holds its name too
 
 
 @dataclass
@@ -171,6 +172,7 @@ class Room:
         # the 65535th join) only once a tick has sent its leave, so no frame names two people.
         self._freed: dict[int, int] = {}
         self._names: dict[str, set[int]] = {}          # name_key -> ids holding that name
+        self._watching: dict[str, int] = {}            # name_key -> viewers with that name
         self._last_stale_check = float("-inf")
         self._counts_sent: tuple[int, int] = (-1, -1)
         self._snapshot: tuple[int, bytes] | None = None   # (tick, bytes)
@@ -253,7 +255,9 @@ class Room:
         if hello.roles & ROLE_VIEW:
             if snapshot:
                 out.append(b"".join(self.viewer_snapshot(self.watchers + 1)))
-            self.viewers[conn] = Viewer(conn, last_sent=now)
+            key = name_key(hello.name)
+            self.viewers[conn] = Viewer(conn, last_sent=now, name_key=key)
+            self._watching[key] = self._watching.get(key, 0) + 1
         else:
             self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
@@ -286,7 +290,7 @@ class Room:
     def detach(self, conn: int) -> None:
         """Forget connection ``conn`` but not its participant (a resume moved it)."""
         self._unsubscribe(conn)
-        self.viewers.pop(conn, None)
+        self._unwatch(self.viewers.pop(conn, None))
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
         if p is not None:
@@ -316,7 +320,7 @@ class Room:
     def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""
         self._unsubscribe(conn)
-        self.viewers.pop(conn, None)
+        self._unwatch(self.viewers.pop(conn, None))
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
         if p is not None:
@@ -348,6 +352,19 @@ class Room:
             pids.discard(p.pid)
             if not pids:
                 del self._names[key]
+
+    def _unwatch(self, v: Viewer | None) -> None:
+        if v is not None:
+            n = self._watching.get(v.name_key, 0) - 1
+            if n > 0:
+                self._watching[v.name_key] = n
+            else:
+                self._watching.pop(v.name_key, None)
+
+    def watched_by(self, name: str) -> bool:
+        """Whether a viewer here joined under a name that reads as ``name`` (a teacher's grid
+        is a viewer: its name is taken on a class link too)."""
+        return name_key(name) in self._watching
 
     def holders(self, name: str) -> set[int]:
         """Ids of the participants (local, held or remote) whose name reads as ``name``

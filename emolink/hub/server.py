@@ -419,6 +419,8 @@ class Hub:
             self.directory.on_release = self.cluster.released
             await self.cluster.start()
         loop = asyncio.get_running_loop()
+        # A snapshot queued for many viewers is one buffer only where the transports keep it.
+        self.directory.snapshots.shared = type(loop).__module__.startswith("uvloop")
         self.server = await loop.create_server(
             self._connection, cfg.host, cfg.port, ssl=self.ssl_context(), backlog=LISTEN_BACKLOG,
             reuse_port=cfg.reuse_port or None)

@@ -200,6 +200,13 @@ def alert_words(data: ReportData, i: int, limit: int | None = None) -> str:
     return ", ".join(who)
 
 
+def alert_html(data: ReportData, i: int) -> str:
+    """``alert_words`` as HTML, each name in its own ``<bdi>``: a right-to-left name keeps the
+    list's order and cannot pull the commas around it into its own direction."""
+    who = data.alert_names[i] if i < len(data.alert_names) else ()
+    return ", ".join(f"<bdi>{html.escape(n)}</bdi>" for n in who) or "no one named"
+
+
 def plural(n: int, word: str) -> str:
     """ "1 alert", "2 alerts"."""
     return f"{n} {word}{'' if n == 1 else 's'}"
@@ -278,7 +285,7 @@ def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -
                    for i, n in enumerate(names))
     alerts = "".join(f"<li>{clock(data, e.t)} (since {clock(data, e.since)}): "
                      f"{html.escape(e.rule.describe())} ({e.share:.0%}): "
-                     f"{html.escape(alert_words(data, i))}</li>"
+                     f"{alert_html(data, i)}</li>"
                      for i, e in enumerate(data.alerts)) or "<li>none</li>"
     moves = "".join(f"<li>{clock(data, t)} <span dir=auto>{html.escape(n)}</span> {what}</li>"
                     for t, n, what in comings_and_goings(data)) or "<li>none</li>"

@@ -76,7 +76,8 @@ export class EmolinkGrid extends EmolinkElement {
       this.renderer.clear(w, h);
     }
     this.labels(rows, layout, w, h, dpr, labelPx);
-    this.labelsCanvas.setAttribute("aria-label", `${n} in the room: ${rows.names.join(", ")}`);
+    this.labelsCanvas.setAttribute("aria-label",     // each name isolated (FSI ... PDI)
+      `${n} in the room: ${rows.names.map((x) => `\u2068${x}\u2069`).join(", ")}`);
     this.draws += 1;
     let moving = false;
     for (let i = 0; i < shown.length && !moving; i++) {

@@ -171,9 +171,14 @@ export function dotGroups(points, stale, n, pd, size, m, near = 0) {
   return groups;
 }
 
+// Each name isolated (FSI ... PDI): a right-to-left name, or two in a row, cannot reorder the
+// text around it (the list's commas, "and 3 more", the region and the percentage before it).
+const isolate = (name) => `\u2068${name}\u2069`;
+
 export function listNames(names) {
-  if (names.length <= MAX_NAMES) return names.join(", ");
-  return `${names.slice(0, MAX_NAMES).join(", ")} and ${names.length - MAX_NAMES} more`;
+  if (names.length <= MAX_NAMES) return names.map(isolate).join(", ");
+  return `${names.slice(0, MAX_NAMES).map(isolate).join(", ")} and ` +
+    `${names.length - MAX_NAMES} more`;
 }
 
 const clock = (ms) => new Date(ms).toLocaleTimeString([], { hour: "2-digit", minute: "2-digit",
