@@ -287,6 +287,11 @@ def test_web_grid_of_a_room_reflows_and_dims_stale_faces() -> None:
                     await js_until(page, "window.emolinkView.dimmed === 0", what="bright faces")
                     await asyncio.sleep(0.5)                      # the faces settle
                     img = await screenshot(page, DOCS / "web-grid.png")
+                    for _ in range(20):       # the worker's frame can lag on a loaded machine
+                        if (img[..., 0] > 150).mean() > 0.1:
+                            break
+                        await asyncio.sleep(0.25)
+                        img = await screenshot(page, DOCS / "web-grid.png")
                     if await page.evaluate("window.emolinkView.dimmed === 0"):
                         break
                 assert (img[..., 0] > 150).mean() > 0.1          # faces cover the canvas
