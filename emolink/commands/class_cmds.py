@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 from ssl import SSLContext
 
-from ..errors import AuthError, EmolinkError
+from ..errors import EmolinkError
 from ..hub.auth import SECRET_ENV
 from .args import SubParsers, add_command
 from .wire_cmds import ROOM_HELP, add_client_options, client_ssl
@@ -31,17 +30,9 @@ def register(sub: SubParsers) -> None:
 
 def host_token(args: argparse.Namespace) -> str | None:
     """``--token``, else a host token minted with ``EMOLINK_SECRET``, else None (open hub)."""
-    from ..hub.auth import mint_token
+    from .token_cmds import given_or_minted
 
-    if args.token:
-        return str(args.token)
-    secret = os.environ.get(SECRET_ENV)
-    if not secret:
-        return None
-    try:
-        return mint_token(secret, args.room, "teacher", "host", HOST_TTL_S)
-    except AuthError as exc:
-        raise EmolinkError(f"cannot mint the host's token: {exc}") from None
+    return given_or_minted(args.token, args.room, "teacher", "host", HOST_TTL_S)
 
 
 async def end_class(url: str, room: str, token: str | None,

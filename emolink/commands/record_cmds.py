@@ -100,19 +100,10 @@ def record_url(args: argparse.Namespace) -> str:
 def record_token(args: argparse.Namespace, seconds: float | None) -> str | None:
     """``--token``, else a viewer token minted with ``EMOLINK_SECRET`` for the recording's
     length and the teacher's slack (RECORD_TTL_S without one), else None (an open hub)."""
-    from ..hub.auth import mint_token
-    from .token_cmds import TEACHER_SLACK_S
+    from .token_cmds import TEACHER_SLACK_S, given_or_minted
 
-    if args.token:
-        return str(args.token)
-    secret = os.environ.get(SECRET_ENV)
-    if not secret:
-        return None
-    try:
-        return mint_token(secret, args.room, "recorder", "viewer",
-                          (seconds or RECORD_TTL_S) + TEACHER_SLACK_S)
-    except AuthError as exc:
-        raise EmolinkError(f"cannot mint the recorder's token: {exc}") from None
+    return given_or_minted(args.token, args.room, "recorder", "viewer",
+                           (seconds or RECORD_TTL_S) + TEACHER_SLACK_S)
 
 
 def _clock(seconds: float) -> str:

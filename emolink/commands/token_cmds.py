@@ -222,3 +222,18 @@ def run_token(args: argparse.Namespace) -> int:
     except (AuthError, ValueError) as exc:
         raise EmolinkError(str(exc)) from None
     return 0
+
+
+def given_or_minted(given: str | None, room: str, name: str, role: str, ttl: float
+                    ) -> str | None:
+    """``given`` (a ``--token``), else a token for ``name`` as ``role`` in ``room`` minted with
+    the hub's secret from the environment, else None (an open hub: no token needed)."""
+    if given:
+        return str(given)
+    secret = os.environ.get(SECRET_ENV)
+    if not secret:
+        return None
+    try:
+        return mint_token(secret, room, name, role, ttl)
+    except AuthError as exc:
+        raise EmolinkError(f"cannot mint the {name}'s token: {exc}") from None
