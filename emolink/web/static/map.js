@@ -10,7 +10,7 @@ import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { nameProblem } from "./names.js";
 import { ROLE_SEND } from "./protocol.js";
-import { fitCanvas, MapPicture } from "./mapdraw.js";
+import { dragToPlace, fitCanvas, MapPicture } from "./mapdraw.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
@@ -254,21 +254,7 @@ function startMap() {
     return true;
   }
 
-  let dragging = null;
-  mapCanvas.addEventListener("pointerdown", (ev) => {
-    if (state.enabled && fromPointer(ev.clientX, ev.clientY)) {
-      dragging = ev.pointerId;
-      mapCanvas.setPointerCapture(ev.pointerId);
-      mapCanvas.focus();
-      ev.preventDefault();
-    }
-  });
-  mapCanvas.addEventListener("pointermove", (ev) => {
-    if (dragging === ev.pointerId) fromPointer(ev.clientX, ev.clientY);
-  });
-  const release = (ev) => { if (dragging === ev.pointerId) dragging = null; };
-  mapCanvas.addEventListener("pointerup", release);
-  mapCanvas.addEventListener("pointercancel", release);
+  dragToPlace(mapCanvas, () => state.enabled, fromPointer);
   mapCanvas.addEventListener("wheel", (ev) => {
     if (state.dims !== 3) return;
     ev.preventDefault();

@@ -17,6 +17,27 @@ export function fitCanvas(canvas) {
   return [w, h, dpr];
 }
 
+// A press on the map, and a drag from it, place the point (``place(x, y)`` says whether the
+// press landed on the map); ``enabled()`` says whether the map takes presses now. The map page
+// and the study page share it.
+export function dragToPlace(canvas, enabled, place) {
+  let dragging = null;
+  canvas.addEventListener("pointerdown", (ev) => {
+    if (enabled() && place(ev.clientX, ev.clientY)) {
+      dragging = ev.pointerId;
+      canvas.setPointerCapture(ev.pointerId);
+      canvas.focus();
+      ev.preventDefault();
+    }
+  });
+  canvas.addEventListener("pointermove", (ev) => {
+    if (dragging === ev.pointerId) place(ev.clientX, ev.clientY);
+  });
+  const release = (ev) => { if (dragging === ev.pointerId) dragging = null; };
+  canvas.addEventListener("pointerup", release);
+  canvas.addEventListener("pointercancel", release);
+}
+
 export class MapPicture {
   // canvas: the map; padPx: CSS pixels between the canvas edge and the map square.
   constructor(canvas, padPx) {

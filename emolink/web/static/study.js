@@ -5,7 +5,7 @@
 // is POSTed back to the server that served the page, which appends it to the researcher's CSV.
 // What was shown (the point, the size) is the server's record, not the page's word.
 import { faceRecords } from "./geometry.js";
-import { fitCanvas, MapPicture } from "./mapdraw.js";
+import { dragToPlace, fitCanvas, MapPicture } from "./mapdraw.js";
 import { EmotionModel } from "./model.js";
 import { makeRenderer } from "./renderer.js";
 
@@ -176,21 +176,7 @@ async function main() {
     setPoint([x, y, ...state.point.slice(2)]);
     return true;
   }
-  let dragging = null;
-  mapCanvas.addEventListener("pointerdown", (ev) => {
-    if (state.step === "place" && fromPointer(ev.clientX, ev.clientY)) {
-      dragging = ev.pointerId;
-      mapCanvas.setPointerCapture(ev.pointerId);
-      mapCanvas.focus();
-      ev.preventDefault();
-    }
-  });
-  mapCanvas.addEventListener("pointermove", (ev) => {
-    if (dragging === ev.pointerId) fromPointer(ev.clientX, ev.clientY);
-  });
-  const release = (ev) => { if (dragging === ev.pointerId) dragging = null; };
-  mapCanvas.addEventListener("pointerup", release);
-  mapCanvas.addEventListener("pointercancel", release);
+  dragToPlace(mapCanvas, () => state.step === "place", fromPointer);
   zInput.addEventListener("input", () => {
     setPoint([state.point[0], state.point[1], Number(zInput.value)]);
   });
