@@ -228,14 +228,19 @@ async def slow_reader(port: int, rate_bps: int, seconds: float, table: Participa
     hello = Hello("slow", "v", 2, options=HelloOptions(resume_asked=False, rate=True))
     await loop.sock_sendall(sock, UPGRADE + frame(hello.serialize()))
     data = b""
-    end = loop.time() + seconds
+    start = loop.time()
+    end = start + seconds
     beat = 0.0
     while loop.time() < end:
         if loop.time() - beat > 1.0:      # an unsolicited pong (RFC 6455 5.5.3): alive, not fast
             beat = loop.time()
             await loop.sock_sendall(sock, frame(b"", opcode=10))
+        # The allowance follows the clock, not the loop's turns: on a loaded machine a late turn
+        # takes what the link carried meanwhile, as a real slow link would have.
+        allowance = int(rate_bps * (loop.time() - start)) - len(data)
         try:
-            data += sock.recv(max(1, rate_bps // 10))
+            if allowance > 0:
+                data += sock.recv(allowance)
         except BlockingIOError:
             pass
         await asyncio.sleep(0.1)
@@ -254,7 +259,9 @@ async def slow_reader(port: int, rate_bps: int, seconds: float, table: Participa
 
 def test_a_slow_reader_is_paced_never_cut_and_gets_the_latest_points() -> None:
     async def main() -> None:
-        async with running_hub(ping_interval=2.0, ping_timeout=2.0, slow_close=2.0) as hub:
+        # Patience 4 s (10 by default): a shut window is probed by the kernel with a doubling
+        # backoff, so the hub may see a window that opened a second or more late.
+        async with running_hub(ping_interval=2.0, ping_timeout=2.0, slow_close=4.0) as hub:
             senders = [Sender(hub.url, "slow", f"s{i:02d}-with-a-longer-name", rate=20)
                        for i in range(40)]
             for s in senders:
