@@ -9,7 +9,7 @@ its next frame carries the latest state, not a backlog.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import msgpack
 
@@ -31,6 +31,8 @@ from ..protocol import (
 )
 from ..protocol.names import name_key
 from .limits import NOTICE_BURST, NOTICE_RATE_HZ, TokenBucket
+from .remote import RemoteHalf
+from .seat import Delta, Participant
 from .subscriptions import FULL_VIEW_LIMIT, NOTHING, Subscriptions, Want
 
 STALE_AFTER_S = 12.0           # a participant silent this long is marked stale
@@ -39,63 +41,6 @@ SLOW_CLOSE_S = 10.0            # a viewer blocked this long, its link not moving
 HEARTBEAT_S = 1.0              # every connection hears something at least this often
 PENDING_MAX = 64               # ids a behind viewer's pending sets hold before they are summed up
 MAX_PARTICIPANTS = 5000        # senders in one room
-
-
-@dataclass
-class Delta:
-    """What changed: participant ids with a new point, joined, left, or newly stale."""
-
-    points: set[int] = field(default_factory=set)
-    joins: set[int] = field(default_factory=set)
-    leaves: set[int] = field(default_factory=set)
-    stale: set[int] = field(default_factory=set)
-    full: bool = False
-    all_points: bool = False      # every participant's point (``points`` then stays empty)
-
-    def __bool__(self) -> bool:
-        return bool(self.full or self.all_points or self.points or self.joins or self.leaves
-                    or self.stale)
-
-    def members(self) -> int:
-        """Ids in its joins, leaves and stale marks."""
-        return len(self.joins) + len(self.leaves) + len(self.stale)
-
-    def merge(self, other: Delta) -> None:
-        """``other`` (later) into this one. An id that left here and joins in ``other`` is a
-        new participant on a reused id: a join of a known id only renames it on the wire, so
-        the merged delta becomes a snapshot (only a viewer that was behind pays for it)."""
-        if other.joins and self.leaves and not other.joins.isdisjoint(self.leaves):
-            self.full = True
-        self.all_points = self.all_points or other.all_points
-        if not self.all_points:
-            self.points |= other.points
-        self.joins |= other.joins
-        self.leaves |= other.leaves
-        self.stale |= other.stale
-        self.full = self.full or other.full
-
-    def copy(self) -> Delta:
-        d = Delta()
-        d.merge(self)
-        return d
-
-
-@dataclass(slots=True)
-class Participant:
-    """A sender: its id, name and latest quantised point. ``conn`` is its connection on this hub;
-    a remote participant (its connection is on hub ``hub`` of a cluster) has ``conn`` 0."""
-
-    pid: int
-    name: str
-    conn: int
-    last_seen: float
-    record: bytes | None = None     # id (u16 big-endian) + q, ready to join into a FRAME
-    stale: bool = False
-    hub: str | None = None          # None: local
-    head: bytes = b""               # the record's id part, made once (a point is ~40k a second)
-
-    def __post_init__(self) -> None:
-        self.head = self.pid.to_bytes(2, "big")
 
 
 @dataclass(slots=True)
@@ -122,7 +67,7 @@ class TickOutput:
     close: list[int]
 
 
-class Room:
+class Room(RemoteHalf):
     """One room: participants (local by connection, remote by hub), viewers and the tick that
     turns changes into frames. Connections are named by the shell's connection ids."""
 
@@ -724,117 +669,5 @@ class Room:
                 self._unsubscribe(conn)
             sends.append((self.snapshot(), back))
 
-    # -- remote participants (a cluster's backplane feeds these; pure like the rest) -------------
 
-    def remote_join(self, pid: int, name: str, hub: str) -> bool:
-        """Participant ``pid`` joined (or is known) on hub ``hub``; False if ``pid`` is local."""
-        if pid in self.local:
-            return False
-        p = self.remote.get(pid)
-        if p is None or p.name != name or p.hub != hub:
-            if p is not None:
-                self._unnamed(p)
-            # last_seen = inf: only the owning hub decides that its participant is stale.
-            self.remote[pid] = self.participants[pid] = q = Participant(
-                pid, name, 0, float("inf"), p.record if p is not None else None,
-                p.stale if p is not None else False, hub=hub)
-            self._named(q)
-            self.delta.joins.add(pid)
-            self._remote_left.discard(pid)
-        return True
-
-    def remote_points(self, records: bytes) -> None:
-        """Point records (id + q, as in a FRAME) of remote participants."""
-        size = 2 + self.dims
-        remote = self.remote
-        for i in range(0, len(records) - size + 1, size):
-            r = records[i:i + size]
-            pid = int.from_bytes(r[:2], "big")
-            p = remote.get(pid)
-            if p is not None and (r != p.record or p.stale):
-                p.record, p.stale = r, False
-                self.delta.points.add(pid)
-
-    def remote_stale(self, pids: tuple[int, ...], stale: bool = True) -> None:
-        for pid in pids:
-            p = self.remote.get(pid)
-            if p is not None and p.stale != stale:
-                p.stale = stale
-                if stale:
-                    self.delta.stale.add(pid)
-                else:
-                    self.delta.points.add(pid)
-
-    def remote_leave(self, pids: tuple[int, ...] | list[int]) -> None:
-        for pid in pids:
-            if (p := self.remote.pop(pid, None)) is not None:
-                del self.participants[pid]
-                self._unnamed(p)
-                self.delta.leaves.add(pid)
-                self.delta.points.discard(pid)
-                self.delta.joins.discard(pid)
-                self._remote_left.add(pid)
-
-    def hand_over(self, pid: int, name: str, hub: str, live: bool = False) -> bool:
-        """Hub ``hub`` says ``pid`` is its own: the seat was resumed there. A seat held here
-        (with ``live``, one still on its connection here, which is detached), or one known on
-        another hub, becomes ``hub``'s as it is (viewers see no leave and no join); False when
-        there is no such seat."""
-        p = self.local.get(pid)
-        if p is not None:
-            if p.name != name or (p.conn and not live) or (not p.conn and pid not in self.held):
-                return False
-            if p.conn:
-                self.detach(p.conn)
-            self.held.discard(pid)
-            del self.local[pid]
-        else:
-            p = self.remote.get(pid)
-            if p is None or p.name != name or p.hub == hub:
-                return False
-        p.hub, p.last_seen = hub, float("inf")
-        self.remote[pid] = p
-        return True
-
-    def adopt(self, pid: int) -> None:
-        """The seat of remote participant ``pid`` was resumed on this hub: it is held here, for
-        the connection that joins next (``join`` with ``pid``), with no leave and no join."""
-        p = self.remote.pop(pid, None)
-        if p is not None:
-            p.hub, p.conn = None, 0
-            self.local[pid] = p
-            self.held.add(pid)
-            self._remote_left.discard(pid)
-
-    def remote_ids(self, hub: str | None = None) -> list[int]:
-        """Ids of remote participants (of one hub, if given)."""
-        return [p.pid for p in self.remote.values() if hub is None or p.hub == hub]
-
-    def drop_remote(self) -> None:
-        """Forget every remote participant without telling viewers (none are left here)."""
-        self._snapshot = None           # a change no delta records
-        for pid, p in self.remote.items():
-            del self.participants[pid]
-            self._unnamed(p)
-        self.remote.clear()
-        self._remote_left.clear()
-
-    def local_frame(self, delta: Delta) -> Frame | None:
-        """This hub's own part of ``delta`` as a FRAME (for the backplane), or None if empty.
-
-        Call before ``tick`` consumes the delta; it also forgets the remote leaves it skipped.
-        """
-        remote_left, self._remote_left = self._remote_left, set()
-        if not delta:
-            return None
-        part = Delta(delta.points, delta.joins, delta.leaves - remote_left, delta.stale)
-        frame = self.build(part, local_only=True, watchers=len(self.viewers))
-        if not (frame.points or frame.joins or frame.leaves or frame.stale):
-            return None
-        return frame
-
-    def local_snapshot(self) -> Frame:
-        """Every local participant as a FULL FRAME (a hub resynchronising its own part)."""
-        full = Delta()
-        full.full = True
-        return self.build(full, local_only=True, watchers=len(self.viewers))
+__all__ = ("Delta", "Participant", "Room", "TickOutput", "Viewer")
