@@ -337,7 +337,7 @@ EXAMPLES: dict[type, object] = {
     Received: point(0, 0), Refused: Refused("x"), Broken: Broken(1002, "bad"),
     PingIn: PingIn(b""), PongIn: PongIn(), Fragment: Fragment(), PeerClose: PeerClose(1000, ""),
     Lost: Lost(), Overflow: Overflow(), Deadline: Deadline(), Expired: Expired(),
-    Admitted: Admitted(0), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
+    Admitted: Admitted(None), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
     Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
     Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended(),
     Noticed: Noticed(b"\x93\x18\xa6notice\xa2hi"),
@@ -507,7 +507,8 @@ def test_a_failed_cluster_resume_gives_back_only_what_it_took() -> None:
     gone = session(d, 3)                           # the same, its connection gone first
     gone.receive(resuming(w.options.resume), 0.2)
     gone.receive(Lost(), 0.2)
-    assert gone.receive(Admitted(7, resumed=True, lingering=True), 0.2) == [Abandon("r", 0)]
+    # Nothing to give back: the seat stays the older connection's.
+    assert gone.receive(Admitted(7, resumed=True, lingering=True), 0.2) == []
     room.remote_join(8, "b", "B")                  # known here as hub B's
     room.delta = Delta()
     third = session(d, 4)

@@ -247,9 +247,9 @@ class HubDirectory:
             self._take_held(hello)
         self._account(conn, room, claims, address, snapshot)
         participant = room.by_conn.get(conn)
-        joined = Joined(room, participant.pid if participant is not None else 0, greeting,
+        joined = Joined(room, participant.pid if participant is not None else None, greeting,
                         hello.name, snapshot=snapshot, resumed_from=old or None)
-        if secret is not None and joined.pid:
+        if secret is not None and joined.pid is not None:
             given = self.resumes[key := secret_key(secret)] = Resumable(room.name, joined.pid,
                                                                    hello.roles, hello.name)
             self.secret_of[conn] = key
@@ -509,4 +509,5 @@ class HubDirectory:
 
     def _who(self, joined: Joined) -> str:
         name = f" name={joined.name!r}" if self.config.log_names else ""
-        return f"room={joined.room.name!r} id={joined.pid}{name}"
+        seat = f" id={joined.pid}" if joined.pid is not None else ""
+        return f"room={joined.room.name!r}{seat}{name}"

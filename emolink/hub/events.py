@@ -107,11 +107,12 @@ class Expired(Event):
 
 @dataclass(frozen=True, slots=True)
 class Admitted(Event):
-    """The cluster admitted the HELLO room-wide with id ``pid`` (0: no send role); ``resumed``:
+    """The cluster admitted the HELLO room-wide with id ``pid`` (None: no id, as for a viewer,
+    or on a single hub, whose room picks one at the join); ``resumed``:
     its resume secret took that participant's seat back; ``lingering``: from a connection still
     up on this hub (if the join fails, the seat stays that connection's: nothing to give back)."""
 
-    pid: int
+    pid: int | None
     resumed: bool = False
     lingering: bool = False
 

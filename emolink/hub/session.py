@@ -106,7 +106,7 @@ class Joined:
     """What ``Directory.join`` took: the room, the id, and the messages to send at once."""
 
     room: Room
-    pid: int
+    pid: int | None                    # None: no send role, no seat
     greeting: list[bytes]
     name: str = ""
     snapshot: tuple[bytes, bytes] | None = None   # a viewer's snapshot: shared body, count
@@ -169,8 +169,8 @@ class Session:
         return self.joined.room if self.joined is not None else None
 
     @property
-    def pid(self) -> int:
-        return self.joined.pid if self.joined is not None else 0
+    def pid(self) -> int | None:
+        return self.joined.pid if self.joined is not None else None
 
     def start(self) -> list[Action]:
         """The actions of a new connection: its join deadline."""
@@ -279,7 +279,7 @@ class Session:
         if self.directory.clustered:        # the cluster admits it room-wide (Admitted)
             self._out.append(Admit(hello, claims))
             return None
-        return [Admitted(0)]                # a single hub admits it at once
+        return [Admitted(None)]             # a single hub admits it at once
 
     def _join(self, hello: Hello, claims: Claims | None, pid: int | None, now: float,
               resumed: bool = False) -> None:
@@ -290,7 +290,7 @@ class Session:
             # join broke the protocol (a WELCOME its configuration cannot carry): ours.
             raise LocalError(f"the hub built a join the protocol refuses: {exc}") from exc
         self.joined = joined
-        self.sending = joined.room if joined.pid else None
+        self.sending = joined.room if joined.pid is not None else None
         self._out.extend(Send(m) for m in joined.greeting)
         if joined.snapshot is not None:
             self._out.append(SendShared(*joined.snapshot))
@@ -315,11 +315,11 @@ class Session:
             self._flooded("too many messages before WELCOME")
 
     def _admitted(self, event: Admitted, now: float) -> list[Event] | None:
-        """Join with the id admitted (0: the room picks one); then the messages that waited,
+        """Join with the id admitted (None: the room picks one); then the messages that waited,
         which go through the table as JOINED's."""
         assert self.hello is not None
         try:
-            self._join(self.hello, self.claims, event.pid or None, now, event.resumed)
+            self._join(self.hello, self.claims, event.pid, now, event.resumed)
         except WireError as exc:
             if self.directory.clustered:
                 self._give_back(event)
@@ -339,7 +339,8 @@ class Session:
         """The admitted id is not joined here: the cluster frees it, unless it is a seat still
         on its older connection here (freeing it would take it from that one, room-wide)."""
         assert self.hello is not None
-        self._out.append(Abandon(self.hello.room, 0 if event.lingering else event.pid))
+        if event.pid is not None and not event.lingering:
+            self._out.append(Abandon(self.hello.room, event.pid))
 
     def _message(self, event: Received, now: float) -> list[Event] | None:
         joined = self.joined

@@ -43,4 +43,4 @@ async def cluster_admit(cluster: Backplane, directory: HubDirectory, hello: Hell
         directory.release_room(room)
         raise
     room.joining -= 1           # the session joins at once, in the same step
-    return Admitted(pid, resumed, lingering=bool(lingering))
+    return Admitted(pid or None, resumed, lingering=bool(lingering))
