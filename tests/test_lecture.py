@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import asyncio
 
+import numpy as np
+
 from emolink.hub.subscriptions import NOTHING, Want
 from emolink.protocol import (
     ErrorCode,
@@ -153,3 +155,26 @@ def test_subscribe_from_a_sender_and_over_the_rate_are_refused_on_a_real_hub() -
             await asyncio.wait_for(read(), 5)
             assert codes.count("Members") == 10 and codes.count(ErrorCode.RATE) == 2
     run(main())
+
+
+def test_a_subscribed_viewer_whose_window_is_still_hears_at_least_every_second() -> None:
+    # Its window (amy) never moves; cat moves every tick for a whole-room viewer beside it
+    # (every tick has a shared frame), then nobody moves (idle ticks). Before: it heard
+    # nothing at all in either, so a client's liveness check took the link for dead.
+    room = make_room()
+    senders(room, ["amy", "bob", "cat"])
+    part, whole = MemoryViewer(room, "p"), MemoryViewer(room, "w")
+    tick(room, [part, whole], 0.05)
+    room.subscribe("p", Want(0, 1))
+    t, heard = 0.05, []
+    for k in range(160):
+        t += 0.05
+        if k < 80:
+            room.point("s2", quantise((0.1 * (k % 5), 0.2)), t)
+        n = len(part.messages)
+        tick(room, [part, whole], t)
+        if len(part.messages) > n:
+            heard.append(t)
+    gaps = np.diff([0.05, *heard, t])
+    assert gaps.max() <= 1.0 + 1e-9, gaps.max()
+    assert len(heard) <= 160 / 5          # a heartbeat, not a frame every tick

@@ -475,9 +475,14 @@ class Room(RemoteHalf):
                   close: list[int]) -> list[int]:
         """A tick with a shared frame: every viewer is looked at; the viewers it goes to."""
         in_sync: list[int] = []
+        beats: list[int] = []               # subscribed viewers quiet for half a second
         subscribed = self.subs.of
         for v in self.viewers.values():
             if v.conn in subscribed:        # its group's frame (``_tick_subscribed``)
+                if (v.pending is None and v.last_sent < now - HEARTBEAT_S / 2
+                        and now >= v.next_due and not blocked(v.conn)):
+                    beats.append(v.conn)
+                    self._sent(v, now)
                 continue
             if now < v.next_due or blocked(v.conn):
                 self._held_back(v, delta, now, moving, close)
@@ -491,6 +496,8 @@ class Room(RemoteHalf):
             else:
                 in_sync.append(v.conn)
             self._sent(v, now)
+        if beats:
+            sends.append((self.build(Delta()).serialize(), beats))
         return in_sync
 
     def _tick_idle(self, now: float, slots: range, blocked: Callable[[int], bool],
@@ -645,11 +652,14 @@ class Room(RemoteHalf):
                     close.append(conn)
                 return False
             v.blocked_since = None
-            self._sent(v, now)
             return True
 
-        sends += self.subs.tick(self.tick_count, self.participants, delta, self.watchers, ready)
-        sends += self.subs.summary(self.tick_count, self.participants, now, self.counts()[1])
+        out = self.subs.tick(self.tick_count, self.participants, delta, self.watchers, ready)
+        out += self.subs.summary(self.tick_count, self.participants, now, self.counts()[1])
+        for _, conns in out:                # sent to (a viewer with nothing new is not: its
+            for conn in conns:              # heartbeat comes due as for any viewer)
+                self._sent(viewers[conn], now)
+        sends += out
 
     def _full_view(self, sends: list[tuple[bytes, list[int]]]) -> None:
         """Past ``full_view_limit`` participants a viewer that never subscribed gets an ERROR
