@@ -126,6 +126,24 @@ export function summarise(points, stale, n, pd, regions, t = 0, bins = DENSITY_B
     density: densityGrid(act, k, pd, bins), alerts: [] };
 }
 
+// The summary of a large room from the hub's SUMMARY (protocol.js's parse): the same fields as
+// summarise's, counts in `regions`' order (matched by label), the 8 x 8 grid as the density
+// (rows y from -1, as densityGrid's), and the hub's spread per axis. No participant is looked at.
+export function fromHubSummary(hub, regions, t = 0) {
+  const k = hub.participants - hub.quiet;
+  const counts = regions.labels.map((label) => {
+    const i = hub.labels.indexOf(label);
+    return i >= 0 ? hub.counts[i] : 0;
+  });
+  const grid = Float64Array.from(hub.grid);
+  const sum = grid.reduce((a, b) => a + b, 0);
+  if (sum > 0) for (let i = 0; i < grid.length; i++) grid[i] /= sum;
+  return { t, labels: regions.labels, n: hub.participants, nActive: k, nStale: hub.quiet,
+    counts, shares: counts.map((c) => (k ? c / k : 0)), mean: k ? hub.mean.slice() :
+      new Array(hub.mean.length).fill(0), density: grid, alerts: [], spread: hub.spread.slice(),
+    hub: true, hubLabels: hub.labels };
+}
+
 // "share or more of the active room in region for hold seconds", from REGION[:SHARE[:SECONDS]].
 export function parseRule(text) {
   const parts = String(text).split(":");
@@ -226,10 +244,14 @@ export class MoodTracker {
   }
 
   update(points, stale, n, pd, t) {
-    const s = summarise(points, stale, n, pd, this.regions, t);
+    return this.updateFrom(summarise(points, stale, n, pd, this.regions, t));
+  }
+
+  // A summary made elsewhere (fromHubSummary: a large room's) through the alerts and history.
+  updateFrom(s) {
     this.fired = this.monitor.update(s);
     s.alerts = this.monitor.active.map((r) => r.region);
-    if (s.nActive) this.history.add(t, s.mean);
+    if (s.nActive) this.history.add(s.t, s.mean);
     this.latest = s;
     return s;
   }

@@ -3,7 +3,9 @@
 // hollow, a label per region with its count and share), the room's mean point as a face with
 // the spread beside it (neither while nobody is active: an empty room says "no one has joined
 // yet"), a sparkline of the mean, the alerts with since when and who, and who needs attention.
-// A click on a region lists who is in it.
+// A click on a region lists who is in it. A large room's overview (drawHub) draws from the
+// hub's SUMMARY: counts, the 8 x 8 density, the mean with its spread as a ring; a click on a
+// region asks the hub for its members (onRegion), listed a page at a time (showMembers).
 //
 // Cost: the region picture (background, tint, borders) is made once per size and alert set;
 // the density is a DENSITY_BINS x DENSITY_BINS image the browser scales (bilinear); dots and
@@ -205,7 +207,14 @@ export class MoodView {
     this.rows = null;
     this.tracker = null;
     this.summary = null;
+    this.hub = null;              // a large room: {mean, spread} of the hub's SUMMARY
+    this.members = null;          // the last MEMBERS page shown
+    this.onRegion = null;         // (hub region index, offset) -> ask the hub for a page
     els.map.addEventListener("click", (ev) => this.choose(ev));
+    if (els.membersPrev) {
+      els.membersPrev.addEventListener("click", () => this.membersPage(-1));
+      els.membersNext.addEventListener("click", () => this.membersPage(1));
+    }
   }
 
   reset() { this.pictureKey = this.mapKey = this.sparkKey = this.faceKey = ""; }
@@ -226,6 +235,8 @@ export class MoodView {
   // mean. Returns whether anything was drawn.
   draw(tracker, s, rows, pd, model) {
     this.tracker = tracker; this.summary = s; this.rows = rows; this.pd = pd;
+    if (this.hub) { this.hub = null; this.chosen = -1; this.members = null; this.reset(); }
+    this.showMemberButtons();
     const { points, stale, names } = rows;
     const n = names.length;
     const sp = spread(points, stale, n, pd, s.mean);
@@ -260,6 +271,68 @@ export class MoodView {
     }).filter(Boolean).join("  |  ");
   }
 
+  // A large room's overview from summary s (fromHubSummary: counts, mean, spread, density);
+  // no dots, no names but the region's members asked for. Returns whether anything was drawn.
+  drawHub(tracker, s, pd, model) {
+    this.tracker = tracker; this.summary = s; this.pd = pd;
+    this.rows = { ids: [], names: [], stale: [], points: new Float32Array(0) };
+    this.hub = { mean: s.mean, spread: s.spread };
+    const sp = s.nActive ? Math.hypot(s.spread[0], s.spread[1]) : 0;
+    setText(this.els.title, titleWords(s, sp));
+    this.els.title.title = numberWords(s, sp);
+    const alerts = s.alerts.map((a) => {
+      const k = tracker.regions.labels.indexOf(a);
+      return `ALERT ${a} ${pct(s.shares[k])}: ${s.counts[k]} (click the region for names)`;
+    });
+    setText(this.els.status, alerts.join("  |  ") || "no alerts");
+    this.els.status.classList.toggle("bad", s.alerts.length > 0);
+    const inAlert = s.alerts.map((a) => `${s.counts[tracker.regions.labels.indexOf(a)]} in ${a}`);
+    setText(this.els.attention, inAlert.length + s.nStale ? "needs attention: " +
+      [...inAlert, s.nStale ? `${s.nStale} quiet` : ""].filter(Boolean).join("; ") : "");
+    if (this.chosen < 0) this.showRegion([], [], []);
+    let drew = this.drawMap(tracker, s, this.rows.points, [], pd);
+    drew = this.drawSpark(tracker.history) || drew;
+    return this.drawFace(s.nActive ? s.mean : null, model) || drew;
+  }
+
+  // The hub's index of region k (the page's): SUMMARY's labels are the hub's order.
+  hubRegion(k) {
+    const labels = this.summary && this.summary.hubLabels;
+    return labels ? labels.indexOf(this.tracker.regions.labels[k]) : k;
+  }
+
+  // A MEMBERS page from the hub: the chosen region's names, from `offset`, of `total`.
+  showMembers(m) {
+    if (!this.hub || this.chosen < 0 || m.region !== this.hubRegion(this.chosen)) return;
+    this.members = m;
+    const label = this.tracker.regions.labels[this.chosen];
+    const names = m.members.map(([, name]) => `\u2068${name}\u2069`);
+    const span = m.members.length
+      ? ` (${m.offset + 1} to ${m.offset + m.members.length} of ${m.total.toLocaleString()})` : "";
+    setText(this.els.region, `${label}: ${m.total ? names.join(", ") || "no more" : "nobody"}` +
+      span);
+    this.showMemberButtons();
+  }
+
+  showMemberButtons() {
+    if (!this.els.members) return;
+    const m = this.members;
+    const on = Boolean(this.hub && this.chosen >= 0 && m);
+    this.els.members.hidden = !on;
+    if (!on) return;
+    this.els.membersPrev.disabled = m.offset === 0;
+    this.els.membersNext.disabled = m.offset + m.members.length >= m.total;
+  }
+
+  // The next (+1) or previous (-1) page of the chosen region's members.
+  membersPage(step) {
+    const m = this.members;
+    if (!m || !this.onRegion) return;
+    const size = Math.max(m.members.length, this.pageSize || 1);
+    this.pageSize = size;
+    this.onRegion(m.region, Math.max(0, m.offset + step * size));
+  }
+
   // A click on the map picks the region under it (again: none) and lists who is in it.
   choose(ev) {
     if (!this.tracker) return;
@@ -271,6 +344,21 @@ export class MoodView {
     pt[0] = x; pt[1] = y;
     const k = classify(this.tracker.regions, pt, 1, pt.length)[0];
     this.chosen = this.chosen === k ? -1 : k;
+    this.members = null;
+    this.pageSize = 0;
+    if (this.hub) {                        // a large room: the hub says who is there
+      const label = this.tracker.regions.labels[k];
+      if (this.chosen >= 0 && this.onRegion) {
+        setText(this.els.region, `${label}: asking the hub...`);
+        this.onRegion(this.hubRegion(k), 0);
+      } else {
+        this.showRegion([], [], []);
+      }
+      this.showMemberButtons();
+      this.mapKey = "";
+      this.drawMap(this.tracker, this.summary, this.rows.points, [], this.pd);
+      return;
+    }
     const { points, names, stale } = this.rows;
     this.showRegion(classify(this.tracker.regions, points, names.length, this.pd), names, stale);
     this.mapKey = "";
@@ -297,8 +385,10 @@ export class MoodView {
     const m = mapInset(dpr);
     const alerting = new Set(s.alerts.map((a) => tracker.regions.labels.indexOf(a)));
     const pkey = `${size}:${m}:${[...alerting].join(",")}:${tracker.regions.labels.join(",")}`;
+    const hubKey = this.hub ? `${this.hub.mean.join(",")}:${this.hub.spread.join(",")}:` +
+      `${Array.from(s.density).join(",")}` : "";
     const key = `${pkey}:${this.chosen}:${Array.from(points).join(",")}:${stale.join(",")}:` +
-      `${s.counts.join(",")}`;
+      `${s.counts.join(",")}:${hubKey}`;
     if (key === this.mapKey) return false;
     this.mapKey = key;
     if (pkey !== this.pictureKey) {
@@ -369,8 +459,29 @@ export class MoodView {
       }
       this.dots.push({ cx, cy, r: rad, n: g.n, stale: g.stale });
     }
+    if (this.hub && s.nActive) this.drawMean(this.hub, size, m, dpr);
     this.mapSize = size;
     return true;
+  }
+
+  // A large room's mean point on the map, with an ellipse one spread (sd per axis) around it.
+  drawMean({ mean, spread }, size, m, dpr) {
+    const ctx = this.ctx;
+    const [cx, cy] = mapPixel(mean[0], mean[1], size, m);
+    const span = (size - 1 - 2 * m) / 2;
+    ctx.strokeStyle = rgb(DOT);
+    ctx.lineWidth = 1.5 * dpr;
+    ctx.setLineDash([4 * dpr, 3 * dpr]);
+    ctx.beginPath();
+    ctx.ellipse(cx, cy, Math.max(spread[0] * span, dpr), Math.max(spread[1] * span, dpr), 0, 0,
+      2 * Math.PI);
+    ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.beginPath();
+    ctx.fillStyle = rgb(DOT);
+    ctx.arc(cx, cy, DOT_RADIUS_PX * dpr, 0, 2 * Math.PI);
+    ctx.fill();
+    this.meanAt = [cx, cy];
   }
 
   // The density as a coarse image, scaled by the browser with bilinear filtering.
@@ -378,7 +489,8 @@ export class MoodView {
     let dmax = 0;
     for (const v of d) dmax = Math.max(dmax, v);
     if (!(dmax > 0)) return;
-    const b = DENSITY_BINS;
+    const b = Math.round(Math.sqrt(d.length)) || DENSITY_BINS;    // 24 (the page's), 8 (hub's)
+    if (this.density.width !== b) this.density.width = this.density.height = b;
     const img = this.densityCtx.createImageData(b, b);
     for (let row = 0; row < b; row++) {
       for (let col = 0; col < b; col++) {

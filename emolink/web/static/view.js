@@ -7,13 +7,18 @@
 // changed (a frame with news, a face still gliding, a resize, the connection's state); the mood
 // statistics are computed when the table changes (at most 5 times a second) and once a second
 // so that alerts fire in a still room. All computed here from the table: nothing new travels.
+// A large room (pager.js) is paged: the grid shows a page of the seat order and subscribes to
+// it (and a page either side), keys PageUp/PageDown/Home/End, the wheel and the page buttons
+// move through it, and the overview draws from the hub's SUMMARY; a click on a region asks the
+// hub for its members (MEMBERS), a page at a time.
 import { HubClient, hubUrl, RoomTable, tokenClaims } from "./emolink.js";
 import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
-import { MAX_NOTICE_BYTES, ROLE_VIEW } from "./protocol.js";
-import { classify, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
+import { ERROR, MAX_NOTICE_BYTES, membersAsk, ROLE_VIEW, subscribe } from "./protocol.js";
+import { classify, fromHubSummary, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
 import { EMPTY_TEXT, MoodView } from "./moodview.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
+import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots } from "./pager.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
 import { advice, Announcer, cssSize, fitText, plural, setText, utf8Bytes } from "./ui.js";
@@ -33,6 +38,7 @@ export const TEXT_SIZES = [1, 1.5, 2];
 // The default alert: twice chance (one region of R holds 1/R of a random room) for 60 s.
 export const DEFAULT_CHANCE_FACTOR = 2;
 export const DEFAULT_ALERT_HOLD_S = 60;
+export const MEMBERS_PAGE = 50;      // names of a region listed at a time (a large room)
 
 const params = new URLSearchParams(window.location.search);
 const token = params.get("token");
@@ -55,6 +61,7 @@ const view = {
   textSize: Number(params.get("text")) || 1, listShown: false, announced: 0, namesHidden: false,
   mood: { shown: false, summary: null, alert: "", rule: null, error: "", fired: 0, draws: 0,
     updates: 0 },
+  hub: { summary: null, summaries: 0, members: null, subscribes: 0 },   // a large room's
 };
 // Frames the renderer drew (a worker's may be fewer than the frames asked for: it draws the
 // latest of those that came while it was busy).
@@ -82,8 +89,14 @@ let moodAt = -Infinity;
 let moodTimer = null;
 let drawPending = false;
 let drawDue = -Infinity;          // the next draw's time (ms): MAX_DRAW_HZ on average
-let rows = { ids: [], names: [], stale: [], points: new Float32Array(0) };
+let rows = { ids: [], names: [], stale: [], points: new Float32Array(0), slots: [], cells: 0 };
 let rowsVersion = -1;
+let cellLayout = new Float32Array(0);   // every cell of the grid (a page's: empty ones too)
+const pager = new Pager();
+// The paging state, for checks and tests: the page, the window the table holds, the words.
+Object.defineProperty(view, "paging", { enumerable: true, get: () => ({ paged: pager.paged,
+  offset: pager.offset, size: pager.size, total: pager.total, quiet: pager.quiet,
+  held: { ...pager.held }, words: pager.words(), moves: pager.moves }) });
 
 // The alert rule: &alert=REGION[:SHARE[:SECONDS]], or twice chance in sadness for 60 s.
 function makeTracker(dims) {
@@ -119,7 +132,11 @@ function showMood(on) {
       map: document.getElementById("mood-map"), face: document.getElementById("mood-face"),
       spark: document.getElementById("mood-spark"), region: document.getElementById("mood-region"),
       attention: document.getElementById("mood-attention"),
-      status: document.getElementById("mood-status") }, params.get("render") === "2d");
+      status: document.getElementById("mood-status"),
+      members: document.getElementById("mood-members"),
+      membersPrev: document.getElementById("members-prev"),
+      membersNext: document.getElementById("members-next") }, params.get("render") === "2d");
+    moodView.onRegion = askMembers;
   }
   moodAt = -Infinity;
   if (on) updateMood();
@@ -150,8 +167,15 @@ moodButton.addEventListener("click", () => showMood(!view.mood.shown));
 listButton.addEventListener("click", () => showList(!view.listShown));
 sizeButton.addEventListener("click", () => setTextSize(
   TEXT_SIZES[(TEXT_SIZES.indexOf(view.textSize) + 1) % TEXT_SIZES.length]));
+export const PAGE_KEYS = ["PageUp", "PageDown", "Home", "End"];
 document.addEventListener("keydown", (ev) => {
   if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
+  const typing = ev.target instanceof HTMLInputElement;
+  if (PAGE_KEYS.includes(ev.key) && pager.paged && !typing) {
+    movePage(ev.key);
+    ev.preventDefault();
+    return;
+  }
   const k = ev.key.toLowerCase();
   if (k === "m") showMood(!view.mood.shown);
   else if (k === "l") showList(!view.listShown);
@@ -175,9 +199,11 @@ function status() {
   const hidden = view.namesHidden && !view.listShown ? "  |  names too small: L lists them" : "";
   const hz = client && s === "joined" && client.welcome ? client.framesPerS : null;
   const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
+  const people = pager.paged
+    ? `${plural(pager.total, "participant")}, ${pager.quiet} quiet  |  ${pager.words()}`
+    : plural(table.people.size, "participant");
   setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
-    `${plural(table.people.size, "participant")}  |  ${table.watchers} watching` + slow + hidden +
-    (alert ? `  |  ${alert}` : ""));
+    `${people}  |  ${table.watchers} watching` + slow + hidden + (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
   const help = s === "refused" || s === "closed" ? advice(s, client.reason) : "";
@@ -196,6 +222,10 @@ function onMessage(msg) {
       smoother = new Smoother(msg.dims);
       makeTracker(msg.dims);
     }
+    pager.connected();
+    syncSubscription();
+  } else if (onLectureMessage(msg)) {
+    return;
   } else if (msg.type === "model") {
     try {
       model = new EmotionModel(msg.weights, msg.modelId);
@@ -207,7 +237,11 @@ function onMessage(msg) {
     }
   } else if (msg.type === "frame") {
     const before = [table.version, table.staleVersion, table.updates, table.watchers];
+    if (msg.full) pager.fullFrame();
     table.apply(msg);
+    if (!pager.paged && pager.held.count === Infinity && pagingChanged(pager.setTotal(table.people.size))) {
+      return;
+    }
     view.hubFrames += 1;
     if (before[0] !== table.version || before[1] !== table.staleVersion ||
         before[2] !== table.updates) {
@@ -219,6 +253,109 @@ function onMessage(msg) {
     if (before[0] === table.version && before[3] === table.watchers) return;
   }
   status();
+}
+
+// -- a large room: paging, the hub's SUMMARY and MEMBERS --------------------------------------
+
+// The lecture's messages (SUMMARY, MEMBERS, and the errors that concern paging); whether
+// `msg` was one of them.
+function onLectureMessage(msg) {
+  if (msg.type === "summary") {
+    view.hub.summary = msg;
+    view.hub.summaries += 1;
+    pagingChanged(pager.setTotal(msg.participants, msg.quiet, true));
+    if (pager.paged) { scheduleMood(); requestDraw(); }
+    status();
+    return true;
+  }
+  if (msg.type === "members") {
+    view.hub.members = msg;
+    if (moodView) moodView.showMembers(msg);
+    return true;
+  }
+  if (msg.type === "error" && client.welcome) {
+    if (msg.code === ERROR.FULL) {      // past the hub's full-view limit: page
+      client.reason = "";
+      pagingChanged(pager.tooLarge());
+      return true;
+    }
+    if (msg.code === ERROR.RATE) pager.refused();
+  }
+  return false;
+}
+
+// After the pager's mode may have changed: re-lay the grid, re-subscribe; returns `changed`.
+function pagingChanged(changed) {
+  if (changed) {
+    view.layoutKey = "";
+    rowsVersion = -1;
+    document.body.classList.toggle("paged", pager.paged);
+    for (const b of pageButtons) b.hidden = !pager.paged;
+    if (moodView) moodView.reset();
+    scheduleMood();
+    requestDraw();
+    status();
+  }
+  syncSubscription();
+  return changed;
+}
+
+let subscribeTimer = null;
+// Send the SUBSCRIBE the page needs now (pager.js decides when), and look again soon while the
+// hub does not have it yet.
+function syncSubscription() {
+  clearTimeout(subscribeTimer);
+  subscribeTimer = null;
+  if (!client || !client.welcome) return;
+  const now = performance.now() / 1000;
+  const w = pager.due(now);
+  if (w && client.sendIfJoined(subscribe(w))) {
+    pager.sent(w, now);
+    view.hub.subscribes += 1;
+  }
+  if (!pager.settled()) {
+    subscribeTimer = setTimeout(syncSubscription, Math.max(50, pager.wait(now) * 1000));
+  }
+}
+
+const pageAnnounce = document.getElementById("page-announce");
+// Move the page (a key, a button, the wheel): draw it, subscribe to it, say where it is.
+function movePage(key, rows = 0) {
+  if (!pager.move(key, rows)) return false;
+  rowsVersion = -1;
+  view.layoutKey = "";
+  requestDraw();
+  syncSubscription();
+  setText(pageAnnounce, pager.words());
+  status();
+  return true;
+}
+
+const pageButtons = [document.getElementById("page-prev"), document.getElementById("page-next")];
+pageButtons[0].addEventListener("click", () => movePage("PageUp"));
+pageButtons[1].addEventListener("click", () => movePage("PageDown"));
+let wheelRows = 0;
+document.getElementById("stage").addEventListener("wheel", (ev) => {
+  if (!pager.paged) return;
+  ev.preventDefault();
+  wheelRows += ev.deltaY / (ev.deltaMode === 1 ? 3 : 100);      // lines or pixels -> rows
+  const rows = Math.trunc(wheelRows);
+  if (rows) { wheelRows -= rows; movePage(null, rows); }
+}, { passive: false });
+
+// The page for a w x h grid (faces of PAGE_RADIUS_PX): its cells, re-subscribed when changed.
+function fitPage(w, h, dpr, labelPx) {
+  const [cols, nrows] = pageShape(w, h, PAGE_RADIUS_PX * dpr, labelPx);
+  if (cols * nrows === pager.size && cols === pager.cols) return;
+  pager.setSize(cols * nrows, cols);
+  rowsVersion = -1;
+  syncSubscription();
+  status();
+}
+
+// A click on a region of a large room's overview: the first page of its members.
+function askMembers(region, offset = 0) {
+  if (client) client.sendIfJoined(membersAsk(region, offset, MEMBERS_PAGE));
 }
 
 // A host's link (the token's role): the grid may end the class (protocol.md NOTICE "end").
@@ -251,9 +388,12 @@ if (room) {
   client.start();
 }
 
+// The rows the grid shows: the whole table, or a large room's page (pager.js: `slots` says
+// each one's cell of `cells`).
 function currentRows() {
-  const v = `${table.version}:${table.staleVersion}:${table.updates}:${table.dims}`;
-  if (v !== rowsVersion) { rowsVersion = v; rows = table.rows(); }
+  const v = `${table.version}:${table.staleVersion}:${table.updates}:${table.dims}:` +
+    `${pager.paged}:${pager.offset}:${pager.size}:${pager.held.offset}`;
+  if (v !== rowsVersion) { rowsVersion = v; rows = pager.page(table.rows(), table.dims); }
   return rows;
 }
 
@@ -270,7 +410,7 @@ function fit() {
 
 // The width of one grid cell: the distance between neighbours in a row, or the whole width.
 function cellWidth(n, w) {
-  if (n > 1 && layout[4] === layout[1]) return layout[3] - layout[0];
+  if (n > 1 && cellLayout[4] === cellLayout[1]) return cellLayout[3] - cellLayout[0];
   return w;
 }
 
@@ -285,7 +425,7 @@ function drawLabels(names, stale, w, h, dpr, labelPx) {
   labels.font = font;
   labels.textAlign = "center";
   labels.textBaseline = "top";
-  const maxW = Math.max(1, cellWidth(names.length, w) - 6 * dpr);
+  const maxW = Math.max(1, cellWidth(cellLayout.length / 3, w) - 6 * dpr);
   view.cellWidth = maxW;
   if (fitCache.size > 5000) fitCache.clear();
   names.forEach((name, i) => {
@@ -338,16 +478,20 @@ function frame(now) {
   const dt = Math.min((now - last) / 1000, 0.25);
   last = now;
   const [w, h, dpr] = fit();
-  const { ids, names, stale, points } = currentRows();
+  if (pager.paged) fitPage(w, h, dpr, LABEL_PX * dpr * view.textSize);
+  const { ids, names, stale, points, slots, cells } = currentRows();
   const n = ids.length;
-  const key = `${table.version}:${w}x${h}:${n}:${view.textSize}`;
+  const key = `${table.version}:${w}x${h}:${n}:${view.textSize}:${rowsVersion}`;
   let labelPx = 0;
-  if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) {
+  if (pager.paged) labelPx = LABEL_PX * dpr * view.textSize;
+  else if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) {
     labelPx = LABEL_PX * dpr * view.textSize;
   }
   if (key !== view.layoutKey) {
     view.layoutKey = key;
-    layout = gridLayout(n, w, h, labelPx);
+    cellLayout = pager.paged ? pageLayout(pager.cols, Math.ceil(cells / pager.cols), w, h,
+      labelPx) : gridLayout(n, w, h, labelPx);
+    layout = pager.paged ? pickSlots(cellLayout, slots) : cellLayout;
     records = new Float32Array(n * 16);
     if (view.namesHidden !== (n > 0 && !labelPx)) {
       view.namesHidden = n > 0 && !labelPx;          // a big room: the list has the names
@@ -357,7 +501,7 @@ function frame(now) {
   const connected = client !== null && client.state === "joined";
   // A connected room with nobody in it says so where the faces would be (disconnected: the
   // status line says why).
-  emptyEl.hidden = !(connected && n === 0);
+  emptyEl.hidden = !(connected && n === 0 && (!pager.paged || pager.total === 0));
   const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
   if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
   const shown = smoother.update(ids, points, dt);
@@ -371,6 +515,7 @@ function frame(now) {
     faceRecords(faces, layout, dim, n, records);
     renderer.draw(records, n, w, h);
     view.faces = n;
+    view.names = names;             // the faces' whole names, in cell order
     view.dimmed = dim.filter((d) => d !== 1).length;
   } else {
     renderer.clear(w, h);
@@ -392,6 +537,7 @@ function scheduleMood() {
 function updateMood() {
   const now = performance.now();
   moodAt = now;
+  if (pager.paged) { updateHubMood(now); return; }
   const { ids, names, stale, points } = currentRows();
   const n = ids.length;
   const s = tracker.update(points, stale, n, table.dims, now / 1000);
@@ -409,6 +555,25 @@ function updateMood() {
   if (view.listShown) fillList();
 }
 setInterval(updateMood, MOOD_TICK_S * 1000);
+
+// A large room's mood: from the hub's SUMMARY alone (counts, mean, spread, density), so the
+// overview of 10,000 costs what a room of 30 does; the region's names come from MEMBERS.
+function updateHubMood(now) {
+  const hub = view.hub.summary;
+  if (!hub) return;
+  const s = tracker.updateFrom(fromHubSummary(hub, tracker.regions, now / 1000));
+  view.mood.summary = s;
+  view.mood.updates += 1;
+  view.mood.fired += tracker.fired.length;
+  const alert = tracker.statusLine();
+  if (alert !== view.mood.alert) { view.mood.alert = alert; status(); }
+  const words = roomWords(s);
+  setText(summaryEl, words);
+  announcer.say(alert ? `${alert}. ${words}` : words);
+  view.announced = announcer.spoken;
+  if (view.mood.shown && moodView.drawHub(tracker, s, table.dims, model)) view.mood.draws += 1;
+  if (view.listShown) fillList();
+}
 
 // The room in one sentence: how many, and where they are.
 function roomWords(s) {
