@@ -185,3 +185,37 @@ def test_the_overview_of_a_lecture_draws_the_summary_and_lists_a_regions_members
             assert len(joined) < N, len(joined)       # the grid's window, not the room
             assert page.emolink_errors == []
     run(main(), 150)
+
+
+def test_the_grid_component_of_the_embed_page_pages_a_lecture() -> None:
+    grid = "document.querySelector('emolink-grid')"
+
+    async def main() -> None:
+        async with running_hub() as hub, lecture(hub, moving=True), chromium() as ctx:
+            page, got = await open_tracked(ctx, f"http://127.0.0.1:{hub.port}/embed/grid"
+                                           f"?room={ROOM}")
+            paging = await js_until(page, f"(() => {{ const g = {grid}; const p = g.paging; "
+                                    "return p.paged && p.total === 1200 && p.held.offset === 0 "
+                                    "&& g.shownNames.length === p.size && p; })()",
+                                    timeout=30, what="the component's first page")
+            size = paging["size"]
+            assert await page.evaluate(f"{grid}.shownNames[0]") == "p00000"
+            line = await page.evaluate(f"{grid}.shadowRoot.querySelector('.page').textContent")
+            assert line == f"faces 1 to {size} of 1,200, 0 quiet", line
+            label = await page.evaluate(f"{grid}.shadowRoot.querySelector('[role=img]')"
+                                        ".getAttribute('aria-label')")
+            assert label.startswith(f"faces 1 to {size} of 1,200: \u2068p00000\u2069, "), label
+            await page.focus("emolink-grid")
+            await page.keyboard.press("PageDown")
+            await js_until(page, f"{grid}.shownNames[0] === 'p{size:05d}'", what="page two")
+            live = await page.evaluate(f"{grid}.shadowRoot.querySelector('[aria-live]')"
+                                       ".textContent")
+            assert live == f"faces {size + 1} to {2 * size} of 1,200", live
+            await page.keyboard.press("End")
+            await js_until(page, f"{grid}.shownNames.at(-1) === 'p01199' && "
+                           f"{grid}.paging.held.offset > 0", what="the last page, subscribed")
+            frames = [m for m in got if isinstance(m, Frame)]
+            joined = {name for f in frames for _, name in f.joins}
+            assert len(joined) <= 6 * size < N, len(joined)
+            assert page.emolink_errors == []
+    run(main(), 150)

@@ -20,9 +20,23 @@ export class EmolinkMap extends HTMLElement {
   setPoint(point: number[]): void;
 }
 
-/** <emolink-grid hub room [token]>: the room's faces with their names. */
+/** A large room's page (the grid pages past 300 participants or the hub's full-view limit). */
+export interface PageDetail {
+  paged: boolean;
+  /** The page's first seat in the room's seat order (from 0), and seats on a page. */
+  offset: number;
+  size: number;
+  /** Participants in the room and, of them, quiet (stale): the hub's SUMMARY once paged. */
+  total: number;
+  quiet: number;
+}
+
+/** <emolink-grid hub room [token]>: the room's faces with their names; a large room a page at
+ * a time (PageUp, PageDown, Home, End, the wheel). */
 export class EmolinkGrid extends HTMLElement {
   readonly receiver: Receiver | null;
+  /** The page shown, and the window of seats the grid holds. */
+  readonly paging: PageDetail & { words: string; held: { offset: number; count: number } };
   /** Times it drew (it draws only when something changed). */
   readonly draws: number;
 }
@@ -41,6 +55,8 @@ declare global {
     "emolink-refused": CustomEvent<ReasonDetail>;
     "emolink-stalled": CustomEvent<ReasonDetail>;
     "emolink-point": CustomEvent<{ point: number[] }>;
+    /** <emolink-grid>: the page or the room's counts changed. */
+    "emolink-page": CustomEvent<PageDetail>;
     /** A bad attribute (the element did not start): the message says which. */
     "emolink-error": CustomEvent<ReasonDetail>;
   }

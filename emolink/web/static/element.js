@@ -19,6 +19,10 @@ canvas { position: absolute; inset: 0; width: 100%; height: 100%; display: block
   text-overflow: ellipsis; }
 .status.bad { color: #ffb4a8; }
 .status:empty { display: none; }
+.status.page { top: 0; bottom: auto; }
+.sr-only { position: absolute; width: 1px; height: 1px; overflow: hidden; clip: rect(0 0 0 0);
+  white-space: nowrap; }
+:host(:focus-visible) { outline: 2px solid #8ab4ff; outline-offset: -2px; }
 `;
 let sheet = null;
 

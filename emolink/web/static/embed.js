@@ -10,7 +10,8 @@
 //   ready {kind: "map"|"grid"}      state {state, reason}      joined {participantId, resumed}
 //   refused {reason}                stalled {reason}
 //   point {point}                   (map: the point chosen, as the hub gets it)
-//   room {participants, watchers}   (grid: counts only, when they change)
+//   room {participants, watchers}   (grid: counts only, when they change; a large room's
+//                                   paged grid adds quiet and the page: offset, size)
 // From the host, {emolink: 1, type, ...}:
 //   set-point {point: [x, y]}       (map: as if the person had pointed there)
 //   leave {}                        (close the link; the participant leaves the room)
@@ -60,8 +61,10 @@ let counts = "";
 function roomCounts() {
   const r = el.receiver;
   if (!r) return;
-  const now = { participants: r.table.people.size, watchers: r.watchers };
-  const key = `${now.participants}:${now.watchers}`;
+  const p = el.paging;
+  const now = { participants: p.paged ? p.total : r.table.people.size, watchers: r.watchers };
+  if (p.paged) Object.assign(now, { quiet: p.quiet, offset: p.offset, size: p.size });
+  const key = JSON.stringify(now);
   if (key !== counts) { counts = key; post("room", now); }
 }
 
@@ -70,5 +73,8 @@ for (const name of ["room", "name", "token", "liveness", "stall-after", "reconne
   if (v) el.setAttribute(name, v);
 }
 el.setAttribute("hub", window.location.origin);
-if (kind === "grid" && el.receiver) el.receiver.addEventListener("frame", roomCounts);
+if (kind === "grid" && el.receiver) {
+  el.receiver.addEventListener("frame", roomCounts);
+  el.addEventListener("emolink-page", roomCounts);    // a large room: the SUMMARY's counts
+}
 post("ready", { kind });

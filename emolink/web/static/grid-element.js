@@ -1,13 +1,33 @@
 import { Receiver } from "./emolink.js";
-import { frameChanges } from "./protocol.js";
+import { ERROR, frameChanges, subscribe } from "./protocol.js";
 import { EmolinkElement, FIRST_STEP_S, LINK_ATTRIBUTES, reducedMotion, STALE_BRIGHTNESS }
   from "./element.js";
 import { faceRecords, gridLayout } from "./geometry.js";
+import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots } from "./pager.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 
+export const PAGE_KEYS = ["PageUp", "PageDown", "Home", "End"];
+
+// The grid's Receiver: also passes on the lecture's messages (protocol.md, Subscriptions) as
+// events, "summary" and "members" {msg}, and the hub's errors after WELCOME, "hub-error" {msg}.
+class GridReceiver extends Receiver {
+  message(msg) {
+    if (msg.type === "summary" || msg.type === "members") this.emit(msg.type, { msg });
+    else if (msg.type === "error" && this.client.welcome) this.emit("hub-error", { msg });
+    super.message(msg);
+  }
+
+  subscribe(window) { return this.client.sendIfJoined(subscribe(window)); }
+}
+
 // <emolink-grid hub room [token]>: every participant as a face with the name under it, stale
 // ones dimmed (all of them while the link is down). The `receiver` property is the Receiver.
+// A large room (pager.js) is paged: the grid shows a page of the seat order, subscribes to it
+// and a page either side, and PageUp/PageDown/Home/End (the element takes focus) or the wheel
+// move it; a line at the top says "faces 31 to 60 of 10,000, 12 quiet" (the hub's SUMMARY) and
+// a live region speaks the page when it moves. Event "emolink-page" {paged, offset, size,
+// total, quiet} when any of these changes.
 export class EmolinkGrid extends EmolinkElement {
   static observedAttributes = LINK_ATTRIBUTES;
 
@@ -20,7 +40,31 @@ export class EmolinkGrid extends EmolinkElement {
     this.statusEl = document.createElement("div");
     this.statusEl.className = "status";
     this.statusEl.setAttribute("role", "status");
-    this.root.append(this.facesCanvas, this.labelsCanvas, this.statusEl);
+    this.pageEl = document.createElement("div");
+    this.pageEl.className = "status page";
+    this.pageEl.setAttribute("aria-hidden", "true");    // the live region says it, on moves
+    this.announceEl = document.createElement("div");
+    this.announceEl.className = "sr-only";
+    this.announceEl.setAttribute("aria-live", "polite");
+    this.root.append(this.facesCanvas, this.labelsCanvas, this.statusEl, this.pageEl,
+      this.announceEl);
+    this.pager = new Pager();
+    this.cellLayout = new Float32Array(0);
+    this.shownNames = [];
+    this.subscribeTimer = null;
+    this.pageKey = "";
+    this.wheelRows = 0;
+    this.addEventListener("keydown", (ev) => {
+      if (!PAGE_KEYS.includes(ev.key) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+      if (this.movePage(ev.key) || this.pager.paged) ev.preventDefault();
+    });
+    this.addEventListener("wheel", (ev) => {
+      if (!this.pager.paged) return;
+      ev.preventDefault();
+      this.wheelRows += ev.deltaY / (ev.deltaMode === 1 ? 3 : 100);
+      const rows = Math.trunc(this.wheelRows);
+      if (rows) { this.wheelRows -= rows; this.movePage(null, rows); }
+    }, { passive: false });
     this.renderer = null;
     this.smoother = new Smoother(2);
     this.last = 0;
@@ -36,17 +80,90 @@ export class EmolinkGrid extends EmolinkElement {
       this.renderer = makeRenderer(this.facesCanvas);
       this.facesCanvas = this.renderer.canvas;
     }
-    const receiver = new Receiver(opts);
+    if (!this.hasAttribute("tabindex")) this.tabIndex = 0;    // the page keys
+    this.pager = new Pager();
+    const receiver = new GridReceiver(opts);
     this.follow(receiver, this.statusEl);
-    for (const t of ["model", "state", "joined", "watchers"]) {
+    for (const t of ["model", "state", "watchers"]) {
       receiver.addEventListener(t, () => this.redraw());
     }
+    receiver.addEventListener("joined", () => {
+      this.pager.connected();
+      this.syncSubscription();
+      this.redraw();
+    });
     receiver.addEventListener("frame", (e) => {    // a heartbeat changes nothing: no draw
-      if (frameChanges(e.detail.frame)) this.redraw();
+      const frame = e.detail.frame;
+      if (frame.full) this.pager.fullFrame();
+      if (!this.pager.paged && this.pager.held.count === Infinity) {
+        this.pagingChanged(this.pager.setTotal(receiver.table.people.size));
+      }
+      if (frameChanges(frame)) this.redraw();
+    });
+    receiver.addEventListener("summary", (e) => {
+      const m = e.detail.msg;
+      this.pagingChanged(this.pager.setTotal(m.participants, m.quiet, true));
+      this.showPage();
+    });
+    receiver.addEventListener("hub-error", (e) => {
+      if (e.detail.msg.code === ERROR.FULL) this.pagingChanged(this.pager.tooLarge());
+      else if (e.detail.msg.code === ERROR.RATE) this.pager.refused();
     });
   }
 
+  // -- a large room: paging ---------------------------------------------------------------------
+
+  get paging() {
+    const p = this.pager;
+    return { paged: p.paged, offset: p.offset, size: p.size, total: p.total, quiet: p.quiet,
+      held: { ...p.held }, words: p.words() };
+  }
+
+  pagingChanged(changed) {
+    if (changed) { this.showPage(); this.redraw(); }
+    this.syncSubscription();
+  }
+
+  // Send the SUBSCRIBE the page needs (pager.js decides when); look again while not settled.
+  syncSubscription() {
+    clearTimeout(this.subscribeTimer);
+    this.subscribeTimer = null;
+    const r = this.link;
+    if (!r || !r.client.welcome) return;
+    const now = performance.now() / 1000;
+    const w = this.pager.due(now);
+    if (w && r.subscribe(w)) this.pager.sent(w, now);
+    if (!this.pager.settled()) {
+      this.subscribeTimer = setTimeout(() => this.syncSubscription(),
+        Math.max(50, this.pager.wait(now) * 1000));
+    }
+  }
+
+  // A key's move, or `rows` rows; whether the page moved.
+  movePage(key, rows = 0) {
+    if (!this.pager.move(key, rows)) return false;
+    this.syncSubscription();
+    this.showPage();
+    this.announceEl.textContent = this.pager.words();
+    this.redraw();
+    return true;
+  }
+
+  // The page line ("faces 31 to 60 of 10,000, 12 quiet") and the event, when they changed.
+  showPage() {
+    const p = this.pager;
+    const text = p.paged ? `${p.words()}, ${p.quiet.toLocaleString()} quiet` : "";
+    if (this.pageEl.textContent !== text) this.pageEl.textContent = text;
+    const key = `${p.paged}:${p.offset}:${p.size}:${p.total}:${p.quiet}`;
+    if (key === this.pageKey) return;
+    this.pageKey = key;
+    this.emit("page", { paged: p.paged, offset: p.offset, size: p.size, total: p.total,
+      quiet: p.quiet });
+  }
+
   stop() {
+    clearTimeout(this.subscribeTimer);
+    this.subscribeTimer = null;
     super.stop();
     const gl = this.renderer && this.renderer.gl;
     const lose = gl && gl.getExtension("WEBGL_lose_context");
@@ -59,10 +176,26 @@ export class EmolinkGrid extends EmolinkElement {
     if (!r || !this.renderer) return;
     const [w, h, dpr] = this.fit(this.facesCanvas);
     this.fit(this.labelsCanvas);
-    const rows = r.table.rows();
+    const p = this.pager;
+    let labelPx, layout, rows;
+    if (p.paged) {
+      labelPx = 16 * dpr;
+      const [cols, nrows] = pageShape(w, h, PAGE_RADIUS_PX * dpr, labelPx);
+      if (cols * nrows !== p.size || cols !== p.cols) {
+        p.setSize(cols * nrows, cols);
+        this.syncSubscription();
+        this.showPage();
+      }
+      rows = p.page(r.table.rows(), r.table.dims);
+      this.cellLayout = pageLayout(p.cols, Math.ceil(p.size / p.cols), w, h, labelPx);
+      layout = pickSlots(this.cellLayout, rows.slots);
+    } else {
+      rows = r.table.rows();
+      const k = rows.ids.length;
+      labelPx = k && gridLayout(k, w, h)[2] > 14 * dpr ? 16 * dpr : 0;
+      layout = this.cellLayout = gridLayout(k, w, h, labelPx);
+    }
     const n = rows.ids.length;
-    const labelPx = n && gridLayout(n, w, h)[2] > 14 * dpr ? 16 * dpr : 0;
-    const layout = gridLayout(n, w, h, labelPx);
     const dt = this.last ? Math.min((now - this.last) / 1000, 1) : FIRST_STEP_S;
     this.last = now;
     if (this.smoother.dims !== r.table.dims) this.smoother = new Smoother(r.table.dims);
@@ -77,7 +210,9 @@ export class EmolinkGrid extends EmolinkElement {
     }
     this.labels(rows, layout, w, h, dpr, labelPx);
     this.labelsCanvas.setAttribute("aria-label",     // each name isolated (FSI ... PDI)
-      `${n} in the room: ${rows.names.map((x) => `\u2068${x}\u2069`).join(", ")}`);
+      `${p.paged ? p.words() : `${n} in the room`}: ` +
+      `${rows.names.map((x) => `\u2068${x}\u2069`).join(", ")}`);
+    this.shownNames = rows.names;
     this.draws += 1;
     let moving = false;
     for (let i = 0; i < shown.length && !moving; i++) {
@@ -94,7 +229,8 @@ export class EmolinkGrid extends EmolinkElement {
     ctx.font = `${Math.min(13 * dpr, Math.max(8 * dpr, layout[2] * 0.22))}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "top";
-    const cell = names.length > 1 ? Math.abs(layout[3] - layout[0]) || w : w;
+    const cells = this.cellLayout;
+    const cell = cells.length > 3 ? Math.abs(cells[3] - cells[0]) || w : w;
     names.forEach((name, i) => {
       ctx.fillStyle = stale[i] ? "rgba(230,230,235,0.45)" : "rgb(230,230,235)";
       ctx.fillText(fitText(ctx, name, 0.95 * cell), layout[i * 3],
