@@ -49,7 +49,7 @@ def test_the_end_class_button_ends_it_for_every_page_and_client_and_closes_the_r
             await js_until(student, "window.emolinkMap.state === 'closed'", what="student stops")
             assert await student.evaluate("window.emolinkMap.reason") == ENDED
             banner = await student.evaluate("document.getElementById('banner').textContent")
-            assert ENDED in banner and "close this page" in banner, banner
+            assert banner == "The class has ended: you can close this page.", banner
             assert await student.evaluate("document.getElementById('leave').disabled")
             for page in (teacher, viewer):
                 await js_until(page, "window.emolinkView.state === 'closed'", what="grid stops")

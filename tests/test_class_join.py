@@ -74,7 +74,8 @@ def test_one_class_link_lets_students_type_their_names_and_stops_at_its_limit() 
                 await js_until(pages[1], "window.emolinkMap.state === 'joined'", what="B")
                 await until(lambda: sorted(rx.table.names) == ["Aiko", "Ben"], what="names")
                 await js_until(pages[2], "window.emolinkMap.state === 'refused'", what="full")
-                assert "class link is full" in await pages[2].text_content("#banner")
+                assert await pages[2].text_content("#banner") == \
+                    "The class is full: ask your teacher."
     run(main())
 
 

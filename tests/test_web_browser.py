@@ -337,7 +337,7 @@ def test_a_private_hub_refuses_the_page_without_a_token_and_admits_a_link() -> N
                 page = await open_page(ctx, f"{base}/?room=priv&name=Eve")
                 await js_until(page, "window.emolinkMap.state === 'refused'", what="refusal")
                 status = await page.text_content("#status")
-                assert "refused" in status and "not allowed" in status and "token" in status
+                assert "not joined" in status and "token" not in status, status
                 banner = await page.text_content("#banner") or ""
                 assert "needs your own link" in banner and "has expired" not in banner, banner
                 grid = await open_page(ctx, f"{base}/view?room=priv")

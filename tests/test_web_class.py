@@ -127,7 +127,7 @@ def test_a_refusal_on_a_phone_shows_its_cause_and_what_to_do_and_the_map_takes_n
                        over: b.scrollWidth > b.clientWidth, top: r.top };
             })()""")
             assert not banner["hidden"], banner
-            assert "token expired" in banner["text"], banner
+            assert "link has expired" in banner["text"] and "token" not in banner["text"], banner
             assert "ask your teacher" in banner["text"].lower(), banner
             assert not banner["over"] and banner["right"] <= 375, banner
             assert await page.evaluate("document.documentElement.scrollHeight > innerHeight")

@@ -35,8 +35,8 @@ def test_the_same_link_in_two_tabs_stops_the_first_instead_of_fighting() -> None
                 assert await tab1.evaluate("window.emolinkMap.state") == "refused"
                 assert await tab2.evaluate("window.emolinkMap.state") == "joined"
                 assert await tab2.evaluate("window.emolinkMap.connects") == 1
-                status = await tab1.text_content("#status")
-                assert "refused" in status and "opened somewhere else" in status, status
+                banner = await tab1.text_content("#banner")
+                assert "open in another tab" in banner, banner
                 assert rx.table.names == ["Aiko"] and int(rx.table.ids[0]) == first + 1
                 assert tab1.emolink_errors == [] and tab2.emolink_errors == []
     run(main())

@@ -200,7 +200,7 @@ def test_a_second_tab_of_the_class_link_never_shares_the_seat_and_says_why() -> 
             await js_until(other, "window.emolinkMap.state === 'refused'", what="refused")
             for tab in (dup, other):
                 banner = await tab.text_content("#banner") or ""
-                assert "that name is taken" in banner, banner
+                assert "already has that name" in banner, banner
                 assert "type another" in banner and "token" not in banner, banner
             await asyncio.sleep(1.0)
             assert await first.evaluate("window.emolinkMap.state") == "joined"
@@ -233,7 +233,7 @@ def test_a_tab_whose_seat_is_taken_with_its_secret_stops_and_says_so() -> None:
                 connects = await page.evaluate("window.emolinkMap.connects")
                 await asyncio.sleep(1.5)
                 assert await page.evaluate("window.emolinkMap.connects") == connects == 1
-                assert "opened somewhere else" in (await page.text_content("#status") or "")
+                assert "open in another tab" in (await page.text_content("#banner") or "")
                 assert seen.rx.table.names == ["Aiko"] and pid not in seen.leaves
     run(main(), timeout=60)
 

@@ -8,6 +8,10 @@ A teaching file holds::
     axes = ["x", "y"]                     # optional axis labels
     blends = [["neutral", "happy", "surprise"], ...]   # optional simplices to blend across
 
+    [labels.ja]                           # optional: the faces' words in a language, every
+    happy = "幸福"                        # face of the set (emolink/i18n: shown in that
+    ...                                   # language, else the labels themselves)
+
     [[face]]
     label = "happy"
     at = [1.0, 1.0]                       # emotion coordinates, each in [-1, 1]
@@ -22,7 +26,8 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -35,7 +40,7 @@ from .params import FACES, V1_TABLE, V2_TABLE, ParamTable
 
 BUILTIN_SETS = ("paper-v2", "paper", "ekman3d")
 DEFAULT_SET = "paper-v2"
-TOP_LEVEL_KEYS = ("name", "dims", "params", "axes", "blends", "face")
+TOP_LEVEL_KEYS = ("name", "dims", "params", "axes", "blends", "face", "labels")
 TABLES = {"v1": V1_TABLE, "v2": V2_TABLE}
 MAX_FACES = 64
 
@@ -53,6 +58,8 @@ class TeachingSet:
     blends: tuple[tuple[int, ...], ...]
     axes: tuple[str, ...]
     table: ParamTable = V1_TABLE
+    # The faces' words per language (the [labels] tables): language -> label -> word.
+    words: Mapping[str, Mapping[str, str]] = field(default_factory=dict, compare=False)
 
     def edges(self) -> list[tuple[int, int]]:
         """Every pair of faces that share a blend group, each once, as index pairs."""
@@ -74,6 +81,28 @@ def _number(where: str, value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise TeachingSetError(f"{where}: field '{key}' must be a finite number, got {value!r}")
     return float(value)
+
+
+def _words(source: str, raw: Any, labels: list[str]) -> dict[str, dict[str, str]]:
+    """The [labels] tables: each a language's word for every face (a missing one would show a
+    page half in one language)."""
+    if not isinstance(raw, dict):
+        raise TeachingSetError(f"{source}: field 'labels' must be tables of words by language")
+    out = {}
+    for lang, words in raw.items():
+        where = f"{source}: labels.{lang}"
+        if not isinstance(words, dict):
+            raise TeachingSetError(f"{where}: must be a table of words by face label")
+        unknown = sorted(set(words) - set(labels))
+        missing = [lb for lb in labels if lb not in words]
+        if unknown or missing:
+            raise TeachingSetError(f"{where}: " + (f"unknown face label {unknown[0]!r}" if unknown
+                                                   else f"no word for {missing[0]!r}"))
+        for label, word in words.items():
+            if not isinstance(word, str) or not word.strip():
+                raise TeachingSetError(f"{where}: {label} must be a non-empty string")
+        out[str(lang)] = dict(words)
+    return out
 
 
 def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> TeachingSet:
@@ -150,7 +179,8 @@ def parse_teaching(data: dict[str, Any], source: str = "<teaching set>") -> Teac
         name=name, dims=dims, labels=tuple(labels),
         points=np.array(points, dtype=np.float64),
         faces=table.normalise(np.array(faces, dtype=np.float64)),
-        blends=tuple(blends), axes=tuple(axes), table=table)
+        blends=tuple(blends), axes=tuple(axes), table=table,
+        words=_words(source, data.get("labels", {}), labels))
 
 
 def load_teaching(source: str | Path) -> TeachingSet:

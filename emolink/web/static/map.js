@@ -5,16 +5,16 @@
 // starting point (neutral) as soon as the page joins. The map and the preview draw only when
 // something changed.
 import { HubClient, hubUrl, tokenClaims } from "./emolink.js";
-import { STATE_WORDS } from "./client.js";
 import { faceRecords } from "./geometry.js";
 import { EmotionModel } from "./model.js";
-import { nameProblem } from "./names.js";
+import { NAME_EMPTY, NAME_INVISIBLE, nameProblem } from "./names.js";
 import { ROLE_SEND } from "./protocol.js";
 import { dragToPlace, fitCanvas, MapPicture } from "./mapdraw.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
-import { advice, plural, setText, utf8Bytes } from "./ui.js";
+import { isolate, label, labelNote, LANG, languageSwitch, localize, num, t, tn } from "./i18n.js";
+import { advice, setIsolated, setText, stateWords, utf8Bytes } from "./ui.js";
 
 export const NUDGE = 0.05;
 export const WHEEL_STEP = 0.1;
@@ -32,25 +32,31 @@ const name = (claims && claims.name) || params.get("name") || "";
 const statusEl = document.getElementById("status");
 
 const bannerEl = document.getElementById("banner");
+localize();
+languageSwitch(document.getElementById("lang"));
+const SEP = "  |  ";
 
 const state = { room, name, point: [0, 0], dims: 2, sent: 0, modelId: null, state: "",
   reason: "", renderer: "", pointsSent: 0, pad: PAD_PX, mapDraws: 0, previewDraws: 0,
   showing: "neutral", enabled: true };
 window.emolinkMap = state;
 
-// The hub's words for a name it would refuse (names.js), as a sentence; "" for a good name.
+// Why the hub would refuse a name (names.js), as a sentence in the page's language; "" for a
+// good name. (Too long is said with its byte count, by the caller.)
 function nameRefusal(value) {
   const problem = nameProblem(value);
-  return problem && `${problem[0].toUpperCase()}${problem.slice(1)}.`;
+  if (!problem) return "";
+  if (problem === NAME_EMPTY) return t("name.empty");
+  if (problem === NAME_INVISIBLE) return t("name.invisible");
+  return t("name.control");
 }
 
 // The name field applies the hub's rules (bytes counted as the hub counts them, no invisible or
 // direction-changing characters), so a name the hub would refuse never leaves.
 function checkName(input) {
   const bytes = utf8Bytes(input.value.normalize("NFC"));
-  input.setCustomValidity(bytes > MAX_NAME_BYTES ? `This name is ${bytes} bytes; the limit is ` +
-    `${MAX_NAME_BYTES} (about ${MAX_NAME_BYTES} letters, ${Math.floor(MAX_NAME_BYTES / 3)} in ` +
-    "Japanese or Chinese): please shorten it." : nameRefusal(input.value));
+  input.setCustomValidity(bytes > MAX_NAME_BYTES ? t("name.too_long_field", { bytes,
+    max: MAX_NAME_BYTES, cjk: Math.floor(MAX_NAME_BYTES / 3) }) : nameRefusal(input.value));
 }
 
 if (!room || !name) {
@@ -69,22 +75,26 @@ if (!room || !name) {
     t.value = token;
     t.disabled = false;
   }
+  const langInput = document.getElementById("join-lang");   // the map opens in this language
+  langInput.value = LANG;
+  langInput.disabled = false;
   if (claims && claims.role === "class" && room) {     // a class link: only the name to type
     document.getElementById("room").readOnly = true;
     nameInput.focus();
-    statusEl.textContent = `${room}  |  type your name to join`;
+    setIsolated(statusEl, t("join.class_status", { room: isolate(room) }));
   } else {
-    statusEl.textContent = "not joined: type the room code your teacher gave and your name";
+    statusEl.textContent = t("join.open_status");
   }
 } else if (utf8Bytes(name.normalize("NFC")) > MAX_NAME_BYTES) {
   bannerEl.hidden = false;
-  bannerEl.textContent = `Your name is ${utf8Bytes(name.normalize("NFC"))} bytes; the limit is ` +
-    `${MAX_NAME_BYTES}. Go back and shorten it.`;
-  statusEl.textContent = `${room}  |  not joined: the name is too long`;
+  bannerEl.textContent = t("name.too_long_banner", { bytes: utf8Bytes(name.normalize("NFC")),
+    max: MAX_NAME_BYTES });
+  setIsolated(statusEl, t("name.too_long_status", { room: isolate(room) }));
 } else if (nameProblem(name)) {
   bannerEl.hidden = false;
-  bannerEl.textContent = `${nameRefusal(name)} Go back and change your name.`;
-  statusEl.textContent = `${room}  |  not joined: ${nameProblem(name)}`;
+  bannerEl.textContent = t("name.go_back", { problem: nameRefusal(name) });
+  setIsolated(statusEl, t("name.bad_status", { room: isolate(room),
+    problem: nameRefusal(name) }));
 } else {
   startMap();
 }
@@ -98,6 +108,11 @@ function nearestFace(teaching, p) {
     if (d < bestD) { bestD = d; best = i; }
   });
   return teaching.faces[best][0];
+}
+
+// A teaching face's word in the page's language (its set's [labels]), else its own label.
+function word(teaching, key) {
+  return label(teaching.name, key);
 }
 
 function startMap() {
@@ -117,6 +132,7 @@ function startMap() {
   let last = performance.now();
   let client = null;
   let previewPending = false;
+  let modelFailed = false;
 
   const clamp = (v) => Math.min(1, Math.max(-1, v));
 
@@ -133,11 +149,13 @@ function startMap() {
 
   // "you are showing: happy" in words, the slider's value text and the radio group's choice.
   function showing() {
-    const label = nearestFace(teaching, state.point);
-    state.showing = label;
-    setText(showingEl, `you are showing: ${label}`);
+    const face = nearestFace(teaching, state.point);
+    state.showing = face;
+    const emotion = word(teaching, face);
+    setText(showingEl, t("map.showing", { emotion }));
     const [x, y] = state.point;
-    mapCanvas.setAttribute("aria-valuetext", `${label} (x ${x.toFixed(2)}, y ${y.toFixed(2)})`);
+    mapCanvas.setAttribute("aria-valuetext", t("map.valuetext", { emotion, x: num(x, 2),
+      y: num(y, 2) }));
     mapCanvas.setAttribute("aria-valuenow", x.toFixed(2));
     for (const r of facesEl.querySelectorAll("input")) {
       const at = teaching.faces[Number(r.value)][1];
@@ -148,35 +166,36 @@ function startMap() {
   // One radio button per teaching face (a 44 px tap target each) and the keys hint.
   function buildFaces() {
     facesEl.querySelectorAll("label").forEach((el) => el.remove());
-    teaching.faces.forEach(([label], i) => {
+    teaching.faces.forEach(([face], i) => {
       const l = document.createElement("label");
       const r = document.createElement("input");
       r.type = "radio";
       r.name = "face";
       r.value = String(i);
       r.addEventListener("change", () => { if (r.checked) setPoint([...teaching.faces[i][1]]); });
-      l.append(r, ` ${label}`);
+      l.append(r, ` ${word(teaching, face)}`);
       facesEl.append(l);
     });
     const n = Math.min(teaching.faces.length, 9);
-    setText(document.getElementById("keys"), `keys: 1-${n} faces, arrows nudge, 0 neutral`);
+    // A set without this language's words shows its own, and says so once, here.
+    const note = labelNote(teaching.name);
+    setText(document.getElementById("keys"), t("map.keys", { n }) + (note ? ` ${note}` : ""));
     showing();
   }
 
   function status() {
     const s = client ? client.state : "connecting";
-    const words = STATE_WORDS[s] || s;
     const w = client && client.welcome;
-    const who = w ? ` as ${name}` : "";
-    const why = client && client.reason && s !== "joined" ? `: ${client.reason}` : "";
-    const counts = client && client.counts ? `  |  ${client.counts.watchers} watching  |  ` +
-      `${plural(client.counts.participants, "participant")} in the room` : "";
-    setText(statusEl, `${room}  |  ${words}${who}${why}${counts}`);
+    const words = w && s === "joined" ? t("map.status_as", { name: isolate(name) }) : stateWords(s);
+    const counts = client && client.counts ? [tn("map.watching", client.counts.watchers),
+      tn("map.participants", client.counts.participants)] : [];
+    setIsolated(statusEl, [isolate(room), words, ...counts].join(SEP));
     statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
-    // The cause and what to do, in full, where a phone shows it: a banner that wraps.
-    const help = advice(s, client ? client.reason : "");
+    // The cause and what to do, one plain sentence, where a phone shows it: a banner that
+    // wraps. (The hub's own words stay in window.emolinkMap.reason, for whoever debugs.)
+    const help = modelFailed ? t("map.model_failed") : advice(s, client ? client.reason : "");
     bannerEl.hidden = !help;
-    setText(bannerEl, help ? `${words}${why}. ${help}` : "");
+    setText(bannerEl, help);
     const enabled = s !== "refused" && s !== "closed";
     document.getElementById("leave").disabled = !enabled;
     if (enabled !== state.enabled) {
@@ -200,6 +219,7 @@ function startMap() {
       wakePreview();
     } catch (e) {
       client.reason = `cannot load the room's model (${e.message})`;
+      modelFailed = true;
       status();
     }
   }
@@ -219,7 +239,7 @@ function startMap() {
     } else if (msg.type === "notice" && msg.kind === "notice") {
       const el = document.getElementById("notice");     // the teacher's one line, until the next
       el.hidden = false;
-      setText(el, `From your teacher: ${msg.text}`);
+      setIsolated(el, t("map.from_teacher", { text: isolate(msg.text) }));
       state.notice = msg.text;
     }
     status();
@@ -240,7 +260,9 @@ function startMap() {
     { get: () => (client.welcome ? client.welcome.participantId : null) });
 
   function drawMap() {
-    picture.draw(teaching, model, state.point, state.enabled);
+    // The faces labelled in the page's language (the set's name and points as they are).
+    const shown = { ...teaching, faces: teaching.faces.map(([f, at]) => [word(teaching, f), at]) };
+    picture.draw(shown, model, state.point, state.enabled);
     state.mapDraws = picture.draws;
   }
 

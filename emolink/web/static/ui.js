@@ -1,5 +1,7 @@
 // Small page helpers shared by the map and the grid: text that fits, writes that happen only
-// on change, a throttled live region, byte lengths as the protocol counts them. Pure DOM.
+// on change, a throttled live region, byte lengths as the protocol counts them, refusals in
+// words. Pure DOM.
+import { t } from "./i18n.js";
 
 export const ANNOUNCE_MIN_S = 5.0;   // a screen reader hears the room at most this often
 const ELLIPSIS = "\u2026";
@@ -34,6 +36,28 @@ export function fitText(ctx, text, maxWidth, cache = null) {
 export function setText(el, text) {
   if (el.textContent !== text) { el.textContent = text; return true; }
   return false;
+}
+
+// Set text in which names are marked as isolates (FSI..PDI, i18n.js isolate): each marked run
+// becomes a <bdi>, so a right-to-left name cannot reorder the words around it, and the text a
+// reader gets has no marks. Written only when it differs, as setText.
+const ISOLATED = /\u2068([^\u2068\u2069]*)\u2069/g;
+const written = new WeakMap();
+export function setIsolated(el, text) {
+  if (written.get(el) === text && el.childNodes.length) return false;
+  written.set(el, text);
+  const parts = [];
+  let at = 0;
+  for (const m of text.matchAll(ISOLATED)) {
+    if (m.index > at) parts.push(text.slice(at, m.index));
+    const bdi = document.createElement("bdi");
+    bdi.textContent = m[1];
+    parts.push(bdi);
+    at = m.index + m[0].length;
+  }
+  if (at < text.length) parts.push(text.slice(at));
+  el.replaceChildren(...parts);
+  return true;
 }
 
 // An element's CSS content size, kept up to date by a ResizeObserver: reading clientWidth in a
@@ -86,37 +110,43 @@ export class Announcer {
   }
 }
 
-// What a refusal or a lost connection means for the person at the page, and what to do.
-export function advice(state, reason) {
+// What a refusal or a lost connection means for the person at the page: the key of one plain
+// sentence with its own advice (the catalogs' refusal.*, closed.*, backoff.*), or null. The
+// client's `reason` holds the hub's words; students read only the sentence, never those words
+// (no hub, token or role in what they read).
+export function refusalKey(state, reason) {
   const r = (reason || "").toLowerCase();
   if (state === "refused") {
-    if (r.includes("name is taken")) {
-      return "Someone in this room already has that name: go back and type another " +
-        "(add an initial, for example).";
-    }
-    if (r.includes("class link is full")) return "Every seat of this link is taken: ask your " +
-      "teacher.";
-    if (r.includes("opened somewhere else")) {
-      return "It is open in another tab or device: use that one, or reload this page to " +
-        "move here.";
-    }
+    if (r.includes("name is taken")) return "refusal.name_taken";
+    if (r.includes("class link is full")) return "refusal.class_full";
+    if (r.includes("opened somewhere else")) return "refusal.elsewhere";
+    if (r.includes("class has ended")) return "refusal.ended";
     // ("expired" alone is in the words of every AUTH refusal: the hub's text says which.)
-    if (r.includes("token expired")) {
-      return "Your link has expired: ask your teacher for a new one.";
-    }
-    if (r.includes("token") || r.includes("private") || r.includes("not allowed")) {
-      return "This room needs your own link: ask your teacher for it.";
-    }
-    if (r.includes("version")) return "This page is older than the hub: reload it.";
-    return "Check the room and your name, or ask your teacher for a link.";
+    if (r.includes("token expired")) return "refusal.expired";
+    if (r.includes("needs a token")) return "refusal.needs_link";
+    if (r.includes("invalid token") || r.includes("another room") ||
+        r.includes("not allowed by the token")) return "refusal.wrong_link";
+    if (r.includes("not allowed")) return "refusal.needs_link";
+    if (r.includes("version")) return "refusal.version";
+    if (r.includes("refused a field")) return "refusal.bad_field";
+    return "refusal.other";
   }
-  if (state === "closed") {
-    if (r === "the class has ended") return "Your teacher has ended the class: you can close this page.";
-    return "You have left the class: open your link again to come back.";
-  }
-  if (state === "backoff") return "Trying again by itself; check your network if this stays.";
-  return "";
+  if (state === "closed") return r === "the class has ended" ? "refusal.ended" : "closed.left";
+  if (state === "backoff") return r.includes("full") ? "backoff.full" : "backoff.lost";
+  return null;
 }
+
+// That sentence in the page's language ("" when there is nothing to say).
+export function advice(state, reason) {
+  const key = refusalKey(state, reason);
+  return key ? t(key) : "";
+}
+
+// Each client state in words, in the page's language.
+const STATE_KEYS = { connecting: "state.connecting", joined: "state.joined",
+  stalled: "state.stalled", backoff: "state.backoff", refused: "state.refused",
+  failed: "state.failed", closed: "state.closed" };
+export const stateWords = (s) => (STATE_KEYS[s] ? t(STATE_KEYS[s]) : s);
 
 // "1 participant", "2 participants".
 export const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
