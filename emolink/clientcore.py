@@ -60,6 +60,8 @@ PERMANENT_HTTP = frozenset({400, 401, 403, 404, 405, 414, 431, 505})  # (httphea
 TAKEN_OVER_REASON = "resumed on a newer connection"
 # The hub's words when a host ended the class (protocol.md, NOTICE): the client stops, CLOSED.
 CLASS_ENDED_REASON = "the class has ended"
+# The hub's words when a host removed this participant (protocol.md, KICK): CLOSED too.
+REMOVED_REASON = "removed by the host"
 
 
 class ClientState(enum.Enum):
@@ -127,6 +129,11 @@ class Ending:
     def class_ended(self) -> bool:
         """A host ended the class: the room is closed, there is nothing to come back to."""
         return self.close_code == CloseCode.NORMAL and self.close_reason == CLASS_ENDED_REASON
+
+    @property
+    def removed(self) -> bool:
+        """A host removed this participant: the hub bars it from coming back."""
+        return self.close_code == CloseCode.POLICY and self.close_reason == REMOVED_REASON
 
     @property
     def permanent(self) -> bool:
@@ -271,9 +278,9 @@ class ClientCore:
         if (ending.error_code == ErrorCode.MALFORMED and self.state is ClientState.CONNECTING
                 and self._options_sent):
             self.options_refused = True     # a hub older than HELLO's options
-        if ending.class_ended:
+        if ending.class_ended or ending.removed:
             self.state = ClientState.CLOSED
-            self.reason = CLASS_ENDED_REASON
+            self.reason = CLASS_ENDED_REASON if ending.class_ended else REMOVED_REASON
             return None
         if ending.permanent:
             self.state = ClientState.REFUSED

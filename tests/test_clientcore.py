@@ -280,6 +280,7 @@ def test_the_cases_name_this_cores_states_and_constants() -> None:
     assert sorted(c["permanent_http"]) == sorted(clientcore.PERMANENT_HTTP)
     assert c["taken_over_close"] == [CloseCode.NORMAL, clientcore.TAKEN_OVER_REASON]
     assert c["class_ended_close"] == [CloseCode.NORMAL, clientcore.CLASS_ENDED_REASON]
+    assert c["removed_close"] == [CloseCode.POLICY, clientcore.REMOVED_REASON]
     assert c["service_restart_close"] == CloseCode.SERVICE_RESTART
     assert c["stalled_close"] == CloseCode.STALLED
 

@@ -51,6 +51,13 @@ EXAMPLES = {
     "kick": Kick(5),
     "notice_end": Notice("end"),
     "hub_notice_end": HubNotice("end", "the class has ended"),
+    "notice_readmit": Notice("readmit", "Aiko"),
+    "hub_notice_removed": HubNotice("removed", "Aiko"),
+    "hub_notice_recorded": HubNotice("recorded", "recorder"),
+    "hub_notice_unrecorded": HubNotice("unrecorded", ""),
+    "hub_notice_expiring": HubNotice("expiring", "your link expires in 5 minutes"),
+    "hello_records": Hello("class-7b", "recorder", 2, None, None,
+                           options=HelloOptions(resume_asked=False, records=True)),
     "rate": RateMsg(5.0),
     "hello_rate": Hello("class-7b", "Ben", 2, "8a8c7e4ed973", None,
                         options=HelloOptions(resume_asked=False, rate=True)),
@@ -84,10 +91,11 @@ def test_spec_examples_parse_back() -> None:
     found = spec_examples()
     for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
                  "hello_rate", "subscribe", "subscribe_ids", "subscribe_none", "members_ask",
-                 "notice_end"):
+                 "notice_end", "notice_readmit", "hello_records"):
         assert parse_client(found[name]) == EXAMPLES[name]
     for name in ("welcome", "welcome_resume", "welcome_resumed", "model", "status", "error",
-                 "rate", "summary", "members", "hub_notice_end"):
+                 "rate", "summary", "members", "hub_notice_end", "hub_notice_removed",
+                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

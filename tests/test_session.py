@@ -28,6 +28,7 @@ from emolink.hub.events import (
     Deadline,
     Ended,
     Expired,
+    Expiring,
     Failure,
     Fragment,
     Kicked,
@@ -216,7 +217,8 @@ def test_kick_is_for_hosts_and_names_the_target_connection() -> None:
     student.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "S", "sender")), 0.0)
     assert student.receive(Received(Kick(1).serialize()), 0.0) == [
         Send(ErrorMsg(ErrorCode.AUTH, "only a host may remove participants").serialize())]
-    assert host.receive(Received(Kick(2).serialize()), 0.0) == [Notify(2, Kicked())]
+    assert host.receive(Received(Kick(2).serialize()), 0.0) == [
+        Notify(2, Kicked()), Notify(1, Noticed(HubNotice("removed", "S").serialize()))]
     out = host.receive(Received(Kick(99).serialize()), 0.0)
     assert [e.code for e in sent(out)] == [ErrorCode.BAD_FIELD]  # type: ignore[attr-defined]
 
@@ -337,6 +339,7 @@ EXAMPLES: dict[type, object] = {
     Received: point(0, 0), Refused: Refused("x"), Broken: Broken(1002, "bad"),
     PingIn: PingIn(b""), PongIn: PongIn(), Fragment: Fragment(), PeerClose: PeerClose(1000, ""),
     Lost: Lost(), Overflow: Overflow(), Deadline: Deadline(), Expired: Expired(),
+    Expiring: Expiring(),
     Admitted: Admitted(None), AdmitFailed: AdmitFailed(LimitError("full", ErrorCode.FULL)),
     Replaced: Replaced(), Resumed: Resumed(), Kicked: Kicked(), Stuck: Stuck(),
     Silent: Silent(), Restart: Restart(), Shutdown: Shutdown(), Ended: Ended(),

@@ -172,6 +172,11 @@ DECODED = {
     "kick": [2, 5],
     "notice_end": [5, "end", ""],
     "hub_notice_end": [24, "end", "the class has ended"],
+    "notice_readmit": [5, "readmit", "Aiko"],
+    "hub_notice_removed": [24, "removed", "Aiko"],
+    "hub_notice_recorded": [24, "recorded", "recorder"],
+    "hub_notice_unrecorded": [24, "unrecorded", ""],
+    "hub_notice_expiring": [24, "expiring", "your link expires in 5 minutes"],
     "welcome": [16, 1, 0x1234ABCD, 5, "8a8c7e4ed973", 2, {"f64": 20.0}, {"f64": 12.0}],
     "frame": [17, 42, 0, {"bin": "0005fe7f0009007f"}, [9, "Ben"], [3], [], 2],
     "snapshot": [17, 1, 1, {"bin": "0005fe7f"}, [5, "Aiko"], [], [5], 1],
@@ -193,6 +198,7 @@ DECODED |= {    # the options maps: a JS Map both ways
                         {"map": {"resume": {"bin": "ffeeddccbbaa99887766554433221100"},
                                  "grace": {"f64": 30.0}, "resumed": True}}],
     "hello_rate": [1, 1, "class-7b", "Ben", 2, "8a8c7e4ed973", None, {"map": {"rate": True}}],
+    "hello_records": [1, 1, "class-7b", "recorder", 2, None, None, {"map": {"records": True}}],
 }
 DECODED |= {    # a lecture's subscriptions and the room's summary (protocol.md, *Subscriptions*)
     "subscribe": [3, 0, 30, []],
@@ -231,7 +237,7 @@ for (const [name, [h, want]] of Object.entries(vectors)) {
 out.builders = {
   hello: hex(hello({ room: 'class-7b', name: 'Aiko', roles: 3, modelId: '8a8c7e4ed973' })),
   point_2d: hex(point([1.0, 0.0])), point_3d: hex(point([-1.0, 0.5, 0.0])), kick: hex(kick(5)),
-  notice_end: hex(notice('end')),
+  notice_end: hex(notice('end')), notice_readmit: hex(notice('readmit', 'Aiko')),
 };
 const bad = {};
 for (const [name, h] of Object.entries(JSON.parse(process.argv[2]))) {
@@ -260,9 +266,14 @@ def test_js_codec_on_every_protocol_md_example() -> None:
         assert out[name]["decoded"] == DECODED[name], name
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
     for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat",
-                 "welcome_resume", "welcome_resumed", "hub_notice_end"):
+                 "welcome_resume", "welcome_resumed", "hub_notice_end", "hub_notice_removed",
+                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring"):
         assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame",
                                        "hub_notice_end": "notice",
+                                       "hub_notice_removed": "notice",
+                                       "hub_notice_recorded": "notice",
+                                       "hub_notice_unrecorded": "notice",
+                                       "hub_notice_expiring": "notice",
                                        "welcome_resume": "welcome",
                                        "welcome_resumed": "welcome"}.get(name, name)
     for name, h in out["builders"].items():

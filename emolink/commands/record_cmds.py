@@ -14,8 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import AuthError, EmolinkError
+from ..errors import AuthError, EmolinkError, ProtocolError
 from ..hub.auth import SECRET_ENV
+from ..protocol.names import check_name
 from .args import (
     SubParsers,
     add_class_length,
@@ -49,6 +50,9 @@ def register(sub: SubParsers) -> None:
     add_class_length(p, "the recording stops after it")
     p.add_argument("--anonymise", action="store_true",
                    help="write pseudonyms (P001, P002, ...) instead of names")
+    p.add_argument("--name", default="recorder",
+                   help="who records, as every participant is told: 'This class is recorded "
+                        "by NAME' (default: recorder)")
     add_client_options(p)
     p.epilog = (f"On a private hub, set {SECRET_ENV} (the hub's secret) and record mints its "
                 "own viewer token for as long as it records; or give --token. It says where "
@@ -102,7 +106,7 @@ def record_token(args: argparse.Namespace, seconds: float | None) -> str | None:
     length and the teacher's slack (RECORD_TTL_S without one), else None (an open hub)."""
     from .token_cmds import TEACHER_SLACK_S, given_or_minted
 
-    return given_or_minted(args.token, args.room, "recorder", "viewer",
+    return given_or_minted(args.token, args.room, args.name, "viewer",
                            (seconds or RECORD_TTL_S) + TEACHER_SLACK_S)
 
 
@@ -121,8 +125,8 @@ async def _record(args: argparse.Namespace, url: str, seconds: float | None,
     from ..record.recorder import Recorder
     from ..record.report import people
 
-    rec = Recorder(url, args.room, args.out, token=token, anonymise=args.anonymise,
-                   ssl=client_ssl(args))
+    rec = Recorder(url, args.room, args.out, name=args.name, token=token,
+                   anonymise=args.anonymise, ssl=client_ssl(args))
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -176,6 +180,10 @@ def run_record(args: argparse.Namespace) -> int:
 
     url = record_url(args)
     check_writable(args.out, "--out")
+    try:
+        args.name = check_name(args.name)
+    except ProtocolError as exc:
+        raise EmolinkError(f"--name: {exc}") from None
     seconds = args.seconds if args.seconds is not None else class_length(args)
     return run(_record(args, url, seconds, record_token(args, seconds)))
 

@@ -26,10 +26,20 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
-from ..errors import AuthError, LimitError
+from ..errors import AuthError, LimitError, ProtocolError
 from ..model import EmotionModel
-from ..protocol import CLASS_ENDED, ROLE_SEND, ROLE_VIEW, ErrorCode, Hello, WelcomeOptions
-from .auth import SEAT_SEPARATOR, Claims, admit, verify_token
+from ..protocol import (
+    CLASS_ENDED,
+    REMOVED,
+    ROLE_SEND,
+    ROLE_VIEW,
+    ErrorCode,
+    Hello,
+    HubNotice,
+    WelcomeOptions,
+)
+from .auth import ROLE_HOST, SEAT_SEPARATOR, Claims, admit, verify_token
+from .bars import Bars
 from .config import HubConfig, HubStats
 from .limits import SnapshotBudget, TokenBucket
 from .logs import fields
@@ -161,6 +171,7 @@ class HubDirectory:
         self.address_of: dict[int, str] = {}         # joined connection -> its address
         self.class_seats: dict[str, set[str]] = {}   # class token -> its seats, live or held
         self.ended: dict[str, float] = {}            # room a host ended -> refused until then
+        self.bars = Bars()                           # names a host removed, by room
         self.seat_of: dict[int, str] = {}            # joined connection -> its class seat
         self._takeover_logged = float("-inf")
         self.clustered = False
@@ -213,9 +224,7 @@ class HubDirectory:
              pid: int | None, resumed: bool = False) -> Joined:
         """Connection ``conn`` joins; ``pid``: the id a cluster admitted, ``resumed``: a seat
         its secret took back (held here, on an older connection here, or on another hub)."""
-        if claims is not None:
-            self._check_takeover(claims.token, conn, now)
-        self._check_ended(hello.room, now)
+        self._check_open(conn, hello, claims, now)
         address = self.addresses.address(conn) if self.addresses is not None else None
         room = self.room_for(hello.room, address)
         held = self._peek_secret(hello) if pid is None and not self.clustered else None
@@ -265,10 +274,27 @@ class HubDirectory:
                     log.info("token reused: replacing connection %d in room=%r", prev,
                              room.name, extra=fields("replaced", room.name))
             joined.expires_in = max(0.0, claims.expires - self.wall())
+        self._roles(conn, room, hello, claims, joined, now)
         if self.on_join is not None:
             self.on_join(conn)
         self._log_join("resume" if seat is not None else "join", joined, hello.roles)
         return joined
+
+    def _roles(self, conn: int, room: Room, hello: Hello, claims: Claims | None,
+               joined: Joined, now: float) -> None:
+        """A host is told who is barred (NOTICE "removed"); a recorder is one of the room's
+        (the session tells the room), anyone else is told the room is recorded."""
+        if claims is not None and claims.roles & ROLE_HOST:
+            room.hosts.add(conn)
+            joined.notices += [HubNotice("removed", name).serialize()
+                               for name in self.bars.names(room.name, now)]
+        opts = hello.options
+        if opts is not None and opts.records and hello.roles & ROLE_VIEW:
+            room.recorders[conn] = hello.name
+            joined.recorder = True
+        elif room.recorders:
+            joined.notices.append(HubNotice("recorded", next(iter(room.recorders.values())))
+                                  .serialize())
 
     def _log_join(self, what: str, joined: Joined, roles: int) -> None:
         log.info("%s %s roles=%d", what, self._who(joined), roles,
@@ -456,6 +482,7 @@ class HubDirectory:
         for ``ENDED_FOR_S`` ("the class has ended"); the connections to close (``Ended``)."""
         self.ended = {r: t for r, t in self.ended.items() if t > now}
         self.ended[room.name] = now + ENDED_FOR_S
+        self.bars.clear(room.name)
         for key, held in list(self.resumes.items()):
             if held.room == room.name and held.until is not None:
                 self._drop_held(key, held, room)
@@ -469,6 +496,16 @@ class HubDirectory:
                 raise AuthError(CLASS_ENDED, ErrorCode.AUTH)
             del self.ended[room]
 
+    def _check_open(self, conn: int, hello: Hello, claims: Claims | None, now: float) -> None:
+        """What may refuse a join before anything is taken: a token replacing its connection
+        too often, a class just ended, a name a host removed from the room (a private hub's
+        bar: protocol.md KICK)."""
+        if claims is not None:
+            self._check_takeover(claims.token, conn, now)
+        self._check_ended(hello.room, now)
+        if claims is not None and self.bars.barred(hello.room, hello.name, now):
+            raise AuthError(REMOVED, ErrorCode.AUTH)
+
     def _drop_held(self, key: bytes, held: Resumable, room: Room) -> None:
         """A held seat goes now (the class ended, or the host removed it): its secret is
         spent here and room-wide, its address's count given back, its participant gone."""
@@ -478,10 +515,14 @@ class HubDirectory:
         room.drop(held.pid)
         self._spent(room.name, key)
 
-    def target(self, room: Room, pid: int) -> int:
-        """The connection a host's KICK of ``pid`` closes; a seat held for its resume secret
-        (no connection: 0) goes at once, its secret spent, so it cannot come back with it."""
-        conn = room.kick(pid)
+    def target(self, room: Room, pid: int, now: float = 0.0) -> tuple[int, str | None]:
+        """The connection a host's KICK of ``pid`` closes, and on a private hub the name now
+        barred from the room (protocol.md, KICK); a seat held for its resume secret (no
+        connection: 0) goes at once, its secret spent, so it cannot come back with it."""
+        conn, name = room.kick(pid)
+        barred = name if self.config.secret else None
+        if barred is not None:
+            self.bars.bar(room.name, barred, now)
         log.info("kick room=%r id=%d", room.name, pid, extra=fields("kick", room.name, pid))
         if not conn:
             for key in list(self.holding):
@@ -490,7 +531,15 @@ class HubDirectory:
                     self._drop_held(key, held, room)
                     self.release_room(room)
                     break
-        return conn
+        return conn, barred
+
+    def readmit(self, room: Room, name: str, now: float) -> str:
+        """A host lets ``name`` back in (NOTICE "readmit"): the name as it was barred."""
+        lifted = self.bars.lift(room.name, name, now)
+        if lifted is None:
+            raise ProtocolError("nobody of that name was removed", ErrorCode.BAD_FIELD)
+        log.info("readmit room=%r", room.name, extra=fields("readmit", room.name))
+        return lifted
 
     def count_error(self, code: int) -> None:
         self.stats.errors[code] += 1

@@ -106,6 +106,11 @@ class Expired(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Expiring(Event):
+    """The connection's token expires in ``EXPIRY_WARNING_S``: it is warned (NOTICE)."""
+
+
+@dataclass(frozen=True, slots=True)
 class Admitted(Event):
     """The cluster admitted the HELLO room-wide with id ``pid`` (None: no id, as for a viewer,
     or on a single hub, whose room picks one at the join); ``resumed``:

@@ -111,6 +111,8 @@ class Room(RemoteHalf):
         self.delta = Delta()
         # A notice goes to everyone in the room: the room's hosts share one allowance.
         self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
+        self.hosts: set[int] = set()             # connections with a host token (the bars)
+        self.recorders: dict[int, str] = {}      # connection -> name: viewers that record
         self.tick_count = 0
         self._next_id = 1
         # Ids given back, oldest first, with the tick they were freed in: one is reused (after
@@ -235,6 +237,8 @@ class Room(RemoteHalf):
     def detach(self, conn: int) -> None:
         """Forget connection ``conn`` but not its participant (a resume moved it)."""
         self._unsubscribe(conn)
+        self.hosts.discard(conn)
+        self.recorders.pop(conn, None)
         self._unwatch(self.viewers.pop(conn, None))
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
@@ -265,6 +269,8 @@ class Room(RemoteHalf):
     def leave(self, conn: int) -> Participant | None:
         """Forget a connection; return its participant record if it was a sender."""
         self._unsubscribe(conn)
+        self.hosts.discard(conn)
+        self.recorders.pop(conn, None)
         self._unwatch(self.viewers.pop(conn, None))
         self.send_only.discard(conn)
         p = self.by_conn.pop(conn, None)
@@ -316,13 +322,14 @@ class Room(RemoteHalf):
         (``protocol.name_key``: case, width and normal form aside)."""
         return set(self._names.get(name_key(name), ()))
 
-    def kick(self, pid: int) -> int:
-        """The connection of participant ``pid``, for a host to remove (the shell closes it)."""
+    def kick(self, pid: int) -> tuple[int, str]:
+        """The connection and name of participant ``pid``, for a host to remove (the shell
+        closes it; the name is barred)."""
         p = self.local.get(pid)
         if p is None:
             where = "on another hub" if pid in self.remote else "in this room"
             raise ProtocolError(f"no participant {pid} {where}", ErrorCode.BAD_FIELD)
-        return p.conn
+        return p.conn, p.name
 
     def _free_id(self) -> int:
         """The id a new sender gets: the next unused one, and after 65535 joins the id freed

@@ -24,8 +24,9 @@ its code), a ``LocalError`` or any other exception is ours (INTERNAL, logged wit
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from ..errors import AuthError, LimitError, LocalError, ProtocolError, WireError
@@ -59,6 +60,7 @@ from .events import (
     Ended,
     Event,
     Expired,
+    Expiring,
     Failure,
     Forward,
     Fragment,
@@ -91,6 +93,7 @@ from .subscriptions import Want
 
 ABNORMAL_CLOSE = 1006   # RFC 6455: never sent; a connection lost without a close frame
 MAX_WAITING = 8         # messages a client may send while the cluster admits its HELLO
+EXPIRY_WARNING_S = 300.0   # a token expiring mid-class is warned this long before (NOTICE)
 
 
 class State(enum.Enum):
@@ -113,6 +116,8 @@ class Joined:
     replaced: int | None = None        # the connection that held this token before
     resumed_from: int | None = None    # the connection this participant was on before
     expires_in: float | None = None    # seconds until the token expires
+    notices: list[bytes] = field(default_factory=list)   # NOTICEs after the snapshot
+    recorder: bool = False             # a viewer that records: the room is told
 
 
 class Directory(Protocol):
@@ -125,11 +130,19 @@ class Directory(Protocol):
              pid: int | None, resumed: bool = False) -> Joined: ...
     def leave(self, conn: int, joined: Joined, token: str | None, now: float = 0.0,
               hold: bool = False) -> None: ...
-    def target(self, room: Room, pid: int) -> int: ...
+    def target(self, room: Room, pid: int, now: float = 0.0) -> tuple[int, str | None]: ...
+    def readmit(self, room: Room, name: str, now: float) -> str: ...
     def end(self, room: Room, now: float) -> list[int]: ...
     def count_error(self, code: int) -> None: ...
     def count_close(self, code: int, reason: str) -> None: ...
     def count_point(self) -> None: ...
+
+
+def expiry_notice(left_s: float) -> bytes:
+    """NOTICE "expiring": the token expires in ``left_s`` seconds (said in whole minutes)."""
+    minutes = max(1, math.ceil(left_s / 60 - 1e-9))
+    return HubNotice("expiring", f"your link expires in {minutes} minute"
+                                 f"{'' if minutes == 1 else 's'}").serialize()
 
 
 def refusal_close_code(exc: WireError) -> int:
@@ -262,6 +275,8 @@ class Session:
         if joined is not None:
             self.directory.leave(self.conn, joined, self.claims.token if self.claims else None,
                                  now, hold)
+            if joined.recorder and not joined.room.recorders:
+                self._to_room(joined.room, HubNotice("unrecorded", "").serialize())
 
     # -- handlers (named in TABLE) ---------------------------------------------------------------
 
@@ -298,8 +313,15 @@ class Session:
             self._out.append(Notify(joined.replaced, Replaced()))
         if joined.resumed_from is not None:
             self._out.append(Notify(joined.resumed_from, Resumed()))
+        self._out.extend(Send(n) for n in joined.notices)
+        if joined.recorder:
+            self._to_room(joined.room, HubNotice("recorded", joined.name).serialize())
         if joined.expires_in is not None:
             self._out.append(StartTimer(Expired(), joined.expires_in))
+            if joined.expires_in > EXPIRY_WARNING_S:
+                self._out.append(StartTimer(Expiring(), joined.expires_in - EXPIRY_WARNING_S))
+            else:
+                self._out.append(Send(expiry_notice(joined.expires_in)))
 
     def _refuse_first(self, exc: WireError) -> None:
         self.directory.count_error(exc.code)
@@ -360,7 +382,10 @@ class Session:
             elif isinstance(m, Kick):
                 if not (self.claims is None or self.claims.roles & ROLE_HOST):  # open: trust
                     raise AuthError("only a host may remove participants", ErrorCode.AUTH)
-                self._out.append(Notify(self.directory.target(room, m.participant_id), Kicked()))
+                conn, barred = self.directory.target(room, m.participant_id, now)
+                self._out.append(Notify(conn, Kicked()))
+                if barred is not None:
+                    self._to_hosts(room, HubNotice("removed", barred).serialize())
             elif isinstance(m, Notice):
                 self._notice(m, room, now)
             elif isinstance(m, Subscribe | MembersAsk):     # a viewer's request: its own row
@@ -399,15 +424,27 @@ class Session:
             raise AuthError("only a host may end the class or send it a notice", ErrorCode.AUTH)
         if m.kind == "end":
             self._out.extend(Notify(c, Ended()) for c in self.directory.end(room, now))
+        elif m.kind == "readmit":
+            name = self.directory.readmit(room, m.text, now)
+            self._to_hosts(room, HubNotice("readmitted", name).serialize())
         elif not room.notices.take(now):
             raise LimitError("too many notices: one every 10 seconds", ErrorCode.RATE)
         else:
-            data = HubNotice("notice", m.text).serialize()
-            conns = set(room.by_conn) | set(room.viewers) | room.send_only
-            self._out.extend(Notify(c, Noticed(data)) for c in sorted(conns))
+            self._to_room(room, HubNotice("notice", m.text).serialize())
+
+    def _to_room(self, room: Room, data: bytes) -> None:
+        """The hub's NOTICE ``data`` to every connection of ``room`` (this one's too)."""
+        conns = set(room.by_conn) | set(room.viewers) | room.send_only
+        self._out.extend(Notify(c, Noticed(data)) for c in sorted(conns))
+
+    def _to_hosts(self, room: Room, data: bytes) -> None:
+        self._out.extend(Notify(c, Noticed(data)) for c in sorted(room.hosts))
 
     def _noticed(self, event: Noticed, now: float) -> None:
         self._out.append(Send(event.data))
+
+    def _expiring(self, event: Expiring, now: float) -> None:
+        self._out.append(Send(expiry_notice(EXPIRY_WARNING_S)))
 
     def _refused(self, event: Refused, now: float) -> None:
         self._refuse(ProtocolError(event.why, ErrorCode.MALFORMED))
@@ -557,6 +594,7 @@ TABLE: dict[tuple[State, type[Event]], Row] = {
     (J, Refused): Row(S._refused, J),
     (J, Deadline): Row(S._ignore, J),           # joined in time
     (J, Expired): Row(S._expired, L),           # the token expired
+    (J, Expiring): Row(S._expiring, J),         # it expires in 5 minutes: a warning
     (J, Replaced): Row(S._replaced, L),         # a newer connection took the token
     (J, Kicked): Row(S._kicked, L),
     (J, Ended): Row(S._ended, L),               # a host ended the class: NOTICE "end", 1000

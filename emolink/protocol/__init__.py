@@ -44,6 +44,7 @@ from .constants import (
 from .fields import check_text
 from .messages import (
     CLASS_ENDED,
+    REMOVED,
     ClientMessage,
     ErrorMsg,
     Frame,
@@ -70,7 +71,7 @@ __all__ = [
     "FLAG_FULL", "MAX_CLIENT_MESSAGE_BYTES", "MAX_HUB_MESSAGE_BYTES", "MAX_ID",
     "MAX_MEMBERS_PAGE", "MAX_REGIONS", "MAX_SUBSCRIBE_IDS", "MAX_WINDOW", "SUMMARY_GRID",
     "Members", "MembersAsk", "Subscribe", "Summary",
-    "CLASS_ENDED", "HubNotice", "MAX_NOTICE_BYTES", "Notice",
+    "CLASS_ENDED", "REMOVED", "HubNotice", "MAX_NOTICE_BYTES", "Notice",
     "MAX_MODEL_ID_BYTES", "MAX_NAME_BYTES", "MAX_ROOM_BYTES", "MAX_TEXT_BYTES",
     "MAX_TOKEN_BYTES", "PROTOCOL_VERSION", "Q_MAX", "RESUME_SECRET_BYTES", "ROLES_ALL",
     "ROLE_SEND", "ROLE_VIEW", "TRANSITIONS", "ClientMessage", "CloseCode", "ConnState",

@@ -82,10 +82,12 @@ class HelloOptions:
     resume: bytes | None = field(default=None, repr=False)   # a secret is never logged
     resume_asked: bool = True
     rate: bool = False       # tell me my frame rate (RATE) when the hub paces my link
+    records: bool = False    # a viewer that records the room: the hub tells the room so
 
     def __post_init__(self) -> None:
-        if not isinstance(self.resume_asked, bool) or not isinstance(self.rate, bool):
-            raise ProtocolError("resume_asked and rate must be bools", ErrorCode.BAD_FIELD)
+        if not all(isinstance(b, bool) for b in (self.resume_asked, self.rate, self.records)):
+            raise ProtocolError("resume_asked, rate and records must be bools",
+                                ErrorCode.BAD_FIELD)
         if self.resume is not None:
             check_secret(self.resume)
             if not self.resume_asked:
@@ -100,12 +102,14 @@ class HelloOptions:
         out: dict[str, Any] = {"resume": self.resume} if self.resume_asked else {}
         if self.rate:
             out["rate"] = True
+        if self.records:
+            out["records"] = True
         return out
 
     @classmethod
     def from_map(cls, m: dict[str, Any]) -> HelloOptions:
         return cls(resume=m.get("resume"), resume_asked="resume" in m,
-                   rate=m.get("rate", False))
+                   rate=m.get("rate", False), records=m.get("records", False))
 
 
 @dataclass(frozen=True)
@@ -190,21 +194,30 @@ class Kick:
         return _pack([MsgType.KICK, self.participant_id])
 
 
-NOTICE_ASKS = ("notice", "end")     # what a host may send in a NOTICE
-NOTICE_KINDS = ("notice", "end", "recorded", "unrecorded")     # what the hub sends
+NOTICE_ASKS = ("notice", "end", "readmit")     # what a host may send in a NOTICE
+# What the hub sends: to the room ("notice", "end", "recorded", "unrecorded"), to one connection
+# ("expiring"), to the room's hosts ("removed", "readmitted": a name).
+NOTICE_KINDS = ("notice", "end", "recorded", "unrecorded", "expiring", "removed", "readmitted")
+NOTICE_NAMED = ("readmit", "removed", "readmitted")     # kinds whose text is a name
+NOTICE_EMPTY = ("end", "unrecorded")                   # kinds whose text may be empty
 CLASS_ENDED = "the class has ended"  # the hub's NOTICE "end" text, and its close reason
+REMOVED = "removed by the host"      # a KICK's close reason; a barred HELLO's ERROR AUTH
 
 
 def _check_notice(kind: Any, text: Any, kinds: tuple[str, ...]) -> None:
     if kind not in kinds:
         raise ProtocolError(f"NOTICE kind must be one of {', '.join(kinds)}", ErrorCode.BAD_FIELD)
-    check_text(text, "NOTICE text", MAX_NOTICE_BYTES, empty=kind != "notice")
+    if kind in NOTICE_NAMED:
+        check_name(text)
+    else:
+        check_text(text, "NOTICE text", MAX_NOTICE_BYTES, empty=kind in NOTICE_EMPTY)
 
 
 @dataclass(frozen=True)
 class Notice:
     """Client (host role) -> hub: ``kind`` "notice", a one-line ``text`` (1..200 bytes, no
-    control characters) for everyone in the room; "end" (text empty): the class is over."""
+    control characters) for everyone in the room; "end" (text empty): the class is over;
+    "readmit" (``text`` a name): a participant a KICK removed may join again."""
 
     kind: str
     text: str = ""
@@ -219,8 +232,10 @@ class Notice:
 @dataclass(frozen=True)
 class HubNotice:
     """Hub -> every connection of a room: ``kind`` "notice" (a host's ``text``), "end" (text
-    "the class has ended"; the close follows), "recorded" (text: the recorder's name) or
-    "unrecorded" (no recorder any more; text empty)."""
+    "the class has ended"; the close follows), "recorded" (text: the recorder's name),
+    "unrecorded" (no recorder any more; text empty); to one connection "expiring" (its token
+    expires soon: the text says when); to the room's hosts "removed" and "readmitted" (text: a
+    name barred from the room, or no longer)."""
 
     kind: str
     text: str = ""

@@ -1,8 +1,9 @@
 """``Recorder``: joins a room as a viewer and writes everything it receives to a recording.
 
 It names no model in its HELLO, so the hub always sends the room's MODEL after WELCOME and the
-file carries the weights its frames need. Reconnects like every client (``ReconnectingClient``);
-a restarted hub shows up in the file as a new WELCOME with a new epoch.
+file carries the weights its frames need; its HELLO says it records (options ``records``), so
+the hub tells every participant (NOTICE "recorded", protocol.md). Reconnects like every client
+(``ReconnectingClient``); a restarted hub shows up in the file as a new WELCOME with a new epoch.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from ssl import SSLContext
 from websockets.asyncio.client import ClientConnection
 
 from ..errors import ProtocolError
-from ..protocol import ROLE_VIEW, ErrorMsg, Frame, Hello, Welcome, parse_hub
+from ..protocol import ROLE_VIEW, ErrorMsg, Frame, Hello, HelloOptions, Welcome, parse_hub
 from ..receiver.table import ParticipantTable
 from ..reconnect import ReconnectingClient
 from .mcapio import FLUSH_S, RecordingWriter
@@ -77,8 +78,9 @@ class Recorder(ReconnectingClient):
                     raise
 
     async def _session(self, ws: ClientConnection) -> None:
-        await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=None,
-                            token=self.token).serialize())
+        # "records": the hub tells everyone in the room that it is recorded, and by whom.
+        await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=None, token=self.token,
+                            options=HelloOptions(resume_asked=False, records=True)).serialize())
         async for data in self._messages(ws):
             t_ns = time.time_ns()
             msg = parse_hub(data, self.dims)

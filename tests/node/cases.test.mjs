@@ -95,6 +95,7 @@ test("the cases name this core's states and constants", () => {
   assert.deepEqual([...core.PERMANENT_HTTP], k.permanent_http);
   assert.deepEqual([core.NORMAL_CLOSE, core.TAKEN_OVER_REASON], k.taken_over_close);
   assert.deepEqual([core.NORMAL_CLOSE, core.CLASS_ENDED_REASON], k.class_ended_close);
+  assert.deepEqual([core.POLICY_CLOSE, core.REMOVED_REASON], k.removed_close);
   assert.equal(core.SERVICE_RESTART, k.service_restart_close);
   assert.equal(core.STALLED_CLOSE, k.stalled_close);
 });

@@ -44,6 +44,9 @@ export const PERMANENT_HTTP = Object.freeze([400, 401, 403, 404, 405, 414, 431, 
 export const TAKEN_OVER_REASON = "resumed on a newer connection";
 // The hub's words when a host ended the class (protocol.md, NOTICE): the client stops, "closed".
 export const CLASS_ENDED_REASON = "the class has ended";
+// The hub's words when a host removed this participant (protocol.md, KICK): "closed" too.
+export const REMOVED_REASON = "removed by the host";
+export const POLICY_CLOSE = 1008;
 
 // How a connection ended, as data: {reason, errorCode, httpStatus, closeCode, closeReason,
 // badUrl, stalled} (any may be missing).
@@ -53,6 +56,10 @@ export function takenOver(e) {
 
 export function classEnded(e) {
   return e.closeCode === NORMAL_CLOSE && e.closeReason === CLASS_ENDED_REASON;
+}
+
+export function removed(e) {
+  return e.closeCode === POLICY_CLOSE && e.closeReason === REMOVED_REASON;
 }
 
 export function isPermanent(e) {
@@ -193,9 +200,9 @@ export class ClientCore {
     if (ending.errorCode === MALFORMED && this.state === "connecting" && this.optionsSent) {
       this.optionsRefused = true;         // a hub older than HELLO's options
     }
-    if (classEnded(ending)) {
+    if (classEnded(ending) || removed(ending)) {
       this.state = "closed";
-      this.reason = CLASS_ENDED_REASON;
+      this.reason = classEnded(ending) ? CLASS_ENDED_REASON : REMOVED_REASON;
       return null;
     }
     if (isPermanent(ending)) {

@@ -12,7 +12,10 @@ export const MSG = {
   MODEL: 18, STATUS: 19, ERROR: 20, RATE: 21, SUMMARY: 22, MEMBERS: 23, HUB_NOTICE: 24,
 };
 export const MAX_NOTICE_BYTES = 200;  // NOTICE: a host's one line, a recorder's name
-export const NOTICE_KINDS = Object.freeze(["notice", "end", "recorded", "unrecorded"]);
+// What the hub sends: to the room, to one connection ("expiring"), to the hosts (a name).
+export const NOTICE_KINDS = Object.freeze(["notice", "end", "recorded", "unrecorded", "expiring",
+  "removed", "readmitted"]);
+export const REMOVED = "removed by the host";   // a KICK's close reason; a barred HELLO's AUTH
 export const CLASS_ENDED = "the class has ended";   // NOTICE "end", and the close's reason
 export const MAX_WINDOW = 1000;       // SUBSCRIBE: seats in a window
 export const MAX_SUBSCRIBE_IDS = 300; // SUBSCRIBE: ids in its list
@@ -113,11 +116,13 @@ export function kick(participantId) {
   return encode([MSG.KICK, participantId]);
 }
 
-// A host's NOTICE: kind "notice" (a one-line text for the whole class) or "end" (the class).
+// A host's NOTICE: kind "notice" (a one-line text for the whole class), "end" (the class), or
+// "readmit" (text: the name of a participant a KICK removed, let back in).
 export function notice(kind, text = "") {
   const n = new TextEncoder().encode(text).length;
-  check((kind === "notice" && n >= 1 && n <= MAX_NOTICE_BYTES && !/[\u0000-\u001f\u007f-\u009f]/.test(text)) ||
-    (kind === "end" && n === 0), "NOTICE");
+  check(((kind === "notice" || kind === "readmit") && n >= 1 &&
+    n <= (kind === "readmit" ? 64 : MAX_NOTICE_BYTES) &&
+    !/[\u0000-\u001f\u007f-\u009f]/.test(text)) || (kind === "end" && n === 0), "NOTICE");
   return encode([MSG.NOTICE, kind, text]);
 }
 
