@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import gettext
 import json
+import os
 import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -97,3 +100,27 @@ def parse_teaching_of_two(raw: dict[str, Any]) -> TeachingSet:
     data = dict(raw, face=[{"label": "calm", "at": [0.0, 0.0], **base},
                            {"label": "joy", "at": [1.0, 1.0], **base}])
     return parse_teaching(data, "mine.toml")
+
+
+def emolink_cmd(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "emolink", *args], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "EMOLINK_SECRET": "s" * 40})
+
+
+def test_a_class_link_and_a_roster_in_japanese(tmp_path: Path) -> None:
+    r = emolink_cmd("token", "--room", "7b", "--class", "30", "--link", "--lang", "ja",
+                    "--hub-url", "http://127.0.0.1:9")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("http://127.0.0.1:9/?room=7b&token=ey")
+    assert r.stdout.strip().endswith("&lang=ja")
+    bad = emolink_cmd("token", "--room", "7b", "--class", "30", "--link", "--lang", "xx")
+    assert bad.returncode != 0 and "--lang: no catalog for language 'xx'" in bad.stderr
+    names = tmp_path / "names.txt"
+    names.write_text("山田 花子\nسارا\n", encoding="utf-8")
+    r = emolink_cmd("token", "--room", "7b", "--roster", str(names), "--lang", "ja",
+                    "--hub-url", "http://127.0.0.1:9")
+    assert r.returncode == 0, r.stderr
+    page = (tmp_path / "names.html").read_text(encoding="utf-8")
+    assert "<html lang=ja dir=ltr>" in page
+    assert "ルーム <bdi>7b</bdi>: 自分のコードを読み取るか、リンクを開いてください" in page
+    assert "Room" not in page and page.count("&amp;lang=ja") == 4    # 2 cards: href, text

@@ -60,6 +60,10 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--hub-url", default=None,
                    help="the hub's address for links (default: the address and port "
                         "emolink hub takes from the same configuration)")
+    p.add_argument("--lang", default=None, metavar="LANG",
+                   help="the links' language (ja, ar, en, ...): their pages open in it, and a "
+                        "roster's cards are written in it (default: the browser's own; the "
+                        "cards: the locale)")
     p.add_argument("--out", default=None,
                    help="with --roster: the files' path without suffix (default: the roster's)")
 
@@ -152,27 +156,32 @@ h1 { font-size: 18px; margin: 8px 0 }
 """
 
 
-def write_roster(names: list[str], links: list[str], room: str, out: Path) -> list[str]:
+def write_roster(names: list[str], links: list[str], room: str, out: Path,
+                 lang: str | None = None) -> list[str]:
     """``out``.csv (name, link) and ``out``.html (a card per student, with a QR code when
-    segno is installed); returns what was written, and a line if the QR codes are left out."""
+    segno is installed, in ``lang``); returns what was written, and a line if the QR codes
+    are left out."""
+    from ..i18n import isolate, translator
+
+    t = translator(lang)
     csv_path, html_path = out.with_suffix(".csv"), out.with_suffix(".html")
     with open(csv_path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(["name", "link"])
         w.writerows(zip(names, links, strict=True))
     cards, missing = [], False
-    esc_room = html.escape(room)
+    esc_room = f"<bdi>{html.escape(room)}</bdi>"
     for n, link in zip(names, links, strict=True):
         svg = qr_svg(link)
         missing = missing or svg is None
-        cards.append(f"<div class=card><p class=room>Room {esc_room}: scan or open your link</p>"
+        cards.append(f"<div class=card><p class=room>{t('roster.card', room=esc_room)}</p>"
                      f"<h2 dir=auto>{html.escape(n)}</h2>{svg or ''}"
                      f"<p class=link><a href='{html.escape(link)}'>{html.escape(link)}</a>"
                      "</p></div>")
     html_path.write_text(
-        f"<!doctype html><html lang=en><meta charset=utf-8><title>emolink: {esc_room}</title>"
-        f"<style>{ROSTER_CSS}</style>"
-        f"<h1>Room {esc_room}: scan your code or open your link</h1>"
+        f"<!doctype html><html lang={t.lang} dir={t.dir}><meta charset=utf-8>"
+        f"<title>emolink: {html.escape(isolate(room))}</title><style>{ROSTER_CSS}</style>"
+        f"<h1>{t('roster.title', room=esc_room)}</h1>"
         "<div class=cards>" + "".join(cards) + "</div>", encoding="utf-8")
     wrote = [str(csv_path), str(html_path)]
     if missing:
@@ -200,25 +209,32 @@ def run_token(args: argparse.Namespace) -> int:
         return 2
     if args.role and args.name is None:
         raise EmolinkError("--role goes with --name")
+    from ..i18n import choose
+
+    try:
+        lang = choose(args.lang) if args.lang else None
+    except ValueError as exc:
+        raise EmolinkError(f"--lang: {exc}") from None
     try:
         hub_url = args.hub_url or (default_hub_url() if args.link or args.roster else "")
         if args.class_seats:
             token = mint_class_token(secret, args.room, args.class_seats,
                                      token_ttl(args, "class"))
-            print(class_url(hub_url, args.room, token) if args.link else token)
+            print(class_url(hub_url, args.room, token, lang) if args.link else token)
         elif args.roster:
             names = read_roster(args.roster)
             ttl = token_ttl(args, "sender")
             links = [join_url(hub_url, args.room, n, "sender",
-                              mint_token(secret, args.room, n, "sender", ttl))
+                              mint_token(secret, args.room, n, "sender", ttl), lang)
                      for n in names]
             out = Path(args.out) if args.out else Path(args.roster).with_suffix("")
             print(f"{len(names)} links: wrote " + ", ".join(write_roster(names, links,
-                                                                            args.room, out)))
+                                                                            args.room, out, lang)))
         else:
             role = args.role or "sender"
             token = mint_token(secret, args.room, args.name, role, token_ttl(args, role))
-            print(join_url(hub_url, args.room, args.name, role, token) if args.link else token)
+            print(join_url(hub_url, args.room, args.name, role, token, lang) if args.link
+                  else token)
     except (AuthError, ValueError) as exc:
         raise EmolinkError(str(exc)) from None
     return 0

@@ -1,4 +1,8 @@
-"""Links to the web client that a teacher can share: the map for a sender, the grid to watch."""
+"""Links to the web client that a teacher can share: the map for a sender, the grid to watch.
+
+``lang`` (a catalog's language, emolink.i18n) adds ``lang=`` to a link: its pages open in that
+language unless the reader has chosen another on the page.
+"""
 
 from __future__ import annotations
 
@@ -18,38 +22,42 @@ def base_url(hub_url: str) -> str:
     return url
 
 
-def map_url(hub_url: str, room: str, name: str, token: str | None = None) -> str:
+def _query(query: dict[str, str], token: str | None, lang: str | None) -> str:
+    return urlencode(query | ({"token": token} if token else {}) | ({"lang": lang} if lang else {}))
+
+
+def map_url(hub_url: str, room: str, name: str, token: str | None = None,
+            lang: str | None = None) -> str:
     """The emotion map, joining ``room`` as ``name`` at once."""
-    query = {"room": room, "name": name} | ({"token": token} if token else {})
-    return f"{base_url(hub_url)}/?{urlencode(query)}"
+    return f"{base_url(hub_url)}/?{_query({'room': room, 'name': name}, token, lang)}"
 
 
-def grid_url(hub_url: str, room: str, token: str | None = None) -> str:
+def grid_url(hub_url: str, room: str, token: str | None = None, lang: str | None = None) -> str:
     """The class grid of ``room``."""
-    query = {"room": room} | ({"token": token} if token else {})
-    return f"{base_url(hub_url)}/view?{urlencode(query)}"
+    return f"{base_url(hub_url)}/view?{_query({'room': room}, token, lang)}"
 
 
-def join_url(hub_url: str, room: str, name: str, role: str, token: str) -> str:
+def join_url(hub_url: str, room: str, name: str, role: str, token: str,
+             lang: str | None = None) -> str:
     """The link for a token's role: a sender gets the map, a viewer the grid, a host (the
     teacher) the grid with the mood overview."""
     if role == "sender":
-        return map_url(hub_url, room, name, token)
+        return map_url(hub_url, room, name, token, lang)
     if role == "host":
-        return teacher_url(hub_url, room, token)
-    return grid_url(hub_url, room, token)
+        return teacher_url(hub_url, room, token, lang)
+    return grid_url(hub_url, room, token, lang)
 
 
-def class_url(hub_url: str, room: str, token: str) -> str:
+def class_url(hub_url: str, room: str, token: str, lang: str | None = None) -> str:
     """A class link: the join page with the room filled in and a class token, so each student
     types only a name."""
-    return f"{base_url(hub_url)}/?{urlencode({'room': room, 'token': token})}"
+    return f"{base_url(hub_url)}/?{_query({'room': room}, token, lang)}"
 
 
-def teacher_url(hub_url: str, room: str, token: str | None = None) -> str:
+def teacher_url(hub_url: str, room: str, token: str | None = None,
+                lang: str | None = None) -> str:
     """The teacher's grid with the mood overview open."""
-    query = {"room": room, "mood": "1"} | ({"token": token} if token else {})
-    return f"{base_url(hub_url)}/view?{urlencode(query)}"
+    return f"{base_url(hub_url)}/view?{_query({'room': room, 'mood': '1'}, token, lang)}"
 
 
 def reachable_host(host: str) -> str:

@@ -57,6 +57,8 @@ export default {
   "refusal.other": "You could not join: check the room code and your name, or ask your teacher for a link.",
   "refusal.version": "This page is out of date: reload it.",
   "refusal.wrong_link": "This link is not for this class: ask your teacher for the right one.",
+  "roster.card": "Room {room}: scan or open your link",
+  "roster.title": "Room {room}: scan your code or open your link",
   "state.backoff": "reconnecting",
   "state.closed": "closed",
   "state.connecting": "connecting...",

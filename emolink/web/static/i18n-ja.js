@@ -55,6 +55,8 @@ export default {
   "refusal.other": "参加できませんでした。ルームコードと名前を確かめるか、先生にリンクをもらってください。",
   "refusal.version": "このページは古くなっています。再読み込みしてください。",
   "refusal.wrong_link": "このリンクはこの授業のものではありません。先生に正しいリンクをもらってください。",
+  "roster.card": "ルーム {room}: コードを読み取るか、リンクを開いてください",
+  "roster.title": "ルーム {room}: 自分のコードを読み取るか、リンクを開いてください",
   "state.backoff": "再接続中",
   "state.closed": "終了",
   "state.connecting": "接続中…",
