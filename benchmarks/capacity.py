@@ -153,14 +153,19 @@ async def _run(host: str, port: int, hub_pid: int, senders: int, rate: float, re
 
 async def measure(senders: int, rate: float, receivers: int, seconds: float,
                   mode: str = "batched", repeats: int = 1,
-                  python_flags: tuple[str, ...] = ()) -> LoadResult:
+                  python_flags: tuple[str, ...] = (), full_view: bool = True) -> LoadResult:
     """Median (by delivered/s) of ``repeats`` runs, each on a fresh hub process (its
-    interpreter given ``python_flags``)."""
+    interpreter given ``python_flags``). The receivers never subscribe: with ``full_view`` the
+    hub's ``--full-view-limit`` is raised to the room's size so that they get every point, the
+    load this measures (past the default 1000 they would get the summary only); off for a hub
+    of a commit without the option."""
     from emolink.hub.config import raise_open_file_limit
 
     raise_open_file_limit()
     results = []
-    extra = ("--forward-each",) if mode == "per-update" else ()
+    extra: tuple[str, ...] = ("--forward-each",) if mode == "per-update" else ()
+    if full_view:
+        extra += ("--full-view-limit", str(max(senders, 1000)))
     for _ in range(repeats):
         async with hub_process(20.0, (*extra, "--stats-interval", "0.25"),
                                quiet=False, python_flags=python_flags) as (url, pid, log):

@@ -53,7 +53,8 @@ def run_with(src: str | None, cfg: tuple[int, float, int], seconds: float) -> Lo
         if not found or not Path(found).resolve().is_relative_to(Path(src).resolve()):
             raise SystemExit(f"the hub from {src} would import emolink from {found or 'nowhere'}")
     try:
-        return asyncio.run(measure(*cfg, seconds, "batched", 1, python_flags=flags))
+        return asyncio.run(measure(*cfg, seconds, "batched", 1, python_flags=flags,
+                                   full_view=src is None))
     finally:
         if old is None:
             os.environ.pop("PYTHONPATH", None)
