@@ -124,3 +124,37 @@ def test_a_class_link_and_a_roster_in_japanese(tmp_path: Path) -> None:
     assert "<html lang=ja dir=ltr>" in page
     assert "ルーム <bdi>7b</bdi>: 自分のコードを読み取るか、リンクを開いてください" in page
     assert "Room" not in page and page.count("&amp;lang=ja") == 4    # 2 cards: href, text
+
+
+REASONS = [
+    ("refused", "that name is taken: choose another"),
+    ("refused", "this class link is full (30 have joined)"),
+    ("refused", "this link was opened somewhere else (another tab or device), so this page "
+                "stopped"),
+    ("refused", "replaced by a newer connection with this token (AUTH)"),
+    ("refused", "not allowed: this hub is private and the link's token is missing, expired, or "
+                "for another room or role (token expired)"),
+    ("refused", "not allowed: this hub is private and the link's token is missing, expired, or "
+                "for another room or role (this hub needs a token)"),
+    ("refused", "invalid token (AUTH)"), ("refused", "token is for another room (AUTH)"),
+    ("refused", "not allowed: ... (the class has ended)"),
+    ("refused", "this page speaks a protocol version the hub does not support"),
+    ("refused", "the hub refused a field (a room or name over 64 bytes?)"),
+    ("refused", "something new"), ("closed", "the class has ended"), ("closed", ""),
+    ("backoff", "the hub or the room is full; trying again later"),
+    ("backoff", "cannot reach the hub"), ("joined", ""), ("stalled", "link stalled"),
+]
+
+
+def test_the_pages_and_the_windows_turn_a_refusal_into_the_same_sentence() -> None:
+    from emolink.i18n import refusal_key
+
+    script = ("import { refusalKey } from './ui.js';"
+              f"const cases = {json.dumps(REASONS)};"
+              "console.log(JSON.stringify(cases.map(([s, r]) => refusalKey(s, r))));")
+    r = subprocess.run(["node", "--input-type=module", "-e", script], capture_output=True,
+                       text=True, timeout=30, cwd=STATIC)
+    assert r.returncode == 0, r.stderr
+    python = [refusal_key(s, reason) for s, reason in REASONS]
+    assert json.loads(r.stdout) == python
+    assert len(set(python)) == 14 and python[0] == "refusal.name_taken"   # 13 and None

@@ -232,7 +232,8 @@ def test_both_windows_say_why_they_are_not_connected(loop: LoopThread) -> None:
                        sender, sender_status(sender))
         loop.submit(until(lambda: sender.state is ClientState.REFUSED, timeout=10))
         mw.update(0.0)
-        assert "refused" in mw.status_label.text and "AUTH" in mw.status_label.text, \
+        # The map is a student's: one plain sentence with its advice, no AUTH or token.
+        assert "not joined: This link is not for this class" in mw.status_label.text, \
             mw.status_label.text
     finally:
         loop.submit(sender.close())

@@ -28,6 +28,8 @@ def register(sub: SubParsers) -> None:
                    help="model for the preview (default: the one matching a built-in --teach, "
                         "else paper-v2; --teach paper draws the seed's faces)")
     p.add_argument("--token", default=None, help="token for a private room (emolink token)")
+    p.add_argument("--lang", default=None, metavar="LANG",
+                   help="the window's language: ja, ar, en, ... (default: the locale, LANG)")
 
     p = add_command(sub, "demo", "everything at once: hub, participants, grid, map", run_demo)
     p.add_argument("--participants", type=positive_int, default=24,
@@ -60,8 +62,14 @@ def run_map(args: argparse.Namespace) -> int:
     if not has_display():
         print("emolink map: no display to open a window on", file=sys.stderr)
         return 2
+    from ..i18n import choose
+
+    try:
+        lang = choose(args.lang)
+    except ValueError as exc:
+        raise EmolinkError(f"--lang: {exc}") from None
     teaching, model = map_model(args.teach, args.weights)
-    open_map(args.url, args.room, args.name, teaching, model, token=args.token)
+    open_map(args.url, args.room, args.name, teaching, model, token=args.token, lang=lang)
     return 0
 
 

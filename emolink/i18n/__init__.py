@@ -144,6 +144,29 @@ class Translator:
         return self("teach.fallback", set=set_name)
 
 
+def refusal_key(state: str, reason: str) -> str | None:
+    """The catalog key of the one plain sentence (with its own advice) for a client that is
+    ``state`` ("refused", "closed", "backoff") for ``reason`` (the hub's words); None when
+    there is nothing to say. The pages' ui.refusalKey, the same rules (a test runs both)."""
+    r = (reason or "").lower()
+    if state == "refused":
+        rules = (("name is taken", "refusal.name_taken"), ("class link is full",
+                 "refusal.class_full"), ("opened somewhere else", "refusal.elsewhere"),
+                 ("replaced by a newer connection", "refusal.elsewhere"),
+                 ("class has ended", "refusal.ended"), ("token expired", "refusal.expired"),
+                 ("needs a token", "refusal.needs_link"), ("invalid token", "refusal.wrong_link"),
+                 ("another room", "refusal.wrong_link"),
+                 ("not allowed by the token", "refusal.wrong_link"),
+                 ("not allowed", "refusal.needs_link"), ("version", "refusal.version"),
+                 ("refused a field", "refusal.bad_field"))
+        return next((key for words, key in rules if words in r), "refusal.other")
+    if state == "closed":
+        return "refusal.ended" if r == "the class has ended" else "closed.left"
+    if state == "backoff":
+        return "backoff.full" if "full" in r else "backoff.lost"
+    return None
+
+
 @cache
 def translator(lang: str | None = None) -> Translator:
     """The translator of ``lang`` (a catalog's language, see ``choose``)."""

@@ -19,6 +19,7 @@ from ..receiver.labels import (
     connection_words,
     fit_status,
     script_label,
+    set_text,
     ui_font,
 )
 
@@ -149,10 +150,16 @@ class MapWindow:
     """The pyglet window around a MapState; ``sender`` (optional) gets every change."""
 
     def __init__(self, window: Any, state: MapState, model: EmotionModel,
-                 sender: Any = None, status: Any = None) -> None:
+                 sender: Any = None, status: Any = None, lang: str | None = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
+        from ..i18n import say_once, translator
+
+        # The window's language: ``lang`` (--lang), else the locale (LANG); the faces' words
+        # from the set's [labels], else its own names, said once.
+        self.t = translator(lang)
+        say_once(self.t.fallback_note(state.teaching.words, state.teaching.name))
 
         self.pyglet, self.window, self.state, self.model = pyglet, window, state, model
         self.sender, self.status = sender, status
@@ -219,13 +226,15 @@ class MapWindow:
             self._static.append(pg.shapes.Line(x0 + t, y0, x0 + t, y0 + s, color=shade, batch=u))
             self._static.append(pg.shapes.Line(x0, y0 + t, x0 + s, y0 + t, color=shade, batch=u))
         ts = self.state.teaching
-        for i, (label, p) in enumerate(zip(ts.labels, ts.points, strict=True)):
+        for i, (key, p) in enumerate(zip(ts.labels, ts.points, strict=True)):
+            label = self.t.label(ts.words, key)
             text = f"{i + 1} {label}" if i < 9 else label
             if ts.dims == 3:
                 text += f" z{p[2]:+.1f}"
-            self.teach_labels.append(pg.text.Label(
-                text, font_name=self.font, font_size=10, x=0, y=0, anchor_x="left",
-                anchor_y="bottom", color=(250, 220, 120, 255), batch=b))
+            lab = script_label(self.font, 10, (250, 220, 120, 255), x=0, y=0, anchor_x="left",
+                               anchor_y="bottom", batch=b)
+            set_text(lab, text)
+            self.teach_labels.append(lab)
         # Labels go around the thumbnails, clear of every thumbnail, the z bar and each other.
         obstacles: list[Rect] = [(x - r, y - r, x + r, y + r) for x, y, r in self.thumbs]
         if self.z_bar is not None:
@@ -243,10 +252,10 @@ class MapWindow:
                 font_name=self.font, font_size=10, x=x0, y=y0 + s + 12,
                 color=(170, 170, 185, 255), batch=b))
         # Top right, so that the status line at the bottom has the window's whole width.
-        self._static.append(pg.text.Label(
-            "click/drag: point   1-9: faces   arrows: nudge   0/space: neutral",
-            font_name=self.font, font_size=9, x=WIDTH - 12, y=HEIGHT - 22, anchor_x="right",
-            color=(150, 150, 165, 255), batch=b))
+        keys = script_label(self.font, 9, (150, 150, 165, 255), x=WIDTH - 12, y=HEIGHT - 22,
+                            anchor_x="right", batch=b)
+        set_text(keys, self.t("desk.map_keys"))
+        self._static.append(keys)
 
     def push(self) -> None:
         """The state changed: move the pointer and hand the point to the sender."""
@@ -265,8 +274,12 @@ class MapWindow:
         self._status_text = None            # the coordinates in it changed
         self.dirty = True
 
+    def showing_words(self) -> str:
+        """The face nearest the point in the window's language ("悲しみ")."""
+        return self.t.label(self.state.teaching.words, self.showing())
+
     def showing(self) -> str:
-        """The teaching face nearest the point, in words ("happy"), as the web map says it."""
+        """The teaching face nearest the point, its label ("happy"), as the web map says it."""
         ts = self.state.teaching
         at = np.asarray(ts.points, dtype=np.float64)
         p = np.asarray(self.state.point, dtype=np.float64)[: at.shape[1]]
@@ -284,7 +297,7 @@ class MapWindow:
         coords = ", ".join(f"{v:+.2f}" for v in self.state.point)
         # What matters first (a narrow window drops parts from the end): the face in words,
         # the connection (as whom), then the coordinates.
-        parts = [f"you are showing: {self.showing()}",
+        parts = [self.t("map.showing", emotion=self.showing_words()),
                  *([self.status()] if self.status else []), f"({coords})"]
         text = STATUS_SEPARATOR.join(parts)
         if text != self._status_text:
@@ -353,17 +366,28 @@ class MapWindow:
         self.draws += 1
 
 
-def sender_status(sender: Any) -> Any:
-    """A status-line function for a Sender: connection, id and how many watch."""
+def sender_status(sender: Any, lang: str | None = None) -> Any:
+    """A status-line function for a Sender, in ``lang`` (else the locale's): connection, name
+    and how many watch; a refusal as one plain sentence with its advice (the pages' words)."""
+    from ..i18n import refusal_key, translator
+
+    t = translator(lang)
+
     def status() -> str:
+        state = sender.state.value
+        if state in ("refused", "closed") or (state == "backoff" and sender.reason):
+            key = refusal_key(state, sender.reason or "")
+            return f"{t('state.' + state)}: {t(key)}" if key else t("state." + state)
         if not sender.connected.is_set() or sender.stalled:
-            return connection_words(sender)
-        return f"connected as {sender.name}  |  {sender.watchers} watching"
+            return connection_words(sender) if t.lang == "en" else t(
+                "state.stalled" if sender.stalled else "state.connecting")
+        return STATUS_SEPARATOR.join((t("map.status_as", name=sender.name),
+                                      t.n("map.watching", sender.watchers)))
     return status
 
 
 def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: EmotionModel,
-            token: str | None = None) -> None:
+            token: str | None = None, lang: str | None = None) -> None:
     """Open the map window and send through a Sender until the window closes."""
     from ..aio import LoopThread
     from ..face.capture import use_pyglet
@@ -376,7 +400,7 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
         sender = Sender(url, room, name, token=token)
         loop.call(sender.start)
         window = pyglet.window.Window(WIDTH, HEIGHT, caption=f"emolink map - {name} in {room}")
-        MapWindow(window, MapState(teaching), model, sender, sender_status(sender))
+        MapWindow(window, MapState(teaching), model, sender, sender_status(sender, lang), lang)
         try:
             pyglet.app.run(None)        # the window draws itself when something changed
             if window.context is not None:

@@ -6,6 +6,7 @@ export default {
   "backoff.full": "The class is full for now: trying again by itself.",
   "backoff.lost": "The connection was lost: trying again by itself. Check your network if this stays.",
   "closed.left": "You have left the class: open your link again to come back.",
+  "desk.map_keys": "click/drag: point   1-9: faces   arrows: nudge   0/space: neutral",
   "join.class_status": "{room}  |  type your name to join",
   "join.hint": "A teacher's link fills these in.",
   "join.intro": "Join your class and show how you feel: only a point on the emotion map travels.",

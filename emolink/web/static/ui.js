@@ -113,13 +113,14 @@ export class Announcer {
 // What a refusal or a lost connection means for the person at the page: the key of one plain
 // sentence with its own advice (the catalogs' refusal.*, closed.*, backoff.*), or null. The
 // client's `reason` holds the hub's words; students read only the sentence, never those words
-// (no hub, token or role in what they read).
+// (no hub, token or role in what they read). emolink.i18n.refusal_key has the same rules.
 export function refusalKey(state, reason) {
   const r = (reason || "").toLowerCase();
   if (state === "refused") {
     if (r.includes("name is taken")) return "refusal.name_taken";
     if (r.includes("class link is full")) return "refusal.class_full";
     if (r.includes("opened somewhere else")) return "refusal.elsewhere";
+    if (r.includes("replaced by a newer connection")) return "refusal.elsewhere";
     if (r.includes("class has ended")) return "refusal.ended";
     // ("expired" alone is in the words of every AUTH refusal: the hub's text says which.)
     if (r.includes("token expired")) return "refusal.expired";

@@ -1,0 +1,101 @@
+"""The desktop map window in Japanese under Xvfb, its language from the locale (LANG) or
+--lang: the face in words, whom it is connected as, a refusal as one plain sentence, the
+teaching faces' labels in the paper's words, every character a real glyph of the window's font."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from emolink.aio import LoopThread
+from emolink.hub import Hub, HubConfig
+from emolink.i18n import translator
+
+from .helpers import xvfb
+
+SECRET = "s" * 40
+WINDOW = r"""
+import json, sys, time
+import pyglet
+from emolink.aio import LoopThread
+from emolink.model import EmotionModel, load_teaching
+from emolink.receiver.labels import text_of, ui_font
+from emolink.sender import Sender
+from emolink.sender.map_window import HEIGHT, WIDTH, MapState, MapWindow, sender_status
+
+url, token, lang = sys.argv[1], sys.argv[2] or None, sys.argv[3] or None
+loop = LoopThread()
+sender = Sender(url, "r", "山田 花子", token=token)
+loop.call(sender.start)
+t0 = time.monotonic()
+while sender.state.value not in ("joined", "refused") and time.monotonic() - t0 < 10:
+    time.sleep(0.05)
+window = pyglet.window.Window(WIDTH, HEIGHT, caption="map")
+mw = MapWindow(window, MapState(load_teaching("paper-v2")), EmotionModel.builtin(), sender,
+               sender_status(sender, lang), lang)
+window.switch_to(); window.dispatch_events(); mw.update(0.0)
+first = text_of(mw.status_label)
+font = pyglet.font.load(ui_font(), 11)
+text = first + "".join(text_of(lab) for lab in mw.teach_labels)
+missing = sorted({c for c in text if not c.isspace() and font.face.get_character_index(c) == 0})
+print(json.dumps({"status": first, "labels": [text_of(lab) for lab in mw.teach_labels],
+                  "font": ui_font(), "missing": missing}))
+window.close()
+loop.submit(sender.close(), 5.0)
+loop.stop()
+"""
+
+
+@pytest.fixture()
+def hub_url() -> Iterator[str]:
+    loop = LoopThread()
+
+    async def start() -> tuple[object, str]:
+        ctx = Hub(HubConfig(host="127.0.0.1", port=0, secret=SECRET)).running()
+        hub = await ctx.__aenter__()
+        return ctx, str(hub.url)
+    ctx, url = loop.submit(start())
+    yield url
+    loop.submit(ctx.__aexit__(None, None, None))   # type: ignore[attr-defined]
+    loop.stop()
+
+
+def open_map(tmp_path: Path, display: str, url: str, token: str, lang: str,
+             env: dict[str, str]) -> dict[str, object]:
+    script = tmp_path / "window.py"
+    script.write_text(WINDOW, encoding="utf-8")
+    r = subprocess.run([sys.executable, str(script), url, token, lang], capture_output=True,
+                       text=True, timeout=60, env={**os.environ, "DISPLAY": display, **env})
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])   # type: ignore[no-any-return]
+
+
+def test_the_desktop_map_speaks_japanese_by_the_locale_and_by_lang(hub_url: str,
+                                                                   tmp_path: Path) -> None:
+    from emolink.hub.auth import mint_token
+
+    ja = translator("ja")
+    token = mint_token(SECRET, "r", "山田 花子", "sender")
+    with xvfb("1200x800x24") as display:
+        shown = open_map(tmp_path, display, hub_url, token, "",
+                         {"LANG": "ja_JP.UTF-8", "LANGUAGE": "", "LC_ALL": ""})
+        status = str(shown["status"])
+        assert status.startswith("今の気持ち: 無感情  |  山田 花子 として参加中  |  "), status
+        assert status.split("  |  ")[2].endswith("人が見ています"), status
+        assert shown["labels"] == ["1 幸福", "2 驚き", "3 怒り", "4 悲しみ", "5 無感情"]
+        assert shown["missing"] == [], shown          # every character a glyph, not a box
+        refused = open_map(tmp_path, display, hub_url, "not-a-token", "ja",
+                           {"LANG": "C.UTF-8"})       # --lang beats the locale
+        # (The coordinates, last, make way for the sentence in a window this wide.)
+        assert refused["status"] == "今の気持ち: 無感情  |  " + ja("state.refused") + ": " + \
+            ja("refusal.wrong_link"), refused
+        english = open_map(tmp_path, display, hub_url, token, "", {"LANG": "C.UTF-8",
+                                                                   "LANGUAGE": ""})
+        assert str(english["status"]).startswith(
+            "you are showing: neutral  |  connected as 山田 花子  |  "), english
