@@ -15,6 +15,7 @@ import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
 import { isolate, label, labelNote, LANG, languageSwitch, localize, num, t, tn } from "./i18n.js";
 import { advice, setIsolated, setText, stateWords, utf8Bytes } from "./ui.js";
+import { ClassNotices, removedAdvice } from "./classnotices.js";
 
 export const NUDGE = 0.05;
 export const WHEEL_STEP = 0.1;
@@ -32,6 +33,8 @@ const name = (claims && claims.name) || params.get("name") || "";
 const statusEl = document.getElementById("status");
 
 const bannerEl = document.getElementById("banner");
+// Who records the class, a link about to expire (protocol.md NOTICE): lines in the header.
+const classNotices = new ClassNotices(document.querySelector("header.top"));
 localize();
 languageSwitch(document.getElementById("lang"));
 const SEP = "  |  ";
@@ -193,7 +196,8 @@ function startMap() {
     statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
     // The cause and what to do, one plain sentence, where a phone shows it: a banner that
     // wraps. (The hub's own words stay in window.emolinkMap.reason, for whoever debugs.)
-    const help = modelFailed ? t("map.model_failed") : advice(s, client ? client.reason : "");
+    const why = client ? client.reason : "";
+    const help = modelFailed ? t("map.model_failed") : removedAdvice(s, why) || advice(s, why);
     bannerEl.hidden = !help;
     setText(bannerEl, help);
     const enabled = s !== "refused" && s !== "closed";
@@ -225,6 +229,7 @@ function startMap() {
   }
 
   function onMessage(msg) {
+    classNotices.message(msg);
     if (msg.type === "welcome") {
       if (msg.dims !== state.dims) {
         state.dims = msg.dims;

@@ -22,6 +22,7 @@ import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots } from "./pager
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
 import { advice, Announcer, cssSize, fitText, plural, setText, utf8Bytes } from "./ui.js";
+import { ClassControls } from "./classcontrols.js";
 
 export const STALE_BRIGHTNESS = 0.4;
 export const MIN_LABEL_RADIUS_PX = 14;
@@ -216,6 +217,7 @@ function status() {
 }
 
 function onMessage(msg) {
+  controls.message(msg);       // the removed, who records, the link's expiry (classcontrols.js)
   if (msg.type === "welcome") {
     if (msg.dims !== table.dims) {
       table = new RoomTable(msg.dims);
@@ -609,19 +611,25 @@ function fillList() {
 }
 
 // The full name of the face under the pointer (hover with a mouse, a tap on a touch screen).
-function showTip(ev) {
+// The index of the face (with its name) under a pointer event, or -1.
+function faceAt(ev) {
   const r = labelsCanvas.getBoundingClientRect();
   const dpr = window.devicePixelRatio || 1;
   const x = (ev.clientX - r.left) * dpr, y = (r.bottom - ev.clientY) * dpr;
   const { names } = currentRows();
-  let found = -1;
   for (let i = 0; i < names.length; i++) {
     const dx = x - layout[i * 3], dy = y - layout[i * 3 + 1], rad = layout[i * 3 + 2];
     if (Math.abs(dx) <= rad * 1.1 && dy <= rad && dy >= -rad - LABEL_PX * dpr * view.textSize) {
-      found = i;
-      break;
+      return i;
     }
   }
+  return -1;
+}
+
+function showTip(ev) {
+  const r = labelsCanvas.getBoundingClientRect();
+  const { names } = currentRows();
+  const found = faceAt(ev);
   tip.hidden = found < 0;
   if (found < 0) return;
   setText(tip, names[found]);
@@ -632,6 +640,14 @@ const stage = document.getElementById("stage");
 stage.addEventListener("pointermove", showTip);
 stage.addEventListener("pointerdown", showTip);
 stage.addEventListener("pointerleave", () => { tip.hidden = true; });
+// A host's click on a face: its menu, "Remove from the class" (classcontrols.js).
+const controls = new ClassControls({ header: document.querySelector("header.top"), stage,
+  host: IS_HOST, client: () => client, faceAt: (ev) => {
+    const i = faceAt(ev);
+    const { ids, names } = currentRows();
+    return i < 0 ? null : { id: ids[i], name: names[i] };
+  } });
+Object.defineProperty(view, "controls", { get: () => controls });
 
 window.addEventListener("resize", requestDraw);
 new ResizeObserver(requestDraw).observe(labelsCanvas);
