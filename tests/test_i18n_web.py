@@ -6,6 +6,7 @@ map's axes not mirrored; each refusal its own plain sentence (issue 32, item 5).
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Any
 
 from benchmarks.browser import chromium
@@ -163,3 +164,61 @@ def test_each_refusal_is_its_own_plain_sentence_with_its_own_advice() -> None:
                 await page.close()
     assert en("refusal.class_full") == "The class is full: ask your teacher."
     run(main())
+
+
+def test_axe_finds_nothing_on_the_japanese_and_arabic_pages() -> None:
+    from .test_web_class import AXE, AXE_RUN
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium(bypass_csp=True) as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            for lang in ("ja", "ar"):
+                for url, ready in ((f"{base}/?lang={lang}", "document.documentElement.lang"),
+                                   (f"{base}/?room=c&name=Ben&lang={lang}",
+                                    MAP + "state === 'joined'")):
+                    page = await open_page(ctx, url)
+                    await js_until(page, ready, what=url)
+                    assert await html_lang(page) == (lang, "rtl" if lang == "ar" else "ltr")
+                    await page.add_script_tag(path=str(AXE))
+                    assert await page.evaluate(AXE_RUN) == [], url
+                    await page.close()
+    run(main())
+
+
+def test_the_study_in_japanese_shows_the_papers_words_and_keeps_the_labels(
+        tmp_path: Path) -> None:
+    """The participant reads 幸福 .. 無感情 and どれでもない; the researcher's CSV gets the
+    set's own labels, whatever the page's language."""
+    from emolink.model import EmotionModel
+    from emolink.model.teaching import load_teaching
+    from emolink.study.server import Study, StudyServer
+
+    out = tmp_path / "answers.csv"
+    study = Study(load_teaching("paper-v2"), "paper-v2", EmotionModel.builtin("paper-v2").data,
+                  (128,), out)
+
+    async def main() -> None:
+        async with StudyServer(study).running() as srv, chromium(locale="ja-JP") as ctx:
+            page = await open_page(ctx, f"http://127.0.0.1:{srv.port}/", 375, 667)
+            await js_until(page, "window.emolinkStudy && window.emolinkStudy.step === 'intro'",
+                           what="the intro")
+            assert await html_lang(page) == ("ja", "ltr")
+            assert await english_left(page, set()) == []
+            await page.click("#begin")
+            words = await page.eval_on_selector_all("#words label", "ls => ls.map(l => "
+                                                    "l.textContent.trim())")
+            assert words == ["幸福", "驚き", "怒り", "悲しみ", "無感情", "どれでもない"], words
+            assert await english_left(page, set()) == []
+            await page.click("#next")
+            assert await page.text_content("#error") == "先に言葉を選んでください。"
+            await page.click("#words label >> nth=3")        # 悲しみ
+            await page.click("#next")
+            await js_until(page, "window.emolinkStudy.step === 'place'", what="place")
+            assert "「悲しみ」を選びました" in (await page.text_content("#progress") or "")
+            assert await english_left(page, {"x", "y"}) == []
+            await page.keyboard.press("4")
+            await page.click("#next")
+            await js_until(page, "window.emolinkStudy.sent === 1", what="saved")
+            assert page.emolink_errors == []
+    run(main())
+    assert ",sadness," in out.read_text(encoding="utf-8")

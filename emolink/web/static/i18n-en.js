@@ -67,6 +67,42 @@ export default {
   "state.joined": "connected",
   "state.refused": "not joined",
   "state.stalled": "link stalled",
+  "study.all_done": {
+   "one": "All {n} face done.",
+   "other": "All {n} faces done."
+  },
+  "study.begin": "Begin",
+  "study.count": {
+   "one": "{n} face.",
+   "other": "{n} faces."
+  },
+  "study.done": "Your answers are with the researcher. You can close this page.",
+  "study.face": "the face",
+  "study.face_of": "face {i} of {n}",
+  "study.heading": "How does this face feel?",
+  "study.intro": {
+   "one": "You will see {n} face, some small and some large. For each, pick the word that fits it best (or “none of these”), then place the face on the emotion map where you think it belongs.",
+   "other": "You will see {n} faces, one at a time, some small and some large. For each, pick the word that fits it best (or “none of these”), then place the face on the emotion map where you think it belongs."
+  },
+  "study.loading": "Loading the study...",
+  "study.next": "Next",
+  "study.no_start": "The study could not start.",
+  "study.no_start_why": "{error}. This page works from the link emolink study run printed.",
+  "study.none": "none of these",
+  "study.not_placed": "not placed yet",
+  "study.not_saved": "Not saved: {error}. Try Next again.",
+  "study.pick": "Face {i} of {n}: pick a word.",
+  "study.pick_first": "Pick a word first.",
+  "study.picked": "Face {i} of {n}: you picked “{word}”; now place it on the map.",
+  "study.place": "Place the face on the emotion map",
+  "study.place_first": "Place the face on the map first.",
+  "study.place_help": "Click or tap where it belongs, or use the arrow keys (the numbers jump to the labelled faces).",
+  "study.placed": "placed at x {x}, y {y}",
+  "study.privacy": "Nothing about you is asked. Your answers go only to the researcher who gave you this link.",
+  "study.thanks": "Thank you",
+  "study.third_axis": "Third axis",
+  "study.title": "emolink: a recognition study",
+  "study.which_word": "Which word fits this face best?",
   "teach.fallback": "The faces of “{set}” have no names in this language: their own names are shown."
  },
  "labels": {

@@ -65,6 +65,39 @@ export default {
   "state.joined": "接続済み",
   "state.refused": "参加できません",
   "state.stalled": "通信が止まっています",
+  "study.all_done": {
+   "other": "{n}個の顔がすべて終わりました。"
+  },
+  "study.begin": "始める",
+  "study.count": {
+   "other": "顔は{n}個です。"
+  },
+  "study.done": "回答は研究者に届きました。このページは閉じてかまいません。",
+  "study.face": "顔",
+  "study.face_of": "{n}個中{i}個目の顔",
+  "study.heading": "この顔はどんな気持ちに見えますか？",
+  "study.intro": {
+   "other": "顔が1つずつ、全部で{n}個表示されます（小さいものも大きいものもあります）。それぞれ、いちばん合う言葉（または「どれでもない」）を選んでから、感情マップの合うと思う場所に置いてください。"
+  },
+  "study.loading": "調査を読み込み中…",
+  "study.next": "次へ",
+  "study.no_start": "調査を始められませんでした。",
+  "study.no_start_why": "{error}。このページは、emolink study run が表示したリンクから開いてください。",
+  "study.none": "どれでもない",
+  "study.not_placed": "まだ置いていません",
+  "study.not_saved": "保存できませんでした（{error}）。もう一度「次へ」を押してください。",
+  "study.pick": "{n}個中{i}個目の顔: 言葉を選んでください。",
+  "study.pick_first": "先に言葉を選んでください。",
+  "study.picked": "{n}個中{i}個目の顔: 「{word}」を選びました。次にマップの上に置いてください。",
+  "study.place": "この顔を感情マップの上に置いてください",
+  "study.place_first": "先に顔をマップの上に置いてください。",
+  "study.place_help": "合うと思う場所をクリックかタップするか、矢印キーで動かしてください（数字キーで名前の付いた顔に移ります）。",
+  "study.placed": "x {x}、y {y} に置きました",
+  "study.privacy": "あなた自身についての質問はありません。回答は、このリンクをくれた研究者にだけ届きます。",
+  "study.thanks": "ありがとうございました",
+  "study.third_axis": "3つ目の軸",
+  "study.title": "emolink: 表情の読み取り調査",
+  "study.which_word": "この顔にいちばん合う言葉はどれですか？",
   "teach.fallback": "教材セット「{set}」には日本語の名前がないため、元の名前で表示します。"
  },
  "labels": {

@@ -5,6 +5,7 @@
 // is POSTed back to the server that served the page, which appends it to the researcher's CSV.
 // What was shown (the point, the size) is the server's record, not the page's word.
 import { faceRecords } from "./geometry.js";
+import { label, languageSwitch, localize, num, t, tn } from "./i18n.js";
 import { dragToPlace, fitCanvas, MapPicture } from "./mapdraw.js";
 import { EmotionModel } from "./model.js";
 import { makeRenderer } from "./renderer.js";
@@ -18,6 +19,9 @@ const params = new URLSearchParams(location.search);
 const state = { step: "loading", index: -1, trial: null, word: null, point: [0, 0],
   placed: false, sent: 0, error: "", renderer: "", pad: PAD_PX, faceDraws: 0 };
 window.emolinkStudy = state;
+localize();
+languageSwitch($("lang"));
+const NONE = "none of these";        // emolink/study/plan.py's NONE: the word the server keeps
 
 async function post(path, body) {
   const r = await fetch(path, { method: "POST", headers: { "Content-Type": "application/json" },
@@ -43,12 +47,16 @@ async function main() {
     const bytes = new Uint8Array(await (await fetch("/model")).arrayBuffer());
     model = new EmotionModel(bytes);
   } catch (e) {
-    $("progress").textContent = "The study could not start.";
-    fail(`${e.message}. This page works from the link emolink study run printed.`);
+    $("progress").textContent = t("study.no_start");
+    // (Said to a researcher trying the page: it names the command that serves it.)
+    fail(t("study.no_start_why", { error: e.message }));
     state.step = "error";
     return;
   }
   const teaching = { name: plan.set, axes: plan.axes, faces: plan.faces };
+  // A word as this page shows it: the set's word in the page's language, else its own.
+  const shown = (w) => (w === NONE ? t("study.none") : label(plan.set, w));
+  const drawn = { ...teaching, faces: plan.faces.map(([w, at]) => [shown(w), at]) };
   const dims = plan.dims;
   const renderer = makeRenderer($("face"), params.get("render") === "2d");
   const faceCanvas = renderer.canvas;
@@ -58,19 +66,19 @@ async function main() {
   const zInput = $("z");
   $("z-label").hidden = dims !== 3;
   if (dims === 3) $("z-label").firstChild.textContent = `${plan.axes[2]} `;
+  $("intro-text").textContent = tn("study.intro", plan.trials.length);
   const biggest = Math.max(...plan.trials.map((t) => t.size));
   document.querySelector(".face-box").style.minHeight = `${biggest + 16}px`;
   document.body.style.setProperty("--face-px", `${biggest}px`);   // the map fits below the box
   const wordsEl = $("words");
   plan.words.forEach((w, i) => {
-    const label = document.createElement("label");
+    const el = document.createElement("label");
     const input = document.createElement("input");
     input.type = "radio"; input.name = "word"; input.value = w; input.id = `word-${i}`;
-    label.append(input, document.createTextNode(w));
-    wordsEl.append(label);
+    el.append(input, document.createTextNode(shown(w)));
+    wordsEl.append(el);
   });
-  $("count").textContent = String(plan.trials.length);
-  $("progress").textContent = `${plan.trials.length} faces.`;
+  $("progress").textContent = tn("study.count", plan.trials.length);
   $("intro").hidden = false;
   state.step = "intro";
   let shownAt = 0;
@@ -87,16 +95,16 @@ async function main() {
   }
 
   function drawMap() {
-    picture.draw(teaching, model, state.point, state.placed);
+    picture.draw(drawn, model, state.point, state.placed);
   }
 
   function setPoint(p) {
     state.point = p.map(clamp1);
     state.placed = true;
     const [x, y] = state.point;
-    const z = dims === 3 ? `, ${plan.axes[2]} ${state.point[2].toFixed(2)}` : "";
+    const z = dims === 3 ? `, ${plan.axes[2]} ${num(state.point[2], 2)}` : "";
     mapCanvas.setAttribute("aria-valuenow", x.toFixed(2));
-    mapCanvas.setAttribute("aria-valuetext", `placed at x ${x.toFixed(2)}, y ${y.toFixed(2)}${z}`);
+    mapCanvas.setAttribute("aria-valuetext", t("study.placed", { x: num(x, 2), y: num(y, 2) }) + z);
     if (dims === 3) zInput.value = String(state.point[2]);
     fail("");
     drawMap();
@@ -111,10 +119,11 @@ async function main() {
     for (const input of wordsEl.querySelectorAll("input")) input.checked = false;
     wordsEl.hidden = false;
     $("place").hidden = true;
-    mapCanvas.setAttribute("aria-valuetext", "not placed yet");
+    mapCanvas.setAttribute("aria-valuetext", t("study.not_placed"));
     zInput.value = "0";
-    $("progress").textContent = `Face ${i + 1} of ${plan.trials.length}: pick a word.`;
-    faceCanvas.setAttribute("aria-label", `face ${i + 1} of ${plan.trials.length}`);
+    const of = { i: i + 1, n: plan.trials.length };
+    $("progress").textContent = t("study.pick", of);
+    faceCanvas.setAttribute("aria-label", t("study.face_of", of));
     fail("");
     drawFace();
     shownAt = performance.now();
@@ -131,21 +140,21 @@ async function main() {
   async function next() {
     if (state.step === "word") {
       const checked = wordsEl.querySelector("input:checked");
-      if (!checked) { fail("Pick a word first."); return; }
+      if (!checked) { fail(t("study.pick_first")); return; }
       state.word = checked.value;
       fail("");
       wordsEl.hidden = true;             // the face and the map, together on a phone's screen
       $("place").hidden = false;
       state.step = "place";
-      $("progress").textContent = `Face ${state.index + 1} of ${plan.trials.length}: ` +
-        `you picked "${state.word}"; now place it on the map.`;
+      $("progress").textContent = t("study.picked", { i: state.index + 1,
+        n: plan.trials.length, word: shown(state.word) });
       drawMap();
       mapCanvas.focus({ preventScroll: true });
       document.querySelector(".face-box").scrollIntoView({ block: "start" });
       return;
     }
     if (state.step !== "place") return;
-    if (!state.placed) { fail("Place the face on the map first."); return; }
+    if (!state.placed) { fail(t("study.place_first")); return; }
     state.step = "sending";
     try {
       await post("/study/answer", { participant: plan.participant, trial: state.index,
@@ -153,7 +162,7 @@ async function main() {
         ms: Math.round(performance.now() - shownAt) });
     } catch (e) {
       state.step = "place";
-      fail(`Not saved: ${e.message}. Try Next again.`);
+      fail(t("study.not_saved", { error: e.message }));
       return;
     }
     state.sent += 1;
@@ -162,7 +171,7 @@ async function main() {
     } else {
       $("trial").hidden = true;
       $("done").hidden = false;
-      $("progress").textContent = `All ${plan.trials.length} faces done.`;
+      $("progress").textContent = tn("study.all_done", plan.trials.length);
       state.step = "done";
     }
   }
