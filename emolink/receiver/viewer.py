@@ -2,6 +2,9 @@
 
 The network runs in a background thread with its own event loop (``NetworkThread``); the window's
 thread takes a locked copy of the participant table each frame and does all pyglet work itself.
+A large room is paged (``lecture.py``, ``pager.py``): the window shows a page of the seat order,
+subscribes to it and a page either side, and PageUp/PageDown/Home/End or the wheel move it; the
+overview then draws from the hub's SUMMARY.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
 from .labels import connection_words, fit_status, fit_text, script_label, ui_font
+from .lecture import LectureLink, lecture_overview
+from .pager import PAGE_RADIUS_PX, page_layout, page_shape
 from .smoothing import Smoother
 
 log = logging.getLogger("emolink.viewer")
@@ -44,11 +49,16 @@ class NetworkThread:
 
     def __init__(self, url: str, room: str, name: str = "viewer",
                  token: str | None = None, ssl: Any = None) -> None:
-        self.receiver = Receiver(url, room, name=name, token=token, ssl=ssl)
+        self.lecture = LectureLink()
+        self.receiver = Receiver(url, room, name=name, token=token, ssl=ssl,
+                                 on_frame=self.lecture.on_frame,
+                                 on_summary=self.lecture.on_summary)
+        self.lecture.receiver = self.receiver
         self.loop: LoopThread | None = None
 
     def start(self) -> NetworkThread:
         self.loop = LoopThread()
+        self.lecture.loop = self.loop.loop
         self.loop.call(self.receiver.start)
         return self
 
@@ -76,13 +86,15 @@ class GridView:
     """
 
     def __init__(self, source: Callable[[], tuple[Any, ...]], model: Callable[[], EmotionModel],
-                 status: Callable[[], str]) -> None:
+                 status: Callable[[], str], lecture: LectureLink | None = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
 
         self.pyglet = pyglet
         self.source, self.model, self.status = source, model, status
+        self.lecture = lecture
+        self._page_key: tuple[Any, ...] = ()
         self.renderer = FaceRenderer()
         self.smoother = Smoother(model().dims)
         self.batch = pyglet.graphics.Batch()
@@ -117,21 +129,38 @@ class GridView:
         if name not in names:
             return None
         # layout is in seat order; names in the table's order: seat k holds row _order[k].
-        seat = int(np.flatnonzero(self._order == names.index(name))[0])
-        x, y, _ = self.layout[seat]
+        seats = np.flatnonzero(self._order == names.index(name))
+        if not len(seats):                # in the table, not on the page
+            return None
+        x, y, _ = self.layout[int(seats[0])]
         return float(x), float(y)
 
     def _seat(self, ids: list[int], names: list[str], width: int, height: int) -> None:
         """Seats by name, then id: the grid reads alphabetically, and a restarted hub (new
         ids, new join order) gives everyone the seat they had."""
-        order = sorted(range(len(ids)), key=lambda i: (names[i].casefold(), names[i], ids[i]))
-        self._order = np.array(order, dtype=np.intp)
+        pager = self.lecture.pager if self.lecture is not None else None
         self._seating = (ids, names, width, height)
+        if pager is not None and pager.paged:     # a large room: the page's seats
+            label_px = 18.0
+            cols, rows = page_shape(width, height - STATUS_PX, PAGE_RADIUS_PX, label_px)
+            pager.set_size(cols * rows, cols)
+            order, slots = pager.page(ids, names)
+            cells = page_layout(cols, rows, width, height, label_px, STATUS_PX)
+            self.layout = cells[np.asarray(slots, dtype=np.intp)]
+            self.cell_layout = cells
+        else:
+            order = pager.page(ids, names)[0] if pager is not None else sorted(
+                range(len(ids)), key=lambda i: (names[i].casefold(), names[i], ids[i]))
+            n = len(order)
+            label_px = 18.0 if n and grid_layout(n, width, height, 0, STATUS_PX)[0, 2] \
+                > MIN_LABEL_RADIUS_PX else 0.0
+            self.layout = self.cell_layout = grid_layout(n, width, height, label_px, STATUS_PX)
+        self._order = np.array(order, dtype=np.intp)
+        self._page_key = self._page()
+        if self.lecture is not None:
+            self.lecture.seated()
         seated = [names[i] for i in order]
         n = len(seated)
-        label_px = 18.0 if n and grid_layout(n, width, height, 0, STATUS_PX)[0, 2] \
-            > MIN_LABEL_RADIUS_PX else 0.0
-        self.layout = grid_layout(n, width, height, label_px, STATUS_PX)
         self.records = np.zeros((n, 16), dtype=np.float32)
         for label in self.labels:
             label.delete()
@@ -139,9 +168,9 @@ class GridView:
         self._label_stale = np.zeros(n, dtype=bool)   # new labels start opaque
         if not label_px:
             return
-        cols = int(np.count_nonzero(self.layout[:, 1] == self.layout[0, 1]))
+        cols = int(np.count_nonzero(self.cell_layout[:, 1] == self.cell_layout[0, 1]))
         cell_w = width / max(cols, 1) - 6.0
-        size = float(np.clip(self.layout[0, 2] * 0.22, 8, 14))
+        size = float(np.clip(self.cell_layout[0, 2] * 0.22, 8, 14))
         for name, (x, y, r) in zip(seated, self.layout, strict=True):
             label = script_label(self.font, size, (230, 230, 235, 255), x=float(x),
                                  y=float(y - r - 4), anchor_x="center", anchor_y="top",
@@ -156,7 +185,10 @@ class GridView:
         status line and the empty room's words re-flow into the rest."""
         ids, names, points, stale, _ = self.source()
         grid_w = max(1, width - right)
-        if self._seating is None or (ids, names, grid_w, height) != self._seating:
+        if self.lecture is not None and self.lecture.update(time.monotonic(), len(ids)):
+            self._seating = None
+        if self._seating is None or (ids, names, grid_w, height) != self._seating or \
+                self._page() != self._page_key:
             self._seat(ids, names, grid_w, height)
             self.dirty = True
         order = self._order
@@ -197,6 +229,18 @@ class GridView:
         self.faces_drawn = len(seated_ids)
         return self.dirty
 
+    def _page(self) -> tuple[Any, ...]:
+        """What the seating depends on besides the table: the page and the window held."""
+        p = self.lecture.pager if self.lecture is not None else None
+        return (p.paged, p.offset, p.size, p.held) if p is not None else ()
+
+    def move_page(self, key: str, rows: int = 0) -> bool:
+        """A page key or the wheel: the page moves (and is subscribed to); whether it did."""
+        moved = self.lecture is not None and self.lecture.move(key, rows, time.monotonic())
+        if moved:
+            self.dirty = True
+        return moved
+
     def draw(self) -> None:
         """Draw what the last ``update`` prepared; nothing else."""
         from ..face.renderer import clear
@@ -235,7 +279,8 @@ def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
         r = net.receiver
         state = "connected" if net.connected else connection_words(r)
         n = len(r.table)
-        return (f"{room}  |  {state}  |  {n} participant{'' if n == 1 else 's'}  |  "
+        people = net.lecture.words() or f"{n} participant{'' if n == 1 else 's'}"
+        return (f"{room}  |  {state}  |  {people}  |  "
                 f"{meter(r.table.updates):.0f} updates/s  |  {r.watchers} watching")
     return status
 
@@ -254,7 +299,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
     gif_frames: list[NDArray[np.uint8]] = []
     try:
         view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
-                        _status_fn(net, room))
+                        _status_fn(net, room), net.lecture)
         t0 = last = time.monotonic()
         next_gif = t0
         frames = 0
@@ -300,14 +345,14 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
 
 def open_grid_window(url: str, room: str, token: str | None = None,
                      ssl: Any = None, mood: bool = False) -> tuple[Any, NetworkThread]:
-    """The interactive grid window (F fullscreen, S screenshot, M mood overview, Esc closes)
-    and its network.
+    """The interactive grid window (F fullscreen, S screenshot, M mood overview, Esc closes;
+    a large room: PageUp, PageDown, Home, End and the wheel page it) and its network.
 
     ``update`` runs on pyglet's clock at up to ``FRAME_HZ`` and draws the window only when it
     reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
     """
     from ..face.capture import save_png, use_pyglet
-    from ..mood.overview import draw_panel, make_overview, panel_rect
+    from ..mood.overview import panel_rect
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key
@@ -316,8 +361,21 @@ def open_grid_window(url: str, room: str, token: str | None = None,
 
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
-    view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room))
-    overview = [make_overview(dims=net.receiver.model.dims) if mood else None]
+    view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room),
+                    net.lecture)
+    overview = [lecture_overview(dims=net.receiver.model.dims) if mood else None]
+    nobody = (np.zeros((0, net.receiver.model.dims), np.float32), np.zeros(0, bool))
+
+    def overview_rows() -> tuple[Any, Any]:
+        """The overview's points: the table's, or none in a large room (its SUMMARY instead)."""
+        lecture, shown = net.lecture, overview[0]
+        assert shown is not None
+        tracker = shown.tracker
+        tracker.hub = lecture.summary if lecture.pager.paged else None
+        if tracker.hub is not None:
+            return nobody
+        _, _, points, stale, _ = net.receiver.copy_state()
+        return np.asarray(points), np.asarray(stale, bool)
 
     def update(dt: float) -> None:
         if window.context is None:      # closed
@@ -331,8 +389,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         if overview[0] is not None:
             # The tracker runs on the clock, not on draws: a still room draws nothing, yet
             # its alert's hold must still run out and show.
-            _, _, points, stale, _ = net.receiver.copy_state()
-            changed = overview[0].tick(np.asarray(points), np.asarray(stale, bool)) or changed
+            changed = overview[0].tick(*overview_rows()) or changed
         if changed:
             window.draw(dt)             # switch_to, on_draw, flip
 
@@ -341,7 +398,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         view.draw()
         if overview[0] is not None:
             w, h = window.get_framebuffer_size()
-            draw_panel(overview[0], net.receiver, w, h)
+            overview[0].draw(*overview_rows(), panel_rect(w, h), (w, h), net.receiver.model)
 
     @window.event  # type: ignore[untyped-decorator]
     def on_resize(width: int, height: int) -> None:
@@ -371,14 +428,23 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         if symbol == key.F:
             window.set_fullscreen(not window.fullscreen)
         elif symbol == key.M:
-            overview[0] = None if overview[0] else make_overview(dims=net.receiver.model.dims)
+            overview[0] = None if overview[0] else lecture_overview(net.receiver.model.dims)
             view.invalidate()
+        elif symbol in page_keys:
+            view.move_page(page_keys[symbol])
         elif symbol == key.S:
             w, h = window.get_framebuffer_size()
             path = time.strftime("emolink-%Y%m%d-%H%M%S.png")
             save_png(read_pixels(w, h), path)
             print(f"saved {path}", flush=True)
         return True
+
+    page_keys = {key.PAGEUP: "PageUp", key.PAGEDOWN: "PageDown", key.HOME: "Home",
+                 key.END: "End"}
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_mouse_scroll(x: int, y: int, scroll_x: float, scroll_y: float) -> None:
+        view.move_page("", -round(scroll_y))        # a notch a row: down is negative
 
     started = time.monotonic()
     pyglet.clock.schedule_interval(update, 1.0 / FRAME_HZ)

@@ -1,0 +1,167 @@
+"""The desktop viewer in a lecture (issue 30, items 2 and 3): the pager's rules (pure, the twin
+of the page's pager.js), the hub's SUMMARY as the overview's summary, and the grid window under
+Xvfb against a real hub with 1,200 cheap senders: it pages, subscribes to what it shows (read
+at the hub: the viewer's subscription), and PageDown / End move it."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+from emolink.hub.summary import regions_for, summarise
+from emolink.mood import MoodTracker
+from emolink.mood.regions import Regions
+from emolink.protocol import MAX_WINDOW, Summary, dequantise, parse_hub
+from emolink.receiver.lecture import SummaryTracker, mood_summary
+from emolink.receiver.pager import LARGE_ROOM, RESUBSCRIBE_S, Pager, page_layout, page_shape
+
+from .helpers import running_hub, xvfb
+from .test_web_lecture import ROOM, N, lecture, spots
+
+
+def test_the_pager_pages_a_large_room_and_subscribes_to_the_page_and_its_margins() -> None:
+    p = Pager()
+    assert not p.set_total(LARGE_ROOM) and p.due(0.0) is None      # small: as before
+    assert p.set_total(1200) and p.paged
+    p.set_size(100, 10)
+    sub = p.due(0.0)
+    assert sub is not None and (sub.offset, sub.count) == (0, 300)
+    p.sent(sub, 0.0)
+    assert p.due(1.0) is None                           # in flight
+    p.full_frame()                                      # the join's snapshot
+    assert p.held.offset == 0 and p.held.count > MAX_WINDOW
+    p.full_frame()                                      # the answer
+    assert (p.held.offset, p.held.count) == (0, 300) and p.settled()
+    assert p.words() == "faces 1 to 100 of 1,200"
+    assert p.move("PageDown") and p.settled()           # inside the margin: no SUBSCRIBE
+    assert p.move("End") and p.offset == 1100 and not p.settled()
+    assert p.due(0.0 + RESUBSCRIBE_S / 2) is None       # too soon after the last
+    sub = p.due(1.0)
+    assert sub is not None and (sub.offset, sub.count) == (1000, 300)
+    assert p.words() == "faces 1,101 to 1,200 of 1,200"
+    assert not p.move("", 5) and p.move("", -1) and p.offset == 1090   # a row
+    # Rows of the table on the page, in seat order (case fold, name, id), with their cells.
+    q = Pager()
+    q.set_total(400)
+    q.set_size(2, 2)
+    q.move("", 1)                                       # seats 2 and 3 of the whole room
+    rows, slots = q.page([7, 3, 9, 4], ["bea", "Ann", "ann", "Cid"])
+    assert (rows, slots) == ([0, 3], [0, 1])            # Ann, ann, bea, Cid
+    sub = q.due(0.0)
+    assert sub is not None
+    q.sent(sub, 0.0)
+    assert not q.set_total(250, 0, from_summary=True) and q.set_total(200, 0, True)
+    sub = q.due(10.0)                                   # whole again: MAX_WINDOW from seat 0
+    assert not q.paged and sub is not None and (sub.offset, sub.count) == (0, MAX_WINDOW)
+
+
+def test_a_page_is_cols_by_rows_of_faces_at_least_the_radius() -> None:
+    cols, rows = page_shape(1280, 694, 28.0, 18.0)
+    layout = page_layout(cols, rows, 1280, 720, 18.0, 26)
+    assert len(layout) == cols * rows and layout[0, 2] >= 28.0
+    assert layout[cols - 1, 1] == layout[0, 1] and layout[cols, 1] < layout[0, 1]
+
+
+def test_the_hubs_summary_is_the_overviews_summary_of_the_same_points() -> None:
+    q = spots(500)
+    stale = np.zeros(500, bool)
+    stale[:40] = True
+    hub = parse_hub(summarise(7, q, stale, regions_for(2)).serialize())
+    assert isinstance(hub, Summary)
+    regions = Regions.builtin("paper")
+    s = mood_summary(hub, regions, 3.0)
+    local = MoodTracker(regions).update(dequantise(q), stale, 3.0)
+    assert s.n == 500 and s.n_active == 460 and s.labels == local.labels
+    assert list(s.counts) == list(local.counts)
+    assert np.allclose(s.mean, local.mean, atol=1 / 127)
+    tracker = SummaryTracker(regions)
+    tracker.hub = hub
+    t = tracker.update(np.zeros((0, 2)), np.zeros(0, bool), 4.0)
+    assert list(t.counts) == list(local.counts) and tracker.history.values()[0][-1] == 4.0
+    assert t.density.shape == (8, 8) and abs(t.density.sum() - 1) < 1e-9
+
+
+@pytest.mark.skipif(not (shutil.which("Xvfb") and shutil.which("xdotool")),
+                    reason="scripts/test installs xvfb and xdotool")
+def test_the_grid_window_pages_a_lecture_and_subscribes_to_its_page() -> None:
+    from PIL import ImageGrab
+
+    async def main(display: str) -> None:
+        async with running_hub() as hub, lecture(hub, moving=True):
+            app = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "emolink", "view", "--url", hub.url, "--room", ROOM,
+                "--mood", "-v", env={**os.environ, "DISPLAY": display},
+                stderr=asyncio.subprocess.PIPE)
+            assert app.stderr is not None
+            log: list[str] = []
+
+            async def line_with(text: str, timeout: float = 30.0) -> str:
+                async def read() -> str:
+                    while True:
+                        for seen in log:
+                            if text in seen:
+                                return seen
+                        raw = await app.stderr.readline()        # type: ignore[union-attr]
+                        assert raw, "the viewer exited: " + "".join(log)
+                        log.append(raw.decode())
+                return await asyncio.wait_for(read(), timeout)
+
+            def want() -> tuple[int, int] | None:
+                subs = hub.directory.rooms[ROOM].subs
+                ws = list(subs.of.values())
+                return (ws[0].offset, ws[0].count) if ws else None
+
+            async def xdotool(*args: str) -> str:
+                p = await asyncio.create_subprocess_exec(
+                    "xdotool", *args, env={**os.environ, "DISPLAY": display},
+                    stdout=asyncio.subprocess.PIPE)
+                out, _ = await p.communicate()
+                return out.decode().strip()
+            try:
+                first = await line_with("paged: faces 1 to ")
+                size = int(first.split("faces 1 to ")[1].split()[0].replace(",", ""))
+                assert 20 <= size <= 400, first
+                for _ in range(100):
+                    if want() == (0, min(3 * size, MAX_WINDOW)):
+                        break
+                    await asyncio.sleep(0.1)
+                assert want() == (0, min(3 * size, MAX_WINDOW)), (want(), "".join(log))
+                wid = ""
+                for _ in range(50):
+                    wid = await xdotool("search", "--onlyvisible", "--name", f"emolink - {ROOM}")
+                    if wid:
+                        break
+                    await asyncio.sleep(0.2)
+                wid = wid.splitlines()[0]
+                await xdotool("key", "--window", wid, "Next")            # PageDown
+                await line_with(f"page: faces {size + 1:,} to {2 * size:,} of 1,200")
+                await xdotool("key", "--window", wid, "End")
+                await line_with(f"page: faces {N - size + 1:,} to 1,200 of 1,200")
+                end = (max(0, N - 2 * size), min(3 * size, MAX_WINDOW))
+                for _ in range(100):
+                    if want() == end:
+                        break
+                    await asyncio.sleep(0.1)
+                assert want() == end, (want(), end)
+                group = hub.directory.rooms[ROOM].subs.groups[next(iter(
+                    hub.directory.rooms[ROOM].subs.of.values()))]
+                assert len(group.members) <= 3 * size < N
+                await asyncio.sleep(1.0)
+                img = np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB"))[:720, :1280]
+                r, g, b = (img[..., k].astype(int) for k in range(3))
+                assert ((r > 150) & (g > 0.65 * r) & (b < 0.6 * g)).mean() > 0.03  # faces
+                await xdotool("key", "--window", wid, "Escape")
+                assert await asyncio.wait_for(app.wait(), 20) == 0
+                assert "Traceback" not in "".join(log)
+            finally:
+                if app.returncode is None:
+                    app.kill()
+                    await app.wait()
+
+    with xvfb() as display:
+        asyncio.run(asyncio.wait_for(main(display), 120))
