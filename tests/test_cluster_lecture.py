@@ -130,3 +130,31 @@ def test_the_cluster_summary_is_one_hub_summary_for_the_same_points(redis_url: s
                                 and content(r.summary) == content(single[0]),
                                 timeout=10.0, what="the cluster's summary")
     run(main())
+
+
+def test_batches_queued_while_the_writer_waited_go_to_redis_as_one(redis_server: Any) -> None:
+    # A class joining at once keeps a hub's event loop busy: its writer gets few turns while
+    # the ticks queue a batch each. Everything queued by the writer's next turn goes as one
+    # round, in order (before: one round a batch, and 40 queued looked like Redis not keeping
+    # up: the hub marked its node lost and refused the joins). Each SET here overwrites the
+    # last: the value left is the last batch's.
+    from emolink.hub.cluster.state import Batch
+
+    async def main() -> None:
+        async with cluster_hub(redis_server.url) as hub:
+            bp = hub.cluster
+            assert bp is not None
+            await asyncio.sleep(0.3)
+            rounds = bp.stats.rounds
+            done = asyncio.get_running_loop().create_future()
+            for i in range(30):
+                bp.queue.put_nowait(Batch(commands=[("SET", "emolink:{probe}:v", str(i))],
+                                          own={"probe"} if i == 3 else set(),
+                                          done=done if i == 3 else None))
+            await asyncio.wait_for(done, 5.0)           # the batch owning a room: owned
+            await until(lambda: bp.queue.empty(), what="the queue drained")
+            await asyncio.sleep(0.2)
+            assert bp.stats.rounds - rounds <= 3, bp.stats.rounds - rounds
+            assert await bp.redis.get("emolink:{probe}:v") == b"29"
+            assert "probe" in bp.owned
+    run(main())

@@ -242,18 +242,24 @@ class Backplane(Subscriptions, Faults, Resumes):
     # -- the writer ------------------------------------------------------------------------------
 
     async def _writer(self) -> None:
+        """Every batch queued by now goes as one (``merged``): a hub whose event loop is busy
+        (a class joining at once) gets few turns for its writer, and a batch a turn would fall
+        behind the ticks that queue one each, until the queue looked like Redis not keeping up."""
         while True:
-            batch = await self.queue.get()
-            owned = False
+            batches = [await self.queue.get()]
+            while not self.queue.empty() and len(batches) < K.MAX_QUEUED_BATCHES:
+                batches.append(self.queue.get_nowait())
+            self.stats.rounds += 1
             try:
-                await self.execute(batch)
-                owned = batch.own <= self.owned
+                await self.execute(merged(batches))
             finally:
-                if batch.done is not None and not batch.done.done():
-                    if owned:
-                        batch.done.set_result(None)
-                    else:       # the admission waiting for it is refused (FULL, try again)
-                        batch.done.set_exception(RedisConnectionError("own set unavailable"))
+                for batch in batches:
+                    if batch.done is not None and not batch.done.done():
+                        if batch.own <= self.owned:
+                            batch.done.set_result(None)
+                        else:   # the admission waiting for it is refused (FULL, try again)
+                            batch.done.set_exception(
+                                RedisConnectionError("own set unavailable"))
 
     async def execute(self, batch: Batch) -> None:
         """Own-set additions, then the commands (one pipeline per node), then removals; a node
@@ -296,6 +302,20 @@ class Backplane(Subscriptions, Faults, Resumes):
         self.after_ticks()
         while not self.queue.empty():
             await self.execute(self.queue.get_nowait())
+
+
+def merged(batches: list[Batch]) -> Batch:
+    """Batches as one, in order: their commands one after another, every room to own added
+    before them and every room to disown taken out after (as for one batch: a removal is
+    decided when it is sent, and skips a room admitted again meanwhile)."""
+    if len(batches) == 1:
+        return batches[0]
+    out = Batch()
+    for b in batches:
+        out.commands.extend(b.commands)
+        out.own |= b.own
+        out.disown |= b.disown
+    return out
 
 
 def forget_if_empty(room: str) -> Command:

@@ -27,12 +27,14 @@ class Link:
 
 @dataclass
 class BackplaneStats:
-    """Counters since start: commands and bytes sent to Redis, messages published."""
+    """Counters since start: commands and bytes sent to Redis, messages published, the
+    writer's rounds (one for every batch queued when it looks)."""
 
     commands: int = 0
     bytes_out: int = 0
     published: int = 0
     outages: int = 0
+    rounds: int = 0
 
 
 @dataclass
