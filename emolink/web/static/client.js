@@ -93,21 +93,28 @@ export class TabSeat {
     this.storage = storage;
   }
 
-  // The secret the page before this one left (once: it is removed).
+  // The secret the page before this one left (once: it is removed); `q` is the point it was
+  // showing (quantised), so the page that comes back shows it again, not neutral.
   take() {
+    this.q = null;
     try {
       const v = this.storage ? this.storage.getItem(this.key) : null;
       if (v !== null) this.storage.removeItem(this.key);
-      return v === null ? null : unhex(v);
+      if (v === null) return null;
+      const [secret, point] = v.split(" ");
+      const q = point ? point.split(",").map(Number) : [];
+      if (q.length >= 2 && q.length <= 3 && q.every((b) => Number.isInteger(b) && b >= 0 &&
+          b <= 254)) this.q = q;
+      return unhex(secret);
     } catch (e) {
       return null;
     }
   }
 
-  put(secret) {
+  put(secret, q = null) {
     try {
       if (!this.storage) return;
-      if (secret) this.storage.setItem(this.key, hex(secret));
+      if (secret) this.storage.setItem(this.key, hex(secret) + (q ? ` ${q.join(",")}` : ""));
       else this.storage.removeItem(this.key);
     } catch (e) {
       // storage full or blocked: the secret stays in memory only
@@ -143,6 +150,9 @@ export class HubClient {
     this.seat = this.core.resume && this.resume === "tab"
       ? new TabSeat(`emolink.seat ${JSON.stringify([this.urls, this.room, this.name])}`) : null;
     if (this.seat) this.core.secret = this.seat.take();    // a reload inside the grace
+    // The point the page before this one showed (with its secret): the page shows it again.
+    this.restoredPoint = this.seat && this.core.secret && this.seat.q
+      ? this.seat.q.map(proto.dequantise) : null;
     this.state = this.core.state;   // one of STATES (the Python client's, lowercased)
     this.reason = "";             // the last refusal or close, in words
     this.welcome = null;          // this connection's WELCOME (without its secret)
@@ -295,7 +305,7 @@ export class HubClient {
       this.keptSeat = this.core.welcomed(now(), { participantId: msg.participantId,
         epoch: msg.epoch, resume, grace: msg.grace, resumed: msg.resumed });
       if (this.seat && typeof document !== "undefined" && document.visibilityState === "hidden") {
-        this.seat.put(this.core.secret);        // a hidden page may not be shown again
+        this.seat.put(this.core.secret, this.latest);   // a hidden page may not be shown again
       }
       this.rearm();
       this.sync();
@@ -392,11 +402,11 @@ export class HubClient {
         typeof globalThis.addEventListener !== "function") return;
     this.page = {
       visibilitychange: () => {
-        if (document.visibilityState === "hidden") this.seat.put(this.core.secret);
+        if (document.visibilityState === "hidden") this.seat.put(this.core.secret, this.latest);
         else this.seat.take();
       },
       pagehide: () => {
-        this.seat.put(this.core.secret);
+        this.seat.put(this.core.secret, this.latest);
         const ws = this.ws;
         if (!ws) return;
         this.ws = null;

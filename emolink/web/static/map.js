@@ -255,7 +255,11 @@ function startMap() {
   // Leave: a clean leave (close 1000): the seat and its secret go, and the page stops.
   const leaveButton = document.getElementById("leave");
   leaveButton.addEventListener("click", () => client.close());
-  client.setPoint(state.point);        // the starting point goes out on join: never stale
+  // The starting point goes out on join (never stale): neutral, or after a reload inside the
+  // grace the point the page showed before it.
+  if (client.restoredPoint) state.point = client.restoredPoint.map(clamp);
+  client.setPoint(state.point);
+  showing();
   client.start();
   Object.defineProperty(state, "pointsSent", { get: () => client.pointsSent });
   Object.defineProperty(state, "connects", { get: () => client.connects });
