@@ -21,6 +21,7 @@ from emolink.protocol import ROLE_SEND, Frame, Summary, dequantise, parse_hub
 
 from .helpers import running_hub
 from .test_web_browser import js_until, run
+from .test_web_class import AXE, AXE_RUN
 
 N = 1200                     # past the hub's full-view limit (1000)
 ROOM = "lecture"
@@ -33,24 +34,31 @@ def spots(n: int = N) -> np.ndarray:
 
 @contextlib.asynccontextmanager
 async def lecture(hub: Any, moving: bool) -> AsyncIterator[list[RawPeer]]:
-    """N senders at their spots; ``moving``: 60 of them move every 0.1 s (so points flow)."""
+    """N senders at their spots, each sending its point again every 4 s as a Sender does (none
+    goes quiet); ``moving``: 60 of them move every 0.1 s (so points flow)."""
     peers = await open_peers("127.0.0.1", hub.port, N, ROOM, ROLE_SEND, None)
     q = spots()
-    for p, point in zip(peers, q, strict=True):
-        p.send(point_frame(bytes(point)))
     rng = np.random.default_rng(1)
 
-    async def move() -> None:
+    async def send() -> None:
+        at = 0.0
         while True:
+            if at <= 0:
+                for p, point in zip(peers, q, strict=True):
+                    p.send(point_frame(bytes(point)))
+                at = 4.0
             await asyncio.sleep(0.1)
-            for i in rng.choice(N, 60, replace=False):
-                peers[i].send(point_frame(bytes(rng.integers(0, 255, 2).astype(np.uint8))))
-    task = asyncio.get_running_loop().create_task(move()) if moving else None
+            at -= 0.1
+            if moving:
+                for i in rng.choice(N, 60, replace=False):
+                    q[i] = rng.integers(0, 255, 2)
+                    peers[i].send(point_frame(bytes(q[i])))
+    task = asyncio.get_running_loop().create_task(send())
+    await asyncio.sleep(0)
     try:
         yield peers
     finally:
-        if task is not None:
-            task.cancel()
+        task.cancel()
         for p in peers:
             if p.transport is not None:
                 p.transport.close()
@@ -91,7 +99,7 @@ def test_the_grid_of_a_lecture_gets_its_window_only_and_pages() -> None:
             labels = await page.evaluate("window.emolinkView.names")
             assert labels[:3] == ["p00000", "p00001", "p00002"] and len(labels) == size
             text = await page.text_content("#status")
-            assert f"1200 participants, 0 quiet  |  faces 1 to {size} of 1,200" in text, text
+            assert f"1,200 participants, 0 quiet  |  faces 1 to {size} of 1,200" in text, text
             await asyncio.sleep(1.0)                    # points flow for a second
 
             await page.keyboard.press("PageDown")
@@ -145,7 +153,8 @@ def test_the_overview_of_a_lecture_draws_the_summary_and_lists_a_regions_members
     names = [f"p{i:05d}" for i in range(N)]
 
     async def main() -> None:
-        async with running_hub() as hub, lecture(hub, moving=False), chromium() as ctx:
+        async with running_hub() as hub, lecture(hub, moving=False), \
+                chromium(bypass_csp=True) as ctx:      # axe is injected by the test
             page, got = await open_tracked(
                 ctx, f"http://127.0.0.1:{hub.port}/view?room={ROOM}&mood=1")
             await js_until(page, "(() => { const s = window.emolinkView.mood.summary; "
@@ -179,6 +188,8 @@ def test_the_overview_of_a_lecture_draws_the_summary_and_lists_a_regions_members
             text = await page.text_content("#mood-region")
             assert members[50] in text and members[49] not in text
             assert await page.is_disabled("#members-prev") is False
+            await page.add_script_tag(path=str(AXE))        # the paged grid and overview
+            assert await page.evaluate(AXE_RUN) == []
 
             frames = [m for m in got if isinstance(m, Frame)]
             joined = {name for f in frames for _, name in f.joins}

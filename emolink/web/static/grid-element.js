@@ -8,6 +8,7 @@ import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 
 export const PAGE_KEYS = ["PageUp", "PageDown", "Home", "End"];
+export const PAGE_LINE_PX = 20;       // a paged grid's line at the top, CSS px
 
 // The grid's Receiver: also passes on the lecture's messages (protocol.md, Subscriptions) as
 // events, "summary" and "members" {msg}, and the hub's errors after WELCOME, "hub-error" {msg}.
@@ -180,14 +181,15 @@ export class EmolinkGrid extends EmolinkElement {
     let labelPx, layout, rows;
     if (p.paged) {
       labelPx = 16 * dpr;
-      const [cols, nrows] = pageShape(w, h, PAGE_RADIUS_PX * dpr, labelPx);
+      const top = PAGE_LINE_PX * dpr;                  // the page line's band
+      const [cols, nrows] = pageShape(w, h - top, PAGE_RADIUS_PX * dpr, labelPx);
       if (cols * nrows !== p.size || cols !== p.cols) {
         p.setSize(cols * nrows, cols);
         this.syncSubscription();
         this.showPage();
       }
       rows = p.page(r.table.rows(), r.table.dims);
-      this.cellLayout = pageLayout(p.cols, Math.ceil(p.size / p.cols), w, h, labelPx);
+      this.cellLayout = pageLayout(p.cols, Math.ceil(p.size / p.cols), w, h, labelPx, top);
       layout = pickSlots(this.cellLayout, rows.slots);
     } else {
       rows = r.table.rows();

@@ -400,6 +400,7 @@ export class MoodView {
     ctx.fillRect(0, 0, w, h);
     ctx.drawImage(this.picture, m, m);
     this.drawDensity(s.density, m, size - 2 * m);
+    if (this.hub && s.nActive) this.drawMean(this.hub, size, m, dpr);   // under the labels
     const r = DOT_RADIUS_PX * dpr;
     const groups = dotGroups(points, stale, stale.length, pd, size, m, r);
     // Labels first, each moved off the dots (up or down a line at a time) when one is under
@@ -459,7 +460,6 @@ export class MoodView {
       }
       this.dots.push({ cx, cy, r: rad, n: g.n, stale: g.stale });
     }
-    if (this.hub && s.nActive) this.drawMean(this.hub, size, m, dpr);
     this.mapSize = size;
     return true;
   }

@@ -209,14 +209,16 @@ export function pageShape(w, h, radius, labelPx) {
 }
 
 // Centres and radii (cols * rows * 3, as geometry.js's gridLayout: pixels, origin bottom
-// left, y up) of the page's cells, row-major from the top left.
-export function pageLayout(cols, rows, w, h, labelPx) {
+// left, y up) of the page's cells, row-major from the top left; topPx a band kept free at the
+// top (a page line).
+export function pageLayout(cols, rows, w, h, labelPx, topPx = 0) {
   const out = new Float32Array(cols * rows * 3);
-  const cellW = w / cols, cellH = h / rows;
+  const availH = Math.max(h - topPx, 1);
+  const cellW = w / cols, cellH = availH / rows;
   const radius = Math.max(0.45 * Math.min(cellW, cellH - labelPx), 1);
   for (let i = 0; i < cols * rows; i++) {
     out[i * 3] = ((i % cols) + 0.5) * cellW;
-    out[i * 3 + 1] = h - Math.floor(i / cols) * cellH - (cellH - labelPx) / 2;
+    out[i * 3 + 1] = availH - Math.floor(i / cols) * cellH - (cellH - labelPx) / 2;
     out[i * 3 + 2] = radius;
   }
   return out;

@@ -201,7 +201,8 @@ function status() {
   const hz = client && s === "joined" && client.welcome ? client.framesPerS : null;
   const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
   const people = pager.paged
-    ? `${plural(pager.total, "participant")}, ${pager.quiet} quiet  |  ${pager.words()}`
+    ? `${pager.total.toLocaleString()} participants, ${pager.quiet.toLocaleString()} quiet  |  ` +
+      pager.words()
     : plural(table.people.size, "participant");
   setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
     `${people}  |  ${table.watchers} watching` + slow + hidden + (alert ? `  |  ${alert}` : ""));
