@@ -230,3 +230,32 @@ def test_the_grid_component_of_the_embed_page_pages_a_lecture() -> None:
             assert len(joined) <= 6 * size < N, len(joined)
             assert page.emolink_errors == []
     run(main(), 150)
+
+
+def test_the_pages_seat_order_is_the_hubs() -> None:
+    """pager.js sorts a window's rows as the hub seats them (case fold, name, id, by code
+    point): names that fold, a final sigma, astral and private-use characters, equal names."""
+    import json
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from emolink.hub.subscriptions import seat_key
+
+    node = shutil.which("node")
+    assert node is not None, "node is needed (scripts/test installs it)"
+    names = ["Straße", "STRASSE", "strasse", "ﬁne", "Fine", "ΟΔΟΣ", "οδοσ", "οδοσα", "ΟΔΟΣ~",
+             "οδοσa", "İz", "iz", "Zoë", "zoe", "😀 Ali", "\ue000 Ali", "ali", "Ali", "Ali", "ÄB",
+             "ab", "a b", "ǅemal", "Dzemal", "ﬀ", "ff", "Ω", "ω", "Ꭰ", "ꭰ"]
+    ids = list(range(len(names), 0, -1))
+    want = [pid for name, pid in sorted(zip(names, ids, strict=True),
+                                        key=lambda t: seat_key(t[0], t[1]))]
+    static = Path(__file__).resolve().parent.parent / "emolink" / "web" / "static"
+    script = (f"import {{ seatCompare }} from {json.dumps((static / 'pager.js').as_uri())};"
+              f"const rows = {json.dumps([[i, n] for i, n in zip(ids, names, strict=True)])};"
+              "rows.sort(seatCompare); console.log(JSON.stringify(rows.map((r) => r[0])));")
+    out = subprocess.run([node, "--input-type=module", "-e", script], capture_output=True,
+                         text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout)
+    assert got == want, [names[len(names) - i] for i in got]

@@ -22,9 +22,10 @@ export const RETRY_S = 2.0;           // a SUBSCRIBE unanswered this long is sen
 export const PAGE_RADIUS_PX = 28;     // a page's faces' radius, CSS pixels
 const WHOLE = Object.freeze({ offset: 0, count: Infinity });
 
-// Python's str.casefold, near enough for an order: upper then lower case folds "ß" to "ss",
-// "ﬁ" to "fi" and the final sigma to sigma, as casefold does.
-export const caseFold = (s) => s.toUpperCase().toLowerCase();
+// Python's str.casefold, near enough for an order: upper then lower case folds "ß" to "ss"
+// and "ﬁ" to "fi" as casefold does; the final sigma (which lower case keeps at a word's end)
+// to sigma.
+export const caseFold = (s) => s.toUpperCase().toLowerCase().replace(/\u03c2/g, "\u03c3");
 
 // Strings compared by code point (as Python compares them), not by UTF-16 unit.
 function codePointCompare(a, b) {
