@@ -188,7 +188,7 @@ export class EmolinkGrid extends EmolinkElement {
         this.syncSubscription();
         this.showPage();
       }
-      rows = p.page(r.table.rows(), r.table.dims);
+      rows = p.page(r.table.rows(), r.table.dims, r.table.version);
       this.cellLayout = pageLayout(p.cols, Math.ceil(p.size / p.cols), w, h, labelPx, top);
       layout = pickSlots(this.cellLayout, rows.slots);
     } else {

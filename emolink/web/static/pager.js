@@ -65,6 +65,7 @@ export class Pager {
     this.snapshotDue = true; // the FULL frame after WELCOME is the join's snapshot
     this.subscribed = false; // this connection has sent a SUBSCRIBE
     this.moves = 0;
+    this.sorted = null;     // the window's seat order: {version, order}
   }
 
   // A new connection (WELCOME): it holds the whole room (or nothing, past the limit) until it
@@ -75,6 +76,7 @@ export class Pager {
     this.snapshotDue = true;
     this.subscribed = false;
     this.lastSent = -Infinity;
+    this.sorted = null;
   }
 
   // A FULL frame: the join's snapshot, or the answer to the SUBSCRIBE in flight.
@@ -163,12 +165,21 @@ export class Pager {
 
   // The page's rows of `rows` ({ids, names, stale, points}, pd axes): those of the table (in
   // seat order) whose seats are on the page, and `slots`, each one's cell on the page.
-  // Whole (not paged): every row, in the table's order.
-  page(rows, pd) {
+  // Whole (not paged): every row, in the table's order. `version` (the table's, which changes
+  // with every join, leave or name) keeps the seat order between calls: points alone do not
+  // sort the window again.
+  page(rows, pd, version = null) {
     const n = rows.ids.length;
     if (!this.paged) return { ...rows, slots: [...rows.ids.keys()], cells: n };
-    const order = [...rows.ids.keys()].sort((a, b) =>
-      seatCompare([rows.ids[a], rows.names[a]], [rows.ids[b], rows.names[b]]));
+    if (version === null || !this.sorted || this.sorted.version !== version ||
+        this.sorted.order.length !== n) {
+      const folded = rows.names.map(caseFold);
+      const order = [...rows.ids.keys()].sort((a, b) =>
+        codePointCompare(folded[a], folded[b]) || codePointCompare(rows.names[a], rows.names[b]) ||
+        rows.ids[a] - rows.ids[b]);
+      this.sorted = { version, order };
+    }
+    const order = this.sorted.order;
     const out = { ids: [], names: [], stale: [], slots: [], cells: this.size };
     const pts = [];
     order.forEach((row, k) => {

@@ -396,7 +396,7 @@ if (room) {
 function currentRows() {
   const v = `${table.version}:${table.staleVersion}:${table.updates}:${table.dims}:` +
     `${pager.paged}:${pager.offset}:${pager.size}:${pager.held.offset}`;
-  if (v !== rowsVersion) { rowsVersion = v; rows = pager.page(table.rows(), table.dims); }
+  if (v !== rowsVersion) { rowsVersion = v; rows = pager.page(table.rows(), table.dims, table.version); }
   return rows;
 }
 
