@@ -86,6 +86,8 @@ def register(sub: SubParsers) -> None:
                    help="an alert rule to mark (default: sadness at twice chance for 60 s, "
                         "sadness:0.4:60 on the paper's map); repeatable")
     p.add_argument("--anonymise", action="store_true", help="pseudonyms instead of names")
+    p.add_argument("--lang", default=None, metavar="LANG",
+                   help="the report's language: ja, ar, en, ... (default: the locale, LANG)")
 
 
 def record_url(args: argparse.Namespace) -> str:
@@ -246,7 +248,7 @@ def run_report(args: argparse.Namespace) -> int:
     from ..mood import Regions, parse_rule
     from ..mood.alerts import default_rule
     from ..record.mcapio import read_recording
-    from ..record.report import head_count, plural, report_data, write_csv, write_html
+    from ..record.report import head_count, report_data, write_csv, write_html
     from ..record.reportplot import render
     from ..record.timeline import build_timeline
 
@@ -254,8 +256,14 @@ def run_report(args: argparse.Namespace) -> int:
     tl = build_timeline(rec)
     if not tl.samples:
         raise EmolinkError(f"{args.recording}: no frames recorded")
-    regions = Regions.from_teaching(load_teaching(
-        args.teach or ("paper" if tl.dims == 2 else "ekman3d")))
+    from ..i18n import choose, translator
+
+    try:
+        lang = choose(args.lang)
+    except ValueError as exc:
+        raise EmolinkError(f"--lang: {exc}") from None
+    teaching = load_teaching(args.teach or ("paper" if tl.dims == 2 else "ekman3d"))
+    regions = Regions.from_teaching(teaching)
     try:
         default = default_rule(regions.labels)
         rules = tuple(parse_rule(a) for a in args.alert) if args.alert else \
@@ -264,11 +272,14 @@ def run_report(args: argparse.Namespace) -> int:
             regions.index(r.region)
     except ValueError as exc:
         raise EmolinkError(str(exc)) from None
-    data = report_data(tl, regions, rules, anonymise=args.anonymise)
+    data = report_data(tl, regions, rules, anonymise=args.anonymise, lang=lang,
+                       words={k: dict(v) for k, v in teaching.words.items()})
     out = Path(args.out)
     png = out.with_suffix(".png") if out.suffix == ".html" else out
     # An anonymised report names no room either: a class's room is often its name.
-    title = "room (anonymised)" if args.anonymise else f"room {rec.metadata.get('room', '?')}"
+    t = translator(lang)
+    title = t("report.title_anon") if args.anonymise else \
+        t("report.title", room=rec.metadata.get("room", "?"))
     render(data, png, title)
     wrote = [str(png)]
     if out.suffix == ".html":
@@ -277,7 +288,8 @@ def run_report(args: argparse.Namespace) -> int:
     csv = out.with_suffix(".csv")
     write_csv(data, csv)
     wrote.append(str(csv))
-    cut = "" if rec.complete else " (the file was cut short; read up to its last chunk)"
-    print(f"{head_count(data)}, {data.t[-1] / 60:.1f} min, {plural(len(data.alerts), 'alert')}"
-          f"{cut}; wrote {', '.join(wrote)}")
+    cut = "" if rec.complete else t("report.cut_short")
+    print(t("report.cli", count=head_count(data), min=t.number(data.t[-1] / 60, 1),
+            alerts=t.n("report.alert_count", len(data.alerts)), cut=cut,
+            files=", ".join(wrote)))
     return 0

@@ -9,6 +9,10 @@ A participant is a person, not a connection: the recording has a key per (epoch,
 joined, and a reload, a reconnect, a taken-over seat or a restarted hub is a new key under the
 same name. The hub lets one seat hold a name at a time (compared by ``name_key``), so the keys
 of one name are one person: their rows are merged, and their joins counted.
+
+Every word a reader sees is in the report's language (``lang``: --lang, else the locale; the
+catalogs of emolink.i18n), the regions in the teaching set's words for it (its [labels]); the
+names are as typed, each isolated (<bdi> in HTML).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..i18n import Translator, translator
 from ..mood import AlertEvent, AlertRule, MoodTracker, Regions
 from ..protocol import name_key
 from .mcapio import Pseudonyms
@@ -53,11 +58,34 @@ class ReportData:
     alert_names: list[tuple[str, ...]] = field(default_factory=list)
     joined: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     left: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    lang: str = "en"                # the report's language (emolink.i18n)
+    words: dict[str, dict[str, str]] = field(default_factory=dict)   # the set's [labels]
+
+
+def tr(data: ReportData) -> Translator:
+    """The report's translator."""
+    return translator(data.lang)
+
+
+def region_word(data: ReportData, label: str) -> str:
+    """A region's label in the report's language (the teaching set's word), else as it is."""
+    return tr(data).label(data.words, label)
+
+
+def joined(data: ReportData, words: list[str]) -> str:
+    """Words joined with the language's comma ("a, b", 「a、b」)."""
+    return tr(data)("report.comma").join(words)
 
 
 def report_data(tl: Timeline, regions: Regions | None = None,
-                rules: tuple[AlertRule, ...] = (), anonymise: bool = False) -> ReportData:
-    """Summarise every sample of the timeline; accumulate time in region per participant."""
+                rules: tuple[AlertRule, ...] = (), anonymise: bool = False,
+                lang: str | None = None,
+                words: dict[str, dict[str, str]] | None = None) -> ReportData:
+    """Summarise every sample of the timeline; accumulate time in region per participant.
+    ``lang``: the report's language (None: the locale's); ``words``: the teaching set's
+    [labels] (its regions in that language)."""
+    t = translator(lang)
+    words = words or {}
     regions = regions or Regions.builtin("paper" if tl.dims == 2 else "ekman3d")
     start = tl.samples[0].t if tl.samples else 0.0
     tracker = MoodTracker(regions, rules, clock=lambda: 0.0)
@@ -90,10 +118,10 @@ def report_data(tl: Timeline, regions: Regions | None = None,
         if dt > 0 and live.any():
             np.add.at(tir, (s.keys[live], regions.classify(s.points[live])), dt)
     return ReportData(start, ts, mean, shares, active, list(tracker.monitor.events), tir, names,
-                      regions.labels, axis_words(regions),
+                      regions.labels, axis_words(regions, t, words),
                       rules[0].region if rules else None, alert_names,
                       np.asarray(tl.joined, np.float64) - start,
-                      np.asarray(tl.left, np.float64) - start)
+                      np.asarray(tl.left, np.float64) - start, t.lang, words)
 
 
 def person_names(names: list[str]) -> list[str]:
@@ -103,15 +131,21 @@ def person_names(names: list[str]) -> list[str]:
     return [first.setdefault(name_key(n), n) for n in names]
 
 
-def axis_words(regions: Regions) -> tuple[str, ...]:
+def axis_words(regions: Regions, t: Translator | None = None,
+               words: dict[str, dict[str, str]] | None = None) -> tuple[str, ...]:
     """Each map axis in words from the regions' faces, e.g. the paper's x: "surprise, sadness
     (-1) to happy, anger (+1)": never a fixed pleasure/arousal that the map may not mean."""
+    t = t or translator("en")
     out = []
     for j, axis in enumerate("xyz"[: regions.dims]):
         c = regions.centres[:, j]
-        neg = [lb for lb, v in zip(regions.labels, c, strict=True) if v <= -0.3]
-        pos = [lb for lb, v in zip(regions.labels, c, strict=True) if v >= 0.3]
-        out.append(f"{axis}: {', '.join(neg) or 'low'} (-1) to {', '.join(pos) or 'high'} (+1)")
+        neg = [t.label(words or {}, lb) for lb, v in zip(regions.labels, c, strict=True)
+               if v <= -0.3]
+        pos = [t.label(words or {}, lb) for lb, v in zip(regions.labels, c, strict=True)
+               if v >= 0.3]
+        comma = t("report.comma")
+        out.append(t("report.axis", axis=axis, low=comma.join(neg) or t("report.low"),
+                     high=comma.join(pos) or t("report.high")))
     return tuple(out)
 
 
@@ -193,18 +227,20 @@ def alert_words(data: ReportData, i: int, limit: int | None = None) -> str:
     """Who was in alert ``i``'s region when it fired: "Aiko, Ben and 3 more" (all without
     ``limit``)."""
     who = data.alert_names[i] if i < len(data.alert_names) else ()
+    t = tr(data)
     if not who:
-        return "no one named"
+        return t("report.no_one")
     if limit is not None and len(who) > limit:
-        return ", ".join(who[:limit]) + f" and {len(who) - limit} more"
-    return ", ".join(who)
+        return t("report.and_more", names=joined(data, list(who[:limit])), n=len(who) - limit)
+    return joined(data, list(who))
 
 
 def alert_html(data: ReportData, i: int) -> str:
     """``alert_words`` as HTML, each name in its own ``<bdi>``: a right-to-left name keeps the
     list's order and cannot pull the commas around it into its own direction."""
     who = data.alert_names[i] if i < len(data.alert_names) else ()
-    return ", ".join(f"<bdi>{html.escape(n)}</bdi>" for n in who) or "no one named"
+    return joined(data, [f"<bdi>{html.escape(n)}</bdi>" for n in who]) or \
+        html.escape(tr(data)("report.no_one"))
 
 
 def plural(n: int, word: str) -> str:
@@ -230,11 +266,14 @@ def write_csv(data: ReportData, out: str | Path) -> None:
     names, tir, _ = participant_rows(data)
     shares = shares_of(tir)
     where = presence(data)
+    t = tr(data)
+    regions = [region_word(data, lb) for lb in data.labels]
     with open(out, "w", newline="", encoding="utf-8-sig") as f:
         w = csv.writer(f)
-        w.writerow(["participant", "seconds recorded",
-                    *(f"seconds {lb}" for lb in data.labels),
-                    *(f"% {lb}" for lb in data.labels), "joins", "first joined", "last left"])
+        w.writerow([t("report.participant"), t("csv.recorded"),
+                    *(t("csv.seconds_in", region=r) for r in regions),
+                    *(t("csv.share_in", region=r) for r in regions), t("report.joins"),
+                    t("csv.first"), t("csv.last")])
         for i, n in enumerate(names):
             p = where[n]
             w.writerow([n, f"{tir[i].sum():.0f}", *(f"{v:.0f}" for v in tir[i]),
@@ -242,12 +281,12 @@ def write_csv(data: ReportData, out: str | Path) -> None:
                         "" if p.last is None else clock(data, p.last)])
 
 
-def people(n: int) -> str:
+def people(n: int, lang: str = "en") -> str:
     """A count of people in words: "0 participants", "1 participant", "2 participants"."""
-    return f"{n} participant{'' if n == 1 else 's'}"
+    return translator(lang).n("report.people", n)
 
 
-EMPTY_TABLE = "no one joined during the recording"
+EMPTY_TABLE = "report.empty_table"     # "no one joined during the recording"
 
 
 def clock(data: ReportData, t: float) -> str:
@@ -261,46 +300,68 @@ def span_words(data: ReportData) -> str:
     """The recording's date and clock span, e.g. "Tue 15 Dec 2026, 10:02:00-10:47:00"."""
     import datetime
 
-    day = datetime.datetime.fromtimestamp(data.start).strftime("%a %d %b %Y")
+    when = datetime.datetime.fromtimestamp(data.start)
+    day = when.strftime("%a %d %b %Y")
+    if data.lang != "en":
+        try:
+            from babel.dates import format_skeleton
+
+            day = format_skeleton("yMMMEd", when, locale=data.lang)
+        except ImportError:                   # without Babel: the date as numbers
+            day = when.strftime("%Y-%m-%d")
     end = float(data.t[-1]) if len(data.t) else 0.0
-    return f"{day}, {clock(data, 0.0)}-{clock(data, end)}"
+    return tr(data)("report.span", day=day, start=clock(data, 0.0), end=clock(data, end))
+
+
+def rule_words(data: ReportData, rule: AlertRule) -> str:
+    """An alert rule in words: "40% or more in sadness for 60 s"."""
+    return tr(data)("report.rule", share=tr(data).percent(rule.share),
+                    region=region_word(data, rule.region), s=f"{rule.hold_s:g}")
 
 
 def write_html(data: ReportData, png: str | Path, out: str | Path, title: str) -> None:
     """An HTML page: the date, the PNG inline, the alerts (clock time, since when) and the
     full table, sorted as the PNG's, in minutes and shares."""
+    t = tr(data)
+    esc = html.escape
     names, tir, region = participant_rows(data)
     shares = shares_of(tir)
     where = presence(data)
     img = base64.b64encode(Path(png).read_bytes()).decode()
-    head = "".join(f"<th>{html.escape(lb)}</th>" for lb in data.labels)
+    head = "".join(f"<th>{esc(region_word(data, lb))}</th>" for lb in data.labels)
 
     def left(n: str) -> str:
         last = where[n].last
-        return "the end" if last is None else clock(data, last)
-    rows = "".join("<tr><td dir=auto>" + html.escape(n) + f"</td><td>{tir[i].sum() / 60:.1f}"
+        return esc(t("report.the_end")) if last is None else clock(data, last)
+    rows = "".join("<tr><td dir=auto>" + esc(n) + f"</td><td>{t.number(tir[i].sum() / 60, 1)}"
                    f"</td><td>{clock(data, where[n].first)}</td><td>{left(n)}</td>"
                    f"<td>{where[n].joins}</td>" +
-                   "".join(f"<td>{100 * v:.0f}%</td>" for v in shares[i]) + "</tr>"
+                   "".join(f"<td>{t.percent(v)}</td>" for v in shares[i]) + "</tr>"
                    for i, n in enumerate(names))
-    alerts = "".join(f"<li>{clock(data, e.t)} (since {clock(data, e.since)}): "
-                     f"{html.escape(e.rule.describe())} ({e.share:.0%}): "
-                     f"{alert_html(data, i)}</li>"
-                     for i, e in enumerate(data.alerts)) or "<li>none</li>"
-    moves = "".join(f"<li>{clock(data, t)} <span dir=auto>{html.escape(n)}</span> {what}</li>"
-                    for t, n, what in comings_and_goings(data)) or "<li>none</li>"
-    order = f", most time in {html.escape(region)} first" if region else ""
-    table = (f"<table border=1 cellpadding=3><tr><th>participant</th><th>minutes</th>"
-             f"<th>joined</th><th>left</th><th>joins</th>{head}</tr>{rows}</table>"
-             if names else f"<p>{EMPTY_TABLE}.</p>")
+    alerts = "".join("<li>" + esc(t("report.alert_at", at=clock(data, e.t),
+                                     since=clock(data, e.since), rule=rule_words(data, e.rule),
+                                     share=t.percent(e.share))) +
+                     f": {alert_html(data, i)}</li>"
+                     for i, e in enumerate(data.alerts)) or f"<li>{esc(t('report.none'))}</li>"
+    said = {"joined": t("report.joined"), "joined again": t("report.joined_again"),
+            "left": t("report.left")}
+    moves = "".join(f"<li>{clock(data, at)} <span dir=auto>{esc(n)}</span> {esc(said[what])}"
+                    "</li>" for at, n, what in comings_and_goings(data)) or \
+        f"<li>{esc(t('report.none'))}</li>"
+    order = t("report.order_region", region=region_word(data, region)) if region else ""
+    table = (f"<table border=1 cellpadding=3><tr><th>{esc(t('report.participant'))}</th>"
+             f"<th>{esc(t('report.minutes'))}</th><th>{esc(t('report.joined_col'))}</th>"
+             f"<th>{esc(t('report.left_col'))}</th><th>{esc(t('report.joins'))}</th>{head}"
+             f"</tr>{rows}</table>" if names else f"<p>{esc(t(EMPTY_TABLE))}.</p>")
     Path(out).write_text(
-        f"<!doctype html><meta charset=utf-8><title>{html.escape(title)}</title>"
-        f"<h1>{html.escape(title)}</h1><p>{html.escape(span_words(data))}: "
-        f"{html.escape(head_count(data))}</p>"
-        f"<img src='data:image/png;base64,{img}' alt='the room over time' "
-        f"style='max-width:100%'><h2>Alerts</h2><ul>{alerts}</ul>"
-        f"<h2>Share of each participant's time per region{order}</h2>{table}"
-        f"<h2>Joins and leaves</h2><ul>{moves}</ul>",
+        f"<!doctype html><html lang={t.lang} dir={t.dir}><meta charset=utf-8>"
+        f"<title>{esc(title)}</title>"
+        f"<h1>{esc(title)}</h1><p>{esc(span_words(data))}: "
+        f"{esc(head_count(data))}</p>"
+        f"<img src='data:image/png;base64,{img}' alt='{esc(t('report.picture'))}' "
+        f"style='max-width:100%'><h2>{esc(t('report.alerts'))}</h2><ul>{alerts}</ul>"
+        f"<h2>{esc(t('report.table_heading', order=order))}</h2>{table}"
+        f"<h2>{esc(t('report.moves'))}</h2><ul>{moves}</ul>",
         encoding="utf-8")
 
 
@@ -309,6 +370,5 @@ def head_count(data: ReportData) -> str:
     "1 participant"."""
     where = presence(data)
     joins = sum(p.joins for p in where.values())
-    more = f" ({joins} joins: a reload or reconnect is the same person)" \
-        if joins > len(where) else ""
-    return people(len(where)) + more
+    more = tr(data).n("report.joins_note", joins) if joins > len(where) else ""
+    return people(len(where), data.lang) + more

@@ -35,10 +35,13 @@ from .report import (
     ReportData,
     clock,
     head_count,
+    joined,
     participant_rows,
     presence,
+    region_word,
     shares_of,
     span_words,
+    tr,
 )
 from .thumbs import face_legend
 
@@ -61,8 +64,8 @@ PLOTS_IN = (2.7, 3.3)        # the mean's and the shares' plots, inches
 TABLE_ROW_IN = (0.17, 0.155)  # a row of the table, inches, at 8 pt (up to 12 rows) and 7 pt
 TABLE_HEAD_IN = 0.6          # the table's title and margins
 MISSING_GLYPH = r"Glyph .* missing from font"
-EMPTY_ROOM = "no one was in the room"   # across the plots of a recording nobody was active in
-QUIET_ROOM = "no one was active"        # ... and one whose participants were all quiet
+EMPTY_ROOM = "report.empty_room"   # "no one was in the room": nobody was active all along
+QUIET_ROOM = "report.quiet_room"   # "no one was active": the participants were all quiet
 EMPTY_COLOUR = "#666"
 REGION_COLOURS = {"happy": "#f2c14e", "surprise": "#5fb3d9", "anger": "#d1495b",
                   "sadness": "#5b6fc7", "neutral": "#9aa0a6"}
@@ -200,7 +203,8 @@ def _time_axes(data: ReportData, ax: Any, x: NDArray[np.float64], top: bool) -> 
     unit = 60.0 if seconds >= ELAPSED_MINUTES_FROM_S else 1.0
     sec = ax.secondary_xaxis("top", functions=(lambda v: (v - x0) * 86400 / unit,
                                                lambda e: x0 + e * unit / 86400))
-    sec.set_xlabel("elapsed " + ("minutes" if unit == 60.0 else "seconds"), fontsize=8)
+    sec.set_xlabel(tr(data)("report.elapsed_min" if unit == 60.0 else "report.elapsed_s"),
+                   fontsize=8)
 
 
 def _alerts(data: ReportData, axes: list[Any], x_of: Any) -> None:
@@ -210,10 +214,14 @@ def _alerts(data: ReportData, axes: list[Any], x_of: Any) -> None:
     for i, e in enumerate(data.alerts[:MAX_CAPTIONS]):
         who = data.alert_names[i] if i < len(data.alert_names) else ()
         shown = [cut(n, CAPTION_NAME_CHARS) for n in who[:CAPTION_NAMES]]
-        more = f" and {len(who) - CAPTION_NAMES} more" if len(who) > CAPTION_NAMES else ""
+        t = tr(data)
+        names = joined(data, shown) or t("report.no_one")
+        if len(who) > CAPTION_NAMES:
+            names = t("report.and_more", names=names, n=len(who) - CAPTION_NAMES)
         # Two short lines up the dashed line, inside the axes (never pushing the layout).
-        note = axes[-1].annotate(f"alert: {e.rule.region} {e.share:.0%}\n"
-                                 f"{', '.join(shown) or 'no one named'}{more}",
+        caption = t("report.caption", region=region_word(data, e.rule.region),
+                    share=t.percent(e.share))
+        note = axes[-1].annotate(f"{caption}\n{names}",
                                  (x_of(e.t), 2), color="#c00", fontsize=7, ha="left",
                                  va="bottom", rotation=90, annotation_clip=True,
                                  linespacing=1.1, bbox={"facecolor": "white", "alpha": 0.8,
@@ -236,12 +244,14 @@ def _table(data: ReportData, ax: Any) -> None:
     names, tir, region = participant_rows(data)
     rows = table_rows(data)
     ax.axis("off")
-    order = f", most time in {region} first" if region else ", most time recorded first"
-    shown = f"; the first {rows} (all in the HTML and CSV)" if rows < len(names) else ""
-    plain(ax.set_title(f"share of each participant's time per region{order}: "
-                       f"{head_count(data)}{shown}", loc="left", fontsize=10))
+    t = tr(data)
+    order = t("report.order_region", region=region_word(data, region)) if region else \
+        t("report.order_time")
+    shown = t("report.first_rows", n=rows) if rows < len(names) else ""
+    plain(ax.set_title(t("report.table_title", order=order, count=head_count(data),
+                         shown=shown), loc="left", fontsize=10))
     if not rows:
-        ax.text(0.0, 0.9, EMPTY_TABLE, transform=ax.transAxes, ha="left", va="top",
+        ax.text(0.0, 0.9, t(EMPTY_TABLE), transform=ax.transAxes, ha="left", va="top",
                 fontsize=10, color=EMPTY_COLOUR)
         return
     shares = shares_of(tir[:rows])
@@ -249,15 +259,16 @@ def _table(data: ReportData, ax: Any) -> None:
 
     def left(n: str) -> str:
         last = where[n].last
-        return "end" if last is None else clock(data, last)
-    cells = [[cut(names[i]), f"{tir[i].sum() / 60:.1f}", clock(data, where[names[i]].first),
-              left(names[i]), f"{where[names[i]].joins}",
-              *(f"{100 * v:.0f}%" for v in shares[i])] for i in range(rows)]
+        return t("report.end") if last is None else clock(data, last)
+    cells = [[cut(names[i]), t.number(tir[i].sum() / 60, 1),
+              clock(data, where[names[i]].first), left(names[i]), f"{where[names[i]].joins}",
+              *(t.percent(v) for v in shares[i])] for i in range(rows)]
     fixed = [NAME_COLUMN, 0.07, 0.08, 0.08, 0.05]
     rest = (1.0 - sum(fixed)) / max(len(data.labels), 1)
     table = ax.table(cellText=cells,
-                     colLabels=["participant", "minutes", "joined", "left", "joins",
-                                *data.labels],
+                     colLabels=[t("report.participant"), t("report.minutes"),
+                                t("report.joined_col"), t("report.left_col"), t("report.joins"),
+                                *(region_word(data, lb) for lb in data.labels)],
                      loc="upper center", cellLoc="right",
                      colWidths=[*fixed, *([rest] * len(data.labels))])
     table.auto_set_font_size(False)
@@ -282,7 +293,11 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
         data = replace(data, t=np.zeros(1), mean=np.full((1, data.mean.shape[1]), np.nan),
                        shares=np.zeros((1, len(data.labels))), active=np.zeros(1, np.int64))
 
-    texts = [title, *data.names, *data.labels, *data.axes]
+    t = tr(data)
+    regions = [region_word(data, lb) for lb in data.labels]
+    # Every text the picture holds, so the fonts chosen have all of its characters.
+    texts = [title, *data.names, *regions, *data.axes, t("report.mean_title", title="",
+             span="", smoothing=""), t("report.share_title"), t(EMPTY_ROOM), t(QUIET_ROOM)]
     rows = table_rows(data)
     table_in = TABLE_HEAD_IN + (rows + 1) * TABLE_ROW_IN[rows > 12] if rows else TABLE_HEAD_IN
     with matplotlib.rc_context({"font.family": font_families(texts)}), \
@@ -303,34 +318,33 @@ def render(data: ReportData, out: str | Path, title: str = "emolink room") -> An
         lo, hi = band(data.mean, window) if window > 1 else (data.mean, data.mean)
         for j in range(data.mean.shape[1]):
             words = data.axes[j] if j < len(data.axes) else "xyz"[j]
-            line, = ax_mean.plot(x, mean[:, j], lw=1.6, label=f"mean {words}")
+            line, = ax_mean.plot(x, mean[:, j], lw=1.6, label=t("report.mean_of", axis=words))
             if window > 1:
                 ax_mean.fill_between(x, lo[:, j], hi[:, j], color=line.get_color(), alpha=0.15,
                                      lw=0)
         ax_mean.axhline(0, color="#888", lw=0.6)
         ax_mean.set_ylim(-1.05, 1.05)
-        ax_mean.set_ylabel("map units")
+        ax_mean.set_ylabel(t("report.map_units"))
         step = float(np.median(np.diff(data.t))) if len(data.t) > 1 else 1.0
-        smoothing = (f" (smoothed over {window * step:.0f} s; raw as a band)" if window > 1
-                     else "")
-        plain(ax_mean.set_title(f"{title}, {span_words(data)}: the room's mean point"
-                                f"{smoothing}", loc="left", fontsize=10))
+        smoothing = (t("report.smoothing", s=f"{window * step:.0f}") if window > 1 else "")
+        plain(ax_mean.set_title(t("report.mean_title", title=title, span=span_words(data),
+                                  smoothing=smoothing), loc="left", fontsize=10))
         plain(*ax_mean.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
               .get_texts())
-        ax_share.stackplot(x, smooth(data.shares, window).T * 100, labels=data.labels,
+        ax_share.stackplot(x, smooth(data.shares, window).T * 100, labels=regions,
                            colors=colours(data.labels), alpha=0.9)
         ax_share.set_ylim(0, 100)
-        ax_share.set_ylabel("% of active participants")
-        ax_share.set_title("share of the room per region", loc="left", fontsize=10)
+        ax_share.set_ylabel(t("report.share_axis"))
+        ax_share.set_title(t("report.share_title"), loc="left", fontsize=10)
         faces = face_legend(ax_share, data.labels, data.mean.shape[1], colours(data.labels))
         plain(*ax_share.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
                                **faces).get_texts())
         for ax in (ax_mean, ax_share):
             _time_axes(data, ax, x, top=ax is ax_mean)
-        ax_share.set_xlabel("clock time")
+        ax_share.set_xlabel(t("report.clock"))
         _alerts(data, [ax_mean, ax_share], x_of)
         if not data.active.any():       # an empty room: say so, over lines that are not there
-            words = EMPTY_ROOM if not data.names else QUIET_ROOM
+            words = t(EMPTY_ROOM if not data.names else QUIET_ROOM)
             for ax in (ax_mean, ax_share):
                 ax.text(0.5, 0.5, words, transform=ax.transAxes, ha="center", va="center",
                         fontsize=12, color=EMPTY_COLOUR,
