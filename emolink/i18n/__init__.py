@@ -27,8 +27,8 @@ from typing import Any
 
 DOMAIN = "emolink"
 DEFAULT = "en"
-LANGS = ("en", "ja", "ar")          # every language with a catalog; the first is the fallback
-RTL = frozenset({"ar", "he", "fa", "ur"})
+# Languages written right to left (their pages get dir="rtl").
+RTL = frozenset({"ar", "he", "fa", "ur", "ps", "sd", "ug", "yi", "dv", "ckb"})
 FSI, PDI = "\u2068", "\u2069"       # first-strong isolate .. pop: a name in running text
 
 
@@ -39,6 +39,17 @@ def isolate(name: str) -> str:
 
 def locale_dir() -> str:
     return str(resources.files("emolink").joinpath("locale"))
+
+
+def _compiled() -> tuple[str, ...]:
+    """Every language with a compiled catalog, English first (the fallback)."""
+    folder = resources.files("emolink").joinpath("locale")
+    found = sorted(p.name for p in folder.iterdir()
+                   if p.joinpath("LC_MESSAGES", f"{DOMAIN}.mo").is_file())
+    return (DEFAULT, *(lang for lang in found if lang != DEFAULT))
+
+
+LANGS = _compiled()                 # a new catalog, once compiled, is a language here
 
 
 def normalise(tag: str | None) -> str | None:
