@@ -165,3 +165,25 @@ def test_the_grid_window_pages_a_lecture_and_subscribes_to_its_page() -> None:
 
     with xvfb() as display:
         asyncio.run(asyncio.wait_for(main(display), 120))
+
+
+@pytest.mark.xfail(strict=True, reason="hub: Room.tick sends the shared room FRAME before "
+                   "_full_view moves a new viewer past the limit to the summary only")
+def test_a_viewer_joining_past_the_full_view_limit_gets_no_points() -> None:
+    """protocol.md: past the limit an unsubscribed viewer gets ERROR FULL, then SUMMARY and
+    empty heartbeat FRAMEs only. Its first tick's shared FRAME carries the room's points."""
+    from emolink.protocol import Frame, Hello, quantise
+
+    from .helpers import MemoryViewer, make_room, tick
+
+    room = make_room(full_view_limit=3)
+    for i, name in enumerate("abcd"):
+        room.join(f"s{i}", Hello("r", name, 1, None), 0.0)
+        room.point(f"s{i}", quantise((0.5, 0.5)), 0.0)
+    tick(room, [], 0.05)
+    late = MemoryViewer(room, "late", 0.06)
+    room.point("s0", quantise((-0.5, 0.5)), 0.07)        # the room moves in its first tick
+    tick(room, [late], 0.1)
+    tick(room, [late], 0.15)
+    moved = [m for m in late.messages if isinstance(m, Frame) and len(m.points)]
+    assert moved == [], moved
