@@ -17,7 +17,7 @@ import numpy as np
 from benchmarks.browser import chromium
 from benchmarks.rawclient import RawPeer, open_peers, point_frame
 from emolink.mood.regions import Regions
-from emolink.protocol import ROLE_SEND, Frame, Summary, dequantise, parse_hub
+from emolink.protocol import ROLE_SEND, Frame, Summary, Welcome, dequantise, parse_hub
 
 from .helpers import running_hub
 from .test_web_browser import js_until, run
@@ -115,6 +115,19 @@ def test_the_grid_of_a_lecture_gets_its_window_only_and_pages() -> None:
             await page.click("#page-prev")              # the button, as PageUp
             await js_until(page, f"window.emolinkView.paging.offset === {N - 2 * size}",
                            what="a page back")
+            # A lost connection: the page comes back on the same page and subscribes again.
+            room = hub.rooms[ROOM]
+            (conn,) = room.viewers
+            sent = await page.evaluate("window.emolinkView.hub.subscribes")
+            transport = hub.connections[conn].transport
+            assert transport is not None
+            transport.abort()
+            await js_until(page, "window.emolinkView.state === 'joined' && "
+                           f"window.emolinkView.hub.subscribes > {sent} && "
+                           f"window.emolinkView.names[0] === 'p{N - 2 * size:05d}' && "
+                           f"window.emolinkView.paging.held.offset === {N - 3 * size}",
+                           timeout=20, what="the same page after a reconnect")
+            assert conn not in room.viewers and len(room.subs.of) == 1
             await page.keyboard.press("Home")
             await js_until(page, "window.emolinkView.names[0] === 'p00000' && "
                            "window.emolinkView.paging.held.offset === 0", what="the first page")
@@ -131,11 +144,17 @@ def test_the_grid_of_a_lecture_gets_its_window_only_and_pages() -> None:
             assert 3 <= windows <= 12, windows
             assert len(joined) < N and len(joined) <= 3 * size + 2 * size + 3 * size, len(joined)
             assert not any(size * 3 < s < N - 3 * size for s in seats), sorted(seats)
-            # Points: only of participants the page was told of, from the subscription's first
-            # FULL frame on. (Before it, the hub sends a viewer that joins a room past the
-            # limit the room's changes of that one tick: frames[1] may hold others' points.)
-            first = next(i for i, f in enumerate(frames) if f.full and i > 0)
-            after = frames[first:]
+            # Points: only of participants the page was told of, from each connection's first
+            # subscribed FULL frame on. (Before it, the hub sends a viewer that joins a room
+            # past the limit the room's changes of one tick: test_viewer_lecture's xfail.)
+            after, fulls = [], 0
+            for m in got:
+                if isinstance(m, Welcome):
+                    fulls = 0
+                elif isinstance(m, Frame):
+                    fulls += m.full
+                    if fulls >= 2:                      # the join's snapshot, then the window
+                        after.append(m)
             records = sum(len(f.points) // 4 for f in after)
             ids = {int.from_bytes(f.points[i:i + 2], "big") for f in after
                    for i in range(0, len(f.points), 4)}
