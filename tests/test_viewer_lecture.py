@@ -9,6 +9,7 @@ import asyncio
 import os
 import shutil
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -187,3 +188,59 @@ def test_a_viewer_joining_past_the_full_view_limit_gets_no_points() -> None:
     tick(room, [late], 0.15)
     moved = [m for m in late.messages if isinstance(m, Frame) and len(m.points)]
     assert moved == [], moved
+
+
+def test_the_grid_view_holds_its_window_only_and_the_overview_draws_the_summary() -> None:
+    """In-process (headless GL): the view's table holds the page and its margins, never the
+    room; End shows the last seats; the overview's tracker counts the SUMMARY's regions."""
+    from emolink.aio import LoopThread
+    from emolink.face.capture import offscreen_window
+    from emolink.hub import Hub, HubConfig
+    from emolink.receiver.lecture import lecture_overview
+    from emolink.receiver.viewer import GridView, NetworkThread
+
+    from .test_viewer import run_until
+
+    bg = LoopThread()
+    stop = asyncio.Event()
+    ready: list[str] = []
+
+    async def serve() -> None:
+        async with Hub(HubConfig(host="127.0.0.1", port=0)).running() as hub, \
+                lecture(hub, moving=False):
+            ready.append(hub.url)
+            await stop.wait()
+    done = asyncio.run_coroutine_threadsafe(serve(), bg.loop)
+    window = offscreen_window(1280, 720)
+    net = None
+    try:
+        t0 = time.monotonic()
+        while not ready:
+            assert time.monotonic() - t0 < 60 and not done.done(), "no hub"
+            time.sleep(0.05)
+        net = NetworkThread(ready[0], ROOM).start()
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model, lambda: "",
+                        net.lecture)
+        pager = net.lecture.pager
+        size = (1280, 720)
+        run_until(view, lambda: pager.paged and view.faces_drawn == pager.size and
+                  view.seat_of("p00000") is not None, net, 30, size)
+        assert len(net.receiver.table) <= 3 * pager.size < N
+        assert view.move_page("End")
+        run_until(view, lambda: view.seat_of("p01199") is not None and
+                  view.seat_of("p00000") is None, net, 15, size)
+        assert len(net.receiver.table) <= 3 * pager.size
+        overview = lecture_overview(2)
+        overview.tracker.hub = net.lecture.summary
+        s = overview.tracker.update(np.zeros((0, 2)), np.zeros(0, bool))
+        regions = Regions.builtin("paper")
+        region_of = regions.classify(dequantise(spots()))
+        assert s.n == N and list(s.counts) == [int((region_of == k).sum())
+                                               for k in range(len(regions))]
+    finally:
+        if net is not None:
+            net.stop()
+        window.close()
+        bg.loop.call_soon_threadsafe(stop.set)
+        done.result(30)
+        bg.stop()
