@@ -7,10 +7,16 @@ a temporary folder). Run by ``scripts/docs_shots``; look at each picture before 
 - docs/web-mood.png: the grid with the overview, the sadness region opened (clicked)
 - docs/report.png: the report of a 45-minute lesson (a synthetic class of 30)
 - docs/mood-overview.png: the desktop mood overview of a room of 24 wandering participants
+- docs/web-join-phone-ja.png: the join page of a class link made with --lang ja, on a phone
+- docs/web-map-ar.png: the emotion map in Arabic, right to left, after pressing 4 (sadness)
+- docs/web-mood-ja.png: the grid with the overview in Japanese, the sadness region opened
+
+``--only i18n`` makes only the last three (the pages in other languages).
 """
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import sys
 import tempfile
@@ -93,6 +99,57 @@ async def pages() -> None:
         await phone.screenshot(path=str(DOCS / "web-join-phone.png"))
 
 
+async def other_languages() -> None:
+    """The join page of a Japanese class link on a phone, the map in Arabic, the teacher's
+    grid with the overview in Japanese (the sadness region opened)."""
+    private = Hub(HubConfig(host="127.0.0.1", port=0, secret=SECRET))
+    async with private.running(), chromium(has_touch=True, is_mobile=True,
+                                           locale="ja-JP") as ctx:
+        link = class_url(f"http://127.0.0.1:{private.port}", "7b",
+                         mint_class_token(SECRET, "7b", 30), lang="ja")
+        phone = await ctx.new_page()
+        await phone.set_viewport_size({"width": 390, "height": 844})
+        await phone.goto(link)
+        await until(phone, "document.documentElement.lang === 'ja' && "
+                    "!document.getElementById('join').hidden")
+        await phone.fill("#name", "山田 花子")
+        await phone.screenshot(path=str(DOCS / "web-join-phone-ja.png"))
+    hub = Hub(HubConfig(host="127.0.0.1", port=0))
+    async with hub.running(), chromium() as ctx:
+        base = f"http://127.0.0.1:{hub.port}"
+        senders = [Sender(hub.url, "7b", n) for n in NAMES]
+        for s in senders:
+            s.start()
+        await asyncio.gather(*(s.wait_connected() for s in senders))
+        walks = [Wander(seed=i) for i in range(len(senders))]
+        for i, (s, w) in enumerate(zip(senders, walks, strict=True)):
+            sad = (-0.45 - 0.1 * (i % 5), -0.4 - 0.12 * (i // 5))      # 13 of 30 in sadness
+            s.set_point(*(sad if i < 13 else w.at(3.0 + i)))
+        try:
+            me = await ctx.new_page()
+            await me.set_viewport_size({"width": 900, "height": 600})
+            await me.goto(f"{base}/?room=7b&name=سارا&lang=ar")
+            await until(me, "window.emolinkMap && window.emolinkMap.modelId")
+            await me.focus("#map")
+            await me.keyboard.press("4")
+            await asyncio.sleep(0.8)
+            await me.screenshot(path=str(DOCS / "web-map-ar.png"))
+            await me.click("#leave")             # she leaves: the grid shows the 30
+            await me.close()
+            page = await ctx.new_page()
+            await page.set_viewport_size({"width": 1280, "height": 720})
+            await page.goto(f"{base}/view?room=7b&mood=1&lang=ja")
+            await until(page, "window.emolinkView && window.emolinkView.faces === 30 && "
+                        "window.emolinkView.mood.draws >= 1")
+            box = await page.evaluate("document.getElementById('mood-map')"
+                                      ".getBoundingClientRect().toJSON()")
+            await page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["height"])
+            await asyncio.sleep(0.5)
+            await page.screenshot(path=str(DOCS / "web-mood-ja.png"))
+        finally:
+            await asyncio.gather(*(s.close() for s in senders))
+
+
 def report() -> None:
     from emolink.mood.alerts import default_rule
     from emolink.mood.regions import Regions
@@ -145,11 +202,20 @@ def desktop_overview() -> None:
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", choices=("i18n",), default=None,
+                    help="make only the pictures of the pages in other languages")
+    args = ap.parse_args()
     t0 = time.monotonic()
-    asyncio.run(asyncio.wait_for(pages(), 180))
-    report()
-    desktop_overview()
-    for name in ("web-join-phone", "web-map", "web-grid", "web-mood", "report", "mood-overview"):
+    made = ["web-join-phone-ja", "web-map-ar", "web-mood-ja"]
+    if args.only is None:
+        asyncio.run(asyncio.wait_for(pages(), 180))
+        report()
+        desktop_overview()
+        made = ["web-join-phone", "web-map", "web-grid", "web-mood", "report",
+                "mood-overview", *made]
+    asyncio.run(asyncio.wait_for(other_languages(), 180))
+    for name in made:
         print(f"wrote docs/{name}.png")
     print(f"in {time.monotonic() - t0:.0f} s: look at each before committing it")
     return 0
