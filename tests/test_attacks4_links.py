@@ -8,6 +8,7 @@ import asyncio
 import contextlib
 import socket
 import time
+from typing import Any
 
 from benchmarks.hostile import UPGRADE, frame, hub_messages
 from benchmarks.rawclient import RawPeer, open_peers, point_frame
@@ -244,9 +245,9 @@ def test_a_connection_dropped_by_the_keepalive_is_told_why() -> None:
 # -- attack 12: what idle connections cost a tick ------------------------------------------------
 
 
-def idle_room(viewers: int, senders: int = 0) -> Room:
+def idle_room(viewers: int, senders: int = 0, **kw: Any) -> Room:
     """A room whose viewers and send-only clients all joined at t=0, and then nothing."""
-    room = make_room()
+    room = make_room(**kw)
     for c in range(viewers):
         room.join(c, Hello("r", f"v{c}", ROLE_VIEW), 0.0)
     for c in range(viewers, viewers + senders):
@@ -276,8 +277,9 @@ def test_an_idle_tick_looks_only_at_viewers_with_something_due() -> None:
 def test_heartbeats_and_status_are_spread_over_the_ticks_of_a_second() -> None:
     """2000 viewers and 2000 send-only clients that joined in one tick heard their heartbeats
     in one tick, every second: 4000 writes in one tick. They are spread over the second, each
-    still once a second."""
-    room = idle_room(2000, senders=2000)
+    still once a second. (Whole-room viewers: past the full-view limit they would get the
+    summary instead, whose first tick sends more.)"""
+    room = idle_room(2000, senders=2000, full_view_limit=2000)
     per_tick: list[int] = []
     got: dict[int, int] = {}
     for k in range(1, 81):                        # 4 s
