@@ -50,12 +50,13 @@ class SummaryTracker(MoodTracker):
     hub: Summary | None = None
 
     def update(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
-               t: float | None = None) -> MoodSummary:
+               t: float | None = None, *rest: Any, **options: Any) -> MoodSummary:
+        """``MoodTracker.update`` (its further arguments passed on), or the SUMMARY's."""
         if self.hub is None:
-            return super().update(points, stale, t)
+            return super().update(points, stale, t, *rest, **options)
         now = self.clock() if t is None else t
         summary = mood_summary(self.hub, self.regions, now)
-        self.fired = self.monitor.update(summary)
+        self.fired = self.monitor.update(summary, *rest, **options)
         summary = replace(summary, alerts=tuple(r.region for r in self.monitor.active))
         if summary.n_active:
             self.history.add(now, summary.mean)
