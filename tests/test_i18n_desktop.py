@@ -99,3 +99,35 @@ def test_the_desktop_map_speaks_japanese_by_the_locale_and_by_lang(hub_url: str,
                                                                    "LANGUAGE": ""})
         assert str(english["status"]).startswith(
             "you are showing: neutral  |  connected as 山田 花子  |  "), english
+
+
+def test_the_desktop_grid_says_its_status_and_an_empty_room_in_japanese(hub_url: str) -> None:
+    """The grid window's status line and an empty room's words, headless (GL offscreen)."""
+    import pyglet
+
+    from emolink.face.capture import offscreen_window
+    from emolink.hub.auth import mint_token
+    from emolink.receiver.labels import text_of, ui_font
+    from emolink.receiver.viewer import GridView, NetworkThread, _status_fn
+
+    from .helpers import until
+
+    loop = LoopThread()
+    window = offscreen_window(640, 360)
+    net = NetworkThread(hub_url, "r", token=mint_token(SECRET, "r", "teacher", "viewer")).start()
+    try:
+        view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
+                        _status_fn(net, "7b", "ja"), net.lecture, "ja")
+        loop.submit(until(lambda: net.connected, timeout=10, what="the grid joins"))
+        for _ in range(20):
+            view.frame(0.05, 640, 360)
+        status, empty = text_of(view.status_label), view.empty_label.text
+        assert status.startswith("7b  |  接続済み  |  0人  |  毎秒"), status
+        assert status.endswith("人が見ています"), status
+        assert empty == "まだ誰も参加していません"
+        font = pyglet.font.load(ui_font(), 11)
+        assert all(font.face.get_character_index(c) for c in status + empty if not c.isspace())
+    finally:
+        net.stop()
+        window.close()
+        loop.stop()

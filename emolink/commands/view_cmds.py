@@ -30,6 +30,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--size", default="1280x720", help="with --headless: WxH (default 1280x720)")
     p.add_argument("--mood", action="store_true",
                    help="show the mood overview (key M toggles it; headless: beside the grid)")
+    p.add_argument("--lang", default=None, metavar="LANG",
+                   help="the window's language: ja, ar, en, ... (default: the locale, LANG)")
     add_client_options(p)
 
     p = add_command(sub, "face", "render one face from an emotion point to a PNG", run_face)
@@ -52,9 +54,14 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def run_view(args: argparse.Namespace) -> int:
+    from ..i18n import choose
     from ..receiver.viewer import run_headless, run_window
 
     check_url(args.url)
+    try:
+        lang = choose(args.lang)
+    except ValueError as exc:
+        raise EmolinkError(f"--lang: {exc}") from None
     if not args.headless and not has_display():
         print("emolink view: no display; use --headless --snapshot FILE", file=sys.stderr)
         return 2
@@ -62,12 +69,13 @@ def run_view(args: argparse.Namespace) -> int:
         check_image_path(args.snapshot, "--snapshot")
         size = parse_size(args.size)
         report = run_headless(args.url, args.room, args.seconds, args.snapshot, size,
-                              token=args.token, ssl=client_ssl(args), mood=args.mood)
+                              token=args.token, ssl=client_ssl(args), mood=args.mood,
+                              lang=lang)
         state = "connected" if report["connected"] else "not connected"
         where = f", wrote {args.snapshot}" if args.snapshot else ""
         print(f"{report['frames']} frames, {report['faces']} faces, {state}{where}")
         return 0 if report["connected"] else 1
-    run_window(args.url, args.room, args.token, client_ssl(args), mood=args.mood)
+    run_window(args.url, args.room, args.token, client_ssl(args), mood=args.mood, lang=lang)
     return 0
 
 

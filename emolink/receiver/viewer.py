@@ -24,7 +24,14 @@ from ..aio import LoopThread
 from ..face.geometry import face_geometry, grid_layout, instance_data
 from ..model import EmotionModel
 from .client import Receiver
-from .labels import connection_words, fit_status, fit_text, script_label, ui_font
+from .labels import (
+    STATUS_SEPARATOR,
+    connection_words,
+    fit_status,
+    fit_text,
+    script_label,
+    ui_font,
+)
 from .lecture import LectureLink, lecture_overview
 from .pager import PAGE_RADIUS_PX, page_layout, page_shape
 from .smoothing import Smoother
@@ -86,14 +93,17 @@ class GridView:
     """
 
     def __init__(self, source: Callable[[], tuple[Any, ...]], model: Callable[[], EmotionModel],
-                 status: Callable[[], str], lecture: LectureLink | None = None) -> None:
+                 status: Callable[[], str], lecture: LectureLink | None = None,
+                 lang: str | None = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
+        from ..i18n import translator
 
         self.pyglet = pyglet
         self.source, self.model, self.status = source, model, status
         self.lecture = lecture
+        self.empty_text = translator(lang)("grid.empty")     # EMPTY_TEXT in the window's language
         self._page_key: tuple[Any, ...] = ()
         self.renderer = FaceRenderer()
         self.smoother = Smoother(model().dims)
@@ -216,7 +226,7 @@ class GridView:
             self.status_label.y = height - 6
             self.dirty = True
         # An empty room says so (only while connected: otherwise the status line says why).
-        empty = (EMPTY_TEXT if not len(seated_ids) and connected else "", grid_w, height)
+        empty = (self.empty_text if not len(seated_ids) and connected else "", grid_w, height)
         if empty != self._empty_key:
             self._empty_key = empty
             fit_text(self.empty_label, empty[0], grid_w - 16.0)
@@ -272,23 +282,35 @@ class RateMeter:
         return self.rate
 
 
-def _status_fn(net: NetworkThread, room: str) -> Callable[[], str]:
+def _status_fn(net: NetworkThread, room: str, lang: str | None = None) -> Callable[[], str]:
+    """The grid's status line in ``lang`` (else the locale's): the room, the connection, how
+    many take part, updates a second, how many watch."""
+    from ..i18n import refusal_key, translator
+
     meter = RateMeter()
+    t = translator(lang)
 
     def status() -> str:
         r = net.receiver
-        state = "connected" if net.connected else connection_words(r)
-        n = len(r.table)
-        people = net.lecture.words() or f"{n} participant{'' if n == 1 else 's'}"
-        return (f"{room}  |  {state}  |  {people}  |  "
-                f"{meter(r.table.updates):.0f} updates/s  |  {r.watchers} watching")
+        if net.connected:
+            state = t("state.joined")
+        elif t.lang == "en":           # the hub's own words, as before
+            state = connection_words(r)
+        else:                          # a refusal as the pages' plain sentence
+            key = refusal_key(r.state.value, r.reason or "")
+            state = t("state." + r.state.value) + (f": {t(key)}" if key else "")
+        people = net.lecture.words() or t.n("report.people", len(r.table))
+        return STATUS_SEPARATOR.join((room, state, people,
+                                      t("grid.updates", n=f"{meter(r.table.updates):.0f}"),
+                                      t.n("map.watching", r.watchers)))
     return status
 
 
 def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
                  size: tuple[int, int] = (1280, 720), gif: str | None = None,
                  gif_fps: float = 8.0, token: str | None = None,
-                 ssl: Any = None, mood: bool = False) -> dict[str, Any]:
+                 ssl: Any = None, mood: bool = False,
+                 lang: str | None = None) -> dict[str, Any]:
     """Watch ``room`` offscreen for ``seconds``; write the last frame (and a GIF); report."""
     from ..face.capture import offscreen_window, save_png
 
@@ -299,7 +321,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
     gif_frames: list[NDArray[np.uint8]] = []
     try:
         view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
-                        _status_fn(net, room), net.lecture)
+                        _status_fn(net, room, lang), net.lecture, lang)
         t0 = last = time.monotonic()
         next_gif = t0
         frames = 0
@@ -344,7 +366,8 @@ def save_gif(frames: list[NDArray[np.uint8]], path: str, fps: float, width: int 
 
 
 def open_grid_window(url: str, room: str, token: str | None = None,
-                     ssl: Any = None, mood: bool = False) -> tuple[Any, NetworkThread]:
+                     ssl: Any = None, mood: bool = False,
+                     lang: str | None = None) -> tuple[Any, NetworkThread]:
     """The interactive grid window (F fullscreen, S screenshot, M mood overview, Esc closes;
     a large room: PageUp, PageDown, Home, End and the wheel page it) and its network.
 
@@ -361,8 +384,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
 
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
-    view = GridView(net.receiver.copy_state, lambda: net.receiver.model, _status_fn(net, room),
-                    net.lecture)
+    view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
+                    _status_fn(net, room, lang), net.lecture, lang)
     overview = [lecture_overview(dims=net.receiver.model.dims) if mood else None]
     nobody = (np.zeros((0, net.receiver.model.dims), np.float32), np.zeros(0, bool))
 
@@ -523,12 +546,12 @@ def exit_on_signals() -> Iterator[None]:
 
 
 def run_window(url: str, room: str, token: str | None = None, ssl: Any = None,
-               mood: bool = False) -> None:
+               mood: bool = False, lang: str | None = None) -> None:
     """Show the grid window until it is closed, or SIGINT or SIGTERM."""
     import pyglet
 
     with exit_on_signals():             # from before the window shows: no signal is lost
-        window, net = open_grid_window(url, room, token, ssl, mood)
+        window, net = open_grid_window(url, room, token, ssl, mood, lang)
         try:
             pyglet.app.run(None)        # no redraw timer: the window draws when it changed
             if window.context is not None:   # stopped by a signal: close as its X button does

@@ -12,6 +12,8 @@ export default {
   "csv.seconds_in": "seconds {region}",
   "csv.share_in": "% {region}",
   "desk.map_keys": "click/drag: point   1-9: faces   arrows: nudge   0/space: neutral",
+  "grid.empty": "no one has joined yet",
+  "grid.updates": "{n} updates/s",
   "join.class_status": "{room}  |  type your name to join",
   "join.hint": "A teacher's link fills these in.",
   "join.intro": "Join your class and show how you feel: only a point on the emotion map travels.",

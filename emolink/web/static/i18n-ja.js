@@ -12,6 +12,8 @@ export default {
   "csv.seconds_in": "{region}の秒数",
   "csv.share_in": "{region}の割合(%)",
   "desk.map_keys": "クリック/ドラッグ: 指す   1〜9: 顔   矢印: 少し動かす   0/スペース: 中央",
+  "grid.empty": "まだ誰も参加していません",
+  "grid.updates": "毎秒{n}回更新",
   "join.class_status": "{room}  |  名前を入力して参加してください",
   "join.hint": "先生のリンクを開くと自動で入力されます。",
   "join.intro": "授業に参加して、今の気持ちを伝えましょう。送られるのは感情マップ上の一点だけです。",
