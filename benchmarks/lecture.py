@@ -100,16 +100,27 @@ class Proc:
                 self.proc.wait(5)
 
 
+# On a shared machine a process waiting for a core measures the queue, not itself: with root,
+# the hubs run at nice -10 and the measuring viewers at -5 (the senders, the load, at 0).
+HUB_NICE, VIEWER_NICE = -10, -5
+
+
+def niced(level: int, argv: list[str]) -> list[str]:
+    """``argv`` at nice ``level`` when we may (root); as it is otherwise. ``nice`` execs, so
+    the process's pid is the one started."""
+    return ["nice", "-n", str(level), *argv] if os.geteuid() == 0 and level else argv
+
+
 def client(role: str, cfg: dict[str, Any], log: IO[str], ns: str | None = None) -> Proc:
-    return Proc([sys.executable, "-m", "benchmarks.lecture_clients", role, json.dumps(cfg)],
-                log, ns)
+    argv = [sys.executable, "-m", "benchmarks.lecture_clients", role, json.dumps(cfg)]
+    return Proc(niced(0 if role == "senders" else VIEWER_NICE, argv), log, ns)
 
 
 def start_hub(log: IO[str], extra: tuple[str, ...], ns: str | None = None) -> tuple[Proc, int]:
     """A hub process; (it, its port). In a namespace it listens on every address of it."""
     host, port = ("0.0.0.0", HUB_PORT) if ns else ("127.0.0.1", 0)
-    hub = Proc([sys.executable, "-m", "emolink", "hub", "--host", host, "--port", str(port),
-                *HUB_ARGS, *extra], log, ns)
+    hub = Proc(niced(HUB_NICE, [sys.executable, "-m", "emolink", "hub", "--host", host,
+                                "--port", str(port), *HUB_ARGS, *extra]), log, ns)
     line = hub.expect("emolink hub listening on", 30.0)
     cmdline = Path(f"/proc/{hub.proc.pid}/cmdline").read_bytes()
     assert b"emolink" in cmdline, "the hub's pid is not the hub (ip netns exec forked?)"
@@ -208,6 +219,7 @@ def run_room(load: Load, hubs: list[tuple[Proc, int]], work: Path, log: IO[str],
         "cpu": cpu[:len(hubs)], "redis_cpu": sum(cpu[len(hubs):]),
         "kib_per_conn": [(b - a) / c / 1024 for a, b, c in zip(rss0, rss1, conns, strict=True)],
         "rss_mib": [b / 2**20 for b in rss1], "t0": t0, "load": os.getloadavg()[0],
+        "niced": os.geteuid() == 0,
         "ticks_per_s": [(b["count"] - a["count"]) / (w1 - w0) for a, b in zip(m0, m1, strict=True)],
         "tick_ms": [1e3 * (b["sum"] - a["sum"]) / max(1.0, b["count"] - a["count"])
                     for a, b in zip(m0, m1, strict=True)],
@@ -223,7 +235,8 @@ def run_room(load: Load, hubs: list[tuple[Proc, int]], work: Path, log: IO[str],
 
 def summary_cost(n: int) -> dict[str, float]:
     """The hub's own summary path (``Subscriptions.summary``) on a pure room of ``n`` senders,
-    a new point each for every computation: ms per computation and the SUMMARY's bytes."""
+    200 new points before each computation: CPU ms per computation and the SUMMARY's bytes;
+    then the room's whole tick with 200 windows (CPU ms a tick)."""
     from emolink.hub.room import Room
     from emolink.hub.subscriptions import NOTHING
     from emolink.protocol import ROLE_SEND, ROLE_VIEW, Hello
@@ -240,11 +253,26 @@ def summary_cost(n: int) -> dict[str, float]:
     for k in range(1, 21):
         for i in rng.integers(1, n + 1, 200).tolist():
             room.point(i, rng.integers(0, 255, 2, dtype=np.uint8).tobytes(), float(k))
-        t = time.perf_counter()
+        t = time.process_time()
         out = room.subs.summary(k, room.participants, float(k), n)
-        took.append(time.perf_counter() - t)
+        took.append(time.process_time() - t)
         size = max(size, max((len(d) for d, _ in out), default=0))
-    return {"ms": float(np.median(took)) * 1e3, "bytes": float(size)}
+    # The whole room's tick, pure (no sockets): 200 windows of 30 and the teacher, a tick's
+    # worth of changes (rate x senders / 20) before each; CPU per tick.
+    from emolink.hub.subscriptions import Want
+    for v in range(1, 201):
+        room.join(-v, Hello("r", f"v{v:03d}", ROLE_VIEW, "m"), 0.0)
+        room.subscribe(-v, Want(int(rng.integers(0, max(1, n - 30))), 30))
+    per_tick = max(1, round(n * Load.rate / 20))
+    cpu, now = 0.0, 30.0
+    for k in range(120):
+        now += 0.05
+        for i in rng.integers(1, n + 1, per_tick).tolist():
+            room.point(i, rng.integers(0, 255, 2, dtype=np.uint8).tobytes(), now)
+        t = time.process_time()
+        room.tick(now, lambda conn: False)
+        cpu += (time.process_time() - t) if k >= 20 else 0.0
+    return {"ms": float(np.median(took)) * 1e3, "bytes": float(size), "tick_ms": cpu * 10}
 
 
 def _tracebacks(out: dict[str, Any], work: Path) -> dict[str, Any]:
@@ -312,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-gprs", action="store_true", help="no GPRS viewer (no namespaces)")
     ap.add_argument("--out", default=str(BENCHMARKS), help="file to write (default BENCHMARKS.md)")
     ap.add_argument("--no-write", action="store_true", help="print the section only")
+    ap.add_argument("--keep", metavar="DIR", help="keep the logs (hub, load, numpy) in DIR")
     args = ap.parse_args(argv)
     load = QUICK if args.quick else Load()
     load = replace(load, **{k: v for k in ("senders", "viewers", "seconds")
@@ -321,7 +350,8 @@ def main(argv: list[str] | None = None) -> int:
         netns.ensure_tools()
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="lecture-") as tmp:
-        work = Path(tmp)
+        work = Path(args.keep or tmp)
+        work.mkdir(parents=True, exist_ok=True)
         one = None
         if args.no_one:
             pass
@@ -333,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(one, default=str), file=sys.stderr, flush=True)
         two = None
         if not args.no_cluster:
-            (work / "two").mkdir()
+            (work / "two").mkdir(exist_ok=True)
             two = two_hubs(replace(load, procs=max(2, load.procs)), work / "two")
             print(json.dumps(two, default=str), file=sys.stderr, flush=True)
     cost = summary_cost(load.senders)

@@ -144,7 +144,10 @@ def section(load: Load, one: dict[str, Any] | None, two: dict[str, Any] | None,
         "what a viewer reads a second, websocket headers included. Ticks: the hub's own "
         "/metrics (20 a second configured; a tick's work is its duration, a late tick with "
         "short durations is a hub waiting for a core). Machine load: the 1-minute load average "
-        "at the end (the machine's other users included).", "",
+        "at the end (the machine's other users included)"
+        + ("; on this shared machine the hubs ran at nice -10 and the viewers' processes at -5 "
+           "(the senders at 0), so that the hub's figures are its own, not the run queue's"
+           if (one or two or {}).get("niced") else "") + ".", "",
         "| hubs | hub CPU (of a core) | memory per connection | subscribed faces p50 / p99 "
         "| bytes per viewer per s | changes sent per s | teacher's SUMMARY every (p50 / p95 "
         "/ max) | hub ticks a second (mean tick, ticks over 25 ms) | machine load |",
@@ -165,9 +168,14 @@ def section(load: Load, one: dict[str, Any] | None, two: dict[str, Any] | None,
                      f"{_spread(r['teacher']['interval'])} | {_ticks(r)} | "
                      f"{r.get('load', float('nan')):.1f} |")
     lines += ["", f"The summary, as the hub computes it (`Subscriptions.summary` on a room of "
-              f"{load.senders:,}, here): {cost['ms']:.1f} ms a computation, at most once a "
+              f"{load.senders:,}, here): {cost['ms']:.1f} ms of CPU a computation, at most once a "
               f"second per room on each hub that shows it ({cost['ms'] / 10:.2f} % of a core), "
-              f"{cost['bytes']:.0f} bytes, encoded once for all its viewers."]
+              f"{cost['bytes']:.0f} bytes, encoded once for all its viewers. The room's whole "
+              f"tick on the same code path (`Room.tick`, pure: no sockets), {load.viewers} "
+              f"windows of {load.faces}, the teacher and a tick's share of the changes: "
+              f"{cost['tick_ms']:.1f} ms of CPU a tick; what a hub spends besides is its "
+              "sockets (every point read, every frame and each sender's STATUS a second "
+              "written)."]
     g = one.get("gprs") if one else None
     if g:
         lines += ["", f"A viewer on GPRS ({GPRS_KBIT:.0f} kbit/s both ways, "
