@@ -1,13 +1,15 @@
 """A lecture of 10,000 (issue 30, item 6): one room, subscribed viewers, the teacher's summary.
 
-``python -m benchmarks.lecture [--quick] [--no-cluster] [--no-gprs] [--out FILE | --no-write]``
-writes the "Lecture" section of BENCHMARKS.md. One room of ``--senders`` senders (wandering in
-bursts, 0.2 changes a second on average), ``--viewers`` viewers each showing ``--faces`` faces
-(a window of the seat order, paging now and then) and one teacher's overview (SUBSCRIBE to
-nothing: the SUMMARY only); first on one hub process, then on two hubs over a real three-master
-Redis Cluster (senders and viewers half on each, the teacher on the first). The load is raw
-websocket clients (``benchmarks.lecture_clients``) in child processes of their own; each hub is
-a process of its own, its CPU read from /proc/PID/stat and its memory from /proc/PID/status.
+``python -m benchmarks.lecture [--quick] [--no-cluster | --no-one] [--no-gprs] [--senders N]
+[--viewers N] [--seconds S] [--keep DIR] [--out FILE | --no-write]`` writes the ``lecture``
+section of BENCHMARKS.md. One room of 10,000 senders (wandering in bursts, 0.2 changes a second
+on average), 200 viewers each showing 30 faces (a window of the seat order, paging now and then)
+and one teacher's overview (SUBSCRIBE to nothing: the SUMMARY only); first on one hub process,
+then on two hubs over a real three-master Redis Cluster (senders and viewers half on each, the
+teacher on the first). The load is raw websocket clients (``benchmarks.lecture_clients``) in
+child processes of their own; each hub is a process of its own, its CPU read from
+/proc/PID/stat, its memory from /proc/PID/status, its ticks from its /metrics. With root the
+hubs run at nice -10 and the viewers' processes at -5 (the machine is shared).
 
 The single hub runs in a network namespace (``benchmarks.netlink.netns``; root) beside one more
 viewer on a GPRS link (20 kbit/s both ways by tc, 500 ms each way by the delay proxy) showing
