@@ -135,7 +135,9 @@ def test_only_a_host_lets_back_in_and_the_end_of_class_lifts_every_bar() -> None
     run(main())
 
 
-def test_an_open_hub_bars_nobody_but_the_removed_client_still_stops() -> None:
+def test_an_open_hub_refuses_a_kick_since_a_removed_client_stays_away() -> None:
+    """Anyone on an open hub could remove everyone for good (a removed client does not come
+    back: the mutation fuzzer's KICKs emptied its normal room): only a host token may kick."""
     async def main() -> None:
         async with running_hub() as hub:
             async with connect(hub.url, compression=None) as ws:
@@ -146,11 +148,10 @@ def test_an_open_hub_bars_nobody_but_the_removed_client_still_stops() -> None:
                 await aiko.wait_connected(5)
                 assert aiko.welcome is not None
                 await ws.send(Kick(aiko.welcome.participant_id).serialize())
-                await until(lambda: aiko.core.state is ClientState.CLOSED, what="it stops")
-                assert aiko.reason == REMOVED
+                while not isinstance(m := parse_hub(await ws.recv(), 2), ErrorMsg):
+                    pass
+                assert m == ErrorMsg(ErrorCode.AUTH, "only a host may remove participants")
+                await asyncio.sleep(0.3)
+                assert aiko.core.state is ClientState.JOINED and aiko.reconnects == 0
                 await aiko.close()
-                again = Sender(hub.url, "c", "Aiko")        # nobody could let it back: no bar
-                again.start()
-                await again.wait_connected(5)
-                await again.close()
     run(main())

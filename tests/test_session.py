@@ -718,15 +718,19 @@ def test_an_open_hub_takes_no_notice_and_a_rooms_hosts_share_one_allowance() -> 
 
 
 def test_a_kick_of_a_held_seat_removes_it_and_spends_its_secret() -> None:
-    d = directory(resume_grace=30.0)
+    d = directory(resume_grace=30.0, secret=SECRET)
     host, gone = session(d, 1), session(d, 2)
-    host.receive(hello("r", "t", 3), 0.0)
-    w = welcome_of(gone.receive(resuming(None, name="g"), 0.0))
+    host.receive(hello("r", "t", 3, token=mint_token(SECRET, "r", "t", "host")), 0.0)
+    g = mint_token(SECRET, "r", "g", "sender")
+    w = welcome_of(gone.receive(resuming(None, name="g", token=g), 0.0))
     gone.receive(Lost(), 0.5)                        # held for its secret, no connection
     pid = w.participant_id
     assert pid in d.rooms["r"].held
     host.receive(Received(Kick(pid).serialize()), 1.0)
     assert pid not in d.rooms["r"].participants and not d.holding
     assert w.options is not None
-    back = welcome_of(session(d, 3).receive(resuming(w.options.resume, name="g"), 2.0))
+    out = session(d, 3).receive(resuming(w.options.resume, name="g", token=g), 2.0)
+    assert sent(out) == [ErrorMsg(ErrorCode.AUTH, "removed by the host")]   # barred, not back
+    host.receive(Received(Notice("readmit", "g").serialize()), 3.0)        # let back in
+    back = welcome_of(session(d, 4).receive(resuming(w.options.resume, name="g", token=g), 4.0))
     assert back.participant_id != pid and back.options is not None and not back.options.resumed

@@ -380,7 +380,9 @@ class Session:
                 if changed and self.limits.forward_each:
                     self._out.append(Forward(room))
             elif isinstance(m, Kick):
-                if not (self.claims is None or self.claims.roles & ROLE_HOST):  # open: trust
+                # A host token only, so never on an open hub: a removed client stays away (the
+                # close is final), so anyone there could empty every room for good.
+                if self.claims is None or not self.claims.roles & ROLE_HOST:
                     raise AuthError("only a host may remove participants", ErrorCode.AUTH)
                 conn, barred = self.directory.target(room, m.participant_id, now)
                 self._out.append(Notify(conn, Kicked()))
