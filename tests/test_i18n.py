@@ -158,3 +158,16 @@ def test_the_pages_and_the_windows_turn_a_refusal_into_the_same_sentence() -> No
     python = [refusal_key(s, reason) for s, reason in REASONS]
     assert json.loads(r.stdout) == python
     assert len(set(python)) == 14 and python[0] == "refusal.name_taken"   # 13 and None
+
+
+def test_the_pages_pick_the_switch_then_the_link_then_the_browser_then_english() -> None:
+    script = ("import { pickLang, known } from './i18n.js';"
+              "console.log(JSON.stringify(["
+              "pickLang({ stored: 'ar', link: 'ja', preferred: ['en-US'] }),"
+              "pickLang({ stored: null, link: 'ja-JP', preferred: ['ar'] }),"
+              "pickLang({ stored: 'xx', link: 'zz', preferred: ['fr-FR', 'ar-EG', 'ja'] }),"
+              "pickLang({ preferred: ['fr', 'de'] }), known('JA_jp'), known('../x')]));")
+    r = subprocess.run(["node", "--input-type=module", "-e", script], capture_output=True,
+                       text=True, timeout=30, cwd=STATIC)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == ["ar", "ja", "ar", "en", "ja", None]
