@@ -646,7 +646,9 @@ def test_a_draining_hub_sends_the_page_to_the_restarted_hub_at_once_with_its_poi
                 await page.evaluate("""(() => {
                   const el = document.getElementById('status');
                   window.seen = [];
-                  new MutationObserver(() => window.seen.push(el.textContent))
+                  // The status line in words, and the hub's own words kept beside it.
+                  new MutationObserver(() => window.seen.push(
+                    [el.textContent, window.emolinkMap.reason]))
                     .observe(el, { childList: true, characterData: true, subtree: true });
                 })()""")
                 connects = await page.evaluate("window.emolinkMap.connects")
@@ -666,7 +668,8 @@ def test_a_draining_hub_sends_the_page_to_the_restarted_hub_at_once_with_its_poi
                 print(f"\ndrained page: back on the restarted hub with its point after "
                       f"{took:.2f} s, {tries} connection attempt(s)")
                 assert restarts == 1                          # the close was taken as 1012
-                assert any("reconnecting: the hub is restarting" in t for t in seen), seen
+                assert any("reconnecting" in text and "the hub is restarting" in why
+                           for text, why in seen), seen
                 # At once with jitter: the jitter (<= 1 s), the restart, and at most a few
                 # short retries while the old hub still answered 503 or the port was closed;
                 # a backoff after repeated failures would take far longer (up to 10 s).
