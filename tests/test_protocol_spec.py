@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 from emolink.protocol import (
+    Entered,
     ErrorMsg,
     Frame,
     Hello,
@@ -58,6 +59,9 @@ EXAMPLES = {
     "hub_notice_expiring": HubNotice("expiring", "your link expires in 5 minutes"),
     "hello_records": Hello("class-7b", "recorder", 2, None, None,
                            options=HelloOptions(resume_asked=False, records=True)),
+    "entered": Entered(((5, 42), (9, 0))),
+    "hello_entered": Hello("class-7b", "T", 2, None, None,
+                           options=HelloOptions(resume_asked=False, rate=True, entered=True)),
     "rate": RateMsg(5.0),
     "hello_rate": Hello("class-7b", "Ben", 2, "8a8c7e4ed973", None,
                         options=HelloOptions(resume_asked=False, rate=True)),
@@ -91,11 +95,12 @@ def test_spec_examples_parse_back() -> None:
     found = spec_examples()
     for name in ("point_2d", "point_3d", "hello", "hello_resume", "hello_presenting", "kick",
                  "hello_rate", "subscribe", "subscribe_ids", "subscribe_none", "members_ask",
-                 "notice_end", "notice_readmit", "hello_records"):
+                 "notice_end", "notice_readmit", "hello_records", "hello_entered"):
         assert parse_client(found[name]) == EXAMPLES[name]
     for name in ("welcome", "welcome_resume", "welcome_resumed", "model", "status", "error",
                  "rate", "summary", "members", "hub_notice_end", "hub_notice_removed",
-                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring"):
+                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring",
+                 "entered"):
         assert parse_hub(found[name]) == EXAMPLES[name]
     f = parse_hub(found["frame"], dims=2)
     assert isinstance(f, Frame) and f.joins == ((9, "Ben"),)

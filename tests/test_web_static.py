@@ -199,6 +199,9 @@ DECODED |= {    # the options maps: a JS Map both ways
                                  "grace": {"f64": 30.0}, "resumed": True}}],
     "hello_rate": [1, 1, "class-7b", "Ben", 2, "8a8c7e4ed973", None, {"map": {"rate": True}}],
     "hello_records": [1, 1, "class-7b", "recorder", 2, None, None, {"map": {"records": True}}],
+    "hello_entered": [1, 1, "class-7b", "T", 2, None, None,
+                      {"map": {"rate": True, "entered": True}}],
+    "entered": [25, [5, 42, 9, 0]],
 }
 DECODED |= {    # a lecture's subscriptions and the room's summary (protocol.md, *Subscriptions*)
     "subscribe": [3, 0, 30, []],
@@ -267,7 +270,8 @@ def test_js_codec_on_every_protocol_md_example() -> None:
         assert out[name]["encoded"] == data.hex(), name          # byte for byte
     for name in ("welcome", "frame", "snapshot", "model", "status", "error", "rate", "heartbeat",
                  "welcome_resume", "welcome_resumed", "hub_notice_end", "hub_notice_removed",
-                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring"):
+                 "hub_notice_recorded", "hub_notice_unrecorded", "hub_notice_expiring",
+                 "entered"):
         assert out[name]["parsed"] == {"snapshot": "frame", "heartbeat": "frame",
                                        "hub_notice_end": "notice",
                                        "hub_notice_removed": "notice",

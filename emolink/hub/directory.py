@@ -33,6 +33,7 @@ from ..protocol import (
     REMOVED,
     ROLE_SEND,
     ROLE_VIEW,
+    Entered,
     ErrorCode,
     Hello,
     HubNotice,
@@ -282,13 +283,18 @@ class HubDirectory:
 
     def _roles(self, conn: int, room: Room, hello: Hello, claims: Claims | None,
                joined: Joined, now: float) -> None:
-        """A host is told who is barred (NOTICE "removed"); a recorder is one of the room's
-        (the session tells the room), anyone else is told the room is recorded."""
+        """A host is told who is barred (NOTICE "removed"); a viewer that asks, when each
+        participant entered its region (ENTERED); a recorder is one of the room's (the session
+        tells the room), anyone else is told the room is recorded."""
         if claims is not None and claims.roles & ROLE_HOST:
             room.hosts.add(conn)
             joined.notices += [HubNotice("removed", name).serialize()
                                for name in self.bars.names(room.name, now)]
         opts = hello.options
+        if (opts is not None and opts.entered and hello.roles & ROLE_VIEW
+                and len(room.participants) <= room.full_view_limit):
+            joined.notices.append(Entered(room.entered.ages(list(room.participants), now))
+                                  .serialize())
         if opts is not None and opts.records and hello.roles & ROLE_VIEW:
             room.recorders[conn] = hello.name
             joined.recorder = True

@@ -30,6 +30,7 @@ from ..protocol import (
     WelcomeOptions,
 )
 from ..protocol.names import name_key
+from .entered import RegionClock
 from .limits import NOTICE_BURST, NOTICE_RATE_HZ, TokenBucket
 from .remote import RemoteHalf
 from .seat import Delta, Participant
@@ -112,6 +113,7 @@ class Room(RemoteHalf):
         # A notice goes to everyone in the room: the room's hosts share one allowance.
         self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
         self.hosts: set[int] = set()             # connections with a host token (the bars)
+        self.entered = RegionClock(dims)         # when each entered its region (ENTERED)
         self.recorders: dict[int, str] = {}      # connection -> name: viewers that record
         self.tick_count = 0
         self._next_id = 1
@@ -451,6 +453,7 @@ class Room(RemoteHalf):
         self.tick_count += 1
         self.check_stale(now)
         delta, self.delta = self.delta, Delta()
+        self.entered.update(self.participants, delta, now)
         counts = self.counts()
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts

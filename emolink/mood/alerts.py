@@ -7,6 +7,7 @@ has held for ``hold_s`` and stays *active* until the condition breaks; it can th
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,8 +87,13 @@ class AlertMonitor:
     def active(self) -> tuple[AlertRule, ...]:
         return tuple(r for r, a in zip(self.rules, self._active, strict=True) if a)
 
-    def update(self, summary: MoodSummary) -> list[AlertEvent]:
-        """Advance to ``summary.t``; return the alerts that fired at this step."""
+    def update(self, summary: MoodSummary,
+               held_since: Callable[[AlertRule, int], float | None] | None = None
+               ) -> list[AlertEvent]:
+        """Advance to ``summary.t``; return the alerts that fired at this step. ``held_since
+        (rule, region)``, when given: the time from which the region has held the rule's share
+        from when each member entered it (protocol.md, ENTERED), so "since" is that, not the
+        first summary that saw it."""
         fired: list[AlertEvent] = []
         for i, rule in enumerate(self.rules):
             share = summary.share_of(rule.region) if rule.region in summary.labels else 0.0
@@ -99,6 +105,9 @@ class AlertMonitor:
             since = self._since[i]
             if since is None:
                 since = self._since[i] = summary.t
+            held = held_since(rule, summary.labels.index(rule.region)) if held_since else None
+            if held is not None and held < since:
+                since = self._since[i] = held
             if not self._active[i] and summary.t - since >= rule.hold_s - 1e-9:
                 self._active[i] = True
                 fired.append(AlertEvent(summary.t, since, rule, share))

@@ -28,6 +28,7 @@ from .constants import (
 from .fields import check_bin, check_ids, check_int, check_q
 from .messages import (
     ClientMessage,
+    Entered,
     ErrorMsg,
     Frame,
     Hello,
@@ -181,6 +182,11 @@ def parse_hub(data: bytes, dims: int | None = None) -> HubMessage:
     if kind == MsgType.HUB_NOTICE:
         _, notice_kind, text = _array(v, 3, "NOTICE")
         return HubNotice(notice_kind, text)
+    if kind == MsgType.ENTERED:
+        _, flat = _array(v, 2, "ENTERED")
+        if not isinstance(flat, list) or len(flat) % 2:
+            raise ProtocolError("ENTERED entries must be id, seconds pairs", ErrorCode.BAD_FIELD)
+        return Entered(tuple(zip(flat[::2], flat[1::2], strict=True)))
     raise ProtocolError("hubs do not send HELLO, KICK, SUBSCRIBE or a host's NOTICE",
                         ErrorCode.UNKNOWN_TYPE)
 

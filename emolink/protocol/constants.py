@@ -49,6 +49,7 @@ class MsgType(enum.IntEnum):
     SUMMARY = 22
     MEMBERS = 23
     HUB_NOTICE = 24     # to every connection of a room: a notice, the end, who records
+    ENTERED = 25        # to a viewer that asked: when each participant entered its region
 
 
 class ErrorCode(enum.IntEnum):

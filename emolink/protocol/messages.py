@@ -83,10 +83,12 @@ class HelloOptions:
     resume_asked: bool = True
     rate: bool = False       # tell me my frame rate (RATE) when the hub paces my link
     records: bool = False    # a viewer that records the room: the hub tells the room so
+    entered: bool = False    # a viewer asks when each participant entered its region (ENTERED)
 
     def __post_init__(self) -> None:
-        if not all(isinstance(b, bool) for b in (self.resume_asked, self.rate, self.records)):
-            raise ProtocolError("resume_asked, rate and records must be bools",
+        if not all(isinstance(b, bool)
+                   for b in (self.resume_asked, self.rate, self.records, self.entered)):
+            raise ProtocolError("resume_asked, rate, records and entered must be bools",
                                 ErrorCode.BAD_FIELD)
         if self.resume is not None:
             check_secret(self.resume)
@@ -104,12 +106,15 @@ class HelloOptions:
             out["rate"] = True
         if self.records:
             out["records"] = True
+        if self.entered:
+            out["entered"] = True
         return out
 
     @classmethod
     def from_map(cls, m: dict[str, Any]) -> HelloOptions:
         return cls(resume=m.get("resume"), resume_asked="resume" in m,
-                   rate=m.get("rate", False), records=m.get("records", False))
+                   rate=m.get("rate", False), records=m.get("records", False),
+                   entered=m.get("entered", False))
 
 
 @dataclass(frozen=True)
@@ -441,6 +446,32 @@ class MembersAsk:
         return _pack([MsgType.MEMBERS_ASK, self.region, self.offset, self.count])
 
 
+MAX_AGE_S = 0xFFFFFFFF      # ENTERED's seconds: a uint32
+
+
+@dataclass(frozen=True)
+class Entered:
+    """Hub -> viewer that asked (HELLO option ``entered``), after its snapshot: for each
+    participant the hub knows, the whole seconds since it entered the region it is in."""
+
+    entries: tuple[tuple[int, int], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.entries, tuple):
+            raise ProtocolError("ENTERED entries must be a tuple", ErrorCode.BAD_FIELD)
+        for entry in self.entries:
+            if not (isinstance(entry, tuple) and len(entry) == 2):
+                raise ProtocolError("ENTERED entries are (id, seconds)", ErrorCode.BAD_FIELD)
+            check_int(entry[0], "entered id", 1, MAX_ID)
+            check_int(entry[1], "entered seconds", 0, MAX_AGE_S)
+
+    def serialize(self) -> bytes:
+        flat: list[int] = []
+        for pid, age in self.entries:
+            flat += (pid, age)
+        return _pack([MsgType.ENTERED, flat])
+
+
 @dataclass(frozen=True)
 class Members:
     """Hub -> viewer, the answer to a MEMBERS request: of the ``total`` active participants
@@ -526,4 +557,4 @@ class Summary:
 
 ClientMessage = Hello | Point | Kick | Subscribe | MembersAsk | Notice
 HubMessage = (Welcome | Frame | ModelMsg | Status | ErrorMsg | RateMsg | Summary | Members
-              | HubNotice)
+              | HubNotice | Entered)

@@ -1,6 +1,6 @@
 """The recording format: an MCAP file of the hub's own messages, msgpack-encoded.
 
-Three schemaless channels, ``message_encoding = "msgpack"``, each message exactly the bytes the
+Four schemaless channels, ``message_encoding = "msgpack"``, each message exactly the bytes the
 hub sent (protocol.md), ``log_time`` the receive time in ns since the Unix epoch:
 
 | topic | message | when |
@@ -8,6 +8,7 @@ hub sent (protocol.md), ``log_time`` the receive time in ns since the Unix epoch
 | ``/emolink/welcome`` | WELCOME | each (re)connection: a new epoch means a restarted hub |
 | ``/emolink/model`` | MODEL (the room's weights) | after each WELCOME |
 | ``/emolink/frame`` | FRAME | every frame received |
+| ``/emolink/entered`` | ENTERED (when each participant entered its region) | after the snapshot |
 
 Metadata ``emolink`` holds the room, the hub URL and whether names were pseudonymised. Chunks are
 zstd-compressed and closed at least every ``FLUSH_S`` seconds, so a recorder killed with SIGKILL
@@ -25,12 +26,13 @@ from pathlib import Path
 from typing import IO, Any
 
 from ..errors import EmolinkError, ProtocolError
-from ..protocol import Frame, ModelMsg, Welcome, parse_hub
+from ..protocol import Entered, Frame, ModelMsg, Welcome, parse_hub
 
 TOPIC_WELCOME = "/emolink/welcome"
 TOPIC_MODEL = "/emolink/model"
 TOPIC_FRAME = "/emolink/frame"
-TOPICS = (TOPIC_WELCOME, TOPIC_MODEL, TOPIC_FRAME)
+TOPIC_ENTERED = "/emolink/entered"
+TOPICS = (TOPIC_WELCOME, TOPIC_MODEL, TOPIC_FRAME, TOPIC_ENTERED)
 ENCODING = "msgpack"
 PROFILE = "emolink"
 CHUNK_BYTES = 256 * 1024   # close a chunk when it holds this much (before compression)
@@ -95,13 +97,15 @@ class RecordingWriter:
         self.closed = False
 
     def add(self, data: bytes, t_ns: int | None = None) -> None:
-        """Record one hub message (WELCOME, MODEL or FRAME; others are ignored)."""
+        """Record one hub message (WELCOME, MODEL, FRAME or ENTERED; others are ignored)."""
         t_ns = time.time_ns() if t_ns is None else t_ns
         msg = parse_hub(data, self._dims)
         if isinstance(msg, Welcome):
             self._dims, topic = msg.dims, TOPIC_WELCOME
         elif isinstance(msg, ModelMsg):
             topic = TOPIC_MODEL
+        elif isinstance(msg, Entered):
+            topic = TOPIC_ENTERED
         elif isinstance(msg, Frame):
             topic = TOPIC_FRAME
             self.frames += 1
@@ -136,7 +140,8 @@ class Recording:
     message) with message a Welcome, ModelMsg or Frame; ``complete`` is False for a file cut
     short (a killed recorder)."""
 
-    messages: list[tuple[float, Welcome | ModelMsg | Frame]] = field(default_factory=list)
+    messages: list[tuple[float, Welcome | ModelMsg | Frame | Entered]] = field(
+        default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
     complete: bool = False
 
@@ -186,7 +191,7 @@ def read_recording(path: str | Path) -> Recording:
                         msg = parse_hub(record.data, dims)
                         if isinstance(msg, Welcome):
                             dims = msg.dims
-                        if isinstance(msg, Welcome | ModelMsg | Frame):
+                        if isinstance(msg, Welcome | ModelMsg | Frame | Entered):
                             rec.messages.append((record.log_time / 1e9, msg))
                     elif isinstance(record, Footer):
                         rec.complete = True

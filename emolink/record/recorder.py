@@ -78,9 +78,11 @@ class Recorder(ReconnectingClient):
                     raise
 
     async def _session(self, ws: ClientConnection) -> None:
-        # "records": the hub tells everyone in the room that it is recorded, and by whom.
+        # "records": the hub tells everyone in the room that it is recorded, and by whom;
+        # "entered": when each participant entered its region (a report's "since").
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=None, token=self.token,
-                            options=HelloOptions(resume_asked=False, records=True)).serialize())
+                            options=HelloOptions(resume_asked=False, records=True,
+                                                 entered=True)).serialize())
         async for data in self._messages(ws):
             t_ns = time.time_ns()
             msg = parse_hub(data, self.dims)

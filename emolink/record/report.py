@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import base64
 import html
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,10 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..i18n import Translator, translator
-from ..mood import AlertEvent, AlertRule, MoodTracker, Regions
+from ..mood import AlertEvent, AlertRule, MoodTracker, Regions, summarise
 from ..protocol import name_key
 from .mcapio import Pseudonyms
-from .timeline import Timeline
+from .timeline import Sample, Timeline
 
 TABLE_ROWS_PNG = 24          # the PNG's table shows the first rows; the HTML and CSV all
 
@@ -77,6 +78,32 @@ def joined(data: ReportData, words: list[str]) -> str:
     return tr(data)("report.comma").join(words)
 
 
+class EntryTimes:
+    """When each participant (key) entered the region it is in, in s since the recording's
+    start: the hub's ENTERED for those there when it began (``Timeline.entered``, earlier than
+    the start), then the samples. An alert's "since" is read from these (protocol.md, ENTERED):
+    the k-th earliest entry among the region's active members, k the rule's share of the room."""
+
+    def __init__(self, seeds: dict[int, float], start: float) -> None:
+        self.seeds = {k: t - start for k, t in seeds.items()}
+        self.region: dict[int, int] = {}
+        self.since: dict[int, float] = {}
+
+    def update(self, keys: NDArray[np.int64], reg: NDArray[np.intp], t: float) -> None:
+        for k, r in zip(keys.tolist(), reg.tolist(), strict=True):
+            if self.region.get(k) != r:
+                first = k not in self.region
+                self.region[k] = r
+                self.since[k] = min(self.seeds.get(k, t), t) if first else t
+
+    def held_since(self, keys: NDArray[np.int64], reg: NDArray[np.intp], live: NDArray[np.bool_],
+                   region: int, k: int) -> float | None:
+        times = sorted(self.since[key] for key, r, on in
+                       zip(keys.tolist(), reg.tolist(), live.tolist(), strict=True)
+                       if r == region and on and key in self.since)
+        return times[k - 1] if 1 <= k <= len(times) else None
+
+
 def report_data(tl: Timeline, regions: Regions | None = None,
                 rules: tuple[AlertRule, ...] = (), anonymise: bool = False,
                 lang: str | None = None,
@@ -100,8 +127,18 @@ def report_data(tl: Timeline, regions: Regions | None = None,
         pseud = Pseudonyms()
         names = [pseud(n) for n in names]
     alert_names: list[tuple[str, ...]] = []
+    entries = EntryTimes(tl.entered, start)
     for i, s in enumerate(tl.samples):
-        summary = tracker.update(s.points, s.stale, float(ts[i]))
+        reg = regions.classify(s.points)
+        entries.update(s.keys, reg, float(ts[i]))
+        n_live = int((~s.stale).sum())
+
+        def held(rule: AlertRule, r: int, s: Sample = s, reg: NDArray[np.intp] = reg,
+                 n_live: int = n_live) -> float | None:
+            return entries.held_since(s.keys, reg, ~s.stale, r,
+                                      math.ceil(rule.share * n_live - 1e-9))
+        summary = summarise(s.points, s.stale, regions, float(ts[i]))
+        tracker.monitor.update(summary, held)
         for e in tracker.monitor.events[len(alert_names):]:      # fired at this sample: who
             live = ~s.stale
             inside = regions.classify(s.points[live]) == regions.index(e.rule.region) \

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ..protocol import MAX_ID, Frame, Welcome
+from ..protocol import MAX_ID, Entered, Frame, Welcome
 from ..receiver.table import ParticipantTable
 from .mcapio import Recording
 
@@ -46,6 +46,8 @@ class Timeline:
     joined: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     left: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     final: dict[int, bytes] = field(default_factory=dict)
+    entered: dict[int, float] = field(default_factory=dict)   # key -> when (s) it entered its
+    #   region, as the hub said when the recorder joined (ENTERED): before the recording began
 
     def final_by_name(self) -> dict[str, bytes]:
         """{name: quantised point} of everyone present at the end."""
@@ -84,6 +86,11 @@ def build_timeline(rec: Recording, step: float = SAMPLE_S) -> Timeline:
             tl.epochs.append(msg.epoch)
             table.clear(msg.dims)
             key_of[:] = -1
+            continue
+        if isinstance(msg, Entered):
+            for pid, age in msg.entries:
+                if key_of[pid] >= 0:
+                    tl.entered.setdefault(int(key_of[pid]), t - age)
             continue
         if not isinstance(msg, Frame):
             continue

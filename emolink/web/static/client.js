@@ -248,13 +248,14 @@ export class HubClient {
   }
 
   // HELLO's options: the core's (a resume secret asked for or presented), and a viewer asks
-  // to be told when the hub paces its link (RATE: "slow link" in words).
+  // to be told when the hub paces its link (RATE: "slow link" in words) and when each
+  // participant entered its region (ENTERED: an alert's "since" that survives a reload).
   helloOptions() {
     const base = this.core.helloOptions();
     if (base === null) return null;         // a hub that predates options
     const options = new Map();
     if ("resume" in base) options.set("resume", base.resume);
-    if (this.roles & proto.ROLE_VIEW) options.set("rate", true);
+    if (this.roles & proto.ROLE_VIEW) { options.set("rate", true); options.set("entered", true); }
     return options.size ? options : null;
   }
 

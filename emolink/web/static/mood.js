@@ -185,7 +185,10 @@ export class AlertMonitor {
 
   get active() { return this.rules.filter((_, i) => this.isActive[i]); }
 
-  update(summary) {
+  // `heldSince(rule, r)`, when given: the time from which region r has held the rule's share,
+  // from when each member entered it (EntryClock): "since" is that, not when this page began
+  // watching, so it survives a reload of the page.
+  update(summary, heldSince = null) {
     const fired = [];
     this.rules.forEach((rule, i) => {
       const r = summary.labels.indexOf(rule.region);
@@ -196,6 +199,8 @@ export class AlertMonitor {
         return;
       }
       if (this.since[i] === null) this.since[i] = summary.t;
+      const held = heldSince ? heldSince(rule, r) : null;
+      if (held !== null && held < this.since[i]) this.since[i] = held;
       if (!this.isActive[i] && summary.t - this.since[i] >= rule.hold - 1e-9) {
         this.isActive[i] = true;
         fired.push({ t: summary.t, since: this.since[i], rule, share });
@@ -228,6 +233,52 @@ export class MeanHistory {
   }
 }
 
+// When each participant entered the region it is in (seconds on the tracker's clock): seeded
+// by the hub's ENTERED (a page that starts late, or reloads: protocol.md), then kept from the
+// points this page sees. `heldSince` is the time region r has held k of its active members
+// from: the k-th earliest entry among them.
+export class EntryClock {
+  constructor() {
+    this.region = new Map();
+    this.since = new Map();
+    this.seeds = new Map();
+  }
+
+  seed(entries, t) {
+    for (const [id, age] of entries) this.seeds.set(id, t - age);
+  }
+
+  update(ids, reg, t) {
+    const here = new Set(ids);
+    for (const id of [...this.region.keys()]) {
+      if (!here.has(id)) { this.region.delete(id); this.since.delete(id); }
+    }
+    for (let i = 0; i < ids.length; i++) {
+      const id = ids[i];
+      const seed = this.seeds.get(id);
+      if (this.region.get(id) !== reg[i]) {
+        const first = !this.region.has(id);
+        this.region.set(id, reg[i]);
+        this.since.set(id, first && seed !== undefined ? Math.min(seed, t) : t);
+      } else if (seed !== undefined) {
+        this.since.set(id, Math.min(this.since.get(id), seed));   // (a seed after the first look)
+      }
+      if (seed !== undefined) this.seeds.delete(id);
+    }
+  }
+
+  heldSince(ids, reg, stale, r, k) {
+    if (k < 1) return null;
+    const times = [];
+    for (let i = 0; i < ids.length; i++) {
+      if (reg[i] === r && !stale[i] && this.since.has(ids[i])) times.push(this.since.get(ids[i]));
+    }
+    if (times.length < k) return null;
+    times.sort((a, b) => a - b);
+    return times[k - 1];
+  }
+}
+
 // Regions, summary, history and alerts for one room (as tracker.py's MoodTracker).
 export class MoodTracker {
   constructor(regions, rules = []) {
@@ -241,15 +292,23 @@ export class MoodTracker {
     this.history = new MeanHistory(regions.dims);
     this.latest = null;
     this.fired = [];
+    this.entries = new EntryClock();
   }
 
-  update(points, stale, n, pd, t) {
-    return this.updateFrom(summarise(points, stale, n, pd, this.regions, t));
+  // `ids` (the rows' participant ids), when given, keep the entry times an alert's "since"
+  // is read from.
+  update(points, stale, n, pd, t, ids = null) {
+    const s = summarise(points, stale, n, pd, this.regions, t);
+    if (!ids) return this.updateFrom(s);
+    const reg = classify(this.regions, points, n, pd);
+    this.entries.update(ids, reg, t);
+    return this.updateFrom(s, (rule, r) => this.entries.heldSince(ids, reg, stale, r,
+      Math.ceil(rule.share * s.nActive - 1e-9)));
   }
 
   // A summary made elsewhere (fromHubSummary: a large room's) through the alerts and history.
-  updateFrom(s) {
-    this.fired = this.monitor.update(s);
+  updateFrom(s, heldSince = null) {
+    this.fired = this.monitor.update(s, heldSince);
     s.alerts = this.monitor.active.map((r) => r.region);
     if (s.nActive) this.history.add(s.t, s.mean);
     this.latest = s;

@@ -10,6 +10,7 @@ export const Q_MAX = 254;
 export const MSG = {
   HELLO: 1, KICK: 2, SUBSCRIBE: 3, MEMBERS_ASK: 4, NOTICE: 5, WELCOME: 16, FRAME: 17,
   MODEL: 18, STATUS: 19, ERROR: 20, RATE: 21, SUMMARY: 22, MEMBERS: 23, HUB_NOTICE: 24,
+  ENTERED: 25,
 };
 export const MAX_NOTICE_BYTES = 200;  // NOTICE: a host's one line, a recorder's name
 // What the hub sends: to the room, to one connection ("expiring"), to the hosts (a name).
@@ -266,6 +267,18 @@ export function parseHub(data, dims = null) {
         members.push([flat[i], flat[i + 1]]);
       }
       return { type: "members", region, offset, total, members };
+    }
+    case MSG.ENTERED: {
+      // [[id, seconds in its region], ...]: the ages of the participants' region entries.
+      len(2, "ENTERED");
+      const flat = v[1];
+      check(Array.isArray(flat) && flat.length % 2 === 0, "ENTERED entries");
+      const entries = [];
+      for (let i = 0; i < flat.length; i += 2) {
+        check(isInt(flat[i], 1, 0xffff) && isInt(flat[i + 1], 0, 0xffffffff), "ENTERED entry");
+        entries.push([flat[i], flat[i + 1]]);
+      }
+      return { type: "entered", entries };
     }
     case MSG.HUB_NOTICE: {
       len(3, "NOTICE");

@@ -219,6 +219,8 @@ function status() {
 
 function onMessage(msg) {
   controls.message(msg);       // the removed, who records, the link's expiry (classcontrols.js)
+  // When each participant entered its region (the hub's ENTERED): an alert's "since".
+  if (msg.type === "entered") tracker.entries.seed(msg.entries, performance.now() / 1000);
   if (msg.type === "welcome") {
     if (msg.dims !== table.dims) {
       table = new RoomTable(msg.dims);
@@ -543,7 +545,7 @@ function updateMood() {
   if (pager.paged) { updateHubMood(now); return; }
   const { ids, names, stale, points } = currentRows();
   const n = ids.length;
-  const s = tracker.update(points, stale, n, table.dims, now / 1000);
+  const s = tracker.update(points, stale, n, table.dims, now / 1000, ids);
   view.mood.summary = s;
   view.mood.updates += 1;
   view.mood.fired += tracker.fired.length;
