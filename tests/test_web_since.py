@@ -52,6 +52,8 @@ async def since_shown(page: Any) -> int:
     status = str(await page.text_content("#mood-status"))
     m = re.search(r"ALERT sadness \d+% since (\d\d):(\d\d):(\d\d)", status)
     assert m, status
+    line = str(await page.text_content("#status"))           # the status bar says it too
+    assert f"since {':'.join(m.groups())}" in line, line
     h, mi, sec = (int(x) for x in m.groups())
     return (h * 3600 + mi * 60 + sec) % 43200
 

@@ -315,12 +315,19 @@ export class MoodTracker {
     return s;
   }
 
-  // One line for a status bar: the active alerts, or "" when all is calm.
+  // One line for a status bar: the active alerts with since when, or "" when all is calm.
+  // (`t` of the summaries is performance.now() in seconds, as the grid's are.)
   statusLine() {
     const s = this.latest;
     if (!s || !this.monitor.active.length) return "";
-    return this.monitor.active.map((r) => `ALERT ${r.region} ` +
-      `${pct(s.shares[s.labels.indexOf(r.region)])} (>= ${pct(r.share)} for ${r.hold} s)`)
-      .join("  |  ");
+    const m = this.monitor;
+    return m.rules.map((r, i) => {
+      if (!m.isActive[i]) return "";
+      const since = m.since[i] !== null && typeof performance !== "undefined"
+        ? ` since ${new Date(m.since[i] * 1000 + performance.timeOrigin).toLocaleTimeString([],
+          { hour: "2-digit", minute: "2-digit", second: "2-digit" })}` : "";
+      return `ALERT ${r.region} ${pct(s.shares[s.labels.indexOf(r.region)])} ` +
+        `(>= ${pct(r.share)} for ${r.hold} s)${since}`;
+    }).filter(Boolean).join("  |  ");
   }
 }
