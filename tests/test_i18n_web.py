@@ -173,14 +173,17 @@ def test_axe_finds_nothing_on_the_japanese_and_arabic_pages() -> None:
         async with running_hub() as hub, chromium(bypass_csp=True) as ctx:
             base = f"http://127.0.0.1:{hub.port}"
             for lang in ("ja", "ar"):
-                for url, ready in ((f"{base}/?lang={lang}", "document.documentElement.lang"),
+                joined = (f"document.documentElement.lang === '{lang}' && "
+                          "!document.getElementById('join').hidden")
+                for url, ready in ((f"{base}/?lang={lang}", joined),
                                    (f"{base}/?room=c&name=Ben&lang={lang}",
                                     MAP + "state === 'joined'")):
                     page = await open_page(ctx, url)
                     await js_until(page, ready, what=url)
                     assert await html_lang(page) == (lang, "rtl" if lang == "ar" else "ltr")
                     await page.add_script_tag(path=str(AXE))
-                    assert await page.evaluate(AXE_RUN) == [], url
+                    violations = await page.evaluate(AXE_RUN)
+                    assert violations == [], (url, violations)
                     await page.close()
     run(main())
 
