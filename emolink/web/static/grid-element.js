@@ -3,7 +3,7 @@ import { ERROR, frameChanges, subscribe } from "./protocol.js";
 import { EmolinkElement, FIRST_STEP_S, LINK_ATTRIBUTES, reducedMotion, STALE_BRIGHTNESS }
   from "./element.js";
 import { faceRecords, gridLayout } from "./geometry.js";
-import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots } from "./pager.js";
+import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots, touches } from "./pager.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
 
@@ -52,6 +52,7 @@ export class EmolinkGrid extends EmolinkElement {
     this.pager = new Pager();
     this.cellLayout = new Float32Array(0);
     this.shownNames = [];
+    this.shownIds = new Set();
     this.subscribeTimer = null;
     this.pageKey = "";
     this.wheelRows = 0;
@@ -99,7 +100,9 @@ export class EmolinkGrid extends EmolinkElement {
       if (!this.pager.paged && this.pager.held.count === Infinity) {
         this.pagingChanged(this.pager.setTotal(receiver.table.people.size));
       }
-      if (frameChanges(frame)) this.redraw();
+      if (!frameChanges(frame)) return;             // a heartbeat
+      if (!this.pager.paged || frame.full || frame.joins.length || frame.leaves.length ||
+          touches(frame, this.shownIds, receiver.table.dims)) this.redraw();   // not margins'
     });
     receiver.addEventListener("summary", (e) => {
       const m = e.detail.msg;
@@ -215,6 +218,7 @@ export class EmolinkGrid extends EmolinkElement {
       `${p.paged ? p.words() : `${n} in the room`}: ` +
       `${rows.names.map((x) => `\u2068${x}\u2069`).join(", ")}`);
     this.shownNames = rows.names;
+    this.shownIds = new Set(rows.ids);
     this.draws += 1;
     let moving = false;
     for (let i = 0; i < shown.length && !moving; i++) {

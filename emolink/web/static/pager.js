@@ -242,3 +242,13 @@ export function pickSlots(layout, slots) {
   slots.forEach((s, i) => { out.set(layout.subarray(s * 3, s * 3 + 3), i * 3); });
   return out;
 }
+
+// Whether FRAME `msg`'s points or stale marks (records of 2 + dims bytes) touch one of `ids`
+// (a Set: the faces on the page); the margins' changes do not need a draw.
+export function touches(msg, ids, dims) {
+  const size = 2 + dims;
+  for (let i = 0; i + size <= msg.points.length; i += size) {
+    if (ids.has((msg.points[i] << 8) | msg.points[i + 1])) return true;
+  }
+  return msg.stale.some((id) => ids.has(id));
+}

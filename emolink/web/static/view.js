@@ -18,7 +18,7 @@ import { ERROR, MAX_NOTICE_BYTES, membersAsk, ROLE_VIEW, subscribe } from "./pro
 import { classify, fromHubSummary, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
 import { EMPTY_TEXT, MoodView } from "./moodview.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
-import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots } from "./pager.js";
+import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots, touches } from "./pager.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
 import { advice, Announcer, cssSize, fitText, plural, setText, utf8Bytes } from "./ui.js";
@@ -250,8 +250,12 @@ function onMessage(msg) {
     view.hubFrames += 1;
     if (before[0] !== table.version || before[1] !== table.staleVersion ||
         before[2] !== table.updates) {
-      requestDraw();
-      scheduleMood();
+      if (!pager.paged) {
+        requestDraw();
+        scheduleMood();
+      } else if (before[0] !== table.version || touchesPage(msg)) {
+        requestDraw();          // (a large room's mood is the SUMMARY's: it comes with it)
+      }
     }
     // The status line shows the counts, not the points: a frame of points alone (20 a second
     // in a moving room) leaves it as it is.
@@ -287,6 +291,12 @@ function onLectureMessage(msg) {
     if (msg.code === ERROR.RATE) pager.refused();
   }
   return false;
+}
+
+// Whether a FRAME of points and stale marks moves a face on the page: the margins' do not
+// (a page either side is held, so two thirds of a large room's points are off the screen).
+function touchesPage(msg) {
+  return touches(msg, new Set(currentRows().ids), table.dims);
 }
 
 // After the pager's mode may have changed: re-lay the grid, re-subscribe; returns `changed`.
