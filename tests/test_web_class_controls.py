@@ -135,3 +135,43 @@ def test_the_map_and_the_grid_say_who_records_the_class_and_when_a_link_expires(
                 await js_until(page, "document.getElementById('recorded').hidden",
                                what="no longer recorded")
     run(main())
+
+
+def test_the_list_view_removes_by_keyboard_too() -> None:
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium() as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            student = await open_page(ctx, f"{base}/?token={_token('Aiko', 'sender')}")
+            grid = await open_page(ctx, f"{base}/view?list=1&token={_token('T', 'host')}")
+            await js_until(grid, "document.querySelector('#list-body .list-remove') !== null",
+                           what="the list's remove button")
+            grid.on("dialog", lambda d: asyncio.ensure_future(d.accept()))
+            await grid.focus("#list-body .list-remove")
+            await grid.keyboard.press("Enter")
+            await js_until(student, "window.emolinkMap.state === 'closed'", what="it stops")
+            assert "Your teacher removed you" in await text(student, "#banner")
+    run(main())
+
+
+def test_axe_finds_nothing_on_a_hosts_grid_with_its_controls_shown(tmp_path: Path) -> None:
+    from .test_web_class import AXE, AXE_RUN
+
+    async def main() -> None:
+        async with running_hub(secret=SECRET) as hub, chromium(bypass_csp=True) as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            aiko = await open_page(ctx, f"{base}/?token={_token('Aiko', 'sender', 200)}")
+            await open_page(ctx, f"{base}/?token={_token('Ben', 'sender')}")
+            grid = await open_page(ctx, f"{base}/view?list=1&token={_token('T', 'host', 200)}")
+            await js_until(grid, "document.querySelectorAll('#list-body .list-remove')"
+                           ".length === 2", what="two rows with their buttons")
+            await js_until(aiko, "!document.getElementById('expiring').hidden", what="expiry")
+            await aiko.add_script_tag(path=str(AXE))        # the student's page, warned
+            assert await aiko.evaluate(AXE_RUN) == []
+            grid.on("dialog", lambda d: asyncio.ensure_future(d.accept()))
+            await grid.click("#list-body .list-remove")       # a removed name, listed
+            await js_until(grid, "!document.getElementById('removed').hidden", what="the list")
+            await js_until(grid, "!document.getElementById('expiring').hidden", what="expiry")
+            await grid.screenshot(path=str(tmp_path / "host-grid.png"))
+            await grid.add_script_tag(path=str(AXE))
+            assert await grid.evaluate(AXE_RUN) == []
+    run(main())

@@ -1,6 +1,7 @@
 // The teacher's hand on the class, in the grid (a host's link only): a click or tap on a face
 // opens its menu with "Remove from the class" (confirmed; protocol.md KICK: the student's page
-// stops and the hub bars the name), and the header lists those removed, each with "Let back in"
+// stops and the hub bars the name; the list view, key L, has the same as a button beside each
+// name, for the keyboard), and the header lists those removed, each with "Let back in"
 // (NOTICE "readmit"). The hub keeps the list (NOTICE "removed" / "readmitted", to every host's
 // connection, again after a reload). The recorded line and the expiry warning are the map's
 // (classnotices.js). view.js hands this its messages and a way to find the face under a pointer.
@@ -23,9 +24,13 @@ export class ClassControls {
     this.host = host;
     this.client = client;
     this.faceAt = faceAt;
-    const lines = document.createElement("div");      // over the top of the grid
-    lines.className = "class-lines";
+    const lines = document.createElement("div");      // at the top of the grid, which
+    lines.className = "class-lines";                   // starts below them (--class-lines)
     header.append(lines);
+    new ResizeObserver(() => {
+      const h = lines.offsetHeight;
+      document.body.style.setProperty("--class-lines", h ? `${h + 4}px` : "0px");
+    }).observe(lines);
     this.notices = new ClassNotices(lines);
     this.removed = [];                  // names the hub says are barred, oldest first
     this.kicks = 0;
@@ -119,6 +124,17 @@ export class ClassControls {
   close() {
     this.menu.hidden = true;
     delete this.menu.dataset.id;
+  }
+
+  // The list view's button beside a name: the same confirm and KICK as the face's menu.
+  removeButton(id, name) {
+    const b = document.createElement("button");
+    b.type = "button";
+    b.className = "tool danger list-remove";
+    b.textContent = "remove";
+    b.setAttribute("aria-label", `${WORDS.remove}: ${name}`);
+    b.addEventListener("click", () => this.remove({ id, name }));
+    return b;
   }
 
   remove(face) {

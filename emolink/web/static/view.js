@@ -92,6 +92,7 @@ let drawPending = false;
 let drawDue = -Infinity;          // the next draw's time (ms): MAX_DRAW_HZ on average
 let rows = { ids: [], names: [], stale: [], points: new Float32Array(0), slots: [], cells: 0 };
 let rowsVersion = -1;
+let rowsShape = "";     // the rows' seats, not their points: the layout's and the names' key
 let cellLayout = new Float32Array(0);   // every cell of the grid (a page's: empty ones too)
 const pager = new Pager();
 // The paging state, for checks and tests: the page, the window the table holds, the words.
@@ -295,8 +296,13 @@ function onLectureMessage(msg) {
 
 // Whether a FRAME of points and stale marks moves a face on the page: the margins' do not
 // (a page either side is held, so two thirds of a large room's points are off the screen).
+// The page's ids are kept while its seats are the same (a frame of points does not re-page).
+let pageIds = { shape: null, ids: new Set() };
 function touchesPage(msg) {
-  return touches(msg, new Set(currentRows().ids), table.dims);
+  if (pageIds.shape !== seatsShape()) {
+    pageIds = { shape: seatsShape(), ids: new Set(currentRows().ids) };
+  }
+  return touches(msg, pageIds.ids, table.dims);
 }
 
 // After the pager's mode may have changed: re-lay the grid, re-subscribe; returns `changed`.
@@ -404,11 +410,20 @@ if (room) {
 }
 
 // The rows the grid shows: the whole table, or a large room's page (pager.js: `slots` says
-// each one's cell of `cells`).
+// each one's cell of `cells`); which seats they are (not their points: the layout's key).
+function seatsShape() {
+  return `${table.version}:${table.dims}:${pager.paged}:${pager.offset}:${pager.size}:` +
+    `${pager.held.offset}`;
+}
+
 function currentRows() {
-  const v = `${table.version}:${table.staleVersion}:${table.updates}:${table.dims}:` +
-    `${pager.paged}:${pager.offset}:${pager.size}:${pager.held.offset}`;
-  if (v !== rowsVersion) { rowsVersion = v; rows = pager.page(table.rows(), table.dims, table.version); }
+  const shape = seatsShape();
+  const v = `${shape}:${table.staleVersion}:${table.updates}`;
+  if (v !== rowsVersion) {
+    rowsVersion = v;
+    rowsShape = shape;
+    rows = pager.page(table.rows(), table.dims, table.version);
+  }
   return rows;
 }
 
@@ -496,7 +511,8 @@ function frame(now) {
   if (pager.paged) fitPage(w, h, dpr, LABEL_PX * dpr * view.textSize);
   const { ids, names, stale, points, slots, cells } = currentRows();
   const n = ids.length;
-  const key = `${table.version}:${w}x${h}:${n}:${view.textSize}:${rowsVersion}`;
+  // Not on the points: a frame of moving faces neither lays out the grid nor redraws the names.
+  const key = `${table.version}:${w}x${h}:${n}:${view.textSize}:${rowsShape}`;
   let labelPx = 0;
   if (pager.paged) labelPx = LABEL_PX * dpr * view.textSize;
   else if (n && gridLayout(n, w, h)[2] > MIN_LABEL_RADIUS_PX * dpr) {
@@ -601,17 +617,17 @@ function roomWords(s) {
 
 // The list view: everyone with their region, in name order.
 function fillList() {
-  const { names, stale, points } = currentRows();
+  const { ids, names, stale, points } = currentRows();
   const n = names.length;
   const reg = classify(tracker.regions, points, n, table.dims);
   const order = [...names.keys()].sort((a, b) => names[a].localeCompare(names[b]));
   const body = document.getElementById("list-body");
   const html = n ? order.map((i) => [names[i], tracker.regions.labels[reg[i]],
     stale[i] ? "quiet" : "active"]) : [[EMPTY_TEXT]];
-  const key = JSON.stringify(html);
+  const key = JSON.stringify(html) + (IS_HOST ? ids.join(",") : "");
   if (body.dataset.key === key) return;
   body.dataset.key = key;
-  body.replaceChildren(...html.map((cells) => {
+  body.replaceChildren(...html.map((cells, j) => {
     const tr = document.createElement("tr");
     for (const c of cells) {
       const td = document.createElement("td");
@@ -619,11 +635,12 @@ function fillList() {
       if (cells.length === 1) td.colSpan = 3;        // an empty room: one line across
       tr.append(td);
     }
+    // A host's keyboard way to remove someone: a button beside the name (classcontrols.js).
+    if (IS_HOST && n) tr.firstChild.append(controls.removeButton(ids[order[j]], names[order[j]]));
     return tr;
   }));
 }
 
-// The full name of the face under the pointer (hover with a mouse, a tap on a touch screen).
 // The index of the face (with its name) under a pointer event, or -1.
 function faceAt(ev) {
   const r = labelsCanvas.getBoundingClientRect();
@@ -639,6 +656,7 @@ function faceAt(ev) {
   return -1;
 }
 
+// The full name of the face under the pointer (hover with a mouse, a tap on a touch screen).
 function showTip(ev) {
   const r = labelsCanvas.getBoundingClientRect();
   const { names } = currentRows();
