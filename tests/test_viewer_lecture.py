@@ -168,11 +168,9 @@ def test_the_grid_window_pages_a_lecture_and_subscribes_to_its_page() -> None:
         asyncio.run(asyncio.wait_for(main(display), 120))
 
 
-@pytest.mark.xfail(strict=True, reason="hub: Room.tick sends the shared room FRAME before "
-                   "_full_view moves a new viewer past the limit to the summary only")
 def test_a_viewer_joining_past_the_full_view_limit_gets_no_points() -> None:
     """protocol.md: past the limit an unsubscribed viewer gets ERROR FULL, then SUMMARY and
-    empty heartbeat FRAMEs only. Its first tick's shared FRAME carries the room's points."""
+    empty heartbeat FRAMEs only (its first tick's shared FRAME carried the room's points)."""
     from emolink.protocol import Frame, Hello, quantise
 
     from .helpers import MemoryViewer, make_room, tick

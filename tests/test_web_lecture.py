@@ -145,8 +145,8 @@ def test_the_grid_of_a_lecture_gets_its_window_only_and_pages() -> None:
             assert len(joined) < N and len(joined) <= 3 * size + 2 * size + 3 * size, len(joined)
             assert not any(size * 3 < s < N - 3 * size for s in seats), sorted(seats)
             # Points: only of participants the page was told of, from each connection's first
-            # subscribed FULL frame on. (Before it, the hub sends a viewer that joins a room
-            # past the limit the room's changes of one tick: test_viewer_lecture's xfail.)
+            # subscribed FULL frame on. (A viewer joining past the limit gets none before it:
+            # test_viewer_lecture's test of the first tick.)
             after, fulls = [], 0
             for m in got:
                 if isinstance(m, Welcome):

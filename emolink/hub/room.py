@@ -457,12 +457,13 @@ class Room(RemoteHalf):
         counts = self.counts()
         counts_changed = counts != self._counts_sent
         self._counts_sent = counts
+        sends: list[tuple[bytes, list[int]]] = []
+        close: list[int] = []
+        self._full_view(sends)              # first: a viewer now past the limit gets no points
         whole = len(self.viewers) > len(self.subs)     # any viewer sees the whole room
         shared: bytes | None = self.encode(delta) if (delta or counts_changed) and whole \
             else None
         slots = self._slots(now)
-        sends: list[tuple[bytes, list[int]]] = []
-        close: list[int] = []
         if shared is not None:              # every viewer gets it, or is behind
             in_sync = self._tick_all(now, delta, blocked, moving, sends, close)
             if in_sync:
@@ -645,9 +646,8 @@ class Room(RemoteHalf):
     def _tick_subscribed(self, now: float, delta: Delta, blocked: Callable[[int], bool],
                          moving: Callable[[int], bool], sends: list[tuple[bytes, list[int]]],
                          close: list[int]) -> None:
-        """The full-view limit; each subscription group's frame (encoded once, to its viewers
+        """Each subscription group's frame (encoded once, to its viewers
         that may be sent to: the others get the group's FULL frame when they may); SUMMARY."""
-        self._full_view(sends)
         if not self.subs:
             return
         viewers = self.viewers
