@@ -26,12 +26,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import queue
 import re
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.request
 from dataclasses import replace
@@ -50,7 +48,8 @@ from benchmarks.lecture_report import (
     section,
 )
 from benchmarks.netlink import netns
-from benchmarks.report import BENCHMARKS, ROOT, write_section
+from benchmarks.netlink.proc import Proc
+from benchmarks.report import BENCHMARKS, write_section
 from emolink.simulate import cpu_seconds
 
 SECTION = "lecture"
@@ -59,47 +58,6 @@ HUB_ARGS = ("--max-participants", "10000", "--max-connections", "12000",
             "--max-handshakes", "2048", "--quiet")
 
 
-class Proc:
-    """A child process (in namespace ``ns``, or here), its stdout lines read by a thread."""
-
-    def __init__(self, argv: list[str], log: IO[str], ns: str | None = None) -> None:
-        cmd = netns.in_ns(ns, *argv) if ns else argv
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=log, text=True)
-        self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line.strip())
-        self.lines.put("")
-
-    def expect(self, word: str, timeout: float) -> str:
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                line = self.lines.get(timeout=max(0.01, deadline - time.monotonic()))
-            except queue.Empty:
-                raise TimeoutError(f"{word!r} not said in {timeout:.0f} s") from None
-            if line.startswith(word):
-                return line[len(word):].strip()
-            if line == "" and self.proc.poll() is not None:
-                raise RuntimeError(f"child exited ({self.proc.returncode}) before {word!r}")
-
-    def go(self, t0: float) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(f"go {t0!r}\n")
-        self.proc.stdin.flush()
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
 
 
 # On a shared machine a process waiting for a core measures the queue, not itself: with root,

@@ -8,69 +8,22 @@ the namespaces before it returns or raises.
 from __future__ import annotations
 
 import json
-import queue
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
-from benchmarks.report import ROOT
-
 from . import analyse, netns
+from .proc import Proc
 from .profiles import Profile
 
 HUB_PORT = 8765
 ROOM = "netlink"
 READY_TIMEOUT_S = 60.0
-
-
-class Child:
-    """A child process in a namespace, its stdout lines read by a thread."""
-
-    def __init__(self, ns: str, args: list[str], log: IO[str]) -> None:
-        self.proc = subprocess.Popen(netns.in_ns(ns, sys.executable, *args), cwd=ROOT,
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=log, text=True)
-        self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line.strip())
-        self.lines.put("")
-
-    def expect(self, word: str, timeout: float) -> str:
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                line = self.lines.get(timeout=max(0.01, deadline - time.monotonic()))
-            except queue.Empty:
-                raise TimeoutError(f"{word!r} not said in {timeout:.0f} s") from None
-            if line.startswith(word):
-                return line[len(word):].strip()
-            if line == "" and self.proc.poll() is not None:
-                raise RuntimeError(f"child exited ({self.proc.returncode}) before {word!r}")
-
-    def go(self, t0: float) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(f"go {t0!r}\n")
-        self.proc.stdin.flush()
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
 
 
 @dataclass
@@ -121,7 +74,7 @@ def run_profile(p: Profile, keep: Path | None = None) -> Result:
 
 def _run_profile(p: Profile, keep: Path | None) -> Result:
     started = time.monotonic()
-    children: list[Child] = []
+    children: list[Proc] = []
     tmp = tempfile.TemporaryDirectory(prefix="netlink-")
     work = keep or Path(tmp.name)
     work.mkdir(parents=True, exist_ok=True)
@@ -129,14 +82,14 @@ def _run_profile(p: Profile, keep: Path | None) -> Result:
     hub_log = (work / "hub.log").open("w")
     try:
         netns.create(netns.Shape(p.rate_kbit, p.loss))
-        children.append(Child(netns.HUB_NS, ["-m", "emolink", "hub", "--host", "0.0.0.0",
-                                             "--port", str(HUB_PORT), *p.hub_args],
-                              hub_log))
+        children.append(Proc([sys.executable, "-m", "emolink", "hub", "--host", "0.0.0.0",
+                              "--port", str(HUB_PORT), *p.hub_args], hub_log, netns.HUB_NS))
         room_cfg = {"port": HUB_PORT, "room": ROOM, "wanderers": p.wanderers, "rate": 10.0,
                     "probe_period": 0.5, "move_s": 0.0 if p.still else p.move_s,
                     "settle_s": p.settle_s + (p.move_s if p.still else 0.0),
                     "out": str(work / "room.npz")}
-        room = Child(netns.HUB_NS, ["-m", "benchmarks.netlink.room", json.dumps(room_cfg)], log)
+        room = Proc([sys.executable, "-m", "benchmarks.netlink.room", json.dumps(room_cfg)], log,
+                    netns.HUB_NS)
         children.append(room)
         room.expect("ready", READY_TIMEOUT_S)
         imp_cfg = {"hub": [netns.HUB_ADDR, HUB_PORT], "room": ROOM, "delay_s": p.delay_ms / 1e3,
@@ -144,8 +97,8 @@ def _run_profile(p: Profile, keep: Path | None) -> Result:
                    "move_s": 0.0 if p.still else p.move_s,
                    "settle_s": p.settle_s + (p.move_s if p.still else 0.0),
                    "out": str(work / "impaired.npz")}
-        imp = Child(netns.CLIENT_NS, ["-m", "benchmarks.netlink.impaired",
-                                      json.dumps(imp_cfg)], log)
+        imp = Proc([sys.executable, "-m", "benchmarks.netlink.impaired", json.dumps(imp_cfg)], log,
+                   netns.CLIENT_NS)
         children.append(imp)
         imp.expect("ready", READY_TIMEOUT_S)
         t0 = time.monotonic() + 0.3
