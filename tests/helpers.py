@@ -64,6 +64,26 @@ async def running_hub(**config: Any) -> AsyncIterator[Hub]:
         yield hub
 
 
+async def member(url: str, hello: Hello) -> tuple[Any, list[HubMessage]]:
+    """A raw websocket connection that sent ``hello`` and is welcomed, and the list the hub's
+    messages go into as they come (parsed)."""
+    from websockets.asyncio.client import connect
+
+    from emolink.protocol import Welcome
+
+    ws = await connect(url, compression=None)
+    await ws.send(hello.serialize())
+    got: list[HubMessage] = []
+
+    async def read() -> None:
+        async for data in ws:
+            assert isinstance(data, bytes)
+            got.append(parse_hub(data, 2))
+    asyncio.get_running_loop().create_task(read())
+    await until(lambda: any(isinstance(m, Welcome) for m in got), what=f"{hello.name}'s WELCOME")
+    return ws, got
+
+
 def run(coro: Any, timeout: float = 60.0) -> None:
     """Run a test's coroutine on a fresh event loop, failing after ``timeout`` seconds."""
     asyncio.run(asyncio.wait_for(coro, timeout))

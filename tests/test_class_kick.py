@@ -18,6 +18,7 @@ from emolink.protocol import (
     ErrorCode,
     ErrorMsg,
     Hello,
+    HubMessage,
     HubNotice,
     Kick,
     Notice,
@@ -27,26 +28,16 @@ from emolink.protocol import (
 from emolink.reconnect import RefusedError
 from emolink.sender import Sender
 
-from .helpers import run, running_hub, until
+from .helpers import member, run, running_hub, until
 
 SECRET = "k" * 40
 REMOVED = "removed by the host"
 
 
-async def host(url: str, name: str = "T") -> tuple[ClientConnection, list[object]]:
+async def host(url: str, name: str = "T") -> tuple[ClientConnection, list[HubMessage]]:
     """A host's connection (a grid with a host token) and the list its messages go into."""
-    ws = await connect(url, compression=None)
-    await ws.send(Hello("c", name, ROLE_SEND | ROLE_VIEW,
-                        token=mint_token(SECRET, "c", name, "host")).serialize())
-    got: list[object] = []
-
-    async def read() -> None:
-        async for data in ws:
-            assert isinstance(data, bytes)
-            got.append(parse_hub(data, 2))
-    asyncio.get_running_loop().create_task(read())
-    await until(lambda: any(isinstance(m, Welcome) for m in got), what="the host's WELCOME")
-    return ws, got
+    return await member(url, Hello("c", name, ROLE_SEND | ROLE_VIEW,
+                                   token=mint_token(SECRET, "c", name, "host")))
 
 
 def notices(got: list[object], kind: str | None = None) -> list[HubNotice]:

@@ -8,31 +8,21 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
-from websockets.asyncio.client import ClientConnection, connect
+from websockets.asyncio.client import ClientConnection
 
 from emolink.hub.auth import mint_token
-from emolink.protocol import ROLE_SEND, Hello, HubNotice, Status, Welcome, parse_hub
+from emolink.protocol import ROLE_SEND, Hello, HubMessage, HubNotice, Status, Welcome
 from emolink.record.mcapio import read_recording
 from emolink.record.recorder import Recorder
 
-from .helpers import run, running_hub, until
+from .helpers import member, run, running_hub, until
 
 SECRET = "r" * 40
 
 
-async def student(url: str, name: str) -> tuple[ClientConnection, list[object]]:
-    ws = await connect(url, compression=None)
-    await ws.send(Hello("c", name, ROLE_SEND,
-                        token=mint_token(SECRET, "c", name, "sender")).serialize())
-    got: list[object] = []
-
-    async def read() -> None:
-        async for data in ws:
-            assert isinstance(data, bytes)
-            got.append(parse_hub(data, 2))
-    asyncio.get_running_loop().create_task(read())
-    await until(lambda: any(isinstance(m, Welcome) for m in got), what="WELCOME")
-    return ws, got
+async def student(url: str, name: str) -> tuple[ClientConnection, list[HubMessage]]:
+    return await member(url, Hello("c", name, ROLE_SEND,
+                                   token=mint_token(SECRET, "c", name, "sender")))
 
 
 def said(got: list[object]) -> list[HubNotice]:
