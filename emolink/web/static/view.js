@@ -471,7 +471,16 @@ function requestDraw() {
   if (drawPending) return;
   drawPending = true;
   last = performance.now();
-  requestAnimationFrame(frame);
+  nextFrame();
+}
+
+// The next draw: a display frame, or when the faces are a worker's (OffscreenCanvas) a task
+// of its own, as a display frame asked for costs a slow CPU the page's whole lifecycle
+// (style, layout, paint, commit) every time; the names' canvas is drawn as seldom as they
+// change.
+function nextFrame() {
+  if (renderer.offscreen) setTimeout(() => frame(performance.now()), 0);
+  else requestAnimationFrame(frame);
 }
 
 // Wait for the worker to finish a frame (or a second), or until the display frame before
@@ -484,13 +493,13 @@ function waitToDraw(now) {
     if (woken) return;
     woken = true;
     renderer.onDone = null;
-    requestAnimationFrame(frame);
+    nextFrame();
   };
   if (renderer.behind && renderer.behind()) {
     renderer.onDone = wake;
     setTimeout(wake, 1000);
   } else {
-    setTimeout(wake, Math.max(0, drawDue - now - 12));
+    setTimeout(wake, Math.max(0, drawDue - now - (renderer.offscreen ? 0 : 12)));
   }
 }
 
@@ -533,7 +542,9 @@ function frame(now) {
   // A connected room with nobody in it says so where the faces would be (disconnected: the
   // status line says why).
   emptyEl.hidden = !(connected && n === 0 && (!pager.paged || pager.total === 0));
-  const lkey = `${key}:${table.staleVersion}:${names.join("\u0000")}`;
+  // The names are the key's (its table version); the quiet marks the page's own (a large
+  // room's margins go quiet and back all the time).
+  const lkey = `${key}:${stale.map(Number).join("")}`;
   if (lkey !== labelKey) { labelKey = lkey; drawLabels(names, stale, w, h, dpr, labelPx); }
   const shown = smoother.update(ids, points, dt);
   let moving = false;
