@@ -276,3 +276,32 @@ def test_a_viewer_far_behind_a_big_room_gets_every_point_but_no_names_and_keeps_
     assert not last.full and not last.joins and len(last.points) == 199 * 4
     assert slow.table.snapshot() == fast.table.snapshot()
     assert list(slow.table.stale[:slow.table.n]) == list(fast.table.stale[:fast.table.n])
+
+
+def test_a_remote_participant_marked_stale_stays_stale_when_its_hub_resends_its_part() -> None:
+    """A hub's whole part of a room, resent after an outage (a FULL frame, or the room loaded
+    from Redis), carries every point and the stale marks. A stale participant's unchanged point
+    came back as fresh news: every viewer was sent it again, undimmed for a tick, and in the
+    lecture benchmark it read as a point 30 s late."""
+    room = make_room()
+    v = MemoryViewer(room, "v")
+    a, b = quantise([0.5, 0.5]), quantise([-0.5, 0.5])
+    room.remote_join(5, "Aiko", "B")
+    room.remote_join(6, "Ben", "B")
+    room.remote_points(b"\x00\x05" + a + b"\x00\x06" + a)
+    room.remote_stale((5,))                         # B's tick: Aiko went quiet
+    tick(room, [v], 0.05)
+    assert room.remote[5].stale and not room.remote[6].stale
+    before = len(v.frames())
+    # B's part again: Aiko unchanged and still stale, Ben moved.
+    room.remote_points(b"\x00\x05" + a + b"\x00\x06" + b, stale=(5,))
+    room.remote_stale((5,))
+    tick(room, [v], 0.10)
+    sent = v.frames()[before:]
+    ids = {int.from_bytes(f.points[i:i + 2], "big") for f in sent
+           for i in range(0, len(f.points), 4)}
+    assert ids == {6} and not any(5 in f.stale for f in sent), sent
+    assert room.remote[5].stale and room.remote[6].record == b"\x00\x06" + b
+    room.remote_points(b"\x00\x05" + b, stale=(5,))  # a changed point is news, still stale
+    tick(room, [v], 0.15)
+    assert v.table.point_of(5) == b and room.remote[5].stale

@@ -54,15 +54,24 @@ class RemoteHalf:
             self._remote_left.discard(pid)
         return True
 
-    def remote_points(self, records: bytes) -> None:
-        """Point records (id + q, as in a FRAME) of remote participants."""
+    def remote_points(self, records: bytes, stale: tuple[int, ...] = ()) -> None:
+        """Point records (id + q, as in a FRAME) of remote participants. One the same message
+        marks ``stale`` (a hub's whole part, resent after an outage, carries every point) stays
+        stale: its point is news only if it changed, not fresh again with the point it had."""
         size = 2 + self.dims
         remote = self.remote
+        marked = set(stale)
         for i in range(0, len(records) - size + 1, size):
             r = records[i:i + size]
             pid = int.from_bytes(r[:2], "big")
             p = remote.get(pid)
-            if p is not None and (r != p.record or p.stale):
+            if p is None:
+                continue
+            if pid in marked:
+                if r != p.record:
+                    p.record = r
+                    self.delta.points.add(pid)
+            elif r != p.record or p.stale:
                 p.record, p.stale = r, False
                 self.delta.points.add(pid)
 

@@ -98,7 +98,7 @@ class Subscriptions(BackplaneState):
                 records.append(pid.to_bytes(2, "big") + v[:-1])
                 if v[-1]:
                     stale.append(pid)
-        room.remote_points(b"".join(records))
+        room.remote_points(b"".join(records), tuple(stale))
         room.remote_stale(tuple(stale))
 
     async def _subscribe(self, room: str) -> None:
@@ -231,7 +231,7 @@ class Subscriptions(BackplaneState):
             room.hand_over(pid, name, hub)      # a seat resumed there: no leave, no join
             if not room.remote_join(pid, name, hub):    # resumed there off a lingering seat?
                 self.spawn(self.check_owner(room.name, pid))
-        room.remote_points(frame.points)
+        room.remote_points(frame.points, frame.stale)
         room.remote_stale(frame.stale)
         room.remote_leave([pid for pid in frame.leaves if pid in room.remote_ids(hub)])
 
