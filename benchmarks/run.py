@@ -50,8 +50,9 @@ def main(argv: list[str] | None = None) -> int:
                         web_frames)
     step("browser on a weak laptop")
     weak_s = 2.0 if args.quick else 6.0
-    weak = weak_laptop.table(weak_laptop.measure((4,) if args.quick else weak_laptop.RATES,
-                                                 weak_s, 1.0 if args.quick else 3.0), weak_s)
+    weak = weak_laptop.table(weak_laptop.measure(
+        (4,) if args.quick else weak_laptop.RATES, weak_s, 1.0 if args.quick else 3.0,
+        weak_laptop.QUICK_PAGES if args.quick else weak_laptop.PAGES), weak_s)
     step("recording size")
     rec = recording.table(args.quick)
     step("viewer CPU")

@@ -4,6 +4,7 @@ BENCHMARKS.md, written by scripts/bench, never by tests)."""
 from __future__ import annotations
 
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -54,3 +55,29 @@ def _number(cell: str) -> bool:
         return float(word) == float(word)       # not NaN
     except ValueError:
         return False
+
+
+@pytest.mark.bench             # half a minute: a room of 400 raw senders and the grid page
+@pytest.mark.timeout(240)
+def test_weak_laptop_one_row_keeps_the_others(tmp_path: Path) -> None:
+    """``--only lecture --write`` writes the lecture row (measured) into the weak-laptop section
+    and keeps the other rows and the machine line as they were."""
+    out = tmp_path / "bench.md"
+    old = ["## Browser on a weak laptop", "", "Machine: the old one.", "",
+           "| page | 4x busy (all tasks) | 4x draws/s | 4x target met |",
+           "|---|---:|---:|---|",
+           "| grid, 300 moving | 15.9% (36%) | 20.1 / 0.0 | yes (<= 25% busy) |"]
+    out.write_text("# B\n\n<!-- weak-laptop:begin -->\n" + "\n".join(old) +
+                   "\n<!-- weak-laptop:end -->\n<!-- next:begin -->\nkept\n<!-- next:end -->\n")
+    r = subprocess.run([sys.executable, "-m", "benchmarks.weak_laptop", "--only", "lecture",
+                        "--lecture-senders", "400", "--rates", "4", "--seconds", "1",
+                        "--settle", "1", "--write", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=200)
+    assert r.returncode == 0, r.stderr[-2000:]
+    text = out.read_text()
+    assert "Machine: the old one." in text and old[-1] in text and "kept" in text
+    cells = _row(text, "| grid + overview, 400 moving (summary) |")
+    assert len(cells) == 3 and _number(cells[0].replace("%", " ")), cells
+    assert "of all tasks" in cells[2], cells
+    assert "- *grid + overview, 400 moving (summary)*:" in text
+    assert text.index("| grid, 300 moving |") < text.index("| grid + overview, 400 moving")
