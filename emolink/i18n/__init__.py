@@ -161,7 +161,8 @@ def refusal_key(state: str, reason: str) -> str | None:
     there is nothing to say. The pages' ui.refusalKey, the same rules (a test runs both)."""
     r = (reason or "").lower()
     if state == "refused":
-        rules = (("name is taken", "refusal.name_taken"), ("class link is full",
+        rules = (("removed by the host", "refusal.removed"),
+                 ("name is taken", "refusal.name_taken"), ("class link is full",
                  "refusal.class_full"), ("opened somewhere else", "refusal.elsewhere"),
                  ("replaced by a newer connection", "refusal.elsewhere"),
                  ("class has ended", "refusal.ended"), ("token expired", "refusal.expired"),
@@ -172,7 +173,8 @@ def refusal_key(state: str, reason: str) -> str | None:
                  ("refused a field", "refusal.bad_field"))
         return next((key for words, key in rules if words in r), "refusal.other")
     if state == "closed":
-        return "refusal.ended" if r == "the class has ended" else "closed.left"
+        return {"the class has ended": "refusal.ended",
+                "removed by the host": "refusal.removed"}.get(r, "closed.left")
     if state == "backoff":
         return "backoff.full" if "full" in r else "backoff.lost"
     return None

@@ -63,6 +63,7 @@ export default {
   "refusal.name_taken": "Someone in the class already has that name: type another one (add an initial, for example).",
   "refusal.needs_link": "This class needs your own link: ask your teacher for it.",
   "refusal.other": "You could not join: check the room code and your name, or ask your teacher for a link.",
+  "refusal.removed": "Your teacher has taken you out of the class: ask your teacher if this is a mistake.",
   "refusal.version": "This page is out of date: reload it.",
   "refusal.wrong_link": "This link is not for this class: ask your teacher for the right one.",
   "report.alert_at": "{at} (since {since}): {rule} ({share})",
