@@ -76,6 +76,10 @@ class MoodOverview:
         self._images_due = True            # the summary changed since the images were made
         self._shown_key: tuple[Any, ...] = ()
         self.map_rect = (0, 0, 0)          # x, y (bottom-left, window px), side
+        # Pixels kept free under the title for the window's own lines (a region's members,
+        # listed by the viewer in a large room): the map shrinks by as much.
+        self.listing_px = 0
+        self.listing_top = 0               # where they start (window px, y up)
 
     def _textures(self, side: int, spark_w: int) -> None:
         if self._size != (side, spark_w):
@@ -114,7 +118,9 @@ class MoodOverview:
              model: EmotionModel | None = None, now: float | None = None) -> MoodSummary:
         """Draw into ``rect`` (x, y, w, h; window px, y up) of a window of ``window_size``."""
         x, y, w, h = rect
-        side = max(32, min(w - 2 * PAD_PX, h - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX))
+        side = max(32, min(w - 2 * PAD_PX, h - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX
+                           - self.listing_px))
+        self.listing_top = y + h - TITLE_PX
         spark_w = max(16, w - 2 * PAD_PX - SPARK_PX - PAD_PX)
         if self._size != (side, spark_w):
             self._images_due = True
@@ -196,9 +202,11 @@ def draw_panel(overview: MoodOverview, receiver: Any, width: int, height: int) -
     overview.draw(points, stale, panel_rect(width, height), (width, height), receiver.model)
 
 
-def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint8]
-                    ) -> NDArray[np.uint8]:
+def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint8],
+                    rows: tuple[Any, Any] | None = None) -> NDArray[np.uint8]:
     """The grid image ``(H, W, 4)`` with the overview drawn beside it: ``(H, W + PANEL_W, 4)``.
+    ``rows``: the overview's (points, stale), else the receiver's table (a large room's
+    viewer passes none and the SUMMARY in its tracker: ``LectureLink.overview_rows``).
 
     Draws into the current (offscreen) context, which must be at least PANEL_W x H pixels.
     """
@@ -206,7 +214,10 @@ def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint
 
     h, w = grid.shape[:2]
     pw = min(PANEL_W, w)
-    _, _, points, stale, _ = receiver.copy_state()
+    if rows is None:
+        _, _, points, stale, _ = receiver.copy_state()
+    else:
+        points, stale = rows
     clear()
     overview.draw(points, stale, (0, 0, pw, h), (w, h), receiver.model)
     return np.concatenate([grid, read_pixels(w, h)[:, :pw]], axis=1)

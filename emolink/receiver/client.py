@@ -20,11 +20,13 @@ from ..model import EmotionModel
 from ..mood import MoodSummary, MoodTracker
 from ..protocol import (
     ROLE_VIEW,
+    Entered,
     ErrorCode,
     ErrorMsg,
     Frame,
     Hello,
     HelloOptions,
+    HubNotice,
     Members,
     MembersAsk,
     ModelMsg,
@@ -36,6 +38,7 @@ from ..protocol import (
     ws_frame_overhead,
 )
 from ..reconnect import ReconnectingClient, Timing
+from .notices import ClassBoard
 from .table import ParticipantTable
 
 log = logging.getLogger("emolink.receiver")
@@ -48,6 +51,9 @@ class Receiver(ReconnectingClient):
     *Subscriptions*); the table then holds exactly them, and ``summary`` the room's SUMMARY.
     It is sent again after every WELCOME, so a reconnection keeps it. ``ask_members`` asks a
     page of a region's members; the answer lands in ``members`` (and ``on_members``).
+    ``board`` holds the hub's notices (who records, the link expiring, a host's line, to a
+    host who is removed). Its HELLO asks for ENTERED: ``entered`` holds the last one and when
+    it came (monotonic), ``on_entered`` gets it too (an alert's "since": protocol.md, ENTERED).
     """
 
     def __init__(self, url: str | Sequence[str], room: str, *, name: str = "viewer",
@@ -57,8 +63,12 @@ class Receiver(ReconnectingClient):
                  ssl: SSLContext | None = None, timing: Timing | None = None,
                  subscription: Subscribe | None = None,
                  on_summary: Callable[[Summary], None] | None = None,
-                 on_members: Callable[[Members], None] | None = None) -> None:
+                 on_members: Callable[[Members], None] | None = None,
+                 on_entered: Callable[[Entered, float], None] | None = None) -> None:
         super().__init__(url, ssl, timing)
+        self.board = ClassBoard()
+        self.on_entered = on_entered
+        self.entered: tuple[Entered, float] | None = None
         self.subscription = subscription
         self.on_summary, self.on_members = on_summary, on_members
         self.summary: Summary | None = None
@@ -118,7 +128,8 @@ class Receiver(ReconnectingClient):
     async def _session(self, ws: ClientConnection) -> None:
         await ws.send(Hello(self.room, self.name, ROLE_VIEW, model_id=self.model.id,
                             token=self.token,
-                            options=HelloOptions(resume_asked=False, rate=True)).serialize())
+                            options=HelloOptions(resume_asked=False, rate=True,
+                                                entered=True)).serialize())
         async for data in self._messages(ws):
             now = time.monotonic()
             self.bytes_received += len(data)
@@ -144,6 +155,7 @@ class Receiver(ReconnectingClient):
                     self.epoch_changes += 1      # a restarted hub: ids mean nothing now
                 self.epoch = msg.epoch
                 self.welcome = msg
+                self.board.welcomed()
                 with self.lock:
                     self.table.clear(msg.dims)   # the snapshot that follows refills it
                 if self.subscription is not None:
@@ -157,6 +169,12 @@ class Receiver(ReconnectingClient):
                 self.members = msg
                 if self.on_members is not None:
                     self.on_members(msg)
+            elif isinstance(msg, Entered):
+                self.entered = (msg, now)
+                if self.on_entered is not None:
+                    self.on_entered(msg, now)
+            elif isinstance(msg, HubNotice):
+                self.board.take(msg)
             elif isinstance(msg, ModelMsg):
                 self._adopt_model(msg)
             elif isinstance(msg, RateMsg):

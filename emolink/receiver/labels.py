@@ -121,3 +121,71 @@ def connection_words(client: Any) -> str:
     if reason:
         return f"reconnecting ({reason})"
     return "connecting..."
+
+
+def wrap(label: Any, text: str, max_width: float) -> list[str]:
+    """``text`` cut at spaces into lines of at most ``max_width`` pixels, measured with
+    ``label`` (a ``script_label``: each line is laid out in display order by itself, so a
+    right-to-left sentence wraps in reading order); a word alone wider than that is cut."""
+    words, lines, line = text.split(" "), [], ""
+    for word in words:
+        trial = f"{line} {word}" if line else word
+        set_text(label, trial)
+        if label.content_width <= max_width or not line:
+            line = trial
+        else:
+            lines.append(line)
+            line = word
+    if line:
+        lines.append(line)
+    return [fit_text(label, ln, max_width) for ln in lines]
+
+
+class LineBox:
+    """Sentences shown one under another from a top-left corner, each wrapped to ``width``: the
+    class's lines of a window (recorded, the link expiring, removed). ``show(lines)`` re-lays
+    only when they changed and says whether it did; ``text`` is what it shows ("\\n"-joined);
+    ``height`` the pixels it takes; ``rtl``: lines flush right (a right-to-left language)."""
+
+    def __init__(self, font: str | None, size: float, color: tuple[int, int, int, int],
+                 batch: Any, x: float, top: float, width: float, line_px: float,
+                 rtl: bool = False) -> None:
+        self.style, self.batch, self.rtl = (font, size, color), batch, rtl
+        self.x, self.top, self.width, self.line_px = x, top, width, line_px
+        self.labels: list[Any] = []
+        self.text = ""
+        self.rows = 0
+        self._shown: list[str] = []
+        self._key: tuple[Any, ...] = ()
+
+    @property
+    def height(self) -> float:
+        return self.rows * self.line_px
+
+    def show(self, lines: list[str], x: float | None = None, top: float | None = None,
+             width: float | None = None) -> bool:
+        self.x = self.x if x is None else x
+        self.top = self.top if top is None else top
+        self.width = self.width if width is None else width
+        key = (tuple(lines), self.x, self.top, self.width)
+        if key == self._key:
+            return False
+        self._key = key
+        self.text = "\n".join(lines)
+        for label in self.labels:
+            label.delete()
+        self.labels = []
+        font, size, color = self.style
+        for sentence in lines:
+            scratch = script_label(font, size, color, x=0, y=0)
+            for row in wrap(scratch, sentence, self.width):
+                label = script_label(font, size, color,
+                                     x=self.x + self.width if self.rtl else self.x,
+                                     y=self.top - len(self.labels) * self.line_px,
+                                     anchor_x="right" if self.rtl else "left",
+                                     anchor_y="top", batch=self.batch)
+                set_text(label, row)
+                self.labels.append(label)
+            scratch.delete()
+        self.rows = len(self.labels)
+        return True

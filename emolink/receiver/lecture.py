@@ -13,21 +13,28 @@ from __future__ import annotations
 import asyncio
 import collections
 import logging
+import math
+import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mood import MoodSummary, MoodTracker
+from ..mood import AlertRule, MoodSummary, MoodTracker
 from ..mood.regions import Regions
-from ..protocol import SUMMARY_GRID, Frame, Subscribe, Summary, dequantise
+from ..mood.stats import summarise
+from ..protocol import SUMMARY_GRID, Entered, Frame, Members, Subscribe, Summary, dequantise
+from .entries import EntryClock
 from .pager import WHOLE, Pager
 
 if TYPE_CHECKING:
     from .client import Receiver
 
 log = logging.getLogger("emolink.viewer")
+
+MEMBERS_PAGE = 30           # a region's names listed at a time (MEMBERS, a large room)
 
 
 def mood_summary(hub: Summary, regions: Regions, t: float) -> MoodSummary:
@@ -45,34 +52,86 @@ def mood_summary(hub: Summary, regions: Regions, t: float) -> MoodSummary:
 
 
 class SummaryTracker(MoodTracker):
-    """A ``MoodTracker`` that summarises ``hub`` (a SUMMARY) instead of the table while set."""
+    """A ``MoodTracker`` that summarises ``hub`` (a SUMMARY) instead of the table while set.
+
+    With ``entries`` (the hub's ENTERED and the points seen since) and ``ids`` (the rows' ids,
+    set with each table copy), an alert's "since" is when its region came to hold its share
+    (the k-th earliest entry among its active members), as the web grid's and the report's.
+    ``status_line`` says since when, in the wall clock's time of day."""
 
     hub: Summary | None = None
+    entries: EntryClock | None = None
+    ids: NDArray[np.integer] | None = None
 
     def update(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
                t: float | None = None, *rest: Any, **options: Any) -> MoodSummary:
         """``MoodTracker.update`` (its further arguments passed on), or the SUMMARY's."""
-        if self.hub is None:
-            return super().update(points, stale, t, *rest, **options)
         now = self.clock() if t is None else t
-        summary = mood_summary(self.hub, self.regions, now)
-        self.fired = self.monitor.update(summary, *rest, **options)
+        held: Callable[[AlertRule, int], float | None] | None = None
+        if self.hub is not None:
+            summary = mood_summary(self.hub, self.regions, now)
+        elif self.entries is not None and self.ids is not None and len(self.ids) == len(stale):
+            summary = summarise(points, stale, self.regions, now)
+            ids, entries, marks = self.ids, self.entries, np.asarray(stale, bool)
+            reg = self.regions.classify(points)
+            entries.update(ids, reg, now)
+
+            def held(rule: AlertRule, r: int) -> float | None:
+                k = math.ceil(rule.share * summary.n_active - 1e-9)
+                return entries.held_since(ids, reg, marks, r, k)
+        else:
+            return super().update(points, stale, t, *rest, **options)
+        self.fired = self.monitor.update(summary, *rest, **options) if held is None \
+            else self.monitor.update(summary, held)
         summary = replace(summary, alerts=tuple(r.region for r in self.monitor.active))
         if summary.n_active:
             self.history.add(now, summary.mean)
         self.latest = summary
         return summary
 
+    def since(self, rule: AlertRule) -> float | None:
+        """When ``rule``'s alert (active now) has held since, on the tracker's clock."""
+        return next((e.since for e in reversed(self.monitor.events) if e.rule == rule), None)
 
-def lecture_overview(dims: int = 2) -> Any:
+    def status_line(self) -> str:
+        """The active alerts with since when: "ALERT sadness 60% (>= 50% for 60 s) since
+        10:42:05", or '' when all is calm."""
+        if not self.monitor.active or self.latest is None:
+            return ""
+        parts = []
+        for r in self.monitor.active:
+            since = self.since(r)
+            at = "" if since is None else " since " + time.strftime(
+                "%H:%M:%S", time.localtime(time.time() - (self.clock() - since)))
+            parts.append(f"ALERT {r.region} {self.latest.share_of(r.region):.0%} "
+                         f"(>= {r.share:.0%} for {r.hold_s:g} s){at}")
+        return "  |  ".join(parts)
+
+
+def lecture_overview(dims: int = 2, entries: EntryClock | None = None,
+                     rules: list[AlertRule] | None = None) -> Any:
     """The viewer's overview, ``make_overview``'s (looked up on its module when called), with
-    its tracker made a ``SummaryTracker`` of the same regions, rules and clock."""
+    its tracker made a ``SummaryTracker`` of the same regions, rules and clock, keeping
+    ``entries`` (the window's ``LectureLink.entries``)."""
     from ..mood import overview
 
-    made = overview.make_overview(dims=dims)
+    made = overview.make_overview(rules, dims=dims)
     t = made.tracker
     made.tracker = SummaryTracker(t.regions, t.monitor.rules, t.clock)
+    made.tracker.entries = entries
     return made
+
+
+def region_at(overview: Any, x: float, y: float) -> str | None:
+    """The region (label) of an overview's map (``MoodOverview.map_rect``) under window pixel
+    (x, y, y up), or None off the map."""
+    mx, my, side = overview.map_rect
+    if not side or not (mx <= x < mx + side and my <= y < my + side):
+        return None
+    regions = overview.tracker.regions
+    point = np.zeros((1, regions.dims))
+    point[0, :2] = ((x - mx) / side * 2 - 1, (y - my) / side * 2 - 1)
+    return str(regions.labels[int(regions.classify(point)[0])])
 
 
 class LectureLink:
@@ -87,6 +146,10 @@ class LectureLink:
         self.loop: asyncio.AbstractEventLoop | None = None
         self.subscribes = 0
         self.turned = False         # paging turned on or off: said once the page is seated
+        self.entries = EntryClock()     # the hub's ENTERED and the points seen since
+        self.members: Members | None = None     # the chosen region's page of members
+        self.chosen: str | None = None          # the region (label) whose members are listed
+        self.members_asked = 0
 
     # -- the network thread: callbacks only append ---------------------------------------------
 
@@ -101,6 +164,12 @@ class LectureLink:
     def on_summary(self, summary: Summary) -> None:
         self.events.append(("summary", summary))
 
+    def on_entered(self, entered: Entered, now: float) -> None:
+        self.events.append(("entered", (entered, now)))
+
+    def on_members(self, members: Members) -> None:
+        self.events.append(("members", members))
+
     # -- the window's thread -------------------------------------------------------------------
 
     def update(self, now: float, table_size: int) -> bool:
@@ -108,9 +177,14 @@ class LectureLink:
         p, changed, turned = self.pager, False, False
         while self.events:
             kind, arg = self.events.popleft()
-            changed |= kind != "summary"
+            changed |= kind in ("welcome", "full")
             if kind == "welcome":
                 p.connected(arg, now)
+                self.entries.clear()
+            elif kind == "entered":
+                self.entries.seed(arg[0].entries, arg[1])
+            elif kind == "members":
+                self.take_members(arg)
             elif kind == "full":
                 p.full_frame()
             else:
@@ -152,3 +226,63 @@ class LectureLink:
         """The status line's part: "1,200 participants, 3 quiet  |  faces 1 to 150 of 1,200"."""
         p = self.pager
         return f"{p.total:,} participants, {p.quiet:,} quiet  |  {p.words()}" if p.paged else ""
+
+    # -- the overview: its rows, and a region's members (a large room) -------------------------
+
+    def overview_rows(self, tracker: Any, receiver: Any) -> tuple[Any, Any]:
+        """The overview's points: the table's (their ids to ``tracker`` for "since"), or none
+        in a large room (its SUMMARY instead: ``tracker.hub``)."""
+        tracker.hub = self.summary if self.pager.paged else None
+        if tracker.hub is not None:
+            dims = receiver.model.dims
+            return np.zeros((0, dims), np.float32), np.zeros(0, bool)
+        ids, _, points, stale, _ = receiver.copy_state()
+        tracker.ids = np.asarray(ids, np.int64)
+        return np.asarray(points), np.asarray(stale, bool)
+
+    def choose(self, label: str | None, offset: int = 0) -> bool:
+        """List region ``label``'s members from ``offset`` (None: stop listing): MEMBERS to
+        the hub, a page at a time (a large room only); whether it asked."""
+        if label != self.chosen or label is None:
+            self.members = None
+        self.chosen = label
+        summary = self.summary
+        if label is None or summary is None or label not in summary.labels or \
+                self.receiver is None or self.loop is None:
+            return False
+        region = summary.labels.index(label)
+        receiver = self.receiver
+        asyncio.run_coroutine_threadsafe(
+            receiver.ask_members(region, max(0, offset), MEMBERS_PAGE), self.loop)
+        self.members_asked += 1
+        return True
+
+    def members_page(self, step: int) -> bool:
+        """The next (+1) or previous (-1) page of the chosen region's members."""
+        m = self.members
+        if m is None or self.chosen is None:
+            return False
+        offset = m.offset + step * MEMBERS_PAGE
+        if offset < 0 or offset >= m.total:
+            return False
+        return self.choose(self.chosen, offset)
+
+    def take_members(self, m: Members) -> None:
+        s = self.summary
+        if s is not None and self.chosen in s.labels and m.region == s.labels.index(self.chosen):
+            self.members = m
+            log.info("members: %s", self.members_words())
+
+    def members_words(self) -> str:
+        """"sad: Aiko, Ben (1 to 2 of 412)", names isolated; "" when nothing is listed."""
+        label, m = self.chosen, self.members
+        if label is None:
+            return ""
+        if m is None:
+            return f"{label}: asking the hub..."
+        if not m.total:
+            return f"{label}: nobody"
+        names = ", ".join(f"\u2068{name}\u2069" for _, name in m.members) or "no more"
+        span = (f" ({m.offset + 1:,} to {m.offset + len(m.members):,} of {m.total:,}"
+                f"{'; N, P: more' if m.total > len(m.members) else ''})") if m.members else ""
+        return f"{label}: {names}{span}"

@@ -26,13 +26,14 @@ from ..model import EmotionModel
 from .client import Receiver
 from .labels import (
     STATUS_SEPARATOR,
+    LineBox,
     connection_words,
     fit_status,
     fit_text,
     script_label,
     ui_font,
 )
-from .lecture import LectureLink, lecture_overview
+from .lecture import LectureLink, lecture_overview, region_at
 from .pager import PAGE_RADIUS_PX, page_layout, page_shape
 from .smoothing import Smoother
 
@@ -40,6 +41,8 @@ log = logging.getLogger("emolink.viewer")
 
 STALE_BRIGHTNESS = 0.4          # stale faces, and every face while we are disconnected
 STATUS_PX = 26                  # status line height
+NOTICE_LINE_PX = 18             # a line of the class's notices, under the status line
+NOTICE_COLOUR = (250, 200, 120, 255)
 MIN_LABEL_RADIUS_PX = 14        # below this head radius, names are not drawn
 # A frame of 30 faces at 1280x720 costs ~4 ms of CPU in software GL, so while faces glide the
 # frame rate is what the viewer costs: at the hub's own tick rate (20 Hz, every frame that
@@ -59,7 +62,9 @@ class NetworkThread:
         self.lecture = LectureLink()
         self.receiver = Receiver(url, room, name=name, token=token, ssl=ssl,
                                  on_frame=self.lecture.on_frame,
-                                 on_summary=self.lecture.on_summary)
+                                 on_summary=self.lecture.on_summary,
+                                 on_members=self.lecture.on_members,
+                                 on_entered=self.lecture.on_entered)
         self.lecture.receiver = self.receiver
         self.loop: LoopThread | None = None
 
@@ -94,7 +99,8 @@ class GridView:
 
     def __init__(self, source: Callable[[], tuple[Any, ...]], model: Callable[[], EmotionModel],
                  status: Callable[[], str], lecture: LectureLink | None = None,
-                 lang: str | None = None) -> None:
+                 lang: str | None = None,
+                 notices: Callable[[], list[str]] | None = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
@@ -103,7 +109,9 @@ class GridView:
         self.pyglet = pyglet
         self.source, self.model, self.status = source, model, status
         self.lecture = lecture
-        self.empty_text = translator(lang)("grid.empty")     # EMPTY_TEXT in the window's language
+        self.notices = notices
+        t = translator(lang)
+        self.empty_text = t("grid.empty")     # EMPTY_TEXT in the window's language
         self._page_key: tuple[Any, ...] = ()
         self.renderer = FaceRenderer()
         self.smoother = Smoother(model().dims)
@@ -112,6 +120,11 @@ class GridView:
         self.labels: list[Any] = []
         self.status_label = script_label(self.font, 11, (220, 220, 230, 255), x=8, y=0,
                                          anchor_y="top", batch=self.batch)
+        # The class's lines (recorded, the link expiring, removed, a host's notice) under the
+        # status line; the grid starts below them (``top``).
+        self.notice_box = LineBox(self.font, 11, NOTICE_COLOUR, self.batch, 8.0, 0.0, 100.0,
+                                  NOTICE_LINE_PX, rtl=t.dir == "rtl")
+        self.top = STATUS_PX
         self.empty_label = pyglet.text.Label("", font_name=self.font, font_size=16,
                                              anchor_x="center", anchor_y="center",
                                              color=(200, 202, 212, 255), batch=self.batch)
@@ -152,19 +165,20 @@ class GridView:
         self._seating = (ids, names, width, height)
         if pager is not None and pager.paged:     # a large room: the page's seats
             label_px = 18.0
-            cols, rows = page_shape(width, height - STATUS_PX, PAGE_RADIUS_PX, label_px)
+            cols, rows = page_shape(width, height - self.top, PAGE_RADIUS_PX, label_px)
             pager.set_size(cols * rows, cols)
             order, slots = pager.page(ids, names)
-            cells = page_layout(cols, rows, width, height, label_px, STATUS_PX)
+            cells = page_layout(cols, rows, width, height, label_px, self.top)
             self.layout = cells[np.asarray(slots, dtype=np.intp)]
             self.cell_layout = cells
         else:
             order = pager.page(ids, names)[0] if pager is not None else sorted(
                 range(len(ids)), key=lambda i: (names[i].casefold(), names[i], ids[i]))
             n = len(order)
-            label_px = 18.0 if n and grid_layout(n, width, height, 0, STATUS_PX)[0, 2] \
+            label_px = 18.0 if n and grid_layout(n, width, height, 0, self.top)[0, 2] \
                 > MIN_LABEL_RADIUS_PX else 0.0
-            self.layout = self.cell_layout = grid_layout(n, width, height, label_px, STATUS_PX)
+            self.layout = self.cell_layout = grid_layout(n, width, height, label_px,
+                                                                  self.top)
         self._order = np.array(order, dtype=np.intp)
         self._page_key = self._page()
         if self.lecture is not None:
@@ -195,6 +209,10 @@ class GridView:
         status line and the empty room's words re-flow into the rest."""
         ids, names, points, stale, _ = self.source()
         grid_w = max(1, width - right)
+        if self.notice_box.show(self.notices() if self.notices else [], top=height - STATUS_PX,
+                                width=grid_w - 16.0):
+            self.top = STATUS_PX + round(self.notice_box.height)
+            self.dirty = True
         if self.lecture is not None and self.lecture.update(time.monotonic(), len(ids)):
             self._seating = None
         if self._seating is None or (ids, names, grid_w, height) != self._seating or \
@@ -230,7 +248,7 @@ class GridView:
         if empty != self._empty_key:
             self._empty_key = empty
             fit_text(self.empty_label, empty[0], grid_w - 16.0)
-            self.empty_label.x, self.empty_label.y = grid_w / 2, (height - STATUS_PX) / 2
+            self.empty_label.x, self.empty_label.y = grid_w / 2, (height - self.top) / 2
             self.dirty = True
         if self.dirty and len(seated_ids):
             params = self.model()(shown)
@@ -242,7 +260,7 @@ class GridView:
     def _page(self) -> tuple[Any, ...]:
         """What the seating depends on besides the table: the page and the window held."""
         p = self.lecture.pager if self.lecture is not None else None
-        return (p.paged, p.offset, p.size, p.held) if p is not None else ()
+        return (self.top, *((p.paged, p.offset, p.size, p.held) if p is not None else ()))
 
     def move_page(self, key: str, rows: int = 0) -> bool:
         """A page key or the wheel: the page moves (and is subscribed to); whether it did."""
@@ -306,6 +324,16 @@ def _status_fn(net: NetworkThread, room: str, lang: str | None = None) -> Callab
     return status
 
 
+def _notices_fn(net: NetworkThread, lang: str | None = None) -> Callable[[], list[str]]:
+    """The class's lines of the grid window, in ``lang`` (``notices.notice_lines``)."""
+    from ..i18n import translator
+    from .notices import notice_lines
+
+    t = translator(lang)
+    r = net.receiver
+    return lambda: notice_lines(r.board, r.state.value, r.reason, t)
+
+
 def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
                  size: tuple[int, int] = (1280, 720), gif: str | None = None,
                  gif_fps: float = 8.0, token: str | None = None,
@@ -337,14 +365,17 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
         view.frame(1.0, *size, connected=net.connected)
         image = read_pixels(*size)
         if mood:                           # the mood overview beside the grid
-            from ..mood.overview import make_overview, snapshot_beside
-            image = snapshot_beside(make_overview(dims=net.receiver.model.dims), net.receiver,
-                                    image)
+            from ..mood.overview import snapshot_beside
+            shown = lecture_overview(net.receiver.model.dims, net.lecture.entries)
+            rows = net.lecture.overview_rows(shown.tracker, net.receiver)   # a large room: none
+            image = snapshot_beside(shown, net.receiver, image, rows)
+            result_mood = shown.summary
         if snapshot:
             save_png(image, snapshot)
         if gif and gif_frames:
             save_gif(gif_frames, gif, gif_fps)
         return {"frames": frames, "faces": view.faces_drawn, "connected": net.connected,
+                "mood": result_mood if mood else None,
                 "participants": len(net.receiver.table), "image": image,
                 "gif_frames": len(gif_frames)}
     finally:
@@ -386,19 +417,29 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
                     _status_fn(net, room, lang), net.lecture, lang)
-    overview = [lecture_overview(dims=net.receiver.model.dims) if mood else None]
-    nobody = (np.zeros((0, net.receiver.model.dims), np.float32), np.zeros(0, bool))
+    lecture = net.lecture
+    overview = [lecture_overview(net.receiver.model.dims, lecture.entries) if mood else None]
+    # A large room's overview lists the members of a region clicked on (MEMBERS): here, under
+    # the overview's title (``listing_px`` keeps the room free).
+    members_batch = pyglet.graphics.Batch()
+    members_box = LineBox(view.font, 10, (225, 225, 232, 255), members_batch, 0.0, 0.0, 100.0,
+                          15.0)
 
     def overview_rows() -> tuple[Any, Any]:
         """The overview's points: the table's, or none in a large room (its SUMMARY instead)."""
-        lecture, shown = net.lecture, overview[0]
-        assert shown is not None
-        tracker = shown.tracker
-        tracker.hub = lecture.summary if lecture.pager.paged else None
-        if tracker.hub is not None:
-            return nobody
-        _, _, points, stale, _ = net.receiver.copy_state()
-        return np.asarray(points), np.asarray(stale, bool)
+        assert overview[0] is not None
+        return lecture.overview_rows(overview[0].tracker, net.receiver)
+
+    def members_changed(w: int, h: int) -> bool:
+        shown = overview[0]
+        if shown is None:
+            return False
+        px, _, pw, ph = panel_rect(w, h)
+        words = lecture.members_words() if lecture.pager.paged else ""
+        if not members_box.show([words] if words else [], px + 10.0, ph - 26.0, pw - 20.0):
+            return False
+        shown.listing_px = round(members_box.height) + (6 if words else 0)
+        return True
 
     def update(dt: float) -> None:
         if window.context is None:      # closed
@@ -413,6 +454,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             # The tracker runs on the clock, not on draws: a still room draws nothing, yet
             # its alert's hold must still run out and show.
             changed = overview[0].tick(*overview_rows()) or changed
+            changed = members_changed(w, h) or changed
         if changed:
             window.draw(dt)             # switch_to, on_draw, flip
 
@@ -422,6 +464,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         if overview[0] is not None:
             w, h = window.get_framebuffer_size()
             overview[0].draw(*overview_rows(), panel_rect(w, h), (w, h), net.receiver.model)
+            members_batch.draw()
 
     @window.event  # type: ignore[untyped-decorator]
     def on_resize(width: int, height: int) -> None:
@@ -451,8 +494,12 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         if symbol == key.F:
             window.set_fullscreen(not window.fullscreen)
         elif symbol == key.M:
-            overview[0] = None if overview[0] else lecture_overview(net.receiver.model.dims)
+            overview[0] = None if overview[0] else lecture_overview(net.receiver.model.dims,
+                                                                    lecture.entries)
+            members_box.show([])
             view.invalidate()
+        elif symbol in (key.N, key.P) and overview[0] is not None:
+            lecture.members_page(1 if symbol == key.N else -1)
         elif symbol in page_keys:
             view.move_page(page_keys[symbol])
         elif symbol == key.S:
@@ -464,6 +511,15 @@ def open_grid_window(url: str, room: str, token: str | None = None,
 
     page_keys = {key.PAGEUP: "PageUp", key.PAGEDOWN: "PageDown", key.HOME: "Home",
                  key.END: "End"}
+
+    @window.event  # type: ignore[untyped-decorator]
+    def on_mouse_press(x: int, y: int, button: int, modifiers: int) -> None:
+        shown = overview[0]
+        if shown is not None and lecture.pager.paged:   # a region's members, from the hub
+            label = region_at(shown, x, y)
+            if label is not None:
+                lecture.choose(None if label == lecture.chosen else label)
+                log.info("members of %s asked", label)
 
     @window.event  # type: ignore[untyped-decorator]
     def on_mouse_scroll(x: int, y: int, scroll_x: float, scroll_y: float) -> None:

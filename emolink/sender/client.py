@@ -29,6 +29,7 @@ from ..protocol import (
     quantise,
     ws_frame_overhead,
 )
+from ..receiver.notices import ClassBoard
 from ..reconnect import ReconnectingClient, Timing
 
 log = logging.getLogger("emolink.sender")
@@ -58,6 +59,7 @@ class Sender(ReconnectingClient):
         self.bytes_sent = 0           # msgpack payload bytes of points
         self.wire_bytes_sent = 0      # the same as websocket frames (client frames are masked)
         self.last_error: ErrorMsg | None = None
+        self.board = ClassBoard()     # the hub's notices: recorded, expiring, a host's line
         self._latest: tuple[float, ...] | None = None
         self._sent_q: bytes | None = None
 
@@ -120,6 +122,7 @@ class Sender(ReconnectingClient):
 
     def _welcomed(self, msg: Welcome) -> None:
         self.welcome = msg
+        self.board.welcomed()
         self._sent_q = None            # a new connection: re-send the latest point
         self._joined(msg)
 
@@ -161,3 +164,5 @@ class Sender(ReconnectingClient):
                 self._welcomed(msg)
             elif isinstance(msg, Status):
                 self.watchers, self.participants = msg.watchers, msg.participants
+            else:
+                self.board.take(msg)

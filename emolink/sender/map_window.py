@@ -16,6 +16,7 @@ from ..face.geometry import face_geometry, instance_data
 from ..model import EmotionModel, TeachingSet
 from ..receiver.labels import (
     STATUS_SEPARATOR,
+    LineBox,
     connection_words,
     fit_status,
     script_label,
@@ -35,6 +36,10 @@ MAP_COLOUR = (32, 35, 44)
 # at the bottom and the axis line at the top.
 LABEL_BOUNDS = (4.0, 30.0, FACE_X - FACE_R - 6.0, MAP_Y + MAP_SIZE + 6.0)
 FRAME_HZ = 60.0                  # most frames a second; a frame is drawn only on a change
+# The class's lines (recorded, the link expiring, removed: receiver/notices.py) under the
+# preview face, right of the map: (x, top y, width) in pixels.
+NOTICE_BOX = (MAP_X + MAP_SIZE + 34.0, FACE_Y - FACE_R - 8.0, WIDTH - MAP_X - MAP_SIZE - 46.0)
+NOTICE_COLOUR = (250, 200, 120, 255)
 
 Rect = tuple[float, float, float, float]       # x0, y0, x1, y1 in pixels, y up
 
@@ -150,7 +155,8 @@ class MapWindow:
     """The pyglet window around a MapState; ``sender`` (optional) gets every change."""
 
     def __init__(self, window: Any, state: MapState, model: EmotionModel,
-                 sender: Any = None, status: Any = None, lang: str | None = None) -> None:
+                 sender: Any = None, status: Any = None, lang: str | None = None,
+                 notices: Any = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
@@ -162,7 +168,7 @@ class MapWindow:
         say_once(self.t.fallback_note(state.teaching.words, state.teaching.name))
 
         self.pyglet, self.window, self.state, self.model = pyglet, window, state, model
-        self.sender, self.status = sender, status
+        self.sender, self.status, self.notices = sender, status, notices
         ts = state.teaching
         self.renderer = FaceRenderer(capacity=1 + len(ts.labels))
         self.renderer.background = BACKGROUND[:3]
@@ -181,6 +187,9 @@ class MapWindow:
         self.pointer_core = pyglet.shapes.Circle(0, 0, 5, color=(235, 80, 60), batch=self.batch)
         self.status_label = script_label(self.font, 11, (210, 210, 220, 255), x=MAP_X, y=14,
                                          batch=self.batch)
+        # The class's lines: recorded by whom, the link expiring, removed by the teacher.
+        self.notice_box = LineBox(self.font, 11, NOTICE_COLOUR, self.batch, *NOTICE_BOX, 17.0,
+                                  rtl=self.t.dir == "rtl")
         self.z_marker = None
         if self.z_bar is not None:
             x = MAP_X + MAP_SIZE + 14
@@ -274,6 +283,11 @@ class MapWindow:
         self._status_text = None            # the coordinates in it changed
         self.dirty = True
 
+    @property
+    def notice_text(self) -> str:
+        """What the class's lines say now, one per line ("" for none): for checks and tests."""
+        return str(self.notice_box.text)
+
     def showing_words(self) -> str:
         """The face nearest the point in the window's language ("悲しみ")."""
         return self.t.label(self.state.teaching.words, self.showing())
@@ -303,6 +317,8 @@ class MapWindow:
         if text != self._status_text:
             self._status_text = text
             fit_status(self.status_label, text, WIDTH - MAP_X - 12.0)
+            self.dirty = True
+        if self.notice_box.show(self.notices() if self.notices else []):
             self.dirty = True
         if not self.dirty:
             return False
@@ -384,6 +400,16 @@ def sender_status(sender: Any, lang: str | None = None) -> Any:
         return STATUS_SEPARATOR.join((t("map.status_as", name=sender.name),
                                       t.n("map.watching", sender.watchers)))
     return status
+
+
+def sender_notices(sender: Any, lang: str | None = None) -> Any:
+    """The class's lines for a Sender's window, in ``lang``: recorded by whom, the link
+    expiring, removed by the teacher (``receiver.notices.notice_lines``)."""
+    from ..i18n import translator
+    from ..receiver.notices import notice_lines
+
+    t = translator(lang)
+    return lambda: notice_lines(sender.board, sender.state.value, sender.reason, t)
 
 
 def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: EmotionModel,
