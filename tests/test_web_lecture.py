@@ -185,7 +185,7 @@ def test_the_overview_of_a_lecture_draws_the_summary_and_lists_a_regions_members
             want = [int((region_of == regions.index(lb)).sum()) for lb in labels]
             assert counts == want, (counts, want)
             title = await page.text_content("#mood-title")
-            assert title.startswith("mood  |  1200 active, 0 stale  |  "), title
+            assert title.startswith("mood  |  1,200 active, 0 stale  |  "), title   # CLDR
             await js_until(page, "window.emolinkView.moodPanel.meanAt", what="the mean drawn")
 
             sad = regions.index("sadness")

@@ -11,7 +11,8 @@
 // the density is a DENSITY_BINS x DENSITY_BINS image the browser scales (bilinear); dots and
 // labels are a few canvas calls. Nothing is drawn when nothing changed.
 import { faceRecords } from "./geometry.js";
-import { classify, DENSITY_BINS, pct } from "./mood.js";
+import { label as setWord, LANG, list, percent, t as tx, tn } from "./i18n.js";
+import { classify, DENSITY_BINS } from "./mood.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
 import { cssSize, setText } from "./ui.js";
 
@@ -102,20 +103,27 @@ export function spread(points, stale, n, pd, mean) {
 // Each map axis in words from the regions' faces (never a fixed pleasure/arousal): the paper's
 // x runs from "surprise, sadness" (-1) to "happy, anger" (+1).
 export function axisWords(regions) {
+  const comma = tx("report.comma");
   return ["x", "y", "z"].slice(0, regions.dims).map((axis, j) => {
-    const neg = regions.labels.filter((_, k) => regions.centres[k][j] <= -0.3);
-    const pos = regions.labels.filter((_, k) => regions.centres[k][j] >= 0.3);
-    return `${axis}: ${neg.join(", ") || "low"} (-1) to ${pos.join(", ") || "high"} (+1)`;
-  }).join("; ");
+    const neg = regions.labels.filter((_, k) => regions.centres[k][j] <= -0.3).map(word);
+    const pos = regions.labels.filter((_, k) => regions.centres[k][j] >= 0.3).map(word);
+    return tx("report.axis", { axis, low: neg.join(comma) || tx("report.low"),
+      high: pos.join(comma) || tx("report.high") });
+  }).join(tx("mood.semicolon"));
 }
 
-export const EMPTY_TEXT = "no one has joined yet";   // the room before the class arrives
+export const EMPTY_TEXT = tx("grid.empty");   // the room before the class arrives
+
+// A region's label in the page's language (the teaching set's words: the paper's sets share
+// theirs), else the label itself.
+export const word = (lb) => setWord("paper", setWord("ekman3d", lb));
 
 // A region's label as a word about people: "sadness" -> "sad".
 const ADJECTIVES = { happy: "happy", surprise: "surprised", anger: "angry", sadness: "sad",
   neutral: "neutral", fear: "afraid", disgust: "disgusted", contempt: "contemptuous" };
-export const feeling = (label) => ADJECTIVES[label] || label;
-const NUMBERS = ["no", "one", "two", "three", "four", "five", "six"];
+// (In English an adjective; in another language the region's word, as its catalog says.)
+export const feeling = (label) => (LANG === "en" ? ADJECTIVES[label] || label : word(label));
+const NUMBERS = tx("mood.count_words").split(",");
 export const GROUP_SHARE = 0.25;    // a region holding this share of the active is a group
 
 // The room in words, for a teacher: where most are, and whether the room is split into groups
@@ -124,32 +132,33 @@ export function moodWords(s, sp) {
   const order = s.labels.map((_, k) => k).sort((a, b) => s.shares[b] - s.shares[a]);
   const top = order[0];
   const share = s.shares[top];
-  const most = share >= 0.8 ? `almost all of the class is ${feeling(s.labels[top])}`
-    : share >= 0.5 ? `most of the class is ${feeling(s.labels[top])}`
-      : `the largest group is ${feeling(s.labels[top])} (${pct(share)})`;
+  const f = feeling(s.labels[top]);
+  const most = share >= 0.8 ? tx("mood.almost_all", { feeling: f })
+    : share >= 0.5 ? tx("mood.most", { feeling: f })
+      : tx("mood.largest", { feeling: f, share: percent(share) });
   const groups = order.filter((k) => s.shares[k] >= GROUP_SHARE);
   if (sp > SPLIT_SPREAD && groups.length >= 2) {
     const words = groups.map((k) => feeling(s.labels[k]));
-    const last = words.pop();
-    return `${most}; split into ${NUMBERS[groups.length] || groups.length} groups: ` +
-      `${words.join(", ")} and ${last}`;
+    return tn("mood.split", groups.length, { most, n: NUMBERS[groups.length] || groups.length,
+      groups: list(words) });
   }
-  return sp < 0.25 && share >= 0.5 ? `${most}, close together` : most;
+  return sp < 0.25 && share >= 0.5 ? tx("mood.close", { most }) : most;
 }
 
 // The statistics behind moodWords, as numbers: the overview's tooltip.
 export function numberWords(s, sp) {
   if (!s.nActive) return "";
-  return "mean " + s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`).join(", ") +
-    `  |  spread ${sp.toFixed(2)} (a spread over ${SPLIT_SPREAD} is split)`;
+  return tx("mood.numbers", { mean: s.mean.map((v) => `${v >= 0 ? "+" : ""}${v.toFixed(2)}`)
+    .join(", "), spread: sp.toFixed(2), limit: SPLIT_SPREAD });
 }
 
 // The overview's title: who is counted and the room in words, or why there are no words (an
 // empty room's mean is not neutral, and an all-quiet one's is old news).
 export function titleWords(s, sp) {
-  if (!s.n) return `mood  |  ${EMPTY_TEXT}`;
-  const counts = `mood  |  ${s.nActive} active, ${s.nStale} stale`;
-  if (!s.nActive) return `${counts}  |  no one active`;
+  const mood = tx("mood.label");
+  if (!s.n) return `${mood}  |  ${EMPTY_TEXT}`;
+  const counts = `${mood}  |  ${tx("mood.counts", { active: s.nActive, stale: s.nStale })}`;
+  if (!s.nActive) return `${counts}  |  ${tx("mood.no_active")}`;
   return `${counts}  |  ${moodWords(s, sp)}`;
 }
 
@@ -178,13 +187,14 @@ export function dotGroups(points, stale, n, pd, size, m, near = 0) {
 const isolate = (name) => `\u2068${name}\u2069`;
 
 export function listNames(names) {
-  if (names.length <= MAX_NAMES) return names.map(isolate).join(", ");
-  return `${names.slice(0, MAX_NAMES).map(isolate).join(", ")} and ` +
-    `${names.length - MAX_NAMES} more`;
+  const comma = tx("report.comma");
+  if (names.length <= MAX_NAMES) return names.map(isolate).join(comma);
+  return tx("report.and_more", { names: names.slice(0, MAX_NAMES).map(isolate).join(comma),
+    n: names.length - MAX_NAMES });
 }
 
-const clock = (ms) => new Date(ms).toLocaleTimeString([], { hour: "2-digit", minute: "2-digit",
-  second: "2-digit" });
+const clock = (ms) => new Date(ms).toLocaleTimeString(`${LANG}-u-nu-latn`, { hour: "2-digit",
+  minute: "2-digit", second: "2-digit" });
 
 export class MoodView {
   // els: {panel, title, map, region, face, spark, status, attention} elements of view.html.
@@ -243,14 +253,16 @@ export class MoodView {
     setText(this.els.title, titleWords(s, sp));
     this.els.title.title = numberWords(s, sp);
     const reg = classify(tracker.regions, points, n, pd);
-    setText(this.els.status, this.alertWords(tracker, reg, names, stale) || "no alerts");
+    setText(this.els.status, this.alertWords(tracker, reg, names, stale) || tx("mood.no_alerts"));
     this.els.status.classList.toggle("bad", s.alerts.length > 0);
     const quiet = names.filter((_, i) => stale[i]);
     const inAlert = names.filter((_, i) => !stale[i] &&
       s.alerts.includes(tracker.regions.labels[reg[i]]));
-    setText(this.els.attention, inAlert.length + quiet.length ? "needs attention: " +
-      [inAlert.length ? `in ${s.alerts.join(", ")}: ${listNames(inAlert)}` : "",
-        quiet.length ? `quiet: ${listNames(quiet)}` : ""].filter(Boolean).join("; ") : "");
+    setText(this.els.attention, inAlert.length + quiet.length ? tx("mood.attention", { what:
+      [inAlert.length ? tx("mood.in_alert", { regions: s.alerts.map(word).join(tx("report.comma")),
+        names: listNames(inAlert) }) : "",
+      quiet.length ? tx("mood.quiet", { names: listNames(quiet) }) : ""].filter(Boolean)
+        .join(tx("mood.semicolon")) }) : "");
     this.showRegion(reg, names, stale);
     let drew = this.drawMap(tracker, s, points, stale, pd);
     drew = this.drawSpark(tracker.history) || drew;
@@ -266,8 +278,9 @@ export class MoodView {
       const r = tracker.regions.labels.indexOf(rule.region);
       const who = names.filter((_, j) => !stale[j] && reg[j] === r);
       const at = m.since[i] !== null ? m.since[i] * 1000 + performance.timeOrigin : null;
-      const since = at !== null ? ` since ${clock(at)}` : "";
-      return `ALERT ${rule.region} ${pct(s.shares[r])}${since}: ${listNames(who)}`;
+      const since = at !== null ? tx("mood.since", { time: clock(at) }) : "";
+      return tx("mood.alert", { region: word(rule.region), share: percent(s.shares[r]), since,
+        names: listNames(who) });
     }).filter(Boolean).join("  |  ");
   }
 
@@ -282,13 +295,15 @@ export class MoodView {
     this.els.title.title = numberWords(s, sp);
     const alerts = s.alerts.map((a) => {
       const k = tracker.regions.labels.indexOf(a);
-      return `ALERT ${a} ${pct(s.shares[k])}: ${s.counts[k]} (click the region for names)`;
+      return tx("mood.alert_hub", { region: word(a), share: percent(s.shares[k]), n: s.counts[k] });
     });
-    setText(this.els.status, alerts.join("  |  ") || "no alerts");
+    setText(this.els.status, alerts.join("  |  ") || tx("mood.no_alerts"));
     this.els.status.classList.toggle("bad", s.alerts.length > 0);
-    const inAlert = s.alerts.map((a) => `${s.counts[tracker.regions.labels.indexOf(a)]} in ${a}`);
-    setText(this.els.attention, inAlert.length + s.nStale ? "needs attention: " +
-      [...inAlert, s.nStale ? `${s.nStale} quiet` : ""].filter(Boolean).join("; ") : "");
+    const inAlert = s.alerts.map((a) => tx("mood.n_in", {
+      n: s.counts[tracker.regions.labels.indexOf(a)], region: word(a) }));
+    setText(this.els.attention, inAlert.length + s.nStale ? tx("mood.attention", { what:
+      [...inAlert, s.nStale ? tx("mood.n_quiet", { n: s.nStale }) : ""].filter(Boolean)
+        .join(tx("mood.semicolon")) }) : "");
     if (this.chosen < 0) this.showRegion([], [], []);
     let drew = this.drawMap(tracker, s, this.rows.points, [], pd);
     drew = this.drawSpark(tracker.history) || drew;
@@ -305,12 +320,12 @@ export class MoodView {
   showMembers(m) {
     if (!this.hub || this.chosen < 0 || m.region !== this.hubRegion(this.chosen)) return;
     this.members = m;
-    const label = this.tracker.regions.labels[this.chosen];
+    const label = word(this.tracker.regions.labels[this.chosen]);
     const names = m.members.map(([, name]) => `\u2068${name}\u2069`);
-    const span = m.members.length
-      ? ` (${m.offset + 1} to ${m.offset + m.members.length} of ${m.total.toLocaleString()})` : "";
-    setText(this.els.region, `${label}: ${m.total ? names.join(", ") || "no more" : "nobody"}` +
-      span);
+    const span = m.members.length ? tx("mood.range", { a: m.offset + 1,
+      b: m.offset + m.members.length, total: m.total }) : "";
+    setText(this.els.region, tx("mood.region", { region: label, names: m.total
+      ? names.join(tx("report.comma")) || tx("mood.no_more") : tx("mood.nobody") }) + span);
     this.showMemberButtons();
   }
 
@@ -347,9 +362,9 @@ export class MoodView {
     this.members = null;
     this.pageSize = 0;
     if (this.hub) {                        // a large room: the hub says who is there
-      const label = this.tracker.regions.labels[k];
+      const label = word(this.tracker.regions.labels[k]);
       if (this.chosen >= 0 && this.onRegion) {
-        setText(this.els.region, `${label}: asking the hub...`);
+        setText(this.els.region, tx("mood.asking", { region: label }));
         this.onRegion(this.hubRegion(k), 0);
       } else {
         this.showRegion([], [], []);
@@ -368,15 +383,15 @@ export class MoodView {
   showRegion(reg, names, stale) {
     if (!this.tracker) return;
     if (this.chosen < 0) {
-      setText(this.els.region, `${axisWords(this.tracker.regions)}. Click a region to list ` +
-        "who is in it.");
+      setText(this.els.region, tx("mood.hint", { axes: axisWords(this.tracker.regions) }));
       return;
     }
-    const label = this.tracker.regions.labels[this.chosen];
+    const label = word(this.tracker.regions.labels[this.chosen]);
     const who = names.filter((_, i) => reg[i] === this.chosen).sort((a, b) => a.localeCompare(b));
     const quiet = names.filter((_, i) => reg[i] === this.chosen && stale[i]).length;
-    setText(this.els.region, `${label}: ${who.length ? listNames(who) : "nobody"}` +
-      (quiet ? ` (${quiet} quiet)` : ""));
+    setText(this.els.region, tx("mood.region", { region: label, names: who.length
+      ? listNames(who) : tx("mood.nobody") }) + (quiet ? ` (${tx("mood.n_quiet", { n: quiet })})`
+      : ""));
   }
 
   drawMap(tracker, s, points, stale, pd) {
@@ -411,7 +426,7 @@ export class MoodView {
     this.labelRects = [];
     tracker.regions.centres.forEach((c, k) => {
       const x = (1 + LABEL_PULL * c[0]) * size / 2;
-      const text = `${s.labels[k]} ${s.counts[k]} (${pct(s.shares[k])})`;
+      const text = `${word(s.labels[k])} ${s.counts[k]} (${percent(s.shares[k])})`;
       const tw = ctx.measureText(text).width;
       const lh = 16 * dpr;
       const hits = (y) => groups.some((g) => g.cx + r + 2 * dpr > x - tw / 2 - 3 * dpr &&
@@ -535,11 +550,13 @@ export class MoodView {
     c.fillStyle = "#b4b6c0";
     c.textBaseline = "bottom";
     c.textAlign = "left";
-    const ago = minutes >= 1 ? `${minutes} min ago` : `${Math.round(span)} s ago`;
+    const ago = minutes >= 1 ? tx("mood.min_ago", { n: minutes })
+      : tx("mood.s_ago", { n: Math.round(span) });
+    const now = tx("mood.now");
     c.fillText(ago, 0, h);
     c.textAlign = "right";
-    c.fillText("now", w, h);
-    this.sparkAxis = [ago, "now", ticks.length];
+    c.fillText(now, w, h);
+    this.sparkAxis = [ago, now, ticks.length];
     if (t.length >= 2) {
       const t1 = t[t.length - 1];
       for (const [axis, colour] of [[0, LINE_X], [1, LINE_Y]]) {

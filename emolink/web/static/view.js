@@ -16,12 +16,13 @@ import { faceRecords, gridLayout } from "./geometry.js";
 import { EmotionModel } from "./model.js";
 import { ERROR, MAX_NOTICE_BYTES, membersAsk, ROLE_VIEW, subscribe } from "./protocol.js";
 import { classify, fromHubSummary, MoodTracker, parseRule, regionsFromTeaching } from "./mood.js";
-import { EMPTY_TEXT, MoodView } from "./moodview.js";
+import { EMPTY_TEXT, MoodView, word } from "./moodview.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
 import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots, touches } from "./pager.js";
 import { Smoother } from "./smoothing.js";
 import { TEACHING } from "./teach.js";
-import { advice, Announcer, cssSize, fitText, plural, setText, utf8Bytes } from "./ui.js";
+import { LANG, languageSwitch, localize, t as tx, tn } from "./i18n.js";
+import { advice, Announcer, cssSize, fitText, setText, stateWords, utf8Bytes } from "./ui.js";
 import { ClassControls } from "./classcontrols.js";
 
 export const STALE_BRIGHTNESS = 0.4;
@@ -55,6 +56,8 @@ const renderer = makeOffscreenRenderer(document.getElementById("faces"),
 const labels = labelsCanvas.getContext("2d");
 const tip = document.getElementById("tip");
 const emptyEl = document.getElementById("empty");
+localize();
+languageSwitch(document.getElementById("lang"));
 
 const view = {
   room, modelId: null, faces: 0, frames: 0, hubFrames: 0,
@@ -160,7 +163,7 @@ function showList(on) {
 const sizeButton = document.getElementById("text-size");
 function setTextSize(v) {
   view.textSize = TEXT_SIZES.includes(v) ? v : 1;
-  sizeButton.textContent = `names ${view.textSize}x`;
+  sizeButton.textContent = tx("grid.names", { x: view.textSize });
   view.layoutKey = "";
   requestDraw();
 }
@@ -188,31 +191,32 @@ document.addEventListener("keydown", (ev) => {
 
 // The hub paces a slow link (protocol.md RATE): say so, in words.
 function slowWords(hz) {
-  return hz >= 1 ? `slow link: ${hz} ${hz === 1 ? "update" : "updates"} a second`
-    : `slow link: an update every ${Math.round(1 / hz)} seconds`;
+  return hz >= 1 ? tn("grid.slow_hz", hz) : tx("grid.slow_every", { s: Math.round(1 / hz) });
 }
 
 function status() {
   const s = client ? client.state : "no room";
-  const words = { connecting: "connecting...", joined: "connected", stalled: "link stalled",
-    backoff: "reconnecting", refused: "refused", closed: "closed" }[s] || s;
-  const why = client && client.reason && s !== "joined" ? `: ${client.reason}` : "";
+  const words = stateWords(s);
+  // The hub's own words for the teacher in English; in another language the banner says it.
+  const why = client && client.reason && s !== "joined" && LANG === "en" ? `: ${client.reason}`
+    : "";
   const alert = view.mood.alert || view.mood.error;
-  const hidden = view.namesHidden && !view.listShown ? "  |  names too small: L lists them" : "";
+  const hidden = view.namesHidden && !view.listShown ? `  |  ${tx("grid.names_small")}` : "";
   const hz = client && s === "joined" && client.welcome ? client.framesPerS : null;
   const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
   const people = pager.paged
-    ? `${pager.total.toLocaleString()} participants, ${pager.quiet.toLocaleString()} quiet  |  ` +
+    ? `${tn("report.people", pager.total)}, ${tx("mood.n_quiet", { n: pager.quiet })}  |  ` +
       pager.words()
-    : plural(table.people.size, "participant");
-  setText(statusEl, `${room || "(no room)"}  |  ${words}${why}  |  ` +
-    `${people}  |  ${table.watchers} watching` + slow + hidden + (alert ? `  |  ${alert}` : ""));
+    : tn("report.people", table.people.size);
+  setText(statusEl, `${room || tx("grid.no_room")}  |  ${words}${why}  |  ` +
+    `${people}  |  ${tn("map.watching", table.watchers)}` + slow + hidden +
+    (alert ? `  |  ${alert}` : ""));
   statusEl.classList.toggle("bad", s === "refused" || s === "backoff");
   statusEl.classList.toggle("alert", view.mood.alert !== "");
   const help = s === "refused" || s === "closed" ? advice(s, client.reason) : "";
   if (s === "closed") document.getElementById("end-class").disabled = true;
   bannerEl.hidden = !help;
-  setText(bannerEl, help ? `${words}${why}. ${help}` : "");
+  setText(bannerEl, help);
   if (s !== view.state) requestDraw();          // connected or not: the faces dim
   view.state = s;
   view.reason = client ? client.reason : "";
@@ -394,11 +398,11 @@ noticeForm.addEventListener("submit", (ev) => {
   if (client.notice("notice", text)) input.value = "";
 });
 endButton.addEventListener("click", () => {
-  if (!client || !window.confirm("End the class for everyone? Every student's page stops.")) {
+  if (!client || !window.confirm(tx("grid.confirm_end"))) {
     return;
   }
   if (!client.notice("end")) {
-    client.reason = "not connected: the class was not ended";
+    client.reason = tx("grid.not_ended");
     status();
   }
 });
@@ -619,11 +623,12 @@ function updateHubMood(now) {
 
 // The room in one sentence: how many, and where they are.
 function roomWords(s) {
-  if (!s.n) return "nobody in the room yet";
+  if (!s.n) return tx("grid.nobody");
   const parts = s.labels.map((lb, k) => [lb, s.counts[k]]).filter(([, c]) => c > 0)
-    .sort((a, b) => b[1] - a[1]).map(([lb, c]) => `${c} ${lb}`);
-  return `${plural(s.n, "participant")}, ${s.nStale} quiet` +
-    (parts.length ? `: ${parts.join(", ")}` : "");
+    .sort((a, b) => b[1] - a[1]).map(([lb, c]) => tx("grid.count_in", { n: c, region: word(lb) }));
+  return tx("grid.summary", { people: tn("report.people", s.n),
+    quiet: tx("mood.n_quiet", { n: s.nStale }),
+    parts: parts.length ? tx("grid.parts", { list: parts.join(tx("report.comma")) }) : "" });
 }
 
 // The list view: everyone with their region, in name order.
@@ -633,8 +638,8 @@ function fillList() {
   const reg = classify(tracker.regions, points, n, table.dims);
   const order = [...names.keys()].sort((a, b) => names[a].localeCompare(names[b]));
   const body = document.getElementById("list-body");
-  const html = n ? order.map((i) => [names[i], tracker.regions.labels[reg[i]],
-    stale[i] ? "quiet" : "active"]) : [[EMPTY_TEXT]];
+  const html = n ? order.map((i) => [names[i], word(tracker.regions.labels[reg[i]]),
+    tx(stale[i] ? "grid.state_quiet" : "grid.state_active")]) : [[EMPTY_TEXT]];
   const key = JSON.stringify(html) + (IS_HOST ? ids.join(",") : "");
   if (body.dataset.key === key) return;
   body.dataset.key = key;
@@ -643,6 +648,7 @@ function fillList() {
     for (const c of cells) {
       const td = document.createElement("td");
       td.textContent = c;
+      if (c === cells[0] && cells.length > 1) td.dir = "auto";   // the name, isolated
       if (cells.length === 1) td.colSpan = 3;        // an empty room: one line across
       tr.append(td);
     }
@@ -695,7 +701,7 @@ window.addEventListener("resize", requestDraw);
 new ResizeObserver(requestDraw).observe(labelsCanvas);
 setTextSize(view.textSize);
 status();
-if (!room) statusEl.textContent = "no room: open /view?room=NAME";
+if (!room) statusEl.textContent = tx("grid.open_room");
 showMood(params.get("mood") === "1");
 showList(params.get("list") === "1");
 requestDraw();
