@@ -225,3 +225,40 @@ def test_the_study_in_japanese_shows_the_papers_words_and_keeps_the_labels(
             assert page.emolink_errors == []
     run(main())
     assert ",sadness," in out.read_text(encoding="utf-8")
+
+
+def test_the_class_notices_and_the_teachers_controls_speak_the_pages_language() -> None:
+    """The recorded line, the expiry warning (the hub's "your link expires in N minutes" said
+    again with CLDR plurals), the removed sentence and the teacher's remove/readmit words."""
+    words = """(async () => {
+      const n = await import('/app/classnotices.js');
+      const c = await import('/app/classcontrols.js');
+      return [n.WORDS.recorded('先生').join(''), n.WORDS.expiring('your link expires in 1 minute'),
+              n.WORDS.expiring('your link expires in 5 minutes'), n.WORDS.removed,
+              c.WORDS.remove, c.WORDS.readmit, c.WORDS.confirm('\\u2068Aiko\\u2069')];
+    })()"""
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            base = f"http://127.0.0.1:{hub.port}"
+            got = {}
+            for lang in ("en", "ja", "ar"):
+                page = await open_page(ctx, f"{base}/?lang={lang}")
+                await js_until(page, f"document.documentElement.lang === '{lang}'", what=lang)
+                got[lang] = await page.evaluate(words)
+                await page.close()
+            assert got["en"][:3] == ["This class is recorded by 先生.",
+                                     "Your link expires in 1 minute: ask your teacher for a new "
+                                     "link before then.",
+                                     "Your link expires in 5 minutes: ask your teacher for a new "
+                                     "link before then."]
+            assert got["ja"][1:3] == [
+                "リンクの有効期限まであと1分です。それまでに先生に新しいリンクをもらってください。",
+                "リンクの有効期限まであと5分です。それまでに先生に新しいリンクをもらってください。"]
+            assert got["ja"][0] == "この授業は記録されています（記録: 先生）。"
+            assert got["ja"][4:6] == ["授業から外す", "戻す"]
+            assert got["ar"][1].startswith("تنتهي صلاحية رابطك بعد دقيقة واحدة")
+            assert got["ar"][2].startswith("تنتهي صلاحية رابطك بعد 5 دقائق")
+            for lang in ("ja", "ar"):
+                assert not LATIN_WORD.search("".join(got[lang]).replace("Aiko", "")), got[lang]
+    run(main())

@@ -6,14 +6,15 @@
 // connection, again after a reload). The recorded line and the expiry warning are the map's
 // (classnotices.js). view.js hands this its messages and a way to find the face under a pointer.
 import { bdi, ClassNotices } from "./classnotices.js";
+import { t } from "./i18n.js";
 
+// The teacher's words, in the page's language.
 export const WORDS = {
-  remove: "Remove from the class",
-  cancel: "Cancel",
-  confirm: (name) => `Remove ${name} from the class? Their page stops, and they cannot come ` +
-    "back until you let them back in.",
-  removed: "Removed:",
-  readmit: "Let back in",
+  get remove() { return t("control.remove"); },
+  get cancel() { return t("control.cancel"); },
+  confirm: (name) => t("control.confirm", { name }),
+  get removed() { return t("control.removed"); },
+  get readmit() { return t("control.readmit"); },
 };
 const FSI = "\u2068", PDI = "\u2069";
 
@@ -38,14 +39,14 @@ export class ClassControls {
     this.list.id = "removed";
     this.list.className = "banner removed";
     this.list.setAttribute("role", "region");
-    this.list.setAttribute("aria-label", "removed participants");
+    this.list.setAttribute("aria-label", t("control.removed_list"));
     this.list.hidden = true;
     lines.append(this.list);
     this.menu = document.createElement("div");
     this.menu.id = "face-menu";
     this.menu.className = "face-menu";
     this.menu.setAttribute("role", "dialog");
-    this.menu.setAttribute("aria-label", "a participant");
+    this.menu.setAttribute("aria-label", t("control.menu"));
     this.menu.hidden = true;
     stage.append(this.menu);
     if (host) {

@@ -2,16 +2,26 @@
 // class is recorded and by whom ("recorded" / "unrecorded"), this page's link expires soon
 // ("expiring"), and, for a page a host removed (close 1008 "removed by the host", or a barred
 // HELLO refused in those words), what happened and what to do. Shared by the map and the grid;
-// the lines are made here and put at the top of the page's header. The English sentences are
-// the ones a catalog lookup will replace.
+// the lines are made here and put at the top of the page's header, in the page's language
+// (i18n.js catalogs).
+import { t, tn } from "./i18n.js";
+
 export const REMOVED_REASON = "removed by the host";
+const MARK = "\u0000";                 // where the name goes in a sentence made of parts
 
 export const WORDS = {
-  recorded: (name) => ["This class is recorded by ", name, "."],
-  expiring: (text) => `${text.charAt(0).toUpperCase()}${text.slice(1)}: ask your teacher for ` +
-    "a new link before then.",
-  removed: "Your teacher removed you from the class. If that was a mistake, ask your teacher " +
-    "to let you back in, then open your link again.",
+  // [before, name, after]: the name goes in a <bdi> of its own.
+  recorded: (name) => {
+    const [before, after] = t("notice.recorded", { name: MARK }).split(MARK);
+    return [before, name, after];
+  },
+  // The hub says "your link expires in N minutes": said again in the page's language.
+  expiring: (text) => {
+    const m = /(\d+) minute/.exec(text);
+    return m ? tn("notice.expiring", Number(m[1]))
+      : `${text.charAt(0).toUpperCase()}${text.slice(1)}.`;
+  },
+  get removed() { return t("refusal.removed"); },
 };
 
 // The sentence for a page a host removed, or "" for any other state and reason.
