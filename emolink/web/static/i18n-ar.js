@@ -48,6 +48,8 @@ export default {
   "grid.notice_placeholder": "إشعار للصف",
   "grid.open_room": "لا غرفة: افتح /view?room=NAME",
   "grid.overview": "نظرة عامة على المزاج",
+  "grid.page": "الوجوه {a} إلى {b} من {total}",
+  "grid.page_empty": "لا وجوه بعد",
   "grid.participants": "المشاركون",
   "grid.parts": ": {list}",
   "grid.prev": "< الوجوه",

@@ -48,6 +48,8 @@ export default {
   "grid.notice_placeholder": "a notice to the class",
   "grid.open_room": "no room: open /view?room=NAME",
   "grid.overview": "mood overview",
+  "grid.page": "faces {a} to {b} of {total}",
+  "grid.page_empty": "no faces yet",
   "grid.participants": "participants",
   "grid.parts": ": {list}",
   "grid.prev": "< faces",

@@ -48,6 +48,8 @@ export default {
   "grid.notice_placeholder": "クラスへのお知らせ",
   "grid.open_room": "ルームがありません: /view?room=ルーム名 を開いてください",
   "grid.overview": "気持ちの概要",
+  "grid.page": "{total}人中 {a}〜{b}人目",
+  "grid.page_empty": "まだ顔がありません",
   "grid.participants": "参加者",
   "grid.parts": ": {list}",
   "grid.prev": "< 前の顔",

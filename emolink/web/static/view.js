@@ -98,10 +98,17 @@ let rowsVersion = -1;
 let rowsShape = "";     // the rows' seats, not their points: the layout's and the names' key
 let cellLayout = new Float32Array(0);   // every cell of the grid (a page's: empty ones too)
 const pager = new Pager();
+// "faces 31 to 60 of 10,000" (pager.words()) in the page's language.
+function pageWords() {
+  if (!pager.paged) return "";
+  if (!pager.total) return tx("grid.page_empty");
+  return tx("grid.page", { a: pager.offset + 1, b: Math.min(pager.total, pager.offset + pager.size),
+    total: pager.total });
+}
 // The paging state, for checks and tests: the page, the window the table holds, the words.
 Object.defineProperty(view, "paging", { enumerable: true, get: () => ({ paged: pager.paged,
   offset: pager.offset, size: pager.size, total: pager.total, quiet: pager.quiet,
-  held: { ...pager.held }, words: pager.words(), moves: pager.moves }) });
+  held: { ...pager.held }, words: pageWords(), moves: pager.moves }) });
 
 // The alert rule: &alert=REGION[:SHARE[:SECONDS]], or twice chance in sadness for 60 s.
 function makeTracker(dims) {
@@ -206,7 +213,7 @@ function status() {
   const slow = hz && hz < client.welcome.tickHz ? `  |  ${slowWords(hz)}` : "";
   const people = pager.paged
     ? `${tn("report.people", pager.total)}, ${tx("mood.n_quiet", { n: pager.quiet })}  |  ` +
-      pager.words()
+      pageWords()
     : tn("report.people", table.people.size);
   setText(statusEl, `${room || tx("grid.no_room")}  |  ${words}${why}  |  ` +
     `${people}  |  ${tn("map.watching", table.watchers)}` + slow + hidden +
@@ -351,7 +358,7 @@ function movePage(key, rows = 0) {
   view.layoutKey = "";
   requestDraw();
   syncSubscription();
-  setText(pageAnnounce, pager.words());
+  setText(pageAnnounce, pageWords());
   status();
   return true;
 }
