@@ -12,6 +12,7 @@ script, Arabic joined and right to left in display order (``scripts.py``), as br
 from __future__ import annotations
 
 import functools
+import re
 from typing import Any
 
 # Tried in order; the first installed is used for every label. Noto Sans CJK (Linux, any OS with
@@ -123,21 +124,42 @@ def connection_words(client: Any) -> str:
     return "connecting..."
 
 
+NO_LINE_START = set("、。，．,.」』）)！？!?:：；;ー・")    # kept with what comes before
+
+
+def _units(text: str) -> list[str]:
+    """Where a line may break: after a space, and between two characters of a script written
+    without spaces (CJK), never before closing punctuation."""
+    out: list[str] = []
+    for m in re.finditer(r"\S+\s*", text):
+        word = m.group()
+        pieces = list(word) if any(_SPACELESS.match(c) for c in word) else [word]
+        for p in pieces:
+            if out and (p[0] in NO_LINE_START or p.isspace()):
+                out[-1] += p
+            else:
+                out.append(p)
+    return out
+
+
+_SPACELESS = re.compile("[\u3000-\u30ff\u3400-\u9fff\uf900-\ufaff\uff00-\uffef]")
+
+
 def wrap(label: Any, text: str, max_width: float) -> list[str]:
-    """``text`` cut at spaces into lines of at most ``max_width`` pixels, measured with
-    ``label`` (a ``script_label``: each line is laid out in display order by itself, so a
-    right-to-left sentence wraps in reading order); a word alone wider than that is cut."""
-    words, lines, line = text.split(" "), [], ""
-    for word in words:
-        trial = f"{line} {word}" if line else word
-        set_text(label, trial)
+    """``text`` cut into lines of at most ``max_width`` pixels (at spaces; in Japanese or
+    Chinese between characters), measured with ``label`` (a ``script_label``: each line is
+    laid out in display order by itself, so a right-to-left sentence wraps in reading order);
+    a word alone wider than that is cut with an ellipsis."""
+    lines, line = [], ""
+    for unit in _units(text):
+        set_text(label, (line + unit).rstrip())
         if label.content_width <= max_width or not line:
-            line = trial
+            line += unit
         else:
-            lines.append(line)
-            line = word
-    if line:
-        lines.append(line)
+            lines.append(line.rstrip())
+            line = unit
+    if line.strip():
+        lines.append(line.rstrip())
     return [fit_text(label, ln, max_width) for ln in lines]
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from typing import TYPE_CHECKING
 
-from ..protocol import REMOVED, HubNotice
+from ..protocol import CLASS_ENDED, REMOVED, HubNotice
 
 if TYPE_CHECKING:
     from ..i18n import Translator
@@ -75,13 +75,15 @@ def expiring_words(t: Translator, text: str) -> str:
 
 def notice_lines(board: ClassBoard, state: str, reason: str | None, t: Translator
                  ) -> list[str]:
-    """The lines a window shows, most important first: removed (then nothing else: the link is
-    over), the link expiring, who records, the host's notice, and to a host who is removed.
-    Names are direction-isolated (FSI..PDI)."""
+    """The lines a window shows, most important first: removed, or the class ended (then
+    nothing else: the link is over); the link expiring, who records, the host's notice, and to
+    a host who is removed. Names are direction-isolated (FSI..PDI)."""
     from ..i18n import isolate
 
     if is_removed(state, reason):
         return [t("refusal.removed")]
+    if state == "closed" and reason == CLASS_ENDED:     # a host ended the class: that alone
+        return [t("refusal.ended")]
     lines = []
     ended = state in ("closed", "refused", "failed")
     if board.expiring and not ended:

@@ -160,12 +160,62 @@ def _levels(text: str) -> list[int]:
     return [{"L": 2, "R": 1, "EN": 2}[c] for c in cls]
 
 
+ISOLATES = {"\u2066", "\u2067", "\u2068"}     # LRI, RLI, FSI (each closed by a PDI)
+PDI = "\u2069"
+CONTROLS = ISOLATES | {PDI}                      # not drawn: pyglet would draw a box
+
+
+def _isolated_levels(text: str) -> list[int]:
+    """``_levels`` with isolates (UBA X5a-X6a, BD13): a name between FSI (or LRI, RLI) and PDI
+    counts as one neutral in the sentence around it, and is laid out by its own first strong
+    character one level up, so an Arabic name keeps its order in an English sentence and the
+    sentence keeps its order around it (a window's "recorded by NAME")."""
+    spans: list[tuple[int, int]] = []
+    depth, start = 0, 0
+    for i, c in enumerate(text):
+        if c in ISOLATES:
+            depth += 1
+            start = i if depth == 1 else start
+        elif c == PDI and depth:
+            depth -= 1
+            if not depth:
+                spans.append((start, i))
+    if depth:
+        spans.append((start, len(text) - 1))    # an unclosed isolate runs to the end
+    if not spans:
+        return _levels(text)
+    outer, at = [], 0
+    for s, e in spans:
+        outer.append(text[at:s] + "\ufffc")    # one neutral for the whole isolate
+        at = e + 1
+    levels_out = _levels("".join(outer) + text[at:])
+    levels: list[int] = []
+    k, at = 0, 0
+    for s, e in spans:
+        levels += levels_out[k:k + s - at]
+        k += s - at
+        lv = levels_out[k]
+        k += 1
+        inner = text[s + 1:e + 1] if text[e] != PDI else text[s + 1:e]
+        inner_levels = _isolated_levels(inner)
+        rtl = text[s] == "\u2067" or (text[s] == "\u2068" and next(
+            (unicodedata.bidirectional(c) for c in inner
+             if unicodedata.bidirectional(c) in (*RTL, "L")), "L") in RTL)
+        base = (lv + 1 if lv % 2 == 0 else lv + 2) if rtl else (lv + 2 if lv % 2 == 0 else lv + 1)
+        floor = 1 if rtl else 0
+        levels += [lv] + [base + x - floor for x in inner_levels]
+        levels += [lv] if text[e] == PDI else []
+        at = e + 1
+    return levels + levels_out[k:]
+
+
 def visual(text: str) -> str:
-    """``text`` shaped and in display order, left to right, brackets mirrored in RTL runs."""
+    """``text`` shaped and in display order, left to right, brackets mirrored in RTL runs;
+    isolates (FSI..PDI around a name) laid out as such, and not drawn."""
     shaped = shape_arabic(text)
     if not any(unicodedata.bidirectional(c) in RTL for c in shaped):
-        return shaped
-    levels = _levels(shaped)
+        return "".join(c for c in shaped if c not in CONTROLS)
+    levels = _isolated_levels(shaped)
     chars = [c.translate(MIRROR) if lv % 2 else c for c, lv in zip(shaped, levels, strict=True)]
     order = list(range(len(chars)))
     top = max(levels)
@@ -181,7 +231,7 @@ def visual(text: str) -> str:
                 i = j
             else:
                 i += 1
-    return "".join(chars[k] for k in order)
+    return "".join(chars[k] for k in order if chars[k] not in CONTROLS)
 
 
 def runs(text: str) -> list[tuple[str, str | None]]:

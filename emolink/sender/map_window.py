@@ -417,7 +417,7 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
     """Open the map window and send through a Sender until the window closes."""
     from ..aio import LoopThread
     from ..face.capture import use_pyglet
-    from ..receiver.viewer import exit_on_signals
+    from ..receiver.signals import exit_on_signals
     from .client import Sender
 
     pyglet = use_pyglet(headless=False)
