@@ -347,7 +347,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
     gif_frames: list[NDArray[np.uint8]] = []
     try:
         view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
-                        _status_fn(net, room, lang), net.lecture, lang)
+                        _status_fn(net, room, lang), net.lecture, lang, _notices_fn(net, lang))
         t0 = last = time.monotonic()
         next_gif = t0
         frames = 0
@@ -398,7 +398,9 @@ def open_grid_window(url: str, room: str, token: str | None = None,
                      ssl: Any = None, mood: bool = False,
                      lang: str | None = None) -> tuple[Any, NetworkThread]:
     """The interactive grid window (F fullscreen, S screenshot, M mood overview, Esc closes;
-    a large room: PageUp, PageDown, Home, End and the wheel page it) and its network.
+    a large room: PageUp, PageDown, Home, End and the wheel page it, and a click on a region of
+    the overview lists its members from the hub, N and P their next and previous page) and its
+    network. The class's lines (recorded, the link expiring, removed) sit under the status line.
 
     ``update`` runs on pyglet's clock at up to ``FRAME_HZ`` and draws the window only when it
     reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
@@ -414,7 +416,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     window = pyglet.window.Window(1280, 720, caption=f"emolink - {room}", resizable=True)
     net = NetworkThread(url, room, token=token, ssl=ssl).start()
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
-                    _status_fn(net, room, lang), net.lecture, lang)
+                    _status_fn(net, room, lang), net.lecture, lang, _notices_fn(net, lang))
     lecture = net.lecture
     overview = [lecture_overview(net.receiver.model.dims, lecture.entries) if mood else None]
     # A large room's overview lists the members of a region clicked on (MEMBERS): here, under
