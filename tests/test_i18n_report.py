@@ -75,3 +75,28 @@ def test_an_arabic_report_reads_right_to_left_with_the_regions_in_arabic(tmp_pat
     page = (tmp_path / "r.html").read_text(encoding="utf-8")
     assert page.startswith("<!doctype html><html lang=ar dir=rtl>")
     assert "<th>حزن</th>" in page and "الانضمام والمغادرة" in page
+
+
+def test_the_study_report_in_japanese_and_arabic(tmp_path: Path) -> None:
+    """`emolink study report --lang ja`: the tables, the picture and its faces in the paper's
+    Japanese words, every glyph drawn (a missing one is an error), no English left but the set's
+    name, the sizes' px and Wilson's name; Arabic right to left."""
+    from emolink.model import load_teaching
+    from emolink.study.plan import NONE, Answer, make_plan
+    from emolink.study.report import write_report
+
+    ts = load_teaching("paper-v2")
+    rows = [Answer("p", "paper-v2", t, t.stimulus.shown if t.stimulus.kind == "face" else NONE,
+                   t.stimulus.point, 100) for t in make_plan(ts, [48, 256], 5)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        write_report(rows, ts, tmp_path / "ja.html", "ja")
+    page = (tmp_path / "ja.html").read_text(encoding="utf-8")
+    assert "<html lang=ja dir=ltr>" in page and "混同行列" in page
+    assert all(w in page for w in PAPER_JA.values()) and "どれでもない" in page
+    text = re.sub(r"<style>.*?</style>|<[^>]+>|data:image/png;base64,[^']+", " ", page)
+    left = set(re.findall(r"[A-Za-z]{2,}", text)) - {"paper", "v2", "px", "Wilson"}
+    assert not left, left
+    assert (tmp_path / "ja.png").read_bytes()[:4] == b"\x89PNG"
+    write_report(rows, ts, tmp_path / "ar.html", "ar")
+    assert "<html lang=ar dir=rtl>" in (tmp_path / "ar.html").read_text(encoding="utf-8")

@@ -55,6 +55,8 @@ def register(sub: SubParsers) -> None:
     q.add_argument("--out", required=True, help="HTML file to write (its PNG beside it)")
     q.add_argument("--set", default=None,
                    help="teaching set (default: the one named in the file)")
+    q.add_argument("--lang", default=None, metavar="LANG",
+                   help="the report's language: ja, ar, en, ... (default: the locale, LANG)")
 
 
 def study_link(host: str, port: int) -> str:
@@ -140,6 +142,7 @@ def run_study(args: argparse.Namespace) -> int:
 
 
 def run_report(args: argparse.Namespace) -> int:
+    from ..i18n import choose as choose_lang
     from ..model.teaching import load_teaching
     from ..study.report import read_answers, write_report
 
@@ -149,6 +152,10 @@ def run_report(args: argparse.Namespace) -> int:
     if args.set is None and len(names) > 1:
         raise EmolinkError(f"{args.answers} mixes sets ({', '.join(sorted(names))}): give --set")
     ts = load_teaching(args.set or (names.pop() if names else "paper-v2"))
-    png = write_report(answers, ts, args.out)
+    try:
+        lang = choose_lang(args.lang)
+    except ValueError as exc:
+        raise EmolinkError(f"--lang: {exc}") from None
+    png = write_report(answers, ts, args.out, lang)
     print(f"wrote {args.out} and {png}")
     return 0
