@@ -101,3 +101,46 @@ if __name__ == "__main__":      # python -m tests.test_web_grid_frames OLD_VIEW_
 
     old = measured(Path(sys.argv[1]).read_text()) if len(sys.argv) > 1 else measured()
     print(asyncio.run(old))
+
+
+HIDE = """(hidden) => {
+  Object.defineProperty(document, "hidden", { configurable: true, get: () => hidden });
+  Object.defineProperty(document, "visibilityState", { configurable: true,
+    get: () => (hidden ? "hidden" : "visible") });
+  document.dispatchEvent(new Event("visibilitychange"));
+}"""
+
+
+def test_a_hidden_tab_draws_nothing_and_draws_again_when_shown() -> None:
+    """The draws as tasks of their own went on in a hidden tab (a display frame would not have
+    come), spending a laptop's battery on faces nobody sees."""
+    got: list[int] = []
+
+    async def main() -> None:
+        async with running_hub() as hub, chromium() as ctx:
+            peers = await open_peers("127.0.0.1", hub.port, 4, ROOM, ROLE_SEND, None)
+            page = await ctx.new_page()
+            await page.goto(f"http://127.0.0.1:{hub.port}/view?room={ROOM}")
+            await js_until(page, "window.emolinkView.faces === 4", timeout=20, what="faces")
+            rng = np.random.default_rng(7)
+
+            async def moving(seconds: float) -> int:
+                before = await page.evaluate("window.emolinkView.drawn")
+                t_end = asyncio.get_running_loop().time() + seconds
+                while asyncio.get_running_loop().time() < t_end:
+                    for p in peers:
+                        p.send(point_frame(bytes(rng.integers(0, 255, 2, dtype=np.uint8))))
+                    await asyncio.sleep(0.1)
+                return int(await page.evaluate("window.emolinkView.drawn")) - before
+            got.append(await moving(1.0))
+            await page.evaluate(HIDE, True)
+            await asyncio.sleep(0.3)                 # a draw under way ends
+            got.append(await moving(1.5))
+            await page.evaluate(HIDE, False)
+            got.append(await moving(1.0))
+            for p in peers:
+                if p.transport is not None:
+                    p.transport.close()
+    run(main(), timeout=60)
+    shown, hidden, again = got
+    assert shown >= 5 and again >= 5 and hidden == 0, got

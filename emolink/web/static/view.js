@@ -489,10 +489,19 @@ function requestDraw() {
 // of its own, as a display frame asked for costs a slow CPU the page's whole lifecycle
 // (style, layout, paint, commit) every time; the names' canvas is drawn as seldom as they
 // change.
+// A hidden tab draws nothing (as a display frame would not come): the draw waits for the tab to
+// be shown again.
 function nextFrame() {
-  if (renderer.offscreen) setTimeout(() => frame(performance.now()), 0);
-  else requestAnimationFrame(frame);
+  if (!renderer.offscreen) requestAnimationFrame(frame);
+  else if (document.hidden) hiddenDraw = true;
+  else setTimeout(() => frame(performance.now()), 0);
 }
+let hiddenDraw = false;
+document.addEventListener("visibilitychange", () => {
+  if (document.hidden || !hiddenDraw) return;
+  hiddenDraw = false;
+  nextFrame();
+});
 
 // Wait for the worker to finish a frame (or a second), or until the display frame before
 // the next draw is due: a rAF callback every display frame only to wait costs a slow CPU a
