@@ -211,7 +211,7 @@ def test_the_grid_component_shows_a_python_senders_face() -> None:
             assert await page.evaluate("document.querySelector('emolink-grid').draws") == draws
             assert await page.evaluate(
                 "document.querySelector('emolink-grid').shadowRoot.querySelector('[role=img]')"
-                ".getAttribute('aria-label')") == "1 in the room: \u2068Pia\u2069"   # isolated
+                ".getAttribute('aria-label')") == "1 participant in the room: \u2068Pia\u2069"
             assert page.emolink_errors == []
     run(main())
 

@@ -136,11 +136,12 @@ class Translator:
             return _blists.format_list(items, style="standard", locale=self.lang)
         return ", ".join(items)
 
-    def time(self, when: datetime) -> str:
-        """A time of day, hours and minutes."""
+    def time(self, when: datetime, seconds: bool = False) -> str:
+        """A time of day, hours and minutes (and seconds) on a 24-hour clock in every language
+        (CLDR's skeletons Hm, Hms: "14:05", not "2:05 م"), as the pages' i18n.js time."""
         if _bdates:
-            return _bdates.format_time(when, format="short", locale=self.lang)
-        return when.strftime("%H:%M")
+            return _bdates.format_skeleton("Hms" if seconds else "Hm", when, locale=self.lang)
+        return when.strftime("%H:%M:%S" if seconds else "%H:%M")
 
     def label(self, words: Mapping[str, Mapping[str, str]], label: str) -> str:
         """A teaching face's ``label`` in this language from its set's ``[labels]`` tables, or

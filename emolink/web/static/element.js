@@ -1,8 +1,10 @@
 // What the emolink elements share (components.js defines them): a shadow root with a constructed
-// style sheet, their box's size in device pixels, one pending draw at a time, and the link
-// (Sender or Receiver) whose events they pass on as "emolink-*" events.
+// style sheet, their box's size in device pixels, one pending draw at a time, the link
+// (Sender or Receiver) whose events they pass on as "emolink-*" events, and their language:
+// every word a person reads or hears from them is in it (emolink/locale's catalogs, i18n.js).
 
-import { STATE_WORDS as CLIENT_WORDS } from "./client.js";
+import { known, LANG, PAGE, wordsFor } from "./i18n.js";
+import { refusalKey } from "./ui.js";
 
 export const STALE_BRIGHTNESS = 0.4;
 export const FIRST_STEP_S = 1 / 60;  // the first step of a glide from rest: one frame
@@ -39,7 +41,25 @@ function style(root) {
 export const reducedMotion = () =>
   typeof matchMedia === "function" && matchMedia("(prefers-reduced-motion: reduce)").matches;
 
-const STATE_WORDS = { ...CLIENT_WORDS, joined: "" };    // joined: the status line is empty
+// Each link state's words (the catalogs' state.*); joined: the status line is empty.
+const STATE_KEYS = { connecting: "state.connecting", stalled: "state.stalled",
+  backoff: "state.backoff", refused: "state.refused", failed: "state.failed",
+  closed: "state.closed" };
+
+// The connected elements, told when a lang attribute changes anywhere in the document (a host
+// page's own language switch on <html> or on a section holding them): one observer for all.
+const speaking = new Set();
+let langWatch = null;
+function watchLang(el, on) {
+  if (on) speaking.add(el); else speaking.delete(el);
+  if (on && !langWatch && typeof MutationObserver === "function") {
+    langWatch = new MutationObserver(() => {
+      for (const e of speaking) if (e.language !== e.wanted) e.localize();
+    });
+    langWatch.observe(document.documentElement, { attributes: true, attributeFilter: ["lang"],
+      subtree: true });
+  }
+}
 
 // What the three elements share: a shadow root, the size of their box in device pixels, one
 // pending draw at a time, and a link (Sender or Receiver) whose events they pass on.
@@ -48,6 +68,9 @@ export class EmolinkElement extends HTMLElement {
     super();
     this.root = this.attachShadow({ mode: "open" });
     style(this.root);
+    this.words = PAGE;                  // the page's language until the element's is known
+    this.wanted = null;                 // the language asked for last
+    this.startError = null;
     this.link = null;
     this.pending = 0;
     this.resizer = new ResizeObserver(() => this.redraw());
@@ -56,35 +79,81 @@ export class EmolinkElement extends HTMLElement {
   connectedCallback() {
     this.started = true;
     this.resizer.observe(this);
+    watchLang(this, true);
+    this.localize();
     this.begin();
   }
+
+  // The element's language: its lang attribute, else the nearest ancestor's (as HTML inherits
+  // it, up to the document's <html lang>), when a catalog has it; else the page's (i18n.js:
+  // the link's ?lang=, the remembered switch, the browser's languages). Read again whenever a
+  // lang attribute of the document changes.
+  get language() {
+    const el = this.closest("[lang]");
+    return known(el && el.getAttribute("lang")) || LANG;
+  }
+
+  // Load the element's language (once per language) and say everything again in it; its
+  // shadow's parts get lang and dir (the map's axes are drawn as they are, never mirrored).
+  async localize() {
+    const lang = this.wanted = this.language;
+    let words;
+    try {
+      words = await wordsFor(lang);
+    } catch (e) {
+      return;                           // its catalog did not load: the page's words stay
+    }
+    if (lang !== this.language || !this.isConnected) return;    // changed meanwhile
+    this.words = words;
+    for (const el of this.root.children) {
+      el.setAttribute("lang", lang);
+      el.setAttribute("dir", words.dir);
+    }
+    this.said();
+    if (this.startError !== null) this.notStarted();
+    else if (this.showState) this.showState();
+    this.redraw();
+  }
+
+  // Set the texts that do not change with the link (aria labels): the subclasses'.
+  said() {}
 
   disconnectedCallback() {
     this.started = false;
     this.resizer.disconnect();
+    watchLang(this, false);
     if (this.pending) cancelAnimationFrame(this.pending);
     this.pending = 0;
     this.stop();
   }
 
-  attributeChangedCallback() {
+  attributeChangedCallback(name) {
     if (!this.started) return;          // connectedCallback starts it
+    if (name === "lang") { this.localize(); return; }
     this.stop();
     this.begin();
   }
 
   // Start, or say in the status line why not (a bad attribute: the message names it).
   begin() {
+    this.startError = null;
     try {
       this.start();
     } catch (e) {
-      if (this.statusEl) {
-        this.statusEl.textContent = `not started: ${e.message}`;
-        this.statusEl.classList.add("bad");
-      }
+      // The person reads that it did not start, in words; the page's author gets the reason
+      // in the event and the console.
+      this.startError = e.message;
+      this.notStarted();
+      console.warn(`emolink: <${this.localName}> not started: ${e.message}`);
       this.emit("error", { reason: e.message });       // ours, not the hub's: not "refused"
     }
     this.redraw();
+  }
+
+  notStarted() {
+    if (!this.statusEl) return;
+    this.statusEl.textContent = this.words.t("embed.not_started");
+    this.statusEl.classList.add("bad");
   }
 
   start() {}
@@ -114,13 +183,18 @@ export class EmolinkElement extends HTMLElement {
       composed: true }));
   }
 
-  // Pass the link's events on as the element's, and show its state in the status line.
+  // Pass the link's events on as the element's, and show its state in the status line, in
+  // the element's language: a refusal or a lost link as the pages say it, one plain sentence
+  // with its advice (ui.js refusalKey); the hub's own words stay in the events.
   follow(link, statusEl) {
     this.link = link;
-    const show = () => {
-      const words = STATE_WORDS[link.state] ?? link.state;
-      const why = link.reason && link.state !== "joined" ? `: ${link.reason}` : "";
-      statusEl.textContent = words ? words + why : "";
+    const show = this.showState = () => {
+      if (this.link !== link) return;
+      const { t } = this.words;
+      const key = STATE_KEYS[link.state];
+      const why = ["refused", "backoff"].includes(link.state) ? refusalKey(link.state,
+        link.reason) : null;
+      statusEl.textContent = key ? t(key) + (why ? `: ${t(why)}` : "") : "";
       statusEl.classList.toggle("bad", ["refused", "backoff", "stalled"].includes(link.state));
     };
     link.addEventListener("state", (e) => { show(); this.emit("state", e.detail); });

@@ -15,10 +15,14 @@
 // From the host, {emolink: 1, type, ...}:
 //   set-point {point: [x, y]}       (map: as if the person had pointed there)
 //   leave {}                        (close the link; the participant leaves the room)
+// The page speaks the language i18n.js picks (?lang= in the frame's address, else the
+// browser's languages), and so does its component, which inherits <html lang>.
+import { localize } from "./i18n.js";
 import "./components.js";
 
 export const PROTOCOL = 1;
 
+localize();
 const params = new URLSearchParams(window.location.search);
 const el = document.getElementById("embedded");
 const kind = el.localName === "emolink-map" ? "map" : "grid";

@@ -3,6 +3,7 @@ import { ERROR, frameChanges, subscribe } from "./protocol.js";
 import { EmolinkElement, FIRST_STEP_S, LINK_ATTRIBUTES, reducedMotion, STALE_BRIGHTNESS }
   from "./element.js";
 import { faceRecords, gridLayout } from "./geometry.js";
+import { isolate } from "./i18n.js";
 import { PAGE_RADIUS_PX, pageLayout, pageShape, Pager, pickSlots, touches } from "./pager.js";
 import { makeRenderer } from "./renderer.js";
 import { Smoother } from "./smoothing.js";
@@ -28,9 +29,10 @@ class GridReceiver extends Receiver {
 // and a page either side, and PageUp/PageDown/Home/End (the element takes focus) or the wheel
 // move it; a line at the top says "faces 31 to 60 of 10,000, 12 quiet" (the hub's SUMMARY) and
 // a live region speaks the page when it moves. Event "emolink-page" {paged, offset, size,
-// total, quiet} when any of these changes.
+// total, quiet} when any of these changes. Its words are in its language (element.js, `lang`):
+// "10,000人中 31〜60人目、反応なし12人".
 export class EmolinkGrid extends EmolinkElement {
-  static observedAttributes = LINK_ATTRIBUTES;
+  static observedAttributes = [...LINK_ATTRIBUTES, "lang"];
 
   constructor() {
     super();
@@ -120,8 +122,20 @@ export class EmolinkGrid extends EmolinkElement {
   get paging() {
     const p = this.pager;
     return { paged: p.paged, offset: p.offset, size: p.size, total: p.total, quiet: p.quiet,
-      held: { ...p.held }, words: p.words() };
+      held: { ...p.held }, words: this.pageWords() };
   }
+
+  // "faces 31 to 60 of 10,000" (the page as seats, from 1) in the element's language.
+  pageWords() {
+    const p = this.pager;
+    const { t } = this.words;
+    if (!p.paged) return "";
+    if (!p.total) return t("grid.page_empty");
+    return t("grid.page", { a: p.offset + 1, b: Math.min(p.total, p.offset + p.size),
+      total: p.total });
+  }
+
+  said() { this.pageKey = ""; this.showPage(); }
 
   pagingChanged(changed) {
     if (changed) { this.showPage(); this.redraw(); }
@@ -148,7 +162,7 @@ export class EmolinkGrid extends EmolinkElement {
     if (!this.pager.move(key, rows)) return false;
     this.syncSubscription();
     this.showPage();
-    this.announceEl.textContent = this.pager.words();
+    this.announceEl.textContent = this.pageWords();
     this.redraw();
     return true;
   }
@@ -156,7 +170,9 @@ export class EmolinkGrid extends EmolinkElement {
   // The page line ("faces 31 to 60 of 10,000, 12 quiet") and the event, when they changed.
   showPage() {
     const p = this.pager;
-    const text = p.paged ? `${p.words()}, ${p.quiet.toLocaleString()} quiet` : "";
+    const { t } = this.words;
+    const text = p.paged ? this.pageWords() + t("report.comma") + t("mood.n_quiet",
+      { n: p.quiet }) : "";
     if (this.pageEl.textContent !== text) this.pageEl.textContent = text;
     const key = `${p.paged}:${p.offset}:${p.size}:${p.total}:${p.quiet}`;
     if (key === this.pageKey) return;
@@ -214,9 +230,10 @@ export class EmolinkGrid extends EmolinkElement {
       this.renderer.clear(w, h);
     }
     this.labels(rows, layout, w, h, dpr, labelPx);
+    const { t, tn } = this.words;
     this.labelsCanvas.setAttribute("aria-label",     // each name isolated (FSI ... PDI)
-      `${p.paged ? p.words() : `${n} in the room`}: ` +
-      `${rows.names.map((x) => `\u2068${x}\u2069`).join(", ")}`);
+      `${p.paged ? this.pageWords() : tn("map.participants", n)}: ` +
+      `${rows.names.map(isolate).join(t("report.comma"))}`);
     this.shownNames = rows.names;
     this.shownIds = new Set(rows.ids);
     this.draws += 1;

@@ -38,77 +38,81 @@ export const LANG = inPage ? pickLang({ stored: storedLang(),
   link: new URLSearchParams(window.location.search).get("lang"),
   preferred: [...(navigator.languages || [navigator.language])] }) : DEFAULT;
 export const DIR = LANGS[LANG].dir;
-const catalog = LANG === DEFAULT ? english : (await import(`./i18n-${LANG}.js`)).default;
-
-const plurals = new Intl.PluralRules(LANG);
 // Digits 0-9 in every language, as the Python side writes them (Babel's default numbering):
 // a key to press, a count and a coordinate read alike on the page, the desktop and the report.
-const NUMBERS = `${LANG}-u-nu-latn`;
-const numbers = new Map();
-function numberFormat(options) {
-  const key = JSON.stringify(options);
-  if (!numbers.has(key)) numbers.set(key, new Intl.NumberFormat(NUMBERS, options));
-  return numbers.get(key);
+export function words(lang, catalog) {
+  const plurals = new Intl.PluralRules(lang);
+  const numbers = new Map();
+  const tag = `${lang}-u-nu-latn`;
+  const numberFormat = (options) => {
+    const key = JSON.stringify(options);
+    if (!numbers.has(key)) numbers.set(key, new Intl.NumberFormat(tag, options));
+    return numbers.get(key);
+  };
+  const w = { lang, dir: LANGS[lang].dir };
+  // A number as this language writes it; `digits` after the point (omitted: as it is).
+  w.num = (x, digits = null) => numberFormat(digits === null ? {} : {
+    minimumFractionDigits: digits, maximumFractionDigits: digits }).format(x);
+  // A share (0..1) as a whole percentage: "40%", "40%", "٤٠٪".
+  w.percent = (share) => numberFormat({ style: "percent" }).format(share);
+  // Items as this language lists them: "a, b, and c", "a、b、c", "a وb وc".
+  w.list = (items) => new Intl.ListFormat(lang, { type: "conjunction" }).format(items);
+  // A time of day in hours and minutes (and seconds), 24-hour: "14:05", never "02:05 م"
+  // (CLDR's skeletons Hm and Hms, as Translator.time: "09:05" in English, "9:05" in Japanese).
+  w.time = (date, seconds = false) => new Intl.DateTimeFormat(tag, { hour: "numeric",
+    minute: "2-digit", ...(seconds ? { second: "2-digit" } : {}), hourCycle: "h23" })
+    .format(date);
+  const fill = (text, values) => text.replace(/\{(\w+)\}/g, (m, k) => {
+    if (!Object.hasOwn(values, k)) return m;
+    const v = values[k];
+    return typeof v === "number" ? w.num(v) : String(v);
+  });
+  const lookup = (key) => {
+    const m = catalog.messages[key] ?? english.messages[key];
+    if (m === undefined) throw new Error(`no message ${key}`);
+    return m;
+  };
+  // The message `key` with its {placeholders} filled (numbers formatted).
+  w.t = (key, values = {}) => {
+    const m = lookup(key);
+    return fill(typeof m === "string" ? m : m.other, values);
+  };
+  // The message `key` in its plural form for `n` (the placeholder {n}, formatted).
+  w.tn = (key, n, values = {}) => {
+    const m = lookup(key);
+    const forms = typeof m === "string" ? { other: m } : m;
+    const own = catalog.messages[key] === m;
+    const cat = own ? plurals.select(n) : new Intl.PluralRules(DEFAULT).select(n);
+    return fill(forms[cat] ?? forms.other, { n, ...values });
+  };
+  // Whether the catalogs have a message `key` (this language's or English's).
+  w.has = (key) => Object.hasOwn(catalog.messages, key) || Object.hasOwn(english.messages, key);
+  // A teaching face's word in this language (its set's [labels] table), else its own label.
+  w.label = (set, word) => {
+    const ws = catalog.labels[set];
+    return (ws && ws[word]) || word;
+  };
+  // "" when the set has this language's words, else the sentence saying its own names show.
+  w.labelNote = (set) => (catalog.labels[set] ? "" : w.t("teach.fallback", { set }));
+  return Object.freeze(w);
 }
 
-// A number as this language writes it; `digits` after the point (omitted: as it is).
-export function num(x, digits = null) {
-  return numberFormat(digits === null ? {} : { minimumFractionDigits: digits,
-    maximumFractionDigits: digits }).format(x);
+const loaded = new Map([[DEFAULT, Promise.resolve(words(DEFAULT, english))]]);
+// The words of `lang` (a catalog's language, see known), its catalog loaded once: for a part
+// of a page in a language of its own (the components' lang attribute).
+export function wordsFor(lang) {
+  if (!loaded.has(lang)) {
+    loaded.set(lang, import(`./i18n-${lang}.js`).then((m) => words(lang, m.default)));
+  }
+  return loaded.get(lang);
 }
 
-// A share (0..1) as a whole percentage: "40%", "40%", "٤٠٪".
-export const percent = (share) => numberFormat({ style: "percent" }).format(share);
-
-// Items as this language lists them: "a, b, and c", "a、b、c", "a وb وc".
-export const list = (items) => new Intl.ListFormat(LANG, { type: "conjunction" }).format(items);
-
-// A time of day in hours and minutes.
-export const time = (date) => new Intl.DateTimeFormat(NUMBERS, { hour: "2-digit",
-  minute: "2-digit" }).format(date);
+// The page's own language.
+export const PAGE = await wordsFor(LANG);
+export const { num, percent, list, time, t, tn, has, label, labelNote } = PAGE;
 
 // A name in running text, direction-isolated (FSI..PDI): it cannot reorder its neighbours.
 export const isolate = (name) => `\u2068${name}\u2069`;
-
-function fill(text, values) {
-  return text.replace(/\{(\w+)\}/g, (m, k) => {
-    if (!Object.hasOwn(values, k)) return m;
-    const v = values[k];
-    return typeof v === "number" ? num(v) : String(v);
-  });
-}
-
-function lookup(key) {
-  const m = catalog.messages[key] ?? english.messages[key];
-  if (m === undefined) throw new Error(`no message ${key}`);
-  return m;
-}
-
-// The message `key` with its {placeholders} filled (numbers formatted).
-export function t(key, values = {}) {
-  const m = lookup(key);
-  return fill(typeof m === "string" ? m : m.other, values);
-}
-
-// The message `key` in its plural form for `n` (the placeholder {n}, formatted).
-export function tn(key, n, values = {}) {
-  const m = lookup(key);
-  const forms = typeof m === "string" ? { other: m } : m;
-  const own = catalog.messages[key] === m;
-  const cat = own ? plurals.select(n) : new Intl.PluralRules(DEFAULT).select(n);
-  return fill(forms[cat] ?? forms.other, { n, ...values });
-}
-
-// A teaching face's word in this language (its set's [labels] table), else its own label.
-export function label(set, word) {
-  const words = catalog.labels[set];
-  return (words && words[word]) || word;
-}
-
-// "" when the set has this language's words, else the sentence saying its own names show.
-export function labelNote(set) {
-  return catalog.labels[set] ? "" : t("teach.fallback", { set });
-}
 
 // Text of the page's marked elements: data-i18n="key" sets the text, data-i18n-attr=
 // "attr:key attr:key" attributes; <html lang> and dir follow the language.

@@ -8,17 +8,16 @@ export const NUDGE = 0.05;
 // <emolink-map hub room name [token]>: the emotion map of the room's teaching faces; a press,
 // a drag, digits 1-9 (the teaching faces), arrows (nudge) or 0 (neutral) set the point, which
 // the Sender sends (at most 10 a second, the final one always). It starts at neutral, sent at
-// once, so a student who never touches it is not marked stale.
+// once, so a student who never touches it is not marked stale. Its words (the faces' labels,
+// the status line, what a screen reader hears) are in its language (element.js, `lang`).
 export class EmolinkMap extends EmolinkElement {
-  static observedAttributes = [...LINK_ATTRIBUTES, "name"];
+  static observedAttributes = [...LINK_ATTRIBUTES, "name", "lang"];
 
   constructor() {
     super();
     this.canvas = document.createElement("canvas");
     this.canvas.setAttribute("part", "map");
     this.canvas.tabIndex = 0;
-    this.canvas.setAttribute("aria-label", "emotion map: press or drag to show how you feel; " +
-      "keys 1-9 for the faces, arrows to nudge, 0 for neutral");
     this.statusEl = document.createElement("div");
     this.statusEl.className = "status";
     this.statusEl.setAttribute("role", "status");
@@ -26,6 +25,14 @@ export class EmolinkMap extends EmolinkElement {
     this.pointValue = [0, 0];
     this.dims = 2;
     this.listen();
+    this.said();
+  }
+
+  get teaching() { return TEACHING[this.dims] || TEACHING[2]; }
+
+  said() {
+    this.canvas.setAttribute("aria-label", this.words.t("embed.map_label",
+      { n: Math.min(9, this.teaching.faces.length) }));
   }
 
   get point() { return this.pointValue.slice(); }
@@ -41,6 +48,7 @@ export class EmolinkMap extends EmolinkElement {
     sender.addEventListener("joined", (e) => {
       if (e.detail.dims !== this.dims) {
         this.dims = e.detail.dims;
+        this.said();
         this.setPoint([...this.pointValue, 0, 0].slice(0, this.dims));
       }
     });
@@ -82,7 +90,7 @@ export class EmolinkMap extends EmolinkElement {
   }
 
   key(ev) {
-    const faces = (TEACHING[this.dims] || TEACHING[2]).faces;
+    const faces = this.teaching.faces;
     const moves = { ArrowLeft: [-NUDGE, 0], ArrowRight: [NUDGE, 0], ArrowUp: [0, NUDGE],
       ArrowDown: [0, -NUDGE] };
     const p = this.pointValue;
@@ -122,11 +130,13 @@ export class EmolinkMap extends EmolinkElement {
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
     ctx.fillStyle = "#fadc78";
-    for (const [label, at] of (TEACHING[this.dims] || TEACHING[2]).faces) {
+    const teaching = this.teaching;
+    this.labelsShown = teaching.faces.map(([label]) => this.words.label(teaching.name, label));
+    teaching.faces.forEach(([, at], i) => {      // in the element's language
       const x = Math.min(Math.max(px(at[0]), pad + 30 * dpr), pad + w - 30 * dpr);
       const y = Math.min(Math.max(py(at[1]), pad + 10 * dpr), pad + h - 10 * dpr);
-      ctx.fillText(label, x, y);
-    }
+      ctx.fillText(this.labelsShown[i], x, y);
+    });
     const [x, y] = [px(this.pointValue[0]), py(this.pointValue[1])];
     ctx.fillStyle = "white";
     ctx.beginPath(); ctx.arc(x, y, 8 * dpr, 0, 2 * Math.PI); ctx.fill();

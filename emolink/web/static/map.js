@@ -273,6 +273,7 @@ function startMap() {
     const shown = { ...teaching, faces: teaching.faces.map(([f, at]) => [word(teaching, f), at]) };
     picture.draw(shown, model, state.point, state.enabled);
     state.mapDraws = picture.draws;
+    state.mapNote = picture.note;        // the 3-axis note as drawn
   }
 
   // A press or drag at client pixel (cx, cy); returns whether it was on the map.

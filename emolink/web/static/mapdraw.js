@@ -2,11 +2,23 @@
 // teaching faces as thumbnails (drawn once per size and model) with their keys and labels, the
 // third axis's words, and your point (greyed while the map takes no input). Pure drawing.
 import { faceRecords } from "./geometry.js";
+import { DIR, has, t } from "./i18n.js";
 import { Canvas2DRenderer } from "./renderer.js";
 
 export const THUMB_PX = 34;          // teaching-face thumbnails on the map, CSS pixels
 const MAP_BG = "#1c1f26", SQUARE = "#20232c", AXIS = "#787d8c", LINE = "#343844";
 const LABEL = "#fadc78", NOTE = "#aaaab9";
+// The built-in 3-axis set's axes (ekman3d.toml) in the catalogs; another set's as it names them.
+const AXIS_KEYS = { pleasure: "axis.pleasure", arousal: "axis.arousal",
+  dominance: "axis.dominance" };
+const axisWord = (a) => (Object.hasOwn(AXIS_KEYS, a) && has(AXIS_KEYS[a]) ? t(AXIS_KEYS[a]) : a);
+
+// The note under a 3-axis map: which axis is across, up, and on the slider, in the page's
+// language ("x: pleasure  y: arousal  slider: dominance").
+export function axesNote(axes) {
+  const [x, y, z] = axes.map(axisWord);
+  return t("map.axes_note", { x, y, z });
+}
 
 // Match a canvas's backing store to its CSS size; returns [width, height, dpr].
 export function fitCanvas(canvas) {
@@ -46,6 +58,7 @@ export class MapPicture {
     this.padPx = padPx;
     this.thumbs = null;              // {key, canvas}
     this.draws = 0;
+    this.note = "";                  // the 3-axis note as drawn ("" on a 2-axis map)
   }
 
   // The teaching faces side by side on one canvas, or null before the model is known.
@@ -101,11 +114,14 @@ export class MapPicture {
       const z = at.length === 3 ? ` (z ${at[2] >= 0 ? "+" : ""}${at[2].toFixed(1)})` : "";
       ctx.fillText(i < 9 ? `${i + 1} ${label}${z}` : label, x, y);
     });
-    if (point.length === 3) {
-      ctx.textAlign = "left";
+    this.note = point.length === 3 ? axesNote(teaching.axes) : "";
+    if (this.note) {                   // at the line's start: the right, right to left
+      ctx.direction = DIR;
+      ctx.textAlign = "start";
       ctx.fillStyle = NOTE;
-      ctx.fillText(`x: ${teaching.axes[0]}  y: ${teaching.axes[1]}  slider: ${teaching.axes[2]}`,
-        pad + 6 * dpr, pad + h - 10 * dpr);
+      ctx.fillText(this.note, DIR === "rtl" ? pad + w - 6 * dpr : pad + 6 * dpr,
+        pad + h - 10 * dpr);
+      ctx.direction = "ltr";
     }
     const [x, y] = [px(point[0]), py(point[1])];
     ctx.fillStyle = enabled ? "white" : "#777";

@@ -2,7 +2,7 @@
 // where the room sits on the emotion map, computed in the page from the participant table.
 // Pure: no DOM. Points are flat arrays of n * d map units, stale flags an array of n booleans.
 // tests/test_web_browser.py checks regions, counts, shares, mean and density against Python.
-import { label, LANG, percent, t as tx } from "./i18n.js";   // the status line's words (no DOM)
+import { label, percent, t as tx, time } from "./i18n.js";   // the status line's words (no DOM)
 
 export const NEUTRAL_RADIUS = 0.3;      // map units: the centre disc of the quadrant cut
 export const DENSITY_BINS = 24;         // density grid cells per axis over [-1, 1]
@@ -325,9 +325,8 @@ export class MoodTracker {
     return m.rules.map((r, i) => {
       if (!m.isActive[i]) return "";
       const since = m.since[i] !== null && typeof performance !== "undefined"
-        ? tx("mood.since", { time: new Date(m.since[i] * 1000 + performance.timeOrigin)
-          .toLocaleTimeString(`${LANG}-u-nu-latn`, { hour: "2-digit", minute: "2-digit",
-            second: "2-digit" }) }) : "";
+        ? tx("mood.since", { time: time(new Date(m.since[i] * 1000 + performance.timeOrigin),
+          true) }) : "";
       // (The region in the page's language: the built-in sets' words, which they share.)
       return tx("mood.alert_rule", { region: label("paper", label("ekman3d", r.region)),
         share: percent(s.shares[s.labels.indexOf(r.region)]), limit: percent(r.share),

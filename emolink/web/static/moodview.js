@@ -11,7 +11,7 @@
 // the density is a DENSITY_BINS x DENSITY_BINS image the browser scales (bilinear); dots and
 // labels are a few canvas calls. Nothing is drawn when nothing changed.
 import { faceRecords } from "./geometry.js";
-import { label as setWord, LANG, list, percent, t as tx, tn } from "./i18n.js";
+import { DIR, label as setWord, LANG, list, percent, t as tx, time, tn } from "./i18n.js";
 import { classify, DENSITY_BINS } from "./mood.js";
 import { makeOffscreenRenderer } from "./offscreen.js";
 import { cssSize, setText } from "./ui.js";
@@ -193,8 +193,7 @@ export function listNames(names) {
     n: names.length - MAX_NAMES });
 }
 
-const clock = (ms) => new Date(ms).toLocaleTimeString(`${LANG}-u-nu-latn`, { hour: "2-digit",
-  minute: "2-digit", second: "2-digit" });
+const clock = (ms) => time(new Date(ms), true);     // 24-hour in every language
 
 export class MoodView {
   // els: {panel, title, map, region, face, spark, status, attention} elements of view.html.
@@ -521,7 +520,8 @@ export class MoodView {
   }
 
   // The mean's x (blue) and y (orange) over the history's span, newest at the right, over a
-  // time axis: a tick a minute, "5 min ago" at the left and "now" at the right.
+  // time axis: a tick a minute, "5 min ago" at the left and "now" at the right. Right to left
+  // (an Arabic page) time runs the other way: "now" and the newest at the left.
   drawSpark(history) {
     const [w, h, dpr] = this.fit(this.els.spark);
     const t = history.times;
@@ -538,10 +538,12 @@ export class MoodView {
     c.fillRect(0, ph, w, h - ph);
     c.fillStyle = rgb(GRID);
     c.fillRect(0, ph >> 1, w, Math.max(1, Math.round(dpr)));
+    const rtl = DIR === "rtl";
+    const at = (age) => (rtl ? age / span : 1 - age / span) * (w - 1);   // x of an age, s
     const minutes = Math.round(span / 60);
     const ticks = [];
     for (let k = 0; k <= minutes; k++) {
-      const x = Math.round((1 - k * 60 / span) * (w - 1));
+      const x = Math.round(at(k * 60));
       c.fillRect(Math.min(x, w - Math.max(1, Math.round(dpr))), ph, Math.max(1, Math.round(dpr)),
         Math.round(3 * dpr));
       ticks.push(k);
@@ -549,14 +551,16 @@ export class MoodView {
     c.font = `${9 * dpr}px system-ui, sans-serif`;
     c.fillStyle = "#b4b6c0";
     c.textBaseline = "bottom";
-    c.textAlign = "left";
+    c.direction = DIR;
     const ago = minutes >= 1 ? tx("mood.min_ago", { n: minutes })
       : tx("mood.s_ago", { n: Math.round(span) });
     const now = tx("mood.now");
-    c.fillText(ago, 0, h);
-    c.textAlign = "right";
-    c.fillText(now, w, h);
+    c.textAlign = rtl ? "right" : "left";
+    c.fillText(ago, rtl ? w : 0, h);
+    c.textAlign = rtl ? "left" : "right";
+    c.fillText(now, rtl ? 0 : w, h);
     this.sparkAxis = [ago, now, ticks.length];
+    this.sparkNewest = rtl ? "left" : "right";          // the side "now" is on
     if (t.length >= 2) {
       const t1 = t[t.length - 1];
       for (const [axis, colour] of [[0, LINE_X], [1, LINE_Y]]) {
@@ -564,7 +568,7 @@ export class MoodView {
         c.lineWidth = 1.5 * dpr;
         c.beginPath();
         t.forEach((ti, j) => {
-          const x = (1 - (t1 - ti) / span) * (w - 1);
+          const x = at(t1 - ti);
           const y = (1 - (history.means[j][axis] + 1) * 0.5) * (ph - 1);
           if (j === 0) c.moveTo(x, y); else c.lineTo(x, y);
         });
