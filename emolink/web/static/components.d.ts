@@ -11,8 +11,17 @@ export class EmolinkFace extends HTMLElement {
   model: EmotionModel;
 }
 
-/** <emolink-map hub room name [token]>: the emotion map; the point goes to the hub. */
-export class EmolinkMap extends HTMLElement {
+/** What <emolink-map> and <emolink-grid> share: the language they speak, from their `lang`
+ * attribute, else the nearest ancestor's (as HTML inherits it), when emolink has it ("en",
+ * "ja", "ar"), else the page's choice; `dir` follows. */
+export interface EmolinkSpeaking {
+  /** The language the element speaks: a catalog's language code. */
+  readonly language: string;
+}
+
+/** <emolink-map hub room name [token] [lang]>: the emotion map; the point goes to the hub. */
+export class EmolinkMap extends HTMLElement implements EmolinkSpeaking {
+  readonly language: string;
   readonly point: number[];
   readonly sender: Sender | null;
   /** CSS pixels between the element's edge and the map square. */
@@ -31,9 +40,10 @@ export interface PageDetail {
   quiet: number;
 }
 
-/** <emolink-grid hub room [token]>: the room's faces with their names; a large room a page at
- * a time (PageUp, PageDown, Home, End, the wheel). */
-export class EmolinkGrid extends HTMLElement {
+/** <emolink-grid hub room [token] [lang]>: the room's faces with their names; a large room a
+ * page at a time (PageUp, PageDown, Home, End, the wheel). */
+export class EmolinkGrid extends HTMLElement implements EmolinkSpeaking {
+  readonly language: string;
   readonly receiver: Receiver | null;
   /** The page shown, and the window of seats the grid holds. */
   readonly paging: PageDetail & { words: string; held: { offset: number; count: number } };
