@@ -69,7 +69,7 @@ def expiring_words(t: Translator, text: str) -> str:
     """The hub's "your link expires in N minutes" in ``t``'s language, with the advice."""
     m = _MINUTES.search(text)
     if m is None:                       # words this client does not know: the hub's own
-        return f"{text[:1].upper()}{text[1:]}: {t('notice.expiring_advice')}"
+        return f"{text[:1].upper()}{text[1:]}."
     return t.n("notice.expiring", int(m.group(1)))
 
 
@@ -93,5 +93,5 @@ def notice_lines(board: ClassBoard, state: str, reason: str | None, t: Translato
     if board.notice:
         lines.append(t("map.from_teacher", text=isolate(board.notice)))
     if board.removed and not ended:
-        lines.append(t("notice.removed_list", names=t.list(isolate(n) for n in board.removed)))
+        lines.append(f"{t('control.removed')} {t.list(isolate(n) for n in board.removed)}")
     return lines

@@ -426,7 +426,8 @@ def run_map(url: str, room: str, name: str, teaching: TeachingSet, model: Emotio
         sender = Sender(url, room, name, token=token)
         loop.call(sender.start)
         window = pyglet.window.Window(WIDTH, HEIGHT, caption=f"emolink map - {name} in {room}")
-        MapWindow(window, MapState(teaching), model, sender, sender_status(sender, lang), lang)
+        MapWindow(window, MapState(teaching), model, sender, sender_status(sender, lang), lang,
+                  sender_notices(sender, lang))
         try:
             pyglet.app.run(None)        # the window draws itself when something changed
             if window.context is not None:

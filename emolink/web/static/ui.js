@@ -117,6 +117,7 @@ export class Announcer {
 export function refusalKey(state, reason) {
   const r = (reason || "").toLowerCase();
   if (state === "refused") {
+    if (r.includes("removed by the host")) return "refusal.removed";
     if (r.includes("name is taken")) return "refusal.name_taken";
     if (r.includes("class link is full")) return "refusal.class_full";
     if (r.includes("opened somewhere else")) return "refusal.elsewhere";
@@ -132,7 +133,10 @@ export function refusalKey(state, reason) {
     if (r.includes("refused a field")) return "refusal.bad_field";
     return "refusal.other";
   }
-  if (state === "closed") return r === "the class has ended" ? "refusal.ended" : "closed.left";
+  if (state === "closed") {
+    return { "the class has ended": "refusal.ended", "removed by the host": "refusal.removed" }[r] ||
+      "closed.left";
+  }
   if (state === "backoff") return r.includes("full") ? "backoff.full" : "backoff.lost";
   return null;
 }
