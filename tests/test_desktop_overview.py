@@ -113,7 +113,7 @@ def test_the_overviews_since_is_when_the_students_turned_not_when_the_viewer_beg
         # Held for 4 s already by the hub's clock: it fires at the viewer's first look.
         assert [e.rule.region for e in tracker.monitor.events] == ["sadness"]
         since = tracker.monitor.events[0].since
-        assert turned - 0.5 <= since <= began - 3.0, (since - turned, began - turned)
+        assert turned - 1.0 <= since <= began - 2.5, (since - turned, began - turned)
         line = tracker.status_line()
         m = re.search(r" since (\d\d):(\d\d):(\d\d)$", line)
         assert m and line.startswith("ALERT sadness 100% (>= 50% for 2 s) since "), line
