@@ -341,7 +341,9 @@ WORKER_JS = """async ([params, layout, w, h]) => {
   const { makeOffscreenRenderer } = await import('/app/offscreen.js');
   const canvas = document.createElement('canvas');
   canvas.id = 'worker-canvas';
-  canvas.style = `position: fixed; left: 0; top: 0; width: ${w}px; height: ${h}px`;
+  // Above the page's own controls (its language switch sits at the top).
+  canvas.style = `position: fixed; left: 0; top: 0; z-index: 2147483647; ` +
+    `width: ${w}px; height: ${h}px`;
   document.body.append(canvas);
   const r = makeOffscreenRenderer(canvas);
   const n = layout.length / 3;
