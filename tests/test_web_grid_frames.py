@@ -48,6 +48,11 @@ async def moving_grid(ctx: Any, port: int, seconds: float = 2.0) -> dict[str, An
     a = await page.evaluate(counts)
     await asyncio.sleep(seconds)
     b = await page.evaluate(counts)
+    for _ in range(40):            # a loaded machine draws fewer a second: measure on to 10 draws
+        if b["drawn"] - a["drawn"] >= 10:
+            break
+        await asyncio.sleep(0.2)
+        b = await page.evaluate(counts)
     await page.close()
     return {"names": b["names"] - a["names"], "rafs": b["rafs"] - a["rafs"],
             "drawn": b["drawn"] - a["drawn"], "offscreen": b["offscreen"], "labels": b["labels"]}
@@ -124,20 +129,25 @@ def test_a_hidden_tab_draws_nothing_and_draws_again_when_shown() -> None:
             await js_until(page, "window.emolinkView.faces === 4", timeout=20, what="faces")
             rng = np.random.default_rng(7)
 
-            async def moving(seconds: float) -> int:
+            async def moving(seconds: float, enough: int = 0) -> int:
+                """Draws while the faces move for ``seconds`` (longer, up to 8 s, until
+                ``enough``: a loaded machine draws fewer a second)."""
                 before = await page.evaluate("window.emolinkView.drawn")
-                t_end = asyncio.get_running_loop().time() + seconds
-                while asyncio.get_running_loop().time() < t_end:
+                t0 = asyncio.get_running_loop().time()
+                while True:
                     for p in peers:
                         p.send(point_frame(bytes(rng.integers(0, 255, 2, dtype=np.uint8))))
                     await asyncio.sleep(0.1)
-                return int(await page.evaluate("window.emolinkView.drawn")) - before
-            got.append(await moving(1.0))
+                    n = int(await page.evaluate("window.emolinkView.drawn")) - before
+                    t = asyncio.get_running_loop().time() - t0
+                    if t >= seconds and (n >= enough or t >= 8.0):
+                        return n
+            got.append(await moving(1.0, 5))
             await page.evaluate(HIDE, True)
             await asyncio.sleep(0.3)                 # a draw under way ends
             got.append(await moving(1.5))
             await page.evaluate(HIDE, False)
-            got.append(await moving(1.0))
+            got.append(await moving(1.0, 5))
             for p in peers:
                 if p.transport is not None:
                     p.transport.close()
