@@ -603,6 +603,12 @@ function updateMood() {
   const { ids, names, stale, points } = currentRows();
   const n = ids.length;
   const s = tracker.update(points, stale, n, table.dims, now / 1000, ids);
+  moodSaid(s, () => moodView.draw(tracker, s, { ids, names, stale, points }, table.dims, model));
+}
+
+// What a mood update tells the teacher: the counters, the alert on the status line, the room in
+// words (shown and spoken), and the overview drawn by ``draw`` when it is shown.
+function moodSaid(s, draw) {
   view.mood.summary = s;
   view.mood.updates += 1;
   view.mood.fired += tracker.fired.length;
@@ -612,8 +618,7 @@ function updateMood() {
   setText(summaryEl, words);
   announcer.say(alert ? `${alert}. ${words}` : words);
   view.announced = announcer.spoken;
-  if (view.mood.shown && moodView.draw(tracker, s, { ids, names, stale, points },
-    table.dims, model)) view.mood.draws += 1;
+  if (view.mood.shown && draw()) view.mood.draws += 1;
   if (view.listShown) fillList();
 }
 setInterval(updateMood, MOOD_TICK_S * 1000);
@@ -624,17 +629,7 @@ function updateHubMood(now) {
   const hub = view.hub.summary;
   if (!hub) return;
   const s = tracker.updateFrom(fromHubSummary(hub, tracker.regions, now / 1000));
-  view.mood.summary = s;
-  view.mood.updates += 1;
-  view.mood.fired += tracker.fired.length;
-  const alert = tracker.statusLine();
-  if (alert !== view.mood.alert) { view.mood.alert = alert; status(); }
-  const words = roomWords(s);
-  setText(summaryEl, words);
-  announcer.say(alert ? `${alert}. ${words}` : words);
-  view.announced = announcer.spoken;
-  if (view.mood.shown && moodView.drawHub(tracker, s, table.dims, model)) view.mood.draws += 1;
-  if (view.listShown) fillList();
+  moodSaid(s, () => moodView.drawHub(tracker, s, table.dims, model));
 }
 
 // The room in one sentence: how many, and where they are.
