@@ -52,18 +52,24 @@ async def until(page: object, expr: str, timeout: float = 20.0) -> None:
     raise TimeoutError(expr)
 
 
+async def class_7b(hub: Hub) -> list[Sender]:
+    """The class 7b of the pictures: 30 students joined, 13 of them sad, the rest wandering."""
+    senders = [Sender(hub.url, "7b", n) for n in NAMES]
+    for s in senders:
+        s.start()
+    await asyncio.gather(*(s.wait_connected() for s in senders))
+    walks = [Wander(seed=i) for i in range(len(senders))]
+    for i, (s, w) in enumerate(zip(senders, walks, strict=True)):
+        sad = (-0.45 - 0.1 * (i % 5), -0.4 - 0.12 * (i // 5))      # 13 of 30 in sadness
+        s.set_point(*(sad if i < 13 else w.at(3.0 + i)))
+    return senders
+
+
 async def pages() -> None:
     hub = Hub(HubConfig(host="127.0.0.1", port=0))
     async with hub.running(), chromium() as ctx:
         base = f"http://127.0.0.1:{hub.port}"
-        senders = [Sender(hub.url, "7b", n) for n in NAMES]
-        for s in senders:
-            s.start()
-        await asyncio.gather(*(s.wait_connected() for s in senders))
-        walks = [Wander(seed=i) for i in range(len(senders))]
-        for i, (s, w) in enumerate(zip(senders, walks, strict=True)):
-            sad = (-0.45 - 0.1 * (i % 5), -0.4 - 0.12 * (i // 5))      # 13 of 30 in sadness
-            s.set_point(*(sad if i < 13 else w.at(3.0 + i)))
+        senders = await class_7b(hub)
         try:
             page = await ctx.new_page()
             await page.set_viewport_size({"width": 1280, "height": 720})
@@ -117,14 +123,7 @@ async def other_languages() -> None:
     hub = Hub(HubConfig(host="127.0.0.1", port=0))
     async with hub.running(), chromium() as ctx:
         base = f"http://127.0.0.1:{hub.port}"
-        senders = [Sender(hub.url, "7b", n) for n in NAMES]
-        for s in senders:
-            s.start()
-        await asyncio.gather(*(s.wait_connected() for s in senders))
-        walks = [Wander(seed=i) for i in range(len(senders))]
-        for i, (s, w) in enumerate(zip(senders, walks, strict=True)):
-            sad = (-0.45 - 0.1 * (i % 5), -0.4 - 0.12 * (i // 5))      # 13 of 30 in sadness
-            s.set_point(*(sad if i < 13 else w.at(3.0 + i)))
+        senders = await class_7b(hub)
         try:
             me = await ctx.new_page()
             await me.set_viewport_size({"width": 900, "height": 600})
