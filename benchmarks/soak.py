@@ -144,7 +144,7 @@ async def soak_slow_receiver(senders: int) -> dict[str, Any]:
     t0 = time.monotonic()
     peak_q = 0
     peak_rss = rss0
-    gone = "leave room='busy' id=0 name='stuck'"
+    gone = "leave room='busy' name='stuck'"    # a viewer: no id
     while not hub.logged(gone) and time.monotonic() - t0 < 60:
         t = time.monotonic() - t0
         for i, s in enumerate(ss):
