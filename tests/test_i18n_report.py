@@ -40,6 +40,7 @@ def test_a_japanese_report_has_every_glyph_and_no_english(tmp_path: Path) -> Non
     # a character no font of theirs has (a box) fails here.
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", ResourceWarning)   # another test's socket, collected
         fig.savefig(tmp_path / "again.png")   # type: ignore[attr-defined]
     texts = "\n".join(all_texts(fig))
     for word in ("悲しみ", "幸福", "時刻", "参加者", "領域ごとのルームの割合", "アラート: 悲しみ"):
@@ -90,6 +91,7 @@ def test_the_study_report_in_japanese_and_arabic(tmp_path: Path) -> None:
                    t.stimulus.point, 100) for t in make_plan(ts, [48, 256], 5)]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", ResourceWarning)   # another test's socket, collected
         write_report(rows, ts, tmp_path / "ja.html", "ja")
     page = (tmp_path / "ja.html").read_text(encoding="utf-8")
     assert "<html lang=ja dir=ltr>" in page and "混同行列" in page
