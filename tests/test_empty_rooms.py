@@ -248,7 +248,8 @@ def test_mood_overview_of_a_room_of_0_1_2(n: int, tmp_path: Path) -> None:
         assert "no one has joined yet" in title and "mean" not in title, title
         assert status == "no alerts"
     else:
-        assert f"{n} active, 0 stale" in title and "mean" in title, title
+        assert f"{n} active, 0 stale" in title and "of the class is" in title, title
+        assert "mean" not in title, title                 # the room in words, not coordinates
         assert "ALERT sadness" in status, status          # Aiko is in sadness
     mx, my, side = ov.map_rect
     top = h - (my + side)                                  # texture rows are top-down

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -131,3 +132,90 @@ def test_the_desktop_grid_says_its_status_and_an_empty_room_in_japanese(hub_url:
         net.stop()
         window.close()
         loop.stop()
+
+
+# -- the desktop mood overview (`emolink view --mood`): the room in words, in the class's language
+
+SAD_AND_HAPPY = [[-0.8, -0.8], [-0.7, -0.75], [-0.75, -0.8], [-0.8, -0.7], [0.8, 0.8],
+                 [0.7, 0.75]]     # four sad (the paper's lower left), two happy
+
+
+def overview_texts(lang: str) -> dict[str, object]:
+    """The viewer's overview (``lecture_overview``) of SAD_AND_HAPPY in ``lang``, drawn
+    headless three times a second apart with an alert on sadness: its texts and the glyphs
+    its font lacks."""
+    import time
+
+    import numpy as np
+    import pyglet
+
+    from emolink.face.capture import offscreen_window
+    from emolink.model import EmotionModel
+    from emolink.mood import AlertRule
+    from emolink.receiver.labels import text_of, ui_font
+    from emolink.receiver.lecture import lecture_overview
+
+    points, stale = np.array(SAD_AND_HAPPY, np.float32), np.zeros(len(SAD_AND_HAPPY), bool)
+    window = offscreen_window(460, 600)
+    try:
+        ov = lecture_overview(2, rules=[AlertRule("sadness", 0.5, 1.0)], lang=lang)
+        t0 = time.monotonic()
+        for k in range(3):
+            ov.draw(points, stale, (0, 0, 460, 600), (460, 600), EmotionModel.builtin(),
+                    now=t0 + k * 1.1)
+        texts = {"title": text_of(ov.title), "status": text_of(ov.status),
+                 "labels": [text_of(lab) for lab in ov.region_labels]}
+        font = pyglet.font.load(ui_font(), 11)
+        every = str(texts["title"]) + str(texts["status"]) + "".join(texts["labels"])
+        texts["missing"] = sorted({c for c in every if not c.isspace() and
+                                   font.face.get_character_index(c) == 0})
+        return texts
+    finally:
+        window.close()
+
+
+def test_the_desktop_overview_says_the_room_in_words_as_the_web_page() -> None:
+    shown = overview_texts("en")
+    # The web overview's title (tests/test_web_overview.py), not "mean -0.63, -0.33".
+    assert shown["title"] == ("mood  |  6 active, 0 stale  |  most of the class is sad; "
+                              "split into two groups: sad and happy"), shown
+    assert "mean" not in str(shown["title"]) and "spread" not in str(shown["title"])
+    status = str(shown["status"])
+    assert re.fullmatch(r"ALERT sadness 67% \(>= 50% for 1 s\) since \d\d:\d\d:\d\d",
+                        status), status
+
+
+def test_the_desktop_overview_speaks_japanese_with_no_english_word() -> None:
+    shown = overview_texts("ja")
+    assert shown["title"] == ("気持ち  |  活動中6人、反応なし0人  |  クラスの大半が悲しみ。"
+                              "2つのグループに分かれています: 悲しみ、幸福"), shown
+    status = str(shown["status"])
+    assert re.fullmatch(r"アラート 悲しみ 67%（50%以上が1秒、\d{1,2}:\d\d:\d\dから）",
+                        status), status
+    assert shown["labels"] == ["幸福 2 (33%)", "驚き 0 (0%)", "怒り 0 (0%)", "悲しみ 4 (67%)",
+                               "無感情 0 (0%)"], shown
+    every = str(shown["title"]) + status + "".join(shown["labels"])  # type: ignore[arg-type]
+    assert not re.search("[A-Za-z]", every), every
+    assert shown["missing"] == [], shown          # every character a glyph, not a box
+
+
+def test_a_large_rooms_members_and_page_in_japanese_names_isolated() -> None:
+    from emolink.protocol import Members
+    from emolink.receiver.lecture import LectureLink
+
+    link = LectureLink()
+    link.chosen = "sadness"
+    assert link.members_words("ja") == "悲しみ: 問い合わせ中…"
+    names = ("山田 花子", "علي Ali", "Bob")
+    link.members = Members(0, 0, 412, tuple(enumerate(names, 1)))
+    words = link.members_words("ja")
+    fsi, pdi = "\u2068", "\u2069"
+    assert words == "悲しみ: " + "、".join(f"{fsi}{n}{pdi}" for n in names) + \
+        "（412人中 1〜3、N・P キーで前後へ）", words
+    outside = re.sub(f"{fsi}[^{pdi}]*{pdi}", "", words)
+    assert not re.search("[A-Za-z]{2,}", outside), outside    # the keys N and P aside
+    assert link.members_words("en").endswith(" (1 to 3 of 412; N, P: more)")
+    link.pager.set_total(1200, 3)
+    page = link.words("ja")
+    assert page.startswith("1,200人、反応なし3人  |  1,200人中 1〜"), page
+    assert not re.search("[A-Za-z]", page), page

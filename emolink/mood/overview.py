@@ -3,7 +3,10 @@
 The map (``raster.map_image``: density shading, a dot per participant, stale ones hollow,
 alerting regions tinted), a label per region with its count, the room's mean point drawn as a
 face by the shared face renderer (none while nobody is active), a sparkline of the mean, and a
-status line for alerts; the title says "no one has joined yet" for an empty room. All
+status line for alerts; the title says the room in words ("most of the class is sad; split
+into two groups: sad and happy", as the web overview) or "no one has joined yet" for an empty
+room, every text in the class's language (``emolink.i18n``; the regions in the teaching
+sets' words). All
 numbers come from a ``MoodTracker`` fed table copies; GL objects are made once and re-filled.
 Call from the window's thread only.
 """
@@ -11,18 +14,21 @@ Call from the window's thread only.
 from __future__ import annotations
 
 import time
+from datetime import datetime
+from functools import cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..face.geometry import face_geometry, instance_data
+from ..i18n import Translator, translator
 from ..model import EmotionModel
 from .raster import PANEL, map_image, region_map, sparkline_image
 from .stats import MoodSummary
 from .tracker import MoodTracker
 
-TITLE_PX = 24
+TITLE_PX = 42                # two lines: the counts and the room in words wrap
 SPARK_PX = 56
 STATUS_PX = 22
 PAD_PX = 10
@@ -30,42 +36,124 @@ UPDATE_S = 0.1               # recompute the statistics at most 10 times a secon
 LABEL_PULL = 0.62            # region labels sit this far from the centre toward their face
 
 
-EMPTY_TEXT = "no one has joined yet"    # the room before the class arrives
+EMPTY_TEXT = "no one has joined yet"    # the room before the class arrives (English)
+SPLIT_SPREAD = 0.6           # a spread (RMS distance from the mean) above this is "split"
+CLOSE_SPREAD = 0.25          # and one below this, with a majority, is "close together"
+GROUP_SHARE = 0.25           # a region holding this share of the active is a group
+# A region's label as a word about people in English ("sadness" -> "sad"); in another language
+# the region's word from the teaching sets' [labels] tables (the web page's moodview.js feeling).
+ADJECTIVES = {"happy": "happy", "happiness": "happy", "surprise": "surprised", "anger": "angry",
+              "sadness": "sad", "neutral": "neutral", "fear": "afraid", "disgust": "disgusted",
+              "contempt": "contemptuous"}
 
 
-def title_words(s: MoodSummary) -> str:
-    """The overview's title: who is counted and the mean point, or why there is no mean (an
-    empty room's mean is not neutral, and an all-quiet one's is old news)."""
+@cache
+def region_words() -> dict[str, dict[str, str]]:
+    """The built-in regions' words per language: the paper's and ekman3d's ``[labels]``
+    tables together (the regions are theirs: ``make_overview``), as the web page's ``word``."""
+    from ..model import load_teaching
+
+    words: dict[str, dict[str, str]] = {}
+    for name in ("ekman3d", "paper"):
+        for lang, table in load_teaching(name).words.items():
+            words.setdefault(lang, {}).update(table)
+    return words
+
+
+def word(label: str, t: Translator) -> str:
+    """A region's label in ``t``'s language (its teaching set's word), else the label."""
+    return t.label(region_words(), label)
+
+
+def feeling(label: str, t: Translator) -> str:
+    return ADJECTIVES.get(label, label) if t.lang == "en" else word(label, t)
+
+
+def spread_of(points: NDArray[np.floating], stale: NDArray[np.bool_],
+              mean: NDArray[np.floating]) -> float:
+    """The RMS distance of the active points from ``mean`` on the map's two axes (0: agreed)."""
+    act = np.asarray(points, np.float64)[~np.asarray(stale, bool)][:, :2]
+    if not len(act):
+        return 0.0
+    return float(np.sqrt(((act - np.asarray(mean, np.float64)[:2]) ** 2).sum(axis=1).mean()))
+
+
+def mood_words(s: MoodSummary, spread: float, t: Translator) -> str:
+    """The room in words, for a teacher: where most are, and whether it is split into groups
+    (a split room's mean is no one's mood), as the web overview's moodWords."""
+    order = sorted(range(len(s.labels)), key=lambda k: -float(s.shares[k]))
+    share = float(s.shares[order[0]])
+    f = feeling(s.labels[order[0]], t)
+    most = t("mood.almost_all", feeling=f) if share >= 0.8 else t("mood.most", feeling=f) \
+        if share >= 0.5 else t("mood.largest", feeling=f, share=t.percent(share))
+    groups = [k for k in order if s.shares[k] >= GROUP_SHARE]
+    if spread > SPLIT_SPREAD and len(groups) >= 2:
+        numbers = t("mood.count_words").split(",")
+        n = numbers[len(groups)] if len(groups) < len(numbers) else t.number(len(groups))
+        return t.n("mood.split", len(groups), most=most, n=n, groups=t.list(
+            feeling(s.labels[k], t) for k in groups))
+    return t("mood.close", most=most) if spread < CLOSE_SPREAD and share >= 0.5 else most
+
+
+def title_words(s: MoodSummary, spread: float = 0.0, t: Translator | None = None) -> str:
+    """The overview's title: who is counted and the room in words, or why there are no words
+    (an empty room's mean is not neutral, and an all-quiet one's is old news)."""
+    t = t or translator("en")
+    mood = t("mood.label")
     if not s.n:
-        return f"mood  |  {EMPTY_TEXT}"
-    counts = f"mood  |  {s.n_active} active, {s.n_stale} stale"
+        return f"{mood}  |  {t('grid.empty')}"
+    counts = f"{mood}  |  " + t("mood.counts", active=s.n_active, stale=s.n_stale)
     if not s.n_active:
-        return f"{counts}  |  no one active"
-    return f"{counts}  |  mean " + ", ".join(f"{v:+.2f}" for v in s.mean)
+        return f"{counts}  |  {t('mood.no_active')}"
+    return f"{counts}  |  {mood_words(s, spread, t)}"
+
+
+def alert_words(tracker: MoodTracker, t: Translator | None = None) -> str:
+    """The active alerts in ``t``'s language, with since when (the wall clock's time of day)
+    where the tracker knows it (``SummaryTracker.since``): "ALERT sadness 60% (>= 50% for
+    60 s) since 10:42:05"; '' when all is calm."""
+    t = t or translator("en")
+    s = tracker.latest
+    if not tracker.monitor.active or s is None:
+        return ""
+    since_of = getattr(tracker, "since", None)
+    parts = []
+    for r in tracker.monitor.active:
+        values = {"region": word(r.region, t), "share": t.percent(s.share_of(r.region)),
+                  "limit": t.percent(r.share), "s": float(r.hold_s)}
+        at = since_of(r) if since_of is not None else None
+        if at is None:
+            parts.append(t("mood.alert_rule", **values))
+        else:
+            when = datetime.fromtimestamp(time.time() - (tracker.clock() - at))
+            parts.append(t("mood.alert_rule_since", time=t.time(when, seconds=True), **values))
+    return "  |  ".join(parts)
 
 
 class MoodOverview:
     """``draw(points, stale, rect, window_size)`` each frame; ``summary`` holds the latest."""
 
-    def __init__(self, tracker: MoodTracker | None = None) -> None:
+    def __init__(self, tracker: MoodTracker | None = None, lang: str | None = None) -> None:
         import pyglet
 
         from ..face.renderer import FaceRenderer
+        from ..receiver.labels import script_label, ui_font
 
         self.pyglet = pyglet
+        self.t = translator(lang)           # the class's language (--lang, else the locale)
         self.tracker = tracker or MoodTracker()
         self.renderer = FaceRenderer(capacity=1)
         self.renderer.background = tuple(c / 255 for c in PANEL)   # type: ignore[assignment]
         self.batch = pyglet.graphics.Batch()
         self.panel = pyglet.shapes.Rectangle(0, 0, 1, 1, color=PANEL, batch=None)
         colour = (225, 225, 232, 255)
-        self.title = pyglet.text.Label("", font_size=11, anchor_y="top", color=colour,
-                                       batch=self.batch)
-        self.status = pyglet.text.Label("", font_size=10, anchor_y="bottom",
-                                        color=(255, 120, 120, 255), batch=self.batch)
-        self.region_labels = [pyglet.text.Label("", font_size=10, anchor_x="center",
-                                                anchor_y="center", color=colour,
-                                                batch=self.batch)
+        font = ui_font()                    # every script's glyphs (receiver.labels)
+        self.title = script_label(font, 11, colour, anchor_y="top", multiline=True, width=400,
+                                  batch=self.batch)
+        self.status = script_label(font, 10, (255, 120, 120, 255), anchor_y="bottom",
+                                   batch=self.batch)
+        self.region_labels = [script_label(font, 10, colour, anchor_x="center",
+                                           anchor_y="center", batch=self.batch)
                               for _ in self.tracker.regions.labels]
         self.summary: MoodSummary | None = None
         self._map_tex: Any = None
@@ -113,6 +201,16 @@ class MoodOverview:
         self._images_due = self._images_due or changed
         return changed
 
+    def spread(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
+               s: MoodSummary) -> float:
+        """The room's spread: the table's points', or a large room's SUMMARY's (its standard
+        deviation per axis: ``lecture.SummaryTracker.hub``)."""
+        hub = getattr(self.tracker, "hub", None)
+        if hub is not None:
+            sd = np.frombuffer(hub.spread, np.uint8)[:2] / 254.0
+            return float(np.hypot(*sd)) if s.n_active and len(sd) == 2 else 0.0
+        return spread_of(points, stale, s.mean)
+
     def draw(self, points: NDArray[np.floating], stale: NDArray[np.bool_],
              rect: tuple[int, int, int, int], window_size: tuple[int, int],
              model: EmotionModel | None = None, now: float | None = None) -> MoodSummary:
@@ -148,12 +246,17 @@ class MoodOverview:
         self._map_tex.blit(mx, my)
         self._spark_tex.blit(x + 2 * PAD_PX + SPARK_PX, y + STATUS_PX + PAD_PX)
         if fresh:
-            self.title.text = title_words(s)
-            self.status.text = self.tracker.status_line() or "no alerts"
-            self.status.color = (255, 120, 120, 255) if s.alerts else (150, 200, 150, 255)
+            from ..receiver.labels import set_text
+
+            t = self.t
+            self.title.width = max(16, w - 2 * PAD_PX)
+            set_text(self.title, title_words(s, self.spread(points, stale, s), t))
+            bad = (255, 120, 120, 255) if s.alerts else (150, 200, 150, 255)
+            self.status.emolink_style = (*self.status.emolink_style[:2], bad)
+            set_text(self.status, alert_words(self.tracker, t) or t("mood.no_alerts"))
             for label, name, count, share in zip(self.region_labels, s.labels, s.counts,
                                                  s.shares, strict=True):
-                label.text = f"{name} {count} ({share:.0%})"
+                set_text(label, f"{word(name, t)} {t.number(int(count))} ({t.percent(share)})")
         for label, centre in zip(self.region_labels, self.tracker.regions.centres, strict=True):
             label.x = float(mx + (1 + LABEL_PULL * centre[0]) * side / 2)
             label.y = float(my + (1 + LABEL_PULL * centre[1]) * side / 2)
@@ -181,13 +284,15 @@ def default_rules(tracker_regions: tuple[str, ...]) -> list[Any]:
     return [rule] if rule is not None else []
 
 
-def make_overview(rules: list[Any] | None = None, dims: int = 2) -> MoodOverview:
-    """An overview for a room of ``dims`` axes, with ``rules`` (default: ``default_rules``)."""
+def make_overview(rules: list[Any] | None = None, dims: int = 2,
+                  lang: str | None = None) -> MoodOverview:
+    """An overview for a room of ``dims`` axes, with ``rules`` (default: ``default_rules``),
+    in ``lang`` (else the locale's)."""
     from .regions import Regions
 
     regions = Regions.builtin("paper" if dims == 2 else "ekman3d")
     return MoodOverview(MoodTracker(regions, default_rules(regions.labels) if rules is None
-                                    else rules))
+                                    else rules), lang)
 
 
 def panel_rect(width: int, height: int) -> tuple[int, int, int, int]:
@@ -224,8 +329,8 @@ def snapshot_beside(overview: MoodOverview, receiver: Any, grid: NDArray[np.uint
 
 
 def overview_picture(points: NDArray[np.float32], stale: NDArray[np.bool_], width: int,
-                     height: int, rules: list[Any] | None = None, frames: int = 3
-                     ) -> tuple[NDArray[np.uint8], tuple[int, int, int]]:
+                     height: int, rules: list[Any] | None = None, frames: int = 3,
+                     lang: str | None = None) -> tuple[NDArray[np.uint8], tuple[int, int, int]]:
     """The overview of ``points`` alone, ``(height, width, 4)``, drawn ``frames`` times a
     second apart (its sparkline and alert rules see time pass) in a hidden window of its own;
     and where its map was drawn (``MoodOverview.map_rect``)."""
@@ -235,7 +340,7 @@ def overview_picture(points: NDArray[np.float32], stale: NDArray[np.bool_], widt
     try:
         from ..face.renderer import clear, read_pixels
 
-        overview = MoodOverview(MoodTracker(rules=rules or []))
+        overview = MoodOverview(MoodTracker(rules=rules or []), lang)
         clear()
         for k in range(frames):
             overview.draw(points, stale, (0, 0, width, height), (width, height),

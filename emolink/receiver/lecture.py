@@ -14,7 +14,6 @@ import asyncio
 import collections
 import logging
 import math
-import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -22,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..i18n import Translator, isolate, translator
 from ..mood import AlertRule, MoodSummary, MoodTracker
 from ..mood.regions import Regions
 from ..mood.stats import summarise
@@ -93,29 +93,23 @@ class SummaryTracker(MoodTracker):
         """When ``rule``'s alert (active now) has held since, on the tracker's clock."""
         return next((e.since for e in reversed(self.monitor.events) if e.rule == rule), None)
 
-    def status_line(self) -> str:
-        """The active alerts with since when: "ALERT sadness 60% (>= 50% for 60 s) since
-        10:42:05", or '' when all is calm."""
-        if not self.monitor.active or self.latest is None:
-            return ""
-        parts = []
-        for r in self.monitor.active:
-            since = self.since(r)
-            at = "" if since is None else " since " + time.strftime(
-                "%H:%M:%S", time.localtime(time.time() - (self.clock() - since)))
-            parts.append(f"ALERT {r.region} {self.latest.share_of(r.region):.0%} "
-                         f"(>= {r.share:.0%} for {r.hold_s:g} s){at}")
-        return "  |  ".join(parts)
+    def status_line(self, t: Translator | None = None) -> str:
+        """The active alerts with since when, in ``t``'s language (else English): "ALERT
+        sadness 60% (>= 50% for 60 s) since 10:42:05", or '' when all is calm."""
+        from ..mood.overview import alert_words
+
+        return alert_words(self, t)
 
 
 def lecture_overview(dims: int = 2, entries: EntryClock | None = None,
-                     rules: list[AlertRule] | None = None) -> Any:
-    """The viewer's overview, ``make_overview``'s (looked up on its module when called), with
-    its tracker made a ``SummaryTracker`` of the same regions, rules and clock, keeping
-    ``entries`` (the window's ``LectureLink.entries``)."""
+                     rules: list[AlertRule] | None = None, lang: str | None = None) -> Any:
+    """The viewer's overview in ``lang`` (else the locale's), ``make_overview``'s (looked up
+    on its module when called), with its tracker made a ``SummaryTracker`` of the same
+    regions, rules and clock, keeping ``entries`` (the window's ``LectureLink.entries``)."""
     from ..mood import overview
 
     made = overview.make_overview(rules, dims=dims)
+    made.t = translator(lang)
     t = made.tracker
     made.tracker = SummaryTracker(t.regions, t.monitor.rules, t.clock)
     made.tracker.entries = entries
@@ -222,10 +216,18 @@ class LectureLink:
         self.send(now)
         return True
 
-    def words(self) -> str:
-        """The status line's part: "1,200 participants, 3 quiet  |  faces 1 to 150 of 1,200"."""
-        p = self.pager
-        return f"{p.total:,} participants, {p.quiet:,} quiet  |  {p.words()}" if p.paged else ""
+    def words(self, lang: str | None = None) -> str:
+        """The status line's part in ``lang`` (else the locale's): "1,200 participants, 3
+        quiet  |  faces 1 to 150 of 1,200"; "" when not paged."""
+        p, t = self.pager, translator(lang)
+        if not p.paged:
+            return ""
+        people = t("grid.summary", people=t.n("report.people", p.total),
+                   quiet=t("mood.n_quiet", n=p.quiet), parts="")
+        last = min(p.total, p.offset + p.size)
+        page = t("grid.page", a=p.offset + 1, b=last, total=p.total) if p.total else \
+            t("grid.page_empty")
+        return f"{people}  |  {page}"
 
     # -- the overview: its rows, and a region's members (a large room) -------------------------
 
@@ -271,18 +273,25 @@ class LectureLink:
         s = self.summary
         if s is not None and self.chosen in s.labels and m.region == s.labels.index(self.chosen):
             self.members = m
-            log.info("members: %s", self.members_words())
+            log.info("members: %s", self.members_words("en"))
 
-    def members_words(self) -> str:
-        """"sad: Aiko, Ben (1 to 2 of 412)", names isolated; "" when nothing is listed."""
-        label, m = self.chosen, self.members
+    def members_words(self, lang: str | None = None) -> str:
+        """"sadness: Aiko, Ben (1 to 2 of 412; N, P: more)" in ``lang`` (else the
+        locale's; the region in the teaching set's word), names isolated; "" when nothing is
+        listed."""
+        from ..mood.overview import word
+
+        label, m, t = self.chosen, self.members, translator(lang)
         if label is None:
             return ""
+        region = word(label, t)
         if m is None:
-            return f"{label}: asking the hub..."
+            return t("mood.asking", region=region)
         if not m.total:
-            return f"{label}: nobody"
-        names = ", ".join(f"\u2068{name}\u2069" for _, name in m.members) or "no more"
-        span = (f" ({m.offset + 1:,} to {m.offset + len(m.members):,} of {m.total:,}"
-                f"{'; N, P: more' if m.total > len(m.members) else ''})") if m.members else ""
-        return f"{label}: {names}{span}"
+            return t("mood.region", region=region, names=t("mood.nobody"))
+        names = t("report.comma").join(isolate(name) for _, name in m.members) or \
+            t("mood.no_more")
+        more = "mood.range_more" if m.total > len(m.members) else "mood.range"
+        span = t(more, a=m.offset + 1, b=m.offset + len(m.members), total=m.total) \
+            if m.members else ""
+        return t("mood.region", region=region, names=names) + span

@@ -315,7 +315,7 @@ def _status_fn(net: NetworkThread, room: str, lang: str | None = None) -> Callab
         else:                          # a refusal as the pages' plain sentence
             key = refusal_key(r.state.value, r.reason or "")
             state = t("state." + r.state.value) + (f": {t(key)}" if key else "")
-        people = net.lecture.words() or t.n("report.people", len(r.table))
+        people = net.lecture.words(t.lang) or t.n("report.people", len(r.table))
         return STATUS_SEPARATOR.join((room, state, people,
                                       t("grid.updates", n=f"{meter(r.table.updates):.0f}"),
                                       t.n("map.watching", r.watchers)))
@@ -364,7 +364,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
         image = read_pixels(*size)
         if mood:                           # the mood overview beside the grid
             from ..mood.overview import snapshot_beside
-            shown = lecture_overview(net.receiver.model.dims, net.lecture.entries)
+            shown = lecture_overview(net.receiver.model.dims, net.lecture.entries, lang=lang)
             rows = net.lecture.overview_rows(shown.tracker, net.receiver)   # a large room: none
             image = snapshot_beside(shown, net.receiver, image, rows)
             result_mood = shown.summary
@@ -406,7 +406,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
     """
     from ..face.capture import save_png, use_pyglet
-    from ..mood.overview import panel_rect
+    from ..mood.overview import TITLE_PX, panel_rect
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key
@@ -418,7 +418,8 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     view = GridView(net.receiver.copy_state, lambda: net.receiver.model,
                     _status_fn(net, room, lang), net.lecture, lang, _notices_fn(net, lang))
     lecture = net.lecture
-    overview = [lecture_overview(net.receiver.model.dims, lecture.entries) if mood else None]
+    overview = [lecture_overview(net.receiver.model.dims, lecture.entries, lang=lang) if mood
+                else None]
     # A large room's overview lists the members of a region clicked on (MEMBERS): here, under
     # the overview's title (``listing_px`` keeps the room free).
     members_batch = pyglet.graphics.Batch()
@@ -435,8 +436,9 @@ def open_grid_window(url: str, room: str, token: str | None = None,
         if shown is None:
             return False
         px, _, pw, ph = panel_rect(w, h)
-        words = lecture.members_words() if lecture.pager.paged else ""
-        if not members_box.show([words] if words else [], px + 10.0, ph - 26.0, pw - 20.0):
+        words = lecture.members_words(lang) if lecture.pager.paged else ""
+        top = ph - TITLE_PX - 2.0                # under the overview's (two-line) title
+        if not members_box.show([words] if words else [], px + 10.0, top, pw - 20.0):
             return False
         shown.listing_px = round(members_box.height) + (6 if words else 0)
         return True
@@ -495,7 +497,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
             window.set_fullscreen(not window.fullscreen)
         elif symbol == key.M:
             overview[0] = None if overview[0] else lecture_overview(net.receiver.model.dims,
-                                                                    lecture.entries)
+                                                                    lecture.entries, lang=lang)
             members_box.show([])
             view.invalidate()
         elif symbol in (key.N, key.P) and overview[0] is not None:
