@@ -165,6 +165,9 @@ def overview_texts(lang: str) -> dict[str, object]:
                     now=t0 + k * 1.1)
         texts = {"title": text_of(ov.title), "status": text_of(ov.status),
                  "labels": [text_of(lab) for lab in ov.region_labels]}
+        # The title, wrapped, ends above the map (its top at 4 px from the panel's).
+        _, my, side = ov.map_rect
+        texts["title_clear"] = 600 - 4 - ov.title.content_height - (my + side)
         font = pyglet.font.load(ui_font(), 11)
         every = str(texts["title"]) + str(texts["status"]) + "".join(texts["labels"])
         texts["missing"] = sorted({c for c in every if not c.isspace() and
@@ -197,6 +200,7 @@ def test_the_desktop_overview_speaks_japanese_with_no_english_word() -> None:
     every = str(shown["title"]) + status + "".join(shown["labels"])  # type: ignore[arg-type]
     assert not re.search("[A-Za-z]", every), every
     assert shown["missing"] == [], shown          # every character a glyph, not a box
+    assert float(str(shown["title_clear"])) >= 0, shown   # its three lines over no map
 
 
 def test_a_large_rooms_members_and_page_in_japanese_names_isolated() -> None:

@@ -28,7 +28,7 @@ from .raster import PANEL, map_image, region_map, sparkline_image
 from .stats import MoodSummary
 from .tracker import MoodTracker
 
-TITLE_PX = 42                # two lines: the counts and the room in words wrap
+TITLE_PX = 68                # three lines: the counts and the room in words wrap
 SPARK_PX = 56
 STATUS_PX = 22
 PAD_PX = 10
