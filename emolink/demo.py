@@ -210,7 +210,7 @@ def write_mood_and_report(room: DemoRoom, recorder: Any, receiver: Any, grid: An
     """The mood overview beside the grid (``grid-mood.png``); stop the recording (if any) and
     write its report (``report.png``, if ``report``); the figures for the demo's report."""
     from .face.capture import save_png
-    from .mood.overview import make_overview, snapshot_beside
+    from .receiver.moodpanel import make_overview, snapshot_beside
 
     save_png(snapshot_beside(make_overview(), receiver, grid), out / "grid-mood.png")
     figures: dict[str, Any] = {"mood_snapshot": str(out / "grid-mood.png")}

@@ -192,7 +192,7 @@ async def room_of_24() -> tuple[object, object]:
 def desktop_overview() -> None:
     from emolink.face.capture import save_png
     from emolink.mood import AlertRule
-    from emolink.mood.overview import overview_picture
+    from emolink.receiver.moodpanel import overview_picture
 
     points, stale = asyncio.run(asyncio.wait_for(room_of_24(), 60))
     img, _ = overview_picture(points, stale, 460, 600,  # type: ignore[arg-type]

@@ -165,7 +165,7 @@ def large_room(bg: LoopThread, tmp_path: Path, display: str) -> None:
 def window_lists_members(url: str, sad: int, display: str) -> None:
     """The window (``emolink view --mood -v``) under Xvfb: a click on the overview's sad
     quadrant lists its members from the hub, N the next page."""
-    from emolink.mood.overview import PAD_PX, SPARK_PX, STATUS_PX, TITLE_PX, panel_rect
+    from emolink.receiver.moodpanel import PAD_PX, SPARK_PX, STATUS_PX, TITLE_PX, panel_rect
 
     px, _, pw, ph = panel_rect(1280, 720)
     side = min(pw - 2 * PAD_PX, ph - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX)

@@ -231,7 +231,7 @@ def test_mood_overview_of_a_room_of_0_1_2(n: int, tmp_path: Path) -> None:
     window = offscreen_window(w, h)
     try:
         from emolink.face.renderer import clear, read_pixels
-        from emolink.mood.overview import MoodOverview
+        from emolink.receiver.moodpanel import MoodOverview
 
         ov = MoodOverview(MoodTracker(rules=[AlertRule("sadness", 0.2, 0.0)]))
         for k in range(3):

@@ -51,7 +51,7 @@ def test_overview_frame_shows_the_points_where_they_are() -> None:
     window = offscreen_window(w, h)
     try:
         from emolink.face.renderer import clear, read_pixels
-        from emolink.mood.overview import MoodOverview
+        from emolink.receiver.moodpanel import MoodOverview
 
         ov = MoodOverview(MoodTracker(rules=[AlertRule("sadness", 0.2, 0.0)]))
         clear()
@@ -100,7 +100,7 @@ def test_overview_of_a_real_room_from_a_receiver(tmp_path: Path) -> None:
             await asyncio.gather(*(s.close() for s in senders))
             return names, points, stale  # type: ignore[return-value]
     names, points, stale = asyncio.run(main())
-    from emolink.mood.overview import overview_picture
+    from emolink.receiver.moodpanel import overview_picture
 
     w, h = 460, 600
     img, (mx, my, side) = overview_picture(points, stale, w, h, [AlertRule("sadness", 0.2, 0.0)])

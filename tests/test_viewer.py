@@ -252,7 +252,7 @@ def _status(net: NetworkThread) -> Callable[[], str]:
 WINDOW_SCRIPT = """
 import sys, time
 import pyglet
-import emolink.mood.overview as ov
+import emolink.receiver.moodpanel as ov
 from emolink.mood import AlertRule
 from emolink.receiver.viewer import open_grid_window
 
@@ -303,7 +303,7 @@ def test_the_overview_reflows_the_grid_beside_it_instead_of_over_it(loop: LoopTh
                                                                       tmp_path: Path) -> None:
     from emolink.face.capture import save_png
     from emolink.face.renderer import read_pixels
-    from emolink.mood.overview import draw_panel, make_overview, panel_rect
+    from emolink.receiver.moodpanel import draw_panel, make_overview, panel_rect
 
     w, h = 1280, 720
     hub = HubOnLoop(loop)

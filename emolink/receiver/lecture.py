@@ -4,7 +4,7 @@ events for the pager, the page's subscription, and the overview drawn from the h
 ``LectureLink`` lives on both threads: the Receiver's callbacks (network thread) only append to
 a deque; the window's thread drains it in ``update``, feeds the ``Pager`` and sends the
 SUBSCRIBE it asks for on the network's loop. ``SummaryTracker`` is a ``MoodTracker`` that, while
-given a SUMMARY, summarises it instead of the table: the overview (``emolink.mood.overview``)
+given a SUMMARY, summarises it instead of the table: the overview (``emolink.receiver.moodpanel``)
 draws it unchanged, with no dots, so a room of 10,000 costs the window what one of 30 does.
 """
 
@@ -96,7 +96,7 @@ class SummaryTracker(MoodTracker):
     def status_line(self, t: Translator | None = None) -> str:
         """The active alerts with since when, in ``t``'s language (else English): "ALERT
         sadness 60% (>= 50% for 60 s) since 10:42:05", or '' when all is calm."""
-        from ..mood.overview import alert_words
+        from ..mood.words import alert_words
 
         return alert_words(self, t)
 
@@ -106,7 +106,7 @@ def lecture_overview(dims: int = 2, entries: EntryClock | None = None,
     """The viewer's overview in ``lang`` (else the locale's), ``make_overview``'s (looked up
     on its module when called), with its tracker made a ``SummaryTracker`` of the same
     regions, rules and clock, keeping ``entries`` (the window's ``LectureLink.entries``)."""
-    from ..mood import overview
+    from . import moodpanel as overview
 
     made = overview.make_overview(rules, dims=dims)
     made.t = translator(lang)
@@ -279,7 +279,7 @@ class LectureLink:
         """"sadness: Aiko, Ben (1 to 2 of 412; N, P: more)" in ``lang`` (else the
         locale's; the region in the teaching set's word), names isolated; "" when nothing is
         listed."""
-        from ..mood.overview import word
+        from ..mood.words import word
 
         label, m, t = self.chosen, self.members, translator(lang)
         if label is None:

@@ -363,7 +363,7 @@ def run_headless(url: str, room: str, seconds: float, snapshot: str | None,
         view.frame(1.0, *size, connected=net.connected)
         image = read_pixels(*size)
         if mood:                           # the mood overview beside the grid
-            from ..mood.overview import snapshot_beside
+            from .moodpanel import snapshot_beside
             shown = lecture_overview(net.receiver.model.dims, net.lecture.entries, lang=lang)
             rows = net.lecture.overview_rows(shown.tracker, net.receiver)   # a large room: none
             image = snapshot_beside(shown, net.receiver, image, rows)
@@ -406,7 +406,7 @@ def open_grid_window(url: str, room: str, token: str | None = None,
     reports a change; run the app with ``pyglet.app.run(None)`` so pyglet adds no redraws.
     """
     from ..face.capture import save_png, use_pyglet
-    from ..mood.overview import TITLE_PX, panel_rect
+    from .moodpanel import TITLE_PX, panel_rect
 
     pyglet = use_pyglet(headless=False)
     from pyglet.window import key

@@ -1,4 +1,4 @@
-// The mood overview of the class grid, as emolink/mood/overview.py draws it: the emotion map
+// The mood overview of the class grid, as emolink/receiver/moodpanel.py draws it: the emotion map
 // (alerting regions tinted, density shading, region borders, a dot per participant, stale ones
 // hollow, a label per region with its count and share), the room's mean point as a face with
 // the spread beside it (neither while nobody is active: an empty room says "no one has joined

@@ -3,30 +3,27 @@
 The map (``raster.map_image``: density shading, a dot per participant, stale ones hollow,
 alerting regions tinted), a label per region with its count, the room's mean point drawn as a
 face by the shared face renderer (none while nobody is active), a sparkline of the mean, and a
-status line for alerts; the title says the room in words ("most of the class is sad; split
-into two groups: sad and happy", as the web overview) or "no one has joined yet" for an empty
-room, every text in the class's language (``emolink.i18n``; the regions in the teaching
-sets' words). All
-numbers come from a ``MoodTracker`` fed table copies; GL objects are made once and re-filled.
-Call from the window's thread only.
+status line for alerts; the title says the room in words (``emolink.mood.words``) or "no one
+has joined yet" for an empty room, every text in the class's language (``emolink.i18n``; the
+regions in the teaching sets' words). All numbers come from a ``MoodTracker`` fed table
+copies; GL objects are made once and re-filled. Call from the window's thread only.
 """
 
 from __future__ import annotations
 
 import time
-from datetime import datetime
-from functools import cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..face.geometry import face_geometry, instance_data
-from ..i18n import Translator, translator
+from ..i18n import translator
 from ..model import EmotionModel
-from .raster import PANEL, map_image, region_map, sparkline_image
-from .stats import MoodSummary
-from .tracker import MoodTracker
+from ..mood.raster import PANEL, map_image, region_map, sparkline_image
+from ..mood.stats import MoodSummary
+from ..mood.tracker import MoodTracker
+from ..mood.words import alert_words, spread_of, title_words, word
 
 TITLE_PX = 68                # three lines: the counts and the room in words wrap
 SPARK_PX = 56
@@ -36,100 +33,6 @@ UPDATE_S = 0.1               # recompute the statistics at most 10 times a secon
 LABEL_PULL = 0.62            # region labels sit this far from the centre toward their face
 
 
-EMPTY_TEXT = "no one has joined yet"    # the room before the class arrives (English)
-SPLIT_SPREAD = 0.6           # a spread (RMS distance from the mean) above this is "split"
-CLOSE_SPREAD = 0.25          # and one below this, with a majority, is "close together"
-GROUP_SHARE = 0.25           # a region holding this share of the active is a group
-# A region's label as a word about people in English ("sadness" -> "sad"); in another language
-# the region's word from the teaching sets' [labels] tables (the web page's moodview.js feeling).
-ADJECTIVES = {"happy": "happy", "happiness": "happy", "surprise": "surprised", "anger": "angry",
-              "sadness": "sad", "neutral": "neutral", "fear": "afraid", "disgust": "disgusted",
-              "contempt": "contemptuous"}
-
-
-@cache
-def region_words() -> dict[str, dict[str, str]]:
-    """The built-in regions' words per language: the paper's and ekman3d's ``[labels]``
-    tables together (the regions are theirs: ``make_overview``), as the web page's ``word``."""
-    from ..model import load_teaching
-
-    words: dict[str, dict[str, str]] = {}
-    for name in ("ekman3d", "paper"):
-        for lang, table in load_teaching(name).words.items():
-            words.setdefault(lang, {}).update(table)
-    return words
-
-
-def word(label: str, t: Translator) -> str:
-    """A region's label in ``t``'s language (its teaching set's word), else the label."""
-    return t.label(region_words(), label)
-
-
-def feeling(label: str, t: Translator) -> str:
-    return ADJECTIVES.get(label, label) if t.lang == "en" else word(label, t)
-
-
-def spread_of(points: NDArray[np.floating], stale: NDArray[np.bool_],
-              mean: NDArray[np.floating]) -> float:
-    """The RMS distance of the active points from ``mean`` on the map's two axes (0: agreed)."""
-    act = np.asarray(points, np.float64)[~np.asarray(stale, bool)][:, :2]
-    if not len(act):
-        return 0.0
-    return float(np.sqrt(((act - np.asarray(mean, np.float64)[:2]) ** 2).sum(axis=1).mean()))
-
-
-def mood_words(s: MoodSummary, spread: float, t: Translator) -> str:
-    """The room in words, for a teacher: where most are, and whether it is split into groups
-    (a split room's mean is no one's mood), as the web overview's moodWords."""
-    order = sorted(range(len(s.labels)), key=lambda k: -float(s.shares[k]))
-    share = float(s.shares[order[0]])
-    f = feeling(s.labels[order[0]], t)
-    most = t("mood.almost_all", feeling=f) if share >= 0.8 else t("mood.most", feeling=f) \
-        if share >= 0.5 else t("mood.largest", feeling=f, share=t.percent(share))
-    groups = [k for k in order if s.shares[k] >= GROUP_SHARE]
-    if spread > SPLIT_SPREAD and len(groups) >= 2:
-        numbers = t("mood.count_words").split(",")
-        n = numbers[len(groups)] if len(groups) < len(numbers) else t.number(len(groups))
-        return t.n("mood.split", len(groups), most=most, n=n, groups=t.list(
-            feeling(s.labels[k], t) for k in groups))
-    return t("mood.close", most=most) if spread < CLOSE_SPREAD and share >= 0.5 else most
-
-
-def title_words(s: MoodSummary, spread: float = 0.0, t: Translator | None = None) -> str:
-    """The overview's title: who is counted and the room in words, or why there are no words
-    (an empty room's mean is not neutral, and an all-quiet one's is old news)."""
-    t = t or translator("en")
-    mood = t("mood.label")
-    if not s.n:
-        return f"{mood}  |  {t('grid.empty')}"
-    counts = f"{mood}  |  " + t("mood.counts", active=s.n_active, stale=s.n_stale)
-    if not s.n_active:
-        return f"{counts}  |  {t('mood.no_active')}"
-    return f"{counts}  |  {mood_words(s, spread, t)}"
-
-
-def alert_words(tracker: MoodTracker, t: Translator | None = None) -> str:
-    """The active alerts in ``t``'s language, with since when (the wall clock's time of day)
-    where the tracker knows it (``SummaryTracker.since``): "ALERT sadness 60% (>= 50% for
-    60 s) since 10:42:05"; '' when all is calm."""
-    t = t or translator("en")
-    s = tracker.latest
-    if not tracker.monitor.active or s is None:
-        return ""
-    since_of = getattr(tracker, "since", None)
-    parts = []
-    for r in tracker.monitor.active:
-        values = {"region": word(r.region, t), "share": t.percent(s.share_of(r.region)),
-                  "limit": t.percent(r.share), "s": float(r.hold_s)}
-        at = since_of(r) if since_of is not None else None
-        if at is None:
-            parts.append(t("mood.alert_rule", **values))
-        else:
-            when = datetime.fromtimestamp(time.time() - (tracker.clock() - at))
-            parts.append(t("mood.alert_rule_since", time=t.time(when, seconds=True), **values))
-    return "  |  ".join(parts)
-
-
 class MoodOverview:
     """``draw(points, stale, rect, window_size)`` each frame; ``summary`` holds the latest."""
 
@@ -137,7 +40,7 @@ class MoodOverview:
         import pyglet
 
         from ..face.renderer import FaceRenderer
-        from ..receiver.labels import script_label, ui_font
+        from .labels import script_label, ui_font
 
         self.pyglet = pyglet
         self.t = translator(lang)           # the class's language (--lang, else the locale)
@@ -246,7 +149,7 @@ class MoodOverview:
         self._map_tex.blit(mx, my)
         self._spark_tex.blit(x + 2 * PAD_PX + SPARK_PX, y + STATUS_PX + PAD_PX)
         if fresh:
-            from ..receiver.labels import set_text
+            from .labels import set_text
 
             t = self.t
             self.title.width = max(16, w - 2 * PAD_PX)
@@ -278,7 +181,7 @@ PANEL_W = 460                # the overview's width in the viewer, px
 
 def default_rules(tracker_regions: tuple[str, ...]) -> list[Any]:
     """``alerts.default_rule``: sadness at twice chance for 60 s, where the map has it."""
-    from .alerts import default_rule
+    from ..mood.alerts import default_rule
 
     rule = default_rule(tracker_regions)
     return [rule] if rule is not None else []
@@ -288,7 +191,7 @@ def make_overview(rules: list[Any] | None = None, dims: int = 2,
                   lang: str | None = None) -> MoodOverview:
     """An overview for a room of ``dims`` axes, with ``rules`` (default: ``default_rules``),
     in ``lang`` (else the locale's)."""
-    from .regions import Regions
+    from ..mood.regions import Regions
 
     regions = Regions.builtin("paper" if dims == 2 else "ekman3d")
     return MoodOverview(MoodTracker(regions, default_rules(regions.labels) if rules is None
