@@ -7,6 +7,7 @@ import contextlib
 import os
 import select
 import subprocess
+import sys
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
@@ -121,3 +122,56 @@ def xvfb(screen: str = "1400x900x24") -> Iterator[str]:
         os.close(read_end)
         proc.terminate()
         proc.wait(10)
+
+
+class WindowApp:
+    """An ``emolink`` window process (``python -m emolink ARGS``) on X display ``display``,
+    read and driven as a user would: the lines it logs (``line_with``), keys and clicks through
+    xdotool, and its window found by title (``window_id``). ``await start()`` first."""
+
+    def __init__(self, display: str, *args: str) -> None:
+        self.env = {**os.environ, "DISPLAY": display}
+        self.args = args
+        self.log: list[str] = []
+        self.proc: asyncio.subprocess.Process | None = None
+
+    async def start(self) -> asyncio.subprocess.Process:
+        self.proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "emolink", *self.args, env=self.env,
+            stderr=asyncio.subprocess.PIPE)
+        return self.proc
+
+    async def line_with(self, text: str, timeout: float = 30.0) -> str:
+        """The first line logged (before or to come) holding ``text``; fails if it exits."""
+        assert self.proc is not None and self.proc.stderr is not None
+        stderr = self.proc.stderr
+
+        async def read() -> str:
+            while True:
+                for seen in self.log:
+                    if text in seen:
+                        return seen
+                raw = await stderr.readline()
+                assert raw, "the window exited: " + "".join(self.log)
+                self.log.append(raw.decode())
+        return await asyncio.wait_for(read(), timeout)
+
+    async def xdotool(self, *args: str) -> str:
+        p = await asyncio.create_subprocess_exec("xdotool", *args, env=self.env,
+                                                 stdout=asyncio.subprocess.PIPE)
+        out, _ = await p.communicate()
+        return out.decode().strip()
+
+    async def window_id(self, title: str, timeout: float = 10.0) -> str:
+        """The X window id of the visible window named ``title``."""
+        deadline = time.monotonic() + timeout
+        while not (found := await self.xdotool("search", "--onlyvisible", "--name", title)):
+            assert time.monotonic() < deadline, f"no window {title!r}: " + "".join(self.log)
+            await asyncio.sleep(0.2)
+        return found.splitlines()[0]
+
+    async def stop(self) -> None:
+        """Kill the process if it is still running (a test's ``finally``)."""
+        if self.proc is not None and self.proc.returncode is None:
+            self.proc.kill()
+            await self.proc.wait()

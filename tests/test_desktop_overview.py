@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import os
 import re
 import shutil
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -33,7 +31,7 @@ from emolink.receiver.pager import PAGE_RADIUS_PX, page_shape
 from emolink.receiver.viewer import GridView, NetworkThread
 from emolink.sender import Sender
 
-from .helpers import xvfb
+from .helpers import WindowApp, xvfb
 from .test_viewer import run_until
 from .test_web_lecture import ROOM, N, lecture, spots
 
@@ -174,54 +172,25 @@ def window_lists_members(url: str, sad: int, display: str) -> None:
     click = (mx + side // 4, 720 - (my + side // 4))
 
     async def main(display: str) -> None:
-        env = {**os.environ, "DISPLAY": display}
-        app = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "emolink", "view", "--url", url, "--room", ROOM, "--mood",
-            "-v", env=env, stderr=asyncio.subprocess.PIPE)
-        assert app.stderr is not None
-        log: list[str] = []
-
-        async def line_with(text: str, timeout: float = 30.0) -> str:
-            async def read() -> str:
-                while True:
-                    for seen in log:
-                        if text in seen:
-                            return seen
-                    raw = await app.stderr.readline()            # type: ignore[union-attr]
-                    assert raw, "the viewer exited: " + "".join(log)
-                    log.append(raw.decode())
-            return await asyncio.wait_for(read(), timeout)
-
-        async def xdotool(*args: str) -> str:
-            p = await asyncio.create_subprocess_exec("xdotool", *args, env=env,
-                                                     stdout=asyncio.subprocess.PIPE)
-            out, _ = await p.communicate()
-            return out.decode().strip()
+        win = WindowApp(display, "view", "--url", url, "--room", ROOM, "--mood", "-v")
+        app = await win.start()
         try:
-            await line_with("paged: faces 1 to ")
-            wid = ""
-            for _ in range(50):
-                wid = await xdotool("search", "--onlyvisible", "--name", f"emolink - {ROOM}")
-                if wid:
-                    break
-                await asyncio.sleep(0.2)
-            wid = wid.splitlines()[0]
+            await win.line_with("paged: faces 1 to ")
+            wid = await win.window_id(f"emolink - {ROOM}")
             await asyncio.sleep(1.0)
-            await xdotool("mousemove", "--window", wid, str(click[0]), str(click[1]),
-                          "click", "1")
-            first = await line_with("members: sadness: ")
+            await win.xdotool("mousemove", "--window", wid, str(click[0]), str(click[1]),
+                              "click", "1")
+            first = await win.line_with("members: sadness: ")
             assert f"(1 to 30 of {sad:,}; N, P: more)" in first, first
             names = re.findall("\u2068(p\\d+)\u2069", first)
             assert len(names) == 30 and names == sorted(names), first
-            await xdotool("key", "--window", wid, "n")
-            second = await line_with(f"(31 to 60 of {sad:,}")
+            await win.xdotool("key", "--window", wid, "n")
+            second = await win.line_with(f"(31 to 60 of {sad:,}")
             assert re.findall("\u2068(p\\d+)\u2069", second)[0] > names[-1], second
-            await xdotool("key", "--window", wid, "Escape")
+            await win.xdotool("key", "--window", wid, "Escape")
             assert await asyncio.wait_for(app.wait(), 20) == 0
-            assert "Traceback" not in "".join(log)
+            assert "Traceback" not in "".join(win.log)
         finally:
-            if app.returncode is None:
-                app.kill()
-                await app.wait()
+            await win.stop()
 
     asyncio.run(asyncio.wait_for(main(display), 120))

@@ -6,9 +6,7 @@ at the hub: the viewer's subscription), and PageDown / End move it."""
 from __future__ import annotations
 
 import asyncio
-import os
 import shutil
-import sys
 import time
 
 import numpy as np
@@ -21,7 +19,7 @@ from emolink.protocol import MAX_WINDOW, Summary, dequantise, parse_hub
 from emolink.receiver.lecture import SummaryTracker, mood_summary
 from emolink.receiver.pager import LARGE_ROOM, RESUBSCRIBE_S, Pager, page_layout, page_shape
 
-from .helpers import running_hub, xvfb
+from .helpers import WindowApp, running_hub, xvfb
 from .test_web_lecture import ROOM, N, lecture, spots
 
 
@@ -94,55 +92,28 @@ def test_the_grid_window_pages_a_lecture_and_subscribes_to_its_page() -> None:
 
     async def main(display: str) -> None:
         async with running_hub() as hub, lecture(hub, moving=True):
-            app = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "emolink", "view", "--url", hub.url, "--room", ROOM,
-                "--mood", "-v", env={**os.environ, "DISPLAY": display},
-                stderr=asyncio.subprocess.PIPE)
-            assert app.stderr is not None
-            log: list[str] = []
-
-            async def line_with(text: str, timeout: float = 30.0) -> str:
-                async def read() -> str:
-                    while True:
-                        for seen in log:
-                            if text in seen:
-                                return seen
-                        raw = await app.stderr.readline()        # type: ignore[union-attr]
-                        assert raw, "the viewer exited: " + "".join(log)
-                        log.append(raw.decode())
-                return await asyncio.wait_for(read(), timeout)
+            win = WindowApp(display, "view", "--url", hub.url, "--room", ROOM, "--mood", "-v")
+            app = await win.start()
 
             def want() -> tuple[int, int] | None:
                 subs = hub.directory.rooms[ROOM].subs
                 ws = list(subs.of.values())
                 return (ws[0].offset, ws[0].count) if ws else None
 
-            async def xdotool(*args: str) -> str:
-                p = await asyncio.create_subprocess_exec(
-                    "xdotool", *args, env={**os.environ, "DISPLAY": display},
-                    stdout=asyncio.subprocess.PIPE)
-                out, _ = await p.communicate()
-                return out.decode().strip()
             try:
-                first = await line_with("paged: faces 1 to ")
+                first = await win.line_with("paged: faces 1 to ")
                 size = int(first.split("faces 1 to ")[1].split()[0].replace(",", ""))
                 assert 20 <= size <= 400, first
                 for _ in range(100):
                     if want() == (0, min(3 * size, MAX_WINDOW)):
                         break
                     await asyncio.sleep(0.1)
-                assert want() == (0, min(3 * size, MAX_WINDOW)), (want(), "".join(log))
-                wid = ""
-                for _ in range(50):
-                    wid = await xdotool("search", "--onlyvisible", "--name", f"emolink - {ROOM}")
-                    if wid:
-                        break
-                    await asyncio.sleep(0.2)
-                wid = wid.splitlines()[0]
-                await xdotool("key", "--window", wid, "Next")            # PageDown
-                await line_with(f"page: faces {size + 1:,} to {2 * size:,} of 1,200")
-                await xdotool("key", "--window", wid, "End")
-                await line_with(f"page: faces {N - size + 1:,} to 1,200 of 1,200")
+                assert want() == (0, min(3 * size, MAX_WINDOW)), (want(), "".join(win.log))
+                wid = await win.window_id(f"emolink - {ROOM}")
+                await win.xdotool("key", "--window", wid, "Next")            # PageDown
+                await win.line_with(f"page: faces {size + 1:,} to {2 * size:,} of 1,200")
+                await win.xdotool("key", "--window", wid, "End")
+                await win.line_with(f"page: faces {N - size + 1:,} to 1,200 of 1,200")
                 end = (max(0, N - 2 * size), min(3 * size, MAX_WINDOW))
                 for _ in range(100):
                     if want() == end:
@@ -156,13 +127,11 @@ def test_the_grid_window_pages_a_lecture_and_subscribes_to_its_page() -> None:
                 img = np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB"))[:720, :1280]
                 r, g, b = (img[..., k].astype(int) for k in range(3))
                 assert ((r > 150) & (g > 0.65 * r) & (b < 0.6 * g)).mean() > 0.03  # faces
-                await xdotool("key", "--window", wid, "Escape")
+                await win.xdotool("key", "--window", wid, "Escape")
                 assert await asyncio.wait_for(app.wait(), 20) == 0
-                assert "Traceback" not in "".join(log)
+                assert "Traceback" not in "".join(win.log)
             finally:
-                if app.returncode is None:
-                    app.kill()
-                    await app.wait()
+                await win.stop()
 
     with xvfb() as display:
         asyncio.run(asyncio.wait_for(main(display), 120))

@@ -250,19 +250,26 @@ async def embed_messages(page: Any) -> list[dict[str, Any]]:
     return list(await page.evaluate("window.embedMessages"))
 
 
-async def frame_embed(page: Any, hub: Hub, host: str, room: str, name: str) -> None:
-    """An <iframe> of the hub's /embed/map on the host page, recording what it posts."""
-    await page.evaluate("""([src, hubOrigin]) => {
+async def frame_src(page: Any, src: str, origin: str, style: str = "") -> None:
+    """An <iframe id=embed> of ``src`` on the host page, recording in ``window.embedMessages``
+    what it posts from ``origin``."""
+    await page.evaluate("""([src, origin, style]) => {
       window.embedMessages = [];
       window.addEventListener('message', (ev) => {
-        if (ev.origin === hubOrigin) window.embedMessages.push(ev.data);
+        if (ev.origin === origin) window.embedMessages.push(ev.data);
       });
       const f = document.createElement('iframe');
       f.id = 'embed';
       f.src = src;
-      f.style.cssText = 'position:fixed;left:0;top:0;width:260px;height:260px;border:0';
+      f.style.cssText = style;
       document.body.append(f);
-    }""", [f"{hub_http(hub)}/embed/map?room={room}&name={name}&parent={host}", hub_http(hub)])
+    }""", [src, origin, style])
+
+
+async def frame_embed(page: Any, hub: Hub, host: str, room: str, name: str) -> None:
+    """An <iframe> of the hub's /embed/map on the host page, recording what it posts."""
+    await frame_src(page, f"{hub_http(hub)}/embed/map?room={room}&name={name}&parent={host}",
+                    hub_http(hub), "position:fixed;left:0;top:0;width:260px;height:260px;border:0")
 
 
 def test_an_embed_works_framed_by_an_allowed_origin_and_is_refused_elsewhere() -> None:
@@ -391,16 +398,8 @@ def test_a_silent_link_is_stalled_then_made_again_and_the_embed_tells_its_host()
             # The grid embed, served through the proxy (so its websocket goes through it too),
             # watching for silence from the start (today's hub sends nothing in a still room).
             proxied = f"http://127.0.0.1:{proxy.port}"
-            await page.evaluate("""([src, origin]) => {
-              window.embedMessages = [];
-              window.addEventListener('message', (ev) => {
-                if (ev.origin === origin) window.embedMessages.push(ev.data);
-              });
-              const f = document.createElement('iframe');
-              f.src = src;
-              document.body.append(f);
-            }""", [f"{proxied}/embed/grid?room=st&parent={host}&liveness=on&stall-after=1"
-                   "&reconnect-after=2", proxied])
+            await frame_src(page, f"{proxied}/embed/grid?room=st&parent={host}&liveness=on"
+                            "&stall-after=1&reconnect-after=2", proxied)
             await js_until(page, "window.embedMessages.some((m) => m.type === 'room' && "
                                  "m.participants === 1)", what="the grid sees Mover")
             (frame,) = [f for f in page.frames if "/embed/grid" in f.url]

@@ -240,7 +240,7 @@ def test_a_tab_whose_seat_is_taken_with_its_secret_stops_and_says_so() -> None:
 
 def test_the_embed_keeps_its_participant_through_a_stall_and_tells_its_host() -> None:
     async def main() -> None:
-        from .test_web_embed import chat_host, embed_messages, open_chat
+        from .test_web_embed import chat_host, embed_messages, frame_src, open_chat
 
         async with chat_host() as host, running_hub(embed_origins=[host]) as hub, \
                 PausableProxy(hub.port) as proxy, watching(hub, "e", private=False) as seen, \
@@ -248,15 +248,7 @@ def test_the_embed_keeps_its_participant_through_a_stall_and_tells_its_host() ->
             port = proxy.server.sockets[0].getsockname()[1] if proxy.server else 0
             page = await open_chat(ctx, host, hub, "chat-room", "Host")
             proxied = f"http://127.0.0.1:{port}"
-            await page.evaluate("""([src, origin]) => {
-              window.embedMessages = [];
-              window.addEventListener('message', (ev) => {
-                if (ev.origin === origin) window.embedMessages.push(ev.data);
-              });
-              const f = document.createElement('iframe');
-              f.src = src;
-              document.body.append(f);
-            }""", [f"{proxied}/embed/map?room=e&name=Framed&parent={host}", proxied])
+            await frame_src(page, f"{proxied}/embed/map?room=e&name=Framed&parent={host}", proxied)
             await js_until(page, "window.embedMessages.some((m) => m.type === 'joined')",
                            what="the embed joins")
             (joined,) = [m for m in await embed_messages(page) if m["type"] == "joined"]
