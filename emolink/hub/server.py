@@ -66,6 +66,10 @@ SINGLE_HEADERS = ("Host", "Authorization", "If-None-Match", "Origin", "Sec-WebSo
                   "Sec-WebSocket-Version", "X-Forwarded-For")
 DRAINED_CLOSE_S = 0.5           # after a drain, how long shutdown waits for closes to finish
 SWEEP_S = 0.5                    # how often connections are looked at: links, keepalive
+# The sweep is spread over its half second: every SWEEP_S / SWEEP_PARTS it looks at the
+# connections whose id falls in that part, so 10,000 of them never hold the event loop (and
+# the next tick) for one long look.
+SWEEP_PARTS = 10
 
 
 def check_config(config: HubConfig, model: EmotionModel) -> None:
@@ -95,6 +99,8 @@ class Hub:
         self.stats = HubStats()
         self.directory = HubDirectory(config, self.model, self.epoch, self.stats)
         self.connections: dict[int, Conn] = {}
+        # the same connections by sweep part (id % SWEEP_PARTS)
+        self._sweep_parts: list[dict[int, Conn]] = [{} for _ in range(SWEEP_PARTS)]
         self.open_sessions = 0                     # websockets past the handshake, not closed
         self.server: asyncio.Server | None = None
         self.health_problem: str | None = None     # set (e.g. by a cluster hub): /healthz 503
@@ -199,6 +205,7 @@ class Hub:
 
     def closed(self, conn: Conn) -> None:
         self.admission.closed(conn.id)
+        self._sweep_parts[conn.id % SWEEP_PARTS].pop(conn.id, None)
         if self.connections.pop(conn.id, None) is not None and conn.session is not None:
             self.open_sessions -= 1
 
@@ -239,6 +246,7 @@ class Hub:
     def _connection(self) -> Conn:
         conn = Conn(self, self.shell_limits, next(self._ids))
         self.connections[conn.id] = conn
+        self._sweep_parts[conn.id % SWEEP_PARTS][conn.id] = conn
         return conn
 
     # -- ticks -----------------------------------------------------------------------------------
@@ -320,26 +328,32 @@ class Hub:
         ``ping_interval``, and drop one that leaves the ping unanswered ``ping_timeout`` after
         its link delivered it (slow is not dead), or whose link made no progress at all for
         ``ping_interval + ping_timeout``."""
+        part = 0
         while True:
-            await asyncio.sleep(SWEEP_S)
-            now = time.monotonic()
-            # A connection heard from lately, with no ping out and an idle link (nothing in
-            # flight, a heartbeat's worth written), has nothing to look at: skipped cheaply
-            # (thousands of them, twice a second).
-            heard_after = now - self.config.ping_interval
-            for conn in list(self.connections.values()):
-                if conn.last_heard >= heard_after and conn.ping_sent is None \
-                        and not conn.link_due():
-                    continue
-                try:
-                    self._look_at(conn, now)
-                except Exception:
-                    log.exception("sweep failed for connection %d", conn.id)
+            await asyncio.sleep(SWEEP_S / SWEEP_PARTS)
+            self._sweep_part(self._sweep_parts[part], time.monotonic())
+            part = (part + 1) % SWEEP_PARTS
+            if part:
+                continue
             try:
-                self.directory.expire(now)
+                self.directory.expire(time.monotonic())
                 self._release_snapshots()
             except Exception:
                 log.exception("expiring held seats failed")
+
+    def _sweep_part(self, conns: dict[int, Conn], now: float) -> None:
+        # A connection heard from lately, with no ping out and an idle link (nothing in
+        # flight, a heartbeat's worth written), has nothing to look at: skipped cheaply
+        # (thousands of them, twice a second).
+        heard_after = now - self.config.ping_interval
+        for conn in list(conns.values()):
+            if conn.last_heard >= heard_after and conn.ping_sent is None \
+                    and not conn.link_due():
+                continue
+            try:
+                self._look_at(conn, now)
+            except Exception:
+                log.exception("sweep failed for connection %d", conn.id)
 
     def _release_snapshots(self) -> None:
         """A snapshot counts against the budget until its viewer's queue has taken it in."""
