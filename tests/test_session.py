@@ -272,6 +272,40 @@ def test_a_hosts_notice_goes_to_every_connection_and_is_rate_limited() -> None:
     assert student.state is State.JOINED
 
 
+def test_requests_over_their_rate_are_refused_but_not_invalid_and_a_flood_closes() -> None:
+    """protocol.md, Limits: a SUBSCRIBE or MEMBERS over the rate gets ERROR RATE and is not
+    applied, the connection stays open (a teacher scrolling fast: they were counted as invalid
+    messages, and the 21st closed the viewer); more than 50 over the rate within 10 s is a
+    flood: ERROR RATE, close 1008."""
+    d = directory()
+    viewer = session(d, 1)
+    viewer.receive(hello("c", "v", 2), 0.0)
+    ask = Received(Subscribe(0, 30, ()).serialize())
+    refusals = []
+    for k in range(60):                              # 10 at once, then 50 over the rate
+        refusals += [e for e in sent(viewer.receive(ask, 1.0)) if isinstance(e, ErrorMsg)]
+    assert len(refusals) == 50 and {e.code for e in refusals} == {ErrorCode.RATE}
+    assert viewer.state is State.JOINED and viewer.bad == 0
+    out = viewer.receive(Received(MembersAsk(0, 0, 10).serialize()), 1.0)   # the 51st
+    assert sent(out) == [ErrorMsg(ErrorCode.RATE, "too many SUBSCRIBE and MEMBERS requests")]
+    assert closes(out) == [CloseCode.POLICY]
+    scroller = session(d, 2)                         # 6 a second for 60 s: served at 5
+    scroller.receive(hello("c", "w", 2), 0.0)
+    for k in range(360):
+        scroller.receive(ask, 1.0 + k / 6)
+    assert scroller.state is State.JOINED
+
+
+def test_a_hosts_notices_over_the_rate_keep_the_host() -> None:
+    d = directory(secret=SECRET)
+    host = session(d, 1)
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "T", "host")), 0.0)
+    note = Received(Notice("notice", "look at slide 3").serialize())
+    for k in range(25):                             # 3 sent, 22 refused: not invalid messages
+        host.receive(note, 1.0 + k / 10)
+    assert host.state is State.JOINED and host.bad == 0
+
+
 def test_a_failed_join_leaves_no_participant_and_no_room() -> None:
     d = directory(max_participants=1)
     a, b = session(d, 1), session(d, 2)

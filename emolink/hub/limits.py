@@ -17,6 +17,7 @@ FRAGMENT_RATE_HZ = 20.0   # continuation frames per second (a fragmented message
 FRAGMENT_BURST = 40.0     # anyway); one more over the rate closes the connection
 REQUEST_RATE_HZ = 5.0     # SUBSCRIBE and MEMBERS requests per second a viewer may send ...
 REQUEST_BURST = 10.0      # ... and at once; one more: ERROR RATE, the request not applied
+REQUEST_ABUSE_LIMIT = 50  # requests (or a room's notices) over the rate within 10 s: a flood
 MAX_FRAMES_PER_READ = 64  # frames handled before the shell lets other connections run
 
 

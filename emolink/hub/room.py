@@ -31,7 +31,7 @@ from ..protocol import (
 )
 from ..protocol.names import name_key
 from .entered import RegionClock
-from .limits import NOTICE_BURST, NOTICE_RATE_HZ, TokenBucket
+from .limits import NOTICE_BURST, NOTICE_RATE_HZ, REQUEST_ABUSE_LIMIT, TokenBucket
 from .remote import RemoteHalf
 from .seat import Delta, Participant
 from .subscriptions import FULL_VIEW_LIMIT, NOTHING, Subscriptions, Want
@@ -111,7 +111,7 @@ class Room(RemoteHalf):
         self._slot_at: int | None = None            # the slot of time of the last tick
         self.delta = Delta()
         # A notice goes to everyone in the room: the room's hosts share one allowance.
-        self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=0)
+        self.notices = TokenBucket(NOTICE_RATE_HZ, NOTICE_BURST, limit=REQUEST_ABUSE_LIMIT)
         self.hosts: set[int] = set()             # connections with a host token (the bars)
         self.entered = RegionClock(dims)         # when each entered its region (ENTERED)
         self.recorders: dict[int, str] = {}      # connection -> name: viewers that record

@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from ..errors import AuthError, LimitError, LocalError, ProtocolError, WireError
+from ..errors import AuthError, LocalError, ProtocolError, WireError
 from ..protocol import (
     CLASS_ENDED,
     Q_MAX,
@@ -87,7 +87,7 @@ from .events import (
     Stuck,
     Subscribed,
 )
-from .limits import SessionLimits, TokenBucket
+from .limits import REQUEST_ABUSE_LIMIT, SessionLimits, TokenBucket
 from .room import Room
 from .subscriptions import Want
 
@@ -173,7 +173,8 @@ class Session:
         self.pings = TokenBucket(limits.ping_rate, limits.ping_burst, limit=0)
         self.pongs = TokenBucket(limits.pong_rate, limits.pong_burst, limit=0)
         self.fragments = TokenBucket(limits.fragment_rate, limits.fragment_burst, limit=0)
-        self.requests = TokenBucket(limits.request_rate, limits.request_burst, limit=0)
+        self.requests = TokenBucket(limits.request_rate, limits.request_burst,
+                                    limit=REQUEST_ABUSE_LIMIT)
         self.waiting: list[Event] = []        # messages that came while ADMITTING
         self._out: list[Action] = []
 
@@ -395,7 +396,8 @@ class Session:
                     raise ProtocolError(f"{type(m).__name__.upper()} is for viewers",
                                         ErrorCode.BAD_STATE)
                 if not self.requests.take(now):
-                    raise LimitError("too many SUBSCRIBE and MEMBERS requests", ErrorCode.RATE)
+                    self._over_rate(self.requests, "too many SUBSCRIBE and MEMBERS requests")
+                    return None
                 return [Subscribed(m) if isinstance(m, Subscribe) else MembersAsked(m)]
             else:
                 raise ProtocolError("can't handle HELLO in state joined", ErrorCode.BAD_STATE)
@@ -430,7 +432,7 @@ class Session:
             name = self.directory.readmit(room, m.text, now)
             self._to_hosts(room, HubNotice("readmitted", name).serialize())
         elif not room.notices.take(now):
-            raise LimitError("too many notices: one every 10 seconds", ErrorCode.RATE)
+            self._over_rate(room.notices, "too many notices: one every 10 seconds")
         else:
             self._to_room(room, HubNotice("notice", m.text).serialize())
 
@@ -461,6 +463,16 @@ class Session:
                         ErrorMsg(ErrorCode.RATE, "too many invalid messages"))
         else:
             self._out.append(Send(ErrorMsg(exc.code, str(exc)).serialize()))
+
+    def _over_rate(self, bucket: TokenBucket, why: str) -> None:
+        """A request over its rate: ERROR RATE and not applied, but not an invalid message (a
+        teacher scrolling fast is no bad peer); a sustained flood (``bucket.abusive``) closes
+        as a point flood does."""
+        if bucket.abusive:
+            self._flooded(why)
+        else:
+            self.directory.count_error(ErrorCode.RATE)
+            self._out.append(Send(ErrorMsg(ErrorCode.RATE, why).serialize()))
 
     def _flooded(self, why: str) -> None:
         self.directory.count_error(ErrorCode.RATE)
