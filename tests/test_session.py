@@ -65,6 +65,7 @@ from emolink.protocol import (
     ErrorMsg,
     Frame,
     Hello,
+    HelloOptions,
     HubNotice,
     Kick,
     MembersAsk,
@@ -282,7 +283,7 @@ def test_requests_over_their_rate_are_refused_but_not_invalid_and_a_flood_closes
     viewer.receive(hello("c", "v", 2), 0.0)
     ask = Received(Subscribe(0, 30, ()).serialize())
     refusals = []
-    for k in range(60):                              # 10 at once, then 50 over the rate
+    for _ in range(60):                              # 10 at once, then 50 over the rate
         refusals += [e for e in sent(viewer.receive(ask, 1.0)) if isinstance(e, ErrorMsg)]
     assert len(refusals) == 50 and {e.code for e in refusals} == {ErrorCode.RATE}
     assert viewer.state is State.JOINED and viewer.bad == 0
@@ -304,6 +305,37 @@ def test_a_hosts_notices_over_the_rate_keep_the_host() -> None:
     for k in range(25):                             # 3 sent, 22 refused: not invalid messages
         host.receive(note, 1.0 + k / 10)
     assert host.state is State.JOINED and host.bad == 0
+
+
+def test_recorders_joining_and_leaving_cost_the_room_one_notice_a_second() -> None:
+    """A recorder's HELLO made the hub write NOTICE "recorded" to every connection of the room
+    at once, and its leave "unrecorded": 30 joins a second cost a room of 2000 a core. The
+    room is told with a tick, at most once a second; a joiner while it is recorded is told
+    itself (protocol.md, NOTICE)."""
+    d = directory()
+    others = [session(d, c) for c in range(1, 101)]
+    for k, s in enumerate(others):
+        s.receive(hello("c", f"s{k}", 1), 0.0)
+    room = d.rooms["c"]
+    recorded = HubNotice("recorded", "rec").serialize()
+    told: list[tuple[float, bytes, int]] = []
+    conn = 200
+    for step in range(40):                          # 2 s: a recorder joins and leaves 20 a second
+        now = 0.05 * (step + 1)
+        conn += 1
+        rec = session(d, conn)
+        out = rec.receive(hello("c", "rec", 2, options=HelloOptions(records=True)), now)
+        assert not [a for a in out if isinstance(a, Notify)], "a join tells nobody else"
+        if step % 2:
+            assert not [a for a in rec.receive(PeerClose(1000, "bye"), now)
+                        if isinstance(a, Notify)]
+        told += [(now, data, len(to)) for data, to in room.tick(now, lambda c: False).sends
+                 if isinstance(parse_hub(data), HubNotice)]
+    times = [t for t, _, _ in told]
+    assert told and all(b - a >= 0.99 for a, b in zip(times, times[1:], strict=False)), times
+    assert told[0][1] == recorded and told[0][2] >= 100     # everyone, at the first tick
+    late = session(d, 999)
+    assert HubNotice("recorded", "rec") in sent(late.receive(hello("c", "late", 2), 2.1))
 
 
 def test_a_failed_join_leaves_no_participant_and_no_room() -> None:

@@ -284,8 +284,8 @@ class HubDirectory:
     def _roles(self, conn: int, room: Room, hello: Hello, claims: Claims | None,
                joined: Joined, now: float) -> None:
         """A host is told who is barred (NOTICE "removed"); a viewer that asks, when each
-        participant entered its region (ENTERED); a recorder is one of the room's (the session
-        tells the room), anyone else is told the room is recorded."""
+        participant entered its region (ENTERED); a recorder is one of the room's (the room's
+        tick tells everyone), anyone else is told the room is recorded if it was."""
         if claims is not None and claims.roles & ROLE_HOST:
             room.hosts.add(conn)
             joined.notices += [HubNotice("removed", name).serialize()
@@ -297,10 +297,8 @@ class HubDirectory:
                                   .serialize())
         if opts is not None and opts.records and hello.roles & ROLE_VIEW:
             room.recorders[conn] = hello.name
-            joined.recorder = True
-        elif room.recorders:
-            joined.notices.append(HubNotice("recorded", next(iter(room.recorders.values())))
-                                  .serialize())
+        if room.recording.told is not None:
+            joined.notices.append(HubNotice("recorded", room.recording.told).serialize())
 
     def _log_join(self, what: str, joined: Joined, roles: int) -> None:
         log.info("%s %s roles=%d", what, self._who(joined), roles,

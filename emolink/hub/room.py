@@ -32,6 +32,7 @@ from ..protocol import (
 from ..protocol.names import name_key
 from .entered import RegionClock
 from .limits import NOTICE_BURST, NOTICE_RATE_HZ, REQUEST_ABUSE_LIMIT, TokenBucket
+from .recording import RecordingNotice
 from .remote import RemoteHalf
 from .seat import Delta, Participant
 from .subscriptions import FULL_VIEW_LIMIT, NOTHING, Subscriptions, Want
@@ -115,6 +116,7 @@ class Room(RemoteHalf):
         self.hosts: set[int] = set()             # connections with a host token (the bars)
         self.entered = RegionClock(dims)         # when each entered its region (ENTERED)
         self.recorders: dict[int, str] = {}      # connection -> name: viewers that record
+        self.recording = RecordingNotice()       # what the room was told of them
         self.tick_count = 0
         self._next_id = 1
         # Ids given back, oldest first, with the tick they were freed in: one is reused (after
@@ -479,6 +481,9 @@ class Room(RemoteHalf):
         status = self._status_due(slots)
         if status:
             sends.append((Status(*counts).serialize(), status))
+        told = self.recording.due(self.recorders, now)
+        if told is not None:
+            sends.append((told, sorted(set(self.by_conn) | set(self.viewers) | self.send_only)))
         return TickOutput(sends, close)
 
     def _tick_all(self, now: float, delta: Delta, blocked: Callable[[int], bool],

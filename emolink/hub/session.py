@@ -117,7 +117,6 @@ class Joined:
     resumed_from: int | None = None    # the connection this participant was on before
     expires_in: float | None = None    # seconds until the token expires
     notices: list[bytes] = field(default_factory=list)   # NOTICEs after the snapshot
-    recorder: bool = False             # a viewer that records: the room is told
 
 
 class Directory(Protocol):
@@ -276,8 +275,6 @@ class Session:
         if joined is not None:
             self.directory.leave(self.conn, joined, self.claims.token if self.claims else None,
                                  now, hold)
-            if joined.recorder and not joined.room.recorders:
-                self._to_room(joined.room, HubNotice("unrecorded", "").serialize())
 
     # -- handlers (named in TABLE) ---------------------------------------------------------------
 
@@ -315,8 +312,6 @@ class Session:
         if joined.resumed_from is not None:
             self._out.append(Notify(joined.resumed_from, Resumed()))
         self._out.extend(Send(n) for n in joined.notices)
-        if joined.recorder:
-            self._to_room(joined.room, HubNotice("recorded", joined.name).serialize())
         if joined.expires_in is not None:
             self._out.append(StartTimer(Expired(), joined.expires_in))
             if joined.expires_in > EXPIRY_WARNING_S:
