@@ -102,6 +102,36 @@ def test_members_pages_a_region() -> None:
     assert "v" not in room.subs
 
 
+def test_members_asks_classify_the_room_once_a_tick() -> None:
+    """Each MEMBERS ask classified every seat of the room again (200 viewers asking at their
+    rate in a room of 3000 held a hub's core): now once a tick (or seat change), the same
+    answers."""
+    room = make_room()
+    senders(room, [f"p{k:04d}" for k in range(3000)])
+    calls: list[int] = []
+    regions = room.subs.regions
+
+    class Counted:                                      # the room's regions, passes counted
+        labels = regions.labels
+        index = regions.index
+
+        def classify(self, points: np.ndarray) -> np.ndarray:
+            calls.append(len(points))
+            return regions.classify(points)
+    room.subs.regions = Counted()  # type: ignore[assignment]
+    happy = room.subs.regions.index("happy")
+    first = [room.members(happy, k * 200, 200) for k in range(100)]
+    assert calls == [3000] and first[0].total == 3000   # one pass for the tick's 100 asks
+    assert [n for k in range(15) for _, n in first[k].members] == sorted(
+        f"p{k:04d}" for k in range(3000))
+    room.point("s5", quantise((-0.6, -0.6)), 0.01)      # to sadness, within the tick
+    assert room.members(happy, 0, 1).total == 3000 and calls == [3000]
+    tick(room, [], 0.05)
+    assert room.members(happy, 0, 1).total == 2999 and calls == [3000, 3000]
+    room.leave("s9")                                    # a seat gone: classified again at once
+    assert room.members(happy, 0, 1).total == 2998 and len(calls) == 3
+
+
 def test_subscribe_summary_and_members_on_a_real_hub() -> None:
     async def main() -> None:
         async with running_hub(tick_hz=20.0) as hub:

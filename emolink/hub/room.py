@@ -633,7 +633,7 @@ class Room(RemoteHalf):
 
     def members(self, region: int, offset: int, count: int) -> Members:
         """A MEMBERS answer: a page of region ``region``'s active members in seat order."""
-        return self.subs.members(self.participants, region, offset, count)
+        return self.subs.members(self.participants, region, offset, count, self.tick_count)
 
     def _unsubscribe(self, conn: int) -> None:
         self.subs.drop(conn)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..protocol import FLAG_FULL, Frame, Members, Subscribe, dequantise
 from .summary import SummaryClock, members_page, regions_for, summarise, table
@@ -114,6 +115,9 @@ class Subscriptions:
         self.clock = SummaryClock()
         self.regions = regions_for(dims)
         self.owed: set[int] = set()             # viewers owed the last summary at once
+        # The active seats' regions for MEMBERS, made once a tick (``members``'s ``tick``)
+        self._regions_at: tuple[tuple[int, int], NDArray[np.intp], list[int], list[str]] | None \
+            = None
 
     def __len__(self) -> int:
         return len(self.of)
@@ -236,12 +240,18 @@ class Subscriptions:
             self.owed.clear()
         return sends
 
-    def members(self, ps: Mapping[int, Seat], region: int, offset: int,
-                count: int) -> Members:
-        """A page of region ``region``'s active members in seat order (a MEMBERS answer)."""
-        seats = [ps[pid] for pid in self.order.ids() if pid in ps]
-        seats = [p for p in seats if not p.stale]
-        q = table([p.record for p in seats], self.dims)
-        region_of = self.regions.classify(dequantise(q)) if len(seats) else np.zeros(0, int)
-        return members_page(region, region_of, [p.pid for p in seats],
-                            [p.name for p in seats], offset, count)
+    def members(self, ps: Mapping[int, Seat], region: int, offset: int, count: int,
+                tick: int = -1) -> Members:
+        """A page of region ``region``'s active members in seat order (a MEMBERS answer). The
+        seats are classified once in tick ``tick`` (each ask cost a pass over the whole room:
+        200 viewers asking at their rate held a hub's core); -1: now, not kept."""
+        cached, key = self._regions_at, (tick, self.order.version)
+        if cached is None or cached[0] != key or tick < 0:
+            seats = [ps[pid] for pid in self.order.ids() if pid in ps]
+            seats = [p for p in seats if not p.stale]
+            q = table([p.record for p in seats], self.dims)
+            region_of = self.regions.classify(dequantise(q)) if len(seats) else np.zeros(0, int)
+            cached = (key, region_of, [p.pid for p in seats], [p.name for p in seats])
+            self._regions_at = cached if tick >= 0 else None
+        _, region_of, pids, names = cached
+        return members_page(region, region_of, pids, names, offset, count)
