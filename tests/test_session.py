@@ -297,6 +297,18 @@ def test_requests_over_their_rate_are_refused_but_not_invalid_and_a_flood_closes
     assert scroller.state is State.JOINED
 
 
+def test_an_end_with_text_is_refused_and_the_class_goes_on() -> None:
+    """protocol.md: NOTICE "end" has an empty text; [5, "end", "not empty"] ended the class."""
+    import msgpack
+
+    d = directory(secret=SECRET)
+    host = session(d, 1)
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "T", "host")), 0.0)
+    out = host.receive(Received(msgpack.packb([5, "end", "not empty"])), 1.0)
+    assert [e.code for e in sent(out)] == [ErrorCode.BAD_FIELD]  # type: ignore[attr-defined]
+    assert host.state is State.JOINED and "c" in d.rooms
+
+
 def test_a_hosts_notices_over_the_rate_keep_the_host() -> None:
     d = directory(secret=SECRET)
     host = session(d, 1)

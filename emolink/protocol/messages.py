@@ -229,6 +229,8 @@ class Notice:
 
     def __post_init__(self) -> None:
         _check_notice(self.kind, self.text, NOTICE_ASKS)
+        if self.kind == "end" and self.text:       # the hub's words end the class, not these
+            raise ProtocolError('NOTICE "end" carries no text', ErrorCode.BAD_FIELD)
 
     def serialize(self) -> bytes:
         return _pack([MsgType.NOTICE, self.kind, self.text])
