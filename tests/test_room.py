@@ -305,3 +305,29 @@ def test_a_remote_participant_marked_stale_stays_stale_when_its_hub_resends_its_
     room.remote_points(b"\x00\x05" + b, stale=(5,))  # a changed point is news, still stale
     tick(room, [v], 0.15)
     assert v.table.point_of(5) == b and room.remote[5].stale
+
+
+def test_viewers_that_come_and_go_in_a_busy_room_leave_nothing_behind() -> None:
+    """The heartbeat wheel forgot a departed viewer only in an idle tick, so a room with news
+    every tick kept every viewer that ever joined (~230 B each, without bound)."""
+    import tracemalloc
+
+    room = make_room()
+    join_sender(room, "busy")
+    room.join("watch", Hello("r", "watch", 2, MODEL.id), 0.0)
+    tracemalloc.start()
+    now, base = 0.0, 0
+    for t in range(2000):
+        now += 0.05
+        room.point("busy", bytes((t % 250, 127)), now)
+        for k in range(5):                          # 100 viewers a second come and go
+            conn = f"v{t}-{k}"                      # (five names: the names' cache is bounded)
+            room.join(conn, Hello("r", f"v{k}", 2, MODEL.id), now)
+            room.leave(conn)
+        room.tick(now, lambda c: False)
+        if t == 199:
+            base = tracemalloc.get_traced_memory()[0]
+    grown = tracemalloc.get_traced_memory()[0] - base
+    tracemalloc.stop()
+    assert len(room.viewers) == 1
+    assert grown < 400_000, f"{grown} bytes kept for 9000 viewers gone"

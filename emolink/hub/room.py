@@ -309,7 +309,12 @@ class Room(RemoteHalf):
                 del self._names[key]
 
     def _unwatch(self, v: Viewer | None) -> None:
+        """A viewer gone: its name, its heartbeat slot and its place behind go with it (a room
+        whose every tick had news kept them all: an idle tick was their only sweep)."""
         if v is not None:
+            for wheel in self._beats:
+                wheel.pop(v.conn, None)
+            self._behind.pop(v.conn, None)
             n = self._watching.get(v.name_key, 0) - 1
             if n > 0:
                 self._watching[v.name_key] = n
