@@ -10,6 +10,7 @@ import numpy as np
 
 from emolink.hub.subscriptions import NOTHING, Want
 from emolink.protocol import (
+    FLAG_FULL,
     ErrorCode,
     ErrorMsg,
     Frame,
@@ -87,7 +88,43 @@ def test_past_the_full_view_limit_an_old_viewer_gets_the_summary_and_why() -> No
     room.leave("s7")
     room.leave("s0")
     tick(room, [old, late], 0.15)
-    assert sorted(old.table.names) == ["b", "c", "d"]   # back under it: whole again
+    assert old.table.names == []                        # at the limit: not yet whole
+    room.leave("s1")
+    tick(room, [old, late], 0.2)
+    assert old.table.names == []                        # under it, but over it 0.1 s ago
+    tick(room, [old, late], 5.2)
+    assert sorted(old.table.names) == ["c", "d"]        # under it for 5 s: whole again
+
+
+def test_a_room_flapping_at_the_full_view_limit_sends_no_snapshot_each_time() -> None:
+    """A room at the limit with one sender joining and leaving twice a second sent each
+    summary-only viewer a snapshot at every dip (a slow one overflowed and was reset) and an
+    ERROR FULL at every rise: now the ERROR once, the room whole again only 5 s after its last
+    rise and 5 % under the limit, and the snapshot paced like any frame."""
+    room = make_room(full_view_limit=20)
+    senders(room, [f"p{k:02d}" for k in range(20)])
+    old, slow = MemoryViewer(room, "old"), MemoryViewer(room, "slow")
+    now = 0.0
+    for step in range(40):                              # 10 s of flapping at the limit
+        now += 0.25
+        if step % 2:
+            room.leave("s20")
+        else:
+            senders(room, ["flap"], now, first=20)
+        slow.blocked = step % 2 == 0                    # a slow link, still moving
+        assert tick(room, [old, slow], now) == []
+    for v in (old, slow):
+        errors = [m for m in v.messages if isinstance(m, ErrorMsg)]
+        snapshots = [m for m in v.frames() if m.flags & FLAG_FULL and m.joins]
+        assert [e.code for e in errors] == [ErrorCode.FULL], v.key      # once
+        assert len(snapshots) == 1 and v.table.names == [], v.key      # its join's only
+    room.leave("s0")                                    # 19 of 20: under by the margin
+    slow.blocked = True
+    for _ in range(30):
+        now += 0.25
+        slow.blocked = now < 17.0                       # its link takes the snapshot later
+        tick(room, [old, slow], now)
+    assert len(old.table.names) == 19 and len(slow.table.names) == 19
 
 
 def test_members_pages_a_region() -> None:

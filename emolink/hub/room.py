@@ -42,6 +42,8 @@ STALE_CHECK_INTERVAL_S = 1.0   # how often the room looks for stale participants
 SLOW_CLOSE_S = 10.0            # a viewer blocked this long, its link not moving, is closed
 HEARTBEAT_S = 1.0              # every connection hears something at least this often
 PENDING_MAX = 64               # ids a behind viewer's pending sets hold before they are summed up
+FULL_VIEW_BACK_S = 5.0         # a room over the full-view limit is sent whole again no sooner
+FULL_VIEW_MARGIN = 0.05        # ... and only this share under the limit (a room at it flaps)
 MAX_PARTICIPANTS = 5000        # senders in one room
 
 
@@ -91,6 +93,8 @@ class Room(RemoteHalf):
         self.full_view_limit = full_view_limit
         self.subs = Subscriptions(dims)
         self._summary_only: set[int] = set()   # never subscribed; the room is over the limit
+        self._told_full: set[int] = set()      # viewers told so (an ERROR FULL once)
+        self._over_at = float("-inf")          # the last tick the room was over the limit
         self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
         self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
         self.by_conn: dict[int, Participant] = {}      # connection id -> local sender
@@ -314,6 +318,7 @@ class Room(RemoteHalf):
         if v is not None:
             for wheel in self._beats:
                 wheel.pop(v.conn, None)
+            self._told_full.discard(v.conn)
             self._behind.pop(v.conn, None)
             n = self._watching.get(v.name_key, 0) - 1
             if n > 0:
@@ -466,7 +471,7 @@ class Room(RemoteHalf):
         self._counts_sent = counts
         sends: list[tuple[bytes, list[int]]] = []
         close: list[int] = []
-        self._full_view(sends)              # first: a viewer now past the limit gets no points
+        self._full_view(sends, now)         # first: a viewer now past the limit gets no points
         whole = len(self.viewers) > len(self.subs)     # any viewer sees the whole room
         shared: bytes | None = self.encode(delta) if (delta or counts_changed) and whole \
             else None
@@ -681,23 +686,32 @@ class Room(RemoteHalf):
                 self._sent(viewers[conn], now)
         sends += out
 
-    def _full_view(self, sends: list[tuple[bytes, list[int]]]) -> None:
+    def _full_view(self, sends: list[tuple[bytes, list[int]]], now: float) -> None:
         """Past ``full_view_limit`` participants a viewer that never subscribed gets an ERROR
-        saying why and the SUMMARY only; back under it, a snapshot and the whole room again."""
-        over = len(self.participants) > self.full_view_limit
-        if over and len(self.viewers) > len(self.subs):
-            newly = [conn for conn in self.viewers if conn not in self.subs]
-            for conn in newly:
-                self.subscribe(conn, NOTHING)
-                self._summary_only.add(conn)
-            sends.append((ErrorMsg(ErrorCode.FULL, (
-                f"this room has more than {self.full_view_limit} participants: SUBSCRIBE to "
-                "the ones you show; SUMMARY only until then")).serialize(), newly))
-        elif not over and self._summary_only:
-            back = list(self._summary_only)
-            for conn in back:
+        saying why (once) and the SUMMARY only. The whole room again, as a snapshot its link
+        takes when it may, once the room is ``FULL_VIEW_MARGIN`` under the limit and has not
+        been over it for ``FULL_VIEW_BACK_S``: a room at its limit with one sender coming and
+        going sent every such viewer a snapshot at each dip (and a slow one overflowed)."""
+        limit = self.full_view_limit
+        if len(self.participants) > limit:
+            self._over_at = now
+            if len(self.viewers) > len(self.subs):
+                newly = [conn for conn in self.viewers if conn not in self.subs]
+                for conn in newly:
+                    self.subscribe(conn, NOTHING)
+                    self._summary_only.add(conn)
+                told = [conn for conn in newly if conn not in self._told_full]
+                self._told_full.update(told)
+                if told:
+                    sends.append((ErrorMsg(ErrorCode.FULL, (
+                        f"this room has more than {limit} participants: SUBSCRIBE to the "
+                        "ones you show; SUMMARY only until then")).serialize(), told))
+        elif (self._summary_only and now - self._over_at >= FULL_VIEW_BACK_S
+              and len(self.participants) <= limit - max(1, limit * FULL_VIEW_MARGIN)):
+            for conn in list(self._summary_only):
                 self._unsubscribe(conn)
-            sends.append((self.snapshot(), back))
-
+                v = self.viewers[conn]
+                v.pending = Delta(full=True)        # sent as any frame: when it may
+                self._behind[conn] = v
 
 __all__ = ("Delta", "Participant", "Room", "TickOutput", "Viewer")
