@@ -135,3 +135,27 @@ def test_members_pages_a_region_in_seat_order() -> None:
     m = subs.members(ps, happy, 0, 200)
     assert isinstance(m, Members) and m.total == 2 and m.members == ((2, "amy"), (1, "zed"))
     assert subs.members(ps, happy, 1, 1).members == ((1, "zed"),)
+
+
+def test_a_still_room_costs_its_subscriptions_nothing_a_tick() -> None:
+    """Each subscription group was looked at every tick, its viewers asked, its window (with
+    ids: rebuilt) compared, in a room where nothing moved: 500 viewers each with a SUBSCRIBE of
+    their own held a hub's core. A tick without news now asks nobody; news still arrives."""
+    subs = Subscriptions(2)
+    ps = room(subs, *(seat(pid, f"p{pid:04d}") for pid in range(1, 1001)))
+    for conn in range(100):                         # 100 groups: windows, one with ids each
+        subs.subscribe(conn, Want(conn, 900, (1000 - conn,)))
+    asked: list[int] = []
+
+    def ready(conn: int) -> bool:
+        asked.append(conn)
+        return True
+    first = subs.tick(1, ps, D(), 1, ready)
+    assert len(first) == 100 and len(asked) == 100  # each viewer's FULL frame
+    asked.clear()
+    for t in range(2, 22):                          # a second of still ticks
+        assert subs.tick(t, ps, D(), 1, ready) == []
+    assert asked == []
+    ps[950] = seat(950, "p0950", 0.5, 0.5)
+    got = frames(subs.tick(22, ps, D(points={950}), 1, ready))
+    assert set(got) == set(range(50, 100)) and len(asked) == 100  # the windows holding 950

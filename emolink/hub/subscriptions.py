@@ -166,7 +166,10 @@ class Subscriptions:
         (the others are resynchronised when they are); an empty group frame is not sent (the
         room's heartbeat covers a quiet viewer)."""
         sends: list[tuple[bytes, list[int]]] = []
+        quiet = not (delta.full or delta.all_points or delta.points or delta.joins or delta.stale)
         for group in self.groups.values():
+            if quiet and not group.fresh and group.version == self.order.version:
+                continue        # nothing new for it: a still window costs a tick nothing
             members = self._resolve(group, ps, delta)
             old, group.members = group.members, members
             go = [c for c in group.viewers if c not in group.fresh and ready(c)]
@@ -182,10 +185,10 @@ class Subscriptions:
         return sends
 
     def _resolve(self, group: Group, ps: Mapping[int, Seat], delta: Changes) -> set[int]:
-        """The members of ``group`` now: the window (re-sliced only when the order changed) and
-        the listed ids that are in the room."""
+        """The members of ``group`` now: the window and the listed ids that are in the room,
+        worked out again only when the seat order changed (every join, leave and name does)."""
         want = group.want
-        if group.version == self.order.version and not want.ids:
+        if group.version == self.order.version:
             return group.members
         group.version = self.order.version
         members = set(self.order.window(want.offset, want.count)) if want.count else set()
