@@ -114,3 +114,40 @@ def test_spec_names_every_error_code_and_limit() -> None:
         assert f"| {code.value} | {code.name} |" in text
     for limit in ("2048 bytes", "64 bytes", "16 KiB", "12 s", "20 Hz", "5000"):
         assert limit in text
+
+
+def test_the_summary_regions_and_grid_are_as_protocol_md_writes_them() -> None:
+    """SUMMARY's regions and grid cells by protocol.md's words, against the hub's own code (a
+    stranger's client could not place the neutral point's cell, nor a point in a region)."""
+    import numpy as np
+
+    from emolink.hub.summary import regions_for, summarise
+    from emolink.protocol import dequantise
+
+    rng = np.random.default_rng(7)
+    q2 = rng.integers(0, 255, size=(4000, 2), dtype=np.uint8)
+    x, y = dequantise(q2).astype(np.float64).T
+    by_sign = np.where(x >= 0, np.where(y >= 0, 0, 2), np.where(y >= 0, 1, 3))
+    spec2 = np.where(np.hypot(x, y) < 0.3, 4, by_sign)
+    regions2 = regions_for(2)
+    assert regions2.labels == ("happy", "surprise", "anger", "sadness", "neutral")
+    assert (regions2.classify(dequantise(q2)) == spec2).all()
+    centres = np.array([(0.95, 0.6, 0.45), (0.5, 0.85, -0.15), (-0.65, 0.75, 0.3),
+                        (-0.8, 0.75, -0.55), (-0.75, 0.45, 0.15), (-0.8, -0.35, -0.4),
+                        (0, 0, 0)])
+    q3 = rng.integers(0, 255, size=(4000, 3), dtype=np.uint8)
+    v3 = dequantise(q3).astype(np.float64)
+    spec3 = np.argmin(((v3[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+    regions3 = regions_for(3)
+    assert regions3.labels == ("happiness", "surprise", "anger", "fear", "disgust", "sadness",
+                               "neutral")
+    assert (regions3.classify(v3) == spec3).all()
+    s = summarise(1, q2[:300], np.zeros(300, bool), regions2)
+    counts = np.zeros(64, int)
+    for qx, qy in q2[:300].astype(int):
+        counts[(qy * 8 // 255) * 8 + qx * 8 // 255] += 1
+    top = counts.max()
+    spec_grid = [0 if c == 0 else max(1, (c * 255 + top // 2) // top) for c in counts]
+    assert list(s.grid) == spec_grid
+    neutral = summarise(1, np.array([[127, 127]], np.uint8), np.zeros(1, bool), regions2)
+    assert neutral.grid[3 * 8 + 3] == 255

@@ -309,6 +309,19 @@ def test_an_end_with_text_is_refused_and_the_class_goes_on() -> None:
     assert host.state is State.JOINED and "c" in d.rooms
 
 
+def test_a_hello_whose_name_is_not_utf8_is_malformed_as_protocol_md_says() -> None:
+    """protocol.md, Text fields: a str whose bytes are not UTF-8 is no valid message (a
+    stranger's client expected BAD_FIELD "name must be valid UTF-8": the spec said so)."""
+    import msgpack
+
+    good = msgpack.packb([1, "r", "x", 1, None, None])
+    for bad in (b"\xff\xfe", b"\xed\xa0\x80"):             # not UTF-8; a lone surrogate
+        s = session(directory())
+        out = s.receive(Received(good.replace(b"\xa1x", bytes([0xA0 | len(bad)]) + bad)), 0.0)
+        assert sent(out) == [ErrorMsg(ErrorCode.MALFORMED, "not a single valid msgpack value")]
+        assert closes(out) == [CloseCode.PROTOCOL_ERROR]
+
+
 def test_a_hosts_notices_over_the_rate_keep_the_host() -> None:
     d = directory(secret=SECRET)
     host = session(d, 1)
