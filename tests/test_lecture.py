@@ -96,6 +96,38 @@ def test_past_the_full_view_limit_an_old_viewer_gets_the_summary_and_why() -> No
     assert sorted(old.table.names) == ["c", "d"]        # under it for 5 s: whole again
 
 
+def test_a_viewer_past_the_limit_gets_the_summary_at_once_after_its_first_subscribe() -> None:
+    """protocol.md: SUMMARY at once after a viewer's first SUBSCRIBE; a viewer past the limit
+    (subscribed to nothing by the hub) waited for the room to change (a stranger's client)."""
+    room = make_room(full_view_limit=3)
+    senders(room, ["a", "b", "c", "d"])
+    old = MemoryViewer(room, "old")
+    tick(room, [old], 0.05)
+    assert any(isinstance(m, Summary) for m in old.messages)
+    before = len(old.messages)
+    room.subscribe("old", Want(0, 2))
+    tick(room, [old], 0.1)                              # the room has not changed
+    assert any(isinstance(m, Summary) for m in old.messages[before:])
+    room.subscribe("old", Want(2, 2))                   # later ones: no summary at once
+    before = len(old.messages)
+    tick(room, [old], 0.15)
+    assert not any(isinstance(m, Summary) for m in old.messages[before:])
+
+
+def test_a_request_is_named_as_protocol_md_names_it() -> None:
+    from emolink.hub.config import HubConfig, HubStats
+    from emolink.hub.directory import HubDirectory
+    from emolink.hub.events import Received, Send
+    from emolink.hub.limits import SessionLimits
+    from emolink.hub.session import Session
+
+    d = HubDirectory(HubConfig(), MODEL, 7, HubStats())
+    s = Session(1, d, SessionLimits())
+    out = s.receive(Received(MembersAsk(0, 0, 10).serialize()), 0.0)
+    texts = [parse_hub(a.data).text for a in out if isinstance(a, Send)]  # type: ignore[union-attr]
+    assert texts == ["can't handle MEMBERS before HELLO"]
+
+
 def test_a_room_flapping_at_the_full_view_limit_sends_no_snapshot_each_time() -> None:
     """A room at the limit with one sender joining and leaving twice a second sent each
     summary-only viewer a snapshot at every dip (a slow one overflowed and was reset) and an

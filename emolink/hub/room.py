@@ -636,10 +636,13 @@ class Room(RemoteHalf):
         v = self.viewers.get(conn)
         if v is None:
             raise ProtocolError("SUBSCRIBE and MEMBERS are for viewers", ErrorCode.BAD_STATE)
+        first = conn in self._summary_only      # its own first SUBSCRIBE (the hub made one)
         self._summary_only.discard(conn)
         v.pending = None                # what it missed of the whole room matters no more
         self._behind.pop(conn, None)
         self.subs.subscribe(conn, want)
+        if first:                       # protocol.md: the SUMMARY at once after the first
+            self.subs.owed.add(conn)
 
     def members(self, region: int, offset: int, count: int) -> Members:
         """A MEMBERS answer: a page of region ``region``'s active members in seat order."""

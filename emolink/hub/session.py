@@ -45,6 +45,7 @@ from ..protocol import (
     Point,
     Subscribe,
     parse_client,
+    wire_name,
 )
 from .auth import ROLE_HOST, Claims
 from .events import (
@@ -282,7 +283,7 @@ class Session:
         try:
             msg = parse_client(event.data)
             if not isinstance(msg, Hello):
-                raise ProtocolError(f"can't handle {type(msg).__name__.upper()} before HELLO",
+                raise ProtocolError(f"can't handle {wire_name(msg)} before HELLO",
                                     ErrorCode.BAD_STATE)
             hello, claims = self.directory.authorise(msg, self.url_token)
         except WireError as exc:
@@ -388,7 +389,7 @@ class Session:
                 self._notice(m, room, now)
             elif isinstance(m, Subscribe | MembersAsk):     # a viewer's request: its own row
                 if self.hello is None or not self.hello.roles & ROLE_VIEW:
-                    raise ProtocolError(f"{type(m).__name__.upper()} is for viewers",
+                    raise ProtocolError(f"{wire_name(m)} is for viewers",
                                         ErrorCode.BAD_STATE)
                 if not self.requests.take(now):
                     self._over_rate(self.requests, "too many SUBSCRIBE and MEMBERS requests")

@@ -10,7 +10,7 @@ participant's name (``check_name``, ``name_key``), ``messages`` the frozen messa
 (which validate themselves), ``codec`` the two parsers and the state table.
 """
 
-from .codec import TRANSITIONS, ConnState, next_state, parse_client, parse_hub
+from .codec import TRANSITIONS, ConnState, next_state, parse_client, parse_hub, wire_name
 from .constants import (
     FLAG_FULL,
     MAX_CLIENT_MESSAGE_BYTES,
@@ -79,5 +79,6 @@ __all__ = [
     "ErrorCode", "ErrorMsg", "Frame", "Hello", "HelloOptions", "HubMessage", "Kick", "ModelMsg",
     "MsgType", "NAME_EMPTY", "NAME_INVISIBLE", "Point", "RateMsg", "Status", "Welcome",
     "WelcomeOptions", "check_name", "check_text", "dequantise", "name_key",
-    "next_state", "parse_client", "parse_hub", "quantise", "record_dtype", "ws_frame_overhead",
+    "next_state", "parse_client", "parse_hub", "quantise", "record_dtype", "wire_name",
+    "ws_frame_overhead",
 ]

@@ -214,10 +214,21 @@ TRANSITIONS: dict[tuple[ConnState, type], ConnState] = {
 }
 
 
+# What protocol.md calls the messages whose classes are named otherwise.
+_WIRE_NAMES = {"MembersAsk": "MEMBERS", "ErrorMsg": "ERROR", "HubNotice": "NOTICE",
+               "RateMsg": "RATE", "ModelMsg": "MODEL"}
+
+
+def wire_name(message: object) -> str:
+    """A message's name as protocol.md writes it (``MembersAsk`` -> "MEMBERS")."""
+    name = type(message).__name__
+    return _WIRE_NAMES.get(name, name.upper())
+
+
 def next_state(state: ConnState, message: ClientMessage) -> ConnState:
     """The state after ``message``; a message the table lacks raises BAD_STATE."""
     try:
         return TRANSITIONS[(state, type(message))]
     except KeyError:
-        raise ProtocolError(f"can't handle {type(message).__name__.upper()} in state "
+        raise ProtocolError(f"can't handle {wire_name(message)} in state "
                             f"{state.value}", ErrorCode.BAD_STATE) from None
