@@ -144,6 +144,15 @@ KEPT = [
 ]
 
 
+@pytest.mark.parametrize("name", [
+    "Teacher\ufffb", "Ann\ufff9", "\ufff9\ufffa\ufffb", "\u0600Aiko", "Ai\U00013437ko",
+])
+def test_format_characters_are_refused(name: str) -> None:
+    """This session's attack: "Teacher\\uFFFB" joined a class link beside "Teacher", and an
+    interlinear annotation mark got a removed "Ann" back in."""
+    assert refusal(name) == NAME_INVISIBLE
+
+
 @pytest.mark.parametrize("name", KEPT)
 def test_ordinary_names_are_kept_as_they_are(name: str) -> None:
     assert unicodedata.is_normalized("NFC", name)
@@ -180,14 +189,17 @@ def test_every_bidi_control_and_default_ignorable_is_refused_between_letters() -
 
 def test_the_tables_are_sorted_disjoint_and_the_ucd_s() -> None:
     for table in (N.BIDI_CONTROL, N.DEFAULT_IGNORABLE, N.EXTENDED_PICTOGRAPHIC, N.VIRAMA,
-                  N.ARABIC_LETTER, N.BLANK, N.REFUSED):
+                  N.ARABIC_LETTER, N.BLANK, N.FORMAT, N.REFUSED):
         assert all(lo <= hi for lo, hi in table)
         assert all(a[1] < b[0] for a, b in zip(table, table[1:], strict=False))
     assert sum(hi - lo + 1 for lo, hi in N.DEFAULT_IGNORABLE) == 4174
     assert sum(hi - lo + 1 for lo, hi in N.BIDI_CONTROL) == 12
     assert all(in_table(lo, N.DEFAULT_IGNORABLE) and in_table(hi, N.DEFAULT_IGNORABLE)
                for lo, hi in N.BIDI_CONTROL)
-    # The tables drawn from Python's own unicodedata (14.0.0 in 3.11) say what it says.
+    # The tables drawn from Python's own unicodedata (14.0.0 in 3.11) say what it says: every
+    # format character (Cf) is refused (the ones newer than it are in FORMAT by hand).
+    assert all(in_table(cp, N.REFUSED) for cp in range(0x110000)
+               if unicodedata.category(chr(cp)) == "Cf")
     virama = {cp for cp in range(0x110000) if unicodedata.combining(chr(cp)) == 9}
     assert {cp for lo, hi in N.VIRAMA for cp in range(lo, hi + 1)} == virama \
         or unicodedata.unidata_version != "14.0.0"
@@ -264,7 +276,7 @@ for await (const chunk of process.stdin) input += chunk;
 const corpus = JSON.parse(input);
 const out = { unicode: process.versions.unicode, tables: {}, results: [], props: {} };
 for (const t of ["BIDI_CONTROL", "DEFAULT_IGNORABLE", "EXTENDED_PICTOGRAPHIC", "EMOJI_MODIFIER",
-                 "VIRAMA", "ARABIC_LETTER", "BLANK", "REFUSED"]) out.tables[t] = N[t];
+                 "VIRAMA", "ARABIC_LETTER", "BLANK", "FORMAT", "REFUSED"]) out.tables[t] = N[t];
 out.texts = [N.NAME_INVISIBLE, N.NAME_EMPTY, N.MAX_NAME_BYTES, N.UNICODE_VERSION];
 for (const name of corpus) {
   const problem = N.nameProblem(name);

@@ -10,11 +10,11 @@ what follows (RLO turns "gpj.exe" around), characters that draw nothing (a name 
 "Ai\\u200bko" beside "Aiko"), or two encodings of one text (NFD and NFC "José"). So:
 
 * the name is NFC-normalised (the hub relays the NFC form, and measures the 64 bytes on it);
-* Bidi_Control and Default_Ignorable_Code_Point characters are refused, and so are the line and
-  paragraph separators, except where an ignorable does visible work (``_allowed`` says where:
-  a ZWJ inside an emoji sequence, a variation selector that picks an emoji's presentation, the
-  tags of the three subdivision flags, a ZWJ or ZWNJ after a virama or a ZWNJ between two
-  Arabic letters);
+* Bidi_Control, Default_Ignorable_Code_Point and other format (Cf) characters are refused, and
+  so are the line and paragraph separators, except where an ignorable does visible work
+  (``_allowed`` says where: a ZWJ inside an emoji sequence, a variation selector that picks an
+  emoji's presentation, the tags of the three subdivision flags, a ZWJ or ZWNJ after a virama
+  or a ZWNJ between two Arabic letters);
 * a name of spaces and blanks only (U+2800 BRAILLE PATTERN BLANK draws nothing either) is empty.
 
 The tables below are the Unicode Character Database's, written out (``unicodedata`` has no
@@ -159,6 +159,22 @@ BLANK: Ranges = (
 # Default_Ignorable_Code_Point and the line and paragraph separators.
 LINE_BREAKS: Ranges = ((0x2028, 0x2029),)
 
+# UnicodeData.txt, General_Category Cf (format) not in the tables above: characters that draw
+# nothing themselves but act on what is beside them (Arabic number signs spanning the digits
+# after them, the interlinear annotation marks, Egyptian hieroglyph format controls). A class
+# link's "Teacher\uFFFB" beside "Teacher" passed as another name.
+FORMAT: Ranges = (
+    (0x0600, 0x0605),   # ARABIC NUMBER SIGN..ARABIC NUMBER MARK ABOVE
+    (0x06DD, 0x06DD),   # ARABIC END OF AYAH
+    (0x070F, 0x070F),   # SYRIAC ABBREVIATION MARK
+    (0x0890, 0x0891),   # ARABIC POUND MARK ABOVE, ARABIC PIASTRE MARK ABOVE
+    (0x08E2, 0x08E2),   # ARABIC DISPUTED END OF AYAH
+    (0xFFF9, 0xFFFB),   # INTERLINEAR ANNOTATION ANCHOR, SEPARATOR, TERMINATOR
+    (0x110BD, 0x110BD),     # KAITHI NUMBER SIGN
+    (0x110CD, 0x110CD),     # KAITHI NUMBER SIGN ABOVE
+    (0x13430, 0x1343F),     # EGYPTIAN HIEROGLYPH VERTICAL JOINER..END WALLED ENCLOSURE
+)
+
 
 def _union(*tables: Ranges) -> Ranges:
     """The ranges of ``tables`` sorted, overlapping and adjacent ones merged."""
@@ -171,7 +187,7 @@ def _union(*tables: Ranges) -> Ranges:
     return tuple(out)
 
 
-REFUSED: Ranges = _union(BIDI_CONTROL, DEFAULT_IGNORABLE, LINE_BREAKS)
+REFUSED: Ranges = _union(BIDI_CONTROL, DEFAULT_IGNORABLE, LINE_BREAKS, FORMAT)
 
 ZWNJ, ZWJ, VS15, VS16, KEYCAP = 0x200C, 0x200D, 0xFE0E, 0xFE0F, 0x20E3
 KEYCAP_BASES = frozenset(map(ord, "#*0123456789"))

@@ -100,6 +100,13 @@ export const BLANK = [
 
 export const LINE_BREAKS = [[0x2028, 0x2029]];
 
+// General_Category Cf not in the tables above: format characters that draw nothing themselves
+// but act on their neighbours (names.py's FORMAT).
+export const FORMAT = [
+  [0x0600, 0x0605], [0x06DD, 0x06DD], [0x070F, 0x070F], [0x0890, 0x0891], [0x08E2, 0x08E2],
+  [0xFFF9, 0xFFFB], [0x110BD, 0x110BD], [0x110CD, 0x110CD], [0x13430, 0x1343F],
+];
+
 // The ranges of `tables` sorted, overlapping and adjacent ones merged.
 function union(...tables) {
   const out = [];
@@ -113,7 +120,7 @@ function union(...tables) {
   return out;
 }
 
-export const REFUSED = union(BIDI_CONTROL, DEFAULT_IGNORABLE, LINE_BREAKS);
+export const REFUSED = union(BIDI_CONTROL, DEFAULT_IGNORABLE, LINE_BREAKS, FORMAT);
 
 const ZWNJ = 0x200C, ZWJ = 0x200D, VS15 = 0xFE0E, VS16 = 0xFE0F, KEYCAP = 0x20E3;
 const BLACK_FLAG = "\u{1F3F4}";
