@@ -224,6 +224,24 @@ def test_kick_is_for_hosts_and_names_the_target_connection() -> None:
     assert [e.code for e in sent(out)] == [ErrorCode.BAD_FIELD]  # type: ignore[attr-defined]
 
 
+def test_a_host_is_never_barred_by_removing_a_student_under_its_name() -> None:
+    """This session's attack: a student who joined as "Teacher" before the host was removed,
+    which barred the name, and the teacher's own reload was refused "removed by the host"."""
+    d = directory(secret=SECRET)
+    squatter, host = session(d, 1), session(d, 2)
+    squatter.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "Teacher", "sender")), 0.0)
+    host.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "Teacher", "host")), 0.0)
+    assert Notify(1, Kicked()) in host.receive(Received(Kick(1).serialize()), 1.0)
+    host.receive(Lost(), 2.0)                          # the teacher reloads the grid
+    again = session(d, 3)
+    again.receive(hello("c", "t", 3, token=mint_token(SECRET, "c", "Teacher", "host")), 2.5)
+    assert again.state is State.JOINED
+    back = session(d, 4)                               # the student stays out
+    out = back.receive(hello("c", "s", 1, token=mint_token(SECRET, "c", "Teacher", "sender")),
+                       3.0)
+    assert [e.code for e in sent(out)] == [ErrorCode.AUTH]  # type: ignore[attr-defined]
+
+
 def test_the_end_of_class_is_for_hosts_closes_every_connection_and_drops_held_seats() -> None:
     d = directory(secret=SECRET, resume_grace=30.0)
     host, student, viewer, gone = (session(d, c) for c in (1, 2, 3, 4))

@@ -507,7 +507,10 @@ class HubDirectory:
         if claims is not None:
             self._check_takeover(claims.token, conn, now)
         self._check_ended(hello.room, now)
-        if claims is not None and self.bars.barred(hello.room, hello.name, now):
+        # A host is never barred: a student who took the teacher's name and was removed
+        # barred that name, and the teacher's own reload with it.
+        if claims is not None and not claims.roles & ROLE_HOST \
+                and self.bars.barred(hello.room, hello.name, now):
             raise AuthError(REMOVED, ErrorCode.AUTH)
 
     def _drop_held(self, key: bytes, held: Resumable, room: Room) -> None:
