@@ -245,6 +245,27 @@ def test_tls_hub_serves_wss(certificate: tuple[Path, Path]) -> None:
     run(main())
 
 
+def test_failed_tls_handshakes_leave_no_connection_behind(certificate: tuple[Path, Path]) -> None:
+    """A plain-HTTP client (a port scanner) at a TLS hub: asyncio makes the protocol before the
+    handshake and, when it fails, neither makes nor loses the connection, so every attempt left
+    a connection in the hub's table (and in its sweep) for ever."""
+    cert, key = certificate
+
+    async def main() -> None:
+        async with running_hub(certfile=str(cert), keyfile=str(key)) as hub:
+            for _ in range(20):
+                reader, writer = await asyncio.open_connection("127.0.0.1", hub.port)
+                writer.write(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n")
+                await asyncio.wait_for(reader.read(), 5.0)      # the hub ends it
+                writer.close()
+            await until(lambda: not hub.connections, what="no connection held")
+            trust = ssl.create_default_context(cafile=str(cert))
+            async with Receiver(hub.url, "r", ssl=trust) as r:   # still serving
+                await r.wait_connected()
+                assert len(hub.connections) == 1
+    run(main())
+
+
 def test_a_second_connection_with_the_same_token_replaces_the_first() -> None:
     async def main() -> None:
         tok = mint_token(SECRET, "c", "Aiko", "sender")

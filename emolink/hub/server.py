@@ -150,6 +150,10 @@ class Hub:
     def accept(self, conn: Conn, address: str) -> str | None:
         """A new TCP connection: None to serve it, "" to cut it (a flood), or why it is
         refused (answered with HTTP 503)."""
+        # Held from here, where connection_lost is sure to follow: a TLS handshake that fails
+        # never makes a connection (nor loses one), so a Conn held from its factory stayed.
+        self.connections[conn.id] = conn
+        self._sweep_parts[conn.id % SWEEP_PARTS][conn.id] = conn
         verdict = self.admission.admit(conn.id, address, time.monotonic(),
                                        proxy=address in self.trusted_proxies)
         for victim in verdict.evict:            # the address holding the most handshakes
@@ -244,10 +248,7 @@ class Hub:
         self._send([c for c in room.viewers if not self.blocked(c)], data)
 
     def _connection(self) -> Conn:
-        conn = Conn(self, self.shell_limits, next(self._ids))
-        self.connections[conn.id] = conn
-        self._sweep_parts[conn.id % SWEEP_PARTS][conn.id] = conn
-        return conn
+        return Conn(self, self.shell_limits, next(self._ids))
 
     # -- ticks -----------------------------------------------------------------------------------
 
