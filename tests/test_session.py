@@ -381,6 +381,36 @@ def test_recorders_joining_and_leaving_cost_the_room_one_notice_a_second() -> No
     assert HubNotice("recorded", "rec") in sent(late.receive(hello("c", "late", 2), 2.1))
 
 
+def test_a_change_of_recorder_and_a_short_recording_are_told() -> None:
+    """From this session's review: the room was told only when it went from unrecorded to
+    recorded and back, so a second recorder taking over was never named (joiners were told the
+    first, gone), and a recorder that came and went between two ticks was never told."""
+    d = directory()
+    student = session(d, 1)
+    student.receive(hello("c", "s", 1), 0.0)
+    room = d.rooms["c"]
+
+    def told(now: float) -> list[object]:
+        return [m for data, to in room.tick(now, lambda c: False).sends if 1 in to
+                for m in [parse_hub(data)] if isinstance(m, HubNotice)]
+    a, b = session(d, 2), session(d, 3)
+    a.receive(hello("c", "A", 2, options=HelloOptions(records=True)), 0.1)
+    assert told(0.15) == [HubNotice("recorded", "A")]
+    b.receive(hello("c", "B", 2, options=HelloOptions(records=True)), 0.2)
+    a.receive(PeerClose(1000, "bye"), 0.3)
+    assert told(0.35) == []                                 # a second apart at most
+    assert told(1.2) == [HubNotice("recorded", "B")]
+    late = session(d, 4)
+    assert HubNotice("recorded", "B") in sent(late.receive(hello("c", "late", 2), 1.3))
+    b.receive(PeerClose(1000, "bye"), 1.4)
+    assert told(2.3) == [HubNotice("unrecorded", "")]
+    c = session(d, 5)                                       # in and out within a tick
+    c.receive(hello("c", "C", 2, options=HelloOptions(records=True)), 3.5)
+    c.receive(PeerClose(1000, "bye"), 3.52)
+    assert told(3.55) == [HubNotice("recorded", "C")]
+    assert told(4.6) == [HubNotice("unrecorded", "")]
+
+
 def test_a_failed_join_leaves_no_participant_and_no_room() -> None:
     d = directory(max_participants=1)
     a, b = session(d, 1), session(d, 2)

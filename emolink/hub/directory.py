@@ -285,7 +285,7 @@ class HubDirectory:
                joined: Joined, now: float) -> None:
         """A host is told who is barred (NOTICE "removed"); a viewer that asks, when each
         participant entered its region (ENTERED); a recorder is one of the room's (the room's
-        tick tells everyone), anyone else is told the room is recorded if it was."""
+        tick tells everyone), and whoever joins a room told it is recorded is told so too."""
         if claims is not None and claims.roles & ROLE_HOST:
             room.hosts.add(conn)
             joined.notices += [HubNotice("removed", name).serialize()
@@ -297,6 +297,7 @@ class HubDirectory:
                                   .serialize())
         if opts is not None and opts.records and hello.roles & ROLE_VIEW:
             room.recorders[conn] = hello.name
+            room.recording.joined(hello.name)
         if room.recording.told is not None:
             joined.notices.append(HubNotice("recorded", room.recording.told).serialize())
 

@@ -1,5 +1,6 @@
-"""Whether a room is recorded, as its connections were told: NOTICE "recorded" (the first
-recorder's name) when a room gains a recorder, "unrecorded" when its last one leaves.
+"""Whether a room is recorded, as its connections were told: NOTICE "recorded" (the oldest
+recorder's name) when a room gains a recorder or its recorder changes, "unrecorded" when its
+last one leaves; a recorder that comes and goes between two notices is told too.
 
 The change goes out with a tick, at most once a second a room: a join costs the joiner its
 own notice, never a write to every connection of the room (a recorder joining and leaving 30
@@ -22,13 +23,24 @@ class RecordingNotice:
     def __init__(self) -> None:
         self.told: str | None = None
         self._at = -math.inf
+        self._brief: str | None = None      # a recorder that came (and maybe went) untold
+
+    def joined(self, name: str) -> None:
+        """A recorder joined: even if it leaves before a tick tells the room, it is told."""
+        if self._brief is None:
+            self._brief = name
 
     def due(self, recorders: dict[int, str], now: float) -> bytes | None:
-        """The NOTICE every connection of the room is to get now, if any: the room's recording
-        changed since it was told (``recorders``: connection -> name, oldest first) and the
-        last notice is a second old."""
+        """The NOTICE every connection of the room is to get now, if any: who records changed
+        since the room was told (``recorders``: connection -> name, oldest first; a recorder
+        that came and went untold counts) and the last notice is a second old."""
+        if now - self._at < RECORDING_NOTICE_S:
+            return None
         want = next(iter(recorders.values()), None)
-        if (want is None) == (self.told is None) or now - self._at < RECORDING_NOTICE_S:
+        if want is None and self.told is None:
+            want = self._brief              # a short recording: told, then unrecorded
+        self._brief = None
+        if want == self.told:
             return None
         self.told, self._at = want, now
         if want is None:
