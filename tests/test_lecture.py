@@ -128,6 +128,20 @@ def test_a_request_is_named_as_protocol_md_names_it() -> None:
     assert texts == ["can't handle MEMBERS before HELLO"]
 
 
+def test_a_viewer_joining_past_the_limit_just_before_it_shrinks_gets_the_room() -> None:
+    """From this session's review: a viewer that joined past the limit got the empty snapshot;
+    a sender leaving before the tick took the room under it, and the viewer, never made
+    summary-only, got the room's changes against an empty table (for ever)."""
+    room = make_room(full_view_limit=3)
+    senders(room, ["a", "b", "c", "d"])
+    tick(room, [], 0.05)
+    late = MemoryViewer(room, "late", 0.06)
+    assert late.table.names == []
+    room.leave("s3")
+    tick(room, [late], 0.1)
+    assert sorted(late.table.names) == ["a", "b", "c"]
+
+
 def test_a_room_flapping_at_the_full_view_limit_sends_no_snapshot_each_time() -> None:
     """A room at the limit with one sender joining and leaving twice a second sent each
     summary-only viewer a snapshot at every dip (a slow one overflowed and was reset) and an

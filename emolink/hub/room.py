@@ -94,6 +94,7 @@ class Room(RemoteHalf):
         self.subs = Subscriptions(dims)
         self._summary_only: set[int] = set()   # never subscribed; the room is over the limit
         self._told_full: set[int] = set()      # viewers told so (an ERROR FULL once)
+        self._empty_joiners: set[int] = set()  # joined past the limit since the last tick
         self._over_at = float("-inf")          # the last tick the room was over the limit
         self.local: dict[int, Participant] = {}        # pid -> a sender on this hub
         self.remote: dict[int, Participant] = {}       # pid -> a sender on another hub
@@ -106,7 +107,8 @@ class Room(RemoteHalf):
         # and heartbeats by slots of time one tick long, each connection in one slot, so that
         # heartbeats are spread over the second: a viewer's slot comes every half a second (it
         # gets its empty FRAME if it would hear nothing for a second otherwise), a send-only
-        # client's every second (its STATUS). Entries of connections gone are dropped lazily.
+        # client's every second (its STATUS). A viewer gone leaves them at once
+        # (``_unwatch``), a send-only client's entry lazily.
         ticks = max(1, round(tick_hz * HEARTBEAT_S))
         self._behind: dict[int, Viewer] = {}
         self._beats: list[dict[int, Viewer]] = [{} for _ in range(max(1, ticks // 2))]
@@ -213,6 +215,8 @@ class Room(RemoteHalf):
             key = name_key(hello.name)
             self.viewers[conn] = Viewer(conn, last_sent=now, name_key=key)
             self._watching[key] = self._watching.get(key, 0) + 1
+            if len(self.participants) > self.full_view_limit:
+                self._empty_joiners.add(conn)   # its snapshot is empty (``viewer_snapshot``)
         else:
             self.send_only.add(conn)
             out.append(Status(*self.counts()).serialize())
@@ -319,6 +323,7 @@ class Room(RemoteHalf):
             for wheel in self._beats:
                 wheel.pop(v.conn, None)
             self._told_full.discard(v.conn)
+            self._empty_joiners.discard(v.conn)
             self._behind.pop(v.conn, None)
             n = self._watching.get(v.name_key, 0) - 1
             if n > 0:
@@ -696,6 +701,16 @@ class Room(RemoteHalf):
         been over it for ``FULL_VIEW_BACK_S``: a room at its limit with one sender coming and
         going sent every such viewer a snapshot at each dip (and a slow one overflowed)."""
         limit = self.full_view_limit
+        if self._empty_joiners:
+            # Joined past the limit (an empty snapshot), the room back under it by this tick:
+            # the room whole, or it would take the room's changes to an empty table.
+            under = len(self.participants) <= limit
+            for conn in self._empty_joiners:
+                v = self.viewers.get(conn)
+                if under and v is not None and conn not in self.subs:
+                    v.pending = Delta(full=True)
+                    self._behind[conn] = v
+            self._empty_joiners.clear()
         if len(self.participants) > limit:
             self._over_at = now
             if len(self.viewers) > len(self.subs):
