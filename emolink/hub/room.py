@@ -80,14 +80,9 @@ class Room(RemoteHalf):
                  slow_close: float = SLOW_CLOSE_S,
                  max_participants: int = MAX_PARTICIPANTS,
                  full_view_limit: int = FULL_VIEW_LIMIT) -> None:
-        self.name = name
-        self.model_id = model_id
-        self.model_data = model_data
-        self.dims = dims
-        self.epoch = epoch
-        self.tick_hz = tick_hz
-        self.stale_after = stale_after
-        self.slow_close = slow_close
+        self.name, self.model_id, self.model_data = name, model_id, model_data
+        self.dims, self.epoch, self.tick_hz = dims, epoch, tick_hz
+        self.stale_after, self.slow_close = stale_after, slow_close
         self.max_participants = max_participants
         # Viewers that show part of the room (SUBSCRIBE), and those the room is too big for.
         self.full_view_limit = full_view_limit
