@@ -370,3 +370,26 @@ def test_a_seat_held_through_a_redis_restart_stays_and_resumes_on_another_hub(
             assert pid not in vb.leaves and pid in vb.shown
             await ws2.close()
     run(main())
+
+
+def test_a_name_this_hub_refuses_in_the_rooms_state_is_left_out(
+        redis_server: RedisServer) -> None:
+    """From this session's review: names in a room's state in Redis (another hub's, perhaps an
+    older version's in a rolling upgrade) were taken as they were; one this hub refuses (here
+    an Arabic number sign, refused since a75233c) made every FRAME of the room fail to build."""
+    async def main() -> None:
+        url = redis_server.url
+        async with cluster_hub(url) as a, cluster_hub(url) as b, \
+                Sender(b.url, "r", "Ben") as ben:
+            await ben.wait_connected()
+            ben.set_point(0.5, 0.5)
+            assert b.cluster is not None
+            redis_server.client().hset(K.names_key("r"), "7777",
+                                       msgpack.packb(["Ann\u0600", b.cluster.id]))
+            async with Receiver(a.url, "r") as rx:
+                await rx.wait_connected()
+                await until(lambda: "Ben" in rx.table.names, what="A's viewer sees Ben")
+                await until(lambda: rx.table.point_of(ben.participant_id)
+                            == quantise([0.5, 0.5]), what="and Ben's point")
+                assert 7777 not in a.rooms["r"].participants
+    run(main())

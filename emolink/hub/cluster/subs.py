@@ -16,7 +16,7 @@ from redis.asyncio.client import PubSub
 from redis.asyncio.cluster import ClusterPubSub
 
 from ...errors import WireError
-from ...protocol import Frame, parse_hub
+from ...protocol import Frame, check_name, parse_hub
 from ..room import Room
 from . import keys as K
 from .connect import OUTAGE_ERRORS
@@ -85,8 +85,13 @@ class Subscriptions(BackplaneState):
         present: dict[int, tuple[str, str]] = {}
         for k, v in names.items():
             name, hub = msgpack.unpackb(v)
-            if hub != self.id:
-                present[int(k)] = (name, hub)
+            if hub == self.id:
+                continue
+            try:            # another hub's (an older version's, in a rolling upgrade) rules
+                present[int(k)] = (check_name(name), hub)
+            except WireError:   # a name this hub refuses would fail every FRAME of the room
+                log.warning("room=%r: hub %s holds a name this hub refuses; left out",
+                            room.name, hub)
         room.remote_leave([pid for pid in room.remote_ids() if pid not in present])
         for pid, (name, hub) in present.items():
             room.hand_over(pid, name, hub)      # a seat resumed on another hub meanwhile
