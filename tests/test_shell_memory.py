@@ -195,3 +195,24 @@ def test_a_conn_in_memory_joins_takes_points_and_closes_with_a_reason(hot: bool)
         await settle()
         assert transport.closing and not hub.rooms
     asyncio.run(main())
+
+
+def test_the_sweeps_parts_stay_even_whoever_leaves() -> None:
+    """The sweep looks at a tenth of the connections every 50 ms; a client that opened 1000 and
+    kept every tenth put all it kept into one part (by id), so one look held them all again.
+    A round deals them out again."""
+    from emolink.hub.server import SWEEP_PARTS
+
+    async def main() -> None:
+        hub = Hub(HubConfig())
+        conns = [shell.Conn(hub, hub.shell_limits, k) for k in range(1, 1001)]
+        for k, conn in enumerate(conns):
+            hub.accept(conn, f"10.0.{k // 200}.{k % 200}")
+        for k, conn in enumerate(conns):
+            if k % SWEEP_PARTS:
+                hub.closed(conn)
+        sizes = sorted(len(p) for p in hub._sweep_parts)
+        hub._even_parts()
+        assert sorted(len(p) for p in hub._sweep_parts) == [10] * SWEEP_PARTS, sizes
+        assert {c for p in hub._sweep_parts for c in p} == {c.id for c in conns[::10]}
+    asyncio.run(main())

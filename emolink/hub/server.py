@@ -67,8 +67,8 @@ SINGLE_HEADERS = ("Host", "Authorization", "If-None-Match", "Origin", "Sec-WebSo
 DRAINED_CLOSE_S = 0.5           # after a drain, how long shutdown waits for closes to finish
 SWEEP_S = 0.5                    # how often connections are looked at: links, keepalive
 # The sweep is spread over its half second: every SWEEP_S / SWEEP_PARTS it looks at the
-# connections whose id falls in that part, so 10,000 of them never hold the event loop (and
-# the next tick) for one long look.
+# connections of one part (a connection joins the smallest), so 10,000 of them never hold
+# the event loop (and the next tick) for one long look.
 SWEEP_PARTS = 10
 
 
@@ -99,7 +99,7 @@ class Hub:
         self.stats = HubStats()
         self.directory = HubDirectory(config, self.model, self.epoch, self.stats)
         self.connections: dict[int, Conn] = {}
-        # the same connections by sweep part (id % SWEEP_PARTS)
+        # the same connections by sweep part (each joins the smallest)
         self._sweep_parts: list[dict[int, Conn]] = [{} for _ in range(SWEEP_PARTS)]
         self.open_sessions = 0                     # websockets past the handshake, not closed
         self.server: asyncio.Server | None = None
@@ -153,7 +153,7 @@ class Hub:
         # Held from here, where connection_lost is sure to follow: a TLS handshake that fails
         # never makes a connection (nor loses one), so a Conn held from its factory stayed.
         self.connections[conn.id] = conn
-        self._sweep_parts[conn.id % SWEEP_PARTS][conn.id] = conn
+        min(self._sweep_parts, key=len)[conn.id] = conn     # the parts stay even, whoever leaves
         verdict = self.admission.admit(conn.id, address, time.monotonic(),
                                        proxy=address in self.trusted_proxies)
         for victim in verdict.evict:            # the address holding the most handshakes
@@ -209,7 +209,8 @@ class Hub:
 
     def closed(self, conn: Conn) -> None:
         self.admission.closed(conn.id)
-        self._sweep_parts[conn.id % SWEEP_PARTS].pop(conn.id, None)
+        for part in self._sweep_parts:
+            part.pop(conn.id, None)
         if self.connections.pop(conn.id, None) is not None and conn.session is not None:
             self.open_sessions -= 1
 
@@ -336,11 +337,24 @@ class Hub:
             part = (part + 1) % SWEEP_PARTS
             if part:
                 continue
+            self._even_parts()
             try:
                 self.directory.expire(time.monotonic())
                 self._release_snapshots()
             except Exception:
                 log.exception("expiring held seats failed")
+
+    def _even_parts(self) -> None:
+        """Deal the connections out again when leaves made a part twice its share (a client
+        keeping every tenth connection it opened filled one part): O(connections), once a
+        round at most, and only then."""
+        parts = self._sweep_parts
+        if max(map(len, parts)) <= 2 * len(self.connections) // SWEEP_PARTS + SWEEP_PARTS:
+            return
+        every = [c for part in parts for c in part.values()]
+        for k, part in enumerate(parts):
+            part.clear()
+            part.update((c.id, c) for c in every[k::SWEEP_PARTS])
 
     def _sweep_part(self, conns: dict[int, Conn], now: float) -> None:
         # A connection heard from lately, with no ping out and an idle link (nothing in
