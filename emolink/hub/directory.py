@@ -492,7 +492,7 @@ class HubDirectory:
             if held.room == room.name and held.until is not None:
                 self._drop_held(key, held, room)
         log.info("end room=%r", room.name, extra=fields("end", room.name))
-        return sorted(set(room.by_conn) | set(room.viewers) | room.send_only)
+        return room.connections()
 
     def _check_ended(self, room: str, now: float) -> None:
         until = self.ended.get(room)

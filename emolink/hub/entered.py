@@ -14,10 +14,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from ..protocol import dequantise
+from ..protocol.messages import MAX_AGE_S  # ENTERED carries whole seconds in a uint32
 from .seat import Delta, Participant
 from .summary import regions_for, table
-
-MAX_AGE_S = 0xFFFFFFFF          # ENTERED carries whole seconds in a uint32
 
 
 class RegionClock:

@@ -142,6 +142,10 @@ class Room(RemoteHalf):
         return (not self.by_conn and not self.viewers and not self.send_only
                 and not self.joining and not self.held)
 
+    def connections(self) -> list[int]:
+        """Every local connection of the room, senders, viewers and send-only, in order."""
+        return sorted(set(self.by_conn) | set(self.viewers) | self.send_only)
+
     @property
     def watchers(self) -> int:
         """Viewers of the room, on this hub and (in a cluster) on the others."""
@@ -493,7 +497,7 @@ class Room(RemoteHalf):
             sends.append((Status(*counts).serialize(), status))
         told = self.recording.due(self.recorders, now)
         if told is not None:
-            sends.append((told, sorted(set(self.by_conn) | set(self.viewers) | self.send_only)))
+            sends.append((told, self.connections()))
         return TickOutput(sends, close)
 
     def _tick_all(self, now: float, delta: Delta, blocked: Callable[[int], bool],

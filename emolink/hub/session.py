@@ -434,8 +434,7 @@ class Session:
 
     def _to_room(self, room: Room, data: bytes) -> None:
         """The hub's NOTICE ``data`` to every connection of ``room`` (this one's too)."""
-        conns = set(room.by_conn) | set(room.viewers) | room.send_only
-        self._out.extend(Notify(c, Noticed(data)) for c in sorted(conns))
+        self._out.extend(Notify(c, Noticed(data)) for c in room.connections())
 
     def _to_hosts(self, room: Room, data: bytes) -> None:
         self._out.extend(Notify(c, Noticed(data)) for c in sorted(room.hosts))
