@@ -18,7 +18,6 @@ from ..i18n import Translator, translator
 from .stats import MoodSummary
 from .tracker import MoodTracker
 
-EMPTY_TEXT = "no one has joined yet"    # the room before the class arrives (English)
 SPLIT_SPREAD = 0.6           # a spread (RMS distance from the mean) above this is "split"
 CLOSE_SPREAD = 0.25          # and one below this, with a majority, is "close together"
 GROUP_SHARE = 0.25           # a region holding this share of the active is a group

@@ -70,7 +70,6 @@ class MoodOverview:
         # Pixels kept free under the title for the window's own lines (a region's members,
         # listed by the viewer in a large room): the map shrinks by as much.
         self.listing_px = 0
-        self.listing_top = 0               # where they start (window px, y up)
 
     def _textures(self, side: int, spark_w: int) -> None:
         if self._size != (side, spark_w):
@@ -121,7 +120,6 @@ class MoodOverview:
         x, y, w, h = rect
         side = max(32, min(w - 2 * PAD_PX, h - TITLE_PX - SPARK_PX - STATUS_PX - 3 * PAD_PX
                            - self.listing_px))
-        self.listing_top = y + h - TITLE_PX
         spark_w = max(16, w - 2 * PAD_PX - SPARK_PX - PAD_PX)
         if self._size != (side, spark_w):
             self._images_due = True

@@ -280,11 +280,6 @@ def alert_html(data: ReportData, i: int) -> str:
         html.escape(tr(data)("report.no_one"))
 
 
-def plural(n: int, word: str) -> str:
-    """ "1 alert", "2 alerts"."""
-    return f"{n} {word}{'' if n == 1 else 's'}"
-
-
 def shares_of(seconds: NDArray[np.float64]) -> NDArray[np.float64]:
     """Each row's seconds per region as a share of its recorded time (0 for an empty row)."""
     total = seconds.sum(axis=1, keepdims=True)

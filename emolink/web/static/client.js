@@ -27,11 +27,6 @@ export const KEEPALIVES_TO_ARM = 3;
 // the hub takes pings at 1 a second, and a quiet link hears the hub every second anyway.
 export const PING_AFTER_MIN_S = 1.0;
 
-// Each state in words, for a status line (the map page's; the components show "" when joined).
-export const STATE_WORDS = Object.freeze({ connecting: "connecting...", joined: "connected",
-  stalled: "link stalled", backoff: "reconnecting", refused: "refused", failed: "failed",
-  closed: "closed" });
-
 const now = () => performance.now() / 1000;
 
 // The hub's websocket URL: the page's own origin (the hub serves this page).

@@ -152,6 +152,3 @@ const STATE_KEYS = { connecting: "state.connecting", joined: "state.joined",
   stalled: "state.stalled", backoff: "state.backoff", refused: "state.refused",
   failed: "state.failed", closed: "state.closed" };
 export const stateWords = (s) => (STATE_KEYS[s] ? t(STATE_KEYS[s]) : s);
-
-// "1 participant", "2 participants".
-export const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
