@@ -38,6 +38,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from benchmarks.capacity import rss_bytes
 from benchmarks.lecture_report import (
     GPRS_DELAY_S,
     GPRS_FACES,
@@ -105,13 +106,6 @@ def ticks(port: int, ns: str | None) -> dict[str, float]:
     return {"count": value(r"emolink_hub_tick_duration_seconds_count"),
             "sum": value(r"emolink_hub_tick_duration_seconds_sum"),
             "fast": value(r'emolink_hub_tick_duration_seconds_bucket\{le="0.025"\}')}
-
-
-def rss_bytes(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) * 1024
-    return 0
 
 
 # -- one room, on one hub or two --------------------------------------------------------------

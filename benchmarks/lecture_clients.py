@@ -32,14 +32,14 @@ import numpy as np
 
 from benchmarks.netlink.child import Log, ready_then_go, save, sleep_until
 from benchmarks.rawclient import RawPeer, client_frame, point_frame, source_address
-from emolink.protocol import ROLE_SEND, ROLE_VIEW, Subscribe
+from emolink.protocol import ROLE_SEND, ROLE_VIEW, MsgType, Subscribe
 
 ROOM = "lecture"
 BURST = 4                 # changes in a burst ...
 BURST_STEP_S = 0.25       # ... this far apart
 STEP = 0.08               # how far a point moves per change (about 10 quanta)
 LOOP_S = 0.02
-FRAME, SUMMARY = 17, 22
+FRAME, SUMMARY, ERROR = MsgType.FRAME, MsgType.SUMMARY, MsgType.ERROR
 
 
 def gap_mean(rate: float) -> float:
@@ -153,7 +153,7 @@ class Faces:
                 pid = pts[k] << 8 | pts[k + 1]
                 if pid not in joined:
                     self.seen.add(pid, pts[k + 2] << 8 | pts[k + 3], now)
-        elif kind == 20:
+        elif kind == ERROR:
             text = str(msgpack.unpackb(data)[2])
             if "SUBSCRIBE to the ones you show" not in text:    # before its SUBSCRIBE: expected
                 self.errors.append(text)
